@@ -1,0 +1,29 @@
+"""Figures: matplotlib on the Agg backend (no screen needed), one PNG per thesis figure."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def new_figure(nrows: int = 1, ncols: int = 1, **kwargs):
+    """A figure and its axes (``plt.subplots`` arguments); default size 8 x 2.6 per row inches."""
+    kwargs.setdefault("figsize", (8.0, 2.6 * nrows + 0.6))
+    kwargs.setdefault("squeeze", False)
+    fig, axes = plt.subplots(nrows, ncols, **kwargs)
+    return fig, axes
+
+
+def save_figure(fig, out_dir, stem: str) -> Path:
+    """Save ``fig`` as ``out_dir/stem.png`` (folders made as needed), close it, return the path."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"{stem}.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

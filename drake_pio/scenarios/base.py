@@ -1,0 +1,234 @@
+"""The scenario spine: typed configs from YAML, a registry of run functions, and result files.
+
+A scenario file is a YAML mapping whose fields are exactly those of the scenario's
+dataclass, including ``kind`` (the registered name)::
+
+    kind: pi_observer_demo
+    simulator: {duration: 10.0, integrator: radau3}
+    q: 1.0e6
+
+It is read with :func:`pydrake.common.yaml.yaml_load_typed`, which rejects unknown keys;
+errors are re-raised naming the file.
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib
+import os
+import pkgutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+from pydrake.common.yaml import yaml_load, yaml_load_typed
+
+
+@dataclass
+class ScenarioResult:
+    """What a scenario run gives back.
+
+    Attributes
+    ----------
+    name : str
+        Scenario name (the YAML file's stem, or the kind).
+    metrics : list of dict
+        Rows of the metrics table; the first key of each row is its label.
+    figures, data : list of Path
+        Files written (PNG; ``.npz`` / ``.csv``).
+    notes : list of str
+        Findings worth printing below the table.
+    """
+
+    name: str
+    metrics: list = field(default_factory=list)
+    figures: list = field(default_factory=list)
+    data: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class _Registration:
+    kind: str
+    config_type: type
+    run: Callable
+    claims: Callable | None
+    summary: str
+
+
+_REGISTRY: dict[str, _Registration] = {}
+
+
+def register_scenario(kind: str, config_type: type, *, claims: Callable | None = None):
+    """Register ``run(config, out_dir) -> ScenarioResult`` for scenario files of ``kind``.
+
+    Parameters
+    ----------
+    kind : str
+        The value of the ``kind`` field of the YAML files that this function runs.
+    config_type : type
+        A dataclass with a ``kind: str`` field; the YAML's schema.
+    claims : callable, optional
+        ``claims(result) -> list[dict(claim=..., measured=..., verdict=...)]``, the thesis
+        claims this scenario tests (used by ``drake-pio reproduce``).
+    """
+    if "kind" not in getattr(config_type, "__dataclass_fields__", {}):
+        raise TypeError(f"register_scenario({kind!r}): config_type {config_type.__name__} must be "
+                        f"a dataclass with a 'kind' field")
+
+    def decorator(run):
+        if kind in _REGISTRY and _REGISTRY[kind].run.__qualname__ != run.__qualname__:
+            raise ValueError(f"scenario kind {kind!r} is registered twice "
+                             f"({_REGISTRY[kind].run.__module__} and {run.__module__})")
+        summary = (run.__doc__ or config_type.__doc__ or kind).strip().splitlines()[0]
+        _REGISTRY[kind] = _Registration(kind, config_type, run, claims, summary)
+        return run
+
+    return decorator
+
+
+def discover() -> dict[str, _Registration]:
+    """Import every module of ``drake_pio.scenarios`` (each registers its kinds) and return the registry."""
+    package = importlib.import_module("drake_pio.scenarios")
+    for info in pkgutil.iter_modules(package.__path__):
+        if info.name not in ("base", "__init__"):
+            importlib.import_module(f"drake_pio.scenarios.{info.name}")
+    return dict(_REGISTRY)
+
+
+def registered_kinds() -> list[str]:
+    return sorted(discover())
+
+
+def diagrams_dir() -> Path:
+    """The scenario folder: ``$DRAKE_PIO_DIAGRAMS``, else ``./diagrams``, else the repository's."""
+    env = os.environ.get("DRAKE_PIO_DIAGRAMS")
+    candidates = ([Path(env)] if env else []) + [Path.cwd() / "diagrams",
+                                                  Path(__file__).resolve().parents[2] / "diagrams"]
+    for c in candidates:
+        if c.is_dir():
+            return c
+    raise FileNotFoundError(f"no diagrams/ folder found (looked in {', '.join(map(str, candidates))}); "
+                            f"set DRAKE_PIO_DIAGRAMS or run from the repository")
+
+
+def resolve_scenario_path(name_or_path) -> Path:
+    """A path as given, or a bare name (``beam_noisy`` / ``beam_noisy.yaml``) in :func:`diagrams_dir`."""
+    p = Path(name_or_path)
+    if p.is_file():
+        return p
+    stem = p.name if p.suffix == ".yaml" else f"{p.name}.yaml"
+    q = diagrams_dir() / stem
+    if q.is_file():
+        return q
+    raise FileNotFoundError(f"scenario file {name_or_path!s} not found (also looked for {q})")
+
+
+def load_scenario(path):
+    """Load a scenario file into its typed config: returns ``(kind, config)``.
+
+    Raises
+    ------
+    FileNotFoundError
+        Missing file.
+    ValueError
+        No ``kind`` field, an unregistered kind, an unknown key or a wrongly typed value;
+        the message names the file (and the key, as Drake's loader reports it).
+    """
+    path = resolve_scenario_path(path)
+    try:
+        raw = yaml_load(filename=str(path))
+    except Exception as e:  # noqa: BLE001 - re-raised with the file named
+        raise ValueError(f"scenario file {path}: not valid YAML: {e}") from e
+    if not isinstance(raw, dict) or "kind" not in raw:
+        raise ValueError(f"scenario file {path}: must be a mapping with a 'kind' field naming the "
+                         f"scenario type (one of {registered_kinds()})")
+    registry = discover()
+    kind = raw["kind"]
+    if kind not in registry:
+        raise ValueError(f"scenario file {path}: unknown kind {kind!r}; registered kinds: "
+                         f"{sorted(registry)}")
+    try:
+        config = yaml_load_typed(schema=registry[kind].config_type, filename=str(path))
+    except (RuntimeError, ValueError, TypeError) as e:
+        raise ValueError(f"scenario file {path}: {e}") from e
+    return kind, config
+
+
+def run_scenario(path, out_dir) -> ScenarioResult:
+    """Load and run one scenario file, writing its figures and data under ``out_dir``."""
+    path = resolve_scenario_path(path)
+    kind, config = load_scenario(path)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    result = _REGISTRY[kind].run(config, out)
+    if not result.name:
+        result.name = path.stem
+    return result
+
+
+def list_scenarios(folder=None) -> list[tuple[Path, str, str]]:
+    """``(path, kind, one-line description)`` of every scenario file in ``folder``."""
+    folder = Path(folder) if folder else diagrams_dir()
+    registry = discover()
+    rows = []
+    for p in sorted(folder.glob("*.yaml")):
+        try:
+            raw = yaml_load(filename=str(p))
+            kind = raw.get("kind", "?") if isinstance(raw, dict) else "?"
+            desc = raw.get("description") if isinstance(raw, dict) else None
+        except Exception as e:  # noqa: BLE001 - listed, not raised
+            kind, desc = "?", f"unreadable: {e}"
+        if not desc:
+            desc = registry[kind].summary if kind in registry else "(no registered scenario of this kind)"
+        rows.append((p, kind, desc))
+    return rows
+
+
+def save_arrays(out_dir, stem: str, **arrays) -> list[Path]:
+    """Write ``arrays`` to ``stem.npz`` and, for 1-D/2-D arrays of one length, ``stem.csv``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    arrs = {k: np.asarray(v) for k, v in arrays.items()}
+    npz = out / f"{stem}.npz"
+    np.savez_compressed(npz, **arrs)
+    paths = [npz]
+    cols, header = [], []
+    lengths = {a.shape[0] for a in arrs.values() if a.ndim in (1, 2) and a.size}
+    if len(lengths) == 1:
+        for k, a in arrs.items():
+            if a.ndim == 1:
+                cols.append(a[:, None]); header.append(k)
+            elif a.ndim == 2:
+                cols.append(a); header += [f"{k}[{j}]" for j in range(a.shape[1])]
+        csv_path = out / f"{stem}.csv"
+        with open(csv_path, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(header)
+            w.writerows(np.hstack(cols).tolist())
+        paths.append(csv_path)
+    return paths
+
+
+def format_table(rows: list[dict]) -> str:
+    """A plain-text table of metrics rows (floats in %.4g)."""
+    if not rows:
+        return "(no metrics)"
+    keys: list[str] = []
+    for r in rows:
+        for k in r:
+            if k not in keys:
+                keys.append(k)
+
+    def cell(v):
+        if isinstance(v, (float, np.floating)):
+            return f"{v:.4g}"
+        return "" if v is None else str(v)
+
+    table = [keys] + [[cell(r.get(k)) for k in keys] for r in rows]
+    widths = [max(len(row[j]) for row in table) for j in range(len(keys))]
+    lines = ["  ".join(c.ljust(w) if j == 0 else c.rjust(w) for j, (c, w) in enumerate(zip(row, widths)))
+             for row in table]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
