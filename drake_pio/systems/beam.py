@@ -1,0 +1,439 @@
+r"""The elastic FEM beam with a one-sided contact at its tip — thesis §2.5, (2.43)–(2.46).
+
+A cantilever of ``n_elements`` Euler–Bernoulli elements (thesis: 5 of 98 mm, 125 mm²),
+clamped at node 0, with consistent mass matrices; the states (2.45) are
+
+.. math::  x = [z_1\ \theta_1\ \dots\ z_5\ \theta_5\ \dot z_1\ \dot\theta_1\ \dots\ \dot z_5\ \dot\theta_5]^T,
+
+and the plant (2.43)–(2.44) is
+
+.. math::  \dot x = A x + B u + e_{19}\, d(x),\qquad y = C x,\qquad
+           A = \begin{bmatrix}0 & I\\ -M^{-1}K & -M^{-1}D\end{bmatrix},\quad D = \xi K .
+
+**Units.** The plant is in mm, s, t (tonne) and N, so stiffness is N/mm, mass t and the
+contact law (2.46) is read as the thesis prints it, in mm: ``x9`` (the tip displacement z5)
+in mm, ``d`` in mm/s², added to the velocity row of z5 (state 19, 1-based).
+
+**The observer's unit convention (SPEC §2).** The observer's design model (see
+:func:`beam_model`) keeps displacements and ``y`` in mm but measures ``d`` in **m/s²**, i.e.
+``N = 1000 e_19``. q weights ``d²`` against ``y²``, so this choice sets what a value of q
+means; only under it do the thesis's q (1e10, 1e14, 1e16) behave as the thesis describes.
+The plant's ``contact_disturbance`` output is therefore given in m/s² too, the quantity that
+``d_hat`` estimates.
+
+Material and section are not given in the thesis (SPEC §2 decision): steel, E = 210 GPa,
+ρ = 7850 kg/m³, a 25 mm × 5 mm strip bending about its weak axis (I = 260.4 mm⁴). The
+damping ``D = ξK`` (Rayleigh, stiffness-proportional) uses ξ = 1e-4 s by default: light
+damping, ζ_i = ξ ω_i / 2 = 0.55 % in the first mode (17.4 Hz) and 3.4 % in the second;
+the higher FEM modes are over-damped (the plant is stiff: eigenvalues to about -2e5 1/s),
+which is what stiffness-proportional damping does.
+
+This module holds one place per equation: the FEM matrices (:func:`beam_model`, pure
+numpy, used for the observer design and for the plant) and the contact law
+(:func:`contact_acceleration`, written for every Drake scalar type, used by the plant and
+the tests).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import pydrake.math as dm
+import scipy.linalg as sla
+import pydrake.symbolic as sym
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from .._validation import as_matrix, as_real
+from ..errors import NonFiniteError
+
+#: mm/s² per m/s²: the plant's contact acceleration (mm/s²) over the observer's d (m/s²).
+DISTURBANCE_SCALE = 1000.0
+
+#: The cantilever's eigenvalue roots β_i L of cos βL cosh βL = -1 (first four modes).
+CANTILEVER_BETA_L = (1.8751040687119611, 4.6940911329741746, 7.8547574382376126,
+                     10.995540734875467)
+
+
+@dataclass
+class BeamParameters:
+    """FEM beam parameters (thesis §2.5.1; material and section: SPEC §2 decision).
+
+    Attributes
+    ----------
+    n_elements : int
+        Number of Euler–Bernoulli elements (thesis: 5). The state has ``4 n_elements`` entries.
+    element_length : float
+        mm (thesis: 98 mm).
+    width, thickness : float
+        mm; the strip bends about its weak axis, ``I = width thickness³ / 12``.
+        25 × 5 mm gives the thesis's 125 mm².
+    youngs_modulus : float
+        N/mm² (= MPa); steel 210 GPa.
+    density : float
+        t/mm³; steel 7850 kg/m³ = 7.85e-9 t/mm³.
+    damping_xi : float
+        s; Rayleigh stiffness-proportional damping ``D = ξ K``.
+    """
+
+    n_elements: int = 5
+    element_length: float = 98.0
+    width: float = 25.0
+    thickness: float = 5.0
+    youngs_modulus: float = 210e3
+    density: float = 7.85e-9
+    damping_xi: float = 1e-4
+
+    def validate(self) -> "BeamParameters":
+        if isinstance(self.n_elements, bool) or not isinstance(self.n_elements, (int, np.integer)) \
+                or self.n_elements < 1:
+            raise ValueError(f"BeamParameters.n_elements must be a positive integer, got {self.n_elements!r}")
+        for name in ("element_length", "width", "thickness", "youngs_modulus", "density"):
+            as_real(f"BeamParameters.{name}", getattr(self, name), low=0.0, low_open=True)
+        as_real("BeamParameters.damping_xi", self.damping_xi, low=0.0)
+        return self
+
+    @property
+    def area(self) -> float:
+        """Cross-section, mm²."""
+        return self.width * self.thickness
+
+    @property
+    def second_moment(self) -> float:
+        """Second moment of area about the weak axis, mm⁴."""
+        return self.width * self.thickness ** 3 / 12.0
+
+    @property
+    def length(self) -> float:
+        """Total length, mm."""
+        return self.n_elements * self.element_length
+
+
+@dataclass
+class ContactParameters:
+    r"""The one-sided tip contact (2.46), optionally hysteretic (the test rig's stand-in).
+
+    .. math::  d = \begin{cases} -k\,(x_9 - g + o)^2 \max(0,\ 1 + c\,\dot x_9) & x_9 \ge g\\
+                                  0 & x_9 < g\end{cases}\qquad [\mathrm{mm/s^2}]
+
+    With ``c = 0`` this is the thesis's (2.46): ``k = 3.8e6``, ``g = 1 mm``, ``o = 5e-4 mm``.
+    With ``c > 0`` it is a Hunt–Crossley law: the force is larger while the tip moves into
+    the contact than on the way out, so force against penetration is a hysteresis loop and
+    each impact dissipates energy. No rig data are available (SPEC §2); this stands in for
+    the rig's elastic-plastic contact (§2.5.2: contact at ``x9 ≥ 2.15``). It has no plastic
+    memory (no permanent set), which keeps the plant free of resets.
+
+    Attributes
+    ----------
+    gap : float
+        mm, the tip displacement at which contact starts.
+    stiffness : float
+        1/(mm s²).
+    offset : float
+        mm.
+    hysteresis : float
+        s/mm, the Hunt–Crossley coefficient ``c`` (0: the thesis's elastic law).
+    """
+
+    gap: float = 1.0
+    stiffness: float = 3.8e6
+    offset: float = 5e-4
+    hysteresis: float = 0.0
+
+    def validate(self) -> "ContactParameters":
+        as_real("ContactParameters.gap", self.gap)
+        as_real("ContactParameters.stiffness", self.stiffness, low=0.0)
+        as_real("ContactParameters.offset", self.offset, low=0.0)
+        as_real("ContactParameters.hysteresis", self.hysteresis, low=0.0)
+        return self
+
+
+def _ite(condition, then_value, else_value):
+    """``if_then_else`` for every scalar type: symbolic for a Formula, a plain branch otherwise."""
+    if isinstance(condition, sym.Formula):
+        return sym.if_then_else(condition, then_value, else_value)
+    return then_value if condition else else_value
+
+
+def contact_acceleration(x9, v9, contact: ContactParameters):
+    """The contact acceleration ``d`` on node 5 in mm/s² — (2.46) (see :class:`ContactParameters`).
+
+    Parameters
+    ----------
+    x9 : float, AutoDiffXd or Expression
+        Tip displacement z5, mm.
+    v9 : same type
+        Tip velocity, mm/s (used only when ``contact.hysteresis > 0``).
+    contact : ContactParameters
+
+    Returns
+    -------
+    The same scalar type as ``x9``: ``d ≤ 0`` in mm/s² (it pushes the tip back).
+    """
+    penetration = x9 - contact.gap + contact.offset
+    force = -contact.stiffness * penetration * penetration
+    if contact.hysteresis > 0.0:
+        force = force * dm.max(0.0, 1.0 + contact.hysteresis * v9)
+    return _ite(x9 >= contact.gap, force, 0.0 * x9)
+
+
+def _element_matrices(p: BeamParameters) -> tuple[np.ndarray, np.ndarray]:
+    """Euler–Bernoulli element stiffness and consistent mass (DOFs w1, θ1, w2, θ2)."""
+    l = p.element_length
+    EI = p.youngs_modulus * p.second_moment
+    k = EI / l ** 3 * np.array([[12, 6 * l, -12, 6 * l],
+                                [6 * l, 4 * l * l, -6 * l, 2 * l * l],
+                                [-12, -6 * l, 12, -6 * l],
+                                [6 * l, 2 * l * l, -6 * l, 4 * l * l]])
+    m = p.density * p.area * l / 420.0 * np.array([[156, 22 * l, 54, -13 * l],
+                                                   [22 * l, 4 * l * l, 13 * l, -3 * l * l],
+                                                   [54, 13 * l, 156, -22 * l],
+                                                   [-13 * l, -3 * l * l, -22 * l, 4 * l * l]])
+    return k, m
+
+
+@dataclass(frozen=True)
+class BeamModel:
+    r"""The beam's matrices in the plant's units and the observer's design model.
+
+    Attributes
+    ----------
+    M, K, D : ndarray, (2n_e, 2n_e)
+        Mass (t, t·mm²), stiffness (N/mm, N, N·mm) and damping ``ξK`` of the clamped beam.
+    A : ndarray, (4n_e, 4n_e)
+        ``[0 I; -M^-1 K, -M^-1 D]``.
+    B : ndarray, (4n_e, 1)
+        Known input: ``excitation="tip_force"`` → a transverse force on the tip node in N,
+        ``B = [0; M^-1 e_z5]``; ``excitation="disturbance_channel"`` → ``B = N`` (§2.5.2),
+        the input an acceleration in m/s².
+    C : ndarray, (m, 4n_e)
+        Measured states (``outputs``, 1-based).
+    N : ndarray, (4n_e, 1)
+        The observer's unknown-input column, ``1000 e_{19}``: ``d`` in m/s² (SPEC §2).
+    N_plant : ndarray, (4n_e, 1)
+        ``e_{19}``: the plant's contact acceleration in mm/s².
+    natural_frequencies : ndarray
+        Undamped ω_i of ``(K, M)``, rad/s, ascending.
+    parameters : BeamParameters
+    outputs : tuple of int
+        1-based measured state indices.
+    """
+
+    M: np.ndarray
+    K: np.ndarray
+    D: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    N: np.ndarray
+    N_plant: np.ndarray
+    natural_frequencies: np.ndarray
+    parameters: BeamParameters = field(repr=False)
+    outputs: tuple = (3, 7)
+
+    @property
+    def tip_index(self) -> int:
+        """0-based index of the tip displacement z5 in the state (x9 → 8)."""
+        return 2 * self.parameters.n_elements - 2
+
+    @property
+    def tip_velocity_index(self) -> int:
+        """0-based index of the tip velocity (state 19, 1-based → 18)."""
+        return 4 * self.parameters.n_elements - 2
+
+
+def beam_model(parameters: BeamParameters | None = None, *, outputs=(3, 7),
+               excitation: str = "tip_force") -> BeamModel:
+    """Assemble the clamped FEM beam (2.43)–(2.45) (pure numpy).
+
+    Parameters
+    ----------
+    parameters : BeamParameters, optional
+    outputs : sequence of int
+        1-based measured states; thesis §2.5.1: ``(3, 7)``; test rig §2.5.2: ``(7, 9)``.
+    excitation : {"tip_force", "disturbance_channel"}
+        How the known input enters (see :class:`BeamModel`).
+
+    Returns
+    -------
+    BeamModel
+
+    Raises
+    ------
+    ValueError
+        Bad parameters, outputs out of range, unknown excitation.
+    """
+    p = (parameters or BeamParameters()).validate()
+    ne = p.n_elements
+    ndof = 2 * (ne + 1)
+    k, m = _element_matrices(p)
+    Kg = np.zeros((ndof, ndof))
+    Mg = np.zeros((ndof, ndof))
+    for e in range(ne):
+        s = slice(2 * e, 2 * e + 4)
+        Kg[s, s] += k
+        Mg[s, s] += m
+    K, M = Kg[2:, 2:], Mg[2:, 2:]          # clamp node 0 (w = θ = 0)
+    D = p.damping_xi * K
+    nq = 2 * ne
+    nx = 2 * nq
+    Minv = np.linalg.inv(M)
+    A = np.block([[np.zeros((nq, nq)), np.eye(nq)], [-Minv @ K, -Minv @ D]])
+    tip_vel = nx - 2
+    N_plant = np.zeros((nx, 1))
+    N_plant[tip_vel, 0] = 1.0
+    if excitation == "tip_force":
+        f = np.zeros(nq)
+        f[nq - 2] = 1.0
+        B = np.concatenate([np.zeros(nq), Minv @ f])[:, None]
+    elif excitation == "disturbance_channel":
+        B = DISTURBANCE_SCALE * N_plant
+    else:
+        raise ValueError(f"beam_model: excitation must be 'tip_force' or 'disturbance_channel', "
+                         f"got {excitation!r}")
+    outs = tuple(int(i) for i in outputs)
+    if not outs or any(i < 1 or i > nx for i in outs) or len(set(outs)) != len(outs):
+        raise ValueError(f"beam_model: outputs must be distinct 1-based state indices in [1, {nx}], "
+                         f"got {tuple(outputs)}")
+    C = np.zeros((len(outs), nx))
+    for row, i in enumerate(outs):
+        C[row, i - 1] = 1.0
+    w = np.sqrt(np.abs(sla.eigh(K, M, eigvals_only=True)))
+    return BeamModel(M=M, K=K, D=D, A=A, B=B, C=C, N=DISTURBANCE_SCALE * N_plant,
+                     N_plant=N_plant, natural_frequencies=np.sort(w), parameters=p, outputs=outs)
+
+
+def cantilever_natural_frequencies(parameters: BeamParameters | None = None, modes: int = 2) -> np.ndarray:
+    r"""Analytical Euler–Bernoulli cantilever ω_i = (β_i L)² sqrt(EI / (ρ A L⁴)), rad/s."""
+    p = (parameters or BeamParameters()).validate()
+    if not 1 <= modes <= len(CANTILEVER_BETA_L):
+        raise ValueError(f"modes must be in [1, {len(CANTILEVER_BETA_L)}], got {modes}")
+    c = np.sqrt(p.youngs_modulus * p.second_moment / (p.density * p.area * p.length ** 4))
+    return np.array(CANTILEVER_BETA_L[:modes]) ** 2 * c
+
+
+@TemplateSystem.define("ElasticBeam_")
+def ElasticBeam_(T):
+    class Impl(LeafSystem_[T]):
+        r"""The FEM beam plant with its tip contact (2.43)–(2.46), for float, AutoDiffXd, Expression.
+
+        .. math::  \dot x = A x + B u + e_{19}\, d(x_9, \dot x_9),\quad y = C x
+
+        .. pydrake_system::
+
+            name: ElasticBeam
+            input_ports:
+            - excitation
+            output_ports:
+            - state
+            - measured_output
+            - contact_disturbance
+
+        ``excitation``: the known input ``u`` (N at the tip, or m/s² when ``B = N``);
+        ``state``: x (mm, rad, mm/s, rad/s); ``measured_output``: ``C x`` in mm, noise-free;
+        ``contact_disturbance``: the true ``d`` in the **observer's** units, m/s²
+        (= (2.46) / 1000). No output has direct feedthrough.
+
+        Parameters
+        ----------
+        model : BeamModel
+            From :func:`beam_model` (its ``A`` carries the plant's, i.e. the *real*, ξ).
+        contact : ContactParameters, optional
+            Default: (2.46).
+
+        Raises
+        ------
+        TypeError
+            ``model`` is not a BeamModel.
+        NonFiniteError
+            (float scalar) when the state or derivative becomes NaN/inf, naming t and x.
+        """
+
+        def _construct(self, model=None, contact=None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if not isinstance(model, BeamModel):
+                raise TypeError(f"ElasticBeam: model must be a BeamModel (from beam_model), "
+                                f"got {type(model).__name__}")
+            contact = ContactParameters() if contact is None else contact
+            if not isinstance(contact, ContactParameters):
+                raise TypeError(f"ElasticBeam: contact must be a ContactParameters, "
+                                f"got {type(contact).__name__}")
+            self.model = model
+            self.contact = replace(contact).validate()
+            nx = model.A.shape[0]
+            self._nx = nx
+            self._tip = model.tip_index
+            self._tip_vel = model.tip_velocity_index
+            self._A = model.A
+            self._B = model.B
+            self._C = model.C
+            self.DeclareContinuousState(nx)
+            self._u_port = self.DeclareVectorInputPort("excitation", model.B.shape[1])
+            self._x_port = self.DeclareVectorOutputPort(
+                "state", BasicVector_[T](nx), self._calc_state,
+                prerequisites_of_calc={self.xc_ticket()})
+            self._y_port = self.DeclareVectorOutputPort(
+                "measured_output", BasicVector_[T](model.C.shape[0]), self._calc_y,
+                prerequisites_of_calc={self.xc_ticket()})
+            self._d_port = self.DeclareVectorOutputPort(
+                "contact_disturbance", BasicVector_[T](1), self._calc_d,
+                prerequisites_of_calc={self.xc_ticket()})
+            self.set_name("beam")
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.model, other.contact, converter=converter)
+
+        # accessors (Drake's habit: keep the handles)
+        def get_excitation_input_port(self):
+            return self._u_port
+
+        def get_state_output_port(self):
+            return self._x_port
+
+        def get_measured_output_port(self):
+            return self._y_port
+
+        def get_contact_disturbance_output_port(self):
+            return self._d_port
+
+        def _x(self, context):
+            return context.get_continuous_state_vector().CopyToVector()
+
+        def _contact(self, x):
+            return contact_acceleration(x[self._tip], x[self._tip_vel], self.contact)
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            x = self._x(context)
+            u = self._u_port.Eval(context)
+            xdot = self._A @ x + self._B @ u
+            xdot[self._tip_vel] = xdot[self._tip_vel] + self._contact(x)
+            if xdot.dtype == float and not np.all(np.isfinite(xdot)):
+                raise NonFiniteError(f"{self.get_name()}: non-finite derivative at t = "
+                                     f"{context.get_time():.6g} s; x = {x}, u = {u}")
+            derivatives.get_mutable_vector().SetFromVector(xdot)
+
+        def _calc_state(self, context, output):
+            output.SetFromVector(self._x(context))
+
+        def _calc_y(self, context, output):
+            output.SetFromVector(self._C @ self._x(context))
+
+        def _calc_d(self, context, output):
+            x = self._x(context)
+            output.SetFromVector(np.array([self._contact(x) / DISTURBANCE_SCALE]))
+
+        def set_initial_state(self, context, x0):
+            """Set ``x(0)`` (20 entries) in this system's context."""
+            x0 = as_matrix("beam x0", x0, rows=self._nx, cols=1,
+                           rows_meaning="beam states").reshape(-1)
+            context.SetContinuousState(x0)
+
+    return Impl
+
+
+ElasticBeam = ElasticBeam_[None]
+"""Float instantiation of :class:`ElasticBeam_` (``ElasticBeam(model, contact)``)."""
+
+__all__ = ["BeamParameters", "ContactParameters", "BeamModel", "beam_model", "contact_acceleration",
+           "cantilever_natural_frequencies", "ElasticBeam", "ElasticBeam_", "DISTURBANCE_SCALE"]
