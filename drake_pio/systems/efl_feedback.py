@@ -1,0 +1,142 @@
+"""The linearizing feedback (3.3) as a Drake system, evaluated from compiled expressions."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from .._validation import as_real, as_vector, reject_unknown
+from ..efl.derivation import FeedbackLinearization
+from ..errors import NonFiniteError, SingularDecouplingError
+
+__all__ = ["ExactLinearizingFeedback"]
+
+#: A Γ(x) whose σ_min/σ_max falls below this is treated as singular whatever its scale.
+RCOND_TOLERANCE = 1e-12
+
+
+class ExactLinearizingFeedback(LeafSystem):
+    r"""Exact linearizing feedback (3.3): ``u = Γ^-1(x) (-[L_f^{r_i} h_i(x)] + v)``.
+
+    ``x`` is the plant state (in EFL-PIO/-Lue: its estimate), ``v`` the new input of the
+    linearized system (3.2) ``y_i^(r_i) = v_i + d~_i``.  ``Γ`` and the drift come from a
+    :class:`~drake_pio.efl.derivation.FeedbackLinearization`, compiled once into Python
+    functions (``evaluation="compiled"``, the default) or evaluated per call with
+    ``Expression.Evaluate`` (``evaluation="symbolic"``, the slow reference kept for the
+    bench).
+
+    .. pydrake_system::
+
+        name: ExactLinearizingFeedback
+        input_ports:
+        - plant_state
+        - linearized_input
+        output_ports:
+        - control
+
+    The output has direct feedthrough from both inputs (feed it from an observer, whose
+    estimate has none, to avoid an algebraic loop).
+
+    Parameters
+    ----------
+    efl : FeedbackLinearization
+        The derivation (``n`` states, ``m`` channels).
+    singular_tolerance : float, optional
+        Absolute bound on ``σ_min(Γ(x))`` below which the control is refused.  Default:
+        ``1e-6 σ_min(Γ(nominal_state))``.  Independently, ``σ_min/σ_max < 1e-12`` is refused.
+    nominal_state : (n,) array, optional
+        Where the default tolerance is taken (default: zeros).
+    evaluation : {"compiled", "symbolic"}
+    name : str
+
+    Raises
+    ------
+    SingularDecouplingError
+        At construction, when the default tolerance cannot be formed (Γ singular at the
+        nominal state); during a run, when ``Γ(x)`` is near-singular — the message gives
+        ``t``, ``x`` and ``σ_min``.  Never a NaN or a huge control.
+    NonFiniteError
+        Non-finite ``x``, ``v``, ``Γ``, drift or ``u`` during a run (system name, t, x).
+    """
+
+    def __init__(self, efl: FeedbackLinearization, *, singular_tolerance: float | None = None,
+                 nominal_state=None, evaluation: str = "compiled",
+                 name: str = "exact_linearizing_feedback", **kwargs):
+        super().__init__()
+        reject_unknown("ExactLinearizingFeedback", kwargs)
+        if not isinstance(efl, FeedbackLinearization):
+            raise TypeError("efl must be a drake_pio.efl.FeedbackLinearization, got "
+                            f"{type(efl).__name__}")
+        if evaluation not in ("compiled", "symbolic"):
+            raise ValueError(f"evaluation must be 'compiled' or 'symbolic', got {evaluation!r}")
+        self.efl = efl
+        self.n, self.m = efl.num_states, efl.num_channels
+        self.evaluation = evaluation
+        if evaluation == "compiled":
+            self._eval = efl.compile().decoupling_and_drift
+        else:
+            self._eval = efl.evaluate
+        x0 = np.zeros(self.n) if nominal_state is None else \
+            as_vector("nominal_state", nominal_state, self.n, meaning="states of the model")
+        if singular_tolerance is None:
+            G0, _ = self._eval(x0)
+            s0 = self._sigma_min(G0)
+            if not np.isfinite(s0) or s0 <= 0.0:
+                raise SingularDecouplingError(
+                    f"{name}: Γ(x) is singular at the nominal state x = {x0.tolist()} "
+                    f"(σ_min = {s0:.3g}); pass singular_tolerance or another nominal_state")
+            singular_tolerance = 1e-6 * s0
+        self.singular_tolerance = as_real("singular_tolerance", singular_tolerance, low=0.0,
+                                          low_open=True)
+        self.set_name(name)
+        self._x_port = self.DeclareVectorInputPort("plant_state", self.n)
+        self._v_port = self.DeclareVectorInputPort("linearized_input", self.m)
+        self._u_port = self.DeclareVectorOutputPort("control", BasicVector(self.m), self._calc)
+
+    def get_plant_state_input_port(self):
+        """Input ``plant_state`` (n): the state (estimate) the law is evaluated at."""
+        return self._x_port
+
+    def get_linearized_input_input_port(self):
+        """Input ``linearized_input`` (m): ``v`` of (3.2)."""
+        return self._v_port
+
+    def get_control_output_port(self):
+        """Output ``control`` (m): ``u`` of (3.3)."""
+        return self._u_port
+
+    def _sigma_min(self, G):
+        if self.m == 1:
+            return abs(float(G[0, 0]))
+        s = np.linalg.svd(G, compute_uv=False)
+        return float(s[-1]) if s[0] > 0 and s[-1] / s[0] >= RCOND_TOLERANCE else 0.0
+
+    def control_at(self, x, v, t: float = float("nan")) -> np.ndarray:
+        """``u`` of (3.3) at numeric ``x``, ``v`` with every check (the output's formula)."""
+        x = np.asarray(x, dtype=float)
+        v = np.asarray(v, dtype=float)
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
+            raise NonFiniteError(f"{self.get_name()}: non-finite input at t = {t}: "
+                                 f"x = {x.tolist()}, v = {v.tolist()}")
+        G, b = self._eval(x)
+        if not (np.all(np.isfinite(G)) and np.all(np.isfinite(b))):
+            raise NonFiniteError(f"{self.get_name()}: Γ(x) or L_f^r h(x) non-finite at t = {t}, "
+                                 f"x = {x.tolist()}")
+        smin = self._sigma_min(G)
+        if smin < self.singular_tolerance:
+            raise SingularDecouplingError(
+                f"{self.get_name()}: decoupling matrix Γ(x) near-singular at t = {t:.6g}, "
+                f"x = {x.tolist()}: σ_min = {smin:.3g} < tolerance {self.singular_tolerance:.3g}")
+        if self.m == 1:
+            u = (v - b) / G[0, 0]
+        else:
+            u = np.linalg.solve(G, v - b)
+        if not np.all(np.isfinite(u)):
+            raise NonFiniteError(f"{self.get_name()}: non-finite control at t = {t}, "
+                                 f"x = {x.tolist()}")
+        return u
+
+    def _calc(self, context, output):
+        u = self.control_at(self._x_port.Eval(context), self._v_port.Eval(context),
+                            context.get_time())
+        output.SetFromVector(u)

@@ -1,0 +1,246 @@
+r"""Single-link manipulator with a flexible joint (thesis §3.4.1, (3.19), Table 3.1).
+
+.. math::
+
+    I \ddot q_1 &= -M g L \sin q_1 - k (q_1 - q_2) + M_{ex}, \\
+    J \ddot q_2 &= k (q_1 - q_2) + u,
+
+state ``x = [q1, q1', q2, q2']`` (rad, rad/s): ``q1`` the link angle, ``q2`` the rotor angle,
+``u`` the motor torque and ``M_ex`` an external torque on the link (N·m).  Measured
+``[x1, x3]``, controlled ``y = x1``.
+
+Erratum (SPEC §3): the thesis prints the rotor row as ``x4' = -(k/J)(x1 - x3) + u/J``; the
+physics and the printed ``T(x)``, ``a(x)`` need ``x4' = +(k/J)(x1 - x3) + u/J``, used here.
+
+With the nominal parameters, exact linearization of ``y = x1`` gives relative degree 4
+(input-state linearization, no internal dynamics), the coordinates ``z = T(x)`` and
+``z4' = v = (k/(I J)) u + a(x)`` with the thesis's closed forms (:func:`thesis_transformation`,
+:func:`thesis_drift`, :func:`thesis_decoupling`).  The truth of §3.4.1 is
+``I_real = 0.75 I`` and ``M_ex = 3 N·mm`` for ``t >= 3 s``; relative to the nominal model that
+is ``x2' = f_2(x) + d`` with ``d = -(1/3)[MgL/I sin x1 + k/I (x1 - x3)] + M_ex/I_real``
+(:func:`lumped_disturbance`).
+
+One implementation of the dynamics, :func:`arm_derivatives`, serves the Drake plant (every
+scalar type), the symbolic model and the disturbance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+import pydrake.math as dm
+from pydrake.symbolic import Expression, MakeVectorContinuousVariable
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from .._validation import as_real, as_vector
+from ..errors import NonFiniteError
+
+__all__ = ["FlexibleJointArmParameters", "FlexibleJointArm_", "FlexibleJointArm",
+           "arm_derivatives", "arm_symbolic", "thesis_transformation", "thesis_drift",
+           "thesis_decoupling", "disturbance_gain", "inverse_transformation",
+           "lumped_disturbance"]
+
+NUM_STATES = 4
+
+
+@dataclass
+class FlexibleJointArmParameters:
+    """Parameters of the flexible-joint arm (thesis Table 3.1, SI units).
+
+    Attributes
+    ----------
+    link_mass : float
+        ``M``, kg (0.2).
+    gravity : float
+        ``g``, m/s² (9.81).
+    center_of_mass : float
+        ``L``, distance of the link's centre of mass from the joint, m (0.02).
+    link_inertia : float
+        ``I``, kg·m² (1.35e-4).
+    rotor_inertia : float
+        ``J``, kg·m² (2.16e-3).
+    stiffness : float
+        ``k``, joint stiffness, N·m/rad (7.47).
+    """
+
+    link_mass: float = 0.2
+    gravity: float = 9.81
+    center_of_mass: float = 0.02
+    link_inertia: float = 1.35e-4
+    rotor_inertia: float = 2.16e-3
+    stiffness: float = 7.47
+
+    def validate(self) -> "FlexibleJointArmParameters":
+        for name in ("link_mass", "gravity", "center_of_mass", "link_inertia", "rotor_inertia",
+                     "stiffness"):
+            as_real(f"FlexibleJointArmParameters.{name}", getattr(self, name), low=0.0,
+                    low_open=name != "gravity")
+        return self
+
+    @property
+    def MgL(self) -> float:
+        """``M g L``, N·m."""
+        return self.link_mass * self.gravity * self.center_of_mass
+
+    def with_link_inertia_factor(self, factor: float) -> "FlexibleJointArmParameters":
+        """A copy with ``I`` scaled (the truth of §3.4.1 is ``factor = 0.75``)."""
+        factor = as_real("factor", factor, low=0.0, low_open=True)
+        return replace(self, link_inertia=factor * self.link_inertia)
+
+
+def arm_derivatives(p: FlexibleJointArmParameters, x, u, external_torque=0.0) -> np.ndarray:
+    """``x'`` of the arm (corrected rotor sign) for any scalar type (float, AutoDiffXd,
+    Expression)."""
+    x1, x2, x3, x4 = x
+    spring = p.stiffness * (x1 - x3)
+    return np.array([x2,
+                     (-p.MgL * dm.sin(x1) - spring + external_torque) / p.link_inertia,
+                     x4,
+                     (spring + u) / p.rotor_inertia])
+
+
+@TemplateSystem.define("FlexibleJointArm_")
+def FlexibleJointArm_(T):
+    """The arm as a Drake system templated on the scalar type.
+
+    .. pydrake_system::
+
+        name: FlexibleJointArm
+        input_ports:
+        - control
+        - external_torque
+        output_ports:
+        - state
+        - measured_output
+
+    ``control``: motor torque ``u`` (N·m); ``external_torque``: ``M_ex`` on the link (N·m;
+    fix it to 0 when unused); ``state``: ``[q1, q1', q2, q2']``; ``measured_output``:
+    ``[q1, q2]`` (rad).  Outputs depend on the state only.
+
+    Parameters
+    ----------
+    params : FlexibleJointArmParameters
+        (the truth of §3.4.1: ``params.with_link_inertia_factor(0.75)``).
+    name : str
+    """
+
+    class Impl(LeafSystem_[T]):
+        def _construct(self, params=None, name="flexible_joint_arm", converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            params = FlexibleJointArmParameters() if params is None else params
+            if not isinstance(params, FlexibleJointArmParameters):
+                raise TypeError("params must be FlexibleJointArmParameters, got "
+                                f"{type(params).__name__}")
+            self.params = params.validate()
+            self._name = name
+            self.set_name(name)
+            self._u = self.DeclareVectorInputPort("control", 1)
+            self._m = self.DeclareVectorInputPort("external_torque", 1)
+            self.DeclareContinuousState(NUM_STATES)
+            self._x_out = self.DeclareVectorOutputPort(
+                "state", NUM_STATES, self._calc_state, prerequisites_of_calc={self.xc_ticket()})
+            self._y_out = self.DeclareVectorOutputPort(
+                "measured_output", 2, self._calc_measured,
+                prerequisites_of_calc={self.xc_ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.params, other._name, converter=converter)
+
+        def get_control_input_port(self):
+            return self._u
+
+        def get_external_torque_input_port(self):
+            return self._m
+
+        def get_state_output_port(self):
+            return self._x_out
+
+        def get_measured_output_port(self):
+            return self._y_out
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            x = context.get_continuous_state_vector().CopyToVector()
+            u = self._u.Eval(context)[0]
+            m_ex = self._m.Eval(context)[0]
+            xdot = arm_derivatives(self.params, x, u, m_ex)
+            if T == float and not np.all(np.isfinite(xdot)):
+                raise NonFiniteError(f"{self.get_name()}: non-finite derivative at t = "
+                                     f"{context.get_time()}, x = {x.tolist()}, u = {u}")
+            derivatives.get_mutable_vector().SetFromVector(xdot)
+
+        def _calc_state(self, context, output):
+            output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
+
+        def _calc_measured(self, context, output):
+            x = context.get_continuous_state_vector().CopyToVector()
+            output.SetFromVector(np.array([x[0], x[2]]))
+
+    return Impl
+
+
+FlexibleJointArm = FlexibleJointArm_[None]
+
+
+def arm_symbolic(p: FlexibleJointArmParameters | None = None):
+    """Symbolic nominal model ``(f, g, h, x)`` for :func:`~drake_pio.efl.exact_feedback_linearization`
+    (``h = x1``), from :func:`arm_derivatives`."""
+    p = FlexibleJointArmParameters() if p is None else p.validate()
+    x = MakeVectorContinuousVariable(NUM_STATES, "x")
+    xe = [Expression(v) for v in x]
+    f = arm_derivatives(p, xe, Expression(0.0))
+    g = arm_derivatives(p, xe, Expression(1.0)) - f
+    return f, g.reshape(-1, 1), [Expression(x[0])], x
+
+
+# --- the thesis's hand-derived closed forms (§3.4.1), the independent reference -----------
+
+def thesis_transformation(p: FlexibleJointArmParameters, x) -> np.ndarray:
+    """``z = T(x)`` as printed in §3.4.1."""
+    x1, x2, x3, x4 = x
+    a, b = p.MgL / p.link_inertia, p.stiffness / p.link_inertia
+    return np.array([x1, x2, -a * np.sin(x1) - b * (x1 - x3),
+                     -a * np.cos(x1) * x2 - b * (x2 - x4)])
+
+
+def inverse_transformation(p: FlexibleJointArmParameters, z) -> np.ndarray:
+    """``x = T^-1(z)`` (``x̂ = T^-1 ẑ`` in §3.4.1)."""
+    z1, z2, z3, z4 = z
+    a, b = p.MgL / p.link_inertia, p.stiffness / p.link_inertia
+    x3 = z1 + (z3 + a * np.sin(z1)) / b
+    x4 = z2 + (z4 + a * np.cos(z1) * z2) / b
+    return np.array([z1, z2, x3, x4])
+
+
+def thesis_drift(p: FlexibleJointArmParameters, x) -> float:
+    """``a(x)`` of ``v = (k/(I J)) u + a(x)`` as printed in §3.4.1 (= ``L_f^4 h``)."""
+    x1, x2, x3, _ = x
+    a = p.MgL / p.link_inertia
+    kI, kJ = p.stiffness / p.link_inertia, p.stiffness / p.rotor_inertia
+    return (a * np.sin(x1) * (x2 ** 2 + a * np.cos(x1) + kI)
+            + kI * (x1 - x3) * (kI + kJ + a * np.cos(x1)))
+
+
+def thesis_decoupling(p: FlexibleJointArmParameters) -> float:
+    """``k/(I J)`` (= ``L_g L_f^3 h``, the 1 x 1 ``Γ``)."""
+    return p.stiffness / (p.link_inertia * p.rotor_inertia)
+
+
+def disturbance_gain(p: FlexibleJointArmParameters, x1) -> float:
+    """``c(x) = MgL/I cos x1 + k/I``: ``z4' = v - c(x) d``, so ``ṽ = v - c(x) d`` (3.21)."""
+    return p.MgL / p.link_inertia * np.cos(x1) + p.stiffness / p.link_inertia
+
+
+def lumped_disturbance(nominal: FlexibleJointArmParameters, true: FlexibleJointArmParameters,
+                       x, external_torque) -> np.ndarray:
+    """The true ``d`` of (3.19): ``x2'_true - x2'_nominal`` along states ``x`` ((N, 4) or (4,)).
+
+    For ``true = nominal.with_link_inertia_factor(0.75)`` it equals the thesis's
+    ``-(1/3)[MgL/I sin x1 + k/I (x1 - x3)] + M_ex/I_real``.
+    """
+    X = np.atleast_2d(np.asarray(x, dtype=float))
+    Mex = np.broadcast_to(np.asarray(external_torque, dtype=float), (X.shape[0],))
+    d = np.array([arm_derivatives(true, xi, 0.0, m)[1] - arm_derivatives(nominal, xi, 0.0)[1]
+                  for xi, m in zip(X, Mex)])
+    return d if np.ndim(x) > 1 else d[0]
