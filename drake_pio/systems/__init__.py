@@ -1,0 +1,1 @@
+"""Drake systems: observers, plants, controllers (import the submodule you need)."""

@@ -1,0 +1,372 @@
+r"""PI-Observers and Luenberger observers as Drake systems — thesis (2.9)–(2.10), §2.4.4, (4.10).
+
+Continuous PI-Observer (2.9)–(2.10), with ``z = [x_hat; d_hat]``:
+
+.. math::  \dot z = A_e z + B_e u + L (y - C_e z),\qquad \hat y = C_e z .
+
+Discrete PI-Observer (``time_period = T > 0``): the exact zero-order hold of the
+closed-loop observer (4.10), ``z(k+1) = A_d z(k) + B_d u(k) + L_d y(k)`` (see
+:func:`drake_pio.design.discretize_observer`).
+
+Implementation
+--------------
+Each observer is a small :class:`~pydrake.systems.framework.Diagram` (a Python subclass
+built with ``BuildInto``) whose core is Drake's C++ ``LinearSystem`` — the measured choice:
+a lean Python ``LeafSystem`` costs ~3.3 µs of event machinery per discrete sample and
+~7 µs per derivative evaluation (``drake-pio bench`` prints both), several times the
+numpy arithmetic itself, while the C++ core stays within the targets.  The Python
+``LeafSystem`` realisation remains available as ``implementation="python"`` with the same
+ports and the same policy, and is the reference the tests compare the core with.
+
+Non-finite measurements
+-----------------------
+A NaN sample would poison a linear observer forever, and a NaN derivative makes Drake's
+error-controlled integrators hang.  ``measurement_policy``:
+
+``"hold"`` (default)
+    A non-finite channel of ``y`` is replaced by the observer's own output ``ŷ`` for that
+    channel, so its correction ``L(y - ŷ)`` is skipped and the observer holds its model
+    prediction (exactly, in continuous time; for the discrete observer the replaced sample
+    equals ``ŷ(k)``).  Finite channels still correct.  The output port
+    ``measurement_valid`` (1.0 / 0.0 per channel) shows which samples were used; log it to
+    count rejections.  Costs one small Python system (a few µs per evaluation).
+``"trust"``
+    No guard: the caller guarantees finite measurements (every plant of this library
+    checks its own outputs).  Fastest.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Demultiplexer, LinearSystem, Multiplexer
+
+from .._validation import as_matrix, as_real, as_vector, reject_unknown
+from ..design.discrete import DiscreteObserver, discretize_observer
+from ..design.extended import ExtendedModel, extended_model
+from ..design.riccati import pi_observer_gain
+
+MEASUREMENT_POLICIES = ("hold", "trust")
+IMPLEMENTATIONS = ("drake", "python")
+
+
+class MeasurementGuard(LeafSystem):
+    r"""Replace non-finite measurement channels by the observer's own output estimate.
+
+    .. math::  y_g[i] = y[i]\ \text{if finite},\ \hat y[i]\ \text{otherwise};\qquad
+               \text{valid}[i] = 1\ \text{or}\ 0.
+
+    .. pydrake_system::
+
+        name: MeasurementGuard
+        input_ports:
+        - measurement
+        - estimated_output
+        output_ports:
+        - guarded_measurement
+        - measurement_valid
+    """
+
+    def __init__(self, size: int):
+        super().__init__()
+        self._y = self.DeclareVectorInputPort("measurement", size)
+        self._yhat = self.DeclareVectorInputPort("estimated_output", size)
+        self.DeclareVectorOutputPort("guarded_measurement", size, self._calc_guarded)
+        self.DeclareVectorOutputPort("measurement_valid", size, self._calc_valid,
+                                     prerequisites_of_calc={self._y.ticket()})
+
+    def _calc_guarded(self, context, output):
+        y = self._y.Eval(context)
+        ok = np.isfinite(y)
+        if ok.all():
+            output.SetFromVector(y)
+        else:
+            output.SetFromVector(np.where(ok, y, self._yhat.Eval(context)))
+
+    def _calc_valid(self, context, output):
+        output.SetFromVector(np.isfinite(self._y.Eval(context)).astype(float))
+
+
+class _PythonObserverCore(LeafSystem):
+    """The Python ``LeafSystem`` realisation of ``z' = F z + G w`` or ``z+ = F z + G w``; ``w = [u; y]``.
+
+    Output ``[z; C_e z]`` depends on state only.  Used for ``implementation="python"``.
+    """
+
+    def __init__(self, F, G, C_out, time_period, z0):
+        super().__init__()
+        self._F, self._G, self._C_out = F, G, C_out
+        nz, nw = G.shape
+        self._is_discrete = time_period > 0
+        self._w = self.DeclareVectorInputPort("u0", nw)
+        if time_period > 0:
+            self._state = self.DeclareDiscreteState(BasicVector(z0))
+            self.DeclarePeriodicDiscreteUpdateEvent(time_period, 0.0, self._update)
+            ticket = self.xd_ticket()
+            self._read = lambda ctx: ctx.get_discrete_state(self._state).get_value()
+        else:
+            self.DeclareContinuousState(BasicVector(z0))
+            ticket = self.xc_ticket()
+            self._read = lambda ctx: ctx.get_continuous_state_vector().get_value()
+        self.DeclareVectorOutputPort("y0", C_out.shape[0], self._output,
+                                     prerequisites_of_calc={ticket})
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        if self._is_discrete:
+            return
+        derivatives.get_mutable_vector().SetFromVector(
+            self._F @ self._read(context) + self._G @ self._w.Eval(context))
+
+    def _update(self, context, discrete_state):
+        discrete_state.get_mutable_vector(self._state).SetFromVector(
+            self._F @ self._read(context) + self._G @ self._w.Eval(context))
+
+    def _output(self, context, output):
+        output.SetFromVector(self._C_out @ self._read(context))
+
+
+class _LinearObserverDiagram(Diagram):
+    """Shared wiring of every linear observer here: ``[u; y] → core → [z; ŷ] → split``."""
+
+    def _build(self, *, F, G, C_e, n, r, p, time_period, measurement_policy, implementation,
+               initial_estimate, name):
+        if measurement_policy not in MEASUREMENT_POLICIES:
+            raise ValueError(f"{name}: measurement_policy must be one of {MEASUREMENT_POLICIES}, "
+                             f"got {measurement_policy!r}")
+        if implementation not in IMPLEMENTATIONS:
+            raise ValueError(f"{name}: implementation must be one of {IMPLEMENTATIONS}, "
+                             f"got {implementation!r}")
+        nz, m = n + r, C_e.shape[0]
+        z0 = np.zeros(nz) if initial_estimate is None else as_vector(
+            f"{name} initial_estimate", initial_estimate, nz, meaning="[x_hat0; d_hat0]")
+        C_out = np.vstack([np.eye(nz), C_e])
+        self._n, self._r, self._m, self._p = n, r, m, p
+        self._time_period = float(time_period)
+        b = DiagramBuilder()
+        if implementation == "drake":
+            core = LinearSystem(A=F, B=G, C=C_out, D=np.zeros((nz + m, p + m)),
+                                time_period=time_period)
+            core.configure_default_state(z0)
+        else:
+            core = _PythonObserverCore(F, G, C_out, time_period, z0)
+        core = b.AddNamedSystem("observer_core", core)
+        self._core = core
+        split = b.AddNamedSystem("split", Demultiplexer([n] + ([r] if r else []) + [m]))
+        b.Connect(core.get_output_port(0), split.get_input_port(0))
+        if p:
+            mux = b.AddNamedSystem("stack_u_y", Multiplexer([p, m]))
+            b.Connect(mux.get_output_port(0), core.get_input_port(0))
+            b.ExportInput(mux.get_input_port(0), "observed_system_input")
+            y_sink = mux.get_input_port(1)
+        else:
+            y_sink = core.get_input_port(0)
+        yhat_port = split.get_output_port(2 if r else 1)
+        if measurement_policy == "hold":
+            guard = b.AddNamedSystem("measurement_guard", MeasurementGuard(m))
+            b.Connect(guard.get_output_port(0), y_sink)
+            b.Connect(yhat_port, guard.get_input_port(1))
+            b.ExportInput(guard.get_input_port(0), "observed_system_output")
+        else:
+            b.ExportInput(y_sink, "observed_system_output")
+        b.ExportOutput(split.get_output_port(0), "estimated_state")
+        if r:
+            b.ExportOutput(split.get_output_port(1), "estimated_disturbance")
+        b.ExportOutput(yhat_port, "estimated_output")
+        if measurement_policy == "hold":
+            b.ExportOutput(guard.get_output_port(1), "measurement_valid")
+        b.BuildInto(self)
+        self.set_name(name)
+
+    # --- ports (Drake's LuenbergerObserver names) ---
+    def get_observed_system_input_input_port(self):
+        if not self._p:
+            raise RuntimeError(f"{self.get_name()}: B has no columns, so this observer has no "
+                               f"observed_system_input port")
+        return self.GetInputPort("observed_system_input")
+
+    def get_observed_system_output_input_port(self):
+        return self.GetInputPort("observed_system_output")
+
+    def get_estimated_state_output_port(self):
+        return self.GetOutputPort("estimated_state")
+
+    def get_estimated_output_output_port(self):
+        return self.GetOutputPort("estimated_output")
+
+    @property
+    def time_period(self) -> float:
+        return self._time_period
+
+    def set_initial_estimate(self, root_context, z0) -> None:
+        """Set the estimate ``z0`` (``[x_hat0; d_hat0]`` for a PI-Observer) in ``root_context``.
+
+        Call after ``SetRandomContext`` (which resets all state); to make ``z0`` the
+        default that survives such resets, pass ``initial_estimate`` to the constructor.
+        """
+        z0 = as_vector(f"{self.get_name()} initial estimate", z0, self._n + self._r,
+                       meaning="[x_hat0; d_hat0]")
+        ctx = self._core.GetMyMutableContextFromRoot(root_context)
+        if self._time_period > 0:
+            ctx.SetDiscreteState(0, z0)
+        else:
+            ctx.SetContinuousState(z0)
+
+    def get_estimate(self, root_context) -> np.ndarray:
+        """The current estimate ``z`` read from ``root_context``."""
+        ctx = self._core.GetMyContextFromRoot(root_context)
+        if self._time_period > 0:
+            return ctx.get_discrete_state(0).CopyToVector()
+        return ctx.get_continuous_state_vector().CopyToVector()
+
+
+def _check_period(name, time_period) -> float:
+    return as_real(f"{name} time_period", time_period, low=0.0)
+
+
+class PIObserver(_LinearObserverDiagram):
+    r"""Proportional-Integral-Observer (2.9)–(2.10), continuous or discrete (4.10).
+
+    .. math::  \dot z = A_e z + B_e u + L (y - C_e z),\quad z = [\hat x; \hat d],\quad
+               \hat y = C_e z
+
+    With ``time_period = T > 0``: ``z(k+1) = A_d z(k) + B_d u(k) + L_d y(k)`` — the exact
+    ZOH of the closed-loop observer.
+
+    .. pydrake_system::
+
+        name: PIObserver
+        input_ports:
+        - observed_system_input
+        - observed_system_output
+        output_ports:
+        - estimated_state
+        - estimated_disturbance
+        - estimated_output
+        - measurement_valid
+
+    ``observed_system_input`` exists when ``B`` has columns; ``measurement_valid`` with
+    ``measurement_policy="hold"``.  No output has direct feedthrough.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        Plant state matrix.
+    B : array_like, shape (n, p)
+        Known-input matrix (``p`` may be 0).
+    C : array_like, shape (m, n)
+        Measurement matrix.
+    N : array_like, shape (n, r)
+        Unknown-input matrix.
+    L : array_like, shape (n+r, m)
+        Observer gain, e.g. ``pi_observer_gain(A, C, N, q).L``.
+    V : array_like, shape (r, r), optional
+        Disturbance model (2.5); default 0.
+    time_period : float
+        0 for continuous time, else the sampling period in s.
+    initial_estimate : array_like, shape (n+r,), optional
+        Default estimate ``[x_hat0; d_hat0]``; zero when omitted.
+    measurement_policy : {"hold", "trust"}
+        What to do with non-finite measurement samples (module docstring).
+    implementation : {"drake", "python"}
+        C++ ``LinearSystem`` core (default) or the Python ``LeafSystem`` realisation.
+    name : str
+        System name (shown in Graphviz).
+
+    Raises
+    ------
+    DimensionError, ValueError, TypeError
+        Wrong shapes, non-finite entries, a negative period, an unknown option.
+    """
+
+    def __init__(self, A, B, C, N, L, V=None, time_period=0.0, *, initial_estimate=None,
+                 measurement_policy="hold", implementation="drake", name="pi_observer", **kwargs):
+        super().__init__()
+        reject_unknown("PIObserver", kwargs)
+        T = _check_period(name, time_period)
+        model = extended_model(A, B, C, N, V)
+        nz = model.n + model.r
+        L = as_matrix("L", L, rows=nz, cols=model.m, rows_meaning="extended states n+r",
+                      cols_meaning="measurements m")
+        self._model, self._L = model, L
+        self._discrete = None
+        if T > 0:
+            self._discrete = discretize_observer(model, L, T)
+            F, G = self._discrete.A_d, np.hstack([self._discrete.B_d, self._discrete.L_d])
+        else:
+            F, G = model.A_e - L @ model.C_e, np.hstack([model.B_e, L])
+        self._build(F=F, G=G, C_e=model.C_e, n=model.n, r=model.r, p=model.p, time_period=T,
+                    measurement_policy=measurement_policy, implementation=implementation,
+                    initial_estimate=initial_estimate, name=name)
+
+    def get_estimated_disturbance_output_port(self):
+        return self.GetOutputPort("estimated_disturbance")
+
+    @property
+    def model(self) -> ExtendedModel:
+        return self._model
+
+    @property
+    def L(self) -> np.ndarray:
+        """The continuous observer gain (read-only copy)."""
+        return self._L.copy()
+
+    @property
+    def discrete(self) -> DiscreteObserver | None:
+        """The ZOH matrices when discrete, else None."""
+        return self._discrete
+
+
+class LuenbergerObserver(_LinearObserverDiagram):
+    r"""Luenberger state observer, the "Lue" baseline of Chapter 3: ``x̂' = A x̂ + B u + L (y - C x̂)``.
+
+    .. pydrake_system::
+
+        name: LuenbergerObserver
+        input_ports:
+        - observed_system_input
+        - observed_system_output
+        output_ports:
+        - estimated_state
+        - estimated_output
+        - measurement_valid
+
+    Parameters as :class:`PIObserver` without ``N`` and ``V``; ``L`` has shape ``(n, m)``
+    (from :func:`~drake_pio.design.luenberger_gain_place` or ``luenberger_gain_lqr``).
+    """
+
+    def __init__(self, A, B, C, L, time_period=0.0, *, initial_estimate=None,
+                 measurement_policy="hold", implementation="drake", name="luenberger_observer",
+                 **kwargs):
+        super().__init__()
+        reject_unknown("LuenbergerObserver", kwargs)
+        T = _check_period(name, time_period)
+        A = as_matrix("A", A)
+        n = A.shape[0]
+        B = np.zeros((n, 0)) if B is None else as_matrix("B", B, rows=n, rows_meaning="states of A")
+        C = as_matrix("C", C, cols=n, cols_meaning="states of A")
+        L = as_matrix("L", L, rows=n, cols=C.shape[0], rows_meaning="states of A",
+                      cols_meaning="measurements, rows of C")
+        self._L = L
+        F, G = A - L @ C, np.hstack([B, L])
+        if T > 0:
+            from ..design.discrete import zoh
+            F, G = zoh(F, G, T)
+        self._build(F=F, G=G, C_e=C, n=n, r=0, p=B.shape[1], time_period=T,
+                    measurement_policy=measurement_policy, implementation=implementation,
+                    initial_estimate=initial_estimate, name=name)
+
+    @property
+    def L(self) -> np.ndarray:
+        return self._L.copy()
+
+
+def make_pi_observer_from_q(A, B, C, N, q, time_period=0.0, *, V=None, Q_x=None, R=None,
+                            **observer_kwargs) -> PIObserver:
+    """A :class:`PIObserver` with the verified Riccati gain at ``q`` (2.21)–(2.24).
+
+    The gain is kept as ``observer.gain`` (a :class:`~drake_pio.design.PIObserverGain`).
+    """
+    gain = pi_observer_gain(A, C, N, q, V=V, Q_x=Q_x, R=R)
+    obs = PIObserver(A, B, C, N, gain.L, V=V, time_period=time_period, **observer_kwargs)
+    obs.gain = gain
+    return obs
