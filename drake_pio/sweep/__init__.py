@@ -1,0 +1,25 @@
+"""Parameter sweeps on any ``concurrent.futures`` executor, from one process to a dask cluster.
+
+See :mod:`drake_pio.sweep.core` for the contract (plain-data cases, module-level jobs, the
+guard, resumable JSON-lines results, broken-pool recovery) and
+:mod:`drake_pio.sweep.executors` for the executors. ``drake-pio sweep`` is
+:mod:`drake_pio.sweep.cli`.
+
+Examples
+--------
+>>> from drake_pio.sweep import sweep, local_process_pool
+>>> from drake_pio.sweep.toy import toy_closed_loop
+>>> cases = [{"id": f"pole={p}", "pole": p, "duration": 1.0} for p in (1.0, 2.0)]
+>>> result = sweep(toy_closed_loop, cases, results="out/toy.jsonl", progress=False)  # doctest: +SKIP
+>>> with local_process_pool(2) as pool:                                             # doctest: +SKIP
+...     result = sweep(toy_closed_loop, cases, executor=pool, results="out/toy2.jsonl")
+"""
+
+from .core import (CaseTimeout, SweepError, SweepResult, load_results, run_case, sweep,
+                   validate_cases)
+from .executors import (DaskExecutor, SerialExecutor, dask_executor, local_process_pool,
+                        rebuild_executor)
+
+__all__ = ["CaseTimeout", "DaskExecutor", "SerialExecutor", "SweepError", "SweepResult",
+           "dask_executor", "load_results", "local_process_pool", "rebuild_executor", "run_case",
+           "sweep", "validate_cases"]

@@ -1,0 +1,136 @@
+"""Small jobs for demonstrating and testing sweeps: a toy Drake closed loop and fault injectors.
+
+:func:`toy_closed_loop` is a real, seeded Drake simulation built inside the worker (a Python
+LeafSystem plant, Drake primitives for the controller and the noise), used by the tests, the
+demo (``examples/sweep_demo.py``) and the speed-up measurement. The other jobs fail on
+purpose, each in one of the ways a sweep must survive.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import NonFiniteError
+
+__all__ = ["toy_closed_loop", "always_fails", "calls_system_exit", "exits_worker",
+           "exits_worker_once", "returns_nan", "sleeps"]
+
+
+def _make_plant(mass, stiffness, damping, disturbance, disturbance_time):
+    from pydrake.systems.framework import BasicVector, LeafSystem
+
+    class MassSpringDamperWithCost(LeafSystem):
+        """``m x'' = -k x - c x' + u + d(t)``, plus the integrals of u² and (x - r)².
+
+        States ``[x, x', ∫u², ∫e²]``; ``d(t) = disturbance`` for ``t >= disturbance_time``
+        (N); reference ``r = 1`` m.
+        """
+
+        def __init__(self):
+            super().__init__()
+            self.set_name("mass_spring_damper")
+            self.u_port = self.DeclareVectorInputPort("control", 1)
+            self.DeclareContinuousState(BasicVector(np.zeros(4)))
+            self.DeclareVectorOutputPort("state", 2, self._state,
+                                         prerequisites_of_calc={self.xc_ticket()})
+
+        def _state(self, context, output):
+            output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[:2])
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            x, v, _, _ = context.get_continuous_state_vector().CopyToVector()
+            u = self.u_port.Eval(context)[0]
+            d = disturbance if context.get_time() >= disturbance_time else 0.0
+            xdot = np.array([v, (-stiffness * x - damping * v + u + d) / mass, u * u, (x - 1.0) ** 2])
+            if not np.all(np.isfinite(xdot)):
+                raise NonFiniteError(f"{self.get_name()}: non-finite derivative at t = "
+                                     f"{context.get_time():.6g} s, x = [{x}, {v}], u = {u}")
+            derivatives.get_mutable_vector().SetFromVector(xdot)
+
+    return MassSpringDamperWithCost()
+
+
+def toy_closed_loop(pole: float = 2.0, disturbance: float = 0.0, noise_std: float = 1e-3,
+                    duration: float = 5.0, seed: int = 0, integrator: str = "runge_kutta3",
+                    max_step: float = 1e-3) -> dict:
+    """A state-feedback loop on a mass-spring-damper; the criterion ``P_K = [∫u², ∫e²]`` (3.32)-style.
+
+    ``u = -K (x_meas - [1, 0]) + k x_ref`` with ``K`` placing a double pole at ``-pole`` (1/s)
+    for ``m = 1 kg, k = 4 N/m, c = 0.4 N s/m``, the state measured with Gaussian noise of
+    ``noise_std`` (m, m/s) held for 1 ms and seeded from ``seed``; a step force of
+    ``disturbance`` N from t = 1 s. Returns ``{"int_u2", "int_e2", "final_error", "steps"}``.
+    """
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
+
+    from ..simulation import SimulatorSettings, add_measurement_noise, run_simulation
+
+    m, k, c = 1.0, 4.0, 0.4
+    K = np.array([[m * pole ** 2 - k, 2.0 * m * pole - c]])   # (s + pole)^2
+    feedforward = k * 1.0 + K[0, 0] * 1.0                     # holds x = 1 with u = k
+
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(_make_plant(m, k, c, float(disturbance), 1.0))
+    measured = add_measurement_noise(builder, plant.get_output_port(0), [noise_std, noise_std],
+                                     1e-3, name="state_noise")
+    feedback = builder.AddNamedSystem("state_feedback", MatrixGain(-K))
+    reference = builder.AddNamedSystem("feedforward", ConstantVectorSource([feedforward]))
+    adder = builder.AddNamedSystem("control_sum", Adder(2, 1))
+    builder.Connect(measured, feedback.get_input_port())
+    builder.Connect(feedback.get_output_port(), adder.get_input_port(0))
+    builder.Connect(reference.get_output_port(), adder.get_input_port(1))
+    builder.Connect(adder.get_output_port(), plant.u_port)
+    diagram = builder.Build()
+    diagram.set_name("toy_closed_loop")
+
+    settings = SimulatorSettings(duration=float(duration), integrator=integrator, accuracy=1e-6,
+                                 max_step=float(max_step), seed=int(seed))
+    sim = run_simulation(diagram, settings)
+    x = plant.GetMyContextFromRoot(sim.get_context()).get_continuous_state_vector().CopyToVector()
+    return {"int_u2": float(x[2]), "int_e2": float(x[3]), "final_error": float(x[0] - 1.0),
+            "steps": int(sim.get_integrator().get_num_steps_taken())}
+
+
+# ---- fault injectors -------------------------------------------------------------------
+
+def always_fails(message: str = "this case fails on purpose") -> None:
+    """Raise ``ValueError(message)``."""
+    raise ValueError(message)
+
+
+def calls_system_exit(code: int = 1) -> None:
+    """Raise ``SystemExit`` as a failing ``DRAKE_DEMAND`` does."""
+    raise SystemExit(code)
+
+
+def returns_nan(value: float = 1.0) -> dict:
+    """Return a result with a NaN in it."""
+    return {"ok": value, "bad": [0.0, float("nan")]}
+
+
+def sleeps(seconds: float = 0.1, value: int = 0) -> int:
+    """Sleep, then return ``value`` (for interruption and time-limit tests)."""
+    time.sleep(seconds)
+    return value
+
+
+def exits_worker(code: int = 3) -> None:
+    """Kill the worker process at once (``os._exit``): a stand-in for a segfault."""
+    os._exit(code)
+
+
+def exits_worker_once(marker: str, value: int = 0) -> int:
+    """Kill the worker the first time (creating ``marker``), return ``value`` when re-run.
+
+    Models a transient worker death; the job is idempotent, as dask's re-runs require.
+    """
+    path = Path(marker)
+    if not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(str(os.getpid()))
+        os._exit(4)
+    return value
