@@ -10,10 +10,11 @@
 
 from .compiled import CompiledFeedbackLinearization, compile_expressions
 from .derivation import (FeedbackLinearization, RelativeDegreeError, chain_feedback_gain,
+                         chain_observer_gain,
                          exact_feedback_linearization, exact_feedback_linearization_from_system,
                          integrator_chain, is_structurally_zero, symbolic_dynamics)
 
 __all__ = ["CompiledFeedbackLinearization", "compile_expressions", "FeedbackLinearization",
-           "RelativeDegreeError", "chain_feedback_gain", "exact_feedback_linearization",
+           "RelativeDegreeError", "chain_feedback_gain", "chain_observer_gain", "exact_feedback_linearization",
            "exact_feedback_linearization_from_system", "integrator_chain",
            "is_structurally_zero", "symbolic_dynamics"]

@@ -33,7 +33,7 @@ from ..errors import DimensionError, SingularDecouplingError
 
 __all__ = ["RelativeDegreeError", "FeedbackLinearization", "exact_feedback_linearization",
            "exact_feedback_linearization_from_system", "symbolic_dynamics", "integrator_chain",
-           "chain_feedback_gain"]
+           "chain_feedback_gain", "chain_observer_gain"]
 
 
 class RelativeDegreeError(ValueError):
@@ -432,3 +432,20 @@ def chain_feedback_gain(poles: Sequence[complex]) -> np.ndarray:
     if np.max(np.abs(coeffs.imag)) > 1e-9 * max(1.0, np.max(np.abs(coeffs.real))):
         raise ValueError(f"complex poles must come in conjugate pairs, got {poles!r}")
     return coeffs.real[1:][::-1].reshape(1, -1).copy()
+
+
+def chain_observer_gain(poles: Sequence[complex]) -> np.ndarray:
+    """Observer gain ``L`` placing the poles of ``A - L C`` for an integrator chain of length
+    ``k = len(poles)`` measured at its first state (``C = e_1^T``).
+
+    The extended model (3.11) of a chain (3.10) with ``N_i = e_{r_i}`` is itself a chain of
+    length ``r_i + 1``, so this gives both the Luenberger (``k = r_i``) and the PI-Observer
+    (``k = r_i + 1``, ``L = [L_1i; L_2i]``) gains, exactly for repeated poles (which
+    ``scipy.signal.place_poles`` refuses with one output):
+    ``det(sI - A + L C) = s^k + L_1 s^{k-1} + … + L_k = Π (s - p_j)``.
+
+    Returns
+    -------
+    (k, 1) ndarray
+    """
+    return chain_feedback_gain(poles)[0, ::-1].reshape(-1, 1).copy()
