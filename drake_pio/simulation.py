@@ -5,7 +5,6 @@ One place for the integrator choice (``shared/PYDRAKE_NOTES.md`` §5), the seedi
 (``shared/RELIABILITY.md``: a NaN derivative makes RK3 hang, so the monitor stops it).
 """
 
-from __future__ import annotations
 
 import time
 from dataclasses import dataclass

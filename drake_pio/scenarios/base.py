@@ -14,7 +14,9 @@ errors are re-raised naming the file.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import importlib
+import typing
 import os
 import pkgutil
 from dataclasses import dataclass, field
@@ -60,6 +62,27 @@ class _Registration:
 _REGISTRY: dict[str, _Registration] = {}
 
 
+def _resolve_annotations(cls, seen=None) -> None:
+    """Replace string field types (``from __future__ import annotations``) by real types.
+
+    Drake's ``yaml_load_typed`` reads ``dataclasses.fields(cls)[i].type`` and misreads a
+    postponed (string) annotation; resolving them here lets config modules use either style.
+    """
+    seen = set() if seen is None else seen
+    if cls in seen or not dataclasses.is_dataclass(cls):
+        return
+    seen.add(cls)
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        f.type = hints.get(f.name, f.type)
+        stack = [f.type]
+        while stack:
+            t = stack.pop()
+            if dataclasses.is_dataclass(t):
+                _resolve_annotations(t, seen)
+            stack.extend(typing.get_args(t))
+
+
 def register_scenario(kind: str, config_type: type, *, claims: Callable | None = None):
     """Register ``run(config, out_dir) -> ScenarioResult`` for scenario files of ``kind``.
 
@@ -76,6 +99,7 @@ def register_scenario(kind: str, config_type: type, *, claims: Callable | None =
     if "kind" not in getattr(config_type, "__dataclass_fields__", {}):
         raise TypeError(f"register_scenario({kind!r}): config_type {config_type.__name__} must be "
                         f"a dataclass with a 'kind' field")
+    _resolve_annotations(config_type)
 
     def decorator(run):
         if kind in _REGISTRY and _REGISTRY[kind].run.__qualname__ != run.__qualname__:

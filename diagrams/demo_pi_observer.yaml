@@ -1,0 +1,13 @@
+# A mass-spring-damper with an unknown load (a 2 N step at 2 s plus a 1 N, 0.5 Hz sine):
+# a PI-Observer (thesis (2.9), q = 1e8) against a Luenberger observer of the same Riccati design.
+kind: pi_observer_demo
+description: "Mass-spring-damper, unknown step + sine load: PI-Observer vs Luenberger (continuous)"
+q: 1.0e+8
+noise_std: 1.0e-5
+time_period: 0.0
+simulator:
+  duration: 10.0
+  integrator: radau3
+  accuracy: 1.0e-6
+  max_step: 1.0e-3
+  seed: 1

@@ -1,0 +1,12 @@
+# The demo with both observers discrete at 1 ms: exact ZOH of the closed-loop observers (4.10).
+kind: pi_observer_demo
+description: "Mass-spring-damper, unknown step + sine load: PI-Observer vs Luenberger (discrete, 1 ms)"
+q: 1.0e+8
+noise_std: 1.0e-5
+time_period: 1.0e-3
+simulator:
+  duration: 10.0
+  integrator: radau3
+  accuracy: 1.0e-6
+  max_step: 1.0e-3
+  seed: 1
