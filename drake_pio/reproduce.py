@@ -1,0 +1,391 @@
+"""``drake-pio reproduce``: every scenario in ``diagrams/`` into one folder, with a report page.
+
+Each scenario file ``diagrams/X.yaml`` runs as one case of a :func:`drake_pio.sweep.sweep`
+on a local spawn process pool (both cores by default; ``--local-dask N`` or ``--scheduler``
+to scale out) into ``DIR/X/``. The report ``DIR/REPORT.md`` (and ``DIR/report.html``)
+shows each scenario's figures beside the thesis claims they test, with what was measured
+and the verdict, then its metrics table and notes; scenarios that failed are listed with
+their error. ``DIR/results.jsonl`` holds one record per scenario; ``--resume`` keeps the
+finished ones of an interrupted run (a scenario whose YAML changed runs again).
+
+The claims protocol
+-------------------
+A scenario declares the thesis claims it tests by registering a function with its run
+function::
+
+    def beam_claims(result: ScenarioResult) -> list[dict]:
+        row = {r["observer"]: r for r in result.metrics}
+        return [{
+            "claim": "API estimate reacts as fast as a high q and is as quiet as a low q",
+            "reference": "Fig. 2.12, §2.5.1",                 # optional: where in the thesis
+            "figure": "beam_contact_force",                    # optional: figure stem (or file name)
+            "measured": f"delay {row['api']['delay_ms']:.2f} ms vs {row['q1e16']['delay_ms']:.2f} ms",
+            "verdict": "reproduced",        # or "not reproduced", "partly reproduced", free text
+        }]
+
+    @register_scenario("beam_api", BeamConfig, claims=beam_claims)
+    def run(config, out_dir): ...
+
+``claims(result)`` is called in the worker right after ``run``, on the
+:class:`~drake_pio.scenarios.base.ScenarioResult`; it returns plain data (str / numbers).
+``claim``, ``measured`` and ``verdict`` are required; ``figure`` ties the claim to one of
+``result.figures`` (by stem or file name; claims without one are shown with every figure
+of the scenario), ``reference`` names the thesis figure/equation. A module-level function
+named ``claims`` beside the run function is used when ``claims=`` is not given. Verdicts
+are the measurement's honest reading: a claim that does not reproduce says so, with the
+numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import hashlib
+import html
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+__all__ = ["ReproduceResult", "add_arguments", "discover_scenarios", "reproduce", "run_from_args",
+           "verdict_class", "write_report"]
+
+
+@dataclass
+class ReproduceResult:
+    """What :func:`reproduce` did.
+
+    Attributes
+    ----------
+    records : list of dict
+        The sweep records, one per scenario (``value`` holds metrics, figures, claims).
+    report_md, report_html : Path
+    wall_time : float
+        s, of this call.
+    """
+
+    records: list = field(default_factory=list)
+    report_md: Path | None = None
+    report_html: Path | None = None
+    wall_time: float = 0.0
+
+    @property
+    def failed(self) -> list[dict]:
+        return [r for r in self.records if r["status"] != "ok"]
+
+    @property
+    def claims(self) -> list[dict]:
+        """Every claim, with its scenario's id under ``"scenario"``."""
+        return [{"scenario": r["id"], **c} for r in self.records if r["status"] == "ok"
+                for c in r["value"].get("claims", [])]
+
+
+def discover_scenarios(folder=None, only=None) -> list[Path]:
+    """The scenario files of ``folder`` (default ``diagrams/``), sorted; ``only`` keeps those stems."""
+    from .scenarios.base import diagrams_dir
+
+    folder = Path(folder) if folder else diagrams_dir()
+    if not folder.is_dir():
+        raise FileNotFoundError(f"scenario folder {folder} not found")
+    paths = sorted(folder.glob("*.yaml"))
+    if only:
+        wanted = {Path(o).stem for o in only}
+        unknown = wanted - {p.stem for p in paths}
+        if unknown:
+            raise ValueError(f"no scenario {sorted(unknown)} in {folder} "
+                             f"(have {[p.stem for p in paths]})")
+        paths = [p for p in paths if p.stem in wanted]
+    return paths
+
+
+def _file_digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+
+
+def reproduce(out_dir="out/reproduce", *, diagrams=None, only=None, executor=None, workers: int = 2,
+              resume: bool = False, wall_clock_limit: float = 900.0,
+              progress: bool = True) -> ReproduceResult:
+    """Run every scenario of ``diagrams`` (default ``diagrams/``) into ``out_dir`` and write the report.
+
+    Parameters
+    ----------
+    out_dir : path-like
+    diagrams : path-like, optional
+        The folder of scenario YAML files.
+    only : list of str, optional
+        Scenario stems to run (default all).
+    executor : concurrent.futures.Executor, optional
+        Default: a local spawn pool of ``workers`` processes (shut down at the end).
+    workers : int
+    resume : bool
+        Keep the finished scenarios of ``out_dir/results.jsonl`` (default: start afresh).
+    wall_clock_limit : float
+        Per-scenario budget, s.
+    progress : bool
+    """
+    from .sweep.core import sweep
+    from .sweep.executors import local_process_pool
+
+    start = time.perf_counter()
+    out = Path(out_dir).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    paths = discover_scenarios(diagrams, only)
+    results = out / "results.jsonl"
+    if not resume and results.exists():
+        results.unlink()
+    cases = [{"id": p.stem, "scenario": str(p.resolve()), "overrides": {},
+              "out_dir": str(out / p.stem), "scenario_sha": _file_digest(p)} for p in paths]
+    own = executor is None
+    ex = local_process_pool(workers) if own else executor
+    try:
+        res = sweep(_reproduce_case, cases, executor=ex, results=results,
+                    wall_clock_limit=wall_clock_limit, progress=progress, description="reproduce",
+                    retry_failed=True)
+    finally:
+        if own:
+            ex.shutdown(wait=True)
+    wall = time.perf_counter() - start
+    md, page = write_report(res.records, out, wall_time=wall,
+                            executor=type(ex).__name__ + (f" ({workers} workers)" if own else ""))
+    return ReproduceResult(records=res.records, report_md=md, report_html=page, wall_time=wall)
+
+
+def _reproduce_case(scenario: str, overrides: dict, out_dir: str, scenario_sha: str) -> dict:
+    """Sweep job of one scenario (the digest only keys the resume)."""
+    from .sweep.scenario import scenario_case
+
+    return scenario_case(scenario, overrides, out_dir)
+
+
+# --------------------------------------------------------------------------------------
+# The report
+# --------------------------------------------------------------------------------------
+
+def verdict_class(verdict: str) -> str:
+    """``"pass"``, ``"fail"``, ``"partial"`` or ``"other"`` from a verdict's wording."""
+    v = str(verdict).lower()
+    if "not" in v or "fail" in v or "contradict" in v or "does not" in v:
+        return "fail"
+    if "part" in v or "mixed" in v or "qualitative" in v:
+        return "partial"
+    if "reproduc" in v or "holds" in v or "confirm" in v or v in ("pass", "ok", "yes"):
+        return "pass"
+    return "other"
+
+
+_MARK = {"pass": "✅", "fail": "❌", "partial": "⚠️", "other": "•"}
+
+
+def _figure_claims(claims: list[dict], figure: Path) -> list[dict]:
+    own = [c for c in claims if c.get("figure") in (figure.stem, figure.name)]
+    return own
+
+
+def _git_commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, timeout=5, cwd=Path(__file__).parent).stdout.strip() or "?"
+    except Exception:  # noqa: BLE001 - the report just says "?"
+        return "?"
+
+
+def _rel(path: str, out: Path) -> str:
+    try:
+        return os.path.relpath(path, out)
+    except ValueError:
+        return path
+
+
+def _cell(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return "" if v is None else str(v)
+
+
+def _md_cell(v) -> str:
+    return _cell(v).replace("|", "\\|").replace("\n", " ")
+
+
+def _metrics_md(rows: list[dict]) -> list[str]:
+    if not rows:
+        return []
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    lines += ["| " + " | ".join(_md_cell(r.get(k)) for k in keys) + " |" for r in rows]
+    return lines
+
+
+def _metrics_html(rows: list[dict]) -> str:
+    if not rows:
+        return ""
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    head = "".join(f"<th>{html.escape(k)}</th>" for k in keys)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(_cell(r.get(k)))}</td>" for k in keys) + "</tr>"
+                   for r in rows)
+    return f"<table class='metrics'><tr>{head}</tr>{body}</table>"
+
+
+def _claims_md(claims: list[dict]) -> list[str]:
+    lines = []
+    for c in claims:
+        ref = f" ({c['reference']})" if c.get("reference") else ""
+        lines.append(f"- {_MARK[verdict_class(c['verdict'])]} **{c['verdict']}** — "
+                     f"*{c['claim']}*{ref}. Measured: {c['measured']}")
+    return lines
+
+
+def _claims_html(claims: list[dict]) -> str:
+    items = []
+    for c in claims:
+        ref = f" <span class='ref'>({html.escape(str(c['reference']))})</span>" if c.get("reference") else ""
+        cls = verdict_class(c["verdict"])
+        items.append(f"<div class='claim {cls}'><div class='verdict'>{_MARK[cls]} "
+                     f"{html.escape(str(c['verdict']))}</div><div class='text'>"
+                     f"{html.escape(str(c['claim']))}{ref}</div><div class='measured'>Measured: "
+                     f"{html.escape(str(c['measured']))}</div></div>")
+    return "".join(items) or "<div class='claim other'>(no claim registered for this figure)</div>"
+
+
+_CSS = """body{font-family:sans-serif;max-width:1200px;margin:2em auto;color:#222}
+.row{display:flex;gap:1.5em;align-items:flex-start;margin:1em 0;border-top:1px solid #ddd;padding-top:1em}
+.row img{max-width:640px;width:55%}.claims{flex:1}.claim{border-left:5px solid #999;padding:.4em .8em;margin-bottom:.6em;background:#fafafa}
+.claim.pass{border-color:#2a2}.claim.fail{border-color:#c22}.claim.partial{border-color:#e90}
+.verdict{font-weight:bold}.measured{font-family:monospace;font-size:90%;margin-top:.3em}.ref{color:#666}
+table{border-collapse:collapse;font-size:85%;margin:.5em 0}td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}
+th{background:#eee}pre{background:#f4f4f4;padding:.5em;overflow-x:auto;font-size:80%}"""
+
+
+def write_report(records: list[dict], out: Path, *, wall_time: float | None = None,
+                 executor: str = "") -> tuple[Path, Path]:
+    """Write ``REPORT.md`` and ``report.html`` in ``out`` from reproduce's sweep records."""
+    out = Path(out)
+    now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    ok = [r for r in records if r["status"] == "ok"]
+    all_claims = [(r["id"], c) for r in ok for c in r["value"].get("claims", [])]
+    counts = {k: sum(1 for _, c in all_claims if verdict_class(c["verdict"]) == k)
+              for k in ("pass", "partial", "fail", "other")}
+    header = (f"{len(ok)}/{len(records)} scenarios ran; claims: {counts['pass']} reproduced, "
+              f"{counts['partial']} partly, {counts['fail']} not reproduced, {counts['other']} other. "
+              f"Commit {_git_commit()}, {now}"
+              + (f", wall time {wall_time:.1f} s" if wall_time is not None else "")
+              + (f", executor {executor}" if executor else "") + f", {os.cpu_count()} cores.")
+
+    md = ["# drake_pio — the thesis reproduced", "", header, "", "## Claims", ""]
+    md += ["| scenario | claim | measured | verdict |", "|---|---|---|---|"]
+    md += ["| " + " | ".join(_md_cell(x) for x in (sid, c["claim"], c["measured"],
+                                                    f"{_MARK[verdict_class(c['verdict'])]} {c['verdict']}"))
+           + " |" for sid, c in all_claims]
+    page = [f"<!doctype html><html><head><meta charset='utf-8'><title>drake_pio reproduce</title>"
+            f"<style>{_CSS}</style></head><body><h1>drake_pio — the thesis reproduced</h1>"
+            f"<p>{html.escape(header)}</p>"]
+    if all_claims:
+        page.append("<table><tr><th>scenario</th><th>claim</th><th>measured</th><th>verdict</th></tr>"
+                    + "".join(f"<tr><td>{html.escape(s)}</td><td style='text-align:left'>"
+                              f"{html.escape(str(c['claim']))}</td><td>{html.escape(str(c['measured']))}"
+                              f"</td><td>{_MARK[verdict_class(c['verdict'])]} "
+                              f"{html.escape(str(c['verdict']))}</td></tr>" for s, c in all_claims)
+                    + "</table>")
+
+    for r in records:
+        sid = r["id"]
+        wt = f" ({r['wall_time']:.1f} s)" if r.get("wall_time") else ""
+        md += ["", f"## {sid}{wt}", ""]
+        page.append(f"<h2 id='{html.escape(sid)}'>{html.escape(sid)}{html.escape(wt)}</h2>")
+        if r["status"] != "ok":
+            md += [f"**Failed**: `{r['error_type']}`: {r['error']}", ""]
+            page.append(f"<p><b>Failed</b>: <code>{html.escape(str(r['error_type']))}</code>: "
+                        f"{html.escape(str(r['error']))}</p>")
+            if r.get("traceback"):
+                tail = "\n".join(r["traceback"].strip().splitlines()[-12:])
+                md += ["```", tail, "```"]
+                page.append(f"<pre>{html.escape(tail)}</pre>")
+            continue
+        v = r["value"]
+        claims = v.get("claims", [])
+        figures = [Path(f) for f in v.get("figures", [])]
+        shared = [c for c in claims if not c.get("figure")]
+        placed = set()
+        for fig in figures:
+            mine = _figure_claims(claims, fig) + shared
+            placed.update(id(c) for c in mine)
+            rel = _rel(str(fig), out)
+            md += [f"![{fig.stem}]({rel})", ""] + (_claims_md(mine) or ["- (no claim registered for this figure)"]) + [""]
+            page.append(f"<div class='row'><img src='{html.escape(rel)}' alt='{html.escape(fig.stem)}'>"
+                        f"<div class='claims'><div class='ref'>{html.escape(fig.name)}</div>"
+                        f"{_claims_html(mine)}</div></div>")
+        rest = [c for c in claims if id(c) not in placed]
+        if rest:
+            md += _claims_md(rest) + [""]
+            page.append(f"<div class='claims'>{_claims_html(rest)}</div>")
+        md += _metrics_md(v.get("metrics", []))
+        page.append(_metrics_html(v.get("metrics", [])))
+        if v.get("notes"):
+            md += [""] + [f"> {n}" for n in v["notes"]]
+            page.append("".join(f"<p class='ref'>{html.escape(n)}</p>" for n in v["notes"]))
+    page.append("</body></html>")
+    md_path, html_path = out / "REPORT.md", out / "report.html"
+    md_path.write_text("\n".join(md) + "\n", encoding="utf-8")
+    html_path.write_text("\n".join(page), encoding="utf-8")
+    return md_path, html_path
+
+
+# --------------------------------------------------------------------------------------
+# CLI
+# --------------------------------------------------------------------------------------
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``reproduce`` arguments to ``parser`` (the lead's ``drake-pio`` sub-command)."""
+    parser.add_argument("--out", default="out/reproduce", metavar="DIR",
+                        help="output folder (default out/reproduce)")
+    parser.add_argument("--only", action="append", default=None, metavar="NAME",
+                        help="run only this scenario (a stem in diagrams/); repeatable")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=2, metavar="N",
+                       help="local spawn processes (default 2; 1 = in-process)")
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="a dask.distributed scheduler, tcp://host:port")
+    where.add_argument("--local-dask", type=int, default=None, metavar="N",
+                       help="a dask LocalCluster of N workers on 127.0.0.1")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the scenarios finished by an interrupted run in DIR")
+    parser.add_argument("--wall-clock-limit", type=float, default=900.0, metavar="S",
+                        help="per-scenario budget in seconds (default 900)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """Run ``drake-pio reproduce``; 0 when every scenario ran (whatever the verdicts), else 1."""
+    from .sweep.cli import make_executor
+
+    if args.workers is not None and args.workers < 1:
+        print(f"drake-pio reproduce: --workers must be >= 1, got {args.workers}", file=sys.stderr)
+        return 2
+    try:
+        discover_scenarios(None, args.only)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"drake-pio reproduce: {e}", file=sys.stderr)
+        return 2
+    custom = args.scheduler or args.local_dask is not None or args.workers == 1
+    executor = make_executor(workers=args.workers, scheduler=args.scheduler,
+                             local_dask=args.local_dask) if custom else None
+    try:
+        res = reproduce(args.out, only=args.only, executor=executor, workers=args.workers or 2,
+                        resume=args.resume, wall_clock_limit=args.wall_clock_limit,
+                        progress=not args.no_progress)
+    finally:
+        if executor is not None:
+            executor.shutdown(wait=True)
+    for c in res.claims:
+        print(f"{_MARK[verdict_class(c['verdict'])]} {c['scenario']}: {c['claim']} — "
+              f"{c['verdict']} ({c['measured']})")
+    for r in res.failed:
+        print(f"FAILED {r['id']}: {r['error_type']}: {r['error']}", file=sys.stderr)
+    print(f"\n{len(res.records) - len(res.failed)}/{len(res.records)} scenarios in "
+          f"{res.wall_time:.1f} s; report: {res.report_md} and {res.report_html}")
+    return 0 if not res.failed else 1
