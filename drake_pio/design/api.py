@@ -581,8 +581,9 @@ class DiscreteAPIBank:
             self.seed(s, bank[1].copy())
             return
         sq = s[L["sq"]]
-        finals = {tri[i]: bank[i].copy() for i in range(3)}
-        known = {tri[i]: float(sq[i]) for i in range(3)}
+        # at a bound two members share an index (and a gain): the main's values win
+        finals = {tri[i]: bank[i].copy() for i in (0, 2, 1)}
+        known = {tri[i]: float(sq[i]) for i in (0, 2, 1)}
 
         def cost_of(kk):
             if kk not in known:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from .._validation import require_finite
+from .._validation import as_vector, require_finite
 from ..design.api import DiscreteAPIBank, api_cost, q_lattice, select_design_parameter, \
     validate_api_parameters
 from ..design.discrete import discretize_observer
@@ -88,7 +88,8 @@ class AdvancedPIObserver(LeafSystem):
         - costs
         - rejected_measurements
 
-    ``design_parameter`` is ``q_m`` (1), ``costs`` is ``(J_l, J_m, J_r)`` of the last
+    ``observed_system_input`` exists only when ``B`` has columns (as for
+    :class:`~drake_pio.systems.observers.PIObserver`).  ``design_parameter`` is ``q_m`` (1), ``costs`` is ``(J_l, J_m, J_r)`` of the last
     adaptation (before the first one, the q terms only), ``rejected_measurements`` the count
     above.  No output depends directly on an input (no algebraic loop with a controller).
 
@@ -116,6 +117,8 @@ class AdvancedPIObserver(LeafSystem):
         Price ``w`` of one decade of q for ``criterion="log"`` (default 1).
     V, Q_x, R : array_like, optional
         Disturbance model and Riccati weights, as :func:`~drake_pio.design.pi_observer_gain`.
+    initial_estimate : array_like, shape (n+r,), optional
+        Default estimate ``[x_hat0; d_hat0]`` of every member (zero when omitted).
     name : str
         System name.
 
@@ -130,7 +133,7 @@ class AdvancedPIObserver(LeafSystem):
     def __init__(self, A, B, C, N, *, q_initial=1.0, alpha=0.1, beta=10.0, mu=None,
                  time_period=0.0, adaptation_period=None, q_range=(Q_MIN, Q_MAX),
                  criterion="thesis", log_weight=1.0, V=None, Q_x=None, R=None,
-                 name="api_observer", **kwargs):
+                 initial_estimate=None, name="api_observer", **kwargs):
         if mu is None:
             raise TypeError("AdvancedPIObserver: mu (the normalisation of the cost (2.41), > 0) "
                             "must be given")
@@ -148,7 +151,11 @@ class AdvancedPIObserver(LeafSystem):
         self._params, self._model, self._lattice, self._grid = params, model, lattice, grid
         n, r, m, p = model.n, model.r, model.m, model.p
         self._n, self._nz = n, n + r
-        self._u_port = self.DeclareVectorInputPort("observed_system_input", p)
+        self._no_u = np.zeros(0)
+        self._z0 = np.zeros(n + r) if initial_estimate is None else as_vector(
+            f"{name} initial_estimate", initial_estimate, n + r, meaning="[x_hat0; d_hat0]")
+        # As PIObserver: the known-input port exists only when B has columns.
+        self._u_port = self.DeclareVectorInputPort("observed_system_input", p) if p else None
         self._y_port = self.DeclareVectorInputPort("observed_system_output", m)
         if params.is_discrete:
             self._build_discrete()
@@ -179,6 +186,7 @@ class AdvancedPIObserver(LeafSystem):
         return self._lattice.values.copy()
 
     def get_observed_system_input_input_port(self):
+        """The known input ``u`` (absent, ``None``, when ``B`` has no columns)."""
         return self._u_port
 
     def get_observed_system_output_input_port(self):
@@ -208,7 +216,7 @@ class AdvancedPIObserver(LeafSystem):
         observers = [discretize_observer(model, g.L, T) for g in self._grid.gains]
         self._bank = DiscreteAPIBank(model, observers, self._lattice, p)
         self._sl = sl = self._bank.layout()
-        self._state_index = self.DeclareDiscreteState(BasicVector(self._bank.initial_state()))
+        self._state_index = self.DeclareDiscreteState(BasicVector(self._bank.initial_state(self._z0)))
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=T, offset_sec=0.0,
                                                 update=self._discrete_update)
         ticket = {self.discrete_state_ticket(self._state_index)}
@@ -238,7 +246,7 @@ class AdvancedPIObserver(LeafSystem):
             prerequisites_of_calc=ticket)
 
     def _discrete_update(self, context, discrete_state):
-        u = self._u_port.Eval(context)
+        u = self._u(context)
         y = self._y_port.Eval(context)
         if not np.isfinite(u).all():
             raise NonFiniteError(f"{self.get_name()}: known input u is not finite at "
@@ -248,6 +256,9 @@ class AdvancedPIObserver(LeafSystem):
         if not np.isfinite(s).all():
             raise NonFiniteError(f"{self.get_name()}: state became non-finite at "
                                  f"t = {context.get_time():g} (q_m = {self._q_main(s):g})")
+
+    def _u(self, context):
+        return self._u_port.Eval(context) if self._u_port is not None else self._no_u
 
     def _q_main(self, s):
         return float(self._lattice.values[int(s[self._sl["k"].start])])
@@ -260,8 +271,7 @@ class AdvancedPIObserver(LeafSystem):
         self._L = np.stack([g.L for g in self._grid.gains])                    # (K, nz, m)
         self._Be, self._Ce, self._Ae = model.B_e, model.C_e, model.A_e
         self._triple_cache = {}
-        z0 = np.zeros(3 * nz + 3)
-        self.DeclareContinuousState(BasicVector(z0))
+        self.DeclareContinuousState(BasicVector(np.concatenate([np.tile(self._z0, 3), np.zeros(3)])))
         k0 = self._lattice.initial_index
         tri = self._lattice.triple_of(k0)
         q = self._lattice.values
@@ -313,7 +323,7 @@ class AdvancedPIObserver(LeafSystem):
             return
         nz = self._nz
         x = context.get_continuous_state_vector().CopyToVector()
-        u = self._u_port.Eval(context)
+        u = self._u(context)
         y = self._y_port.Eval(context)
         Z = x[:3 * nz].reshape(3, nz)
         drive = self._Be @ u
@@ -346,7 +356,8 @@ class AdvancedPIObserver(LeafSystem):
             d[4] += 1.0
         integrals = x[3 * nz:]
         tri = self._lattice.triple_of(k)
-        local = {tri[i]: float(integrals[i]) for i in range(3)}
+        # at a bound two members share an index: the main's values win
+        local = {tri[i]: float(integrals[i]) for i in (0, 2, 1)}
         sel = select_design_parameter(k, lambda kk: self._cost(local[kk], kk),
                                       self._lattice.triple_of, len(self._lattice),
                                       max_evaluations=1)

@@ -1,0 +1,494 @@
+"""Tests of the Advanced PI-Observer: the pure rule (no Drake), the bank, and the Drake system."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from drake_pio.design.api import (DiscreteAPIBank, api_cost, q_lattice, q_triple,
+                                  select_design_parameter, validate_api_parameters)
+from drake_pio.design.discrete import discretize_observer
+from drake_pio.design.riccati import ObserverGainGrid, pi_observer_gain
+
+# Double integrator with an unknown acceleration: the smallest PI-observable plant.
+A2 = np.array([[0.0, 1.0], [0.0, 0.0]])
+B2 = np.array([[0.0], [1.0]])
+C2 = np.array([[1.0, 0.0]])
+N2 = np.array([[0.0], [1.0]])
+
+
+# ============================================================================ pure functions
+def test_cost_thesis_and_log():
+    J = api_cost([0.0, 2e-3, 1e-3], 1e-3, [1.0, 10.0, 100.0], 4.0)
+    np.testing.assert_allclose(J, [1.0, 4.0 * 2 + 10.0, 4.0 + 100.0])
+    Jl = api_cost([0.0, 2e-3], 1e-3, [1.0, 1e10], 4.0, criterion="log", log_weight=0.5)
+    np.testing.assert_allclose(Jl, [0.0, 8.0 + 5.0])
+    assert isinstance(api_cost(1.0, 1.0, 1.0, 1.0), float)
+    with pytest.raises(ValueError, match="criterion must be one of"):
+        api_cost(1.0, 1.0, 1.0, 1.0, criterion="nope")
+
+
+def test_triple_is_clamped_to_q_range():
+    assert q_triple(100.0, 0.1, 10.0) == (10.0, 100.0, 1000.0)
+    assert q_triple(1.0, 0.1, 10.0) == (1.0, 1.0, 10.0)
+    assert q_triple(1e30, 0.1, 10.0) == pytest.approx((1e29, 1e30, 1e30), rel=1e-15)
+    assert q_triple(5.0, 0.5, 4.0, (3.0, 10.0)) == (3.0, 5.0, 10.0)
+
+
+def test_default_lattice_is_the_decades_1_to_1e30():
+    lat = q_lattice(1e10, 0.1, 10.0)
+    assert len(lat) == 31 and lat.exact
+    np.testing.assert_allclose(lat.values, 10.0 ** np.arange(31), rtol=1e-12)
+    assert lat.values[0] == 1.0 and lat.values[-1] == 1e30
+    assert lat.values[lat.initial_index] == 1e10
+    assert lat.triple_of(0) == (0, 0, 1), "clamped at the lower bound"
+    assert lat.triple_of(30) == (29, 30, 30), "clamped at the upper bound"
+
+
+def test_lattice_commensurate_and_snapped():
+    lat = q_lattice(1.0, 0.5, 4.0, (1.0, 1024.0))
+    assert (lat.steps_down, lat.steps_up, lat.exact) == (1, 2, True)
+    assert lat.ratio == pytest.approx(2.0) and len(lat) == 11
+    # every triple the clamped rule can form is on the lattice
+    for k in range(len(lat)):
+        ql, qm, qr = q_triple(lat.values[k], 0.5, 4.0, (1.0, 1024.0))
+        kl, km, kr = lat.triple_of(k)
+        np.testing.assert_allclose(lat.values[[kl, km, kr]], [ql, qm, qr], rtol=1e-12)
+    # a bound off the lattice: the last lattice point inside it is the clamp
+    lat2 = q_lattice(1.0, 0.1, 10.0, (1.0, 5e3))
+    assert lat2.values[-1] == pytest.approx(1e3)
+    # incommensurate factors are snapped to powers of a finer ratio
+    lat3 = q_lattice(1.0, 0.3, 7.0, (1.0, 1e6))
+    assert not lat3.exact
+    assert lat3.alpha == pytest.approx(0.3, rel=0.1) and lat3.beta == pytest.approx(7.0, rel=0.15)
+    with pytest.raises(ValueError, match=r"has \d+ points, more than 400: widen alpha/beta"):
+        q_lattice(1.0, 1 / 1.01, 1.01)
+
+
+def _rule(f, k0, **kw):
+    calls = []
+
+    def cost_of(k):
+        calls.append(k)
+        return f[k]
+    lat_size = len(f)
+    triple_of = lambda k: (max(k - 1, 0), k, min(k + 1, lat_size - 1))  # noqa: E731
+    return select_design_parameter(k0, cost_of, triple_of, lat_size, **kw), calls
+
+
+def test_selection_rule_accepts_when_main_is_smallest():
+    f = np.array([3.0, 1.0, 2.0, 5.0])
+    sel, calls = _rule(f, 1)
+    assert (sel.index, sel.evaluations, sel.converged) == (1, 1, True)
+    np.testing.assert_array_equal(sel.costs, [3.0, 1.0, 2.0])
+
+
+def test_selection_rule_redoes_until_main_is_smallest():
+    f = (np.arange(20) - 13.0) ** 2
+    sel, calls = _rule(f, 2)
+    assert sel.index == 13 and sel.converged and not sel.at_bound
+    assert sel.evaluations == 12, "one redo per move from 2 to 13, plus the first step"
+    assert len(calls) == len(set(calls)), "each q is run once per step (memoised)"
+
+
+def test_selection_rule_stops_at_the_bound():
+    f = -np.arange(8.0)          # ever better towards the top: the bound ends the search
+    sel, _ = _rule(f, 5)
+    assert sel.index == 7 and sel.at_bound and sel.converged
+    assert tuple(sel.triple) == (6, 7, 7)
+    sel0, _ = _rule(np.arange(8.0), 0)
+    assert sel0.index == 0 and sel0.at_bound and sel0.evaluations == 1
+
+
+def test_selection_rule_ties_favour_main_and_budget():
+    sel, _ = _rule(np.array([1.0, 1.0, 1.0]), 1)
+    assert sel.index == 1
+    f = (np.arange(20) - 13.0) ** 2
+    one, _ = _rule(f, 2, max_evaluations=1)
+    assert (one.index, one.converged, one.evaluations) == (3, False, 1)
+    with pytest.raises(ValueError, match="max_evaluations must be >= 1"):
+        _rule(f, 2, max_evaluations=0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-1e6, 1e6, allow_nan=False), min_size=1, max_size=25),
+       st.integers(0, 24))
+def test_selection_rule_ends_in_a_local_minimum_never_worse(values, k0):
+    f = np.array(values)
+    k0 = min(k0, f.size - 1)
+    sel, _ = _rule(f, k0)
+    k = sel.index
+    assert sel.converged
+    assert f[k] <= f[max(k - 1, 0)] and f[k] <= f[min(k + 1, f.size - 1)]
+    assert f[k] <= f[k0]
+    assert sel.evaluations <= f.size
+
+
+# ============================================================================ validation
+_GOOD = dict(q_initial=1.0, alpha=0.1, beta=10.0, mu=1.0, time_period=1e-3)
+
+
+@pytest.mark.parametrize("bad, exc, match", [
+    (dict(alpha=0.0), ValueError, r"alpha must be in \(0, 1\), got 0.0"),
+    (dict(alpha=1.0), ValueError, r"alpha must be in \(0, 1\)"),
+    (dict(alpha="0.1"), TypeError, "alpha must be a real number"),
+    (dict(beta=1.0), ValueError, r"beta must be in \(1, inf\]"),
+    (dict(beta=float("inf")), ValueError, "beta must be in"),
+    (dict(mu=0.0), ValueError, r"mu must be in \(0, inf\]"),
+    (dict(mu=float("nan")), ValueError, "mu must be in"),
+    (dict(q_range=(0.5, 10.0)), ValueError, r"q_range\[0\] must be in \[1, 1e\+30\]"),
+    (dict(q_range=(1.0, 1e31)), ValueError, r"q_range\[1\] must be in \[1, 1e\+30\]"),
+    (dict(q_range=(10.0, 1.0), q_initial=5.0), ValueError, "q_range must be ordered"),
+    (dict(q_range=5.0), TypeError, r"q_range must be a pair"),
+    (dict(q_initial=100.0, q_range=(1.0, 10.0)), ValueError, r"q_initial must be in \[1, 10\]"),
+    (dict(time_period=-1e-3), ValueError, r"time_period must be in \[0, inf\]"),
+    (dict(adaptation_period=0.0), ValueError, r"adaptation_period must be in \(0, inf\]"),
+    (dict(adaptation_period=2.5e-3), ValueError, "integer multiple of time_period"),
+    (dict(time_period=0.0), ValueError, "adaptation_period must be given"),
+    (dict(criterion="best"), ValueError, r"criterion must be one of \('thesis', 'log'\)"),
+    (dict(log_weight=-1.0), ValueError, r"log_weight must be in \(0, inf\]"),
+    (dict(colour="red"), TypeError, "unexpected keyword argument.*colour"),
+])
+def test_bad_parameters_are_rejected(bad, exc, match):
+    with pytest.raises(exc, match=match):
+        validate_api_parameters(**{**_GOOD, **bad})
+
+
+def test_adaptation_period_in_samples():
+    p = validate_api_parameters(**{**_GOOD, "adaptation_period": 5e-3})
+    assert p.samples_per_step == 5 and p.adaptation_period == pytest.approx(5e-3)
+    assert validate_api_parameters(**_GOOD).samples_per_step == 1
+
+
+# ============================================================================ the discrete bank
+def _bank(M=1, q_initial=1.0, mu=1e6, T=1e-2, q_range=(1.0, 1e12), criterion="thesis"):
+    from drake_pio.design.extended import extended_model
+    p = validate_api_parameters(q_initial=q_initial, mu=mu, time_period=T,
+                                adaptation_period=M * T, q_range=q_range, criterion=criterion)
+    model = extended_model(A2, B2, C2, N2)
+    lat = q_lattice(p.q_initial, p.alpha, p.beta, p.q_range)
+    grid = ObserverGainGrid(A2, C2, N2, lat.values)
+    obs = [discretize_observer(model, g.L, T) for g in grid.gains]
+    return DiscreteAPIBank(model, obs, lat, p), obs, lat, p
+
+
+def _signals(steps, T, seed=0):
+    """Exact samples of a double integrator with a step unknown input at step 20."""
+    rng = np.random.default_rng(seed)
+    Phi = np.array([[1.0, T], [0.0, 1.0]])
+    Gam = np.array([T * T / 2, T])
+    x = np.zeros(2)
+    ys, us = [], []
+    for k in range(steps):
+        u = np.array([0.3 * np.sin(0.7 * k * T)])
+        d = 2.0 if k >= 20 else 0.0
+        ys.append(C2 @ x + 1e-4 * rng.standard_normal(1))
+        us.append(u)
+        x = Phi @ x + Gam * (u[0] + d)
+    return us, ys
+
+
+def _brute_force(obs, lat, p, z_start, us, ys, k0):
+    """Reference of one step: every lattice q run from z_start, then the rule's moves."""
+    M = p.samples_per_step
+    res = {}
+    for k, o in enumerate(obs):
+        z, sq = z_start.copy(), 0.0
+        for j in range(M):
+            z = o.A_d @ z + o.B_d @ us[j] + o.L_d @ ys[j]
+            e = ys[j + 1] - o.C_e @ z
+            sq += float(e @ e)
+        res[k] = (api_cost(p.time_period * sq, p.adaptation_period, lat.values[k], p.mu), z)
+    k = k0
+    while True:
+        tri = lat.triple_of(k)
+        J = [res[i][0] for i in tri]
+        b = int(np.argmin(J))
+        if J[1] <= J[b] or tri[b] == k:
+            return k, res[k][1], J
+        k = tri[b]
+
+
+@pytest.mark.parametrize("M", [1, 3])
+def test_bank_redo_matches_brute_force_and_reseeds(M):
+    """At every step: the accepted q, estimate and costs are those of the brute-force rule
+    (every lattice q run from the step's start), and the bank is re-seeded from it."""
+    bank, obs, lat, p = _bank(M=M, mu=1e9)
+    n_samples = 90
+    us, ys = _signals(n_samples, p.time_period)
+    L = bank.layout()
+    s = bank.initial_state()
+    for i in range(M):
+        bank.step(s, us[i], ys[i])
+    s0, moves = 0, 0
+    while s0 + 2 * M <= n_samples:
+        z_start, k0 = s[L["z_start"]].copy(), int(s[L["k"]][0])
+        bank.step(s, us[s0 + M], ys[s0 + M])
+        kk, z_acc, J = _brute_force(obs, lat, p, z_start, us[s0:s0 + M], ys[s0:s0 + M + 1], k0)
+        assert int(s[L["k"]][0]) == kk, f"step starting at sample {s0}"
+        np.testing.assert_allclose(s[L["z_start"]], z_acc, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(s[L["costs"]], J, rtol=1e-9)
+        z_next = [obs[i].A_d @ z_acc + obs[i].B_d @ us[s0 + M] + obs[i].L_d @ ys[s0 + M]
+                  for i in lat.triple_of(kk)]
+        np.testing.assert_allclose(s[L["bank"]].reshape(3, -1), z_next, rtol=1e-9, atol=1e-12)
+        moves += int(kk != k0)
+        for i in range(s0 + M + 1, s0 + 2 * M):
+            bank.step(s, us[i], ys[i])
+        s0 += M
+    assert moves >= 1, "the unknown-input step at sample 20 must move q"
+    assert s[L["redos"]][0] >= moves
+
+
+def test_bank_rejects_non_finite_samples():
+    bank, obs, lat, p = _bank(M=2, mu=1e9)
+    us, ys = _signals(40, p.time_period)
+    L = bank.layout()
+    s = bank.initial_state()
+    for k in range(40):
+        y = ys[k].copy()
+        if k in (5, 6, 7, 30):
+            y[:] = np.nan
+        bank.step(s, us[k], y)
+        assert np.isfinite(s).all()
+    assert s[L["rejected"]][0] == 4
+
+
+# ============================================================================ the Drake system
+from pydrake.systems.framework import DiagramBuilder  # noqa: E402
+from pydrake.systems.primitives import (ConstantVectorSource, LinearSystem,  # noqa: E402
+                                        LogVectorOutput, Multiplexer, TrajectorySource)
+from pydrake.trajectories import PiecewisePolynomial  # noqa: E402
+
+from drake_pio.errors import DimensionError, NonFiniteError  # noqa: E402
+from drake_pio.simulation import SimulatorSettings, run_simulation  # noqa: E402
+from drake_pio.systems.api_observer import AdvancedPIObserver  # noqa: E402
+
+
+def _loop(api, *, d_step=1.0, t_step=1.0, duration=2.5, y_override=None, u_value=0.0,
+          log_period=0.01, integrator="radau3"):
+    """Double integrator with a step unknown input at t_step, observed by ``api``."""
+    b = DiagramBuilder()
+    plant = b.AddNamedSystem("plant", LinearSystem(A2, np.hstack([B2, N2]), C2, np.zeros((1, 2))))
+    u = b.AddNamedSystem("u", ConstantVectorSource([u_value]))
+    d = b.AddNamedSystem("d", TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
+        [0.0, t_step, duration + 1.0], np.array([[0.0, d_step, d_step]]))))
+    mux = b.AddNamedSystem("mux", Multiplexer([1, 1]))
+    b.Connect(u.get_output_port(), mux.get_input_port(0))
+    b.Connect(d.get_output_port(), mux.get_input_port(1))
+    b.Connect(mux.get_output_port(), plant.get_input_port())
+    b.AddSystem(api)
+    b.Connect(u.get_output_port(), api.get_observed_system_input_input_port())
+    y_port = plant.get_output_port() if y_override is None else y_override(b, plant.get_output_port())
+    b.Connect(y_port, api.get_observed_system_output_input_port())
+    logs = {name: LogVectorOutput(api.GetOutputPort(name), b, log_period)
+            for name in ("design_parameter", "estimated_disturbance", "costs",
+                         "rejected_measurements", "estimated_state")}
+    dg = b.Build()
+    sim = run_simulation(dg, SimulatorSettings(duration=duration, integrator=integrator,
+                                               accuracy=1e-7, max_step=1e-3))
+    ctx = sim.get_context()
+    return {k: (v.FindLog(ctx).sample_times(), v.FindLog(ctx).data()) for k, v in logs.items()}, sim
+
+
+def _at(log, t):
+    ts, X = log
+    return X[:, np.searchsorted(ts, t - 1e-9)]
+
+
+def test_ports_by_name_and_docstring_block():
+    api = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, time_period=1e-2, q_range=(1.0, 1e6))
+    ins = [api.get_input_port(i).get_name() for i in range(api.num_input_ports())]
+    outs = [api.get_output_port(i).get_name() for i in range(api.num_output_ports())]
+    block = AdvancedPIObserver.__doc__.split(".. pydrake_system::")[1]
+    doc_in = re.findall(r"- (\w+)", block.split("output_ports:")[0])
+    doc_out = re.findall(r"- (\w+)", block.split("output_ports:")[1].split("\n\n")[0])
+    assert ins == doc_in == ["observed_system_input", "observed_system_output"]
+    assert outs == doc_out
+    assert api.GetOutputPort("design_parameter").size() == 1
+    assert api.GetOutputPort("costs").size() == 3
+    assert api.get_estimated_state_output_port().size() == 2
+    assert api.get_estimated_disturbance_output_port().size() == 1
+    assert api.get_estimated_output_output_port().size() == 1
+    assert not api.HasAnyDirectFeedthrough(), "estimates depend on state only"
+    cont = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, adaptation_period=1e-2, q_range=(1.0, 1e6))
+    assert not cont.HasAnyDirectFeedthrough()
+    assert cont.num_continuous_states() == 3 * 3 + 3, "three members plus three cost integrals"
+    no_u = AdvancedPIObserver(A2, None, C2, N2, mu=1.0, time_period=1e-2, q_range=(1.0, 1e6))
+    assert no_u.num_input_ports() == 1 and no_u.get_observed_system_input_input_port() is None
+
+
+def test_fixed_q_is_the_discrete_pi_observer():
+    from drake_pio.systems.observers import make_pi_observer_from_q
+    q, T = 1e4, 1e-2
+    api = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, q_initial=q, q_range=(q, q), time_period=T)
+    b = DiagramBuilder()
+    ref = make_pi_observer_from_q(A2, B2, C2, N2, q, time_period=T, measurement_policy="trust")
+    b.AddSystem(api)
+    b.AddSystem(ref)
+    u = b.AddSystem(ConstantVectorSource([0.5]))
+    y = b.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold(
+        [0.0, 1.0, 2.0], np.array([[0.0, 0.4, -0.2]]))))
+    for o in (api, ref):
+        b.Connect(u.get_output_port(), o.get_observed_system_input_input_port())
+        b.Connect(y.get_output_port(), o.get_observed_system_output_input_port())
+    la = LogVectorOutput(api.get_estimated_disturbance_output_port(), b, T)
+    lr = LogVectorOutput(ref.get_estimated_disturbance_output_port(), b, T)
+    sim = run_simulation(b.Build(), SimulatorSettings(duration=1.5, integrator="runge_kutta3"))
+    da, dr = la.FindLog(sim.get_context()).data(), lr.FindLog(sim.get_context()).data()
+    assert np.abs(dr).max() > 0.1
+    np.testing.assert_allclose(da, dr, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("T", [1e-3, 0.0])
+def test_api_converges_and_q_rises_after_the_step(T):
+    api = AdvancedPIObserver(A2, B2, C2, N2, mu=1e12, q_initial=1.0, q_range=(1.0, 1e20),
+                             time_period=T, adaptation_period=1e-3)
+    logs, _ = _loop(api, duration=2.5)
+    q = logs["design_parameter"]
+    assert _at(q, 0.9)[0] == 1.0, "no disturbance, no error: q stays at its lower bound"
+    assert np.max(q[1][0][q[0] > 1.0]) >= 100.0, "q rises after the step"
+    assert _at(logs["estimated_disturbance"], 2.5)[0] == pytest.approx(1.0, abs=0.02)
+    # discrete: after the update at t_k the output is the prediction for t_k + T (as PIObserver).
+    # The literal cost lets q fall back to ~1e3 once the error is small, so the position error
+    # decays slowly (measured: ~1e-3 m at 2.5 s); the tolerance states that.
+    assert _at(logs["estimated_state"], 2.5)[0] == pytest.approx(0.5 * (1.5 + T) ** 2, abs=2e-3)
+
+
+def test_discrete_and_continuous_agree_at_fixed_q():
+    kw = dict(mu=1.0, q_initial=1e6, q_range=(1e6, 1e6), adaptation_period=1e-2)
+    ld, _ = _loop(AdvancedPIObserver(A2, B2, C2, N2, time_period=1e-3, **kw), duration=2.0,
+                  u_value=0.2)
+    lc, _ = _loop(AdvancedPIObserver(A2, B2, C2, N2, **kw), duration=2.0, u_value=0.2)
+    dd, dc = ld["estimated_disturbance"][1][0], lc["estimated_disturbance"][1][0]
+    assert abs(dd[-1] - 1.0) < 0.05 and abs(dc[-1] - 1.0) < 0.05
+    assert np.abs(dd - dc).max() < 0.05, "ZOH at 1 ms vs continuous: one-sample lag only"
+
+
+def test_discrete_and_continuous_adapt_alike():
+    kw = dict(mu=1e12, q_initial=1.0, q_range=(1.0, 1e12), adaptation_period=1e-3)
+    ld, _ = _loop(AdvancedPIObserver(A2, B2, C2, N2, time_period=1e-3, **kw), duration=2.0)
+    lc, _ = _loop(AdvancedPIObserver(A2, B2, C2, N2, **kw), duration=2.0)
+    qd, qc = ld["design_parameter"][1][0], lc["design_parameter"][1][0]
+    t = ld["design_parameter"][0]
+    late = t > 1.3
+    assert np.abs(np.log10(qd[late]) - np.log10(qc[late])).mean() <= 1.0, "within a decade"
+    assert qd.max() == qc.max() >= 1e4, "both rise as high after the step"
+    np.testing.assert_allclose(ld["estimated_disturbance"][1][0][-1],
+                               lc["estimated_disturbance"][1][0][-1], atol=0.03)
+
+
+def test_continuous_event_reseeds_the_bank():
+    api = AdvancedPIObserver(A2, B2, C2, N2, mu=1e8, q_initial=10.0, q_range=(1.0, 1e12),
+                             adaptation_period=1e-2)
+    ctx = api.CreateDefaultContext()
+    api.get_observed_system_input_input_port().FixValue(ctx, [0.0])
+    api.get_observed_system_output_input_port().FixValue(ctx, [1.0])
+    # members that disagree, and cost integrals that make the upper member (q_r = 100) best
+    x = np.array([0.0, 0.0, 0.0, 0.1, 0.2, 0.3, 0.9, 1.0, 1.1, 5.0, 3.0, 1e-9])
+    ctx.SetContinuousState(x)
+    state = ctx.Clone().get_mutable_state()
+    api._adapt(ctx, state)
+    new = state.get_continuous_state().get_vector().CopyToVector()
+    np.testing.assert_array_equal(new[:9], np.tile([0.9, 1.0, 1.1], 3))
+    np.testing.assert_array_equal(new[9:], 0.0)
+    disc = state.get_discrete_state().get_vector(0).CopyToVector()
+    assert api.q_values[int(disc[0])] == 100.0 and disc[5] == 1.0
+    np.testing.assert_allclose(disc[1:4], [1e8 * 5.0 / 1e-2 + 1.0, 1e8 * 3.0 / 1e-2 + 10.0,
+                                           1e8 * 1e-9 / 1e-2 + 100.0])
+    # main smallest: no switch, re-seeded from the main member
+    x2 = np.concatenate([x[:9], [5.0, 1e-9, 3.0]])
+    ctx.SetContinuousState(x2)
+    state2 = ctx.Clone().get_mutable_state()
+    api._adapt(ctx, state2)
+    new2 = state2.get_continuous_state().get_vector().CopyToVector()
+    np.testing.assert_array_equal(new2[:9], np.tile([0.1, 0.2, 0.3], 3))
+    assert api.q_values[int(state2.get_discrete_state().get_vector(0).GetAtIndex(0))] == 10.0
+
+
+def test_clamping_at_the_upper_bound():
+    # a huge mu makes every rise pay off: q must stop at the top of q_range, not beyond
+    api = AdvancedPIObserver(A2, B2, C2, N2, mu=1e30, q_initial=10.0, q_range=(10.0, 1e6),
+                             time_period=1e-3)
+    logs, _ = _loop(api, duration=1.5)
+    q = logs["design_parameter"][1][0]
+    assert q.max() == 1e6 and q.min() >= 10.0
+
+
+def test_non_finite_measurements_are_rejected_and_counted():
+    from pydrake.systems.framework import LeafSystem
+
+    class Dropout(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.y = self.DeclareVectorInputPort("y", 1)
+            self.DeclareVectorOutputPort("y_out", 1, self._calc)
+
+        def _calc(self, context, output):
+            t = context.get_time()
+            v = self.y.Eval(context)
+            output.SetFromVector(np.full(1, np.nan) if 1.5 <= t < 1.55 else v)
+
+    def wrap(b, port):
+        dz = b.AddSystem(Dropout())
+        b.Connect(port, dz.get_input_port())
+        return dz.get_output_port()
+
+    for T in (1e-2, 0.0):
+        api = AdvancedPIObserver(A2, B2, C2, N2, mu=1e8, q_range=(1.0, 1e12), time_period=T,
+                                 adaptation_period=1e-2)
+        logs, _ = _loop(api, duration=2.5, y_override=wrap, integrator="runge_kutta3"
+                        if T else "radau3")
+        rej = logs["rejected_measurements"][1][0]
+        assert rej[-1] == 5, f"T={T}: the 5 samples/events in [1.5, 1.55) are counted"
+        assert np.isfinite(logs["estimated_disturbance"][1]).all()
+        assert _at(logs["estimated_disturbance"], 2.5)[0] == pytest.approx(1.0, abs=0.05)
+
+
+def test_non_finite_known_input_is_a_fault():
+    api = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, q_range=(1.0, 1e4), time_period=1e-2)
+    ctx = api.CreateDefaultContext()
+    api.get_observed_system_input_input_port().FixValue(ctx, [np.inf])
+    api.get_observed_system_output_input_port().FixValue(ctx, [0.0])
+    with pytest.raises(NonFiniteError, match="api_observer: known input u is not finite at t = 0"):
+        api.EvalUniquePeriodicDiscreteUpdate(ctx)
+
+
+@pytest.mark.parametrize("kwargs, exc, match", [
+    (dict(), TypeError, "mu .* must be given"),
+    (dict(mu=1.0, beta=0.5), ValueError, r"beta must be in \(1, inf\]"),
+    (dict(mu=1.0, N=np.zeros((3, 1))), DimensionError, "N must have 2 rows"),
+    (dict(mu=1.0, initial_estimate=[0.0, 1.0]), DimensionError, "initial_estimate must have 3"),
+    (dict(mu=1.0, extra=1), TypeError, "unexpected keyword argument"),
+])
+def test_system_rejects_bad_construction(kwargs, exc, match):
+    args = dict(A=A2, B=B2, C=C2, N=N2, time_period=1e-2, q_range=(1.0, 1e4))
+    args.update(kwargs)
+    with pytest.raises(exc, match=match):
+        AdvancedPIObserver(args.pop("A"), args.pop("B"), args.pop("C"), args.pop("N"), **args)
+
+
+def test_set_initial_estimate():
+    for T in (1e-2, 0.0):
+        api = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, q_range=(1.0, 1e4), time_period=T,
+                                 adaptation_period=1e-2)
+        ctx = api.CreateDefaultContext()
+        api.set_initial_estimate(ctx, [1.0, 2.0, 3.0])
+        np.testing.assert_array_equal(api.get_estimated_state_output_port().Eval(ctx), [1.0, 2.0])
+        np.testing.assert_array_equal(api.get_estimated_disturbance_output_port().Eval(ctx), [3.0])
+        np.testing.assert_array_equal(api.get_estimated_output_output_port().Eval(ctx), [1.0])
+        assert api.get_design_parameter_output_port().Eval(ctx)[0] == 1.0
+        with pytest.raises(DimensionError, match="z0 must have 3 entries"):
+            api.set_initial_estimate(ctx, [1.0, 2.0])
+        with pytest.raises(ValueError, match="z0 must be finite"):
+            api.set_initial_estimate(ctx, [1.0, np.nan, 0.0])
+
+
+def test_gains_are_the_verified_riccati_gains():
+    api = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, q_range=(1.0, 1e8), time_period=1e-2)
+    assert len(api.gain_grid) == 9
+    g = pi_observer_gain(A2, C2, N2, 1e8)
+    np.testing.assert_allclose(api.gain_grid.gain(1e8).L, g.L, rtol=1e-9)
