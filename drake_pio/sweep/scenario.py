@@ -19,8 +19,6 @@ A sweep YAML (``diagrams/sweeps/*.yaml``) holds the same in a typed file (see
 :class:`SweepConfig`).
 """
 
-from __future__ import annotations
-
 import dataclasses
 import itertools
 import math

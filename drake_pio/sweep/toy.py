@@ -1,17 +1,15 @@
-"""Small jobs for demonstrating and testing sweeps: a toy Drake closed loop and fault injectors.
+"""A toy Drake closed loop for demonstrating and testing sweeps.
 
 :func:`toy_closed_loop` is a real, seeded Drake simulation built inside the worker (a Python
 LeafSystem plant, Drake primitives for the controller and the noise), used by the tests, the
-demo (``examples/sweep_demo.py``) and the speed-up measurement. The other jobs fail on
-purpose, each in one of the ways a sweep must survive. Importing this module registers the
+demo (``examples/sweep_demo.py``) and the speed-up measurement. Jobs that fail on purpose
+are in :mod:`drake_pio.sweep.faults`. Importing this module registers the
 scenario kind ``sweep_toy`` (the same loop with a figure and a claim), which the sweep and
 reproduce tests use; no file in ``diagrams/`` uses it.
 """
 
 from __future__ import annotations
 
-import os
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,7 +19,7 @@ from ..errors import NonFiniteError
 from ..scenarios.base import ScenarioResult, register_scenario, save_arrays
 from ..simulation import SimulatorSettings
 
-__all__ = ["ToyLoopConfig", "run_toy_scenario", "toy_claims", "toy_closed_loop", "always_fails", "calls_system_exit", "exits_worker",
+__all__ = ["ToyLoopConfig", "faulty", "run_toy_scenario", "toy_claims", "toy_closed_loop", "always_fails", "calls_system_exit", "exits_worker",
            "exits_worker_once", "returns_nan", "sleeps"]
 
 
@@ -168,44 +166,3 @@ def run_toy_scenario(config: ToyLoopConfig, out_dir: Path) -> ScenarioResult:
            "disturbance": config.disturbance, "k1": k1, "int_u2": float(x[2]),
            "int_e2": float(x[3]), "final_error": float(x[0] - 1.0), "steps": steps}
     return ScenarioResult(name="sweep_toy", metrics=[row], figures=[figure], data=data)
-
-
-# ---- fault injectors -------------------------------------------------------------------
-
-def always_fails(message: str = "this case fails on purpose") -> None:
-    """Raise ``ValueError(message)``."""
-    raise ValueError(message)
-
-
-def calls_system_exit(code: int = 1) -> None:
-    """Raise ``SystemExit`` as a failing ``DRAKE_DEMAND`` does."""
-    raise SystemExit(code)
-
-
-def returns_nan(value: float = 1.0) -> dict:
-    """Return a result with a NaN in it."""
-    return {"ok": value, "bad": [0.0, float("nan")]}
-
-
-def sleeps(seconds: float = 0.1, value: int = 0) -> int:
-    """Sleep, then return ``value`` (for interruption and time-limit tests)."""
-    time.sleep(seconds)
-    return value
-
-
-def exits_worker(code: int = 3) -> None:
-    """Kill the worker process at once (``os._exit``): a stand-in for a segfault."""
-    os._exit(code)
-
-
-def exits_worker_once(marker: str, value: int = 0) -> int:
-    """Kill the worker the first time (creating ``marker``), return ``value`` when re-run.
-
-    Models a transient worker death; the job is idempotent, as dask's re-runs require.
-    """
-    path = Path(marker)
-    if not path.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(str(os.getpid()))
-        os._exit(4)
-    return value
