@@ -243,18 +243,25 @@ def test_bank_redo_matches_brute_force_and_reseeds(M):
     assert s[L["redos"]][0] >= moves
 
 
-def test_bank_rejects_non_finite_samples():
-    bank, obs, lat, p = _bank(M=2, mu=1e9)
+@pytest.mark.parametrize("M", [1, 2])
+def test_bank_rejects_non_finite_samples(M):
+    bank, obs, lat, p = _bank(M=M, mu=1e9, q_initial=1e4)
     us, ys = _signals(40, p.time_period)
     L = bank.layout()
     s = bank.initial_state()
+    ks = []
     for k in range(40):
         y = ys[k].copy()
-        if k in (5, 6, 7, 30):
+        if k in (1, 2, 3, 4, 30):
             y[:] = np.nan
         bank.step(s, us[k], y)
+        ks.append(int(s[L["k"]][0]))
         assert np.isfinite(s).all()
-    assert s[L["rejected"]][0] == 4
+    assert s[L["rejected"]][0] == 5
+    # q_initial = 1e4 falls to 1 at once when the samples are there (the error is ~0);
+    # with samples 1-4 missing there is no evidence about q up to sample 5: q is held
+    assert ks[:6] == [4] * 6, ks
+    assert ks[-1] != 4 or ks[8] != 4, "q adapts again once samples return"
 
 
 # ============================================================================ the Drake system

@@ -440,19 +440,30 @@ class DiscreteAPIBank:
         T, h, mu = params.time_period, params.adaptation_period, params.mu
         q = lattice.values
         self._cost = lambda sq, k: api_cost(T * sq, h, q[k], mu, **kw)
-        self._sl = self.layout()
+        self._sl = L = self.layout()
+        # M = 1 fast path: per lattice point its triple, the penalty terms of the triple,
+        # and the flat step matrix whose rows are [z_l; z_m; z_r; yhat_l; yhat_m; yhat_r].
+        self._c1 = mu * T / h
+        pen = np.atleast_1d(api_cost(np.zeros(q.size), h, q, mu, **kw))
+        self._tri = [lattice.triple_of(k) for k in range(len(lattice))]
+        self._pen = [pen[list(t)] for t in self._tri]
+        self._G2 = [np.vstack([self.G[list(t), :nz].reshape(3 * nz, K),
+                               self.G[list(t), nz:].reshape(3 * m, K)]) for t in self._tri]
+        self._i = {name: (L[name].start, L[name].stop) for name in L if name != "size"}
 
     # -- layout ------------------------------------------------------------------------------
     def layout(self) -> dict[str, slice]:
-        """Slices of the flat state: ``z_start`` (n_z), ``bank`` (3 n_z: l, m, r), ``yhat``
-        (3 m), ``sq`` (3: Σ e^T e in the step), ``j`` (samples into the step), ``valid``
-        (finite samples in the step), ``k`` (main index), ``costs`` (3), ``rejected`` (count
-        of non-finite y samples), ``redos`` (count of redone steps), ``u_buf`` (M p),
-        ``y_buf`` (M m), ``v_buf`` (M: 1 when the buffered y was finite)."""
+        """Slices of the flat state: ``z_start`` (n_z), ``u_buf`` (M p), ``y_buf`` (M m),
+        ``bank`` (3 n_z: l, m, r), ``yhat`` (3 m), ``sq`` (3: Σ e^T e in the step), ``j``
+        (samples into the step), ``valid`` (finite samples in the step), ``k`` (main index),
+        ``costs`` (3), ``rejected`` (count of non-finite y samples), ``redos`` (count of
+        redone steps), ``v_buf`` (M: 1 when the buffered y was finite)."""
         nz, p, m, M = self.nz, self.p, self.m, self.M
-        sizes = [("z_start", nz), ("bank", 3 * nz), ("yhat", 3 * m), ("sq", 3), ("j", 1),
-                 ("valid", 1), ("k", 1), ("costs", 3), ("rejected", 1), ("redos", 1),
-                 ("u_buf", M * p), ("y_buf", M * m), ("v_buf", M)]
+        # z_start, u_buf, y_buf adjacent: for M = 1 they are the operand [z; u; y] of one
+        # matmul, and bank, yhat adjacent are its result (no copies per sample).
+        sizes = [("z_start", nz), ("u_buf", M * p), ("y_buf", M * m), ("bank", 3 * nz),
+                 ("yhat", 3 * m), ("sq", 3), ("j", 1), ("valid", 1), ("k", 1), ("costs", 3),
+                 ("rejected", 1), ("redos", 1), ("v_buf", M)]
         out, i = {}, 0
         for name, s in sizes:
             out[name] = slice(i, i + s)
@@ -500,6 +511,43 @@ class DiscreteAPIBank:
 
         ``u`` must be finite (the caller checks); ``y`` may hold non-finite entries.
         """
+        if self.M == 1:
+            self._step1(s, u, y)
+        else:
+            self._step(s, u, y)
+
+    def _step1(self, s: np.ndarray, u: np.ndarray, y: np.ndarray) -> None:
+        """``M = 1``, finite samples: the same arithmetic as :meth:`_step`, without copies."""
+        i = self._i
+        # NaN and inf propagate through a sum: one scalar test (an overflow to inf of a
+        # finite sample would be rejected too, conservatively).
+        started = s[i["j"][0]] > 0
+        if not math.isfinite(y.sum()) or (started and s[i["v_buf"][0]] == 0.0):
+            return self._step(s, u, y)
+        k = int(s[i["k"][0]])
+        zs0, zs1 = i["z_start"]
+        if started:
+            y0, y1 = i["yhat"]
+            e = s[y0:y1].reshape(3, self.m) - y
+            sq = np.einsum("ij,ij->i", e, e)
+            J = self._c1 * sq + self._pen[k]
+            b = int(J.argmin())
+            if J[1] <= J[b]:
+                b0 = i["bank"][0] + self.nz
+                s[zs0:zs1] = s[b0:b0 + self.nz]
+                s[i["costs"][0]:i["costs"][1]] = J
+            else:
+                s[i["sq"][0]:i["sq"][1]] = sq
+                s[i["valid"][0]] = 1.0
+                self._close_step(s, y, True)
+                k = int(s[i["k"][0]])
+        s[zs1:zs1 + self.p] = u
+        s[zs1 + self.p:zs1 + self.p + self.m] = y
+        s[i["v_buf"][0]] = 1.0
+        s[i["bank"][0]:i["yhat"][1]] = self._G2[k] @ s[zs0:i["y_buf"][1]]
+        s[i["j"][0]] = 1.0
+
+    def _step(self, s: np.ndarray, u: np.ndarray, y: np.ndarray) -> None:
         L, nz, m = self._sl, self.nz, self.m
         ok = bool(np.isfinite(y).all())
         if not ok:
@@ -576,8 +624,9 @@ class DiscreteAPIBank:
         k = int(s[L["k"]][0])
         tri = self.lattice.triple_of(k)
         bank = s[L["bank"]].reshape(3, nz)
-        if s[L["valid"]][0] == 0:
-            # every sample of the step was rejected: no evidence, no adaptation
+        if s[L["valid"]][0] == 0 or not s[L["v_buf"]].any():
+            # no finite cost sample, or no corrected advance (the members then ran the same
+            # open-loop prediction): no evidence about q, no adaptation
             self.seed(s, bank[1].copy())
             return
         sq = s[L["sq"]]

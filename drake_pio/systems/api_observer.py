@@ -6,6 +6,8 @@ arithmetic) lives in :mod:`drake_pio.design.api`; this module wires it into a ``
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
@@ -70,8 +72,10 @@ class AdvancedPIObserver(LeafSystem):
     the correction ``L (y - C_e z)`` is skipped (the members follow the model's prediction),
     the sample adds nothing to the costs, and it is counted in the output
     ``rejected_measurements`` (discrete: samples; continuous: adaptation events at which
-    ``y`` was non-finite — a derivative evaluation cannot count).  A step whose samples
-    were all rejected does not adapt q.  A non-finite known input ``u`` is a fault:
+    ``y`` was non-finite — a derivative evaluation cannot count).  A step without evidence
+    about q does not adapt it: discrete, when no cost sample or no corrected advance of the
+    step was finite (the members then ran the same prediction); continuous, when ``y`` is
+    non-finite at the event.  A non-finite known input ``u`` is a fault:
     :class:`~drake_pio.errors.NonFiniteError`.
 
     .. pydrake_system::
@@ -248,12 +252,12 @@ class AdvancedPIObserver(LeafSystem):
     def _discrete_update(self, context, discrete_state):
         u = self._u(context)
         y = self._y_port.Eval(context)
-        if not np.isfinite(u).all():
+        if not math.isfinite(u.sum()):
             raise NonFiniteError(f"{self.get_name()}: known input u is not finite at "
                                  f"t = {context.get_time():g}: {u}")
         s = discrete_state.get_mutable_vector(self._state_index).get_mutable_value()
         self._bank.step(s, u, y)
-        if not np.isfinite(s).all():
+        if not math.isfinite(s.sum()):      # NaN and inf propagate through the sum
             raise NonFiniteError(f"{self.get_name()}: state became non-finite at "
                                  f"t = {context.get_time():g} (q_m = {self._q_main(s):g})")
 
@@ -353,7 +357,12 @@ class AdvancedPIObserver(LeafSystem):
         k = int(d[0])
         y = self._y_port.Eval(context)
         if not np.isfinite(y).all():
+            # no evidence about q: count, keep q_m, re-seed from the main member
             d[4] += 1.0
+            newx = np.concatenate([np.tile(x[nz:2 * nz], 3), np.zeros(3)])
+            state.get_mutable_continuous_state().get_mutable_vector().SetFromVector(newx)
+            state.get_mutable_discrete_state(self._disc_index).SetFromVector(d)
+            return
         integrals = x[3 * nz:]
         tri = self._lattice.triple_of(k)
         # at a bound two members share an index: the main's values win
