@@ -43,6 +43,7 @@ import datetime
 import hashlib
 import html
 import os
+import re
 import subprocess
 import sys
 import time
@@ -166,11 +167,11 @@ def _reproduce_case(scenario: str, overrides: dict, out_dir: str, scenario_sha: 
 def verdict_class(verdict: str) -> str:
     """``"pass"``, ``"fail"``, ``"partial"`` or ``"other"`` from a verdict's wording."""
     v = str(verdict).lower()
-    if "not" in v or "fail" in v or "contradict" in v or "does not" in v:
+    if re.search(r"\b(not|no|fails?|failed|contradicted|refuted)\b", v):
         return "fail"
-    if "part" in v or "mixed" in v or "qualitative" in v:
+    if re.search(r"\b(part\w*|mixed|qualitative\w*)\b", v):
         return "partial"
-    if "reproduc" in v or "holds" in v or "confirm" in v or v in ("pass", "ok", "yes"):
+    if re.search(r"\b(reproduced|holds|confirmed|pass|ok|yes)\b", v):
         return "pass"
     return "other"
 

@@ -101,7 +101,10 @@ def parse_axis(spec: str) -> tuple[str, list]:
 
 def _format_value(v) -> str:
     if isinstance(v, float):
-        return format(v, ".12g")
+        for digits in range(6, 18):     # the shortest form that reads back exactly
+            text = format(v, f".{digits}g")
+            if float(text) == v:
+                return text
     if isinstance(v, bool):
         return "true" if v else "false"
     return str(v)

@@ -1,0 +1,102 @@
+"""drake-pio reproduce: every scenario of a folder through the sweep, and the report page."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import pytest
+
+from drake_pio import reproduce as rp
+from drake_pio.sweep import SerialExecutor
+from drake_pio.sweep.scenario import scenario_claims
+
+
+def _write(folder: Path, name: str, text: str) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    p = folder / name
+    p.write_text(text)
+    return p
+
+
+TOY = "kind: sweep_toy\npole: {pole}\ndisturbance: {d}\nsimulator:\n  duration: {T}\n  integrator: runge_kutta3\n"
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory):
+    root = tmp_path_factory.mktemp("reproduce")
+    diagrams = root / "diagrams"
+    _write(diagrams, "toy_step.yaml", TOY.format(pole=3.0, d=1.5, T=3.0))
+    _write(diagrams, "toy_free.yaml", TOY.format(pole=3.0, d=0.0, T=0.3))
+    _write(diagrams, "unknown_kind.yaml", "kind: no_such_scenario\n")
+    res = rp.reproduce(root / "out", diagrams=diagrams, executor=SerialExecutor(), progress=False)
+    return root, res
+
+
+def test_every_scenario_runs_and_failures_are_reported(reproduced):
+    root, res = reproduced
+    assert [r["id"] for r in res.records] == ["toy_free", "toy_step", "unknown_kind"]
+    assert [r["id"] for r in res.failed] == ["unknown_kind"]
+    assert "unknown kind 'no_such_scenario'" in res.failed[0]["error"]
+    assert (root / "out" / "toy_step" / "toy_response.png").is_file(), "figures in one folder"
+
+
+def test_claims_measured_with_verdicts(reproduced):
+    _, res = reproduced
+    by = {c["scenario"]: c for c in res.claims}
+    assert by["toy_step"]["verdict"] == "reproduced", by["toy_step"]["measured"]
+    assert by["toy_free"]["verdict"] == "not reproduced", "0.3 s is too short to settle: said so"
+
+
+def test_report_shows_figures_beside_claims(reproduced):
+    root, res = reproduced
+    md = res.report_md.read_text()
+    assert "![toy_response](toy_step/toy_response.png)" in md
+    fig_at = md.index("![toy_response](toy_step/toy_response.png)")
+    claim_at = md.index("✅ **reproduced** — *P-type state feedback", fig_at)
+    assert claim_at - fig_at < 200, "the claim follows its figure"
+    assert "\\|e(T)\\|" in md, "pipes in cells are escaped in Markdown tables"
+    assert "**Failed**: `ValueError`" in md
+    page = res.report_html.read_text()
+    assert "<img src='toy_step/toy_response.png'" in page
+    assert "class='claim fail'" in page and "class='claim pass'" in page
+    assert "2/3 scenarios ran; claims: 1 reproduced, 0 partly, 1 not reproduced" in md
+
+
+def test_resume_keeps_finished_scenarios(reproduced, tmp_path):
+    root, res = reproduced
+    again = rp.reproduce(root / "out", diagrams=root / "diagrams", executor=SerialExecutor(),
+                         progress=False, resume=True, only=["toy_step", "toy_free"])
+    assert [r["finished"] for r in again.records] == [r["finished"] for r in res.records[:2]]
+    with pytest.raises(ValueError, match=r"no scenario \['nope'\]"):
+        rp.reproduce(tmp_path, diagrams=root / "diagrams", only=["nope"], progress=False)
+
+
+@pytest.mark.parametrize("verdict, cls", [
+    ("reproduced", "pass"), ("not reproduced", "fail"), ("partly reproduced", "partial"),
+    ("does not hold", "fail"), ("holds", "pass"), ("see notes", "other")])
+def test_verdict_class(verdict, cls):
+    assert rp.verdict_class(verdict) == cls
+
+
+def test_claims_must_have_the_protocol_keys(monkeypatch):
+    from drake_pio.scenarios import base
+    from drake_pio.scenarios.base import ScenarioResult
+    from drake_pio.sweep import toy
+
+    reg = base.discover()["sweep_toy"]
+    monkeypatch.setitem(base._REGISTRY, "sweep_toy",
+                        base._Registration("sweep_toy", reg.config_type, reg.run,
+                                           lambda result: [{"claim": "x", "verdict": "holds"}],
+                                           reg.summary))
+    with pytest.raises(TypeError, match=r"claims\(result\)\[0\] must be a dict with keys claim, "
+                                        r"measured, verdict"):
+        scenario_claims("sweep_toy", ScenarioResult(name="t"))
+    del toy
+
+
+def test_cli_arguments():
+    parser = argparse.ArgumentParser()
+    rp.add_arguments(parser)
+    args = parser.parse_args(["--out", "x", "--workers", "0"])
+    assert rp.run_from_args(args) == 2
