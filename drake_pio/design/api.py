@@ -449,7 +449,12 @@ class DiscreteAPIBank:
         self._pen = [pen[list(t)] for t in self._tri]
         self._G2 = [np.vstack([self.G[list(t), :nz].reshape(3 * nz, K),
                                self.G[list(t), nz:].reshape(3 * m, K)]) for t in self._tri]
-        self._i = {name: (L[name].start, L[name].stop) for name in L if name != "size"}
+        self._ix_j, self._ix_v, self._ix_k = L["j"].start, L["v_buf"].start, L["k"].start
+        self._ix_zs0, self._ix_zs1 = L["z_start"].start, L["z_start"].stop
+        self._ix_yb0, self._ix_yb1 = L["y_buf"].start, L["y_buf"].stop
+        self._ix_b0, self._ix_main = L["bank"].start, L["bank"].start + nz
+        self._ix_yh0, self._ix_yh1 = L["yhat"].start, L["yhat"].stop
+        self._ix_c0, self._ix_sq, self._ix_valid = L["costs"].start, L["sq"].start, L["valid"].start
 
     # -- layout ------------------------------------------------------------------------------
     def layout(self) -> dict[str, slice]:
@@ -518,34 +523,53 @@ class DiscreteAPIBank:
 
     def _step1(self, s: np.ndarray, u: np.ndarray, y: np.ndarray) -> None:
         """``M = 1``, finite samples: the same arithmetic as :meth:`_step`, without copies."""
-        i = self._i
+        jx, vx = self._ix_j, self._ix_v
+        started = s[jx] > 0.0
         # NaN and inf propagate through a sum: one scalar test (an overflow to inf of a
         # finite sample would be rejected too, conservatively).
-        started = s[i["j"][0]] > 0
-        if not math.isfinite(y.sum()) or (started and s[i["v_buf"][0]] == 0.0):
+        if not math.isfinite(y.sum()) or (started and s[vx] == 0.0):
             return self._step(s, u, y)
-        k = int(s[i["k"][0]])
-        zs0, zs1 = i["z_start"]
+        kx = self._ix_k
+        k = int(s[kx])
+        zs0, zs1, nz = self._ix_zs0, self._ix_zs1, self.nz
         if started:
-            y0, y1 = i["yhat"]
-            e = s[y0:y1].reshape(3, self.m) - y
+            e = s[self._ix_yh0:self._ix_yh1].reshape(3, self.m) - y
             sq = np.einsum("ij,ij->i", e, e)
             J = self._c1 * sq + self._pen[k]
-            b = int(J.argmin())
+            b = J.argmin()
             if J[1] <= J[b]:
-                b0 = i["bank"][0] + self.nz
-                s[zs0:zs1] = s[b0:b0 + self.nz]
-                s[i["costs"][0]:i["costs"][1]] = J
+                s[zs0:zs1] = s[self._ix_main:self._ix_main + nz]
+                s[self._ix_c0:self._ix_c0 + 3] = J
             else:
-                s[i["sq"][0]:i["sq"][1]] = sq
-                s[i["valid"][0]] = 1.0
-                self._close_step(s, y, True)
-                k = int(s[i["k"][0]])
-        s[zs1:zs1 + self.p] = u
-        s[zs1 + self.p:zs1 + self.p + self.m] = y
-        s[i["v_buf"][0]] = 1.0
-        s[i["bank"][0]:i["yhat"][1]] = self._G2[k] @ s[zs0:i["y_buf"][1]]
-        s[i["j"][0]] = 1.0
+                k = self._redo1(s, k, y, sq)
+        s[zs1:self._ix_yb0] = u
+        s[self._ix_yb0:self._ix_yb1] = y
+        s[vx] = 1.0
+        s[self._ix_b0:self._ix_yh1] = self._G2[k] @ s[zs0:self._ix_yb1]
+        s[jx] = 1.0
+
+    def _redo1(self, s, k, y, sq) -> int:
+        """``M = 1`` redo: one matmul ``G_k [z_start; u; y]`` per newly needed lattice point."""
+        nz, b0 = self.nz, self._ix_b0
+        tri = self._tri[k]
+        w = s[self._ix_zs0:self._ix_yb1]            # the step's start and its inputs
+        finals = {tri[j]: s[b0 + j * nz:b0 + (j + 1) * nz] for j in (0, 2, 1)}
+        known = {tri[j]: float(sq[j]) for j in (0, 2, 1)}
+        G, c1, pen = self.G, self._c1, self._pen
+
+        def cost_of(kk):
+            if kk not in known:
+                r = G[kk] @ w
+                e = y - r[nz:]
+                known[kk], finals[kk] = float(e @ e), r[:nz]
+            return c1 * known[kk] + pen[kk][1]
+
+        sel = select_design_parameter(k, cost_of, self.lattice.triple_of, len(self.lattice))
+        s[self._ix_zs0:self._ix_zs1] = finals[sel.index]
+        s[self._ix_c0:self._ix_c0 + 3] = sel.costs
+        s[self._sl["redos"].start] += sel.evaluations - 1
+        s[self._ix_k] = sel.index
+        return sel.index
 
     def _step(self, s: np.ndarray, u: np.ndarray, y: np.ndarray) -> None:
         L, nz, m = self._sl, self.nz, self.m

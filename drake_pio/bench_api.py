@@ -1,0 +1,321 @@
+"""Benchmarks and measurements of the API-Observer (``drake-pio bench`` discovers :func:`bench_rows`).
+
+* :func:`bench_rows` — the discrete :class:`~drake_pio.systems.api_observer.AdvancedPIObserver`
+  per sample, inside a Drake ``Simulator``, against a plain numpy loop doing the same
+  arithmetic, on a 21-state extended model (a 10-mass spring chain, 20 states, with one
+  unknown force: the size of the thesis's beam, §2.5.1).
+* :func:`criterion_comparison` — the literal cost (2.41) against the log-q criterion and
+  fixed-q PI-Observers on a small linear plant (two masses, pulsed unknown force, noise):
+  ``python -m drake_pio.bench_api`` prints both tables.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .design.api import DiscreteAPIBank, q_lattice, select_design_parameter, \
+    validate_api_parameters
+from .design.discrete import discretize_observer, zoh
+from .design.extended import extended_model
+from .design.riccati import ObserverGainGrid
+
+
+# ------------------------------------------------------------------------------ plants
+def spring_chain_model(masses: int = 10, stiffness: float = 1e4, mass: float = 0.1,
+                       damping_ratio: float = 1e-3, outputs=(0, None)):
+    """A linear chain of point masses fixed at one end (states: positions, then velocities).
+
+    Known force on the first mass, unknown force on the last; ``y`` = the positions
+    ``outputs`` (default the first and the last).  Returns ``(A, B, C, N)``.
+    ``D = damping_ratio K`` (stiffness-proportional, as the beam's).
+    """
+    n = masses
+    K = np.zeros((n, n))
+    for i in range(n):
+        K[i, i] = 2 * stiffness if i < n - 1 else stiffness
+        if i > 0:
+            K[i, i - 1] = K[i - 1, i] = -stiffness
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-K / mass, -damping_ratio * K / mass]])
+    B = np.zeros((2 * n, 1))
+    B[n, 0] = 1.0 / mass
+    N = np.zeros((2 * n, 1))
+    N[2 * n - 1, 0] = 1.0 / mass
+    idx = [n - 1 if o is None else o for o in outputs]
+    C = np.zeros((len(idx), 2 * n))
+    for r, i in enumerate(idx):
+        C[r, i] = 1.0
+    return A, B, C, N
+
+
+def _sampled_plant(A, B, C, N, T, steps, u_of_t, d_of_t, noise_std, seed, substeps=10):
+    """Plant outputs at the samples ``t_k = k T``: ZOH integration with ``substeps`` per sample."""
+    rng = np.random.default_rng(seed)
+    dt = T / substeps
+    Phi, Gam = zoh(A, np.hstack([B, N]), dt)
+    x = np.zeros(A.shape[0])
+    U = np.empty((steps, B.shape[1]))
+    Y = np.empty((steps, C.shape[0]))
+    D = np.empty(steps + 1)
+    for k in range(steps):
+        t = k * T
+        U[k] = u_of_t(t)
+        D[k] = d_of_t(t)
+        Y[k] = C @ x
+        for j in range(substeps):
+            tj = t + j * dt
+            x = Phi @ x + Gam @ np.concatenate([U[k], [d_of_t(tj + 0.5 * dt)]])
+    D[steps] = d_of_t(steps * T)
+    Y = Y + rng.standard_normal(Y.shape) * np.asarray(noise_std)
+    return U, Y, D
+
+
+# ------------------------------------------------------------------------------ benchmark
+def _reference_loop(bank: DiscreteAPIBank, U, Y, z0):
+    """A plain numpy loop doing the discrete API-Observer's arithmetic (M = 1, finite samples).
+
+    Per sample: the three costs from the stored predictions, the rule (redo from the step's
+    start when the main one is not the smallest), and one matmul advancing the bank.
+    """
+    lat = bank.lattice
+    nz, p, m = bank.nz, bank.p, bank.m
+    G2, pen, c1, G = bank._G2, bank._pen, bank._c1, bank.G
+    values = lat.values
+    cost_scale = bank.params.mu * bank.params.time_period / bank.params.adaptation_period
+    k = lat.initial_index
+    w = np.empty(nz + p + m)
+    w[:nz] = z0
+    out = None
+    ks = np.empty(len(U), dtype=int)
+    for i in range(len(U)):
+        u, y = U[i], Y[i]
+        if out is not None:
+            e = out[3 * nz:].reshape(3, m) - y
+            sq = np.einsum("ij,ij->i", e, e)
+            J = c1 * sq + pen[k]
+            b = int(J.argmin())
+            if J[1] <= J[b]:
+                w[:nz] = out[nz:2 * nz]
+            else:
+                tri = lat.triple_of(k)
+                finals = {tri[j]: out[j * nz:(j + 1) * nz] for j in (0, 2, 1)}
+                known = {tri[j]: float(sq[j]) for j in (0, 2, 1)}
+
+                def cost_of(kk):
+                    if kk not in known:
+                        r = G[kk] @ w
+                        ee = y - r[nz:]
+                        known[kk], finals[kk] = float(ee @ ee), r[:nz]
+                    return cost_scale * known[kk] + (pen[kk][1])
+                sel = select_design_parameter(k, cost_of, lat.triple_of, len(lat))
+                k = sel.index
+                w[:nz] = finals[k]
+        w[nz:nz + p] = u
+        w[nz + p:] = y
+        out = G2[k] @ w
+        ks[i] = k
+    del values
+    return ks, out[nz:2 * nz].copy()
+
+
+def _drake_simulator(api, U, Y, T):
+    """A Simulator of ``api`` fed with the samples ``U, Y`` (ZOH trajectory sources)."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+    b = DiagramBuilder()
+    b.AddSystem(api)
+    # breaks half a sample early: the sample at t_k is read at the event k T, float noise aside
+    t = (np.arange(len(U) + 1) - 0.5) * T
+    t[0] = 0.0
+    us = b.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
+        t, np.vstack([U, U[-1:]]).T)))
+    ys = b.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
+        t, np.vstack([Y, Y[-1:]]).T)))
+    b.Connect(us.get_output_port(), api.get_observed_system_input_input_port())
+    b.Connect(ys.get_output_port(), api.get_observed_system_output_input_port())
+    return Simulator(b.Build())
+
+
+def _drake_run(sim, samples, T):
+    """Run from the default state; return the wall time of ``samples`` updates."""
+    ctx = sim.get_mutable_context()
+    ctx.SetTime(0.0)
+    sim.get_system().SetDefaultContext(ctx)
+    sim.Initialize()
+    t0 = time.perf_counter()
+    sim.AdvanceTo((samples - 0.5) * T)
+    return time.perf_counter() - t0
+
+
+def bench_rows(samples: int = 2000, repeats: int = 5) -> list[dict]:
+    """Per-sample cost of the discrete API-Observer on a 21-state extended model.
+
+    Rows: the Drake system vs the plain numpy loop (target ≤ 2x), the library's numpy
+    engine alone vs the same loop, and the one-off gain-grid design.
+    """
+    from .systems.api_observer import AdvancedPIObserver
+    A, B, C, N = spring_chain_model()
+    T = 1e-3
+    period = 0.05
+
+    def u_of_t(t):
+        return np.array([2.0 * math.sin(2 * math.pi * 10.0 * t)])
+
+    def d_of_t(t):
+        ph = (t % period) / period
+        return 20.0 * math.sin(math.pi * ph / 0.2) if ph < 0.2 else 0.0
+
+    U, Y, _ = _sampled_plant(A, B, C, N, T, samples, u_of_t, d_of_t, noise_std=[1e-6, 1e-6],
+                             seed=1)
+    t0 = time.perf_counter()
+    api = AdvancedPIObserver(A, B, C, N, mu=1e12, q_initial=1e10, time_period=T)
+    t_build = time.perf_counter() - t0
+    z0 = np.zeros(21)
+    drake_t, ref_t, eng_t = [], [], []
+    sim = _drake_simulator(api, U, Y, T)
+    for _ in range(repeats):
+        drake_t.append(_drake_run(sim, samples, T) / samples)
+        t0 = time.perf_counter()
+        ks, z_ref = _reference_loop(api._bank, U, Y, z0)
+        ref_t.append((time.perf_counter() - t0) / samples)
+        s = api._bank.initial_state(z0)
+        t0 = time.perf_counter()
+        for i in range(samples):
+            api._bank.step(s, U[i], Y[i])
+        eng_t.append((time.perf_counter() - t0) / samples)
+    ctx = api.GetMyContextFromRoot(sim.get_context())
+    z_drake = np.concatenate([api.get_estimated_state_output_port().Eval(ctx),
+                              api.get_estimated_disturbance_output_port().Eval(ctx)])
+    agree = float(np.abs(z_drake - z_ref).max() / max(np.abs(z_ref).max(), 1e-300))
+    q_path = api.q_values[ks]
+    d, r, e = (float(np.median(x)) * 1e6 for x in (drake_t, ref_t, eng_t))
+    return [
+        dict(name="api_observer discrete, per sample (21 states, Drake Simulator)", value=d,
+             unit="us", reference=r, ratio=d / r, target="<= 2x numpy loop"),
+        dict(name="api_observer discrete bank engine alone (numpy, no Drake)", value=e,
+             unit="us", reference=r, ratio=e / r, target="~1x"),
+        dict(name="api_observer Drake vs numpy loop, estimate relative difference",
+             value=agree, unit="-", reference=None, ratio=None, target="<= 1e-9"),
+        dict(name=f"api_observer q range visited ({len(api.q_values)} lattice points)",
+             value=float(np.log10(q_path.max()) - np.log10(q_path.min())), unit="decades",
+             reference=None, ratio=None, target="informative"),
+        dict(name="api_observer gain grid build (31 Riccati solves + ZOH, 21 states)",
+             value=t_build, unit="s", reference=None, ratio=None, target="one-off"),
+    ]
+
+
+# ------------------------------------------------------------------------------ criteria
+def _fixed_run(model, L, T, U, Y, z0):
+    obs = discretize_observer(model, L, T)
+    z = z0.copy()
+    Z = np.empty((len(U), z.size))
+    for k in range(len(U)):
+        z = obs.A_d @ z + obs.B_d @ U[k] + obs.L_d @ Y[k]
+        Z[k] = z
+    return Z
+
+
+def _api_run(model, grid, lattice, params, U, Y, z0):
+    obs = [discretize_observer(model, g.L, params.time_period) for g in grid.gains]
+    idx = [grid.index_of(q) for q in lattice.values]
+    bank = DiscreteAPIBank(model, [obs[i] for i in idx], lattice, params)
+    L = bank.layout()
+    s = bank.initial_state(z0)
+    nz = bank.nz
+    Z = np.empty((len(U), nz))
+    Q = np.empty(len(U))
+    for k in range(len(U)):
+        bank.step(s, U[k], Y[k])
+        Z[k] = s[L["bank"]][nz:2 * nz]
+        Q[k] = lattice.values[int(s[L["k"]][0])]
+    return Z, Q
+
+
+def criterion_comparison(*, duration: float = 3.0, T: float = 1e-3, seed: int = 0,
+                         noise_fraction: float = 0.005) -> list[dict]:
+    """The literal cost (2.41) vs the log-q criterion vs fixed q, on a pulsed unknown input.
+
+    Plant: two masses (1 kg, springs 100 N/m, stiffness-proportional damping 1e-3), known
+    force ``u = sin(2π 3 t)`` N on mass 1, unknown force on mass 2: half-sine pulses of
+    20 N and 30 ms every 0.5 s (a contact-like input), both positions measured, sampled at
+    ``T``.  Noise: ``noise_fraction`` of each channel's peak (0 for the noise-free case).
+    ``μ = 1/σ²`` with σ the noise level of the noisy case (the tolerance in the noise-free
+    case).  Metrics: RMS of the force error within 60 ms of a pulse onset ("pulse"), and
+    between pulses ("quiet"), and the median ``log10 q`` in each.
+    """
+    A, B, C, N = spring_chain_model(masses=2, stiffness=100.0, mass=1.0, outputs=(0, 1))
+    model = extended_model(A, B, C, N)
+    steps = int(round(duration / T))
+    period, width, amp = 0.5, 0.03, 20.0
+
+    def u_of_t(t):
+        return np.array([math.sin(2 * math.pi * 3.0 * t)])
+
+    def d_of_t(t):
+        ph = (t % period)
+        return amp * math.sin(math.pi * ph / width) if ph < width else 0.0
+
+    _, Y0, _ = _sampled_plant(A, B, C, N, T, steps, u_of_t, d_of_t, 0.0, seed)
+    sigma = noise_fraction * np.abs(Y0).max(axis=0)
+    mu = 1.0 / float(np.mean(sigma ** 2))
+    t_next = (np.arange(steps) + 1) * T               # the estimate after sample k is for t_{k+1}
+    phase = t_next % period
+    pulse = phase < width + 0.03
+    quiet = ~pulse
+    rows = []
+    lattice = q_lattice(1.0, 0.1, 10.0, (1.0, 1e16))
+    grid = ObserverGainGrid(A, C, N, lattice.values)
+    z0 = np.zeros(model.n + model.r)
+    for case, noise in (("noise-free", 0.0), ("noisy", sigma)):
+        U, Y, D = _sampled_plant(A, B, C, N, T, steps, u_of_t, d_of_t, noise, seed)
+        d_true = D[1:]
+
+        def row(label, Z, Q=None):
+            err = Z[:, model.n] - d_true
+            r = {"observer": label, "case": case,
+                 "rms_pulse [N]": float(np.sqrt(np.mean(err[pulse] ** 2))),
+                 "rms_quiet [N]": float(np.sqrt(np.mean(err[quiet] ** 2))),
+                 "rms_all [N]": float(np.sqrt(np.mean(err ** 2)))}
+            if Q is not None:
+                r["log10 q pulse"] = float(np.median(np.log10(Q[pulse])))
+                r["log10 q quiet"] = float(np.median(np.log10(Q[quiet])))
+            else:
+                r["log10 q pulse"] = r["log10 q quiet"] = float(np.log10(float(label.split("=")[1])))
+            return r
+
+        for q in (1e4, 1e8, 1e12, 1e16):
+            rows.append(row(f"fixed q={q:g}", _fixed_run(model, grid.gain(q).L, T, U, Y, z0)))
+        variants = [
+            ("API thesis mu=1/sigma^2", dict(criterion="thesis", mu=mu)),
+            ("API thesis mu=1e6/sigma^2", dict(criterion="thesis", mu=1e6 * mu)),
+            ("API thesis mu=1e12/sigma^2", dict(criterion="thesis", mu=1e12 * mu)),
+            ("API log w=1 h=T", dict(criterion="log", mu=mu, log_weight=1.0)),
+            ("API log w=1 h=10T", dict(criterion="log", mu=mu, log_weight=1.0,
+                                       adaptation_period=10 * T)),
+            ("API log w=0.1 h=10T", dict(criterion="log", mu=mu, log_weight=0.1,
+                                         adaptation_period=10 * T)),
+        ]
+        for label, kw in variants:
+            params = validate_api_parameters(q_initial=1.0, alpha=0.1, beta=10.0,
+                                             time_period=T, q_range=(1.0, 1e16), **kw)
+            Z, Q = _api_run(model, grid, lattice, params, U, Y, z0)
+            rows.append(row(label, Z, Q))
+    return rows
+
+
+def _print_table(rows):
+    keys = list(rows[0])
+    print("  ".join(f"{k:>14}" for k in keys))
+    for r in rows:
+        print("  ".join(f"{v:>14.4g}" if isinstance(v, float) else f"{str(v):>14}"
+                        for v in r.values()))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    _print_table(bench_rows())
+    print()
+    _print_table(criterion_comparison())
