@@ -391,12 +391,17 @@ def _check_job(job) -> None:
 
 
 def _max_in_flight(executor) -> int:
-    """How many cases to keep submitted: one per worker (so a broken pool names its suspects)."""
-    n = getattr(executor, "_max_workers", None)
-    if n is None and hasattr(executor, "max_in_flight"):
-        n = executor.max_in_flight
+    """How many cases to keep submitted.
+
+    An executor's own ``max_in_flight`` wins (dask: every case at once; its scheduler queues
+    them and re-runs a dead worker's tasks itself). A process pool gets one case per worker
+    plus one queued, so that a worker never waits for the driver and a broken pool has at
+    most ``workers + 1`` suspects.
+    """
+    n = getattr(executor, "max_in_flight", None)
     if n is None:
-        n = os.cpu_count() or 1
+        workers = getattr(executor, "_max_workers", None)
+        n = (os.cpu_count() or 1) + 1 if workers is None else workers + (workers > 1)
     return max(1, int(n))
 
 

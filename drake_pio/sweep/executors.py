@@ -121,16 +121,17 @@ class DaskExecutor(cf.Executor):
     cluster : distributed.LocalCluster or None
         The local cluster started for this executor (``None`` with a scheduler address).
     max_in_flight : int
-        Worker threads of the cluster when the executor was made (the sweep keeps this many
-        cases submitted).
+        How many cases :func:`~drake_pio.sweep.sweep` keeps submitted: all of them (the
+        scheduler queues tasks, spreads them over workers that join later, and re-runs the
+        tasks of a worker that dies).
     """
+
+    max_in_flight = 10 ** 9
 
     def __init__(self, client, cluster=None):
         self.client = client
         self.cluster = cluster
         self._executor = client.get_executor(pure=False)
-        threads = sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values())
-        self.max_in_flight = max(1, threads)
 
     def submit(self, fn, /, *args, **kwargs):
         return self._executor.submit(fn, *args, **kwargs)
