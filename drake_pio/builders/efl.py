@@ -293,26 +293,31 @@ def add_chain_reference(builder: DiagramBuilder, relative_degrees: Sequence[int]
 # --- the flexible-joint arm (§3.4.1): input-state-output linearization ----------------------
 
 def arm_observer_model(params, *, design: str = "thesis"):
-    """The observer model of the arm in ``z`` coordinates: ``(A, b, C, N)``.
+    """The observer model of the arm in ``z`` coordinates: ``(A, b, C, N, N_design)``.
 
-    ``A`` the 4-chain, ``b = e_4``, ``C`` picks ``z1`` and ``z3`` (SPEC erratum: not ``z2``).
+    ``A`` the 4-chain, ``b = e_4``, ``C`` picks ``z1`` and ``z3`` (SPEC erratum: not ``z2``),
+    ``N = e_2`` (3.21): the observer always runs ``ẑ' = A ẑ + b ṽ + N d̂ + L1 (y - C ẑ)``,
+    ``d̂' = L2 (y - C ẑ)`` with the known input ``ṽ``.  ``N_design`` is the column the gain
+    ``L`` is designed for:
 
-    * ``design="thesis"`` — (3.21): ``N = e_2``; the observer's known input is ``ṽ``.
-    * ``design="loop"`` — the column the estimation error really enters with: the loop
-      applies ``v = ṽ + c(x̂) d̂`` while the plant's ``z4' = v - c(x) d``, so ``d`` acts on
-      ``z`` through ``N̄ = e_2 - c_0 e_4`` (``c_0 = MgL/I + k/I``, ``c(x) = MgL/I cos x1 + k/I``
-      frozen at ``x1 = 0``: it varies by 1 % over the whole range, ``k/I`` dominates); the
-      observer's known input is then ``v``.  This is (3.20) with ``N̄`` frozen.
+    * ``design="thesis"`` — ``N_design = e_2``, the thesis's design on (3.21).
+    * ``design="loop"`` — the column the estimation error really enters with.  The loop
+      applies ``v = ṽ + c(x̂) d̂`` while the plant has ``z4' = v - c(x) d``
+      (``c(x) = MgL/I cos x1 + k/I``), so with ``e_d = d - d̂`` the error dynamics are
+      ``e_z' = A e_z + (e_2 - c e_4) e_d - L1 C e_z``: ``N_design = e_2 - c_0 e_4`` with
+      ``c_0 = c(0) = MgL/I + k/I`` (``k/I`` dominates: ``c`` varies by 1 % over all ``x1``).
+      Designed there, ``A_e(N_design) - L C_e`` is the true error dynamics (up to that 1 %).
     """
     from ..systems.flexible_joint_arm import disturbance_gain
     if design not in ("thesis", "loop"):
-        raise ValueError(f"design must be 'thesis' or 'loop', got {design!r}")
+        raise ValueError(f"observer_design must be 'thesis' or 'loop', got {design!r}")
     A, b, _, _ = integrator_chain(4)
     C = np.zeros((2, 4)); C[0, 0] = 1.0; C[1, 2] = 1.0
     N = np.zeros((4, 1)); N[1, 0] = 1.0
+    N_design = N.copy()
     if design == "loop":
-        N[3, 0] = -disturbance_gain(params, 0.0)
-    return A, b, C, N
+        N_design[3, 0] = -disturbance_gain(params, 0.0)
+    return A, b, C, N, N_design
 
 
 class ArmCoordinateMaps(LeafSystem):
@@ -420,7 +425,8 @@ def add_arm_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, 
     observer : "pio" | "luenberger".
     observer_q : float — PI-Observer weight q (Riccati (2.21)); or ``observer_poles`` (5 for
         the PIO, 4 for Luenberger; pole placement).
-    observer_design : "thesis" | "loop" — see :func:`arm_observer_model`.
+    observer_design : "thesis" | "loop" — the column the gain is designed for, see
+        :func:`arm_observer_model` ("loop" is this library's design, "thesis" the thesis's).
     disturbance_rejection : bool — include ``-K_3 d̂`` and ``c(x̂) d̂`` (True).
     """
     reject_unknown("add_arm_efl_controller", kwargs)
@@ -435,17 +441,17 @@ def add_arm_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, 
     K = chain_feedback_gain(controller_poles)
     if K.shape != (1, 4):
         raise DimensionError(f"controller_poles must hold 4 poles, got {controller_poles!r}")
-    A, b, C, N = arm_observer_model(params, design=observer_design)
+    A, b, C, N, N_design = arm_observer_model(params, design=observer_design)
     obs_mod = _observers()
     maps = builder.AddSystem(ArmCoordinateMaps(params, name=f"{name}_coordinate_maps"))
     builder.Connect(measured_angles, maps.GetInputPort("measured_angles"))
     if observer == "pio":
         if observer_poles is not None:
             from ..design import extended_model
-            mod = extended_model(A, b, C, N)
+            mod = extended_model(A, b, C, N_design)
             L = luenberger_gain_place(mod.A_e, mod.C_e, observer_poles)
         elif observer_q is not None:
-            L = pi_observer_gain(A, C, N, observer_q).L
+            L = pi_observer_gain(A, C, N_design, observer_q).L
         else:
             raise ValueError("observer='pio' needs observer_q or observer_poles")
         obs = builder.AddSystem(obs_mod.PIObserver(A, b, C, N, L, name=f"{name}_observer"))
@@ -477,8 +483,7 @@ def add_arm_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, 
     builder.Connect(d_used, maps.GetInputPort("estimated_disturbance"))
     builder.Connect(vt_port, maps.GetInputPort("shifted_input"))
     v_port = maps.GetOutputPort("linearized_input")
-    known_input = v_port if (observer == "pio" and observer_design == "loop") else vt_port
-    builder.Connect(known_input, obs.GetInputPort("observed_system_input"))
+    builder.Connect(vt_port, obs.GetInputPort("observed_system_input"))
     fb = builder.AddSystem(ExactLinearizingFeedback(efl, name=f"{name}_linearizing_feedback"))
     builder.Connect(maps.GetOutputPort("state_estimate"), fb.get_plant_state_input_port())
     builder.Connect(v_port, fb.get_linearized_input_input_port())

@@ -134,7 +134,7 @@ class FeedbackLinearization:
         m = self.num_channels
         v = MakeVectorContinuousVariable(m, "v") if v is None else v
         v = _expression_vector("v", v, m)
-        rhs = v - self.drift_terms
+        rhs = [vi - bi for vi, bi in zip(v, self.drift_terms)]
         G = self.decoupling_matrix
         if m == 1:
             return np.array([rhs[0] / G[0, 0]], dtype=object)

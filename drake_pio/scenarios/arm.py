@@ -1,0 +1,232 @@
+"""Flexible-joint arm under EFL-PIO and EFL-Lue (thesis §3.4.1, Figs. 3.3–3.4).
+
+Kind ``arm_efl``.  Each run simulates one controller for the cases ``nominal`` (plant = model,
+no torque) and ``disturbed`` (the truth of §3.4.1: ``I_real = 0.75 I`` and ``M_ex = 3 N·mm``
+for ``t >= 3 s``), with a unit step of the link-angle reference, and reports per case:
+``∫e² dt``, ``∫u² dt``, the steady-state error (mean ``|e|`` over the last
+``steady_state_window`` s), the largest ``|e|`` after the torque starts, the RMS error of
+``d̂`` against the true ``d = x2'_true - f_2(x)`` along the true trajectory (PIO only), and the
+run's status (a diverging loop is recorded with its error, not raised).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from .._validation import as_real
+from ..builders.efl import add_arm_efl_controller, add_chain_reference
+from ..efl import exact_feedback_linearization
+from ..errors import NonFiniteError, SingularDecouplingError
+from ..plotting import new_figure, save_figure
+from ..simulation import SimulatorSettings, add_logger, log_arrays, run_simulation
+from ..systems.flexible_joint_arm import (FlexibleJointArm, FlexibleJointArmParameters,
+                                          arm_symbolic, lumped_disturbance)
+from .base import ScenarioResult, register_scenario, save_arrays
+
+CASES = ("nominal", "disturbed")
+
+
+@dataclass
+class ArmEflScenario:
+    """One closed loop of §3.4.1 (units: rad, s, N·m).
+
+    Attributes
+    ----------
+    kind : "arm_efl".
+    description : one line for ``drake-pio list``.
+    controller : "pio" (EFL-PIO) or "luenberger" (EFL-Lue).
+    observer_design : "thesis" (PIO gain designed on (3.21) with ``N = e_2``) or "loop"
+        (gain designed for the error dynamics' real column ``e_2 - c_0 e_4``; see
+        ``drake_pio.builders.efl.arm_observer_model``).  Ignored for "luenberger".
+    controller_poles : 4 poles of ``A - b K`` (1/s), the same for both controllers.
+    observer_q : PI-Observer weight ``q`` of (2.21); 0 means: place ``observer_poles``.
+    observer_poles : 5 (PIO) or 4 (Luenberger) observer poles (1/s).
+    reference_step, reference_step_time : the unit step of the link angle (rad, s).
+    inertia_factor : ``I_real / I`` in the disturbed case (0.75).
+    external_torque, external_torque_time : ``M_ex`` (N·m; 3 N·mm = 3e-3) and its onset (s).
+    cases : subset of ("nominal", "disturbed").
+    steady_state_window : s at the end over which the steady-state error is averaged.
+    log_period : s.
+    simulator : integrator settings and duration.
+    """
+
+    kind: str = "arm_efl"
+    description: str = ""
+    controller: str = "pio"
+    observer_design: str = "loop"
+    controller_poles: list[float] = field(default_factory=lambda: [-10.0, -10.0, -10.0, -10.0])
+    observer_q: float = 0.0
+    observer_poles: list[float] = field(default_factory=lambda: [-1000.0, -1010.0, -1020.0,
+                                                          -1030.0, -1040.0])
+    reference_step: float = 1.0
+    reference_step_time: float = 0.5
+    inertia_factor: float = 0.75
+    external_torque: float = 3e-3
+    external_torque_time: float = 3.0
+    cases: list[str] = field(default_factory=lambda: ["nominal", "disturbed"])
+    steady_state_window: float = 0.5
+    log_period: float = 0.005
+    simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
+        duration=6.0, integrator="radau3", accuracy=1e-6, max_step=1e-2, wall_clock_limit=300.0))
+
+    def validate(self) -> "ArmEflScenario":
+        if self.controller not in ("pio", "luenberger"):
+            raise ValueError(f"ArmEflScenario.controller must be 'pio' or 'luenberger', got "
+                             f"{self.controller!r}")
+        if self.observer_design not in ("thesis", "loop"):
+            raise ValueError(f"ArmEflScenario.observer_design must be 'thesis' or 'loop', got "
+                             f"{self.observer_design!r}")
+        bad = [c for c in self.cases if c not in CASES]
+        if bad or not self.cases:
+            raise ValueError(f"ArmEflScenario.cases must be a non-empty subset of {CASES}, got "
+                             f"{self.cases!r}")
+        as_real("ArmEflScenario.observer_q", self.observer_q, low=0.0, high=1e30)
+        as_real("ArmEflScenario.inertia_factor", self.inertia_factor, low=0.0, low_open=True)
+        as_real("ArmEflScenario.steady_state_window", self.steady_state_window, low=0.0,
+                low_open=True)
+        as_real("ArmEflScenario.log_period", self.log_period, low=0.0, low_open=True)
+        self.simulator.validate()
+        return self
+
+    @property
+    def label(self) -> str:
+        if self.controller == "luenberger":
+            return "EFL-Lue"
+        return f"EFL-PIO ({self.observer_design} design)"
+
+
+def build_arm_loop(config: ArmEflScenario, case: str):
+    """Build the diagram of one case; returns ``(diagram, loggers, controller, truth)``."""
+    nominal = FlexibleJointArmParameters()
+    disturbed = case == "disturbed"
+    truth = nominal.with_link_inertia_factor(config.inertia_factor) if disturbed else nominal
+    m_ex = config.external_torque if disturbed else 0.0
+    b = DiagramBuilder()
+    plant = b.AddSystem(FlexibleJointArm(truth, name="flexible_joint_arm"))
+    t_on = max(float(config.external_torque_time), 0.0)
+    knots = [0.0, t_on, t_on + 1.0] if t_on > 0 else [0.0, 1.0]
+    vals = [[0.0, m_ex, m_ex]] if t_on > 0 else [[m_ex, m_ex]]
+    torque = b.AddNamedSystem("external_torque", TrajectorySource(
+        PiecewisePolynomial.ZeroOrderHold(knots, np.array(vals)), 0, True))
+    b.Connect(torque.get_output_port(0), plant.get_external_torque_input_port())
+    efl = exact_feedback_linearization(*arm_symbolic(nominal))
+    ref = add_chain_reference(b, efl.relative_degrees, [config.reference_step],
+                              config.reference_step_time, name="reference")
+    poles = list(config.observer_poles) if config.observer_q == 0.0 else None
+    ctrl = add_arm_efl_controller(
+        b, efl, nominal, measured_angles=plant.get_measured_output_port(), reference=ref,
+        controller_poles=list(config.controller_poles), observer=config.controller,
+        observer_q=config.observer_q if config.observer_q > 0 else None, observer_poles=poles,
+        observer_design=config.observer_design,
+        name="efl_pio" if config.controller == "pio" else "efl_lue")
+    b.Connect(ctrl.control, plant.get_control_input_port())
+    P = config.log_period
+    logs = {"x": add_logger(b, plant.get_state_output_port(), "log_state", P),
+            "u": add_logger(b, ctrl.control, "log_control", P),
+            "d_hat": add_logger(b, ctrl.disturbance_estimate, "log_d_hat", P),
+            "z_hat": add_logger(b, ctrl.estimated_z, "log_z_hat", P),
+            "ref": add_logger(b, ref, "log_reference", P),
+            "m_ex": add_logger(b, torque.get_output_port(0), "log_torque", P)}
+    diagram = b.Build()
+    diagram.set_name(f"arm_{config.controller}_{case}")
+    return diagram, logs, ctrl, truth
+
+
+def simulate_case(config: ArmEflScenario, case: str) -> dict:
+    """Run one case; never raises on divergence (status holds the error)."""
+    diagram, logs, ctrl, truth = build_arm_loop(config, case)
+    sim = Simulator(diagram)
+    status = "ok"
+    t0 = time.perf_counter()
+    try:
+        run_simulation(diagram, config.simulator, simulator=sim)
+    except (NonFiniteError, SingularDecouplingError, TimeoutError, RuntimeError) as e:
+        status = f"{type(e).__name__} at t = {sim.get_context().get_time():.4g} s"
+    wall = time.perf_counter() - t0
+    ctx = sim.get_context()
+    out = {k: log_arrays(s, ctx) for k, s in logs.items()}
+    t, X = out["x"]
+    n = min(len(t), *(len(v[0]) for v in out.values()))
+    arr = {k: v[1][:n] for k, v in out.items()}
+    t = t[:n]
+    nominal = FlexibleJointArmParameters()
+    d_true = lumped_disturbance(nominal, truth, arr["x"], arr["m_ex"][:, 0]) if n else np.zeros(0)
+    return dict(case=case, status=status, wall=wall, t=t, x=arr["x"], u=arr["u"][:, 0],
+                d_hat=arr["d_hat"][:, 0], z_hat=arr["z_hat"], ref=arr["ref"][:, 0],
+                d_true=d_true, K=ctrl.K, L=ctrl.L)
+
+
+def case_metrics(config: ArmEflScenario, r: dict) -> dict:
+    t, e = r["t"], r["x"][:, 0] - r["ref"]
+    T = t[-1] if len(t) else 0.0
+    finished = r["status"] == "ok"
+    tail = t >= T - config.steady_state_window
+    after = t >= config.external_torque_time
+    row = {"case": f"{config.label}, {r['case']}", "status": r["status"],
+           "int_e2": float(np.trapezoid(e ** 2, t)) if len(t) > 1 else float("nan"),
+           "int_u2": float(np.trapezoid(r["u"] ** 2, t)) if len(t) > 1 else float("nan"),
+           "steady_state_error": float(np.mean(np.abs(e[tail]))) if finished else float("nan"),
+           "max_abs_e_after_torque": float(np.max(np.abs(e[after]))) if after.any() else
+           float("nan"),
+           "rms_d_hat_error": float(np.sqrt(np.mean((r["d_hat"] - r["d_true"]) ** 2)))
+           if config.controller == "pio" and len(t) else float("nan"),
+           "d_true_end": float(r["d_true"][-1]) if len(t) else float("nan"),
+           "d_hat_end": float(r["d_hat"][-1]) if len(t) else float("nan"),
+           "wall_s": r["wall"]}
+    return row
+
+
+def _figures(config, name, runs, out_dir):
+    figs = []
+    fig, ax = new_figure(len(runs), 1, sharex=True)
+    for k, r in enumerate(runs):
+        a = ax[k, 0]
+        a.plot(r["t"], r["ref"], "k--", lw=1, label="reference")
+        a.plot(r["t"], r["x"][:, 0], label=f"{config.label}: x1")
+        a.set_ylabel("link angle x1 / rad")
+        a.set_title(f"Fig. 3.3({'ab'[CASES.index(r['case'])]}): {r['case']}"
+                    + ("" if r["status"] == "ok" else f" — {r['status']}"))
+        lim = 3 * max(1.0, abs(config.reference_step))
+        a.set_ylim(-lim, lim)
+        a.legend(loc="best", fontsize=8)
+    ax[-1, 0].set_xlabel("t / s")
+    figs.append(save_figure(fig, out_dir, f"fig3_3_{name}"))
+    dist = [r for r in runs if r["case"] == "disturbed"]
+    if config.controller == "pio" and dist:
+        r = dist[0]
+        fig, ax = new_figure(1, 1)
+        ax[0, 0].plot(r["t"], r["d_true"], "k", lw=1, label="true d (3.19)")
+        ax[0, 0].plot(r["t"], r["d_hat"], "--", label="PI-Observer estimate d̂")
+        ax[0, 0].set_xlabel("t / s"); ax[0, 0].set_ylabel("d / (rad/s²)")
+        ax[0, 0].set_title(f"Fig. 3.4: estimation of the unknown effects ({config.label})")
+        ax[0, 0].legend(fontsize=8)
+        figs.append(save_figure(fig, out_dir, f"fig3_4_{name}"))
+    return figs
+
+
+@register_scenario("arm_efl", ArmEflScenario)
+def run(config: ArmEflScenario, out_dir: Path) -> ScenarioResult:
+    """Flexible-joint arm, §3.4.1: EFL-PIO or EFL-Lue, nominal and disturbed (Figs. 3.3, 3.4)."""
+    config.validate()
+    out_dir = Path(out_dir)
+    name = f"arm_efl_{config.controller}" + ("" if config.controller == "luenberger"
+                                             else f"_{config.observer_design}")
+    runs = [simulate_case(config, c) for c in config.cases]
+    metrics = [case_metrics(config, r) for r in runs]
+    data = []
+    for r in runs:
+        data += save_arrays(out_dir, f"{name}_{r['case']}", t=r["t"], x=r["x"], u=r["u"],
+                            reference=r["ref"], d_hat=r["d_hat"], d_true=r["d_true"],
+                            z_hat=r["z_hat"])
+    notes = [f"K = {np.array2string(runs[0]['K'].ravel(), precision=4)}; "
+             f"L = {np.array2string(runs[0]['L'].ravel(), precision=4)}"]
+    return ScenarioResult(name=name, metrics=metrics, figures=_figures(config, name, runs, out_dir),
+                          data=data, notes=notes)

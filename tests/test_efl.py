@@ -1,0 +1,255 @@
+"""Exact feedback linearization: derivation, compiled evaluation, the feedback system (3.3),
+and the generic EFL-PIO / EFL-Lue builders on the pendulum."""
+
+import numpy as np
+import pytest
+from pydrake.examples import PendulumPlant
+from pydrake.symbolic import Expression, MakeVectorContinuousVariable, cos, sin
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput, MatrixGain
+
+from drake_pio.builders.efl import add_chain_reference, add_efl_controller
+from drake_pio.efl import (RelativeDegreeError, chain_feedback_gain, chain_observer_gain,
+                           compile_expressions, exact_feedback_linearization,
+                           exact_feedback_linearization_from_system, integrator_chain)
+from drake_pio.errors import DimensionError, NonFiniteError, SingularDecouplingError
+from drake_pio.systems.efl_feedback import ExactLinearizingFeedback
+
+
+def two_link_like():
+    """A 4-state, 2-input system with r = (2, 1) and one internal state (n - r = 1)."""
+    x = MakeVectorContinuousVariable(4, "x")
+    f = [x[1], -sin(x[0]) + x[2] * x[1], -x[2] + x[3] ** 2, -x[3]]
+    g = np.array([[0, 0], [1 + 0.5 * cos(x[2]), 0.2], [0.1, 1.0], [0, 0]], dtype=object)
+    h = [x[0], x[2]]
+    return f, g, h, x
+
+
+def test_mimo_relative_degrees_gamma_internal_dimension():
+    f, g, h, x = two_link_like()
+    efl = exact_feedback_linearization(f, g, h, x)
+    assert efl.relative_degrees == (2, 1)
+    assert efl.internal_dimension == 1, "x4 is not reached by the chains"
+    assert [len(L) for L in efl.lie_derivatives] == [3, 2]
+    rng = np.random.default_rng(1)
+    c = efl.compile()
+    for xv in rng.normal(size=(20, 4)):
+        G, b = c.decoupling_and_drift(xv)
+        G_ref = np.array([[1 + 0.5 * np.cos(xv[2]), 0.2], [0.1, 1.0]])
+        b_ref = np.array([-np.sin(xv[0]) + xv[2] * xv[1], -xv[2] + xv[3] ** 2])
+        np.testing.assert_allclose(G, G_ref, rtol=1e-12)
+        np.testing.assert_allclose(b, b_ref, rtol=1e-12, atol=1e-14)
+        G2, b2 = efl.evaluate(xv)
+        np.testing.assert_allclose(G, G2, rtol=1e-12)
+        np.testing.assert_allclose(b, b2, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(c.coordinates(xv), [xv[0], xv[1], xv[2]])
+    # the symbolic law (3.3) equals the numeric solve
+    xv, vv = rng.normal(size=4), rng.normal(size=2)
+    vvars = MakeVectorContinuousVariable(2, "v")
+    u_sym = efl.control_law([Expression(vi) for vi in vvars])
+    env = {xi: val for xi, val in zip(x, xv)}
+    env.update({vi: val for vi, val in zip(vvars, vv)})
+    np.testing.assert_allclose([e.Evaluate(env) for e in u_sym], c.control(xv, vv), rtol=1e-12)
+
+
+def test_pendulum_from_system():
+    efl = exact_feedback_linearization_from_system(PendulumPlant(), [0])
+    assert efl.relative_degrees == (2,)
+    assert efl.internal_dimension == 0
+    assert str(efl.lie_derivatives[0][1]) == "x(1)"
+    G, _ = efl.compile().decoupling_and_drift([0.3, -0.2])
+    # default PendulumParams: m = 1, l = 0.5: L_g L_f h = 1/(m l^2) = 4
+    assert G[0, 0] == pytest.approx(4.0, rel=1e-12)
+
+
+def test_from_system_with_output_function_and_errors():
+    efl = exact_feedback_linearization_from_system(PendulumPlant(), lambda x: [x[0] + x[1]])
+    assert efl.relative_degrees == (1,), "y = θ + θ' has relative degree 1"
+    with pytest.raises(ValueError, match=r"output indices must be in \[0, 2\)"):
+        exact_feedback_linearization_from_system(PendulumPlant(), [2])
+
+    from pydrake.systems.framework import LeafSystem
+
+    class Plain(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareContinuousState(1)
+            self.DeclareVectorInputPort("u", 1)
+
+    with pytest.raises(TypeError, match="does not support symbolic scalar conversion"):
+        exact_feedback_linearization_from_system(Plain(), [0])
+
+
+def test_relative_degree_does_not_exist():
+    x = MakeVectorContinuousVariable(2, "x")
+    f = [x[1], -x[0]]
+    g = [0.0, 1.0]
+    with pytest.raises(RelativeDegreeError, match=r"h\[0\].*no relative degree.*k = 0\.\.1"):
+        exact_feedback_linearization(f, g, [Expression(0.0) * x[0] + 3.0], x)
+
+
+def test_structurally_singular_gamma():
+    x = MakeVectorContinuousVariable(4, "x")
+    f = [x[1], x[2], x[3], -x[0]]
+    g = np.array([[0, 0], [1.0, 2.0], [0, 0], [0, 0]], dtype=object)
+    with pytest.raises(SingularDecouplingError, match="structurally singular"):
+        exact_feedback_linearization(f, g, [x[0], 2 * x[0]], x)
+
+
+@pytest.mark.parametrize("bad, err, match", [
+    (dict(f=[1.0]), DimensionError, "f must have 2 entries"),
+    (dict(g=np.zeros((3, 1))), DimensionError, r"g must be an \(n, m\) = \(2, m\)"),
+    (dict(h=[0.0, 1.0]), DimensionError, "h must have m = 1 entries"),
+    (dict(x=["a", "b"]), TypeError, "x must be a sequence of pydrake.symbolic.Variable"),
+    (dict(bogus=1), TypeError, "unexpected keyword"),
+])
+def test_input_errors(bad, err, match):
+    x = MakeVectorContinuousVariable(2, "x")
+    args = dict(f=[x[1], -x[0]], g=[0.0, 1.0], h=[x[0]], x=x)
+    extra = {k: v for k, v in bad.items() if k not in args}
+    args.update({k: v for k, v in bad.items() if k in args})
+    with pytest.raises(err, match=match):
+        exact_feedback_linearization(**args, **extra)
+
+
+def test_foreign_variable_rejected():
+    x = MakeVectorContinuousVariable(2, "x")
+    w = MakeVectorContinuousVariable(1, "w")
+    with pytest.raises(ValueError, match=r"f\[1\] depends on variables not in x: w"):
+        exact_feedback_linearization([x[1], w[0]], [0.0, 1.0], [x[0]], x)
+
+
+def test_compiled_expressions_cover_kinds():
+    from pydrake.symbolic import abs as sabs, atan2, exp, if_then_else, max as smax, sqrt, tanh
+    x = MakeVectorContinuousVariable(2, "x")
+    exprs = [sabs(x[0]) * exp(-x[1] ** 2) + sqrt(1 + x[0] ** 2), atan2(x[0], x[1]) + tanh(x[0]),
+             if_then_else(x[0] > x[1], x[0] ** 3, smax(x[0], 2 * x[1])), Expression(7.0)]
+    fn = compile_expressions(exprs, x)
+    for xv in np.random.default_rng(3).normal(size=(30, 2)):
+        env = {x[0]: xv[0], x[1]: xv[1]}
+        np.testing.assert_allclose(fn(xv), [e.Evaluate(env) for e in exprs], rtol=1e-13)
+    with pytest.raises(ValueError, match="unbound variable"):
+        compile_expressions([x[0] + x[1]], [x[0]])
+
+
+def test_chain_gains_place_poles_exactly():
+    A, B, C, N = integrator_chain(4)
+    K = chain_feedback_gain([-50.0] * 4)
+    np.testing.assert_allclose(K, [[50.0 ** 4, 4 * 50.0 ** 3, 6 * 50.0 ** 2, 200.0]])
+    assert np.allclose(np.poly(A - B @ K), np.poly([-50.0] * 4))
+    Ae = np.block([[A, N], [np.zeros((1, 5))]])
+    Ce = np.hstack([C, [[0.0]]])
+    L = chain_observer_gain([-3.0, -4.0, -5.0, -6.0, -7.0])
+    np.testing.assert_allclose(np.sort(np.linalg.eigvals(Ae - L @ Ce).real), [-7, -6, -5, -4, -3],
+                               rtol=1e-9)
+    with pytest.raises(ValueError, match="conjugate pairs"):
+        chain_feedback_gain([-1 + 1j, -2])
+
+
+# --- the feedback system (3.3) ---------------------------------------------------------------
+
+def _fixed(fb, x, v):
+    c = fb.CreateDefaultContext()
+    fb.get_plant_state_input_port().FixValue(c, x)
+    fb.get_linearized_input_input_port().FixValue(c, v)
+    return c
+
+
+def test_feedback_system_matches_numpy():
+    f, g, h, x = two_link_like()
+    efl = exact_feedback_linearization(f, g, h, x)
+    rng = np.random.default_rng(7)
+    for evaluation in ("compiled", "symbolic"):
+        fb = ExactLinearizingFeedback(efl, evaluation=evaluation)
+        assert [fb.get_input_port(i).get_name() for i in range(2)] == ["plant_state",
+                                                                      "linearized_input"]
+        assert fb.get_output_port(0).get_name() == "control"
+        for _ in range(5):
+            xv, vv = rng.normal(size=4), rng.normal(size=2)
+            G = np.array([[1 + 0.5 * np.cos(xv[2]), 0.2], [0.1, 1.0]])
+            b = np.array([-np.sin(xv[0]) + xv[2] * xv[1], -xv[2] + xv[3] ** 2])
+            u = fb.get_control_output_port().Eval(_fixed(fb, xv, vv))
+            np.testing.assert_allclose(u, np.linalg.solve(G, vv - b), rtol=1e-12)
+
+
+def test_feedback_system_singular_gamma_error():
+    x = MakeVectorContinuousVariable(2, "x")
+    efl = exact_feedback_linearization([x[1], Expression(0.0)], [0.0, 1.0 + x[0]], [x[0]], x)
+    fb = ExactLinearizingFeedback(efl)           # Γ(0) = 1, tolerance 1e-6
+    u = fb.get_control_output_port().Eval(_fixed(fb, [0.5, 0.0], [1.0]))
+    assert u[0] == pytest.approx(1.0 / 1.5)
+    with pytest.raises(SingularDecouplingError, match=r"near-singular at t = 0, x = \[-1\.0, 0\.0\]: "
+                                                      r"σ_min = 0 < tolerance 1e-06"):
+        fb.get_control_output_port().Eval(_fixed(fb, [-1.0, 0.0], [1.0]))
+    with pytest.raises(NonFiniteError, match="non-finite input"):
+        fb.get_control_output_port().Eval(_fixed(fb, [np.nan, 0.0], [1.0]))
+    with pytest.raises(SingularDecouplingError, match="singular at the nominal state"):
+        ExactLinearizingFeedback(efl, nominal_state=[-1.0, 0.0])
+    with pytest.raises(ValueError, match="evaluation must be"):
+        ExactLinearizingFeedback(efl, evaluation="fast")
+
+
+def test_singular_gamma_during_simulation_raises_not_nan():
+    """Γ = 1 + x0 reaches 0 when the state crosses x0 = -1: a clear error, never a huge u."""
+    from pydrake.systems.primitives import ConstantVectorSource, Integrator
+    x = MakeVectorContinuousVariable(2, "x")
+    efl = exact_feedback_linearization([x[1], Expression(0.0)], [0.0, 1.0 + x[0]], [x[0]], x)
+    b = DiagramBuilder()
+    ramp = b.AddSystem(Integrator(2))           # x = t * [-1, 0]
+    src = b.AddSystem(ConstantVectorSource([-1.0, 0.0]))
+    b.Connect(src.get_output_port(0), ramp.get_input_port())
+    fb = b.AddSystem(ExactLinearizingFeedback(efl))
+    v = b.AddSystem(ConstantVectorSource([1.0]))
+    b.Connect(ramp.get_output_port(), fb.get_plant_state_input_port())
+    b.Connect(v.get_output_port(0), fb.get_linearized_input_input_port())
+    LogVectorOutput(fb.get_control_output_port(), b, publish_period=0.01)
+    sim = Simulator(b.Build())
+    with pytest.raises(SingularDecouplingError, match="σ_min"):
+        sim.AdvanceTo(2.0)
+    assert sim.get_context().get_time() < 1.0 + 1e-6
+
+
+# --- the generic builder on the pendulum ------------------------------------------------------
+
+@pytest.mark.parametrize("observer", ["pio", "luenberger"])
+def test_pendulum_efl_closed_loop_tracks_step(observer):
+    b = DiagramBuilder()
+    plant = b.AddSystem(PendulumPlant())
+    efl = exact_feedback_linearization_from_system(plant, [0])
+    sel = b.AddSystem(MatrixGain(np.array([[1.0, 0.0]])))
+    b.Connect(plant.get_state_output_port(), sel.get_input_port())
+    ref = add_chain_reference(b, efl.relative_degrees, [1.0], 0.5)
+    c = add_efl_controller(b, efl, measured_output=sel.get_output_port(), reference=ref,
+                           controller_poles=[[-5, -5]], observer=observer,
+                           observer_poles=[[-20] * 3] if observer == "pio" else [[-20, -20]])
+    b.Connect(c.control, plant.get_input_port())
+    log = LogVectorOutput(plant.get_state_output_port(), b, publish_period=0.01)
+    sim = Simulator(b.Build())
+    sim.get_mutable_context().SetAccuracy(1e-8)
+    sim.AdvanceTo(4.0)
+    X = log.FindLog(sim.get_context()).data()
+    assert abs(X[0, -1] - 1.0) < 1e-4, "θ follows the unit step"
+    assert (c.disturbance_estimate is None) == (observer == "luenberger")
+    np.testing.assert_allclose(c.state_feedback_gains[0], [[25.0, 10.0]])
+
+
+def test_builder_errors():
+    b = DiagramBuilder()
+    plant = b.AddSystem(PendulumPlant())
+    efl = exact_feedback_linearization_from_system(plant, [0])
+    ref = add_chain_reference(b, efl.relative_degrees, [1.0], 0.0)
+    with pytest.raises(DimensionError, match="measured_output must have m = 1"):
+        add_efl_controller(b, efl, measured_output=plant.get_state_output_port(), reference=ref,
+                           controller_poles=[[-5, -5]], observer_q=1e6)
+    sel = b.AddSystem(MatrixGain(np.array([[1.0, 0.0]])))
+    b.Connect(plant.get_state_output_port(), sel.get_input_port())
+    with pytest.raises(DimensionError, match=r"controller_poles\[0\] must hold r_0 = 2 poles"):
+        add_efl_controller(b, efl, measured_output=sel.get_output_port(), reference=ref,
+                           controller_poles=[[-5]], observer_q=1e6)
+    with pytest.raises(ValueError, match="observer must be one of"):
+        add_efl_controller(b, efl, measured_output=sel.get_output_port(), reference=ref,
+                           controller_poles=[[-5, -5]], observer="kalman")
+    with pytest.raises(ValueError, match="needs observer_poles"):
+        add_efl_controller(b, efl, measured_output=sel.get_output_port(), reference=ref,
+                           controller_poles=[[-5, -5]], observer="luenberger")
