@@ -190,8 +190,9 @@ def arm_symbolic(p: FlexibleJointArmParameters | None = None):
     x = MakeVectorContinuousVariable(NUM_STATES, "x")
     xe = [Expression(v) for v in x]
     f = arm_derivatives(p, xe, Expression(0.0))
-    g = arm_derivatives(p, xe, Expression(1.0)) - f
-    return f, g.reshape(-1, 1), [Expression(x[0])], x
+    f1 = arm_derivatives(p, xe, Expression(1.0))
+    g = np.array([[(a - b).Expand()] for a, b in zip(f1, f)], dtype=object)
+    return f, g, [Expression(x[0])], x
 
 
 # --- the thesis's hand-derived closed forms (§3.4.1), the independent reference -----------

@@ -1,0 +1,153 @@
+"""Flexible-joint arm (§3.4.1): plant, automatic derivation vs the thesis's closed forms, and
+the EFL-PIO / EFL-Lue closed loops."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.systems.primitives import Linearize
+
+from drake_pio.builders.efl import arm_observer_model
+from drake_pio.design import check_pi_observability
+from drake_pio.efl import exact_feedback_linearization, exact_feedback_linearization_from_system
+from drake_pio.scenarios.arm import ArmEflScenario, case_metrics, simulate_case
+from drake_pio.simulation import SimulatorSettings
+from drake_pio.systems.flexible_joint_arm import (FlexibleJointArm, FlexibleJointArmParameters,
+                                                  arm_derivatives, arm_symbolic,
+                                                  disturbance_gain, inverse_transformation,
+                                                  lumped_disturbance, thesis_decoupling,
+                                                  thesis_drift, thesis_transformation)
+
+P = FlexibleJointArmParameters()
+
+
+def random_states(count=100, seed=0):
+    return np.random.default_rng(seed).uniform([-np.pi, -5, -np.pi, -5], [np.pi, 5, np.pi, 5],
+                                               size=(count, 4))
+
+
+def test_plant_ports_and_dynamics_against_numpy():
+    arm = FlexibleJointArm(P)
+    assert [arm.get_input_port(i).get_name() for i in range(2)] == ["control", "external_torque"]
+    assert [arm.get_output_port(i).get_name() for i in range(2)] == ["state", "measured_output"]
+    ctx = arm.CreateDefaultContext()
+    x = np.array([0.4, -1.0, 0.1, 2.0])
+    ctx.SetContinuousState(x)
+    arm.get_control_input_port().FixValue(ctx, [0.01])
+    arm.get_external_torque_input_port().FixValue(ctx, [3e-3])
+    I, J, k, MgL = 1.35e-4, 2.16e-3, 7.47, 0.2 * 9.81 * 0.02
+    expected = [x[1], (-MgL * np.sin(x[0]) - k * (x[0] - x[2]) + 3e-3) / I, x[3],
+                (k * (x[0] - x[2]) + 0.01) / J]        # corrected rotor sign (SPEC §3)
+    np.testing.assert_allclose(arm.EvalTimeDerivatives(ctx).CopyToVector(), expected, rtol=1e-14)
+    np.testing.assert_allclose(arm.get_measured_output_port().Eval(ctx), [0.4, 0.1])
+    lin = Linearize(arm, ctx, input_port_index=arm.get_control_input_port().get_index(),
+                    output_port_index=arm.get_state_output_port().get_index(),
+                    equilibrium_check_tolerance=1e9)
+    assert lin.B()[3, 0] == pytest.approx(1 / J), "scalar conversion (AutoDiffXd) works"
+
+
+def test_automatic_derivation_equals_thesis_closed_forms():
+    """a(x), k/(IJ) and T(x) of §3.4.1 at 100 random states, to 1e-9 relative."""
+    efl = exact_feedback_linearization(*arm_symbolic(P))
+    assert efl.relative_degrees == (4,)
+    assert efl.internal_dimension == 0, "input-state linearizable"
+    c = efl.compile()
+    for x in random_states():
+        G, b = c.decoupling_and_drift(x)
+        assert G[0, 0] == pytest.approx(thesis_decoupling(P), rel=1e-9)
+        assert b[0] == pytest.approx(thesis_drift(P, x), rel=1e-9)
+        np.testing.assert_allclose(c.coordinates(x), thesis_transformation(P, x), rtol=1e-9,
+                                   atol=1e-9 * np.abs(thesis_transformation(P, x)).max())
+        np.testing.assert_allclose(inverse_transformation(P, thesis_transformation(P, x)), x,
+                                   rtol=1e-9, atol=1e-12)
+
+
+def test_derivation_from_the_drake_plant_matches():
+    efl = exact_feedback_linearization_from_system(FlexibleJointArm(P), [0], input_port=0)
+    c = efl.compile()
+    for x in random_states(20, seed=4):
+        G, b = c.decoupling_and_drift(x)
+        assert G[0, 0] == pytest.approx(P.stiffness / (P.link_inertia * P.rotor_inertia), rel=1e-9)
+        assert b[0] == pytest.approx(thesis_drift(P, x), rel=1e-9)
+
+
+def test_printed_rotor_sign_breaks_the_closed_form():
+    """With the thesis's printed x4' = -(k/J)(x1-x3) + u/J the printed a(x) does not hold."""
+    from pydrake.symbolic import Expression, MakeVectorContinuousVariable, sin
+    x = MakeVectorContinuousVariable(4, "x")
+    a, b = P.MgL / P.link_inertia, P.stiffness / P.link_inertia
+    f = [Expression(x[1]), -a * sin(x[0]) - b * (x[0] - x[2]), Expression(x[3]),
+         -P.stiffness / P.rotor_inertia * (x[0] - x[2])]
+    efl = exact_feedback_linearization(f, [0, 0, 0, 1 / P.rotor_inertia], [x[0]], x)
+    xs = random_states(10, seed=9)
+    errs = [abs(efl.compile().decoupling_and_drift(xv)[1][0] - thesis_drift(P, xv))
+            / abs(thesis_drift(P, xv)) for xv in xs]
+    assert max(errs) > 1e-3
+
+
+def test_lumped_disturbance_is_the_thesis_formula():
+    truth = P.with_link_inertia_factor(0.75)
+    X = random_states(50, seed=2)
+    d = lumped_disturbance(P, truth, X, 3e-3)
+    ref = [-(1 / 3) * (P.MgL / P.link_inertia * np.sin(x[0])
+                       + P.stiffness / P.link_inertia * (x[0] - x[2])) + 3e-3 / truth.link_inertia
+           for x in X]
+    np.testing.assert_allclose(d, ref, rtol=1e-9)
+
+
+def test_disturbance_gain_gives_v_tilde():
+    """z4' of the true (disturbed) arm = v - c(x) d with v = (k/(IJ)) u + a(x)."""
+    truth = P.with_link_inertia_factor(0.75)
+    for x in random_states(20, seed=5):
+        u, m_ex = 0.01, 3e-3
+        xdot = arm_derivatives(truth, x, u, m_ex)
+        a, b = P.MgL / P.link_inertia, P.stiffness / P.link_inertia
+        z4dot = (a * np.sin(x[0]) * x[1] ** 2 - a * np.cos(x[0]) * xdot[1]
+                 - b * (xdot[1] - xdot[3]))
+        v = thesis_decoupling(P) * u + thesis_drift(P, x)
+        d = lumped_disturbance(P, truth, x, m_ex)
+        assert z4dot == pytest.approx(v - disturbance_gain(P, x[0]) * d, rel=1e-9)
+
+
+@pytest.mark.parametrize("design", ["thesis", "loop"])
+def test_arm_observer_model_is_observable(design):
+    A, b, C, N, Nd = arm_observer_model(P, design=design)
+    check_pi_observability(A, C, Nd)
+    np.testing.assert_allclose(N[:, 0], [0, 1, 0, 0])
+
+
+def _short(controller, **kw):
+    base = dict(controller=controller, reference_step_time=0.0, external_torque_time=1.0,
+                steady_state_window=0.3,
+                simulator=SimulatorSettings(duration=3.0, integrator="radau3", accuracy=1e-6,
+                                            max_step=1e-2, wall_clock_limit=120.0))
+    if controller == "luenberger":
+        base["observer_poles"] = [-40.0, -41.0, -42.0, -43.0]
+    base.update(kw)
+    return ArmEflScenario(**base).validate()
+
+
+def test_efl_pio_zero_steady_state_error_under_the_torque():
+    cfg = _short("pio", cases=["disturbed"])
+    r = simulate_case(cfg, "disturbed")
+    m = case_metrics(cfg, r)
+    assert m["status"] == "ok"
+    assert m["steady_state_error"] < 1e-3, m
+    tail = r["t"] > 2.7
+    np.testing.assert_allclose(r["d_hat"][tail], r["d_true"][tail], rtol=2e-2)
+
+
+def test_efl_lue_under_the_torque_is_far_worse_than_efl_pio():
+    cfg_l = _short("luenberger", cases=["disturbed"])
+    m_l = case_metrics(cfg_l, simulate_case(cfg_l, "disturbed"))
+    # measured (see the report): EFL-Lue leaves a large error; it must be at least 100x EFL-PIO's
+    assert m_l["status"] != "ok" or m_l["steady_state_error"] > 0.1, m_l
+
+
+def test_scenario_config_errors():
+    with pytest.raises(ValueError, match="controller must be 'pio' or 'luenberger'"):
+        ArmEflScenario(controller="lqg").validate()
+    with pytest.raises(ValueError, match="cases must be a non-empty subset"):
+        ArmEflScenario(cases=["windy"]).validate()
+    with pytest.raises(ValueError, match="observer_design must be"):
+        ArmEflScenario(observer_design="magic").validate()
