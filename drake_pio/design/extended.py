@@ -194,7 +194,10 @@ def check_pi_observability(A, C, N, V=None, *, tol: float = 1e-9) -> ExtendedMod
 def convergence_condition(A, C, N) -> dict:
     """Evaluate the necessary convergence condition (2.13), ``C A^(k-1) N = 0`` for k = 2…n.
 
-    A design diagnostic, not a check: it is reported, never raised.
+    A design diagnostic, not a check: it is reported, never raised.  As printed it fails
+    at ``k = n`` on the integrator chains of Chapters 3–4 (``C A^(n-1) N = 1``), whose
+    PI-Observers converge — so it cannot be a necessary condition in this literal form;
+    the extracted text is likely garbled.  It is kept for the report only.
 
     Returns
     -------

@@ -102,7 +102,8 @@ def _scaling_from(P: np.ndarray | None, size: int) -> np.ndarray:
 
 
 def solve_observer_riccati(A, C, Q, R, *, scaling_from: np.ndarray | None = None,
-                           what: str = "observer Riccati equation") -> RiccatiSolution:
+                           what: str = "observer Riccati equation",
+                           refine_unless=None) -> RiccatiSolution:
     """Solve and verify ``A P + P A^T + Q - P C^T R^-1 C P = 0`` on a diagonally scaled problem.
 
     Parameters
@@ -113,6 +114,9 @@ def solve_observer_riccati(A, C, Q, R, *, scaling_from: np.ndarray | None = None
         A previous solution ``P`` whose diagonal sets the scaling (continuation).
     what : str
         Names the problem in error messages.
+    refine_unless : callable, optional
+        ``refine_unless(solution) -> bool``; when it returns False the solve is repeated
+        with the solution's own scaling (used for the identity (2.31) check).
 
     Raises
     ------
@@ -122,15 +126,18 @@ def solve_observer_riccati(A, C, Q, R, *, scaling_from: np.ndarray | None = None
     """
     Rinv = np.linalg.inv(R)
     sol = _solve_scaled(A, C, Q, R, Rinv, _scaling_from(scaling_from, A.shape[0]), what=what)
-    # Re-solve once with the solution's own scaling: a self-consistent S balances the
-    # blocks of P, which brings identity (2.31) from ~1e-9 to round-off on lightly damped
-    # 20-state plants (measured on the 10-mass chain at q = 1).
-    try:
-        again = _solve_scaled(A, C, Q, R, Rinv, _scaling_from(sol.P, A.shape[0]), what=what)
-        if again.residual <= sol.residual or not sol.max_real_pole < 0:
-            sol = again
-    except RiccatiError:
-        pass
+    # Re-solve once with the solution's own scaling when the first solve is not at
+    # round-off: a self-consistent S balances the blocks of P, which brings identity
+    # (2.31) from ~1e-9 to ~1e-15 on lightly damped 20-state plants (measured on the
+    # 10-mass chain at q = 1, where the residual alone read 5e-12).
+    if sol.residual > 1e-13 or not sol.max_real_pole < 0 or (
+            refine_unless is not None and not refine_unless(sol)):
+        try:
+            again = _solve_scaled(A, C, Q, R, Rinv, _scaling_from(sol.P, A.shape[0]), what=what)
+            if again.residual <= sol.residual or not sol.max_real_pole < 0:
+                sol = again
+        except RiccatiError:
+            pass
     if not sol.residual <= RESIDUAL_TOLERANCE:
         raise RiccatiError(f"{what}: relative residual {sol.residual:.3g} exceeds "
                            f"{RESIDUAL_TOLERANCE:g}")
@@ -153,6 +160,8 @@ class PIObserverGain:
     P : ndarray, shape (n+r, n+r)
         Riccati solution.
     model : ExtendedModel
+        The extended pair used for the design; it carries no known input (``p = 0``), so
+        build the observer's model with :func:`extended_model` from ``A, B, C, N``.
     Q, R : ndarray
         The weights used.
     residual : float
@@ -232,8 +241,13 @@ def _continuation_path(q: float, start: float = Q_MIN) -> list[float]:
 
 def _gain_at(model, q, Q_x, R, scaling_from):
     Q, Rm = _weights(model, q, Q_x, R)
+    def identity_at_round_off(s):
+        err = _identity_error(model, s.L, Q, Rm)
+        return err is None or err <= 1e-12
+
     sol = solve_observer_riccati(model.A_e, model.C_e, Q, Rm, scaling_from=scaling_from,
-                                 what=f"PI-Observer Riccati equation (2.21) at q = {q:g}")
+                                 what=f"PI-Observer Riccati equation (2.21) at q = {q:g}",
+                                 refine_unless=identity_at_round_off)
     ident = _identity_error(model, sol.L, Q, Rm)
     if ident is not None and not ident <= IDENTITY_TOLERANCE:
         raise RiccatiError(f"PI-Observer Riccati equation (2.21) at q = {q:g}: identity (2.31) "

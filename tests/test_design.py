@@ -1,0 +1,205 @@
+"""The design math against the thesis's identities and the bad inputs of RELIABILITY.md."""
+
+import numpy as np
+import pytest
+
+import drake_pio as dp
+from drake_pio.design.riccati import solve_observer_riccati
+from models import integrator_chain, spring_chain_observer
+
+Q_DECADES = [10.0 ** k for k in range(0, 31, 2)]          # q = 1, 1e2, ..., 1e30
+
+
+@pytest.mark.parametrize("order", [2, 3, 4])
+@pytest.mark.parametrize("q", Q_DECADES)
+def test_identity_2_31_on_integrator_chains(order, q):
+    A, _, C, N = integrator_chain(order)
+    g = dp.pi_observer_gain(A, C, N, q)
+    assert abs(np.linalg.norm(g.L2) - np.sqrt(q)) / np.sqrt(q) <= 1e-9, "(2.31): ||L2||_F = sqrt(r q)"
+    assert g.identity_error <= 1e-9
+    assert g.observer_poles.real.max() < 0
+
+
+@pytest.mark.parametrize("unknown_inputs", [1, 2])
+def test_identity_2_31_on_20_state_spring_chain(unknown_inputs):
+    A, _, C, N = spring_chain_observer(unknown_inputs)
+    assert A.shape == (20, 20), "10 masses: 20 states"
+    r = unknown_inputs
+    grid = dp.ObserverGainGrid(A, C, N, Q_DECADES)
+    for q, g in zip(grid.q_values, grid.gains):
+        rel = abs(np.linalg.norm(g.L2) - np.sqrt(r * q)) / np.sqrt(r * q)
+        assert rel <= 1e-9, f"q = {q:g}: identity error {rel:.2e}"
+        assert g.residual <= 1e-9
+        assert np.linalg.eigvals(g.observer_matrix).real.max() < 0 or q > 1e20
+    # Independent single solves agree with the grid's continuation.
+    g30 = dp.pi_observer_gain(A, C, N, 1e30)
+    assert abs(np.linalg.norm(g30.L2) - np.sqrt(r * 1e30)) / np.sqrt(r * 1e30) <= 1e-9
+
+
+@pytest.mark.parametrize("q", [1e6, 1e12, 1e18, 1e24, 1e30])
+def test_double_integrator_closed_form(q):
+    # SPEC §2: for y'' = d, y measured, L -> [2w, 2w^2, w^3] with w = q^(1/6) as q grows.
+    # L2 = w^3 is exact ((2.31)); L1 carries the state weight Q_x = I as a relative
+    # correction of order 1/w^2 (measured: 1/(6 w^2) and 1/(12 w^2)).
+    A, _, C, N = integrator_chain(2)
+    w = q ** (1 / 6)
+    L = dp.pi_observer_gain(A, C, N, q).L[:, 0]
+    rel = L / [2 * w, 2 * w ** 2, w ** 3] - 1
+    assert abs(rel[2]) <= 1e-12
+    assert np.all(np.abs(rel[:2]) <= 0.2 / w ** 2), rel
+
+
+@pytest.mark.parametrize("order", [2, 3, 4])
+def test_theorem_1_ii_holds_on_integrator_chains(order):
+    A, _, C, N = integrator_chain(order)
+    deltas = [dp.pi_observer_gain(A, C, N, q).delta for q in Q_DECADES]
+    assert np.all(np.diff(deltas) > 0), "delta = ||L2||/||L1|| increases with q on integrator chains"
+
+
+def test_theorem_1_ii_counterexample_on_spring_chain():
+    # Theorem 1 (ii) is not true in general (SPEC §2): on the lightly damped chain delta falls.
+    A, _, C, N = spring_chain_observer(1)
+    d10 = dp.pi_observer_gain(A, C, N, 1e10).delta
+    d16 = dp.pi_observer_gain(A, C, N, 1e16).delta
+    assert d16 < d10 / 5, f"delta(1e10) = {d10:.4g}, delta(1e16) = {d16:.4g}"
+
+
+def test_extended_model_blocks():
+    A, B, C, N = integrator_chain(3)
+    V = np.array([[-2.0]])
+    m = dp.extended_model(A, B, C, N, V)
+    assert m.A_e.shape == (4, 4) and (m.n, m.r, m.m, m.p) == (3, 1, 1, 1)
+    np.testing.assert_array_equal(m.A_e[:3, 3:], N)
+    np.testing.assert_array_equal(m.A_e[3:, 3:], V)
+    np.testing.assert_array_equal(m.C_e, np.hstack([C, [[0.0]]]))
+    assert not m.has_constant_disturbance_model
+
+
+def test_convergence_condition_2_13():
+    # As printed, (2.13) fails at k = n on the integrator chains of Ch. 3-4, whose
+    # PI-Observers converge: it is reported as a diagnostic, never enforced.
+    A, _, C, N = integrator_chain(3)
+    rep = dp.convergence_condition(A, C, N)
+    assert not rep["holds"] and rep["violations"] == [3]
+    A2 = np.array([[0.0, 1.0], [0.0, 0.0]])
+    rep = dp.convergence_condition(A2, [[0.0, 1.0]], [[0.0], [1.0]])
+    assert rep["holds"]          # C A N = [0 1][[0 1],[0 0]][0;1] = 0
+    rep = dp.convergence_condition(A2, [[1.0, 0.0]], [[0.0], [1.0]])
+    assert not rep["holds"] and rep["violations"] == [2]
+
+
+def test_discretize_observer_matches_expm_and_is_schur():
+    from scipy.linalg import expm
+    A, B, C, N = integrator_chain(2)
+    g = dp.pi_observer_gain(A, C, N, 1e12)
+    T = 1e-3
+    model = dp.extended_model(A, B, C, N)
+    disc = dp.discretize_observer(model, g.L, T)
+    F = g.observer_matrix
+    np.testing.assert_allclose(disc.A_d, expm(F * T), atol=1e-12)
+    M = np.zeros((5, 5)); M[:3, :3] = F; M[:3, 3:4] = model.B_e; M[:3, 4:] = g.L
+    E = expm(M * T)
+    np.testing.assert_allclose(disc.L_d, E[:3, 4:], rtol=1e-9, atol=1e-12)
+    assert disc.spectral_radius < 1
+
+
+def test_discrete_riccati_design_option():
+    A, B, C, N = integrator_chain(2)
+    disc, K = dp.discrete_pi_observer(A, B, C, N, 1e8, 1e-3)
+    assert disc.spectral_radius < 1
+    assert K.shape == (3, 1)
+
+
+def test_gain_grid_lookup_and_speed_independent_values():
+    A, _, C, N = integrator_chain(4)
+    grid = dp.ObserverGainGrid(A, C, N, [1e10, 1.0, 1e20, 1e10])
+    np.testing.assert_array_equal(grid.q_values, [1.0, 1e10, 1e20])
+    assert grid.gain(3e10).q == 1e10 and grid.gain(1e17).q == 1e20
+
+
+def test_luenberger_gains():
+    A, B, C, _ = integrator_chain(2)
+    L = dp.luenberger_gain_place(A, C, [-3.0, -4.0])
+    np.testing.assert_allclose(np.sort(np.linalg.eigvals(A - L @ C).real), [-4.0, -3.0])
+    L2 = dp.luenberger_gain_lqr(A, C)
+    assert np.linalg.eigvals(A - L2 @ C).real.max() < 0
+
+
+# ---------------------------------------------------------------- bad inputs (RELIABILITY.md)
+A2, B2, C2, N2 = integrator_chain(2)
+
+
+@pytest.mark.parametrize("kwargs, exc, match", [
+    (dict(A=np.eye(3)[:2], C=C2, N=N2), dp.DimensionError, r"A must be square, got \(2, 3\)"),
+    (dict(A=A2, C=[[1.0, 0.0, 0.0]], N=N2), dp.DimensionError, r"C must have 2 columns \(states of A\), got \(1, 3\)"),
+    (dict(A=A2, C=C2, N=np.zeros((3, 1))), dp.DimensionError, r"N must have 2 rows \(states of A\), got \(3, 1\)"),
+    (dict(A=[[0.0, np.nan], [0.0, 0.0]], C=C2, N=N2), ValueError, r"A must be finite; entry \(0, 1\) is nan"),
+    (dict(A=A2, C=C2, N=N2, V=[[1.0, 2.0]]), dp.DimensionError, r"V must have 1 columns \(unknown inputs, columns of N\), got \(1, 2\)"),
+])
+def test_bad_matrices(kwargs, exc, match):
+    with pytest.raises(exc, match=match):
+        dp.pi_observer_gain(q=10.0, **kwargs)
+
+
+@pytest.mark.parametrize("q, exc, match", [
+    (0.0, ValueError, r"q must be in \[1, 1e\+30\], got 0.0"),
+    (-5.0, ValueError, r"q must be in \[1, 1e\+30\]"),
+    (1e31, ValueError, r"q must be in \[1, 1e\+30\], got 1e\+31"),
+    (float("nan"), ValueError, r"q must be in"),
+    (float("inf"), ValueError, r"q must be in"),
+    ("1e6", TypeError, r"q must be a real number, got str"),
+    (True, TypeError, r"q must be a real number, got bool"),
+])
+def test_bad_q(q, exc, match):
+    with pytest.raises(exc, match=match):
+        dp.pi_observer_gain(A2, C2, N2, q)
+
+
+def test_bad_weights():
+    with pytest.raises(ValueError, match="Q_x must be symmetric"):
+        dp.pi_observer_gain(A2, C2, N2, 10.0, Q_x=[[1.0, 1.0], [0.0, 1.0]])
+    with pytest.raises(ValueError, match="Q_x must be positive semidefinite"):
+        dp.pi_observer_gain(A2, C2, N2, 10.0, Q_x=[[1.0, 0.0], [0.0, -1.0]])
+    with pytest.raises(ValueError, match="R must be positive definite"):
+        dp.pi_observer_gain(A2, C2, N2, 10.0, R=[[0.0]])
+    with pytest.raises(ValueError, match="R must be finite"):
+        dp.pi_observer_gain(A2, C2, N2, 10.0, R=[[np.inf]])
+    # Round-off asymmetry is symmetrised silently.
+    Qx = np.array([[1.0, 1e-17], [0.0, 1.0]])
+    assert dp.pi_observer_gain(A2, C2, N2, 10.0, Q_x=Qx).identity_error <= 1e-9
+
+
+def test_unobservable_extended_pair_names_the_mode():
+    # Measuring the velocity of a double integrator with a force disturbance: position unseen.
+    with pytest.raises(dp.ObservabilityError, match=r"mode λ = 0 \(on x1\)"):
+        dp.check_pi_observability(A2, [[0.0, 1.0]], N2)
+    # A mode at -3 that the output never sees.
+    A = np.diag([-1.0, -3.0]); C = [[1.0, 0.0]]; N = [[1.0], [0.0]]
+    with pytest.raises(dp.ObservabilityError, match=r"mode λ = -3 \(on x2\)"):
+        dp.pi_observer_gain(A, C, N, 10.0)
+
+
+def test_more_unknown_inputs_than_measurements():
+    with pytest.raises(dp.ObservabilityError, match=r"r = 2 unknown inputs and only m = 1"):
+        dp.check_pi_observability(A2, C2, np.eye(2))
+
+
+def test_riccati_error_on_undetectable_pair():
+    A = np.diag([1.0, -1.0]); C = np.array([[0.0, 1.0]])
+    with pytest.raises(dp.RiccatiError, match="Luenberger observer Riccati"):
+        solve_observer_riccati(A, C, np.eye(2), np.eye(1), what="Luenberger observer Riccati equation")
+
+
+def test_discretize_bad_inputs():
+    g = dp.pi_observer_gain(A2, C2, N2, 10.0)
+    with pytest.raises(ValueError, match=r"period must be in \(0, inf\], got 0.0"):
+        dp.discretize_observer(g.model, g.L, 0.0)
+    with pytest.raises(TypeError, match="model must be an ExtendedModel"):
+        dp.discretize_observer(A2, g.L, 1e-3)
+    with pytest.raises(dp.DimensionError, match=r"L must have 3 rows \(extended states n\+r\)"):
+        dp.discretize_observer(g.model, g.L[:2], 1e-3)
+
+
+def test_unknown_keyword_is_type_error():
+    with pytest.raises(TypeError):
+        dp.pi_observer_gain(A2, C2, N2, 10.0, Qx=np.eye(2))
