@@ -1,0 +1,38 @@
+# Thesis §2.5.1 case (a), Figs. 2.7-2.9: the FEM beam (5 elements, clamped) excited at its first
+# natural frequency hits the one-sided contact (2.46) at x9 >= 1 mm about every 57 ms.
+# Perfect model, no noise. PI-Observers at q = 1e10, 1e14, 1e16 and two API-Observers
+# (the literal cost (2.41) with mu = 1/(1 um)^2, and the log-q criterion with mu = 1/sigma^2,
+# sigma = 0.5 % of the x7 amplitude) side by side, discrete time, T = 1e-4 s (ZOH (4.10); see builders/beam.py).
+kind: beam_comparison
+description: "Beam + tip contact, no noise, perfect model: PIO q=1e10/1e14/1e16 vs API (discrete, T = 1e-4 s)"
+case: noise_free
+figure_numbers: ["2.7d", "2.8d", "2.9d"]
+excitation_amplitude: 0.1        # N at the tip, at the first natural frequency (17.4 Hz)
+plant_xi_factor: 1.0
+noise_std: 0.0
+q_values: [1.0e+10, 1.0e+14, 1.0e+16]
+time_period: 1.0e-4
+api:
+  - label: "API thesis"
+    criterion: thesis
+    q_initial: 1.0e+10
+    alpha: 0.1
+    beta: 10.0
+    mu: 1.0e+6                   # 1/mm^2: tolerance 1 um (thesis: mu = inverse tolerance)
+  - label: "API log"
+    criterion: log
+    log_weight: 1.0
+    q_initial: 1.0e+10
+    alpha: 0.1
+    beta: 10.0
+    mu: 4.9e+4                   # 1/mm^2: 1/sigma^2, sigma = 4.5e-3 mm
+log_period: 2.0e-4
+zoom_start: 0.6
+zoom_end: 0.75
+simulator:
+  duration: 1.0
+  integrator: radau3
+  accuracy: 1.0e-3
+  max_step: 1.0e-3
+  fixed_step: false
+  seed: 1

@@ -1,0 +1,263 @@
+r"""The elastic-beam observer comparison of thesis §2.5 as one Drake diagram.
+
+::
+
+    excitation b(t) ──► ElasticBeam (real ξ, contact (2.46)) ──► y = [x3, x7] ──► + C_h h(t) ──► y_m
+        │                      │ state, contact_disturbance d                           │
+        └──────────────────────┴─────────────────────────────► PI-Observers (q = 1e10, 1e14, 1e16)
+                                                               API-Observer(s)            ◄──┘
+
+Every observer gets the known input ``b(t)`` and the noisy measurement ``y_m`` and is
+designed on the *nominal* model (the observer's ξ; the plant's is ``plant_xi_factor`` times
+it: case (b) of §2.5.1 uses 1.1).  The observers use the SPEC's unit convention
+``N = 1000 e_19`` (``d`` in m/s²), see :mod:`drake_pio.systems.beam`.
+
+Measurement noise (2.44) is the thesis's ``C_h h(t)``: **one** white noise signal ``h``
+(Gaussian, std ``noise_std`` mm, held for ``noise_period``) entering both channels through
+``C_h = [0.3, 1]^T``, so the channels' noises are fully correlated, as (2.44) writes it.
+It is made with the library's seeded noise helper on a zero signal (one place for seeding).
+
+Choices (measured; the numbers are in the scenario module's docstring and the report):
+
+* **Integrators.** The beam itself is stiff (stiffness-proportional damping over-damps the
+  high FEM modes: eigenvalues to -2e5 1/s) and the high-q observers add poles to ~1e4.
+  One integrator drives the whole diagram, so it must be implicit and L-stable: ``radau3``.
+  Noise-free, error-controlled radau3 at accuracy 1e-3 gives the same estimates as 1e-4
+  (4 digits) at a third of the cost; implicit Euler and radau1 at the same settings change
+  the plant's trajectory (their numerical damping lowers the contact RMS by ~20 %).  With
+  noise, the noise jumps every ``noise_period`` make error control take ~1e5 steps per
+  second; fixed-step radau3 at the noise period gives the same metrics (to 3 digits) 8×
+  faster, so the noisy scenarios run radau3 fixed at ``noise_period``.
+* **Sampling period of the discrete observers: 1e-4 s.** A contact pulse lasts about 6 ms
+  and the fastest disturbance pole (q = 1e16) is about -2.6e3 1/s; at 1e-4 s there are ~60
+  samples per pulse and a hold delay of 50 µs.  The ZOH design (4.10) assumes ``u`` and
+  ``y`` constant over a sample, and the high-gain members amplify that mismatch: noise-free,
+  the q = 1e16 discrete observer's ``d̂`` RMS outside contact is 3.9 m/s² at 1e-4 s and 15 at
+  2e-4 s (continuous: 0.1).  The noise is sampled at the same period.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
+
+from .._validation import as_real, as_vector
+from ..signals import add_sine
+from ..simulation import SimulatorSettings, add_logger, add_measurement_noise
+from ..systems.beam import (BeamParameters, ContactParameters, ElasticBeam, beam_model)
+from ..systems.observers import make_pi_observer_from_q
+
+__all__ = ["ApiObserverSettings", "BeamComparisonConfig", "BeamComparison",
+           "make_beam_comparison_diagram", "observer_models"]
+
+
+@dataclass
+class ApiObserverSettings:
+    """One API-Observer of the comparison (A2's :class:`AdvancedPIObserver`).
+
+    Attributes
+    ----------
+    label : str
+        Row label in the metrics table.
+    q_initial : float
+        Initial q_m.
+    alpha, beta : float
+        Triple factors (Fig. 2.3).
+    mu : float
+        Normalisation of the cost (2.41), 1/mm² (y in mm).
+    adaptation_period : float
+        s; 0 means "the observers' sampling period" (discrete) or ``noise_period`` (continuous).
+    q_min, q_max : float
+        ``q_range``.
+    criterion : str
+        ``"thesis"`` (literal (2.41)) or ``"log"`` (A2's log-q penalty).
+    log_weight : float
+        ``w`` of the log criterion.
+    """
+
+    label: str = "API"
+    q_initial: float = 1e10
+    alpha: float = 0.1
+    beta: float = 10.0
+    mu: float = 1e6
+    adaptation_period: float = 0.0
+    q_min: float = 1.0
+    q_max: float = 1e30
+    criterion: str = "thesis"
+    log_weight: float = 1.0
+
+
+@dataclass
+class BeamComparisonConfig:
+    """The beam with its tip contact, PI-Observers at fixed q and API-Observers side by side (§2.5).
+
+    Units: mm, s, N (plant); observers' ``d`` in m/s².
+    """
+
+    kind: str = "beam_comparison"
+    description: str = ""
+    beam: BeamParameters = field(default_factory=BeamParameters)
+    contact: ContactParameters = field(default_factory=ContactParameters)
+    plant_xi_factor: float = 1.0          # real ξ / observer's ξ (case (b): 1.1)
+    outputs: list[int] = field(default_factory=lambda: [3, 7])   # 1-based measured states
+    excitation: str = "tip_force"         # "tip_force" (N) or "disturbance_channel" (B = N, m/s²)
+    excitation_amplitude: float = 0.1     # N (tip force) or m/s²
+    excitation_frequency: float = 0.0     # Hz; 0: the beam's first natural frequency
+    noise_std: float = 0.0                # mm, std of h(t) in (2.44); 0: no noise
+    noise_gains: list[float] = field(default_factory=lambda: [0.3, 1.0])   # C_h
+    noise_period: float = 1e-4            # s, hold of the noise samples
+    noise_correlated: bool = True         # True: one h(t) through C_h (2.44); False: independent
+                                          #   channel noises of std noise_std * C_h
+    q_values: list[float] = field(default_factory=lambda: [1e10, 1e14, 1e16])
+    time_period: float = 0.0              # s; 0: continuous observers, > 0: discrete (4.10)
+    api: list[ApiObserverSettings] = field(default_factory=list)
+    log_period: float = 2e-4              # s
+    simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
+        duration=2.0, integrator="radau3", accuracy=1e-3, max_step=1e-3))
+
+    def validate(self) -> "BeamComparisonConfig":
+        as_real("plant_xi_factor", self.plant_xi_factor, low=0.0)
+        as_real("excitation_amplitude", self.excitation_amplitude)
+        as_real("excitation_frequency", self.excitation_frequency, low=0.0)
+        as_real("noise_std", self.noise_std, low=0.0)
+        as_real("noise_period", self.noise_period, low=0.0, low_open=True)
+        as_real("time_period", self.time_period, low=0.0)
+        as_real("log_period", self.log_period, low=0.0, low_open=True)
+        as_vector("noise_gains", self.noise_gains, len(self.outputs),
+                  meaning="one C_h entry per measurement")
+        if not self.q_values and not self.api:
+            raise ValueError("BeamComparisonConfig: no observers (q_values and api are both empty)")
+        labels = [a.label for a in self.api]
+        if len(set(labels)) != len(labels):
+            raise ValueError(f"BeamComparisonConfig: API-Observer labels must be distinct, got {labels}")
+        self.beam.validate()
+        self.contact.validate()
+        self.simulator.validate()
+        return self
+
+
+@dataclass
+class BeamComparison:
+    """What :func:`make_beam_comparison_diagram` built.
+
+    Attributes
+    ----------
+    diagram : Diagram
+    config : BeamComparisonConfig
+    plant_model, observer_model : BeamModel
+        The plant's (real ξ) and the observers' (nominal ξ) matrices.
+    loggers : dict
+        ``"state"``, ``"contact"`` (true d, m/s²), ``"measurement"`` (noisy y), and per observer
+        label ``"<label>/state"``, ``"<label>/disturbance"``; API-Observers also
+        ``"<label>/q"`` and ``"<label>/costs"``.
+    observers : dict
+        label → system; ``observer_labels`` keeps their order.
+    excitation_frequency : float
+        Hz, as used.
+    """
+
+    diagram: object
+    config: BeamComparisonConfig
+    plant_model: object
+    observer_model: object
+    loggers: dict
+    observers: dict
+    observer_labels: list
+    excitation_frequency: float
+
+
+def observer_models(config: BeamComparisonConfig):
+    """``(plant_model, observer_model)``: the real-ξ plant and the nominal model the observers use."""
+    from dataclasses import replace
+    nominal = beam_model(config.beam, outputs=tuple(config.outputs), excitation=config.excitation)
+    real = beam_model(replace(config.beam, damping_xi=config.beam.damping_xi * config.plant_xi_factor),
+                      outputs=tuple(config.outputs), excitation=config.excitation)
+    return real, nominal
+
+
+def _q_label(q: float) -> str:
+    e = np.log10(q)
+    return f"PIO q=1e{int(round(e))}" if abs(e - round(e)) < 1e-9 else f"PIO q={q:.3g}"
+
+
+def make_beam_comparison_diagram(config: BeamComparisonConfig) -> BeamComparison:
+    """Wire the plant, noise, fixed-q PI-Observers and API-Observers of §2.5 into a Diagram.
+
+    Raises
+    ------
+    ValueError, TypeError
+        Bad configuration (before anything is built).
+    """
+    if not isinstance(config, BeamComparisonConfig):
+        raise TypeError(f"make_beam_comparison_diagram: config must be a BeamComparisonConfig, "
+                        f"got {type(config).__name__}")
+    c = config.validate()
+    real, nominal = observer_models(c)
+    T = float(c.time_period)
+    b = DiagramBuilder()
+    f_exc = c.excitation_frequency or float(nominal.natural_frequencies[0] / (2 * np.pi))
+    u = add_sine(b, c.excitation_amplitude, f_exc, name="excitation_b")
+    plant = b.AddSystem(ElasticBeam(real, c.contact))
+    b.Connect(u, plant.get_excitation_input_port())
+
+    y = plant.get_measured_output_port()
+    if c.noise_std > 0 and not c.noise_correlated:
+        y = add_measurement_noise(b, y, c.noise_std * np.asarray(c.noise_gains, float),
+                                  c.noise_period, name="noise_h")
+    elif c.noise_std > 0:
+        zero = b.AddNamedSystem("zero", ConstantVectorSource(np.zeros(1)))
+        h = add_measurement_noise(b, zero.get_output_port(), [c.noise_std], c.noise_period,
+                                  name="noise_h")
+        Ch = b.AddNamedSystem("noise_C_h", MatrixGain(np.asarray(c.noise_gains, float)[:, None]))
+        add = b.AddNamedSystem("noisy_measurement", Adder(2, y.size()))
+        b.Connect(h, Ch.get_input_port())
+        b.Connect(y, add.get_input_port(0))
+        b.Connect(Ch.get_output_port(), add.get_input_port(1))
+        y = add.get_output_port()
+
+    lp = c.log_period
+    loggers = {"state": add_logger(b, plant.get_state_output_port(), "log_state", lp),
+               "contact": add_logger(b, plant.get_contact_disturbance_output_port(), "log_contact", lp),
+               "measurement": add_logger(b, y, "log_measurement", lp)}
+    observers, labels = {}, []
+    A, B, C, N = nominal.A, nominal.B, nominal.C, nominal.N
+    for q in c.q_values:
+        label = _q_label(float(q))
+        if label in observers:
+            raise ValueError(f"BeamComparisonConfig: q value {q:g} is listed twice")
+        # measurement_policy "trust": the plant checks its own derivatives and the noise is finite.
+        obs = b.AddSystem(make_pi_observer_from_q(A, B, C, N, float(q), time_period=T,
+                                                  measurement_policy="trust",
+                                                  name=label.replace(" ", "_").replace("=", "")))
+        observers[label] = obs
+        labels.append(label)
+    for s in c.api:
+        from ..systems.api_observer import AdvancedPIObserver   # A2's module
+        h_adapt = s.adaptation_period or (T if T > 0 else c.noise_period)
+        obs = b.AddSystem(AdvancedPIObserver(
+            A, B, C, N, q_initial=s.q_initial, alpha=s.alpha, beta=s.beta, mu=s.mu,
+            time_period=T, adaptation_period=h_adapt, q_range=(s.q_min, s.q_max),
+            criterion=s.criterion, log_weight=s.log_weight,
+            name=s.label.replace(" ", "_")))
+        observers[s.label] = obs
+        labels.append(s.label)
+        loggers[f"{s.label}/q"] = add_logger(b, obs.get_design_parameter_output_port(),
+                                             f"log_{s.label}_q", lp)
+        loggers[f"{s.label}/costs"] = add_logger(b, obs.get_costs_output_port(),
+                                                 f"log_{s.label}_costs", lp)
+    for label in labels:
+        obs = observers[label]
+        b.Connect(u, obs.get_observed_system_input_input_port())
+        b.Connect(y, obs.get_observed_system_output_input_port())
+        loggers[f"{label}/state"] = add_logger(b, obs.get_estimated_state_output_port(),
+                                               f"log_{label}_state", lp)
+        loggers[f"{label}/disturbance"] = add_logger(b, obs.get_estimated_disturbance_output_port(),
+                                                     f"log_{label}_d", lp)
+    diagram = b.Build()
+    diagram.set_name("beam_observer_comparison")
+    return BeamComparison(diagram=diagram, config=c, plant_model=real, observer_model=nominal,
+                          loggers=loggers, observers=observers, observer_labels=labels,
+                          excitation_frequency=f_exc)

@@ -1,0 +1,252 @@
+r"""The elastic beam with a tip contact: PI-Observers at fixed q against the API-Observer — thesis §2.5.
+
+Scenario files (``diagrams/beam_*.yaml``, kind ``beam_comparison``):
+
+* ``beam_noise_free`` / ``beam_noise_free_discrete`` — case (a): perfect model, no noise
+  (Figs. 2.7–2.9).
+* ``beam_noisy`` / ``beam_noisy_discrete`` — case (b): white noise ``C_h h(t)`` of 0.5 % of the
+  measurement amplitude and the real ξ 10 % above the observer's (Figs. 2.10–2.12, discrete
+  2.13–2.15).
+* ``beam_test_rig`` — §2.5.2: ``y = [x7, x9]``, ``B = N``, contact at ``x9 ≥ 2.15`` with a
+  hysteretic (Hunt–Crossley) contact standing in for the rig's elastic-plastic one, discrete
+  observers (Figs. 2.17–2.18).
+
+Metrics, per observer (``d`` in m/s², the observer's unit; "contact" = samples where the
+true ``d ≠ 0``):
+
+* ``d_rms_contact``, ``d_peak_contact`` — RMS and peak of ``d̂ - d`` during contacts;
+* ``d_rms_free`` — RMS of ``d̂`` between contacts (how quiet the estimate is);
+* ``delay_ms`` — median over the contact pulses of the time from the true ``d`` reaching half
+  its pulse peak to ``d̂`` reaching it (searched from the pulse start to one pulse length
+  after its end; ``detected`` counts the pulses where it did);
+* ``x9_rms`` — RMS of ``x̂9 - x9`` over the run, mm;
+* API rows also ``log10q_contact`` / ``log10q_free`` — mean log10 q_m during and between
+  contacts.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..builders.beam import ApiObserverSettings, BeamComparisonConfig, make_beam_comparison_diagram
+from ..plotting import new_figure, save_figure
+from ..simulation import log_arrays, run_simulation
+from .base import ScenarioResult, register_scenario, save_arrays
+
+__all__ = ["BeamScenario", "contact_pulses", "contact_force_metrics", "run", "claims"]
+
+CASES = ("noise_free", "noisy", "test_rig")
+
+
+@dataclass
+class BeamScenario(BeamComparisonConfig):
+    """Elastic beam with tip contact: fixed-q PI-Observers against API-Observers (thesis §2.5)."""
+
+    kind: str = "beam_comparison"
+    case: str = "noisy"                  # noise_free | noisy | test_rig (selects the claim tested)
+    figure_numbers: list[str] = field(default_factory=lambda: ["2.10", "2.11", "2.12"])
+    zoom_start: float = 1.2              # s, zoomed panel of the figures
+    zoom_end: float = 1.4                # s
+
+
+def contact_pulses(d_true: np.ndarray) -> list[tuple[int, int]]:
+    """``(start, stop)`` sample ranges (stop exclusive) where ``d_true`` is non-zero."""
+    c = np.asarray(d_true) != 0.0
+    edges = np.diff(np.concatenate([[0], c.astype(int), [0]]))
+    return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist()))
+
+
+def contact_force_metrics(t, d_true, d_hat, x9, x9_hat, *, min_pulse_fraction: float = 0.1) -> dict:
+    """The contact-force metrics of one observer (see the module docstring).
+
+    Parameters
+    ----------
+    t : (N,) s;  d_true, d_hat : (N,) m/s²;  x9, x9_hat : (N,) mm.
+    min_pulse_fraction : float
+        Pulses whose peak is below this fraction of the largest are not used for the delay
+        (grazing contacts have no meaningful onset).
+    """
+    t, d, dh = (np.asarray(a, float).reshape(-1) for a in (t, d_true, d_hat))
+    x9, x9h = np.asarray(x9, float).reshape(-1), np.asarray(x9_hat, float).reshape(-1)
+    if not (t.size == d.size == dh.size == x9.size == x9h.size):
+        raise ValueError(f"contact_force_metrics: arrays must have one length, got "
+                         f"{[a.size for a in (t, d, dh, x9, x9h)]}")
+    contact = d != 0.0
+    err = dh - d
+    pulses = contact_pulses(d)
+    out = {"d_rms_contact": float(np.sqrt(np.mean(err[contact] ** 2))) if contact.any() else np.nan,
+           "d_peak_contact": float(np.abs(err[contact]).max()) if contact.any() else np.nan,
+           "d_rms_free": float(np.sqrt(np.mean(dh[~contact] ** 2))) if (~contact).any() else np.nan,
+           "x9_rms": float(np.sqrt(np.mean((x9h - x9) ** 2)))}
+    peaks = [float(d[a:b].min()) for a, b in pulses]
+    big = min(peaks) if peaks else 0.0
+    delays, used = [], 0
+    for (a, b), pk in zip(pulses, peaks):
+        if pk > min_pulse_fraction * big:      # peaks are negative
+            continue
+        used += 1
+        half = 0.5 * pk
+        i_true = a + int(np.argmax(d[a:b] <= half))
+        stop = min(d.size, b + (b - a))
+        hit = np.flatnonzero(dh[a:stop] <= half)
+        if hit.size:
+            delays.append(t[a + hit[0]] - t[i_true])
+    out["delay_ms"] = float(np.median(delays) * 1e3) if delays else np.nan
+    out["detected"] = f"{len(delays)}/{used}"
+    out["pulses"] = len(pulses)
+    return out
+
+
+def _stem(num: str, what: str) -> str:
+    return f"fig{num.replace('.', '_')}_{what}"
+
+
+def _safe(label: str) -> str:
+    return "".join(ch if ch.isalnum() else "_" for ch in label)
+
+
+def _plot(out_dir, stem, t, true, estimates, labels, ylabel, title, zoom, true_label):
+    fig, axes = new_figure(2, 1, figsize=(9.0, 6.4))
+    for ax, window in zip(axes[:, 0], (None, zoom)):
+        sel = slice(None) if window is None else (t >= window[0]) & (t <= window[1])
+        if true is not None:
+            ax.plot(t[sel], true[sel], "k-", lw=1.6, label=true_label)
+        for est, lab in zip(estimates, labels):
+            ax.plot(t[sel], est[sel], lw=0.9, label=lab)
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].set_title(title)
+    axes[1, 0].set_xlabel("t [s]  (lower panel: zoom)")
+    axes[0, 0].legend(fontsize=7, ncol=3, loc="lower left")
+    return save_figure(fig, out_dir, stem)
+
+
+def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
+    """Elastic beam with tip contact: fixed-q PI-Observers and API-Observers side by side (§2.5)."""
+    if not isinstance(config, BeamScenario):
+        raise TypeError(f"beam scenario: config must be a BeamScenario, got {type(config).__name__}")
+    if config.case not in CASES:
+        raise ValueError(f"beam scenario: case must be one of {CASES}, got {config.case!r}")
+    if len(config.figure_numbers) != 3:
+        raise ValueError(f"beam scenario: figure_numbers must hold 3 entries (force, x9, q), "
+                         f"got {config.figure_numbers}")
+    out_dir = Path(out_dir)
+    t0 = time.perf_counter()
+    built = make_beam_comparison_diagram(config)
+    t_build = time.perf_counter() - t0
+    sim = run_simulation(built.diagram, config.simulator)
+    wall = time.perf_counter() - t0 - t_build
+    ctx = sim.get_context()
+    t, X = log_arrays(built.loggers["state"], ctx)
+    _, D = log_arrays(built.loggers["contact"], ctx)
+    d = D[:, 0]
+    tip = built.plant_model.tip_index
+    x9 = X[:, tip]
+    contact = d != 0.0
+    rows, d_hats, x9_hats, q_logs = [], [], [], {}
+    for label in built.observer_labels:
+        _, Z = log_arrays(built.loggers[f"{label}/state"], ctx)
+        _, Dh = log_arrays(built.loggers[f"{label}/disturbance"], ctx)
+        m = contact_force_metrics(t, d, Dh[:, 0], x9, Z[:, tip])
+        row = {"observer": label, **m}
+        if f"{label}/q" in built.loggers:
+            _, Q = log_arrays(built.loggers[f"{label}/q"], ctx)
+            lq = np.log10(Q[:, 0])
+            q_logs[label] = Q[:, 0]
+            row["log10q_contact"] = float(lq[contact].mean()) if contact.any() else np.nan
+            row["log10q_free"] = float(lq[~contact].mean()) if (~contact).any() else np.nan
+            row["log10q_max"] = float(lq.max())
+        rows.append(row)
+        d_hats.append(Dh[:, 0])
+        x9_hats.append(Z[:, tip])
+    y_amp = np.abs(X[:, np.asarray(config.outputs) - 1]).max(axis=0)
+    notes = [f"case: {config.case}",
+             f"simulated {config.simulator.duration:g} s in {wall:.1f} s wall "
+             f"({config.simulator.duration / wall:.3g} simulated s per wall s; build {t_build:.1f} s; "
+             f"integrator {config.simulator.integrator}, "
+             f"{'fixed step ' + format(config.simulator.max_step, 'g') if config.simulator.fixed_step else 'accuracy ' + format(config.simulator.accuracy, 'g')})",
+             f"observers {'discrete, T = ' + format(config.time_period, 'g') + ' s' if config.time_period > 0 else 'continuous'}; "
+             f"excitation {config.excitation_amplitude:g} at {built.excitation_frequency:.4g} Hz; "
+             f"real xi / observer xi = {config.plant_xi_factor:g}",
+             f"{len(contact_pulses(d))} contact pulses; peak true d = {d.min():.4g} m/s^2; "
+             f"max x9 = {x9.max():.4g} mm; measurement amplitudes {np.round(y_amp, 4).tolist()} mm"
+             + (f"; noise std {config.noise_std:g} mm = {100 * config.noise_std / y_amp[-1]:.3g} % of "
+                f"the amplitude of y{len(y_amp)} (C_h = {config.noise_gains})" if config.noise_std > 0 else
+                "; no measurement noise")]
+    figs, data = [], []
+    zoom = (config.zoom_start, config.zoom_end)
+    nf, nx, nq = config.figure_numbers
+    labels = built.observer_labels
+    mode = "discrete" if config.time_period > 0 else "continuous"
+    figs.append(_plot(out_dir, _stem(nf, "contact_force"), t, d, d_hats, labels, "d [m/s²]",
+                      f"Fig. {nf}: contact force (as tip acceleration), true vs estimated ({config.case}, {mode})",
+                      zoom, "true d"))
+    data += save_arrays(out_dir, _stem(nf, "contact_force"), t=t, d_true=d,
+                        **{f"d_hat_{_safe(l)}": v for l, v in zip(labels, d_hats)})
+    figs.append(_plot(out_dir, _stem(nx, "x9"), t, x9, x9_hats, labels, "x9 [mm]",
+                      f"Fig. {nx}: tip displacement x9, true vs estimated ({config.case}, {mode})",
+                      zoom, "true x9"))
+    data += save_arrays(out_dir, _stem(nx, "x9"), t=t, x9=x9,
+                        **{f"x9_hat_{_safe(l)}": v for l, v in zip(labels, x9_hats)})
+    if q_logs:
+        fig, axes = new_figure(2, 1, figsize=(9.0, 5.4), sharex=True)
+        for lab, q in q_logs.items():
+            axes[0, 0].semilogy(t, q, lw=1.0, label=lab)
+        axes[0, 0].set_ylabel("q_m")
+        axes[0, 0].legend(fontsize=7)
+        axes[0, 0].set_title(f"Fig. {nq}: online adapted q of the API-Observer ({config.case}, {mode})")
+        axes[1, 0].plot(t, d, "k-", lw=1.0)
+        axes[1, 0].set_ylabel("true d [m/s²]")
+        axes[1, 0].set_xlabel("t [s]")
+        for ax in axes[:, 0]:
+            ax.grid(True, alpha=0.3)
+        figs.append(save_figure(fig, out_dir, _stem(nq, "q")))
+        data += save_arrays(out_dir, _stem(nq, "q"), t=t, d_true=d,
+                            **{f"q_{_safe(l)}": v for l, v in q_logs.items()})
+    return ScenarioResult(name="", metrics=rows, figures=figs, data=data, notes=notes)
+
+
+def claims(result: ScenarioResult) -> list[dict]:
+    """The issue's reading of the thesis's claim (§2.5.1), measured."""
+    case = next((n.split(":", 1)[1].strip() for n in result.notes if n.startswith("case:")), "")
+    fixed = [r for r in result.metrics if str(r["observer"]).startswith("PIO")]
+    apis = [r for r in result.metrics if "log10q_contact" in r]
+    if not fixed or not apis:
+        return []
+    best = min(fixed, key=lambda r: r["d_rms_contact"])
+    out = []
+    for a in apis:
+        rms = a["d_rms_contact"]
+        if case == "noisy":
+            ok = all(rms < r["d_rms_contact"] for r in fixed)
+            out.append({"claim": f"noisy case: {a['observer']} contact-force RMS error below every fixed-q observer's",
+                        "reference": "Figs. 2.10-2.15, §2.5.1", "figure": None,
+                        "measured": f"{a['observer']} {rms:.4g} m/s² vs best fixed {best['observer']} "
+                                    f"{best['d_rms_contact']:.4g}",
+                        "verdict": "reproduced" if ok else "not reproduced"})
+        elif case == "noise_free":
+            ok = rms <= 1.2 * best["d_rms_contact"]
+            out.append({"claim": f"noise-free case: {a['observer']} contact-force RMS error within 20 % of the best fixed q",
+                        "reference": "Figs. 2.7-2.9, §2.5.1", "figure": None,
+                        "measured": f"{a['observer']} {rms:.4g} m/s² vs best fixed {best['observer']} "
+                                    f"{best['d_rms_contact']:.4g} (ratio {rms / best['d_rms_contact']:.3g})",
+                        "verdict": "reproduced" if ok else "not reproduced"})
+        rises = a["log10q_contact"] > a["log10q_free"]
+        out.append({"claim": f"{a['observer']}: q(t) higher during contacts than between them",
+                    "reference": "Figs. 2.9, 2.12, 2.15, 2.18", "figure": None,
+                    "measured": f"mean log10 q {a['log10q_contact']:.3g} in contact vs {a['log10q_free']:.3g} "
+                                f"between (max {a['log10q_max']:.3g})",
+                    "verdict": "reproduced" if rises else "not reproduced"})
+    for c in out:
+        c.pop("figure")
+    return out
+
+
+register_scenario("beam_comparison", BeamScenario, claims=claims)(run)
+
+# keep the import visible for YAML users: ApiObserverSettings is the type of the ``api`` entries
+_ = ApiObserverSettings

@@ -1,0 +1,293 @@
+"""The elastic FEM beam (thesis §2.5, (2.43)–(2.46)), its comparison diagram and scenario metrics."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.symbolic import Expression, Variable
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, Linearize
+from pydrake.autodiffutils import AutoDiffXd
+
+from drake_pio.builders.beam import (ApiObserverSettings, BeamComparisonConfig,
+                                     make_beam_comparison_diagram)
+from drake_pio.errors import NonFiniteError
+from drake_pio.scenarios.base import load_scenario
+from drake_pio.scenarios.beam import BeamScenario, contact_force_metrics, contact_pulses
+from drake_pio.simulation import SimulatorSettings, log_arrays, run_simulation
+from drake_pio.systems.beam import (DISTURBANCE_SCALE, BeamParameters, ContactParameters,
+                                    ElasticBeam, ElasticBeam_, beam_model,
+                                    cantilever_natural_frequencies, contact_acceleration)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return beam_model()
+
+
+# ------------------------------------------------------------------ FEM model
+
+def test_dimensions_and_structure(model):
+    assert model.A.shape == (20, 20), "beam: 10 DOF, 20 states"
+    assert model.M.shape == model.K.shape == (10, 10)
+    np.testing.assert_array_equal(model.A[:10, 10:], np.eye(10))
+    np.testing.assert_array_equal(model.A[:10, :10], np.zeros((10, 10)))
+    np.testing.assert_allclose(model.D, 1e-4 * model.K)
+    np.testing.assert_allclose(model.M, model.M.T, rtol=0, atol=1e-18)
+    assert np.linalg.eigvalsh(model.M).min() > 0 and np.linalg.eigvalsh(model.K).min() > 0
+    assert model.C.shape == (2, 20) and model.C[0, 2] == 1 and model.C[1, 6] == 1  # x3, x7 (1-based)
+    assert model.N[18, 0] == DISTURBANCE_SCALE and np.count_nonzero(model.N) == 1  # 1000 e_19
+    assert model.tip_index == 8 and model.tip_velocity_index == 18
+    assert BeamParameters().area == pytest.approx(125.0), "thesis: 125 mm^2"
+
+
+def test_static_tip_deflection_is_exact(model):
+    # Cubic Hermite elements reproduce the static cantilever exactly: w_tip = F L^3 / (3 E I).
+    p = BeamParameters()
+    f = np.zeros(10)
+    f[8] = 1.0                                            # 1 N at the tip
+    w = np.linalg.solve(model.K, f)
+    assert w[8] == pytest.approx(p.length ** 3 / (3 * p.youngs_modulus * p.second_moment), rel=1e-12)
+
+
+@pytest.mark.parametrize("mode", [0, 1])
+def test_first_two_natural_frequencies_match_the_cantilever(model, mode):
+    exact = cantilever_natural_frequencies(modes=2)[mode]
+    assert model.natural_frequencies[mode] == pytest.approx(exact, rel=1e-2), \
+        f"mode {mode + 1}: FEM {model.natural_frequencies[mode]:.3f} vs analytical {exact:.3f} rad/s"
+
+
+def test_first_frequency_is_17_4_hz(model):
+    assert model.natural_frequencies[0] / (2 * np.pi) == pytest.approx(17.40, abs=0.01)
+
+
+def test_damping_is_light(model):
+    zeta = 1e-4 * model.natural_frequencies[:2] / 2
+    assert zeta[0] < 0.01 and zeta[1] < 0.05
+    assert np.linalg.eigvals(model.A).real.max() < 0
+
+
+def test_test_rig_model():
+    rig = beam_model(outputs=(7, 9), excitation="disturbance_channel")
+    assert rig.C[0, 6] == 1 and rig.C[1, 8] == 1
+    np.testing.assert_array_equal(rig.B, rig.N)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(outputs=(0, 7)), "outputs must be distinct 1-based"),
+    (dict(outputs=(3, 3)), "outputs must be distinct 1-based"),
+    (dict(outputs=(3, 21)), r"\[1, 20\]"),
+    (dict(excitation="hammer"), "excitation must be"),
+])
+def test_bad_model_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        beam_model(**kwargs)
+
+
+@pytest.mark.parametrize("field, value, match", [
+    ("element_length", -98.0, "element_length must be in"),
+    ("youngs_modulus", 0.0, "youngs_modulus must be in"),
+    ("damping_xi", -1e-4, "damping_xi must be in"),
+    ("density", float("nan"), "density must be in"),
+    ("n_elements", 0, "n_elements must be a positive integer"),
+])
+def test_bad_beam_parameters(field, value, match):
+    with pytest.raises(ValueError, match=match):
+        beam_model(dataclasses.replace(BeamParameters(), **{field: value}))
+
+
+# ------------------------------------------------------------------ contact law (2.46)
+
+@pytest.mark.parametrize("x9, expected", [
+    (0.5, 0.0), (0.9999, 0.0),
+    (1.0, -3.8e6 * (5e-4) ** 2),
+    (1.05, -3.8e6 * (0.05 + 5e-4) ** 2),
+    (1.2, -3.8e6 * (0.2 + 5e-4) ** 2),
+])
+def test_contact_law(x9, expected):
+    assert contact_acceleration(x9, 0.0, ContactParameters()) == pytest.approx(expected, rel=1e-12)
+
+
+def test_hysteretic_contact_is_larger_on_loading():
+    c = ContactParameters(gap=2.15, hysteresis=4e-3)
+    loading = contact_acceleration(2.2, 100.0, c)
+    unloading = contact_acceleration(2.2, -100.0, c)
+    elastic = contact_acceleration(2.2, 0.0, c)
+    assert loading < elastic < unloading <= 0.0
+    assert contact_acceleration(2.2, -1e4, c) == 0.0, "never pulls the tip"
+    assert contact_acceleration(2.1, 100.0, c) == 0.0
+
+
+def test_contact_law_symbolic_and_autodiff():
+    x, v = Variable("x9"), Variable("v9")
+    e = contact_acceleration(Expression(x), Expression(v), ContactParameters())
+    assert e.Evaluate({x: 1.05, v: 0.0}) == pytest.approx(-3.8e6 * 0.0505 ** 2)
+    assert e.Evaluate({x: 0.9, v: 0.0}) == 0.0
+    a = contact_acceleration(AutoDiffXd(1.05, [1.0]), AutoDiffXd(0.0, [0.0]), ContactParameters())
+    assert a.derivatives()[0] == pytest.approx(-2 * 3.8e6 * 0.0505)
+
+
+# ------------------------------------------------------------------ plant system
+
+def _context(beam, x, u=0.0):
+    ctx = beam.CreateDefaultContext()
+    beam.get_input_port(0).FixValue(ctx, [u])
+    ctx.SetContinuousState(x)
+    return ctx
+
+
+def test_ports(model):
+    beam = ElasticBeam(model)
+    assert [beam.get_input_port(i).get_name() for i in range(beam.num_input_ports())] == ["excitation"]
+    assert [beam.get_output_port(i).get_name() for i in range(beam.num_output_ports())] == \
+        ["state", "measured_output", "contact_disturbance"]
+    assert beam.num_continuous_states() == 20
+    assert beam.get_state_output_port().size() == 20
+    assert beam.get_measured_output_port().size() == 2
+    for i in range(3):
+        assert not beam.HasDirectFeedthrough(0, i), "outputs depend on the state only"
+    # the docstring's port block lists these ports
+    doc = ElasticBeam_[float].__doc__ or ElasticBeam.__doc__
+    for name in ("excitation", "state", "measured_output", "contact_disturbance"):
+        assert f"- {name}" in doc
+
+
+def test_dynamics_against_numpy(model):
+    beam = ElasticBeam(model)
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=20) * 0.1
+    x[8] = 1.03                                          # in contact
+    ctx = _context(beam, x, u=0.7)
+    xdot = beam.EvalTimeDerivatives(ctx).CopyToVector()
+    expected = model.A @ x + model.B[:, 0] * 0.7
+    expected[18] += -3.8e6 * (0.03 + 5e-4) ** 2
+    np.testing.assert_allclose(xdot, expected, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(beam.get_measured_output_port().Eval(ctx), [x[2], x[6]])
+    assert beam.get_contact_disturbance_output_port().Eval(ctx)[0] == \
+        pytest.approx(-3.8e6 * 0.0305 ** 2 / 1000.0)
+
+
+def test_scalar_conversion_and_linearize(model):
+    beam = ElasticBeam(model)
+    x = np.zeros(20)
+    x[8] = 1.05
+    ctx = _context(beam, x)
+    lin = Linearize(beam, ctx, input_port_index=beam.get_input_port(0).get_index(),
+                    output_port_index=beam.get_output_port(0).get_index(), equilibrium_check_tolerance=1e12)
+    dA = lin.A() - model.A
+    assert dA[18, 8] == pytest.approx(-2 * 3.8e6 * 0.0505)
+    dA[18, 8] = 0.0
+    assert np.abs(dA).max() < 1e-6 * np.abs(model.A).max()
+    np.testing.assert_allclose(lin.B(), model.B, atol=1e-12)
+    # out of contact the linearisation is the FEM model itself
+    lin0 = Linearize(beam, _context(beam, np.zeros(20)))
+    np.testing.assert_allclose(lin0.A(), model.A, rtol=1e-12, atol=1e-9)
+    sym = beam.ToSymbolic()
+    assert sym.num_continuous_states() == 20
+    ad = beam.ToAutoDiffXd()
+    assert ad.num_input_ports() == 1
+
+
+def test_plant_rejects_bad_inputs(model):
+    with pytest.raises(TypeError, match="model must be a BeamModel"):
+        ElasticBeam(model.A)
+    with pytest.raises(TypeError, match="contact must be a ContactParameters"):
+        ElasticBeam(model, {"gap": 1.0})
+    with pytest.raises(ValueError, match="ContactParameters.stiffness must be in"):
+        ElasticBeam(model, ContactParameters(stiffness=-1.0))
+    beam = ElasticBeam(model)
+    ctx = _context(beam, np.zeros(20))
+    with pytest.raises(ValueError, match="beam x0 must have 20 rows"):
+        beam.set_initial_state(ctx, np.zeros(19))
+    bad = np.zeros(20)
+    bad[4] = np.nan
+    ctx.SetContinuousState(bad)
+    with pytest.raises(NonFiniteError, match="non-finite derivative"):
+        beam.EvalTimeDerivatives(ctx)
+
+
+# ------------------------------------------------------------------ contact metrics
+
+def test_contact_pulses_and_metrics():
+    t = np.arange(0, 0.1, 1e-4)
+    d = np.where((t > 0.02) & (t < 0.026), -50 * np.sin(np.pi * (t - 0.02) / 0.006), 0.0)
+    assert contact_pulses(d) == [(201, 260)]
+    late = np.interp(t - 1e-3, t, d)                     # the estimate 1 ms late
+    m = contact_force_metrics(t, d, late, np.zeros_like(t), np.full_like(t, 0.01))
+    assert m["delay_ms"] == pytest.approx(1.0, abs=0.11)
+    assert m["detected"] == "1/1" and m["pulses"] == 1
+    assert m["x9_rms"] == pytest.approx(0.01)
+    assert m["d_rms_free"] > 0
+    exact = contact_force_metrics(t, d, d, t * 0, t * 0)
+    assert exact["d_rms_contact"] == 0.0 and exact["delay_ms"] == pytest.approx(0.0, abs=1e-9)
+    never = contact_force_metrics(t, d, 0 * d, t * 0, t * 0)
+    assert np.isnan(never["delay_ms"]) and never["detected"] == "0/1"
+    with pytest.raises(ValueError, match="one length"):
+        contact_force_metrics(t, d, d[:-1], t, t)
+
+
+# ------------------------------------------------------------------ diagram and closed loop
+
+def _short_config(**kw):
+    c = BeamComparisonConfig(q_values=[1e16], log_period=1e-4,
+                             simulator=SimulatorSettings(duration=0.45, integrator="radau3",
+                                                         accuracy=1e-3, max_step=1e-3))
+    return dataclasses.replace(c, **kw)
+
+
+@pytest.mark.parametrize("kw, exc, match", [
+    (dict(noise_gains=[0.3]), ValueError, "noise_gains must have 2 entries"),
+    (dict(noise_std=-1.0), ValueError, "noise_std must be in"),
+    (dict(time_period=-1e-4), ValueError, "time_period must be in"),
+    (dict(q_values=[], api=[]), ValueError, "no observers"),
+    (dict(q_values=[1e40]), ValueError, "q"),
+    (dict(api=[ApiObserverSettings(label="a"), ApiObserverSettings(label="a")]), ValueError,
+     "labels must be distinct"),
+])
+def test_builder_rejects_bad_config(kw, exc, match):
+    with pytest.raises(exc, match=match):
+        make_beam_comparison_diagram(_short_config(**kw))
+
+
+def test_builder_rejects_wrong_type():
+    with pytest.raises(TypeError, match="must be a BeamComparisonConfig"):
+        make_beam_comparison_diagram({"q_values": [1e10]})
+
+
+def test_high_q_observer_tracks_the_contact_force():
+    """Closed loop, noise-free, perfect model: the q = 1e16 PI-Observer follows the contact."""
+    built = make_beam_comparison_diagram(_short_config())
+    sim = run_simulation(built.diagram, built.config.simulator)
+    ctx = sim.get_context()
+    t, X = log_arrays(built.loggers["state"], ctx)
+    _, D = log_arrays(built.loggers["contact"], ctx)
+    _, Dh = log_arrays(built.loggers["PIO q=1e16/disturbance"], ctx)
+    _, Z = log_arrays(built.loggers["PIO q=1e16/state"], ctx)
+    d, dh = D[:, 0], Dh[:, 0]
+    assert (d < 0).any() and X[:, 8].max() > 1.0, "the tip reaches the contact"
+    assert d.min() < -20.0
+    m = contact_force_metrics(t, d, dh, X[:, 8], Z[:, 8])
+    # Measured: RMS 0.51 of the true contact RMS, peak error 0.5 of the peak, delay ~0.8 ms.
+    rms_true = np.sqrt(np.mean(d[d != 0] ** 2))
+    assert m["d_rms_contact"] < 0.6 * rms_true
+    assert m["d_peak_contact"] < 0.6 * abs(d.min())
+    assert m["delay_ms"] < 1.5
+    assert m["x9_rms"] < 1e-3, "mm"
+    # before the first contact the perfect-model estimate is exact
+    free = t < t[np.flatnonzero(d)[0]] - 1e-3
+    assert np.abs(dh[free]).max() < 1e-6
+
+
+def test_scenario_files_load():
+    for name in ("beam_noise_free", "beam_noisy", "beam_noise_free_discrete", "beam_noisy_discrete",
+                 "beam_test_rig"):
+        kind, cfg = load_scenario(name)
+        assert kind == "beam_comparison" and isinstance(cfg, BeamScenario)
+        cfg.validate()
+    _, noisy = load_scenario("beam_noisy")
+    assert noisy.plant_xi_factor == pytest.approx(1.1) and noisy.noise_gains == [0.3, 1.0]
+    _, rig = load_scenario("beam_test_rig")
+    assert rig.outputs == [7, 9] and rig.contact.gap == pytest.approx(2.15)
