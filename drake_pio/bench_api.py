@@ -235,22 +235,25 @@ def _api_run(model, grid, lattice, params, U, Y, z0):
     return Z, Q
 
 
-def criterion_comparison(*, duration: float = 3.0, T: float = 1e-3, seed: int = 0,
-                         noise_fraction: float = 0.005) -> list[dict]:
-    """The literal cost (2.41) vs the log-q criterion vs fixed q, on a pulsed unknown input.
+def criterion_comparison(*, duration: float = 4.0, T: float = 1e-3, seed: int = 0,
+                         noise_fractions=(0.0, 0.001, 0.005)) -> list[dict]:
+    """The literal cost (2.41) vs this library's criteria vs fixed q, on a pulsed unknown input.
 
     Plant: two masses (1 kg, springs 100 N/m, stiffness-proportional damping 1e-3), known
     force ``u = sin(2π 3 t)`` N on mass 1, unknown force on mass 2: half-sine pulses of
-    20 N and 30 ms every 0.5 s (a contact-like input), both positions measured, sampled at
-    ``T``.  Noise: ``noise_fraction`` of each channel's peak (0 for the noise-free case).
-    ``μ = 1/σ²`` with σ the noise level of the noisy case (the tolerance in the noise-free
-    case).  Metrics: RMS of the force error within 60 ms of a pulse onset ("pulse"), and
-    between pulses ("quiet"), and the median ``log10 q`` in each.
+    20 N and 100 ms once a second (a contact-like input), both positions measured, sampled
+    at ``T``.  Noise: each of ``noise_fractions`` of each channel's peak (white, per
+    sample).  ``μ = 1/σ²`` with σ the 0.5 % noise level in every case (the tolerance when
+    there is no noise).  Metrics: RMS of the force error from a pulse's onset to 100 ms after
+    its end ("pulse") and elsewhere ("quiet"), and the median ``log10 q`` in each.  Every
+    API variant runs :class:`~drake_pio.design.api.DiscreteAPIBank`, the arithmetic of the
+    discrete :class:`~drake_pio.systems.api_observer.AdvancedPIObserver` (the bench rows check
+    that the Drake system reproduces it exactly).
     """
     A, B, C, N = spring_chain_model(masses=2, stiffness=100.0, mass=1.0, outputs=(0, 1))
     model = extended_model(A, B, C, N)
     steps = int(round(duration / T))
-    period, width, amp = 0.5, 0.03, 20.0
+    period, width, amp = 1.0, 0.1, 20.0
 
     def u_of_t(t):
         return np.array([math.sin(2 * math.pi * 3.0 * t)])
@@ -260,48 +263,50 @@ def criterion_comparison(*, duration: float = 3.0, T: float = 1e-3, seed: int = 
         return amp * math.sin(math.pi * ph / width) if ph < width else 0.0
 
     _, Y0, _ = _sampled_plant(A, B, C, N, T, steps, u_of_t, d_of_t, 0.0, seed)
-    sigma = noise_fraction * np.abs(Y0).max(axis=0)
-    mu = 1.0 / float(np.mean(sigma ** 2))
+    peak = np.abs(Y0).max(axis=0)
+    mu = 1.0 / float(np.mean((0.005 * peak) ** 2))
     t_next = (np.arange(steps) + 1) * T               # the estimate after sample k is for t_{k+1}
-    phase = t_next % period
-    pulse = phase < width + 0.03
+    pulse = (t_next % period) < width + 0.1
     quiet = ~pulse
     rows = []
-    lattice = q_lattice(1.0, 0.1, 10.0, (1.0, 1e16))
+    q_range = (1.0, 1e16)
+    lattice = q_lattice(1.0, 0.1, 10.0, q_range)
     grid = ObserverGainGrid(A, C, N, lattice.values)
     z0 = np.zeros(model.n + model.r)
-    for case, noise in (("noise-free", 0.0), ("noisy", sigma)):
-        U, Y, D = _sampled_plant(A, B, C, N, T, steps, u_of_t, d_of_t, noise, seed)
+    variants = [
+        ("API thesis mu=1/s^2", dict(criterion="thesis", mu=mu)),
+        ("API thesis mu=1e6/s^2", dict(criterion="thesis", mu=1e6 * mu)),
+        ("API thesis mu=1e12/s^2", dict(criterion="thesis", mu=1e12 * mu)),
+        ("API log w=0.1 h=T", dict(criterion="log", mu=mu, log_weight=0.1)),
+        ("API log w=0.1 h=20T", dict(criterion="log", mu=mu, log_weight=0.1,
+                                     adaptation_period=20 * T)),
+        ("API innov w=0.1 h=20T", dict(criterion="innovation", mu=mu, log_weight=0.1,
+                                       adaptation_period=20 * T)),
+        ("API innov w=0.1 h=50T", dict(criterion="innovation", mu=mu, log_weight=0.1,
+                                       adaptation_period=50 * T)),
+        ("API innov w=1 h=50T", dict(criterion="innovation", mu=mu, log_weight=1.0,
+                                     adaptation_period=50 * T)),
+    ]
+    for frac in noise_fractions:
+        case = f"noise {100 * frac:g}%"
+        U, Y, D = _sampled_plant(A, B, C, N, T, steps, u_of_t, d_of_t, frac * peak, seed)
         d_true = D[1:]
 
-        def row(label, Z, Q=None):
+        def row(label, Z, Q):
             err = Z[:, model.n] - d_true
-            r = {"observer": label, "case": case,
-                 "rms_pulse [N]": float(np.sqrt(np.mean(err[pulse] ** 2))),
-                 "rms_quiet [N]": float(np.sqrt(np.mean(err[quiet] ** 2))),
-                 "rms_all [N]": float(np.sqrt(np.mean(err ** 2)))}
-            if Q is not None:
-                r["log10 q pulse"] = float(np.median(np.log10(Q[pulse])))
-                r["log10 q quiet"] = float(np.median(np.log10(Q[quiet])))
-            else:
-                r["log10 q pulse"] = r["log10 q quiet"] = float(np.log10(float(label.split("=")[1])))
-            return r
+            return {"observer": label, "case": case,
+                    "rms_pulse [N]": float(np.sqrt(np.mean(err[pulse] ** 2))),
+                    "rms_quiet [N]": float(np.sqrt(np.mean(err[quiet] ** 2))),
+                    "rms_all [N]": float(np.sqrt(np.mean(err ** 2))),
+                    "log10 q pulse": float(np.median(np.log10(Q[pulse]))),
+                    "log10 q quiet": float(np.median(np.log10(Q[quiet])))}
 
-        for q in (1e4, 1e8, 1e12, 1e16):
-            rows.append(row(f"fixed q={q:g}", _fixed_run(model, grid.gain(q).L, T, U, Y, z0)))
-        variants = [
-            ("API thesis mu=1/sigma^2", dict(criterion="thesis", mu=mu)),
-            ("API thesis mu=1e6/sigma^2", dict(criterion="thesis", mu=1e6 * mu)),
-            ("API thesis mu=1e12/sigma^2", dict(criterion="thesis", mu=1e12 * mu)),
-            ("API log w=1 h=T", dict(criterion="log", mu=mu, log_weight=1.0)),
-            ("API log w=1 h=10T", dict(criterion="log", mu=mu, log_weight=1.0,
-                                       adaptation_period=10 * T)),
-            ("API log w=0.1 h=10T", dict(criterion="log", mu=mu, log_weight=0.1,
-                                         adaptation_period=10 * T)),
-        ]
+        for q in (1e8, 1e10, 1e11, 1e12, 1e14):
+            rows.append(row(f"fixed q={q:g}", _fixed_run(model, grid.gain(q).L, T, U, Y, z0),
+                            np.full(steps, q)))
         for label, kw in variants:
             params = validate_api_parameters(q_initial=1.0, alpha=0.1, beta=10.0,
-                                             time_period=T, q_range=(1.0, 1e16), **kw)
+                                             time_period=T, q_range=q_range, **kw)
             Z, Q = _api_run(model, grid, lattice, params, U, Y, z0)
             rows.append(row(label, Z, Q))
     return rows

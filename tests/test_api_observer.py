@@ -149,7 +149,7 @@ _GOOD = dict(q_initial=1.0, alpha=0.1, beta=10.0, mu=1.0, time_period=1e-3)
     (dict(adaptation_period=0.0), ValueError, r"adaptation_period must be in \(0, inf\]"),
     (dict(adaptation_period=2.5e-3), ValueError, "integer multiple of time_period"),
     (dict(time_period=0.0), ValueError, "adaptation_period must be given"),
-    (dict(criterion="best"), ValueError, r"criterion must be one of \('thesis', 'log'\)"),
+    (dict(criterion="best"), ValueError, r"criterion must be one of \('thesis', 'log', 'innovation'\)"),
     (dict(log_weight=-1.0), ValueError, r"log_weight must be in \(0, inf\]"),
     (dict(colour="red"), TypeError, "unexpected keyword argument.*colour"),
 ])

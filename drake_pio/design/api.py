@@ -20,6 +20,25 @@ noise) one decade of q is bought when it lowers the mean squared output error by
 the comparison is scale-free, whereas the literal ``+ q`` compares a squared output error
 with a number up to 1e30.
 
+``criterion="innovation"`` (the second option, discrete realisation only) keeps the log-q
+cost but changes what is compared: the members are **not** re-seeded after each step.  Every
+lattice point runs on as its own discrete PI-Observer (a bank of ``len(lattice)`` observers
+advanced by one batched matmul), and its error term is the exponentially weighted mean of its
+own one-step output errors (innovations) with time constant ``h``,
+
+.. math::  \bar e_i(k) = (1 - a)\,\bar e_i(k-1) + a\, e_{y,i}(k)^T e_{y,i}(k),\quad a = T/h,
+           \qquad J_i = \mu\,\bar e_i + w\log_{10}(q_i/q_{\min}).
+
+The selection rule is the thesis's, applied to these costs: from q_m, move to the best of the
+triple until the main one is the smallest; "redoing the step" with a new q_m is exact and
+free, because the member at that q has already run the step (on its own history rather than
+from the accepted estimate).  Why: with re-seeding, the members are compared over one step
+from the same start, and a high-q member always fits the output best within the step (it is
+the closest to deadbeat) whatever its disturbance estimate; over steps of a few samples the
+redo scheme then switches chaotically between the ends of the range, and a triple of
+free-running members seeded from each other inherits their histories and cannot show a
+difference either (both measured in :func:`drake_pio.bench_api.criterion_comparison`).
+
 The triple (Fig. 2.3): ``q_l = α q_m``, ``q_m``, ``q_r = β q_m`` with ``0 < α < 1 < β``,
 clamped to ``q_range``.
 
@@ -60,8 +79,9 @@ from .discrete import DiscreteObserver, zoh
 from .extended import ExtendedModel
 from .riccati import Q_MAX, Q_MIN
 
-CRITERIA = ("thesis", "log")
-"""The cost criteria: the literal (2.41), and the log-q penalty of this library."""
+CRITERIA = ("thesis", "log", "innovation")
+"""The cost criteria: the literal (2.41), and this library's log-q penalty (with re-seeded
+or with free-running members)."""
 
 #: A q lattice may hold at most this many points (one verified Riccati solve each).
 MAX_LATTICE_POINTS = 400
@@ -159,6 +179,9 @@ def validate_api_parameters(*, q_initial=1.0, alpha=0.1, beta=10.0, mu, time_per
         h = M * T
     if not isinstance(criterion, str) or criterion not in CRITERIA:
         raise ValueError(f"criterion must be one of {CRITERIA}, got {criterion!r}")
+    if criterion == "innovation" and T == 0.0:
+        raise ValueError("criterion 'innovation' (a free-running bank of every lattice point) is "
+                         "available in the discrete realisation only: give time_period > 0")
     w = as_real("log_weight", log_weight, low=0.0, low_open=True)
     return APIParameters(q_initial=q0, alpha=alpha, beta=beta, mu=mu, q_range=(lo, hi),
                          time_period=T, adaptation_period=h, samples_per_step=M,
@@ -183,8 +206,10 @@ def api_cost(error_integral, h, q, mu, *, criterion="thesis", log_weight=1.0, q_
         Design parameter of each observer.
     mu : float
         Normalisation, > 0.
-    criterion : {"thesis", "log"}
-        ``"thesis"``: ``μ/h ∫ e^T e + q``; ``"log"``: ``μ/h ∫ e^T e + w log10(q/q_min)``.
+    criterion : {"thesis", "log", "innovation"}
+        ``"thesis"``: ``μ/h ∫ e^T e + q``; ``"log"`` and ``"innovation"``:
+        ``μ/h ∫ e^T e + w log10(q/q_min)`` (for ``"innovation"`` the caller passes ``h`` times
+        the exponentially weighted mean of ``e^T e``).
     log_weight, q_min : float
         ``w`` and the lower bound of q of the log criterion.
 
@@ -196,7 +221,7 @@ def api_cost(error_integral, h, q, mu, *, criterion="thesis", log_weight=1.0, q_
     q = np.asarray(q, dtype=float)
     if criterion == "thesis":
         J = mu * E / h + q
-    elif criterion == "log":
+    elif criterion in ("log", "innovation"):
         J = mu * E / h + log_weight * np.log10(q / q_min)
     else:
         raise ValueError(f"criterion must be one of {CRITERIA}, got {criterion!r}")
@@ -455,6 +480,9 @@ class DiscreteAPIBank:
         self._ix_b0, self._ix_main = L["bank"].start, L["bank"].start + nz
         self._ix_yh0, self._ix_yh1 = L["yhat"].start, L["yhat"].stop
         self._ix_c0, self._ix_sq, self._ix_valid = L["costs"].start, L["sq"].start, L["valid"].start
+        self._innovation = params.criterion == "innovation"
+        self._ewma = T / h
+        self._pen_all = pen
 
     # -- layout ------------------------------------------------------------------------------
     def layout(self) -> dict[str, slice]:
@@ -469,6 +497,9 @@ class DiscreteAPIBank:
         sizes = [("z_start", nz), ("u_buf", M * p), ("y_buf", M * m), ("bank", 3 * nz),
                  ("yhat", 3 * m), ("sq", 3), ("j", 1), ("valid", 1), ("k", 1), ("costs", 3),
                  ("rejected", 1), ("redos", 1), ("v_buf", M)]
+        if self.params.criterion == "innovation":
+            K = len(self.lattice)
+            sizes += [("bank_all", K * nz), ("yhat_all", K * m), ("ew_all", K)]
         out, i = {}, 0
         for name, s in sizes:
             out[name] = slice(i, i + s)
@@ -501,6 +532,10 @@ class DiscreteAPIBank:
         s[L["sq"]] = 0.0
         s[L["j"]] = 0.0
         s[L["valid"]] = 0.0
+        if "bank_all" in L:
+            s[L["bank_all"]].reshape(-1, nz)[:] = z
+            s[L["yhat_all"]].reshape(-1, self.m)[:] = self.model.C_e @ z
+            s[L["ew_all"]] = 0.0
 
     def stacked(self, tri: tuple) -> np.ndarray:
         """Cached ``(3, n_z+m, n_z+p+m)`` step matrices of a triple."""
@@ -516,10 +551,51 @@ class DiscreteAPIBank:
 
         ``u`` must be finite (the caller checks); ``y`` may hold non-finite entries.
         """
-        if self.M == 1:
+        if self._innovation:
+            self._step_innovation(s, u, y)
+        elif self.M == 1:
             self._step1(s, u, y)
         else:
             self._step(s, u, y)
+
+    def _step_innovation(self, s: np.ndarray, u: np.ndarray, y: np.ndarray) -> None:
+        """``criterion="innovation"``: every lattice point free-running, EWMA of innovations."""
+        nz, m, p, K = self.nz, self.m, self.p, len(self.lattice)
+        L = self._sl
+        Z = s[L["bank_all"]].reshape(K, nz)
+        Yh = s[L["yhat_all"]].reshape(K, m)
+        ew = s[L["ew_all"]]
+        k = int(s[self._ix_k])
+        ok = math.isfinite(y.sum())
+        if not ok:
+            s[L["rejected"].start] += 1.0
+        elif s[self._ix_j] > 0.0:
+            e = Yh - y
+            a = self._ewma
+            ew *= (1.0 - a)
+            ew += a * np.einsum("ij,ij->i", e, e)
+            J = self.params.mu * ew + self._pen_all
+            sel = select_design_parameter(k, J.__getitem__, self.lattice.triple_of, K)
+            s[L["redos"].start] += sel.evaluations - 1
+            s[self._ix_c0:self._ix_c0 + 3] = sel.costs
+            k = sel.index
+            s[self._ix_k] = k
+        w = np.empty((K, nz + p + m))
+        w[:, :nz] = Z
+        w[:, nz:nz + p] = u
+        if ok:
+            w[:, nz + p:] = y
+            out = np.matmul(self.G, w[:, :, None])[:, :, 0]
+        else:
+            w[:, nz + p:] = 0.0
+            out = w @ self.G_open.T
+        Z[:] = out[:, :nz]
+        Yh[:] = out[:, nz:]
+        tri = list(self._tri[k])
+        s[self._ix_b0:self._ix_b0 + 3 * nz] = Z[tri].reshape(-1)
+        s[self._ix_yh0:self._ix_yh1] = Yh[tri].reshape(-1)
+        s[self._ix_zs0:self._ix_zs1] = Z[k]
+        s[self._ix_j] = 1.0
 
     def _step1(self, s: np.ndarray, u: np.ndarray, y: np.ndarray) -> None:
         """``M = 1``, finite samples: the same arithmetic as :meth:`_step`, without copies."""

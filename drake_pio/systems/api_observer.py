@@ -38,7 +38,10 @@ class AdvancedPIObserver(LeafSystem):
                \qquad e_{y,i} = y - C_e z_i
 
     are compared (``criterion="thesis"``; ``criterion="log"`` replaces ``+ q_i`` by
-    ``+ w log10(q_i / q_min)``, see :mod:`drake_pio.design.api`).  If ``J_m`` is the smallest
+    ``+ w log10(q_i / q_min)``; ``criterion="innovation"`` keeps that penalty but runs every
+    lattice point as a free PI-Observer — no re-seeding — and compares the exponentially
+    weighted means, time constant ``h``, of their own output errors; see
+    :mod:`drake_pio.design.api`).  If ``J_m`` is the smallest
     the main estimate is accepted; otherwise ``q_m = argmin J``, the triple is rebuilt around
     it and the step is redone from the same starting estimate, until the main one is the
     smallest or a bound of ``q_range`` is reached.  The estimate outputs are the main
@@ -67,6 +70,10 @@ class AdvancedPIObserver(LeafSystem):
       history, so the step is **not** re-integrated: the search for the new triple's
       neighbours continues over the following steps — q moves at most one triple step per
       ``h`` instead of to the local minimum within one step.
+
+    * *``criterion="innovation"``* (discrete only): every lattice point runs as a free
+      PI-Observer; redoing the step with a new q_m is a look-up of the member that already
+      ran it, so the rule walks to the local minimum of the costs at every sample.
 
     **Non-finite measurements.**  A sample of ``y`` with a NaN or infinite entry is rejected:
     the correction ``L (y - C_e z)`` is skipped (the members follow the model's prediction),
@@ -115,10 +122,11 @@ class AdvancedPIObserver(LeafSystem):
         Continuous: required.
     q_range : (float, float)
         Bounds of q within ``[1, 1e30]`` (default the whole range).
-    criterion : {"thesis", "log"}
-        The literal cost (2.41) or the log-q penalty.
+    criterion : {"thesis", "log", "innovation"}
+        The literal cost (2.41), the log-q penalty with re-seeded members, or the log-q
+        penalty on free-running members' innovation means (see above).
     log_weight : float
-        Price ``w`` of one decade of q for ``criterion="log"`` (default 1).
+        Price ``w`` of one decade of q for ``"log"`` and ``"innovation"`` (default 1).
     V, Q_x, R : array_like, optional
         Disturbance model and Riccati weights, as :func:`~drake_pio.design.pi_observer_gain`.
     initial_estimate : array_like, shape (n+r,), optional
