@@ -151,6 +151,8 @@ _GOOD = dict(q_initial=1.0, alpha=0.1, beta=10.0, mu=1.0, time_period=1e-3)
     (dict(time_period=0.0), ValueError, "adaptation_period must be given"),
     (dict(criterion="best"), ValueError, r"criterion must be one of \('thesis', 'log', 'innovation'\)"),
     (dict(log_weight=-1.0), ValueError, r"log_weight must be in \(0, inf\]"),
+    (dict(criterion="innovation", time_period=0.0, adaptation_period=1e-2), ValueError,
+     "criterion 'innovation' .* discrete realisation only"),
     (dict(colour="red"), TypeError, "unexpected keyword argument.*colour"),
 ])
 def test_bad_parameters_are_rejected(bad, exc, match):
@@ -202,7 +204,8 @@ def _brute_force(obs, lat, p, z_start, us, ys, k0):
             z = o.A_d @ z + o.B_d @ us[j] + o.L_d @ ys[j]
             e = ys[j + 1] - o.C_e @ z
             sq += float(e @ e)
-        res[k] = (api_cost(p.time_period * sq, p.adaptation_period, lat.values[k], p.mu), z)
+        res[k] = (api_cost(p.time_period * sq, p.adaptation_period, lat.values[k], p.mu,
+                           criterion=p.criterion, log_weight=p.log_weight, q_min=p.q_range[0]), z)
     k = k0
     while True:
         tri = lat.triple_of(k)
@@ -213,11 +216,11 @@ def _brute_force(obs, lat, p, z_start, us, ys, k0):
         k = tri[b]
 
 
-@pytest.mark.parametrize("M", [1, 3])
-def test_bank_redo_matches_brute_force_and_reseeds(M):
+@pytest.mark.parametrize("M, criterion", [(1, "thesis"), (3, "thesis"), (1, "log"), (4, "log")])
+def test_bank_redo_matches_brute_force_and_reseeds(M, criterion):
     """At every step: the accepted q, estimate and costs are those of the brute-force rule
     (every lattice q run from the step's start), and the bank is re-seeded from it."""
-    bank, obs, lat, p = _bank(M=M, mu=1e9)
+    bank, obs, lat, p = _bank(M=M, mu=1e9 if criterion == "thesis" else 1e8, criterion=criterion)
     n_samples = 90
     us, ys = _signals(n_samples, p.time_period)
     L = bank.layout()
@@ -241,6 +244,34 @@ def test_bank_redo_matches_brute_force_and_reseeds(M):
         s0 += M
     assert moves >= 1, "the unknown-input step at sample 20 must move q"
     assert s[L["redos"]][0] >= moves
+
+
+def test_innovation_bank_members_are_free_running_pi_observers():
+    bank, obs, lat, p = _bank(M=5, mu=1e8, criterion="innovation")
+    us, ys = _signals(80, p.time_period)
+    L = bank.layout()
+    s = bank.initial_state()
+    ref = np.zeros((len(lat), 3))
+    ew = np.zeros(len(lat))
+    a = p.time_period / p.adaptation_period
+    ks = []
+    for k in range(80):
+        bank.step(s, us[k], ys[k])
+        for i, o in enumerate(obs):
+            if k > 0:
+                ei = ys[k] - o.C_e @ ref[i]
+                ew[i] = (1 - a) * ew[i] + a * float(ei @ ei)
+            ref[i] = o.A_d @ ref[i] + o.B_d @ us[k] + o.L_d @ ys[k]
+        np.testing.assert_allclose(s[L["bank_all"]].reshape(len(lat), 3), ref, rtol=1e-9,
+                                   atol=1e-12, err_msg=f"sample {k}: every member is its own PIO")
+        np.testing.assert_allclose(s[L["ew_all"]], ew, rtol=1e-9, atol=1e-30)
+        ks.append(int(s[L["k"]][0]))
+        if k > 0:
+            J = p.mu * ew + p.log_weight * np.log10(lat.values)
+            kk = ks[-1]
+            tri = lat.triple_of(kk)
+            assert J[kk] <= min(J[t] for t in tri), "the accepted q is a local minimum"
+    assert max(ks[20:]) > max(ks[:20]), "q rises after the unknown-input step"
 
 
 @pytest.mark.parametrize("M", [1, 2])
@@ -363,6 +394,17 @@ def test_api_converges_and_q_rises_after_the_step(T):
     # The literal cost lets q fall back to ~1e3 once the error is small, so the position error
     # decays slowly (measured: ~1e-3 m at 2.5 s); the tolerance states that.
     assert _at(logs["estimated_state"], 2.5)[0] == pytest.approx(0.5 * (1.5 + T) ** 2, abs=2e-3)
+
+
+def test_innovation_criterion_in_the_loop():
+    api = AdvancedPIObserver(A2, B2, C2, N2, mu=1e12, q_initial=1.0, q_range=(1.0, 1e16),
+                             time_period=1e-3, adaptation_period=2e-2, criterion="innovation",
+                             log_weight=0.1)
+    logs, _ = _loop(api, duration=2.5, integrator="runge_kutta3")
+    q = logs["design_parameter"]
+    assert _at(q, 0.9)[0] == 1.0, "no error before the step: the penalty keeps q at its bound"
+    assert np.max(q[1][0][q[0] > 1.0]) >= 1e4, "q rises after the step"
+    assert _at(logs["estimated_disturbance"], 2.5)[0] == pytest.approx(1.0, abs=0.02)
 
 
 def test_discrete_and_continuous_agree_at_fixed_q():
