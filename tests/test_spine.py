@@ -1,0 +1,133 @@
+"""The scenario spine and the CLI: typed YAML, clear loader errors, simulation faults, the demo run."""
+
+import numpy as np
+import pytest
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LinearSystem
+
+import drake_pio as dp
+from drake_pio.cli import main
+from drake_pio.scenarios.base import format_table, list_scenarios, load_scenario, save_arrays
+from drake_pio.simulation import SimulatorSettings, add_logger, add_measurement_noise, log_arrays, run_simulation
+
+DEMO = """kind: pi_observer_demo
+q: 1.0e+6
+simulator:
+  duration: 3.0
+  seed: 4
+"""
+
+
+def test_load_typed_scenario(tmp_path):
+    f = tmp_path / "demo.yaml"
+    f.write_text(DEMO)
+    kind, cfg = load_scenario(f)
+    assert kind == "pi_observer_demo" and cfg.q == 1e6
+    assert cfg.simulator.duration == 3.0 and cfg.simulator.seed == 4
+    assert cfg.simulator.integrator == "radau3", "unspecified fields keep their defaults"
+
+
+@pytest.mark.parametrize("text, match", [
+    (DEMO + "qq: 3\n", r"demo.yaml: .*\['qq'\] were unknown"),
+    (DEMO.replace("duration", "duraton"), r"demo.yaml: .*\['duraton'\] were unknown"),
+    ("q: 1.0\n", r"demo.yaml: must be a mapping with a 'kind' field"),
+    ("kind: no_such_scenario\n", r"demo.yaml: unknown kind 'no_such_scenario'"),
+    (DEMO.replace("q: 1.0e+6", "q: [1, 2]"), r"demo.yaml: "),
+])
+def test_loader_errors_name_the_file_and_key(tmp_path, text, match):
+    f = tmp_path / "demo.yaml"
+    f.write_text(text)
+    with pytest.raises(ValueError, match=match):
+        load_scenario(f)
+
+
+def test_missing_scenario_file():
+    with pytest.raises(FileNotFoundError, match="scenario file nowhere.yaml not found"):
+        load_scenario("nowhere.yaml")
+
+
+def test_every_shipped_scenario_loads():
+    rows = list_scenarios()
+    assert rows, "diagrams/ holds scenarios"
+    for path, kind, _ in rows:
+        k, cfg = load_scenario(path)
+        assert k == kind and cfg.kind == kind
+
+
+def test_cli_run_demo_prints_metrics_and_writes_files(tmp_path, capsys):
+    f = tmp_path / "demo.yaml"
+    f.write_text(DEMO)
+    assert main(["run", str(f), "--out", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    assert "PI-Observer q=1e+06" in out and "Luenberger" in out
+    assert (tmp_path / "out" / "demo" / "demo_pi_observer.png").is_file()
+    data = np.load(tmp_path / "out" / "demo" / "demo_pi_observer.npz")
+    late = data["t"] > 2.5
+    # The PI-Observer sees the load; the Luenberger observer's state estimate is biased by it.
+    e_pio = np.abs(data["x_pio"][late, 1] - data["x"][late, 1]).mean()
+    e_lue = np.abs(data["x_lue"][late, 1] - data["x"][late, 1]).mean()
+    assert e_pio < e_lue / 3, (e_pio, e_lue)
+
+
+def test_cli_list_and_bad_file(capsys):
+    assert main(["list"]) == 0
+    assert "demo_pi_observer" in capsys.readouterr().out
+    assert main(["run", "no_such_file.yaml"]) == 2
+    assert "not found" in capsys.readouterr().err
+
+
+def _nan_after_one_second():
+    b = DiagramBuilder()
+    from drake_pio.signals import add_piecewise_constant
+    src = add_piecewise_constant(b, [0.0, 1.0], [[1.0, np.nan]], "bad_source")
+    sys = b.AddNamedSystem("integrator_fed_nan", LinearSystem([[0.0]], [[1.0]], [[1.0]], [[0.0]],
+                                                              time_period=0.01))
+    b.Connect(src, sys.get_input_port())
+    return b.Build()
+
+
+def test_monitor_stops_on_non_finite_state():
+    with pytest.raises(dp.NonFiniteError, match=r"at t = 1.0\d* s in integrator_fed_nan"):
+        run_simulation(_nan_after_one_second(), SimulatorSettings(duration=2.0))
+
+
+def test_monitor_enforces_wall_clock_budget():
+    b = DiagramBuilder()
+    sys = b.AddSystem(LinearSystem([[-1.0]], [[1.0]], [[1.0]], [[0.0]]))
+    b.Connect(b.AddSystem(ConstantVectorSource([1.0])).get_output_port(), sys.get_input_port())
+    with pytest.raises(TimeoutError, match="wall-clock budget of 1e-06 s exceeded"):
+        run_simulation(b.Build(), SimulatorSettings(duration=1e4, wall_clock_limit=1e-6))
+
+
+@pytest.mark.parametrize("field, value, match", [
+    ("integrator", "rk4", r"simulator.integrator must be one of"),
+    ("duration", -1.0, r"simulator.duration must be in \(0, inf\]"),
+    ("accuracy", 0.0, r"simulator.accuracy must be in"),
+    ("seed", -1, r"simulator.seed must be a non-negative integer"),
+])
+def test_bad_simulator_settings(field, value, match):
+    with pytest.raises(ValueError, match=match):
+        SimulatorSettings(**{field: value}).validate()
+
+
+def test_noise_is_seeded_and_reproducible():
+    def once(seed):
+        b = DiagramBuilder()
+        src = b.AddSystem(ConstantVectorSource([0.0, 0.0]))
+        noisy = add_measurement_noise(b, src.get_output_port(), [1.0, 2.0], 1e-2)
+        log = add_logger(b, noisy, "noise", 1e-2)
+        d = b.Build()
+        sim = run_simulation(d, SimulatorSettings(duration=5.0, seed=seed))
+        return log_arrays(log, sim.get_context())[1]
+    a, b_, c = once(1), once(1), once(2)
+    np.testing.assert_array_equal(a, b_)
+    assert not np.allclose(a, c)
+    np.testing.assert_allclose(a.std(axis=0), [1.0, 2.0], rtol=0.15)
+
+
+def test_save_arrays_and_table(tmp_path):
+    paths = save_arrays(tmp_path, "x", t=np.arange(3.0), X=np.ones((3, 2)))
+    assert [p.suffix for p in paths] == [".npz", ".csv"]
+    assert (tmp_path / "x.csv").read_text().splitlines()[0] == "t,X[0],X[1]"
+    table = format_table([{"a": "row", "b": 1.23456}])
+    assert "1.235" in table
