@@ -1,13 +1,50 @@
 """drake_pio — the Proportional-Integral-Observer technique (Liu) as Drake systems.
 
 Layers, each importing only those below it:
-``design`` (numpy/scipy) → ``systems`` (Drake LeafSystems) → ``builders`` (diagrams)
-→ ``scenarios`` / ``cli`` / ``sweep``.
+``design`` (numpy/scipy) → ``efl`` (pydrake.symbolic) → ``systems`` (Drake systems)
+→ ``builders`` (diagrams) → ``scenarios`` / ``cli`` / ``sweep``.
+
+The design math is imported eagerly (numpy only); the Drake systems are loaded on first
+use (``dp.PIObserver``), so ``import drake_pio`` stays light.
 """
 
-from .design import *  # noqa: F401,F403
+import importlib
 
-from .errors import (DimensionError, NonFiniteError, ObservabilityError, RiccatiError,
+from .design import (Q_MAX, Q_MIN, DiscreteObserver, ExtendedModel, ObserverGainGrid,  # noqa: F401
+                     PIObserverGain, check_pi_observability, convergence_condition,
+                     discrete_pi_observer, discretize_observer, extended_model,
+                     luenberger_gain_lqr, luenberger_gain_place, pi_observer_gain,
+                     solve_observer_riccati, zoh)
+from .errors import (DimensionError, NonFiniteError, ObservabilityError, RiccatiError,  # noqa: F401
                      SingularDecouplingError)
 
 __version__ = "0.1.0"
+
+#: Public names loaded on first access: name -> module.
+_LAZY = {
+    "PIObserver": "drake_pio.systems.observers",
+    "LuenbergerObserver": "drake_pio.systems.observers",
+    "make_pi_observer_from_q": "drake_pio.systems.observers",
+    "AdvancedPIObserver": "drake_pio.systems.api_observer",
+    "exact_feedback_linearization": "drake_pio.efl",
+    "exact_feedback_linearization_from_system": "drake_pio.efl",
+    "FeedbackLinearization": "drake_pio.efl",
+    "RelativeDegreeError": "drake_pio.efl",
+    "performance_criterion": "drake_pio.design.criterion",
+    "SimulatorSettings": "drake_pio.simulation",
+    "run_simulation": "drake_pio.simulation",
+    "sweep": "drake_pio.sweep",
+}
+
+
+def __getattr__(name):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'drake_pio' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
