@@ -38,6 +38,15 @@ api:
     alpha: 0.1
     beta: 10.0
     mu: 6.9e+3                   # 1/mm^2: 1/sigma^2, sigma = 1.2e-2 mm
+  - label: "API log 1e8-1e12"              # the log criterion with q kept within the fixed observers' range
+    criterion: log
+    log_weight: 1.0
+    q_initial: 1.0e+8
+    alpha: 0.1
+    beta: 10.0
+    q_min: 1.0e+8
+    q_max: 1.0e+12
+    mu: 6.9e+3
 log_period: 2.0e-4
 zoom_start: 0.6
 zoom_end: 0.75

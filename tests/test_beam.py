@@ -270,7 +270,8 @@ def test_high_q_observer_tracks_the_contact_force():
     assert (d < 0).any() and X[:, 8].max() > 1.0, "the tip reaches the contact"
     assert d.min() < -20.0
     m = contact_force_metrics(t, d, dh, X[:, 8], Z[:, 8])
-    # Measured: RMS 0.51 of the true contact RMS, peak error 0.5 of the peak, delay ~0.8 ms.
+    # Measured (3 pulses): RMS error 0.54 of the true contact RMS, peak error 0.54 of the peak
+    # (the pulses last ~2.5 ms and the estimate lags by 0.8 ms), x9 RMS error 3.7e-4 mm.
     rms_true = np.sqrt(np.mean(d[d != 0] ** 2))
     assert m["d_rms_contact"] < 0.6 * rms_true
     assert m["d_peak_contact"] < 0.6 * abs(d.min())
@@ -291,3 +292,25 @@ def test_scenario_files_load():
     assert noisy.plant_xi_factor == pytest.approx(1.1) and noisy.noise_gains == [0.3, 1.0]
     _, rig = load_scenario("beam_test_rig")
     assert rig.outputs == [7, 9] and rig.contact.gap == pytest.approx(2.15)
+
+
+def test_noise_is_one_signal_through_C_h_and_api_is_wired():
+    """(2.44): y_m = C x + C_h h with one h; the API-Observer's q and costs are logged."""
+    cfg = _short_config(noise_std=4.5e-3, time_period=1e-4, q_values=[1e10],
+                        api=[ApiObserverSettings(label="API", q_initial=1e10, q_min=1e10, q_max=1e12,
+                                                 criterion="log", mu=4.9e4)],
+                        simulator=SimulatorSettings(duration=0.01, integrator="radau3",
+                                                    accuracy=1e-3, max_step=1e-3, seed=3))
+    built = make_beam_comparison_diagram(cfg)
+    assert built.observer_labels == ["PIO q=1e10", "API"]
+    sim = run_simulation(built.diagram, cfg.simulator)
+    ctx = sim.get_context()
+    _, X = log_arrays(built.loggers["state"], ctx)
+    _, Y = log_arrays(built.loggers["measurement"], ctx)
+    noise = Y - X[:, [2, 6]]
+    assert 2e-3 < noise[:, 1].std() < 8e-3, "std 4.5e-3 mm"
+    np.testing.assert_allclose(noise[:, 0], 0.3 * noise[:, 1], atol=1e-12)
+    _, Q = log_arrays(built.loggers["API/q"], ctx)
+    assert np.all((Q >= 1e10) & (Q <= 1e12))
+    _, J = log_arrays(built.loggers["API/costs"], ctx)
+    assert J.shape[1] == 3 and np.all(np.isfinite(J))

@@ -1,0 +1,43 @@
+"""Benchmark of the elastic-beam comparison (``drake-pio bench`` discovers :func:`bench_rows`).
+
+The noisy beam scenarios (``diagrams/beam_noisy.yaml`` continuous, ``beam_noisy_discrete.yaml``)
+are run over their first ``duration`` seconds (default 0.4 s: the beam rings up and hits the
+contact from 0.31 s on) and reported in simulated seconds per wall second.  There is no
+numpy reference: the row's ``target`` is the rate at which a 1 s scenario runs in one minute.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+from .builders.beam import make_beam_comparison_diagram
+from .scenarios.base import load_scenario
+from .simulation import run_simulation
+
+TARGET_RATE = 1.0 / 60.0   # simulated s per wall s: a 1 s scenario in a minute
+
+
+def beam_rate(scenario: str = "beam_noisy", duration: float = 0.4) -> float:
+    """Simulated seconds per wall second of ``scenario`` over ``duration`` s (diagram build excluded)."""
+    _, config = load_scenario(scenario)
+    config.simulator = dataclasses.replace(config.simulator, duration=duration)
+    built = make_beam_comparison_diagram(config)
+    start = time.perf_counter()
+    run_simulation(built.diagram, config.simulator)
+    return duration / (time.perf_counter() - start)
+
+
+def bench_rows() -> list[dict]:
+    rows = []
+    for scenario, what in (("beam_noisy", "continuous"), ("beam_noisy_discrete", "discrete 1e-4 s")):
+        rate = beam_rate(scenario)
+        rows.append({"name": f"noisy beam scenario ({what}: 3 PIO + 2 API, 0.4 s)",
+                     "value": rate, "unit": "simulated s / wall s", "reference": "",
+                     "ratio": None, "target": f">= {TARGET_RATE:.3g} (1 s in a minute)"})
+    return rows
+
+
+if __name__ == "__main__":
+    for r in bench_rows():
+        print(r)
