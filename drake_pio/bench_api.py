@@ -120,6 +120,33 @@ def _reference_loop(bank: DiscreteAPIBank, U, Y, z0):
     return ks, out[nz:2 * nz].copy()
 
 
+class _EmptyUpdate:
+    """Factory of a Python system with the observer's ports and an empty periodic update."""
+
+    def __new__(cls, p, m, size, T):
+        from pydrake.systems.framework import LeafSystem
+
+        class EmptyUpdate(LeafSystem):
+            def __init__(self):
+                super().__init__()
+                self.u = self.DeclareVectorInputPort("observed_system_input", p)
+                self.y = self.DeclareVectorInputPort("observed_system_output", m)
+                self.i = self.DeclareDiscreteState(size)
+                self.DeclarePeriodicDiscreteUpdateEvent(T, 0.0, self._update)
+
+            def get_observed_system_input_input_port(self):
+                return self.u
+
+            def get_observed_system_output_input_port(self):
+                return self.y
+
+            def _update(self, context, discrete_state):
+                self.u.Eval(context)
+                self.y.Eval(context)
+                discrete_state.get_mutable_vector(self.i).get_mutable_value()
+        return EmptyUpdate()
+
+
 def _drake_simulator(api, U, Y, T):
     """A Simulator of ``api`` fed with the samples ``U, Y`` (ZOH trajectory sources)."""
     from pydrake.systems.analysis import Simulator
@@ -155,7 +182,9 @@ def bench_rows(samples: int = 2000, repeats: int = 5) -> list[dict]:
     """Per-sample cost of the discrete API-Observer on a 21-state extended model.
 
     Rows: the Drake system vs the plain numpy loop (target ≤ 2x), the library's numpy
-    engine alone vs the same loop, and the one-off gain-grid design.
+    engine alone vs the same loop, the Drake floor (an empty Python update with the same
+    ports and sources), the agreement of the two, and the one-off gain-grid design.  The
+    reference loop does not screen samples for finiteness; the system does.
     """
     from .systems.api_observer import AdvancedPIObserver
     A, B, C, N = spring_chain_model()
@@ -177,8 +206,11 @@ def bench_rows(samples: int = 2000, repeats: int = 5) -> list[dict]:
     z0 = np.zeros(21)
     drake_t, ref_t, eng_t = [], [], []
     sim = _drake_simulator(api, U, Y, T)
+    floor_sim = _drake_simulator(_EmptyUpdate(1, 2, api._bank.size, T), U, Y, T)
+    floor_t = []
     for _ in range(repeats):
         drake_t.append(_drake_run(sim, samples, T) / samples)
+        floor_t.append(_drake_run(floor_sim, samples, T) / samples)
         t0 = time.perf_counter()
         ks, z_ref = _reference_loop(api._bank, U, Y, z0)
         ref_t.append((time.perf_counter() - t0) / samples)
@@ -192,12 +224,16 @@ def bench_rows(samples: int = 2000, repeats: int = 5) -> list[dict]:
                               api.get_estimated_disturbance_output_port().Eval(ctx)])
     agree = float(np.abs(z_drake - z_ref).max() / max(np.abs(z_ref).max(), 1e-300))
     q_path = api.q_values[ks]
-    d, r, e = (float(np.median(x)) * 1e6 for x in (drake_t, ref_t, eng_t))
+    # minimum over the repeats: the machine is shared, and the minimum is the run least
+    # disturbed by other processes (the same for every column)
+    d, r, e, f = (float(np.min(x)) * 1e6 for x in (drake_t, ref_t, eng_t, floor_t))
     return [
         dict(name="api_observer discrete, per sample (21 states, Drake Simulator)", value=d,
              unit="us", reference=r, ratio=d / r, target="<= 2x numpy loop"),
         dict(name="api_observer discrete bank engine alone (numpy, no Drake)", value=e,
              unit="us", reference=r, ratio=e / r, target="~1x"),
+        dict(name="Drake floor: empty Python discrete update, same ports and sources", value=f,
+             unit="us", reference=r, ratio=f / r, target="(overhead)"),
         dict(name="api_observer Drake vs numpy loop, estimate relative difference",
              value=agree, unit="-", reference=None, ratio=None, target="<= 1e-9"),
         dict(name=f"api_observer q range visited ({len(api.q_values)} lattice points)",

@@ -86,6 +86,7 @@ or with free-running members)."""
 #: A q lattice may hold at most this many points (one verified Riccati solve each).
 MAX_LATTICE_POINTS = 400
 _MAX_RATIO_INTEGER = 12
+_INF = math.inf
 _FINE_STEPS = 8
 
 
@@ -481,6 +482,8 @@ class DiscreteAPIBank:
         self._ix_yh0, self._ix_yh1 = L["yhat"].start, L["yhat"].stop
         self._ix_c0, self._ix_sq, self._ix_valid = L["costs"].start, L["sq"].start, L["valid"].start
         self._innovation = params.criterion == "innovation"
+        self._dispatch = (self._step_innovation if self._innovation else
+                          self._step1 if self.M == 1 else self._step)
         self._ewma = T / h
         self._pen_all = pen
 
@@ -551,12 +554,7 @@ class DiscreteAPIBank:
 
         ``u`` must be finite (the caller checks); ``y`` may hold non-finite entries.
         """
-        if self._innovation:
-            self._step_innovation(s, u, y)
-        elif self.M == 1:
-            self._step1(s, u, y)
-        else:
-            self._step(s, u, y)
+        self._dispatch(s, u, y)
 
     def _step_innovation(self, s: np.ndarray, u: np.ndarray, y: np.ndarray) -> None:
         """``criterion="innovation"``: every lattice point free-running, EWMA of innovations."""
@@ -600,24 +598,31 @@ class DiscreteAPIBank:
     def _step1(self, s: np.ndarray, u: np.ndarray, y: np.ndarray) -> None:
         """``M = 1``, finite samples: the same arithmetic as :meth:`_step`, without copies."""
         jx, vx = self._ix_j, self._ix_v
-        started = s[jx] > 0.0
-        # NaN and inf propagate through a sum: one scalar test (an overflow to inf of a
-        # finite sample would be rejected too, conservatively).
-        if not math.isfinite(y.sum()) or (started and s[vx] == 0.0):
-            return self._step(s, u, y)
-        kx = self._ix_k
-        k = int(s[kx])
-        zs0, zs1, nz = self._ix_zs0, self._ix_zs1, self.nz
-        if started:
+        if s[jx] > 0.0:
+            if s[vx] == 0.0:                 # the step's advance had no measurement
+                return self._step(s, u, y)
+            kx = self._ix_k
+            k = int(s[kx])
+            zs0, zs1, nz = self._ix_zs0, self._ix_zs1, self.nz
             e = s[self._ix_yh0:self._ix_yh1].reshape(3, self.m) - y
             sq = np.einsum("ij,ij->i", e, e)
             J = self._c1 * sq + self._pen[k]
+            # A non-finite y makes every cost NaN or inf (the predictions are finite): this
+            # comparison is the finiteness test of the sample, at no extra cost.
+            if not J[1] < _INF:
+                return self._step(s, u, y)
             b = J.argmin()
             if J[1] <= J[b]:
                 s[zs0:zs1] = s[self._ix_main:self._ix_main + nz]
                 s[self._ix_c0:self._ix_c0 + 3] = J
             else:
                 k = self._redo1(s, k, y, sq)
+        else:
+            if not math.isfinite(y.sum()):   # NaN and inf propagate through a sum
+                return self._step(s, u, y)
+            kx = self._ix_k
+            k = int(s[kx])
+            zs0, zs1, nz = self._ix_zs0, self._ix_zs1, self.nz
         s[zs1:self._ix_yb0] = u
         s[self._ix_yb0:self._ix_yb1] = y
         s[vx] = 1.0

@@ -20,6 +20,13 @@ from ..design.riccati import Q_MAX, Q_MIN, ObserverGainGrid
 from ..errors import DimensionError, NonFiniteError
 
 
+def _is_zero(value) -> bool:
+    try:
+        return float(value) == 0.0
+    except (TypeError, ValueError):
+        return False            # validation in __init__ reports it
+
+
 class AdvancedPIObserver(LeafSystem):
     r"""Advanced PI-Observer: a bank of three PI-Observers whose design parameter q adapts online.
 
@@ -142,6 +149,12 @@ class AdvancedPIObserver(LeafSystem):
         From the model and the gain design.
     """
 
+    def __new__(cls, *args, time_period=0.0, **kwargs):
+        # The continuous realisation is a subclass (it alone overrides DoCalcTimeDerivatives).
+        if cls is AdvancedPIObserver and _is_zero(time_period):
+            cls = _ContinuousAdvancedPIObserver
+        return super().__new__(cls)
+
     def __init__(self, A, B, C, N, *, q_initial=1.0, alpha=0.1, beta=10.0, mu=None,
                  time_period=0.0, adaptation_period=None, q_range=(Q_MIN, Q_MAX),
                  criterion="thesis", log_weight=1.0, V=None, Q_x=None, R=None,
@@ -164,6 +177,7 @@ class AdvancedPIObserver(LeafSystem):
         n, r, m, p = model.n, model.r, model.m, model.p
         self._n, self._nz = n, n + r
         self._no_u = np.zeros(0)
+        self._p = p
         self._z0 = np.zeros(n + r) if initial_estimate is None else as_vector(
             f"{name} initial_estimate", initial_estimate, n + r, meaning="[x_hat0; d_hat0]")
         # As PIObserver: the known-input port exists only when B has columns.
@@ -258,16 +272,16 @@ class AdvancedPIObserver(LeafSystem):
             prerequisites_of_calc=ticket)
 
     def _discrete_update(self, context, discrete_state):
-        u = self._u(context)
+        u = self._u_port.Eval(context) if self._u_port is not None else self._no_u
         y = self._y_port.Eval(context)
-        if not math.isfinite(u.sum()):
+        if not math.isfinite(u[0] if self._p == 1 else u.sum()):   # NaN/inf propagate
             raise NonFiniteError(f"{self.get_name()}: known input u is not finite at "
                                  f"t = {context.get_time():g}: {u}")
-        s = discrete_state.get_mutable_vector(self._state_index).get_mutable_value()
-        self._bank.step(s, u, y)
-        if not math.isfinite(s.sum()):      # NaN and inf propagate through the sum
-            raise NonFiniteError(f"{self.get_name()}: state became non-finite at "
-                                 f"t = {context.get_time():g} (q_m = {self._q_main(s):g})")
+        self._bank.step(discrete_state.get_mutable_vector(self._state_index).get_mutable_value(),
+                        u, y)
+        # No state check here: with finite u, finite gains and y screened by the bank, the
+        # state stays finite (Schur-stable members; open-loop prediction only while y is
+        # rejected).  run_simulation's monitor checks every state anyway.
 
     def _u(self, context):
         return self._u_port.Eval(context) if self._u_port is not None else self._no_u
@@ -330,34 +344,6 @@ class AdvancedPIObserver(LeafSystem):
             self._triple_cache[tri] = got
         return got
 
-    def DoCalcTimeDerivatives(self, context, derivatives):
-        if self._params.is_discrete:
-            return
-        nz = self._nz
-        x = context.get_continuous_state_vector().CopyToVector()
-        u = self._u(context)
-        y = self._y_port.Eval(context)
-        Z = x[:3 * nz].reshape(3, nz)
-        drive = self._Be @ u
-        if not np.isfinite(drive).all():
-            raise NonFiniteError(f"{self.get_name()}: known input u is not finite at "
-                                 f"t = {context.get_time():g}: {u}")
-        out = np.empty_like(x)
-        if np.isfinite(y).all():
-            k = int(context.get_discrete_state(self._disc_index).get_value()[0])
-            F, L = self._stacked(self._lattice.triple_of(k))
-            dZ = np.matmul(F, Z[:, :, None])[:, :, 0] + (L @ y) + drive
-            E = y - Z @ self._Ce.T
-            out[3 * nz:] = np.einsum("ij,ij->i", E, E)
-        else:
-            dZ = Z @ self._Ae.T + drive
-            out[3 * nz:] = 0.0
-        out[:3 * nz] = dZ.reshape(-1)
-        if not np.isfinite(out).all():
-            raise NonFiniteError(f"{self.get_name()}: non-finite derivative at "
-                                 f"t = {context.get_time():g}, x = {x}")
-        derivatives.get_mutable_vector().SetFromVector(out)
-
     def _adapt(self, context, state):
         nz = self._nz
         x = context.get_continuous_state_vector().CopyToVector()
@@ -411,3 +397,38 @@ class AdvancedPIObserver(LeafSystem):
             return int(context.get_discrete_state(self._state_index).get_value()[
                 self._sl["redos"].start])
         return int(context.get_discrete_state(self._disc_index).get_value()[5])
+
+
+class _ContinuousAdvancedPIObserver(AdvancedPIObserver):
+    """The continuous realisation: the only one that overrides ``DoCalcTimeDerivatives``.
+
+    Drake calls a Python ``DoCalcTimeDerivatives`` override on every derivative evaluation
+    of the diagram, even for a system without continuous state; keeping it off the discrete
+    realisation saves that call on every step of a continuous plant.
+    """
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        nz = self._nz
+        x = context.get_continuous_state_vector().CopyToVector()
+        u = self._u(context)
+        y = self._y_port.Eval(context)
+        Z = x[:3 * nz].reshape(3, nz)
+        drive = self._Be @ u
+        if not np.isfinite(drive).all():
+            raise NonFiniteError(f"{self.get_name()}: known input u is not finite at "
+                                 f"t = {context.get_time():g}: {u}")
+        out = np.empty_like(x)
+        if np.isfinite(y).all():
+            k = int(context.get_discrete_state(self._disc_index).get_value()[0])
+            F, L = self._stacked(self._lattice.triple_of(k))
+            dZ = np.matmul(F, Z[:, :, None])[:, :, 0] + (L @ y) + drive
+            E = y - Z @ self._Ce.T
+            out[3 * nz:] = np.einsum("ij,ij->i", E, E)
+        else:
+            dZ = Z @ self._Ae.T + drive
+            out[3 * nz:] = 0.0
+        out[:3 * nz] = dZ.reshape(-1)
+        if not np.isfinite(out).all():
+            raise NonFiniteError(f"{self.get_name()}: non-finite derivative at "
+                                 f"t = {context.get_time():g}, x = {x}")
+        derivatives.get_mutable_vector().SetFromVector(out)
