@@ -314,3 +314,19 @@ def test_noise_is_one_signal_through_C_h_and_api_is_wired():
     assert np.all((Q >= 1e10) & (Q <= 1e12))
     _, J = log_arrays(built.loggers["API/costs"], ctx)
     assert J.shape[1] == 3 and np.all(np.isfinite(J))
+
+
+def test_claims_read_the_metrics():
+    from drake_pio.scenarios.base import ScenarioResult
+    from drake_pio.scenarios.beam import claims
+    rows = [{"observer": "PIO q=1e10", "d_rms_contact": 20.0},
+            {"observer": "PIO q=1e14", "d_rms_contact": 10.0},
+            {"observer": "API", "d_rms_contact": 11.0, "log10q_contact": 14.0, "log10q_free": 10.5,
+             "log10q_max": 16.0}]
+    noisy = claims(ScenarioResult("x", metrics=rows, notes=["case: noisy"]))
+    assert [c["verdict"] for c in noisy] == ["not reproduced", "reproduced"]
+    free = claims(ScenarioResult("x", metrics=rows, notes=["case: noise_free"]))
+    assert free[0]["verdict"] == "reproduced" and "ratio 1.1" in free[0]["measured"]
+    rows[2]["log10q_contact"] = 10.7
+    assert claims(ScenarioResult("x", metrics=rows, notes=["case: test_rig"]))[1]["verdict"] \
+        .startswith("partly")

@@ -109,7 +109,7 @@ def _safe(label: str) -> str:
     return "".join(ch if ch.isalnum() else "_" for ch in label)
 
 
-def _plot(out_dir, stem, t, true, estimates, labels, ylabel, title, zoom, true_label):
+def _plot(out_dir, stem, t, true, estimates, labels, ylabel, title, zoom, true_label, ylim=None):
     fig, axes = new_figure(2, 1, figsize=(9.0, 6.4))
     for ax, window in zip(axes[:, 0], (None, zoom)):
         sel = slice(None) if window is None else (t >= window[0]) & (t <= window[1])
@@ -119,7 +119,9 @@ def _plot(out_dir, stem, t, true, estimates, labels, ylabel, title, zoom, true_l
             ax.plot(t[sel], est[sel], lw=0.9, label=lab)
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
-    axes[0, 0].set_title(title)
+        if ylim is not None:            # noisy estimates would hide the true signal
+            ax.set_ylim(*ylim)
+    axes[0, 0].set_title(title + ("\n(axes clipped to the true signal's range)" if ylim else ""))
     axes[1, 0].set_xlabel("t [s]  (lower panel: zoom)")
     axes[0, 0].legend(fontsize=7, ncol=3, loc="lower left")
     return save_figure(fig, out_dir, stem)
@@ -184,12 +186,12 @@ def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
     mode = "discrete" if config.time_period > 0 else "continuous"
     figs.append(_plot(out_dir, _stem(nf, "contact_force"), t, d, d_hats, labels, "d [m/s²]",
                       f"Fig. {nf}: contact force (as tip acceleration), true vs estimated ({config.case}, {mode})",
-                      zoom, "true d"))
+                      zoom, "true d", ylim=(1.6 * min(d.min(), -1e-9), 0.6 * max(-d.min(), 1e-9))))
     data += save_arrays(out_dir, _stem(nf, "contact_force"), t=t, d_true=d,
                         **{f"d_hat_{_safe(l)}": v for l, v in zip(labels, d_hats)})
     figs.append(_plot(out_dir, _stem(nx, "x9"), t, x9, x9_hats, labels, "x9 [mm]",
                       f"Fig. {nx}: tip displacement x9, true vs estimated ({config.case}, {mode})",
-                      zoom, "true x9"))
+                      zoom, "true x9", ylim=(x9.min() - 0.3 * np.ptp(x9), x9.max() + 0.3 * np.ptp(x9))))
     data += save_arrays(out_dir, _stem(nx, "x9"), t=t, x9=x9,
                         **{f"x9_hat_{_safe(l)}": v for l, v in zip(labels, x9_hats)})
     if q_logs:
@@ -221,10 +223,12 @@ def claims(result: ScenarioResult) -> list[dict]:
     out = []
     for a in apis:
         rms = a["d_rms_contact"]
-        if case == "noisy":
+        if case in ("noisy", "test_rig"):
             ok = all(rms < r["d_rms_contact"] for r in fixed)
-            out.append({"claim": f"noisy case: {a['observer']} contact-force RMS error below every fixed-q observer's",
-                        "reference": "Figs. 2.10-2.15, §2.5.1", "figure": None,
+            out.append({"claim": f"{'noisy case' if case == 'noisy' else 'simulated test rig'}: "
+                                 f"{a['observer']} contact-force RMS error below every fixed-q observer's",
+                        "reference": "Figs. 2.10-2.15, §2.5.1" if case == "noisy" else "Fig. 2.17, §2.5.2",
+                        "figure": None,
                         "measured": f"{a['observer']} {rms:.4g} m/s² vs best fixed {best['observer']} "
                                     f"{best['d_rms_contact']:.4g}",
                         "verdict": "reproduced" if ok else "not reproduced"})
@@ -235,12 +239,15 @@ def claims(result: ScenarioResult) -> list[dict]:
                         "measured": f"{a['observer']} {rms:.4g} m/s² vs best fixed {best['observer']} "
                                     f"{best['d_rms_contact']:.4g} (ratio {rms / best['d_rms_contact']:.3g})",
                         "verdict": "reproduced" if ok else "not reproduced"})
-        rises = a["log10q_contact"] > a["log10q_free"]
-        out.append({"claim": f"{a['observer']}: q(t) higher during contacts than between them",
+        rise = a["log10q_contact"] - a["log10q_free"]
+        verdict = ("reproduced" if rise >= 1.0 else "partly reproduced (less than a decade)"
+                   if rise > 0 else "not reproduced")
+        out.append({"claim": f"{a['observer']}: q(t) higher during contacts than between them "
+                             f"(reproduced: by at least a decade on average)",
                     "reference": "Figs. 2.9, 2.12, 2.15, 2.18", "figure": None,
                     "measured": f"mean log10 q {a['log10q_contact']:.3g} in contact vs {a['log10q_free']:.3g} "
                                 f"between (max {a['log10q_max']:.3g})",
-                    "verdict": "reproduced" if rises else "not reproduced"})
+                    "verdict": verdict})
     for c in out:
         c.pop("figure")
     return out
