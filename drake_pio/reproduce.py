@@ -126,7 +126,7 @@ def reproduce(out_dir="out/reproduce", *, diagrams=None, only=None, executor=Non
         Per-scenario budget, s.
     progress : bool
     """
-    from .sweep.core import sweep
+    from .sweep.core import load_results, sweep
     from .sweep.executors import local_process_pool
 
     start = time.perf_counter()
@@ -134,20 +134,25 @@ def reproduce(out_dir="out/reproduce", *, diagrams=None, only=None, executor=Non
     out.mkdir(parents=True, exist_ok=True)
     paths = discover_scenarios(diagrams, only)
     results = out / "results.jsonl"
+    previous = load_results(results)
     if not resume and results.exists():
         results.unlink()
     cases = [{"id": p.stem, "scenario": str(p.resolve()), "overrides": {},
               "out_dir": str(out / p.stem), "scenario_sha": _file_digest(p)} for p in paths]
+    # Longest first (by the last run's times), so two workers finish together.
+    cases.sort(key=lambda c: -(previous.get(c["id"], {}).get("wall_time") or 0.0))
     own = executor is None
     ex = local_process_pool(workers) if own else executor
     try:
         res = sweep(_reproduce_case, cases, executor=ex, results=results,
                     wall_clock_limit=wall_clock_limit, progress=progress, description="reproduce",
-                    retry_failed=True)
+                    retry_failed=True, non_finite="flag")
     finally:
         if own:
             ex.shutdown(wait=True)
     wall = time.perf_counter() - start
+    order = {p.stem: i for i, p in enumerate(paths)}
+    res.records.sort(key=lambda r: order[r["id"]])
     md, page = write_report(res.records, out, wall_time=wall,
                             executor=type(ex).__name__ + (f" ({workers} workers)" if own else ""))
     return ReproduceResult(records=res.records, report_md=md, report_html=page, wall_time=wall)
@@ -308,6 +313,9 @@ def write_report(records: list[dict], out: Path, *, wall_time: float | None = No
                 page.append(f"<pre>{html.escape(tail)}</pre>")
             continue
         v = r["value"]
+        if r.get("warnings"):
+            md += [f"> ⚠️ {w}" for w in r["warnings"]] + [""]
+            page.append("".join(f"<p class='ref'>⚠️ {html.escape(w)}</p>" for w in r["warnings"]))
         claims = v.get("claims", [])
         figures = [Path(f) for f in v.get("figures", [])]
         shared = [c for c in claims if not c.get("figure")]

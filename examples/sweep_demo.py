@@ -44,8 +44,10 @@ def load() -> str:
 
 
 def run_engine(engine: str, cases: list[dict], out: Path, workers: int = 2):
-    """``(values, wall, start-up)``: the sweep's wall time with warm workers, and the start-up
-    (making the pool or cluster and importing pydrake in each worker) paid before it."""
+    """``(values, wall, start-up, concurrency)``: the sweep's wall time with warm workers, the
+    start-up (making the pool or cluster, importing pydrake in each worker) paid before it, and
+    the sum of the cases' wall times over the sweep's (how many cases ran at once on average:
+    the speed-up the engine would give on an idle machine)."""
     path = out / f"{engine}.jsonl"
     path.unlink(missing_ok=True)
     t0 = time.perf_counter()
@@ -67,7 +69,8 @@ def run_engine(engine: str, cases: list[dict], out: Path, workers: int = 2):
         if executor is not None:
             executor.shutdown(wait=True)
     assert not res.failed, [r["error"] for r in res.failed]
-    return res.values, wall, startup
+    busy = sum(r["wall_time"] for r in res.records)
+    return res.values, wall, startup, busy / wall
 
 
 _KILLED = """
@@ -143,9 +146,9 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     cases = make_cases(args.duration)
     print(f"{len(cases)} cases; load average before: {load()} ({os.cpu_count()} cores)")
-    values, walls, startups = {}, {}, {}
+    values, walls, startups, conc = {}, {}, {}, {}
     for engine in args.engines:
-        values[engine], walls[engine], startups[engine] = run_engine(engine, cases, out)
+        values[engine], walls[engine], startups[engine], conc[engine] = run_engine(engine, cases, out)
         print(f"{engine:8s} {walls[engine]:7.2f} s (+ {startups[engine]:.2f} s start-up)   "
               f"load average {load()}")
     first = args.engines[0]
@@ -156,9 +159,12 @@ def main(argv=None) -> int:
         cold = (walls["serial"] / (walls[engine] + startups[engine]) if "serial" in walls
                 else float("nan"))
         rows.append({"engine": engine, "wall_s": walls[engine], "startup_s": startups[engine],
-                     "speedup": speed, "speedup_with_startup": cold, f"identical_to_{first}": same})
+                     "speedup": speed, "speedup_with_startup": cold, "concurrency": conc[engine],
+                     f"identical_to_{first}": same})
         print(f"{engine:8s} wall {walls[engine]:7.2f} s  start-up {startups[engine]:5.2f} s  "
-              f"speed-up {speed:5.2f}x ({cold:5.2f}x with start-up)  identical to {first}: {same}")
+              f"speed-up {speed:5.2f}x ({cold:5.2f}x with start-up)  concurrency "
+              f"{conc[engine]:4.2f}  identical to {first}: {same}")
+    print(f"load average after: {load()}")
     (out / "timings.json").write_text(json.dumps(rows, indent=2))
     if args.kill:
         kill_and_resume(out, args.duration)

@@ -113,6 +113,11 @@ def test_non_finite_result_flagged():
     assert rec["status"] == "failed" and rec["error_type"] == "NonFiniteError"
     assert rec["error"] == "non-finite result: result['bad'][1] is nan"
     assert rec["value"]["ok"] == 2, "the value is kept for inspection"
+    flagged = run_case(faults.faulty, "x", {"mode": "nan"}, non_finite="flag")
+    assert flagged["status"] == "ok"
+    assert flagged["warnings"] == ["non-finite result: result['bad'][1] is nan"]
+    with pytest.raises(ValueError, match="non_finite must be 'fail' or 'flag', got 'skip'"):
+        sweep(faults.faulty, [{"id": 0}], non_finite="skip", progress=False)
 
 
 def test_wall_clock_limit_interrupts_serial_case():
@@ -207,11 +212,12 @@ def test_broken_process_pool_rebuilt_and_culprit_recorded(tmp_path):
     cases = [{"id": "a", "value": 1, "seconds": 0.2}, {"id": "killer", "mode": "os_exit"},
              {"id": "b", "value": 2}, {"id": "c", "mode": "os_exit_once",
                                        "marker": str(tmp_path / "once"), "value": 3},
-             {"id": "d", "value": 4}]
+             {"id": "d", "value": 4}, {"id": "slow", "seconds": 60.0}]
     with local_process_pool(2) as pool:
         res = sweep(faults.faulty, cases, executor=pool, results=tmp_path / "r.jsonl",
-                    progress=False, max_worker_deaths=1)
+                    progress=False, max_worker_deaths=1, wall_clock_limit=1.0)
     assert res.values == {"a": 1, "b": 2, "c": 3, "d": 4}, "every other case completes"
+    assert res["slow"]["error_type"] == "CaseTimeout", "the alarm works in pool workers too"
     killer = res["killer"]
     assert killer["status"] == "failed" and killer["error_type"] == "BrokenProcessPool"
     assert "worker process died 1 time(s) while running case 'killer' alone" in killer["error"]
@@ -232,7 +238,7 @@ def test_dask_local_cluster(tmp_path):
 
     with pytest.raises(ValueError, match="not both"):
         dask_executor("tcp://127.0.0.1:1", local_workers=2)
-    ex = dask_executor(local_workers=2)
+    ex = dask_executor(local_workers=1)     # one worker: its nanny restarts it after a death
     try:
         assert all(a.startswith("tcp://127.0.0.1:") for a in ex.worker_pids()), "127.0.0.1 only"
         assert ex.client.scheduler.address.startswith("tcp://127.0.0.1:")

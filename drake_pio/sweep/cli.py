@@ -121,13 +121,16 @@ def run_from_args(args: argparse.Namespace) -> int:
         result = sweep(scenario_case, cases, executor=executor, results=out / "results.jsonl",
                        wall_clock_limit=600.0 if limit is None else limit,
                        retry_failed=args.retry_failed, progress=not args.no_progress,
-                       description=Path(str(scenario)).stem)
+                       description=Path(str(scenario)).stem, non_finite="flag")
     finally:
         executor.shutdown(wait=True)
     rows = write_summary(result.records, out / "summary.csv")
     print(format_table(rows))
     print(f"\n{len(result.ok)}/{len(result.records)} cases ok ({result.resumed} resumed from "
           f"{result.path}) in {result.wall_time:.1f} s; summary in {out / 'summary.csv'}")
+    for rec in result.records:
+        for w in rec.get("warnings") or []:
+            print(f"warning {rec['id']}: {w}", file=sys.stderr)
     for rec in result.failed:
         print(f"FAILED {rec['id']}: {rec['error_type']}: {rec['error']}", file=sys.stderr)
     return 0 if not result.failed else 1

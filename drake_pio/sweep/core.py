@@ -37,7 +37,7 @@ The contract (``shared/RELIABILITY.md``, "Scale: sweeps"):
 
 Record fields (one JSON object per line): ``id``, ``status`` (``"ok"`` or ``"failed"``),
 ``params``, ``value`` (the job's return, or ``None``), ``error_type``, ``error``,
-``traceback``, ``wall_time`` (s, in the worker), ``worker`` (``host:pid``), ``finished``
+``traceback``, ``warnings`` (list of str), ``wall_time`` (s, in the worker), ``worker`` (``host:pid``), ``finished``
 (UTC ISO time).
 """
 
@@ -180,20 +180,15 @@ def _to_plain_result(value, where: str = "result"):
                     f"{type(value).__module__}.{type(value).__qualname__}")
 
 
-def _first_non_finite(value, where: str = "result") -> str | None:
+def _non_finite_entries(value, where: str = "result") -> list[str]:
+    """Every non-finite number in a plain-data value, as ``"result['a'][1] is nan"``."""
     if isinstance(value, float):
-        return None if math.isfinite(value) else f"{where} is {value}"
+        return [] if math.isfinite(value) else [f"{where} is {value}"]
     if isinstance(value, list):
-        for i, v in enumerate(value):
-            bad = _first_non_finite(v, f"{where}[{i}]")
-            if bad:
-                return bad
+        return [b for i, v in enumerate(value) for b in _non_finite_entries(v, f"{where}[{i}]")]
     if isinstance(value, dict):
-        for k, v in value.items():
-            bad = _first_non_finite(v, f"{where}[{k!r}]")
-            if bad:
-                return bad
-    return None
+        return [b for k, v in value.items() for b in _non_finite_entries(v, f"{where}[{k!r}]")]
+    return []
 
 
 # --------------------------------------------------------------------------------------
@@ -234,17 +229,20 @@ class _Alarm:
         return False
 
 
-def run_case(job: Callable, case_id: str, params: dict, wall_clock_limit: float | None = None) -> dict:
+def run_case(job: Callable, case_id: str, params: dict, wall_clock_limit: float | None = None,
+             non_finite: str = "fail") -> dict:
     """Run ``job(**params)`` under the guard and return its record (never raises, except
     ``KeyboardInterrupt``).
 
     ``SystemExit`` (Drake's ``DRAKE_DEMAND``) and every ``Exception`` become a ``"failed"``
     record with the error type, message and traceback; a non-finite number in the result
-    gives a ``"failed"`` record of type ``NonFiniteError`` that keeps the value; exceeding
+    gives a ``"failed"`` record of type ``NonFiniteError`` that keeps the value (with
+    ``non_finite="flag"``: an ``"ok"`` record whose ``warnings`` list every non-finite entry,
+    for results where NaN may mean "not applicable", e.g. a scenario's metrics); exceeding
     ``wall_clock_limit`` gives ``CaseTimeout``.
     """
     record = {"id": case_id, "status": "ok", "params": params, "value": None,
-              "error_type": None, "error": None, "traceback": None,
+              "error_type": None, "error": None, "traceback": None, "warnings": [],
               "wall_time": None, "worker": _worker_name(), "finished": None}
     start = time.perf_counter()
     try:
@@ -262,10 +260,13 @@ def run_case(job: Callable, case_id: str, params: dict, wall_clock_limit: float 
     elapsed = time.perf_counter() - start
     record["wall_time"] = elapsed
     if record["status"] == "ok":
-        bad = _first_non_finite(record["value"])
-        if bad:
+        bad = _non_finite_entries(record["value"])
+        if bad and non_finite == "flag":
+            record["warnings"] = [f"non-finite result: {b}" for b in bad]
+        elif bad:
+            more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""
             record.update(status="failed", error_type=NonFiniteError.__name__,
-                          error=f"non-finite result: {bad}")
+                          error=f"non-finite result: {bad[0]}{more}")
         elif wall_clock_limit is not None and elapsed > wall_clock_limit:
             record.update(status="failed", error_type=CaseTimeout.__name__,
                           error=f"case {case_id!r} took {elapsed:.3g} s, over the sweep's "
@@ -407,14 +408,15 @@ def _max_in_flight(executor) -> int:
 
 def _infrastructure_failure(case: dict, error_type: str, message: str) -> dict:
     return {"id": case["id"], "status": "failed", "params": case["params"], "value": None,
-            "error_type": error_type, "error": message, "traceback": None, "wall_time": None,
+            "error_type": error_type, "error": message, "traceback": None, "warnings": [],
+            "wall_time": None,
             "worker": None, "finished": _now()}
 
 
 def sweep(job: Callable, cases: Iterable[Mapping], *, executor: cf.Executor | None = None,
           results=None, wall_clock_limit: float | None = None, retry_failed: bool = False,
           progress: bool = True, description: str = "sweep", id_key: str = "id",
-          max_worker_deaths: int = 2, **kwargs) -> SweepResult:
+          max_worker_deaths: int = 2, non_finite: str = "fail", **kwargs) -> SweepResult:
     """Run ``job(**params)`` for every case, on ``executor``, recording each case as it completes.
 
     Parameters
@@ -442,6 +444,9 @@ def sweep(job: Callable, cases: Iterable[Mapping], *, executor: cf.Executor | No
         The progress bar's label.
     id_key : str
         The key of a case's id.
+    non_finite : {"fail", "flag"}
+        A non-finite number in a result fails the case (default), or is only listed in the
+        record's ``warnings`` (``"flag"``).
     max_worker_deaths : int
         A case whose process-pool worker died this many times while it ran alone is
         recorded as failed (``BrokenProcessPool``); before that it is retried. (dask has its
@@ -467,6 +472,8 @@ def sweep(job: Callable, cases: Iterable[Mapping], *, executor: cf.Executor | No
     if isinstance(max_worker_deaths, bool) or not isinstance(max_worker_deaths, int) \
             or max_worker_deaths < 1:
         raise ValueError(f"max_worker_deaths must be a positive integer, got {max_worker_deaths!r}")
+    if non_finite not in ("fail", "flag"):
+        raise ValueError(f"non_finite must be 'fail' or 'flag', got {non_finite!r}")
     if wall_clock_limit is not None:
         wall_clock_limit = as_real("wall_clock_limit", wall_clock_limit, low=0.0, low_open=True)
     path = Path(results) if results is not None else None
@@ -523,7 +530,8 @@ def sweep(job: Callable, cases: Iterable[Mapping], *, executor: cf.Executor | No
                 else:
                     break
                 try:
-                    fut = ex.submit(run_case, job, case["id"], case["params"], wall_clock_limit)
+                    fut = ex.submit(run_case, job, case["id"], case["params"], wall_clock_limit,
+                                    non_finite)
                 except cf.BrokenExecutor:
                     # It broke under a case already in flight; this one never ran.
                     (quarantine if case.pop("_isolated", False) else todo).appendleft(case)
@@ -582,6 +590,8 @@ def sweep(job: Callable, cases: Iterable[Mapping], *, executor: cf.Executor | No
                     raise SweepError(f"the executor {type(ex).__name__} broke and drake_pio cannot "
                                      f"rebuild it; finished cases are saved in {path}: run again "
                                      f"to resume")
+                if ex in rebuilt:                   # a pool of ours that broke in turn
+                    ex.shutdown(wait=False, cancel_futures=True)
                 rebuilt.append(new)
                 ex = new
     finally:
