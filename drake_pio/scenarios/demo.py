@@ -1,8 +1,8 @@
 """The demonstration every control engineer recognises: a mass-spring-damper with an unknown load.
 
 The load (a step plus a sinusoid, in N) is unknown to the observers.  A PI-Observer
-(2.9) estimates state and load; a Luenberger observer designed from the same Riccati
-weights without the load estimates the state only — its state estimate is biased by the
+(2.9) estimates state and load; a Luenberger observer as fast as it (its poles are the
+PI-Observer's fastest) but without the load model estimates the state only — its state estimate is biased by the
 load it does not know.  Run: ``drake-pio run demo_pi_observer``.
 """
 
@@ -16,7 +16,7 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, LinearSystem, Multiplexer
 
-from ..design import luenberger_gain_lqr, pi_observer_gain
+from ..design import luenberger_gain_place, pi_observer_gain
 from ..plotting import new_figure, save_figure
 from ..simulation import SimulatorSettings, add_logger, add_measurement_noise, log_arrays, run_simulation
 from ..signals import add_piecewise_constant, add_sine, add_sum
@@ -55,12 +55,21 @@ def _plant_matrices(c: PIObserverDemo):
     return A, B, C, N
 
 
+def fastest_poles(poles, count: int) -> np.ndarray:
+    """The ``count`` poles of largest magnitude; a conjugate pair split at the end is made real."""
+    chosen = np.array(sorted(poles, key=lambda p: -abs(p))[:count])
+    if abs(chosen.imag.sum()) > 1e-9 * abs(chosen).max():
+        chosen[-1] = chosen[-1].real
+    return chosen
+
+
 def build_demo_diagram(c: PIObserverDemo):
     """Plant (C++ LinearSystem), noise, PI-Observer and Luenberger observer; returns (diagram, loggers)."""
     A, B, C, N = _plant_matrices(c)
     gain = pi_observer_gain(A, C, N, c.q)
-    # The Luenberger baseline: same Riccati design, state weight I, no disturbance model.
-    L_lue = luenberger_gain_lqr(A, C)
+    # The Luenberger baseline is as fast as the PI-Observer: its poles are the PI-Observer's
+    # n fastest poles (conjugate pairs kept together), so only the load model differs.
+    L_lue = luenberger_gain_place(A, C, fastest_poles(gain.observer_poles, A.shape[0]))
     b = DiagramBuilder()
     u = add_sine(b, c.input_amplitude, c.input_frequency, name="known_input")
     load = add_sum(b, [add_piecewise_constant(b, [0.0, c.load_step_time], [[0.0, c.load_step]], "load_step"),
