@@ -151,6 +151,10 @@ _GOOD = dict(q_initial=1.0, alpha=0.1, beta=10.0, mu=1.0, time_period=1e-3)
     (dict(time_period=0.0), ValueError, "adaptation_period must be given"),
     (dict(criterion="best"), ValueError, r"criterion must be one of \('thesis', 'log', 'innovation'\)"),
     (dict(log_weight=-1.0), ValueError, r"log_weight must be in \(0, inf\]"),
+    (dict(max_redos=-1), ValueError, r"max_redos must be None or an integer >= 0, got -1"),
+    (dict(max_redos=1.5), ValueError, "max_redos must be None or an integer"),
+    (dict(max_redos=2, time_period=0.0, adaptation_period=1e-2), ValueError,
+     "max_redos must be None or 0 in the continuous realisation"),
     (dict(criterion="innovation", time_period=0.0, adaptation_period=1e-2), ValueError,
      "criterion 'innovation' .* discrete realisation only"),
     (dict(colour="red"), TypeError, "unexpected keyword argument.*colour"),
@@ -167,10 +171,12 @@ def test_adaptation_period_in_samples():
 
 
 # ============================================================================ the discrete bank
-def _bank(M=1, q_initial=1.0, mu=1e6, T=1e-2, q_range=(1.0, 1e12), criterion="thesis"):
+def _bank(M=1, q_initial=1.0, mu=1e6, T=1e-2, q_range=(1.0, 1e12), criterion="thesis",
+          max_redos=None):
     from drake_pio.design.extended import extended_model
     p = validate_api_parameters(q_initial=q_initial, mu=mu, time_period=T,
-                                adaptation_period=M * T, q_range=q_range, criterion=criterion)
+                                adaptation_period=M * T, q_range=q_range, criterion=criterion,
+                                max_redos=max_redos)
     model = extended_model(A2, B2, C2, N2)
     lat = q_lattice(p.q_initial, p.alpha, p.beta, p.q_range)
     grid = ObserverGainGrid(A2, C2, N2, lat.values)
@@ -244,6 +250,26 @@ def test_bank_redo_matches_brute_force_and_reseeds(M, criterion):
         s0 += M
     assert moves >= 1, "the unknown-input step at sample 20 must move q"
     assert s[L["redos"]][0] >= moves
+
+
+@pytest.mark.parametrize("M", [1, 3])
+def test_max_redos_zero_moves_one_triple_step_per_step(M):
+    # from q_initial = 1e8 with ~0 error before the step, the thesis falls to 1 in one step
+    free, _, _, _ = _bank(M=M, mu=1e9, q_initial=1e8)
+    one, _, lat, p = _bank(M=M, mu=1e9, q_initial=1e8, max_redos=0)
+    us, ys = _signals(90, p.time_period)
+    L = one.layout()
+    s_free, s_one = free.initial_state(), one.initial_state()
+    k_free, k_one = [], []
+    for k in range(90):
+        free.step(s_free, us[k], ys[k])
+        one.step(s_one, us[k], ys[k])
+        k_free.append(int(s_free[L["k"]][0]))
+        k_one.append(int(s_one[L["k"]][0]))
+    jumps = np.abs(np.diff(k_one))
+    assert jumps.max() == 1, "one triple step at most"
+    assert s_one[L["redos"]][0] == 0
+    assert np.abs(np.diff(k_free)).max() > 1, "the thesis's redo loop jumps further"
 
 
 def test_innovation_bank_members_are_free_running_pi_observers():
@@ -355,6 +381,10 @@ def test_ports_by_name_and_docstring_block():
     cont = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, adaptation_period=1e-2, q_range=(1.0, 1e6))
     assert not cont.HasAnyDirectFeedthrough()
     assert cont.num_continuous_states() == 3 * 3 + 3, "three members plus three cost integrals"
+    assert isinstance(cont, AdvancedPIObserver) and "DoCalcTimeDerivatives" in type(cont).__dict__
+    assert not hasattr(AdvancedPIObserver, "DoCalcTimeDerivatives") or \
+        "DoCalcTimeDerivatives" not in AdvancedPIObserver.__dict__, \
+        "the discrete realisation must not pay Drake's Python derivative call"
     no_u = AdvancedPIObserver(A2, None, C2, N2, mu=1.0, time_period=1e-2, q_range=(1.0, 1e6))
     assert no_u.num_input_ports() == 1 and no_u.get_observed_system_input_input_port() is None
 

@@ -119,6 +119,9 @@ class APIParameters:
         ``"thesis"`` or ``"log"``.
     log_weight : float
         ``w`` of the log criterion (ignored by ``"thesis"``).
+    max_redos : int or None
+        Redos allowed per step: None = until the main one is the smallest (the thesis);
+        0 = accept the best of the triple and move one triple step (no redo).
     """
 
     q_initial: float
@@ -131,6 +134,12 @@ class APIParameters:
     samples_per_step: int
     criterion: str
     log_weight: float
+    max_redos: int | None = None
+
+    @property
+    def max_evaluations(self) -> int | None:
+        """Budget of :func:`select_design_parameter`: ``max_redos + 1`` (None: unbounded)."""
+        return None if self.max_redos is None else self.max_redos + 1
 
     @property
     def is_discrete(self) -> bool:
@@ -139,7 +148,7 @@ class APIParameters:
 
 def validate_api_parameters(*, q_initial=1.0, alpha=0.1, beta=10.0, mu, time_period=0.0,
                             adaptation_period=None, q_range=(Q_MIN, Q_MAX), criterion="thesis",
-                            log_weight=1.0, **kwargs) -> APIParameters:
+                            log_weight=1.0, max_redos=None, **kwargs) -> APIParameters:
     """Check every API-Observer parameter before any work; raise naming the parameter and its range.
 
     Raises
@@ -150,7 +159,8 @@ def validate_api_parameters(*, q_initial=1.0, alpha=0.1, beta=10.0, mu, time_per
         ``α ∉ (0, 1)``, ``β ≤ 1``, ``μ ≤ 0``, ``q_range`` outside ``[1, 1e30]`` or not ordered,
         ``q_initial`` outside ``q_range``, a period ≤ 0 (``time_period < 0``), an adaptation
         period that is not a multiple of the sampling period, an unknown criterion, or
-        ``log_weight ≤ 0``.
+        ``log_weight ≤ 0``, ``max_redos`` not None or a non-negative integer (or not 0 in the
+        continuous realisation, which cannot redo a step).
     """
     reject_unknown("AdvancedPIObserver", kwargs)
     alpha = as_real("alpha", alpha, low=0.0, high=1.0, low_open=True, high_open=True)
@@ -184,9 +194,18 @@ def validate_api_parameters(*, q_initial=1.0, alpha=0.1, beta=10.0, mu, time_per
         raise ValueError("criterion 'innovation' (a free-running bank of every lattice point) is "
                          "available in the discrete realisation only: give time_period > 0")
     w = as_real("log_weight", log_weight, low=0.0, low_open=True)
+    if max_redos is not None:
+        if isinstance(max_redos, bool) or not isinstance(max_redos, (int, np.integer)) \
+                or max_redos < 0:
+            raise ValueError(f"max_redos must be None or an integer >= 0, got {max_redos!r}")
+        max_redos = int(max_redos)
+        if T == 0.0 and max_redos != 0:
+            raise ValueError(f"max_redos must be None or 0 in the continuous realisation (it "
+                             f"cannot redo a step: q moves one triple step per event), got "
+                             f"{max_redos}")
     return APIParameters(q_initial=q0, alpha=alpha, beta=beta, mu=mu, q_range=(lo, hi),
                          time_period=T, adaptation_period=h, samples_per_step=M,
-                         criterion=criterion, log_weight=w)
+                         criterion=criterion, log_weight=w, max_redos=max_redos)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -573,7 +592,8 @@ class DiscreteAPIBank:
             ew *= (1.0 - a)
             ew += a * np.einsum("ij,ij->i", e, e)
             J = self.params.mu * ew + self._pen_all
-            sel = select_design_parameter(k, J.__getitem__, self.lattice.triple_of, K)
+            sel = select_design_parameter(k, J.__getitem__, self.lattice.triple_of, K,
+                                          max_evaluations=self.params.max_evaluations)
             s[L["redos"].start] += sel.evaluations - 1
             s[self._ix_c0:self._ix_c0 + 3] = sel.costs
             k = sel.index
@@ -645,7 +665,8 @@ class DiscreteAPIBank:
                 known[kk], finals[kk] = float(e @ e), r[:nz]
             return c1 * known[kk] + pen[kk][1]
 
-        sel = select_design_parameter(k, cost_of, self.lattice.triple_of, len(self.lattice))
+        sel = select_design_parameter(k, cost_of, self.lattice.triple_of, len(self.lattice),
+                                      max_evaluations=self.params.max_evaluations)
         s[self._ix_zs0:self._ix_zs1] = finals[sel.index]
         s[self._ix_c0:self._ix_c0 + 3] = sel.costs
         s[self._sl["redos"].start] += sel.evaluations - 1
@@ -744,7 +765,8 @@ class DiscreteAPIBank:
                 known[kk], finals[kk] = self._run_member(s, kk, y_end, ok_end)
             return self._cost(known[kk], kk)
 
-        sel = select_design_parameter(k, cost_of, self.lattice.triple_of, len(self.lattice))
+        sel = select_design_parameter(k, cost_of, self.lattice.triple_of, len(self.lattice),
+                                      max_evaluations=self.params.max_evaluations)
         if sel.evaluations > 1:
             s[L["redos"]] += sel.evaluations - 1
         s[L["k"]] = sel.index

@@ -136,6 +136,10 @@ class AdvancedPIObserver(LeafSystem):
         Price ``w`` of one decade of q for ``"log"`` and ``"innovation"`` (default 1).
     V, Q_x, R : array_like, optional
         Disturbance model and Riccati weights, as :func:`~drake_pio.design.pi_observer_gain`.
+    max_redos : int, optional
+        Discrete: redos allowed per step — None (default) redoes until the main member is
+        the smallest (the thesis); 0 accepts the best of the triple and moves one triple
+        step per step (no redo; what the continuous realisation always does).
     initial_estimate : array_like, shape (n+r,), optional
         Default estimate ``[x_hat0; d_hat0]`` of every member (zero when omitted).
     name : str
@@ -158,14 +162,15 @@ class AdvancedPIObserver(LeafSystem):
     def __init__(self, A, B, C, N, *, q_initial=1.0, alpha=0.1, beta=10.0, mu=None,
                  time_period=0.0, adaptation_period=None, q_range=(Q_MIN, Q_MAX),
                  criterion="thesis", log_weight=1.0, V=None, Q_x=None, R=None,
-                 initial_estimate=None, name="api_observer", **kwargs):
+                 max_redos=None, initial_estimate=None, name="api_observer", **kwargs):
         if mu is None:
             raise TypeError("AdvancedPIObserver: mu (the normalisation of the cost (2.41), > 0) "
                             "must be given")
         params = validate_api_parameters(q_initial=q_initial, alpha=alpha, beta=beta, mu=mu,
                                          time_period=time_period,
                                          adaptation_period=adaptation_period, q_range=q_range,
-                                         criterion=criterion, log_weight=log_weight, **kwargs)
+                                         criterion=criterion, log_weight=log_weight,
+                                         max_redos=max_redos, **kwargs)
         super().__init__()
         self.set_name(name)
         model = extended_model(A, B, C, N, V)
