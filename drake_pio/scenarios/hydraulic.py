@@ -1,0 +1,236 @@
+r"""The eight cases of Table 4.2: P, EFL-Lue and EFL-PIO position control of the cylinder (§4.1.5).
+
+Each file ``diagrams/hydraulic_case_<k>.yaml`` is one row of Table 4.2 (one panel of Fig. 4.2):
+it runs the three controllers, each over a family of gains, on the full nonlinear cylinder (4.1)
+and evaluates the criterion (3.32) ``P_K = [∫u², ∫e²]`` (B2's
+:func:`~drake_pio.design.criterion.performance_criterion`) for every gain.  One file per *case*
+rather than per closed loop, because the thesis's unit of comparison is the case: the three
+``P_K`` trajectories of one panel share the plant, the disturbances and the noise seed, and a
+file per loop would be 8 × 3 × (number of gains) copies of the same plant description.
+
+``u`` is the plant's input of (4.1), the valve opening ``x_v,effect / x_v,max`` (dimensionless);
+``e = r - x1`` (m, the true position).  Gain families: ``K_p`` (1/m) for P, the triple pole
+``λ`` (1/s) of ``(s + λ)^3`` for both EFL controllers (the same ``K`` for both, the observers
+fixed by ``observer_q``).
+
+Per-case jobs are module-level functions of plain parameters (:func:`hydraulic_loop_job`), so a
+sweep can run them on a process pool; :func:`run_hydraulic_case` runs them serially.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+
+from ..builders.hydraulic import (CONTROLLERS, add_hydraulic_efl_controller, add_hydraulic_plant,
+                                  add_p_controller, measurement_noise_std)
+from ..design.criterion import performance_criterion
+from ..plotting import new_figure, save_figure
+from ..signals import add_piecewise_constant
+from ..simulation import SimulatorSettings, add_logger, log_arrays, run_simulation
+from ..systems.hydraulic import (EndStopParameters, FrictionParameters, HydraulicCylinderParameters,
+                                 PassiveCylinderParameters, disturbance_force, rest_state)
+from .base import ScenarioResult, register_scenario, save_arrays
+
+TABLE_4_2 = {  # case: (Δm kg, f_syn acting, measurement error level)
+    1: (0.0, False, 0.0), 2: (150.0, False, 0.0),
+    3: (0.0, True, 0.0), 4: (150.0, True, 0.0),
+    5: (0.0, True, 0.02), 6: (150.0, True, 0.02),
+    7: (0.0, True, 0.05), 8: (150.0, True, 0.05),
+}
+ROMAN = {1: "I", 2: "II", 3: "III", 4: "IV", 5: "V", 6: "VI", 7: "VII", 8: "VIII"}
+
+
+@dataclass
+class HydraulicCase:
+    """One case of Table 4.2: the three position controllers over their gain families."""
+
+    kind: str = "hydraulic_case"
+    description: str = ""
+    case: int = 1                              # Table 4.2 row (1..8), for labels
+    added_mass: float = 0.0                    # Δm, kg (0 or 150)
+    passive_cylinder_acting: bool = False      # f_syn != 0
+    noise_level: float = 0.0                   # "about ±level" of full scale (0, 0.02, 0.05)
+    noise_period: float = 1e-3                 # s, hold period of the noise samples
+    controllers: list[str] = field(default_factory=lambda: list(CONTROLLERS))
+    p_gains: list[float] = field(default_factory=lambda: [2.0, 4.0, 8.0, 16.0, 32.0])        # 1/m
+    efl_poles: list[float] = field(default_factory=lambda: [2.0, 4.0, 8.0, 16.0, 32.0])      # 1/s
+    observer_q: float = 1e16                   # PI-Observer q (2.21); Lue bandwidth from it
+    initial_position: float = 0.1              # m, at rest
+    reference_times: list[float] = field(default_factory=lambda: [0.0, 0.5, 4.0])   # s
+    reference_values: list[float] = field(default_factory=lambda: [0.1, 0.3, 0.15])  # m
+    window: float = 8.0                        # T of (3.32), s
+    log_period: float = 5e-3                   # s
+    parameters: HydraulicCylinderParameters = field(default_factory=HydraulicCylinderParameters)
+    friction: FrictionParameters = field(default_factory=FrictionParameters)
+    passive_cylinder: PassiveCylinderParameters = field(default_factory=PassiveCylinderParameters)
+    end_stops: EndStopParameters = field(default_factory=EndStopParameters)
+    simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
+        duration=8.0, integrator="runge_kutta3", accuracy=1e-5, max_step=1e-2, seed=1))
+
+    @staticmethod
+    def of_table(case: int, **overrides) -> "HydraulicCase":
+        """The configuration of Table 4.2's row ``case`` (1..8)."""
+        if case not in TABLE_4_2:
+            raise ValueError(f"Table 4.2 has cases 1..8, got {case!r}")
+        dm_, fsyn, level = TABLE_4_2[case]
+        return dataclasses.replace(HydraulicCase(case=case, added_mass=dm_, passive_cylinder_acting=fsyn,
+                                                 noise_level=level), **overrides)
+
+    def validate(self) -> "HydraulicCase":
+        unknown = [c for c in self.controllers if c not in CONTROLLERS]
+        if unknown:
+            raise ValueError(f"HydraulicCase.controllers: unknown {unknown}; expected a subset of {CONTROLLERS}")
+        if len(self.reference_times) != len(self.reference_values) or not self.reference_times:
+            raise ValueError("HydraulicCase: reference_times and reference_values must have the same, "
+                             f"non-zero length, got {len(self.reference_times)} and {len(self.reference_values)}")
+        for r in self.reference_values:
+            if not 0.0 <= r <= self.parameters.stroke:
+                raise ValueError(f"HydraulicCase.reference_values: {r!r} m is outside the stroke "
+                                 f"[0, {self.parameters.stroke:g}] m")
+        if self.window > self.simulator.duration:
+            raise ValueError(f"HydraulicCase.window = {self.window:g} s exceeds simulator.duration = "
+                             f"{self.simulator.duration:g} s")
+        self.parameters.validate()
+        return self
+
+
+def _to_plain(config: HydraulicCase) -> dict:
+    return dataclasses.asdict(config)
+
+
+def _from_plain(d: dict) -> HydraulicCase:
+    d = dict(d)
+    d["parameters"] = HydraulicCylinderParameters(**d["parameters"])
+    d["friction"] = FrictionParameters(**d["friction"])
+    d["passive_cylinder"] = PassiveCylinderParameters(**d["passive_cylinder"])
+    d["end_stops"] = EndStopParameters(**d["end_stops"])
+    d["simulator"] = SimulatorSettings(**d["simulator"])
+    return HydraulicCase(**d)
+
+
+def build_hydraulic_loop(config: HydraulicCase, controller: str, gain: float, efl_branches=None):
+    """One closed loop of ``config`` with ``controller`` at ``gain``; returns ``(diagram, plant, loggers)``."""
+    c = config.validate()
+    if controller not in CONTROLLERS:
+        raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
+    p = c.parameters
+    b = DiagramBuilder()
+    parts = add_hydraulic_plant(
+        b, p, friction=c.friction, passive_cylinder=c.passive_cylinder if c.passive_cylinder_acting else None,
+        end_stops=c.end_stops, added_mass=c.added_mass, noise_std=measurement_noise_std(c.noise_level, p),
+        noise_period=c.noise_period)
+    ref = add_piecewise_constant(b, c.reference_times, c.reference_values, name="position_reference")
+    if controller == "p":
+        ctrl = add_p_controller(b, parts.measured_output, ref, gain, p)
+    else:
+        ctrl = add_hydraulic_efl_controller(
+            b, parts.measured_output, ref, p, controller_pole=gain,
+            observer="pio" if controller == "efl_pio" else "luenberger", observer_q=c.observer_q,
+            initial_position=c.initial_position, efl_branches=efl_branches, name=controller)
+    b.Connect(ctrl.valve_voltage, parts.valve_voltage)
+    period = c.log_period
+    loggers = {"state": add_logger(b, parts.state, "log_state", period),
+               "u": add_logger(b, parts.valve_opening, "log_u", period),
+               "reference": add_logger(b, ref, "log_reference", period),
+               "measured": add_logger(b, parts.measured_output, "log_measured", period)}
+    if ctrl.disturbance_estimate is not None:
+        loggers["d_hat"] = add_logger(b, ctrl.disturbance_estimate, "log_d_hat", period)
+    diagram = b.Build()
+    diagram.set_name(f"hydraulic_case_{c.case}_{controller}")
+    return diagram, parts.plant, loggers
+
+
+def simulate_hydraulic_loop(config: HydraulicCase, controller: str, gain: float, efl_branches=None):
+    """Simulate one loop; returns a dict of arrays ``t, x, u, r, y_m`` (and ``d_hat``) and the P_K point."""
+    c = config.validate()
+    diagram, plant, loggers = build_hydraulic_loop(c, controller, gain, efl_branches)
+    p = c.parameters
+    f0 = 0.0
+    if c.passive_cylinder_acting:
+        f0 = float(disturbance_force([c.initial_position, 0.0], p, None, c.passive_cylinder, None))
+    x0 = rest_state(c.initial_position, f0, p)
+    sim = run_simulation(diagram, c.simulator, set_initial_conditions=lambda ctx: plant.set_initial_state(ctx, x0))
+    ctx = sim.get_context()
+    t, X = log_arrays(loggers["state"], ctx)
+    _, U = log_arrays(loggers["u"], ctx)
+    _, R = log_arrays(loggers["reference"], ctx)
+    _, Y = log_arrays(loggers["measured"], ctx)
+    out = {"t": t, "x": X, "u": U[:, 0], "r": R[:, 0], "y_m": Y}
+    if "d_hat" in loggers:
+        out["d_hat"] = log_arrays(loggers["d_hat"], ctx)[1][:, 0]
+    e = out["r"] - X[:, 0]
+    point = performance_criterion(t, out["u"], e, T=c.window)
+    out["input_energy"], out["error_energy"] = point.input_energy, point.error_energy
+    return out
+
+
+def hydraulic_loop_job(config: dict, controller: str, gain: float) -> dict:
+    """A sweep job (module-level, plain parameters): one loop's ``P_K`` point and summary numbers.
+
+    ``config`` is ``dataclasses.asdict(HydraulicCase)``.  Returns plain floats: ``input_energy``
+    (∫u², s), ``error_energy`` (∫e², m²·s), ``final_error`` (m), ``max_abs_error_after_settle`` (m).
+    """
+    c = _from_plain(config)
+    out = simulate_hydraulic_loop(c, controller, float(gain))
+    t, e = out["t"], out["r"] - out["x"][:, 0]
+    late = t >= c.window - 1.0
+    return {"case": int(c.case), "controller": controller, "gain": float(gain),
+            "input_energy": float(out["input_energy"]), "error_energy": float(out["error_energy"]),
+            "final_error": float(e[-1]), "rms_error_last_second": float(np.sqrt(np.mean(e[late] ** 2))),
+            "min_pressure": float(out["x"][:, 2:].min()), "max_pressure": float(out["x"][:, 2:].max())}
+
+
+def gains_of(config: HydraulicCase, controller: str) -> list[float]:
+    return list(config.p_gains if controller == "p" else config.efl_poles)
+
+
+def case_jobs(config: HydraulicCase) -> list[dict]:
+    """The plain-data sweep cases of one Table 4.2 row: ``{"id", "config", "controller", "gain"}``."""
+    plain = _to_plain(config.validate())
+    return [{"id": f"case{config.case}_{ctl}_{g:g}", "config": plain, "controller": ctl, "gain": float(g)}
+            for ctl in config.controllers for g in gains_of(config, ctl)]
+
+
+LABELS = {"p": "P", "efl_lue": "EFL-Lue", "efl_pio": "EFL-PIO"}
+
+
+def plot_criterion(rows: list[dict], out_dir: Path, stem: str, title: str) -> Path:
+    """One panel of Fig. 4.2: the P_K trajectories (∫u², ∫e²) of the controllers over their gains."""
+    fig, ax = new_figure()
+    for ctl in CONTROLLERS:
+        pts = sorted((r for r in rows if r["controller"] == ctl), key=lambda r: r["gain"])
+        if pts:
+            ax.plot([r["input_energy"] for r in pts], [r["error_energy"] for r in pts], "o-", label=LABELS[ctl])
+    ax.set_xlabel("input energy ∫u² dt (s)")
+    ax.set_ylabel("control error energy ∫e² dt (m² s)")
+    ax.set_yscale("log")
+    ax.set_title(title)
+    ax.legend()
+    return save_figure(fig, out_dir, stem)
+
+
+@register_scenario("hydraulic_case", HydraulicCase)
+def run_hydraulic_case(config: HydraulicCase, out_dir: Path) -> ScenarioResult:
+    """Table 4.2 case: P, EFL-Lue, EFL-PIO on the full cylinder; P_K (3.32) over each gain family."""
+    c = config.validate()
+    rows, data = [], []
+    for job in case_jobs(c):
+        row = hydraulic_loop_job(job["config"], job["controller"], job["gain"])
+        rows.append(row)
+    name = f"hydraulic_case_{c.case}"
+    metrics = [{"loop": f"{LABELS[r['controller']]} gain={r['gain']:g}", "int_u2": r["input_energy"],
+                "int_e2": r["error_energy"], "final_error_m": r["final_error"]} for r in rows]
+    data += save_arrays(out_dir, f"{name}_criterion",
+                        controller=np.array([r["controller"] for r in rows]),
+                        gain=np.array([r["gain"] for r in rows]),
+                        input_energy=np.array([r["input_energy"] for r in rows]),
+                        error_energy=np.array([r["error_energy"] for r in rows]))
+    fig = plot_criterion(rows, out_dir, f"{name}_criterion",
+                         f"Case {ROMAN.get(c.case, c.case)}: Δm = {c.added_mass:g} kg, "
+                         f"f_syn {'on' if c.passive_cylinder_acting else 'off'}, noise ±{100 * c.noise_level:g} %")
+    return ScenarioResult(name=name, metrics=metrics, figures=[fig], data=data, notes=[])
