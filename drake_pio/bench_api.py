@@ -82,9 +82,9 @@ def _reference_loop(bank: DiscreteAPIBank, U, Y, z0):
     lat = bank.lattice
     nz, p, m = bank.nz, bank.p, bank.m
     G2, pen, c1, G = bank._G2, bank._pen, bank._c1, bank.G
-    values = lat.values
     cost_scale = bank.params.mu * bank.params.time_period / bank.params.adaptation_period
     k = lat.initial_index
+    ones_m = np.ones(m)
     w = np.empty(nz + p + m)
     w[:nz] = z0
     out = None
@@ -93,7 +93,7 @@ def _reference_loop(bank: DiscreteAPIBank, U, Y, z0):
         u, y = U[i], Y[i]
         if out is not None:
             e = out[3 * nz:].reshape(3, m) - y
-            sq = np.einsum("ij,ij->i", e, e)
+            sq = (e * e) @ ones_m
             J = c1 * sq + pen[k]
             b = int(J.argmin())
             if J[1] <= J[b]:
@@ -116,7 +116,6 @@ def _reference_loop(bank: DiscreteAPIBank, U, Y, z0):
         w[nz + p:] = y
         out = G2[k] @ w
         ks[i] = k
-    del values
     return ks, out[nz:2 * nz].copy()
 
 

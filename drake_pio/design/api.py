@@ -489,6 +489,7 @@ class DiscreteAPIBank:
         # M = 1 fast path: per lattice point its triple, the penalty terms of the triple,
         # and the flat step matrix whose rows are [z_l; z_m; z_r; yhat_l; yhat_m; yhat_r].
         self._c1 = mu * T / h
+        self._c1_ones = np.full(m, self._c1)
         pen = np.atleast_1d(api_cost(np.zeros(q.size), h, q, mu, **kw))
         self._tri = [lattice.triple_of(k) for k in range(len(lattice))]
         self._pen = [pen[list(t)] for t in self._tri]
@@ -625,8 +626,7 @@ class DiscreteAPIBank:
             k = int(s[kx])
             zs0, zs1, nz = self._ix_zs0, self._ix_zs1, self.nz
             e = s[self._ix_yh0:self._ix_yh1].reshape(3, self.m) - y
-            sq = np.einsum("ij,ij->i", e, e)
-            J = self._c1 * sq + self._pen[k]
+            J = (e * e) @ self._c1_ones + self._pen[k]      # μ T/h e^T e + penalty
             # A non-finite y makes every cost NaN or inf (the predictions are finite): this
             # comparison is the finiteness test of the sample, at no extra cost.
             if not J[1] < _INF:
@@ -636,7 +636,7 @@ class DiscreteAPIBank:
                 s[zs0:zs1] = s[self._ix_main:self._ix_main + nz]
                 s[self._ix_c0:self._ix_c0 + 3] = J
             else:
-                k = self._redo1(s, k, y, sq)
+                k = self._redo1(s, k, y, (J - self._pen[k]) / self._c1)
         else:
             if not math.isfinite(y.sum()):   # NaN and inf propagate through a sum
                 return self._step(s, u, y)
@@ -645,8 +645,8 @@ class DiscreteAPIBank:
             zs0, zs1, nz = self._ix_zs0, self._ix_zs1, self.nz
         s[zs1:self._ix_yb0] = u
         s[self._ix_yb0:self._ix_yb1] = y
-        s[vx] = 1.0
         s[self._ix_b0:self._ix_yh1] = self._G2[k] @ s[zs0:self._ix_yb1]
+        s[vx] = 1.0                          # (already 1 on the started path; cheap)
         s[jx] = 1.0
 
     def _redo1(self, s, k, y, sq) -> int:
@@ -688,7 +688,7 @@ class DiscreteAPIBank:
                 self._close_step(s, y, ok)
                 j = 0
         # advance every member by one sample with (u, y)
-        M, p = self.M, self.p
+        p = self.p
         s[L["u_buf"]][j * p:(j + 1) * p] = u
         if ok:
             s[L["y_buf"]][j * m:(j + 1) * m] = y
@@ -714,7 +714,6 @@ class DiscreteAPIBank:
         bank[:] = out[:, :nz]
         s[L["yhat"]].reshape(3, m)[:] = out[:, nz:]
         s[L["j"]] = j + 1
-        del M
 
     def _run_member(self, s: np.ndarray, k: int, y_end: np.ndarray, ok_end: bool):
         """Re-run the buffered step from ``z_start`` for lattice point ``k``: (Σ e^T e, z_end)."""

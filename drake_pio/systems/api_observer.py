@@ -297,7 +297,6 @@ class AdvancedPIObserver(LeafSystem):
     # ------------------------------------------------------------------ continuous realisation
     def _build_continuous(self):
         model, nz, m = self._model, self._nz, self._model.m
-        K = len(self._lattice)
         self._F = np.stack([g.observer_matrix for g in self._grid.gains])     # (K, nz, nz)
         self._L = np.stack([g.L for g in self._grid.gains])                    # (K, nz, m)
         self._Be, self._Ce, self._Ae = model.B_e, model.C_e, model.A_e
@@ -334,7 +333,6 @@ class AdvancedPIObserver(LeafSystem):
         self._rej_port = self.DeclareVectorOutputPort(
             "rejected_measurements", 1, lambda c, o: o.SetAtIndex(0, dv(c)[4]),
             prerequisites_of_calc=dt)
-        del K
 
     def _cost(self, integral, k):
         p = self._params
