@@ -276,11 +276,15 @@ def write_report(records: list[dict], out: Path, *, wall_time: float | None = No
     all_claims = [(r["id"], c) for r in ok for c in r["value"].get("claims", [])]
     counts = {k: sum(1 for _, c in all_claims if verdict_class(c["verdict"]) == k)
               for k in ("pass", "partial", "fail", "other")}
+    cpu = [r.get("cpu_time") or 0.0 for r in records]
+    idle = max(sum(cpu) / 2.0, max(cpu, default=0.0))
     header = (f"{len(ok)}/{len(records)} scenarios ran; claims: {counts['pass']} reproduced, "
               f"{counts['partial']} partly, {counts['fail']} not reproduced, {counts['other']} other. "
               f"Commit {_git_commit()}, {now}"
               + (f", wall time {wall_time:.1f} s" if wall_time is not None else "")
-              + (f", executor {executor}" if executor else "") + f", {os.cpu_count()} cores.")
+              + (f", executor {executor}" if executor else "") + f", {os.cpu_count()} cores"
+              + f"; CPU time of the scenarios {sum(cpu):.1f} s (on an idle 2-core machine about "
+                f"{idle:.0f} s of wall time).")
 
     md = ["# drake_pio — the thesis reproduced", "", header, "", "## Claims", ""]
     md += ["| scenario | claim | measured | verdict |", "|---|---|---|---|"]
@@ -300,7 +304,8 @@ def write_report(records: list[dict], out: Path, *, wall_time: float | None = No
 
     for r in records:
         sid = r["id"]
-        wt = f" ({r['wall_time']:.1f} s)" if r.get("wall_time") else ""
+        wt = (f" ({r['wall_time']:.1f} s wall, {r.get('cpu_time') or 0.0:.1f} s CPU)"
+              if r.get("wall_time") else "")
         md += ["", f"## {sid}{wt}", ""]
         page.append(f"<h2 id='{html.escape(sid)}'>{html.escape(sid)}{html.escape(wt)}</h2>")
         if r["status"] != "ok":

@@ -70,6 +70,9 @@ def run_engine(engine: str, cases: list[dict], out: Path, workers: int = 2):
             executor.shutdown(wait=True)
     assert not res.failed, [r["error"] for r in res.failed]
     busy = sum(r["wall_time"] for r in res.records)
+    cpu = sum(r["cpu_time"] for r in res.records)
+    print(f"{engine}: the cases got {100 * cpu / busy:.0f} % of a core on average "
+          f"(CPU {cpu:.1f} s in {busy:.1f} s of case wall time)")
     return res.values, wall, startup, busy / wall
 
 

@@ -37,7 +37,8 @@ The contract (``shared/RELIABILITY.md``, "Scale: sweeps"):
 
 Record fields (one JSON object per line): ``id``, ``status`` (``"ok"`` or ``"failed"``),
 ``params``, ``value`` (the job's return, or ``None``), ``error_type``, ``error``,
-``traceback``, ``warnings`` (list of str), ``wall_time`` (s, in the worker), ``worker`` (``host:pid``), ``finished``
+``traceback``, ``warnings`` (list of str), ``wall_time`` and ``cpu_time`` (s, in the
+worker; their ratio shows how much of a core the case got on a shared machine), ``worker`` (``host:pid``), ``finished``
 (UTC ISO time).
 """
 
@@ -243,8 +244,9 @@ def run_case(job: Callable, case_id: str, params: dict, wall_clock_limit: float 
     """
     record = {"id": case_id, "status": "ok", "params": params, "value": None,
               "error_type": None, "error": None, "traceback": None, "warnings": [],
-              "wall_time": None, "worker": _worker_name(), "finished": None}
+              "wall_time": None, "cpu_time": None, "cpu_time": None, "worker": _worker_name(), "finished": None}
     start = time.perf_counter()
+    cpu_start = time.process_time()
     try:
         with _Alarm(wall_clock_limit, case_id):
             value = job(**params)
@@ -259,6 +261,7 @@ def run_case(job: Callable, case_id: str, params: dict, wall_clock_limit: float 
                       traceback=tb.format_exc())
     elapsed = time.perf_counter() - start
     record["wall_time"] = elapsed
+    record["cpu_time"] = time.process_time() - cpu_start
     if record["status"] == "ok":
         bad = _non_finite_entries(record["value"])
         if bad and non_finite == "flag":
@@ -409,7 +412,7 @@ def _max_in_flight(executor) -> int:
 def _infrastructure_failure(case: dict, error_type: str, message: str) -> dict:
     return {"id": case["id"], "status": "failed", "params": case["params"], "value": None,
             "error_type": error_type, "error": message, "traceback": None, "warnings": [],
-            "wall_time": None,
+            "wall_time": None, "cpu_time": None,
             "worker": None, "finished": _now()}
 
 
