@@ -2,8 +2,8 @@
 
 * :func:`bench_rows` — the discrete :class:`~drake_pio.systems.api_observer.AdvancedPIObserver`
   per sample, inside a Drake ``Simulator``, against a plain numpy loop doing the same
-  arithmetic, on a 21-state extended model (a 10-mass spring chain, 20 states, with one
-  unknown force: the size of the thesis's beam, §2.5.1).
+  arithmetic, on the thesis's beam (:mod:`drake_pio.systems.beam`, 20 states, one unknown
+  input: a 21-state extended model, §2.5.1).
 * :func:`criterion_comparison` — the literal cost (2.41) against the log-q criterion and
   fixed-q PI-Observers on a small linear plant (two masses, pulsed unknown force, noise):
   ``python -m drake_pio.bench_api`` prints both tables.
@@ -178,7 +178,7 @@ def _drake_run(sim, samples, T):
 
 
 def bench_rows(samples: int = 2000, repeats: int = 5) -> list[dict]:
-    """Per-sample cost of the discrete API-Observer on a 21-state extended model.
+    """Per-sample cost of the discrete API-Observer on the beam's 21-state extended model.
 
     Rows: the Drake system vs the plain numpy loop (target ≤ 2x), the library's numpy
     engine alone vs the same loop, the Drake floor (an empty Python update with the same
@@ -186,21 +186,26 @@ def bench_rows(samples: int = 2000, repeats: int = 5) -> list[dict]:
     reference loop does not screen samples for finiteness; the system does.
     """
     from .systems.api_observer import AdvancedPIObserver
-    A, B, C, N = spring_chain_model()
-    T = 1e-3
-    period = 0.05
+    from .systems.beam import beam_model, cantilever_natural_frequencies
+    # The thesis's beam (A1's model, §2.5.1): 20 states + 1 unknown input, y = [x3, x7] in mm,
+    # d in m/s^2 (N = 1000 e_19), sampled at 1e-4 s as in the beam scenarios.
+    beam = beam_model()
+    A, B, C, N = beam.A, beam.B, beam.C, beam.N
+    T = 1e-4
+    f1 = float(cantilever_natural_frequencies()[0]) / (2 * math.pi)
+    period = 0.057                      # contact about every 57 ms (diagrams/beam_*.yaml)
 
     def u_of_t(t):
-        return np.array([2.0 * math.sin(2 * math.pi * 10.0 * t)])
+        return np.array([0.1 * math.sin(2 * math.pi * f1 * t)])
 
-    def d_of_t(t):
-        ph = (t % period) / period
-        return 20.0 * math.sin(math.pi * ph / 0.2) if ph < 0.2 else 0.0
+    def d_of_t(t):                      # contact-like half-sine pulses, 5 ms, -80 m/s^2
+        ph = t % period
+        return -80.0 * math.sin(math.pi * ph / 5e-3) if ph < 5e-3 else 0.0
 
-    U, Y, _ = _sampled_plant(A, B, C, N, T, samples, u_of_t, d_of_t, noise_std=[1e-6, 1e-6],
-                             seed=1)
+    U, Y, _ = _sampled_plant(A, B, C, N, T, samples, u_of_t, d_of_t, noise_std=[1e-3, 4.5e-3],
+                             seed=1, substeps=4)
     t0 = time.perf_counter()
-    api = AdvancedPIObserver(A, B, C, N, mu=1e12, q_initial=1e10, time_period=T)
+    api = AdvancedPIObserver(A, B, C, N, mu=4.9e4, q_initial=1e10, time_period=T)
     t_build = time.perf_counter() - t0
     z0 = np.zeros(21)
     drake_t, ref_t, eng_t = [], [], []
@@ -218,6 +223,11 @@ def bench_rows(samples: int = 2000, repeats: int = 5) -> list[dict]:
         for i in range(samples):
             api._bank.step(s, U[i], Y[i])
         eng_t.append((time.perf_counter() - t0) / samples)
+    innov = AdvancedPIObserver(A, B, C, N, mu=4.9e4, q_initial=1e10, time_period=T,
+                               criterion="innovation", adaptation_period=10 * T, log_weight=0.1,
+                               q_range=(1e10, 1e16), name="api_innovation")
+    innov_sim = _drake_simulator(innov, U, Y, T)
+    innov_t = min(_drake_run(innov_sim, samples, T) for _ in range(repeats)) / samples
     ctx = api.GetMyContextFromRoot(sim.get_context())
     z_drake = np.concatenate([api.get_estimated_state_output_port().Eval(ctx),
                               api.get_estimated_disturbance_output_port().Eval(ctx)])
@@ -227,18 +237,22 @@ def bench_rows(samples: int = 2000, repeats: int = 5) -> list[dict]:
     # disturbed by other processes (the same for every column)
     d, r, e, f = (float(np.min(x)) * 1e6 for x in (drake_t, ref_t, eng_t, floor_t))
     return [
-        dict(name="api_observer discrete, per sample (21 states, Drake Simulator)", value=d,
+        dict(name="api_observer discrete, per sample (beam, 21 states, Drake Simulator)", value=d,
              unit="us", reference=r, ratio=d / r, target="<= 2x numpy loop"),
         dict(name="api_observer discrete bank engine alone (numpy, no Drake)", value=e,
              unit="us", reference=r, ratio=e / r, target="~1x"),
         dict(name="Drake floor: empty Python discrete update, same ports and sources", value=f,
              unit="us", reference=r, ratio=f / r, target="(overhead)"),
+        dict(name=f"api_observer discrete, criterion='innovation' ({len(innov.q_values)} free "
+                  f"members), per sample",
+             value=innov_t * 1e6, unit="us", reference=d, ratio=innov_t * 1e6 / d,
+             target="informative (vs thesis mode)"),
         dict(name="api_observer Drake vs numpy loop, estimate relative difference",
              value=agree, unit="-", reference=None, ratio=None, target="<= 1e-9"),
         dict(name=f"api_observer q range visited ({len(api.q_values)} lattice points)",
              value=float(np.log10(q_path.max()) - np.log10(q_path.min())), unit="decades",
              reference=None, ratio=None, target="informative"),
-        dict(name="api_observer gain grid build (31 Riccati solves + ZOH, 21 states)",
+        dict(name="api_observer gain grid build (beam: 31 Riccati solves + ZOH, 21 states)",
              value=t_build, unit="s", reference=None, ratio=None, target="one-off"),
     ]
 
