@@ -7,6 +7,21 @@
 * :func:`criterion_comparison` — the literal cost (2.41) against the log-q criterion and
   fixed-q PI-Observers on a small linear plant (two masses, pulsed unknown force, noise):
   ``python -m drake_pio.bench_api`` prints both tables.
+
+What they measured (2-core shared machine, Dec 2026; rerun for current numbers):
+
+* Per sample on the beam: the Drake system ≈ 2.1–2.4x the numpy loop; the bank's numpy
+  engine alone ≈ 1.0–1.1x; an *empty* Python discrete update with the same ports and sources
+  already costs ≈ 0.8–1.0x the loop, so the 2x target is out of reach for a Python
+  ``LeafSystem`` at this size; the Drake and numpy estimates agree bit for bit.
+* Criteria (2-mass plant, 100 ms pulses): the literal cost with ``μ = 1/σ²`` leaves q at its
+  lower bound (the pulse is never estimated; SPEC §2's finding reproduced); larger μ lets q
+  rise to ~1e9–1e10, never to the q ≥ 1e12 that tracks the pulse.  The re-seeded log
+  criterion with a one-sample step switches chaotically (errors of 10³ N; the switching
+  instability of thesis §2.4.3), a 20-sample step is stable.  ``criterion="innovation"``
+  keeps q higher in pulses than between them and is never worse than the worst fixed q, but
+  lands on the fixed-q trade-off (≈ q = 1e10–1e11): the thesis's "as fast as high q and as
+  quiet as low q" is not reproduced there.
 """
 
 from __future__ import annotations

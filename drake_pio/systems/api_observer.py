@@ -125,8 +125,9 @@ class AdvancedPIObserver(LeafSystem):
     time_period : float
         0 (continuous) or the sampling period ``T_dis`` > 0 (s).
     adaptation_period : float
-        Step ``h`` (s).  Discrete: a multiple of ``time_period`` (default ``time_period``).
-        Continuous: required.
+        Step ``h`` (s) over which the costs are compared.  Discrete: a multiple of
+        ``time_period`` (default ``time_period``); continuous: required (the event period).
+        For ``criterion="innovation"``: the time constant of the innovations' mean.
     q_range : (float, float)
         Bounds of q within ``[1, 1e30]`` (default the whole range).
     criterion : {"thesis", "log", "innovation"}
