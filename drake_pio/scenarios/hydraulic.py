@@ -13,6 +13,12 @@ file per loop would be 8 × 3 × (number of gains) copies of the same plant desc
 ``λ`` (1/s) of ``(s + λ)^3`` for both EFL controllers (the same ``K`` for both, the observers
 fixed by ``observer_q``).
 
+Fixed design choices: the observers use ``q = 1e10`` (PI-Observer poles ≈ -17.8 rad/s, the
+Luenberger observer the same bandwidth) in every case, and ``λ <= 8`` keeps them at least twice
+as fast as the controller; higher ``q`` amplifies the 2 % / 5 % noise until the loops fail
+(measured: at ``q = 1e12`` case VII's EFL loops leave a 0.15 m RMS error).  Integration: fixed-step
+RK3 at 1 ms, the noise's hold period (error-controlled RK3 at 1e-5 gives the same ``P_K`` to 5e-4).
+
 Per-case jobs are module-level functions of plain parameters (:func:`hydraulic_loop_job`), so a
 sweep can run them on a process pool; :func:`run_hydraulic_case` runs them serially.
 """
@@ -58,11 +64,11 @@ class HydraulicCase:
     noise_period: float = 1e-3                 # s, hold period of the noise samples
     controllers: list[str] = field(default_factory=lambda: list(CONTROLLERS))
     p_gains: list[float] = field(default_factory=lambda: [2.0, 4.0, 8.0, 16.0, 32.0])        # 1/m
-    efl_poles: list[float] = field(default_factory=lambda: [2.0, 4.0, 8.0, 16.0, 32.0])      # 1/s
-    observer_q: float = 1e16                   # PI-Observer q (2.21); Lue bandwidth from it
+    efl_poles: list[float] = field(default_factory=lambda: [1.0, 2.0, 4.0, 6.0, 8.0])        # 1/s
+    observer_q: float = 1e10                   # PI-Observer q (2.21): poles ≈ 17.8 rad/s; Lue the same
     initial_position: float = 0.1              # m, at rest
     reference_times: list[float] = field(default_factory=lambda: [0.0, 0.5, 4.0])   # s
-    reference_values: list[float] = field(default_factory=lambda: [0.1, 0.3, 0.15])  # m
+    reference_values: list[float] = field(default_factory=lambda: [0.1, 0.2, 0.15])  # m
     window: float = 8.0                        # T of (3.32), s
     log_period: float = 5e-3                   # s
     parameters: HydraulicCylinderParameters = field(default_factory=HydraulicCylinderParameters)
@@ -70,7 +76,8 @@ class HydraulicCase:
     passive_cylinder: PassiveCylinderParameters = field(default_factory=PassiveCylinderParameters)
     end_stops: EndStopParameters = field(default_factory=EndStopParameters)
     simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
-        duration=8.0, integrator="runge_kutta3", accuracy=1e-5, max_step=1e-2, seed=1))
+        duration=8.0, integrator="runge_kutta3", accuracy=1e-5, max_step=1e-3, fixed_step=True, seed=1,
+        wall_clock_limit=180.0))
 
     @staticmethod
     def of_table(case: int, **overrides) -> "HydraulicCase":
@@ -201,7 +208,8 @@ LABELS = {"p": "P", "efl_lue": "EFL-Lue", "efl_pio": "EFL-PIO"}
 
 def plot_criterion(rows: list[dict], out_dir: Path, stem: str, title: str) -> Path:
     """One panel of Fig. 4.2: the P_K trajectories (∫u², ∫e²) of the controllers over their gains."""
-    fig, ax = new_figure()
+    fig, axes = new_figure()
+    ax = axes[0, 0]
     for ctl in CONTROLLERS:
         pts = sorted((r for r in rows if r["controller"] == ctl), key=lambda r: r["gain"])
         if pts:
@@ -234,3 +242,76 @@ def run_hydraulic_case(config: HydraulicCase, out_dir: Path) -> ScenarioResult:
                          f"Case {ROMAN.get(c.case, c.case)}: Δm = {c.added_mass:g} kg, "
                          f"f_syn {'on' if c.passive_cylinder_acting else 'off'}, noise ±{100 * c.noise_level:g} %")
     return ScenarioResult(name=name, metrics=metrics, figures=[fig], data=data, notes=[])
+
+
+# --------------------------------------------------------------------------------------------
+# The thesis's readings of Figs. 4.2–4.3, as measurements on the P_K points
+# --------------------------------------------------------------------------------------------
+
+def _trajectory(rows, case, controller):
+    pts = sorted((r for r in rows if r["case"] == case and r["controller"] == controller
+                  and np.isfinite(r.get("input_energy", np.nan))), key=lambda r: r["gain"])
+    return np.array([r["input_energy"] for r in pts]), np.array([r["error_energy"] for r in pts])
+
+
+def energy_ratio_at_equal_error(rows, case, controller, other, samples: int = 20):
+    """``∫u²(controller) / ∫u²(other)`` at equal ``∫e²``, over the overlap of their ``∫e²`` ranges.
+
+    Each trajectory is interpolated as ``log ∫u²`` against ``log ∫e²`` (points sorted by ``∫e²``).
+    Returns ``(median ratio, max ratio, overlap (lo, hi))``, or ``(nan, nan, None)`` when the
+    ranges do not overlap.
+    """
+    ua, ea = _trajectory(rows, case, controller)
+    ub, eb = _trajectory(rows, case, other)
+    if ua.size < 2 or ub.size < 2:
+        return float("nan"), float("nan"), None
+    lo, hi = max(ea.min(), eb.min()), min(ea.max(), eb.max())
+    if not lo < hi:
+        return float("nan"), float("nan"), None
+    grid = np.exp(np.linspace(np.log(lo), np.log(hi), samples))
+
+    def interp(u, e):
+        o = np.argsort(e)
+        return np.exp(np.interp(np.log(grid), np.log(e[o]), np.log(u[o])))
+
+    ratio = interp(ua, ea) / interp(ub, eb)
+    return float(np.median(ratio)), float(ratio.max()), (float(lo), float(hi))
+
+
+def trajectory_change(rows, case, controller, reference_case: int = 1):
+    """Mean over the gain family of the log-distance of ``P_K`` in ``case`` from ``reference_case``.
+
+    ``mean_K sqrt(ln²(∫u²_case/∫u²_ref) + ln²(∫e²_case/∫e²_ref))`` — "how much the trajectory
+    moves" (Fig. 4.3's reading), per gain, then averaged.
+    """
+    ua, ea = _trajectory(rows, case, controller)
+    ub, eb = _trajectory(rows, reference_case, controller)
+    if ua.size == 0 or ua.size != ub.size:
+        return float("nan")
+    return float(np.mean(np.hypot(np.log(ua / ub), np.log(ea / eb))))
+
+
+def claims_table(rows) -> list[dict]:
+    """The thesis's claims of §4.1.5 measured on the sweep rows (all eight cases)."""
+    out = []
+    for case in sorted({r["case"] for r in rows}):
+        for other in ("p", "efl_lue"):
+            med, mx, ov = energy_ratio_at_equal_error(rows, case, "efl_pio", other)
+            claim = "EFL-PIO less input energy at equal error than " + LABELS[other]
+            if ov is None:
+                verdict = "no common error range"
+            else:
+                verdict = "holds" if mx < 1.0 else ("holds on median" if med < 1.0 else "does not hold")
+            out.append({"case": ROMAN[case], "claim": claim,
+                        "median_ratio": med, "max_ratio": mx,
+                        "error_range": "" if ov is None else f"{ov[0]:.3g}..{ov[1]:.3g}",
+                        "verdict": verdict + (" (thesis: yes)" if case >= 3 else " (thesis: not claimed)")})
+    changes = {ctl: [trajectory_change(rows, k, ctl) for k in range(3, 9)] for ctl in CONTROLLERS}
+    mean_change = {ctl: float(np.nanmean(v)) if np.any(np.isfinite(v)) else float("nan")
+                   for ctl, v in changes.items()}
+    best = min(mean_change, key=lambda k: mean_change[k] if np.isfinite(mean_change[k]) else np.inf)
+    out.append({"case": "III-VIII vs I", "claim": "EFL-PIO's P_K trajectory changes least",
+                "median_ratio": mean_change["efl_pio"], "max_ratio": float("nan"),
+                "error_range": ", ".join(f"{LABELS[k]} {v:.3g}" for k, v in mean_change.items()),
+                "verdict": "holds" if best == "efl_pio" else f"does not hold (least: {LABELS[best]})"})
+    return out

@@ -677,7 +677,10 @@ def HydraulicCylinder_(T):
             return self.GetMyContextFromRoot(context).get_continuous_state_vector().CopyToVector() * _STATE_SCALE
 
         def _x(self, context):
-            return context.get_continuous_state_vector().CopyToVector() * _STATE_SCALE
+            x = context.get_continuous_state_vector().CopyToVector()
+            if T is float:
+                return x * _STATE_SCALE
+            return np.array([x[0], x[1], x[2] * PRESSURE_STATE_SCALE, x[3] * PRESSURE_STATE_SCALE])
 
         # dynamics --------------------------------------------------------------------------
         def _xdot(self, x, u):
@@ -703,7 +706,8 @@ def HydraulicCylinder_(T):
             if T is float and not all(map(math.isfinite, xdot)):
                 raise NonFiniteError(f"{self.get_name()}: non-finite derivative at t = "
                                      f"{context.get_time():.6g} s: x = {x}, u = {u}, xdot = {xdot}")
-            derivatives.get_mutable_vector().SetFromVector(np.array(xdot) / _STATE_SCALE)
+            derivatives.get_mutable_vector().SetFromVector(
+                np.array([xdot[0], xdot[1], xdot[2] / PRESSURE_STATE_SCALE, xdot[3] / PRESSURE_STATE_SCALE]))
 
 
         def _calc_state(self, context, output):

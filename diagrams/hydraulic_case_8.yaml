@@ -1,0 +1,26 @@
+# Table 4.2, case VIII: P, EFL-Lue and EFL-PIO position control of the full cylinder (4.1),
+# P_K = [int u^2, int e^2] (3.32) over each controller's gain family (one panel of Fig. 4.2).
+kind: hydraulic_case
+description: "Table 4.2 case VIII: dm = 150 kg, f_syn acting, measurement error ±5 %; P / EFL-Lue / EFL-PIO P_K trajectories"
+case: 8
+added_mass: 150.0
+passive_cylinder_acting: true
+noise_level: 0.05
+noise_period: 0.001
+controllers: [p, efl_lue, efl_pio]
+p_gains: [2.0, 4.0, 8.0, 16.0, 32.0]
+efl_poles: [1.0, 2.0, 4.0, 6.0, 8.0]
+observer_q: 1.0e+10
+initial_position: 0.1
+reference_times: [0.0, 0.5, 4.0]
+reference_values: [0.1, 0.2, 0.15]
+window: 8.0
+log_period: 0.005
+simulator:
+  duration: 8.0
+  integrator: runge_kutta3
+  accuracy: 1.0e-05
+  max_step: 0.001
+  fixed_step: true
+  seed: 8
+  wall_clock_limit: 180.0
