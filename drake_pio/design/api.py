@@ -505,7 +505,14 @@ class DiscreteAPIBank:
         self._dispatch = (self._step_innovation if self._innovation else
                           self._step1 if self.M == 1 else self._step)
         self._ewma = T / h
+        self._ewma_ones = np.full(m, self._ewma)
         self._pen_all = pen
+        self._tri_idx = [np.array(t) for t in self._tri]
+        if self._innovation:
+            self._ix_all = (L["bank_all"].start, L["ew_all"].stop)
+            self._Gz = np.ascontiguousarray(self.G[:, :, :nz])
+            self._Guy = np.ascontiguousarray(self.G[:, :, nz:]).reshape(len(lattice) * (nz + m),
+                                                                       p + m)
 
     # -- layout ------------------------------------------------------------------------------
     def layout(self) -> dict[str, slice]:
@@ -579,40 +586,42 @@ class DiscreteAPIBank:
     def _step_innovation(self, s: np.ndarray, u: np.ndarray, y: np.ndarray) -> None:
         """``criterion="innovation"``: every lattice point free-running, EWMA of innovations."""
         nz, m, p, K = self.nz, self.m, self.p, len(self.lattice)
-        L = self._sl
-        Z = s[L["bank_all"]].reshape(K, nz)
-        Yh = s[L["yhat_all"]].reshape(K, m)
-        ew = s[L["ew_all"]]
+        a0, a1 = self._ix_all
+        Z = s[a0:a0 + K * nz].reshape(K, nz)
+        Yh = s[a0 + K * nz:a1 - K].reshape(K, m)
+        ew = s[a1 - K:a1]
         k = int(s[self._ix_k])
         ok = math.isfinite(y.sum())
         if not ok:
-            s[L["rejected"].start] += 1.0
+            s[self._sl["rejected"].start] += 1.0
         elif s[self._ix_j] > 0.0:
             e = Yh - y
-            a = self._ewma
-            ew *= (1.0 - a)
-            ew += a * np.einsum("ij,ij->i", e, e)
+            ew *= (1.0 - self._ewma)
+            ew += (e * e) @ self._ewma_ones
             J = self.params.mu * ew + self._pen_all
-            sel = select_design_parameter(k, J.__getitem__, self.lattice.triple_of, K,
-                                          max_evaluations=self.params.max_evaluations)
-            s[L["redos"].start] += sel.evaluations - 1
-            s[self._ix_c0:self._ix_c0 + 3] = sel.costs
-            k = sel.index
-            s[self._ix_k] = k
-        w = np.empty((K, nz + p + m))
-        w[:, :nz] = Z
-        w[:, nz:nz + p] = u
+            Jt = J[self._tri_idx[k]]
+            if not (Jt[1] <= Jt[0] and Jt[1] <= Jt[2]):
+                sel = select_design_parameter(k, J.__getitem__, self.lattice.triple_of, K,
+                                              max_evaluations=self.params.max_evaluations)
+                s[self._sl["redos"].start] += sel.evaluations - 1
+                k = sel.index
+                s[self._ix_k] = k
+                Jt = J[self._tri_idx[k]]
+            s[self._ix_c0:self._ix_c0 + 3] = Jt
         if ok:
-            w[:, nz + p:] = y
-            out = np.matmul(self.G, w[:, :, None])[:, :, 0]
+            out = np.matmul(self._Gz, Z[:, :, None])[:, :, 0]
+            out += (self._Guy @ np.concatenate((u, y))).reshape(K, nz + m)
         else:
+            w = np.empty((K, nz + p + m))
+            w[:, :nz] = Z
+            w[:, nz:nz + p] = u
             w[:, nz + p:] = 0.0
             out = w @ self.G_open.T
         Z[:] = out[:, :nz]
         Yh[:] = out[:, nz:]
-        tri = list(self._tri[k])
-        s[self._ix_b0:self._ix_b0 + 3 * nz] = Z[tri].reshape(-1)
-        s[self._ix_yh0:self._ix_yh1] = Yh[tri].reshape(-1)
+        t = self._tri_idx[k]
+        s[self._ix_b0:self._ix_b0 + 3 * nz] = Z[t].reshape(-1)
+        s[self._ix_yh0:self._ix_yh1] = Yh[t].reshape(-1)
         s[self._ix_zs0:self._ix_zs1] = Z[k]
         s[self._ix_j] = 1.0
 
