@@ -1,6 +1,7 @@
 # Thesis §2.5.1 case (a), Figs. 2.7-2.9: the FEM beam (5 elements, clamped) excited at its first
 # natural frequency hits the one-sided contact (2.46) at x9 >= 1 mm about every 57 ms.
-# Perfect model, no noise. PI-Observers at q = 1e10, 1e14, 1e16 and three API-Observers
+# Perfect model, no noise. Fixed-step radau3 at 1e-4 s (the API adapts every 1e-4 s, which bounds
+# the steps anyway; same metrics as error control to 5 digits). PI-Observers at q = 1e10, 1e14, 1e16 and three API-Observers
 # (the literal cost (2.41) with mu = 1/(1 um)^2; the log-q criterion with mu = 1/sigma^2,
 # sigma = 0.5 % of the x7 amplitude, over q in [1, 1e30] and over [1e10, 1e16]) side by side, continuous time.
 kind: beam_comparison
@@ -42,6 +43,6 @@ simulator:
   duration: 1.0
   integrator: radau3
   accuracy: 1.0e-3
-  max_step: 1.0e-3
-  fixed_step: false
+  max_step: 1.0e-4
+  fixed_step: true
   seed: 1

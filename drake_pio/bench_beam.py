@@ -1,8 +1,10 @@
 """Benchmark of the elastic-beam comparison (``drake-pio bench`` discovers :func:`bench_rows`).
 
 The noisy beam scenarios (``diagrams/beam_noisy.yaml`` continuous, ``beam_noisy_discrete.yaml``)
-are run over their first ``duration`` seconds (default 0.4 s: the beam rings up and hits the
-contact from 0.31 s on) and reported in simulated seconds per wall second.  There is no
+are run over their first seconds and reported in simulated seconds per wall second: the
+continuous one over 0.1 s (it integrates with fixed steps at the noise period, so its rate does
+not depend on the contacts), the discrete one over 0.4 s (the beam hits the contact from
+0.31 s on).  There is no
 numpy reference: the row's ``target`` is the rate at which a 1 s scenario runs in one minute.
 """
 
@@ -30,9 +32,10 @@ def beam_rate(scenario: str = "beam_noisy", duration: float = 0.4) -> float:
 
 def bench_rows() -> list[dict]:
     rows = []
-    for scenario, what in (("beam_noisy", "continuous"), ("beam_noisy_discrete", "discrete 1e-4 s")):
-        rate = beam_rate(scenario)
-        rows.append({"name": f"noisy beam scenario ({what}: 3 PIO + 2 API, 0.4 s)",
+    for scenario, what, duration in (("beam_noisy", "continuous", 0.1),
+                                     ("beam_noisy_discrete", "discrete 1e-4 s", 0.4)):
+        rate = beam_rate(scenario, duration)
+        rows.append({"name": f"noisy beam scenario ({what}: 3 PIO + 3 API, {duration:g} s)",
                      "value": rate, "unit": "simulated s / wall s", "reference": "",
                      "ratio": None, "target": f">= {TARGET_RATE:.3g} (1 s in a minute)"})
     return rows
