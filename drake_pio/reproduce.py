@@ -340,8 +340,8 @@ def write_report(records: list[dict], out: Path, *, wall_time: float | None = No
         md += _metrics_md(v.get("metrics", []))
         page.append(_metrics_html(v.get("metrics", [])))
         if v.get("notes"):
-            md += [""] + [f"> {n}" for n in v["notes"]]
-            page.append("".join(f"<p class='ref'>{html.escape(n)}</p>" for n in v["notes"]))
+            md += [""] + ["> " + str(n).replace("\n", "\n> ") + "\n" for n in v["notes"]]
+            page.append("".join(f"<pre class='ref'>{html.escape(str(n))}</pre>" for n in v["notes"]))
     page.append("</body></html>")
     md_path, html_path = out / "REPORT.md", out / "report.html"
     md_path.write_text("\n".join(md) + "\n", encoding="utf-8")
