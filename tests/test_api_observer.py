@@ -460,6 +460,33 @@ def test_discrete_and_continuous_adapt_alike():
                                lc["estimated_disturbance"][1][0][-1], atol=0.03)
 
 
+def test_continuous_derivatives_against_numpy_formula():
+    api = AdvancedPIObserver(A2, B2, C2, N2, mu=1e8, q_initial=10.0, q_range=(1.0, 1e12),
+                             adaptation_period=1e-2)
+    ctx = api.CreateDefaultContext()
+    u, y = np.array([0.3]), np.array([0.7])
+    api.get_observed_system_input_input_port().FixValue(ctx, u)
+    api.get_observed_system_output_input_port().FixValue(ctx, y)
+    x = np.random.default_rng(3).standard_normal(12)
+    ctx.SetContinuousState(x)
+    got = api.EvalTimeDerivatives(ctx).CopyToVector()
+    model = api.model
+    want = []
+    for i, q in enumerate((1.0, 10.0, 100.0)):            # the triple around q_initial = 10
+        z = x[3 * i:3 * i + 3]
+        L = pi_observer_gain(A2, C2, N2, q).L
+        want.append(model.A_e @ z + model.B_e @ u + L @ (y - model.C_e @ z))
+    e = [y - model.C_e @ x[3 * i:3 * i + 3] for i in range(3)]
+    np.testing.assert_allclose(got[:9], np.concatenate(want), rtol=1e-9)
+    np.testing.assert_allclose(got[9:], [float(v @ v) for v in e], rtol=1e-12)
+    # a rejected sample: prediction only, no cost
+    api.get_observed_system_output_input_port().FixValue(ctx, [np.nan])
+    got = api.EvalTimeDerivatives(ctx).CopyToVector()
+    np.testing.assert_allclose(got[:9], np.concatenate(
+        [model.A_e @ x[3 * i:3 * i + 3] + model.B_e @ u for i in range(3)]), rtol=1e-12)
+    np.testing.assert_array_equal(got[9:], 0.0)
+
+
 def test_continuous_event_reseeds_the_bank():
     api = AdvancedPIObserver(A2, B2, C2, N2, mu=1e8, q_initial=10.0, q_range=(1.0, 1e12),
                              adaptation_period=1e-2)

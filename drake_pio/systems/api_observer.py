@@ -301,7 +301,8 @@ class AdvancedPIObserver(LeafSystem):
         self._F = np.stack([g.observer_matrix for g in self._grid.gains])     # (K, nz, nz)
         self._L = np.stack([g.L for g in self._grid.gains])                    # (K, nz, m)
         self._Be, self._Ce, self._Ae = model.B_e, model.C_e, model.A_e
-        self._triple_cache = {}
+        self._flow_cache = {}
+        self._ones_m = np.ones(model.m)
         self.DeclareContinuousState(BasicVector(np.concatenate([np.tile(self._z0, 3), np.zeros(3)])))
         k0 = self._lattice.initial_index
         tri = self._lattice.triple_of(k0)
@@ -339,14 +340,6 @@ class AdvancedPIObserver(LeafSystem):
         p = self._params
         return api_cost(integral, p.adaptation_period, self._lattice.values[k], p.mu,
                         criterion=p.criterion, log_weight=p.log_weight, q_min=p.q_range[0])
-
-    def _stacked(self, tri):
-        got = self._triple_cache.get(tri)
-        if got is None:
-            idx = list(tri)
-            got = (np.ascontiguousarray(self._F[idx]), np.ascontiguousarray(self._L[idx]))
-            self._triple_cache[tri] = got
-        return got
 
     def _adapt(self, context, state):
         nz = self._nz
@@ -411,28 +404,46 @@ class _ContinuousAdvancedPIObserver(AdvancedPIObserver):
     realisation saves that call on every step of a continuous plant.
     """
 
+    def _flow_matrix(self, k: int) -> np.ndarray:
+        """Cached ``[[blkdiag(F_i), 1⊗B_e, L_i]; [-blkdiag(C_e), 0, 1⊗I_m]]`` of the triple of k.
+
+        One matmul with ``[z_l; z_m; z_r; u; y]`` gives the three members' derivatives and
+        their output errors ``e_i = y - C_e z_i``.
+        """
+        M = self._flow_cache.get(k)
+        if M is None:
+            nz, m, p = self._nz, self._model.m, self._model.p
+            M = np.zeros((3 * nz + 3 * m, 3 * nz + p + m))
+            for i, kk in enumerate(self._lattice.triple_of(k)):
+                rows = slice(i * nz, (i + 1) * nz)
+                M[rows, rows] = self._F[kk]
+                M[rows, 3 * nz:3 * nz + p] = self._Be
+                M[rows, 3 * nz + p:] = self._L[kk]
+                erows = slice(3 * nz + i * m, 3 * nz + (i + 1) * m)
+                M[erows, rows] = -self._Ce
+                M[erows, 3 * nz + p:] = np.eye(m)
+            self._flow_cache[k] = M
+        return M
+
     def DoCalcTimeDerivatives(self, context, derivatives):
-        nz = self._nz
+        nz, m = self._nz, self._model.m
         x = context.get_continuous_state_vector().CopyToVector()
-        u = self._u(context)
+        u = self._u_port.Eval(context) if self._u_port is not None else self._no_u
         y = self._y_port.Eval(context)
-        Z = x[:3 * nz].reshape(3, nz)
-        drive = self._Be @ u
-        if not np.isfinite(drive).all():
+        if not math.isfinite(u[0] if self._p == 1 else u.sum()):   # NaN/inf propagate
             raise NonFiniteError(f"{self.get_name()}: known input u is not finite at "
                                  f"t = {context.get_time():g}: {u}")
         out = np.empty_like(x)
-        if np.isfinite(y).all():
+        if math.isfinite(y.sum()):
             k = int(context.get_discrete_state(self._disc_index).get_value()[0])
-            F, L = self._stacked(self._lattice.triple_of(k))
-            dZ = np.matmul(F, Z[:, :, None])[:, :, 0] + (L @ y) + drive
-            E = y - Z @ self._Ce.T
-            out[3 * nz:] = np.einsum("ij,ij->i", E, E)
-        else:
-            dZ = Z @ self._Ae.T + drive
+            r = self._flow_matrix(k) @ np.concatenate((x[:3 * nz], u, y))
+            out[:3 * nz] = r[:3 * nz]
+            e = r[3 * nz:].reshape(3, m)
+            out[3 * nz:] = (e * e) @ self._ones_m
+        else:                      # rejected sample: the members follow the model's prediction
+            out[:3 * nz] = (x[:3 * nz].reshape(3, nz) @ self._Ae.T + self._Be @ u).reshape(-1)
             out[3 * nz:] = 0.0
-        out[:3 * nz] = dZ.reshape(-1)
-        if not np.isfinite(out).all():
+        if not math.isfinite(out.sum()):
             raise NonFiniteError(f"{self.get_name()}: non-finite derivative at "
                                  f"t = {context.get_time():g}, x = {x}")
         derivatives.get_mutable_vector().SetFromVector(out)
