@@ -242,6 +242,11 @@ def test_dask_local_cluster(tmp_path):
     try:
         assert all(a.startswith("tcp://127.0.0.1:") for a in ex.worker_pids()), "127.0.0.1 only"
         assert ex.client.scheduler.address.startswith("tcp://127.0.0.1:")
+        psutil = pytest.importorskip("psutil")
+        for pid in [os.getpid(), *ex.worker_pids().values()]:
+            listening = {c.laddr.ip for c in psutil.Process(pid).net_connections("tcp")
+                         if c.status == psutil.CONN_LISTEN}
+            assert listening <= {"127.0.0.1"}, f"process {pid} listens on {listening}"
         cases = [{"id": i, "value": i, "seconds": 0.05} for i in range(4)] + [
             {"id": "dies_once", "mode": "os_exit_once", "marker": str(tmp_path / "once"), "value": 5},
             {"id": "fails", "mode": "raise", "value": 6}]

@@ -564,6 +564,9 @@ def sweep(job: Callable, cases: Iterable[Mapping], *, executor: cf.Executor | No
                     if name == "KilledWorker":
                         msg = (f"the worker died each time it ran this case (dask gave up after "
                                f"its allowed failures): {msg}")
+                    elif "deserializ" in msg.lower():
+                        msg = (f"{msg} — every worker needs the job's module importable "
+                               f"(install drake_pio, or set PYTHONPATH, on each worker)")
                     rec = _infrastructure_failure(case, name, msg)
                 record(rec)
             if broken or submit_broke:
