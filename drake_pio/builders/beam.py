@@ -22,18 +22,22 @@ Choices (measured; the numbers are in the scenario module's docstring and the re
 * **Integrators.** The beam itself is stiff (stiffness-proportional damping over-damps the
   high FEM modes: eigenvalues to -2e5 1/s) and the high-q observers add poles to ~1e4.
   One integrator drives the whole diagram, so it must be implicit and L-stable: ``radau3``.
-  Noise-free, error-controlled radau3 at accuracy 1e-3 gives the same estimates as 1e-4
-  (4 digits) at a third of the cost; implicit Euler and radau1 at the same settings change
-  the plant's trajectory (their numerical damping lowers the contact RMS by ~20 %).  With
-  noise, the noise jumps every ``noise_period`` make error control take ~1e5 steps per
-  second; fixed-step radau3 at the noise period gives the same metrics (to 3 digits) 8×
-  faster, so the noisy scenarios run radau3 fixed at ``noise_period``.
-* **Sampling period of the discrete observers: 1e-4 s.** A contact pulse lasts about 6 ms
-  and the fastest disturbance pole (q = 1e16) is about -2.6e3 1/s; at 1e-4 s there are ~60
+  Fixed-q observers only, noise-free: error-controlled radau3 at accuracy 1e-3 gives the same
+  estimates as 1e-4 (4 digits) at a third of the cost; implicit Euler and radau1 at the same
+  settings change the plant's trajectory (their numerical damping lowers the contact RMS by
+  ~20 %); explicit RK3 needs ~9e4 steps per second (stability).  With noise, the noise jumps
+  every ``noise_period`` make error control take ~1e5 steps per second; with a continuous
+  API-Observer, its switches (every adaptation period, 1e-4 s) made error-controlled radau3
+  stall (killed after 7 min for 1 s).  Fixed-step radau3 at 1e-4 s gives the same metrics as error
+  control (5 digits on the q = 1e16 observer, 3 digits with noise), so the continuous scenarios
+  run radau3 fixed at 1e-4 s; the discrete ones keep error control (the plant is then the
+  only continuous part).
+* **Sampling period of the discrete observers: 1e-4 s.** A contact pulse lasts 2–6 ms
+  and the fastest disturbance pole (q = 1e16) is about -2.6e3 1/s; at 1e-4 s there are 20–60
   samples per pulse and a hold delay of 50 µs.  The ZOH design (4.10) assumes ``u`` and
   ``y`` constant over a sample, and the high-gain members amplify that mismatch: noise-free,
-  the q = 1e16 discrete observer's ``d̂`` RMS outside contact is 3.9 m/s² at 1e-4 s and 15 at
-  2e-4 s (continuous: 0.1).  The noise is sampled at the same period.
+  the q = 1e16 discrete observer's ``d̂`` RMS outside contact is 4–5 m/s² at 1e-4 s and 15 at
+  2e-4 s (continuous: 0.2), against contact peaks of 85 m/s².  The noise is sampled at the same period.
 """
 
 from __future__ import annotations

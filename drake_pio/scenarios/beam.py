@@ -22,6 +22,30 @@ true ``d ≠ 0``):
 * ``x9_rms`` — RMS of ``x̂9 - x9`` over the run, mm;
 * API rows also ``log10q_contact`` / ``log10q_free`` — mean log10 q_m during and between
   contacts.
+
+Measured (1 s simulated, seed 1; RMS contact-force error in m/s², the true contact RMS is
+about 23; wall times on the shared 2-core machine under load):
+
+=====================  =========  =========  =========  ==========  ========  ================
+scenario               q = 1e10   q = 1e14   q = 1e16   API thesis  API log   API log 1e10-1e16
+=====================  =========  =========  =========  ==========  ========  ================
+noise-free, continuous  22.4       20.2       12.1       23.0        23.0      366
+noise-free, discrete    22.4       20.5       11.2       23.0        23.0      131
+noisy, continuous       22.2       21.5       45.6       22.8        22.8      80.3
+noisy, discrete         22.3       21.8       45.3       22.8        22.8      148
+=====================  =========  =========  =========  ==========  ========  ================
+
+Test rig (q = 1e8 / 1e12 / API thesis / API log / API log 1e8-1e12): 50.1 / 50.4 / 50.5 /
+813 / 51.7 (true contact RMS ≈ 50).  Wall: continuous ≈ 145–160 s, discrete ≈ 14–16 s.
+
+The thesis's claim does not reproduce: the literal cost (2.41) with μ = 1/(1 µm)² and the log
+criterion over [1, 1e30] both drive q to its lower bound 1 in the first steps (the output error
+is zero before the first contact, so the q term decides) and it never comes back up — the
+one-step difference of the output errors of the three members, started from the same estimate,
+is far below one decade's price — so their estimate is d̂ ≈ 0.  Kept within [1e10, 1e16], the
+log criterion does raise q at contacts, but the one-step search then switches q between the
+bounds (every sample in discrete time; a sustained limit cycle in continuous time even without
+noise), and the estimate is worse than every fixed q.
 """
 
 from __future__ import annotations
