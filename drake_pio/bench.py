@@ -23,26 +23,17 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, MatrixGain, Multiplexer
 
 from .design import ObserverGainGrid, discretize_observer, extended_model, pi_observer_gain
+from .design.reference_models import linear_spring_chain
 from .scenarios.base import format_table
 from .simulation import SimulatorSettings, run_simulation
 from .systems.observers import PIObserver
 
 
-def spring_chain_model(masses: int = 10, k: float = 1e4, m: float = 0.1, xi: float = 1e-3):
-    """The 20-state benchmark plant: a damped chain of masses, force input on mass 6,
-    unknown force on the last mass, position of the first measured."""
-    K = np.zeros((masses, masses))
-    for i in range(masses):
-        K[i, i] = 2 * k if i < masses - 1 else k
-        if i:
-            K[i, i - 1] = K[i - 1, i] = -k
-    Z, I = np.zeros((masses, masses)), np.eye(masses)
-    A = np.block([[Z, I], [-K / m, -xi * K / m]])
-    n = 2 * masses
-    B = np.eye(n)[:, [masses + 5]] / m
-    C = np.eye(n)[[0]]
-    N = np.eye(n)[:, [n - 1]] / m
-    return A, B, C, N
+def spring_chain_model():
+    """The 20-state benchmark plant (:func:`~drake_pio.design.reference_models.linear_spring_chain`):
+    force input on mass 6, unknown force on the last mass, position of the first measured."""
+    return linear_spring_chain(10, known_input_masses=(5,), unknown_input_masses=(-1,),
+                               measured_masses=(0,))
 
 
 def timed(fn, repeats: int) -> float:

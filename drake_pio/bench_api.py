@@ -35,34 +35,17 @@ from .design.api import DiscreteAPIBank, q_lattice, select_design_parameter, \
     validate_api_parameters
 from .design.discrete import discretize_observer, zoh
 from .design.extended import extended_model
+from .design.reference_models import linear_spring_chain
 from .design.riccati import ObserverGainGrid
 
 
 # ------------------------------------------------------------------------------ plants
 def spring_chain_model(masses: int = 10, stiffness: float = 1e4, mass: float = 0.1,
-                       damping_ratio: float = 1e-3, outputs=(0, None)):
-    """A linear chain of point masses fixed at one end (states: positions, then velocities).
-
-    Known force on the first mass, unknown force on the last; ``y`` = the positions
-    ``outputs`` (default the first and the last).  Returns ``(A, B, C, N)``.
-    ``D = damping_ratio K`` (stiffness-proportional, as the beam's).
-    """
-    n = masses
-    K = np.zeros((n, n))
-    for i in range(n):
-        K[i, i] = 2 * stiffness if i < n - 1 else stiffness
-        if i > 0:
-            K[i, i - 1] = K[i - 1, i] = -stiffness
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-K / mass, -damping_ratio * K / mass]])
-    B = np.zeros((2 * n, 1))
-    B[n, 0] = 1.0 / mass
-    N = np.zeros((2 * n, 1))
-    N[2 * n - 1, 0] = 1.0 / mass
-    idx = [n - 1 if o is None else o for o in outputs]
-    C = np.zeros((len(idx), 2 * n))
-    for r, i in enumerate(idx):
-        C[r, i] = 1.0
-    return A, B, C, N
+                       damping_ratio: float = 1e-3, outputs=(0, -1)):
+    """The shared chain (:func:`~drake_pio.design.reference_models.linear_spring_chain`): known
+    force on the first mass, unknown force on the last, the positions ``outputs`` measured."""
+    return linear_spring_chain(masses, stiffness, mass, damping_ratio, known_input_masses=(0,),
+                               unknown_input_masses=(-1,), measured_masses=outputs)
 
 
 def _sampled_plant(A, B, C, N, T, steps, u_of_t, d_of_t, noise_std, seed, substeps=10):

@@ -1,38 +1,14 @@
-"""Small plants shared by the foundation tests (numpy only)."""
+"""Small plants shared by the foundation tests: the library's reference models."""
 
-import numpy as np
-
-
-def integrator_chain(order: int):
-    """``y^(order) = d``: states [y, y', ...], measured y, unknown input on the last state."""
-    A = np.eye(order, k=1)
-    C = np.eye(1, order)
-    N = np.zeros((order, 1))
-    N[-1, 0] = 1.0
-    B = N.copy()
-    return A, B, C, N
-
-
-def spring_chain(masses: int = 10, k: float = 1e4, m: float = 0.1, xi: float = 1e-4):
-    """A lightly damped chain of masses (n = 2·masses), clamped at one end (PYDRAKE_NOTES §9)."""
-    K = np.zeros((masses, masses))
-    for i in range(masses):
-        K[i, i] = 2 * k if i < masses - 1 else k
-        if i:
-            K[i, i - 1] = K[i - 1, i] = -k
-    Z, I = np.zeros((masses, masses)), np.eye(masses)
-    return np.block([[Z, I], [-K / m, -xi * K / m]])
+from drake_pio.design.reference_models import linear_spring_chain
+from drake_pio.efl import integrator_chain  # noqa: F401 - y^(r) = d, measured y, d on the last state
 
 
 def spring_chain_observer(unknown_inputs: int):
-    """The 10-mass chain with one (force on the last mass, y = x1) or two unknown inputs (y = x1, x10)."""
-    A = spring_chain()
-    n = A.shape[0]
+    """The lightly damped 10-mass chain (n = 20, ξ = 1e-4 s): one unknown force on the last mass
+    with y = x1, or two (last and first mass) with y = (x1, x10)."""
     if unknown_inputs == 1:
-        C = np.eye(n)[[0]]
-        N = np.eye(n)[:, [19]]
-    else:
-        C = np.eye(n)[[0, 9]]
-        N = np.eye(n)[:, [19, 10]]
-    B = np.eye(n)[:, [15]]
-    return A, B, C, N
+        return linear_spring_chain(10, damping_ratio=1e-4, known_input_masses=(5,),
+                                   unknown_input_masses=(-1,), measured_masses=(0,))
+    return linear_spring_chain(10, damping_ratio=1e-4, known_input_masses=(5,),
+                               unknown_input_masses=(-1, 0), measured_masses=(0, -1))

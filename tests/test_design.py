@@ -59,9 +59,10 @@ def test_theorem_1_ii_holds_on_integrator_chains(order):
 def test_theorem_1_ii_counterexample_on_spring_chain():
     # Theorem 1 (ii) is not true in general (SPEC §2): on the lightly damped chain delta falls.
     A, _, C, N = spring_chain_observer(1)
-    d10 = dp.pi_observer_gain(A, C, N, 1e10).delta
-    d16 = dp.pi_observer_gain(A, C, N, 1e16).delta
-    assert d16 < d10 / 5, f"delta(1e10) = {d10:.4g}, delta(1e16) = {d16:.4g}"
+    # Measured: delta = 1.9, 19, 165, 378, 210, 30, 10.8 at q = 1, 1e2, ..., 1e12.
+    d6 = dp.pi_observer_gain(A, C, N, 1e6).delta
+    d12 = dp.pi_observer_gain(A, C, N, 1e12).delta
+    assert d12 < d6 / 10, f"delta(1e6) = {d6:.4g}, delta(1e12) = {d12:.4g}"
 
 
 def test_extended_model_blocks():
