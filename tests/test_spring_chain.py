@@ -159,3 +159,144 @@ def test_true_eta2_holds_the_d3_second_derivative_that_3_24_omits():
     np.testing.assert_allclose(third_observer_input(X[:, :3], U) + dist.value(t)[1] / M,
                                _numpy_chain(X.T, U.T, dist.value(t))[4], rtol=1e-10)
     assert np.max(np.abs(dist.second_derivative(t)[2] / M)) > 100, "the omitted term is not small"
+
+
+# ---- the closed loops of §3.4.2 (short runs; the full 10 s figures are the scenario's) ------------
+
+import pickle  # noqa: E402
+
+from drake_pio.scenarios import spring_chain as sc  # noqa: E402
+from drake_pio.scenarios.base import load_scenario, registered_kinds  # noqa: E402
+from drake_pio.systems.spring_chain import SpringChainEstimateMaps  # noqa: E402
+
+
+def test_estimate_maps_against_numpy():
+    maps = SpringChainEstimateMaps()
+    assert [maps.get_input_port(i).get_name() for i in range(4)] == \
+        ["measured_output", "chain_estimate", "second_mass_estimate", "control"]
+    assert [maps.get_output_port(i).get_name() for i in range(2)] == \
+        ["state_estimate", "third_observer_input"]
+    ctx = maps.CreateDefaultContext()
+    y, xi, c, u = [0.1, 0.2, 0.3], [9, 1.5, 9, 3.5, 9, 9], [9, 2.5], [1.0, 2.0]
+    for port, val in zip(range(4), (y, xi, c, u)):
+        maps.get_input_port(port).FixValue(ctx, val)
+    np.testing.assert_array_equal(maps.get_state_estimate_output_port().Eval(ctx),
+                                  [0.1, 0.2, 0.3, 1.5, 2.5, 3.5])
+    v3 = (K * (0.1 - 0.4 + 0.3) + KP * (0.1 ** 3 - 0.1 ** 3) + 2.0) / M
+    np.testing.assert_allclose(maps.get_third_observer_input_output_port().Eval(ctx), [v3])
+    maps.get_input_port(3).FixValue(ctx, [np.nan, 0.0])
+    maps.get_input_port(0).FixValue(ctx, [np.inf, 0.0, 0.0])
+    with pytest.raises(NonFiniteError, match="non-finite third observer input v3 at t = 0"):
+        maps.get_third_observer_input_output_port().Eval(ctx)
+
+
+def test_luenberger_poles_have_the_pio_bandwidth():
+    p = sc.butterworth_poles(4, 100.0)
+    np.testing.assert_allclose(np.abs(p), 100.0)
+    assert np.all(p.real < 0) and np.allclose(np.sort_complex(p), np.sort_complex(p.conj()))
+    from drake_pio.design import pi_observer_gain
+    from drake_pio.efl import integrator_chain
+    A, _, C, N = integrator_chain(4)
+    pio = pi_observer_gain(A, C, N, 1e24).observer_poles
+    np.testing.assert_allclose(np.abs(sc.luenberger_poles_matching(4, 1e24)),
+                               np.exp(np.mean(np.log(np.abs(pio)))), rtol=1e-12)
+    np.testing.assert_allclose(np.abs(pio), 1e24 ** 0.1, rtol=1e-3), "PIO radius q^(1/10) on the 4-chain"
+
+
+@pytest.fixture(scope="module")
+def short_runs():
+    return {(c, d): sc.simulate_chain_case(c, d, duration=1.0)
+            for c in ("pio", "luenberger") for d in (False, True)}
+
+
+def test_nominal_loops_follow_the_designed_linear_response(short_runs):
+    """Exact model, exact initial estimates: both loops are (s+10)^2 and (s+50)^4 (SPEC §3)."""
+    for c in ("pio", "luenberger"):
+        r = short_runs[(c, False)]
+        assert r["status"] == "ok", r["status"]
+        t = r["t"]
+        e1 = -0.25 * (1 + 10 * t) * np.exp(-10 * t)
+        w = 50 * t
+        e3 = -0.3 * np.exp(-w) * (1 + w + w ** 2 / 2 + w ** 3 / 6)
+        np.testing.assert_allclose(r["e"][:, 0], e1, atol=2e-5)
+        np.testing.assert_allclose(r["e"][:, 1], e3, atol=2e-5)
+        # nothing left to estimate: η = y^(r) - v vanishes up to the integration error
+        assert np.max(np.abs(r["eta"][:, :2]), axis=0) @ [1, 1] < 1e-7 * np.max(np.abs(r["v"]))
+        assert np.max(np.abs(r["eta"][:, 2])) < 1e-9
+    np.testing.assert_allclose(short_runs[("pio", False)]["e"], short_runs[("luenberger", False)]["e"],
+                               atol=1e-6), "EFL-PIO and EFL-Lue coincide (to RK3's error, 5e-7 measured)"
+
+
+def test_disturbed_loops_pio_estimates_and_rejects_lue_does_not(short_runs):
+    pio, lue = short_runs[("pio", True)], short_runs[("luenberger", True)]
+    assert pio["status"] == "ok" and lue["status"] == "ok"
+    late = pio["t"] >= 0.5
+    np.testing.assert_allclose(pio["eta_hat"][late, 0], 5.0 / M, rtol=0.02), "η1 = d1/m = 10"
+    # η2 (with d3''/m) and η3 = d2/m: relative RMS errors measured 0.127 and 0.051 — the lag of
+    # observers of radius 251 and 215 rad/s on the 10 rad/s and 5 rad/s disturbances
+    for i, bound in ((1, 0.2), (2, 0.1)):
+        err = np.sqrt(np.mean((pio["eta_hat"][late, i] - pio["eta"][late, i]) ** 2))
+        rel = err / np.sqrt(np.mean(pio["eta"][late, i] ** 2))
+        assert rel < bound, f"η{i + 1} relative RMS error {rel:.3g}"
+    dev_pio = np.max(np.abs(pio["e"] - short_runs[("pio", False)]["e"]), axis=0)
+    dev_lue = np.max(np.abs(lue["e"] - short_runs[("luenberger", False)]["e"]), axis=0)
+    assert np.all(dev_pio < 5e-3), f"EFL-PIO response moved by {dev_pio} m under the disturbances"
+    assert np.all(dev_lue > 10 * dev_pio), f"EFL-Lue moved by {dev_lue} m, EFL-PIO by {dev_pio} m"
+    # EFL-Lue: the constant η1 = d1/m leaves the offset η (1/K1 + 1/l2 + K2 l1 / (K1 l2)) — the
+    # d1/(m·100) = 0.1 m of (3.30) plus the biased Luenberger estimates (ŷ1 = y1 - η/l2,
+    # ŷ1' = -l1 η / l2) that (3.12) feeds back
+    (K1, K2), (l1, l2) = lue["K"][0].ravel(), lue["L"][0].ravel()
+    eta1 = 5.0 / M
+    assert lue["e"][-1, 0] == pytest.approx(eta1 * (1 / K1 + 1 / l2 + K2 * l1 / (K1 * l2)), rel=0.01)
+    assert np.max(np.abs(lue["e"][late, 1])) > 10 * np.max(np.abs(pio["e"][late, 1]))
+
+
+def test_pk_case_is_plain_picklable_data():
+    row = sc.chain_pk_case("luenberger", True, 1.0, window=0.2)
+    assert pickle.loads(pickle.dumps(row)) == row
+    assert row["status"] == "ok" and row["input_energy"] > 0 and row["error_energy"] > 0
+    cases = sc.pk_cases(["pio"], [0.5, 1.0], window=0.2)
+    assert len(cases) == 4 and all(isinstance(v, (str, bool, float, list)) for kw in cases
+                                   for v in kw.values())
+
+
+def test_family_of_gains_scales_the_thesis_poles():
+    assert sc.scaled_controller_poles(1.0) == [[-10.0, -10.0], [-50.0] * 4], "(3.30)-(3.31)"
+    assert sc.scaled_controller_poles(2.0)[1] == [-100.0] * 4
+    with pytest.raises(ValueError, match=r"pole_scale must be in \(0"):
+        sc.scaled_controller_poles(0.0)
+
+
+def test_unstable_explicit_step_is_refused():
+    with pytest.raises(ValueError, match=r"fixed step 0.002 s with runge_kutta3 is unstable .* need step"):
+        sc.check_explicit_step(sc.default_simulator(1.0), [1e20, 1e24, 1e14])
+    sc.check_explicit_step(sc.default_simulator(1.0), sc.DEFAULT_Q)
+
+
+@pytest.mark.parametrize("field, value, exc, match", [
+    ("controller", "lqr", ValueError, "controller must be one of"),
+    ("comparison", "pio", ValueError, "comparison must be '' or the other controller"),
+    ("observer_q", [1e14, 1e24], ValueError, "observer_q must have 3 entries"),
+    ("observer_q", [1e14, 0.5, 1e14], ValueError, r"observer_q\[1\] must be in \[1, 1e\+30\]"),
+    ("pk_controllers", ["pid"], ValueError, "pk_controllers must be a subset"),
+    ("pk_workers", 0, ValueError, "pk_workers must be an integer >= 1"),
+    ("pk_window", -1.0, ValueError, r"pk_window must be in \(0"),
+])
+def test_bad_scenario_config_raises(field, value, exc, match):
+    cfg = sc.ChainEflScenario()
+    setattr(cfg, field, value)
+    with pytest.raises(exc, match=match):
+        cfg.validate()
+
+
+def test_scenario_files_load():
+    assert "chain_efl" in registered_kinds()
+    for name, ctrl in (("chain_efl_pio", "pio"), ("chain_efl_lue", "luenberger")):
+        kind, cfg = load_scenario(f"diagrams/{name}.yaml")
+        assert kind == "chain_efl" and cfg.validate().controller == ctrl
+        assert list(cfg.references) == [0.25, 0.3] and cfg.disturbances == SpringChainDisturbances()
+
+
+def test_bad_controller_name_raises_before_building():
+    with pytest.raises(ValueError, match="controller must be one of"):
+        sc.build_chain_loop("lue", False)

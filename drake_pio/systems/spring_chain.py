@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 import pydrake.math as dm
 from pydrake.symbolic import Expression, Jacobian, MakeVectorContinuousVariable
-from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.framework import LeafSystem, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from .._validation import as_real, as_vector
@@ -379,3 +379,71 @@ def true_transformed_disturbances(t, x, u, v, parameters: SpringChainParameters 
     eta = np.stack([a[0] - V[:, 0], y2_4 - V[:, 1], a[1] - v3], axis=1)
     eta2_printed = _coupling(X.T, p) * (d[1] - d[2]) / m
     return eta, eta2_printed
+
+
+class SpringChainEstimateMaps(LeafSystem):
+    r"""The chain's state reconstruction and the third observer's input (§3.4.2, (3.29)).
+
+    .. pydrake_system::
+
+        name: SpringChainEstimateMaps
+        input_ports:
+        - measured_output
+        - chain_estimate
+        - second_mass_estimate
+        - control
+        output_ports:
+        - state_estimate
+        - third_observer_input
+
+    * ``state_estimate`` ``x̂ = [x1, x2, x3, ŷ1', x̂2', ŷ2']`` — the measured positions, the
+      velocity estimates of the first and second observers (3.27)–(3.28) (``chain_estimate``
+      is ``[ŷ1, ŷ1', ŷ2, ŷ2', ŷ2'', ŷ2''']``, ``y = [x1, x3]``) and of the third (3.29)
+      (``second_mass_estimate`` is ``[x̂2, x̂2']``).  This is what the linearizing laws
+      (3.25)–(3.26) are evaluated at.
+    * ``third_observer_input`` ``v3 = (1/m)[k(x1 - 2x2 + x3) + k_p((x3-x2)^3 - (x2-x1)^3) + u2]``
+      (:func:`third_observer_input`), from the measured positions and the applied ``u``.
+
+    Raises
+    ------
+    NonFiniteError
+        When an output would be NaN/inf, naming t and the offending signal.
+    """
+
+    def __init__(self, parameters: SpringChainParameters | None = None,
+                 name: str = "spring_chain_estimate_maps"):
+        super().__init__()
+        self._parameters = (parameters or SpringChainParameters()).validate()
+        self.set_name(name)
+        self._y = self.DeclareVectorInputPort("measured_output", NUM_MASSES)
+        self._xi = self.DeclareVectorInputPort("chain_estimate", 6)
+        self._c = self.DeclareVectorInputPort("second_mass_estimate", 2)
+        self._u = self.DeclareVectorInputPort("control", NUM_INPUTS)
+        self._x_hat = self.DeclareVectorOutputPort(
+            "state_estimate", NUM_STATES, self._calc_state_estimate,
+            prerequisites_of_calc={self._y.ticket(), self._xi.ticket(), self._c.ticket()})
+        self._v3 = self.DeclareVectorOutputPort(
+            "third_observer_input", 1, self._calc_v3,
+            prerequisites_of_calc={self._y.ticket(), self._u.ticket()})
+
+    def _checked(self, context, what, value):
+        if not np.all(np.isfinite(value)):
+            raise NonFiniteError(f"{self.get_name()}: non-finite {what} at t = "
+                                 f"{context.get_time():.6g} s: {np.asarray(value).tolist()}")
+        return value
+
+    def _calc_state_estimate(self, context, output):
+        y, xi, c = self._y.Eval(context), self._xi.Eval(context), self._c.Eval(context)
+        output.SetFromVector(self._checked(context, "state estimate",
+                                           np.array([y[0], y[1], y[2], xi[1], c[1], xi[3]])))
+
+    def _calc_v3(self, context, output):
+        y, u = self._y.Eval(context), self._u.Eval(context)
+        v3 = spring_chain_accelerations(y, u, (0.0, 0.0, 0.0), self._parameters)[1]
+        output.SetFromVector(self._checked(context, "third observer input v3", np.array([v3])))
+
+    def get_state_estimate_output_port(self):
+        return self._x_hat
+
+    def get_third_observer_input_output_port(self):
+        return self._v3

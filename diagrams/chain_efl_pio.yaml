@@ -1,0 +1,16 @@
+# MIMO mass-spring chain (thesis §3.4.2): EFL-PIO (three PI-Observers), compared with EFL-Lue
+kind: chain_efl
+description: "Chain §3.4.2, EFL-PIO vs EFL-Lue, refs 0.25/0.3 m, d1=5, d2=10 sin5t, d3=20 sin10t; P_K sweep of both (Figs 3.6-3.9)"
+controller: pio
+comparison: luenberger
+observer_q: [1.0e+14, 1.0e+24, 1.0e+14]
+references: [0.25, 0.3]
+disturbances: {d1_offset: 5.0, d2_amplitude: 10.0, d2_frequency: 5.0, d3_amplitude: 20.0, d3_frequency: 10.0}
+pk_controllers: [pio, luenberger]
+pk_pole_scales: [0.4, 0.6, 0.8, 1.0, 1.25, 1.6, 2.0]
+pk_window: 10.0
+pk_workers: 2
+steady_state_window: 1.0
+rms_start: 0.5
+log_period: 0.002
+simulator: {duration: 10.0, integrator: runge_kutta3, accuracy: 1.0e-3, max_step: 0.002, fixed_step: true, wall_clock_limit: 600.0}

@@ -1,0 +1,579 @@
+r"""The MIMO mass-spring chain under EFL-PIO and EFL-Lue (thesis §3.4.2, Figs. 3.6–3.9).
+
+Kind ``chain_efl``.  The plant is :class:`~drake_pio.systems.spring_chain.SpringChain` (3.22);
+the controller is the generic EFL builder :func:`~drake_pio.builders.efl.add_efl_controller`
+(engineer B1's) on the automatic derivation of the nominal chain, with
+
+* observer 1 (3.27) on ``y1 = x1`` (relative degree 2) and observer 2 (3.28) on ``y2 = x3``
+  (relative degree 4), PI-Observers (EFL-PIO) or Luenberger observers (EFL-Lue);
+* observer 3 (3.29) on the measured ``x2`` with the known input ``v3`` (the nominal
+  acceleration of mass 2) for the velocity ``x2'`` that (3.26) needs, of the same kind;
+* the state feedback (3.30)–(3.31): poles ``-10, -10`` and ``(s + 50)^4``, the same ``K`` for
+  both controllers, references ``x1 = 0.25 m``, ``x3 = 0.3 m`` (steps at ``t = 0``);
+* the linearizing law (3.3) evaluated at ``x̂ = [x1, x2, x3, ŷ1', x̂2', ŷ2']``.
+
+Two differences from the print, both deliberate: (3.30)–(3.31) use the measured ``x1``/``x3``
+in the position term, the generic (3.12) uses the observers' ``ŷ`` (identical up to the output
+estimation error, which is tiny at the q used here); and the Luenberger gains, which the thesis
+does not give, are chosen with the **same bandwidth** as the PI-Observer of the same channel:
+Butterworth poles of order ``r`` at the geometric-mean radius of the PI-Observer's ``r + 1``
+poles for the same ``q`` (:func:`luenberger_poles_matching`).
+
+The choice of ``q`` (default ``[1e14, 1e24, 1e14]``, one per observer).  The PI-Observer on a
+chain of ``r`` integrators plus one unknown input has its ``r + 1`` poles on a Butterworth
+circle of radius ``q^(1/(2(r+1)))`` (``Q = diag(I, q)``, ``R = 1``): ``q^(1/6)`` for the
+2-integrator channels but only ``q^(1/10)`` for the 4-integrator channel.  That observer must be
+faster than the ``(s + 50)^4`` loop it corrects.  Measured (10 s, ``∫e²`` disturbed / nominal,
+EFL-PIO, ``q1 = q3 = 1e14``): ``q2 = 1e16`` (radius 40 rad/s) 3.9; ``1e20`` (100 rad/s) 1.00;
+``1e24`` (251 rad/s) 0.98; ``1e28`` (631 rad/s) 0.98.  So ``q2 = 1e24``: five times the
+controller's 50 rad/s, and still 2.5 times the fastest controller of the ``P_K`` family
+(pole scale 2, 100 rad/s).  ``q1 = q3 = 1e14`` puts the 2-chain observers at 215 rad/s, 21
+times the ``(s + 10)^2`` loop (``q1 = 1e10``, 46 rad/s, gives 0.90); higher values buy nothing
+here and would force a smaller step of the explicit integration (:func:`check_explicit_step`).
+
+The criterion ``P_K`` (3.32) is evaluated over a family of gains: both controller pole sets
+are scaled by a common factor ``s`` (poles ``-10 s, -10 s`` and ``(s_pole + 50 s)^4``), the
+observers unchanged.  :func:`chain_pk_case` is one point of it as a module-level function of
+plain parameters (it builds its own diagram), ready for process pools or dask.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import MatrixGain
+
+from .._validation import as_real, as_vector
+from ..builders.efl import add_chain_reference, add_efl_controller
+from ..design import pi_observer_gain
+from ..design.criterion import performance_criterion
+from ..efl import chain_observer_gain, exact_feedback_linearization, integrator_chain
+from ..errors import NonFiniteError, SingularDecouplingError
+from ..plotting import new_figure, save_figure
+from ..simulation import SimulatorSettings, add_logger, log_arrays, run_simulation
+from ..systems.observers import LuenbergerObserver, PIObserver
+from ..systems.spring_chain import (SpringChain, SpringChainDisturbances, SpringChainEstimateMaps,
+                                    SpringChainParameters, spring_chain_symbolic,
+                                    true_transformed_disturbances)
+from .base import ScenarioResult, register_scenario, save_arrays
+
+CONTROLLERS = ("pio", "luenberger")
+LABELS = {"pio": "EFL-PIO", "luenberger": "EFL-Lue"}
+CASES = ("nominal", "disturbed")
+THESIS_POLES = ([-10.0, -10.0], [-50.0] * 4)
+"""Controller poles of (3.30) and (3.31): ``(s + 10)^2`` and ``(s + 50)^4``."""
+DEFAULT_Q = (1e14, 1e24, 1e14)
+DEFAULT_STEP = 2e-3
+"""Fixed step of the explicit RK3 integration, s (and the logging period)."""
+_RK3_STABLE = 1.5
+"""Largest ``h·ρ`` (step × observer spectral radius) accepted for explicit fixed-step schemes
+(RK3's real stability limit is 2.51; its region is smaller off the axis)."""
+
+
+# --- design helpers -------------------------------------------------------------------------
+
+def butterworth_poles(order: int, radius: float) -> np.ndarray:
+    """The ``order`` stable Butterworth poles of radius ``radius`` (1/s), conjugates exact."""
+    order = int(order)
+    radius = as_real("radius", radius, low=0.0, low_open=True)
+    k = np.arange(order // 2)
+    ang = np.pi / 2 + np.pi * (2 * k + 1) / (2 * order)
+    upper = radius * np.exp(1j * ang)
+    poles = np.concatenate([upper, upper.conj()])
+    if order % 2:
+        poles = np.append(poles, -radius)
+    return poles
+
+
+def luenberger_poles_matching(r: int, q: float) -> np.ndarray:
+    """Luenberger poles with the same bandwidth as the PI-Observer of an ``r``-chain at ``q``.
+
+    Butterworth of order ``r`` at the geometric-mean radius of the PI-Observer's ``r + 1``
+    poles (Riccati design (2.21), ``Q = diag(I, q)``, ``R = 1``).
+    """
+    A, _, C, N = integrator_chain(r)
+    p = pi_observer_gain(A, C, N, q).observer_poles
+    return butterworth_poles(r, float(np.exp(np.mean(np.log(np.abs(p))))))
+
+
+def scaled_controller_poles(pole_scale: float):
+    """(3.30)–(3.31)'s poles times ``pole_scale`` (the family of gains of ``P_K``)."""
+    s = as_real("pole_scale", pole_scale, low=0.0, low_open=True)
+    return [[p * s for p in THESIS_POLES[0]], [p * s for p in THESIS_POLES[1]]]
+
+
+def _ragged(per_channel) -> np.ndarray:
+    """Per-channel pole lists of different lengths as a 1-D object array (numpy 2 refuses
+    ``np.ndim`` of a ragged list, which the builder calls)."""
+    out = np.empty(len(per_channel), dtype=object)
+    for i, p in enumerate(per_channel):
+        out[i] = list(p)
+    return out
+
+
+def default_simulator(duration: float = 10.0, step: float = DEFAULT_STEP) -> SimulatorSettings:
+    """Fixed-step RK3 at ``step`` (default 2 ms) over ``duration`` s.
+
+    Measured on the disturbed EFL-PIO loop (2 s): against error-controlled RK3 at accuracy 1e-6
+    the fixed step changes ``∫u²`` by 3e-5 and ``∫e²`` by 6e-8 (relative) and is 20× faster
+    (2.8 s against 60 s; error control takes ~1e-4 s steps here, radau3 with its
+    finite-difference Jacobians of the Python systems ~300 s for 10 s).
+    """
+    return SimulatorSettings(duration=as_real("duration", duration, low=0.0, low_open=True),
+                             integrator="runge_kutta3", accuracy=1e-3,
+                             max_step=as_real("step", step, low=0.0, low_open=True),
+                             fixed_step=True, wall_clock_limit=600.0)
+
+
+def check_explicit_step(settings: SimulatorSettings, observer_q) -> None:
+    """Refuse an explicit fixed step that the fastest observer would make unstable.
+
+    Raises ``ValueError`` when ``max_step · ρ > 1.5`` (``ρ``: the largest observer pole
+    magnitude, ``q^(1/6)`` for the 2-chains, ``q^(1/10)`` for the 4-chain), naming the fix.
+    """
+    if not settings.fixed_step or settings.integrator not in (
+            "runge_kutta2", "runge_kutta3", "runge_kutta5", "explicit_euler", "semi_explicit_euler",
+            "bogacki_shampine3"):
+        return
+    qs = as_vector("observer_q", observer_q, 3)
+    rho = max(qs[0] ** (1 / 6), qs[1] ** (1 / 10), qs[2] ** (1 / 6))
+    if settings.max_step * rho > _RK3_STABLE:
+        raise ValueError(
+            f"simulator: fixed step {settings.max_step:g} s with {settings.integrator} is unstable "
+            f"for observers of spectral radius {rho:.4g} rad/s (q = {list(qs)}): need step <= "
+            f"{_RK3_STABLE / rho:.3g} s, or an implicit / error-controlled integrator")
+
+
+# --- the closed loop ------------------------------------------------------------------------
+
+def build_chain_loop(controller: str, disturbed: bool, *, pole_scale: float = 1.0,
+                     observer_q=DEFAULT_Q, references=(0.25, 0.3), log_period: float = DEFAULT_STEP,
+                     parameters: SpringChainParameters | None = None,
+                     disturbances: SpringChainDisturbances | None = None):
+    """Build the chain's closed loop; returns ``(diagram, loggers, controller, plant)``.
+
+    Parameters
+    ----------
+    controller : {"pio", "luenberger"}
+        EFL-PIO or EFL-Lue.
+    disturbed : bool
+        Apply the truth disturbances (default: those of §3.4.2) to the plant.
+    pole_scale : float
+        Factor on the controller poles (3.30)–(3.31).
+    observer_q : 3 floats
+        ``q`` of observers 1 (3.27), 2 (3.28) and 3 (3.29); for EFL-Lue they set the
+        bandwidth (:func:`luenberger_poles_matching`).
+    references : 2 floats
+        ``x1_ref, x3_ref`` (m), steps at ``t = 0``.
+    log_period : float
+        Logging period, s.
+    """
+    if controller not in CONTROLLERS:
+        raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
+    qs = as_vector("observer_q", observer_q, 3, meaning="one q per observer (3.27), (3.28), (3.29)")
+    for i, q in enumerate(qs):
+        as_real(f"observer_q[{i}]", float(q), low=1.0, high=1e30)
+    refs = as_vector("references", references, 2, meaning="x1_ref, x3_ref")
+    params = (parameters or SpringChainParameters()).validate()
+    dist = (disturbances or SpringChainDisturbances()) if disturbed else SpringChainDisturbances.none()
+    name = "efl_pio" if controller == "pio" else "efl_lue"
+
+    b = DiagramBuilder()
+    plant = b.AddSystem(SpringChain(parameters=params, disturbances=dist))
+    efl = exact_feedback_linearization(*spring_chain_symbolic(params))
+    r = efl.relative_degrees
+    ref = add_chain_reference(b, r, refs, 0.0, name="reference")
+    maps = b.AddSystem(SpringChainEstimateMaps(params, name=f"{name}_estimate_maps"))
+    b.Connect(plant.get_measured_output_port(), maps.GetInputPort("measured_output"))
+
+    # Observer 3 (3.29): x2 measured, known input v3, unknown input η3 = d2/m.
+    A, B, C, N = integrator_chain(2)
+    if controller == "pio":
+        third = b.AddSystem(PIObserver(A, B, C, N, pi_observer_gain(A, C, N, qs[2]).L,
+                                       name=f"{name}_observer_2"))
+    else:
+        third = b.AddSystem(LuenbergerObserver(
+            A, B, C, chain_observer_gain(luenberger_poles_matching(2, qs[2])),
+            name=f"{name}_observer_2"))
+    b.Connect(maps.get_third_observer_input_output_port(),
+              third.GetInputPort("observed_system_input"))
+    pick_x2 = b.AddNamedSystem(f"{name}_pick_x2", MatrixGain(np.array([[0.0, 1.0, 0.0]])))
+    b.Connect(plant.get_measured_output_port(), pick_x2.get_input_port())
+    b.Connect(pick_x2.get_output_port(), third.GetInputPort("observed_system_output"))
+
+    def state_estimate(builder, *, chain_estimate, disturbance_estimate, measured_output,
+                       linearized_input):
+        builder.Connect(chain_estimate, maps.GetInputPort("chain_estimate"))
+        builder.Connect(third.GetOutputPort("estimated_state"),
+                        maps.GetInputPort("second_mass_estimate"))
+        return maps.get_state_estimate_output_port()
+
+    kw = dict(observer_q=[float(qs[0]), float(qs[1])]) if controller == "pio" else \
+        dict(observer_poles=_ragged([luenberger_poles_matching(r[0], qs[0]),
+                                     luenberger_poles_matching(r[1], qs[1])]))
+    ctrl = add_efl_controller(b, efl, measured_output=plant.get_controlled_output_port(),
+                              reference=ref, controller_poles=_ragged(scaled_controller_poles(pole_scale)),
+                              observer=controller, state_estimate=state_estimate, name=name, **kw)
+    b.Connect(ctrl.control, plant.get_control_input_port())
+    b.Connect(ctrl.control, maps.GetInputPort("control"))
+
+    P = log_period
+    logs = {"x": add_logger(b, plant.get_state_output_port(), "log_state", P),
+            "u": add_logger(b, ctrl.control, "log_control", P),
+            "v": add_logger(b, ctrl.linearized_input, "log_linearized_input", P),
+            "xi_hat": add_logger(b, ctrl.chain_estimate, "log_chain_estimate", P),
+            "x_hat": add_logger(b, ctrl.state_estimate, "log_state_estimate", P),
+            "ref": add_logger(b, ref, "log_reference", P),
+            "d": add_logger(b, plant.get_disturbance_output_port(), "log_disturbance", P)}
+    if controller == "pio":
+        logs["eta_hat"] = add_logger(b, ctrl.disturbance_estimate, "log_eta_hat", P)
+        logs["eta3_hat"] = add_logger(b, third.GetOutputPort("estimated_disturbance"),
+                                      "log_eta3_hat", P)
+    diagram = b.Build()
+    diagram.set_name(f"chain_{name}_{'disturbed' if disturbed else 'nominal'}")
+    ctrl.third_observer = third
+    return diagram, logs, ctrl, plant
+
+
+def simulate_chain_case(controller: str, disturbed: bool, *, pole_scale: float = 1.0,
+                        observer_q=DEFAULT_Q, references=(0.25, 0.3), duration: float = 10.0,
+                        log_period: float = DEFAULT_STEP, simulator: SimulatorSettings | None = None,
+                        parameters: SpringChainParameters | None = None,
+                        disturbances: SpringChainDisturbances | None = None) -> dict:
+    """Simulate one case and return plain arrays (never raises on divergence: see ``status``).
+
+    Returns a dict with ``status`` ("ok" or the error), ``wall`` (s), ``t`` (N,), ``x`` (N, 6),
+    ``u`` (N, 2), ``v`` (N, 2), ``e`` (N, 2) = ``[x1, x3] - ref``, ``eta`` (N, 3) the true
+    transformed disturbances, ``eta2_printed`` (N,) (3.24) as printed, ``eta_hat`` (N, 3) the
+    estimates (NaN for EFL-Lue), ``K`` and ``L`` (the gains).
+    """
+    settings = simulator or default_simulator(duration)
+    check_explicit_step(settings, observer_q)
+    dist = disturbances or SpringChainDisturbances()
+    params = parameters or SpringChainParameters()
+    diagram, logs, ctrl, plant = build_chain_loop(
+        controller, disturbed, pole_scale=pole_scale, observer_q=observer_q,
+        references=references, log_period=log_period, parameters=params, disturbances=dist)
+    sim = Simulator(diagram)
+    status = "ok"
+    t0 = time.perf_counter()
+    try:
+        run_simulation(diagram, settings, simulator=sim)
+    except (NonFiniteError, SingularDecouplingError, TimeoutError, RuntimeError) as e:
+        status = f"{type(e).__name__} at t = {sim.get_context().get_time():.4g} s: {e}"[:300]
+    wall = time.perf_counter() - t0
+    ctx = sim.get_context()
+    out = {k: log_arrays(s, ctx) for k, s in logs.items()}
+    n = min(len(v[0]) for v in out.values())
+    t = out["x"][0][:n]
+    a = {k: v[1][:n] for k, v in out.items()}
+    ref = a["ref"][:, [0, 2]]
+    eta, eta2_printed = true_transformed_disturbances(
+        t, a["x"], a["u"], a["v"], params, dist if disturbed else SpringChainDisturbances.none())
+    eta_hat = np.hstack([a["eta_hat"], a["eta3_hat"]]) if controller == "pio" \
+        else np.full((n, 3), np.nan)
+    return dict(controller=controller, disturbed=bool(disturbed), pole_scale=float(pole_scale),
+                status=status, wall=wall, t=t, x=a["x"], u=a["u"], v=a["v"],
+                e=a["x"][:, [0, 2]] - ref, ref=ref, x_hat=a["x_hat"], xi_hat=a["xi_hat"],
+                d=a["d"], eta=eta, eta2_printed=eta2_printed, eta_hat=eta_hat,
+                K=[k.copy() for k in ctrl.state_feedback_gains],
+                L=[np.asarray(g).copy() for g in ctrl.observer_gains])
+
+
+def chain_pk_case(controller: str, disturbed: bool, pole_scale: float, observer_q=DEFAULT_Q,
+                  window: float = 10.0, references=(0.25, 0.3), step: float = DEFAULT_STEP) -> dict:
+    """One point of ``P_K`` (3.32): plain parameters in, plain numbers out (picklable).
+
+    Builds its own diagram (no pydrake object crosses a process boundary), simulates
+    ``window`` seconds and returns ``dict(controller, disturbed, pole_scale, observer_q,
+    input_energy, error_energy, status, wall)``; a failed run has NaN energies and its error
+    in ``status``.
+    """
+    r = simulate_chain_case(controller, disturbed, pole_scale=pole_scale, observer_q=observer_q,
+                            references=references, log_period=step,
+                            simulator=default_simulator(window, step))
+    row = dict(controller=controller, disturbed=bool(disturbed), pole_scale=float(pole_scale),
+               observer_q=[float(q) for q in observer_q], status=r["status"], wall=r["wall"],
+               input_energy=float("nan"), error_energy=float("nan"))
+    if r["status"] == "ok":
+        pk = performance_criterion(r["t"], r["u"], r["e"], T=window)
+        row.update(input_energy=pk.input_energy, error_energy=pk.error_energy)
+    return row
+
+
+def pk_cases(controllers, pole_scales, cases=CASES, observer_q=DEFAULT_Q, window=10.0) -> list[dict]:
+    """The keyword arguments of every :func:`chain_pk_case` of a sweep (plain data)."""
+    return [dict(controller=c, disturbed=(case == "disturbed"), pole_scale=float(s),
+                 observer_q=[float(q) for q in observer_q], window=float(window))
+            for c in controllers for case in cases for s in pole_scales]
+
+
+def run_pk_sweep(cases: list[dict], executor=None) -> list[dict]:
+    """Run :func:`chain_pk_case` for every case, serially or on ``executor`` (``.submit``)."""
+    if executor is None:
+        return [chain_pk_case(**kw) for kw in cases]
+    futures = [executor.submit(chain_pk_case, **kw) for kw in cases]
+    return [f.result() for f in futures]
+
+
+# --- the scenario ---------------------------------------------------------------------------
+
+@dataclass
+class ChainEflScenario:
+    """The chain of §3.4.2 under one controller, with a comparison (units: m, N, s).
+
+    Attributes
+    ----------
+    kind : "chain_efl".
+    description : one line for ``drake-pio list``.
+    controller : "pio" (EFL-PIO) or "luenberger" (EFL-Lue) — the controller under test.
+    comparison : the other controller, drawn beside it in Figs. 3.6–3.7 ("" for none).
+    observer_q : ``q`` of observers (3.27), (3.28), (3.29); see the module docstring.
+    references : ``[x1_ref, x3_ref]`` (m), thesis 0.25 and 0.3.
+    disturbances : the truth disturbances of the disturbed case (§3.4.2).
+    pk_controllers : controllers of the ``P_K`` sweep (Fig. 3.8), ``[]`` for none.
+    pk_pole_scales : the family of gains: factors on the poles of (3.30)–(3.31).
+    pk_window : ``T`` of (3.32), s.
+    pk_workers : processes for the runs (1: serial; more: a spawn ``ProcessPoolExecutor``).
+    steady_state_window : s at the end over which the remaining error is measured.
+    rms_start : s; the RMS error of the disturbance estimates is taken over ``t >= rms_start``.
+    log_period : s.
+    simulator : integrator settings; ``duration`` is the simulated time of Figs. 3.6–3.7.
+    """
+
+    kind: str = "chain_efl"
+    description: str = ""
+    controller: str = "pio"
+    comparison: str = "luenberger"
+    observer_q: list[float] = field(default_factory=lambda: list(DEFAULT_Q))
+    references: list[float] = field(default_factory=lambda: [0.25, 0.3])
+    disturbances: SpringChainDisturbances = field(default_factory=SpringChainDisturbances)
+    pk_controllers: list[str] = field(default_factory=lambda: ["pio", "luenberger"])
+    pk_pole_scales: list[float] = field(default_factory=lambda: [0.4, 0.6, 0.8, 1.0, 1.25, 1.6, 2.0])
+    pk_window: float = 10.0
+    pk_workers: int = 1
+    steady_state_window: float = 1.0
+    rms_start: float = 0.5
+    log_period: float = DEFAULT_STEP
+    simulator: SimulatorSettings = field(default_factory=default_simulator)
+
+    def validate(self) -> "ChainEflScenario":
+        if self.controller not in CONTROLLERS:
+            raise ValueError(f"ChainEflScenario.controller must be one of {CONTROLLERS}, got "
+                             f"{self.controller!r}")
+        if self.comparison not in ("",) + CONTROLLERS or self.comparison == self.controller:
+            raise ValueError(f"ChainEflScenario.comparison must be '' or the other controller, "
+                             f"got {self.comparison!r}")
+        bad = [c for c in self.pk_controllers if c not in CONTROLLERS]
+        if bad:
+            raise ValueError(f"ChainEflScenario.pk_controllers must be a subset of {CONTROLLERS}, "
+                             f"got {self.pk_controllers!r}")
+        qs = as_vector("ChainEflScenario.observer_q", self.observer_q, 3,
+                       meaning="one q per observer (3.27), (3.28), (3.29)")
+        for i, q in enumerate(qs):
+            as_real(f"ChainEflScenario.observer_q[{i}]", float(q), low=1.0, high=1e30)
+        as_vector("ChainEflScenario.references", self.references, 2, meaning="x1_ref, x3_ref")
+        for s in self.pk_pole_scales:
+            as_real("ChainEflScenario.pk_pole_scales entry", s, low=0.0, low_open=True)
+        as_real("ChainEflScenario.pk_window", self.pk_window, low=0.0, low_open=True)
+        if isinstance(self.pk_workers, bool) or not isinstance(self.pk_workers, int) \
+                or self.pk_workers < 1:
+            raise ValueError(f"ChainEflScenario.pk_workers must be an integer >= 1, got "
+                             f"{self.pk_workers!r}")
+        check_explicit_step(self.simulator, self.observer_q)
+        as_real("ChainEflScenario.steady_state_window", self.steady_state_window, low=0.0,
+                low_open=True)
+        as_real("ChainEflScenario.rms_start", self.rms_start, low=0.0)
+        as_real("ChainEflScenario.log_period", self.log_period, low=0.0, low_open=True)
+        self.disturbances.validate()
+        self.simulator.validate()
+        return self
+
+
+def case_metrics(config: ChainEflScenario, r: dict) -> dict:
+    """Metrics of one run: ``∫e²``, ``∫u²`` (3.32), remaining error, disturbance-estimate RMS."""
+    t, e, u = r["t"], r["e"], r["u"]
+    ok = r["status"] == "ok" and len(t) > 1
+    label = f"{LABELS[r['controller']]}, {'disturbed' if r['disturbed'] else 'nominal'}"
+    row = {"case": label, "status": r["status"] if len(r["status"]) < 40 else r["status"][:37] + "..."}
+    if ok:
+        pk = performance_criterion(t, u, e)
+        tail = t >= t[-1] - config.steady_state_window
+        row.update(int_e2=pk.error_energy, int_u2=pk.input_energy,
+                   ss_err_x1=float(np.max(np.abs(e[tail, 0]))),
+                   ss_err_x3=float(np.max(np.abs(e[tail, 1]))))
+        late = t >= config.rms_start
+        if r["controller"] == "pio" and late.any():
+            err = r["eta_hat"][late] - r["eta"][late]
+            rms = np.sqrt(np.mean(err ** 2, axis=0))
+            scale = np.sqrt(np.mean(r["eta"][late] ** 2, axis=0))
+            row.update(rms_eta1=float(rms[0]), rms_eta2=float(rms[1]), rms_eta3=float(rms[2]),
+                       rel_rms_eta2=float(rms[1] / scale[1]) if r["disturbed"] else float("nan"))
+        else:
+            row.update(rms_eta1=float("nan"), rms_eta2=float("nan"), rms_eta3=float("nan"),
+                       rel_rms_eta2=float("nan"))
+    else:
+        row.update(int_e2=float("nan"), int_u2=float("nan"), ss_err_x1=float("nan"),
+                   ss_err_x3=float("nan"), rms_eta1=float("nan"), rms_eta2=float("nan"),
+                   rms_eta3=float("nan"), rel_rms_eta2=float("nan"))
+    row["wall_s"] = r["wall"]
+    return row
+
+
+def _response_figure(runs, case, out_dir, stem, title):
+    fig, ax = new_figure(2, 1, sharex=True, figsize=(7, 5))
+    for k, (ch, lab) in enumerate([(0, "x1"), (1, "x3")]):
+        a = ax[k, 0]
+        first = True
+        for r in runs:
+            if r["disturbed"] != (case == "disturbed"):
+                continue
+            if first:
+                a.plot(r["t"], r["ref"][:, ch], "k--", lw=1, label="reference")
+                first = False
+            a.plot(r["t"], r["e"][:, ch] + r["ref"][:, ch], label=LABELS[r["controller"]]
+                   + ("" if r["status"] == "ok" else " (failed)"))
+        a.set_ylabel(f"{lab} / m")
+        a.legend(loc="best", fontsize=8)
+    ax[0, 0].set_title(title)
+    ax[-1, 0].set_xlabel("t / s")
+    return save_figure(fig, out_dir, stem)
+
+
+def _estimate_figure(r, out_dir, stem):
+    fig, ax = new_figure(3, 1, sharex=True, figsize=(7, 7))
+    names = ["η1 = y1'' - v1 (m/s²)", "η2 = y2⁽⁴⁾ - v2 (m/s⁴)", "η3 = x2'' - v3 (m/s²)"]
+    for i in range(3):
+        a = ax[i, 0]
+        a.plot(r["t"], r["eta"][:, i], "k", lw=1, label="true (along the true trajectory)")
+        if i == 1:
+            a.plot(r["t"], r["eta2_printed"], ":", color="gray", lw=1, label="(3.24) as printed")
+        a.plot(r["t"], r["eta_hat"][:, i], "--", label="PI-Observer estimate")
+        a.set_ylabel(names[i], fontsize=8)
+        a.legend(loc="upper right", fontsize=7)
+        lim = 1.5 * np.max(np.abs(r["eta"][r["t"] >= 0.5, i])) if np.any(r["t"] >= 0.5) else None
+        if lim and np.isfinite(lim) and lim > 0:
+            a.set_ylim(-lim, lim)
+    ax[0, 0].set_title("Fig. 3.9: estimation of the transformed disturbances (EFL-PIO)")
+    ax[-1, 0].set_xlabel("t / s")
+    return save_figure(fig, out_dir, stem)
+
+
+def pk_figure(rows: list[dict], out_dir, stem: str = "fig3_8_chain_pk"):
+    """Fig. 3.8: the ``P_K`` trajectories (log–log), one per controller and case."""
+    fig, ax = new_figure(1, 1, figsize=(6.5, 5))
+    a = ax[0, 0]
+    styles = {("pio", False): "o-", ("pio", True): "o--", ("luenberger", False): "s-",
+              ("luenberger", True): "s--"}
+    for (c, d), sty in styles.items():
+        pts = sorted([r for r in rows if r["controller"] == c and r["disturbed"] == d
+                      and np.isfinite(r["input_energy"])], key=lambda r: r["pole_scale"])
+        if not pts:
+            continue
+        U = [p["input_energy"] for p in pts]
+        E = [p["error_energy"] for p in pts]
+        a.loglog(U, E, sty, label=f"{LABELS[c]}, {'with' if d else 'without'} disturbance")
+        a.annotate(f"×{pts[0]['pole_scale']:g}", (U[0], E[0]), fontsize=7)
+        a.annotate(f"×{pts[-1]['pole_scale']:g}", (U[-1], E[-1]), fontsize=7)
+    a.set_xlabel("∫ uᵀu dt / N²s")
+    a.set_ylabel("∫ eᵀe dt / m²s")
+    a.set_title("Fig. 3.8: criterion P_K (3.32), T = 10 s, poles scaled")
+    a.legend(fontsize=8)
+    return save_figure(fig, out_dir, stem)
+
+
+def _runs(config: ChainEflScenario, executor=None) -> list[dict]:
+    ctrls = [config.controller] + ([config.comparison] if config.comparison else [])
+    kw = dict(observer_q=list(config.observer_q), references=list(config.references),
+              log_period=config.log_period, simulator=config.simulator,
+              disturbances=config.disturbances)
+    cases = [(c, case == "disturbed") for c in ctrls for case in CASES]
+    if executor is None:
+        return [simulate_chain_case(c, d, **kw) for c, d in cases]
+    futures = [executor.submit(simulate_chain_case, c, d, **kw) for c, d in cases]
+    return [f.result() for f in futures]
+
+
+def _executor(workers: int):
+    if workers <= 1:
+        return contextlib.nullcontext(None)
+    return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+
+
+def _ratio_notes(runs) -> list[str]:
+    notes = []
+    for c in CONTROLLERS:
+        e = {r["disturbed"]: r for r in runs if r["controller"] == c and r["status"] == "ok"}
+        if len(e) == 2:
+            a = performance_criterion(e[True]["t"], e[True]["u"], e[True]["e"]).error_energy
+            b = performance_criterion(e[False]["t"], e[False]["u"], e[False]["e"]).error_energy
+            notes.append(f"{LABELS[c]}: ∫e² with disturbances / without = {a / b:.3g} "
+                         f"({a:.4g} / {b:.4g} m²s)")
+    return notes
+
+
+@register_scenario("chain_efl", ChainEflScenario)
+def run(config: ChainEflScenario, out_dir: Path) -> ScenarioResult:
+    """Mass-spring chain, §3.4.2: EFL-PIO vs EFL-Lue, nominal and disturbed, P_K (Figs. 3.6-3.9)."""
+    config.validate()
+    out_dir = Path(out_dir)
+    name = f"chain_efl_{config.controller}"
+    with _executor(config.pk_workers) as executor:
+        runs = _runs(config, executor)
+        rows = run_pk_sweep(pk_cases(config.pk_controllers, config.pk_pole_scales,
+                                     observer_q=config.observer_q, window=config.pk_window),
+                            executor) if config.pk_controllers and config.pk_pole_scales else []
+    metrics = [case_metrics(config, r) for r in runs]
+    data, figs = [], []
+    for r in runs:
+        stem = f"{name}_{r['controller']}_{'disturbed' if r['disturbed'] else 'nominal'}"
+        data += save_arrays(out_dir, stem, t=r["t"], x=r["x"], u=r["u"], v=r["v"], e=r["e"],
+                            eta=r["eta"], eta_hat=r["eta_hat"], eta2_printed=r["eta2_printed"])
+    figs.append(_response_figure(runs, "nominal", out_dir, f"fig3_6_{name}",
+                                 "Fig. 3.6: no disturbance (d1 = d2 = d3 = 0)"))
+    figs.append(_response_figure(runs, "disturbed", out_dir, f"fig3_7_{name}",
+                                 "Fig. 3.7: d1 = 5, d2 = 10 sin 5t, d3 = 20 sin 10t (N)"))
+    pio_dist = [r for r in runs if r["controller"] == "pio" and r["disturbed"] and r["status"] == "ok"]
+    if pio_dist:
+        figs.append(_estimate_figure(pio_dist[0], out_dir, f"fig3_9_{name}"))
+    notes = _ratio_notes(runs)
+    if rows:
+        figs.append(pk_figure(rows, out_dir, f"fig3_8_{name}"))
+        cols = {k: np.array([r[k] for r in rows]) for k in ("pole_scale", "input_energy",
+                                                            "error_energy")}
+        data += save_arrays(out_dir, f"{name}_pk", controller=np.array([r["controller"] for r in rows]),
+                            disturbed=np.array([r["disturbed"] for r in rows]), **cols)
+        for r in rows:
+            metrics.append({"case": f"P_K {LABELS[r['controller']]}, "
+                                    f"{'disturbed' if r['disturbed'] else 'nominal'}, "
+                                    f"poles x{r['pole_scale']:g}",
+                            "status": r["status"][:37], "int_e2": r["error_energy"],
+                            "int_u2": r["input_energy"], "wall_s": r["wall"]})
+        notes += pk_notes(rows)
+    notes.append("q = " + ", ".join(f"{q:.3g}" for q in config.observer_q)
+                 + " (observers (3.27), (3.28), (3.29)); EFL-Lue: Butterworth poles at the same radius")
+    return ScenarioResult(name=name, metrics=metrics, figures=figs, data=data, notes=notes)
+
+
+def pk_notes(rows: list[dict]) -> list[str]:
+    """Per controller: how much the P_K trajectory moves under the disturbances (ratio of ∫e²)."""
+    notes = []
+    for c in CONTROLLERS:
+        by = {}
+        for r in rows:
+            if r["controller"] == c and np.isfinite(r["error_energy"]):
+                by.setdefault(r["pole_scale"], {})[r["disturbed"]] = r
+        ratios = [(s, v[True]["error_energy"] / v[False]["error_energy"])
+                  for s, v in sorted(by.items()) if len(v) == 2]
+        if ratios:
+            notes.append(f"P_K {LABELS[c]}: ∫e² disturbed/nominal per pole scale: "
+                         + ", ".join(f"×{s:g}: {q:.3g}" for s, q in ratios))
+    return notes
