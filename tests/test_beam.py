@@ -330,3 +330,24 @@ def test_claims_read_the_metrics():
     rows[2]["log10q_contact"] = 10.7
     assert claims(ScenarioResult("x", metrics=rows, notes=["case: test_rig"]))[1]["verdict"] \
         .startswith("partly")
+
+
+def test_scenario_run_end_to_end(tmp_path):
+    """A short discrete run of the scenario: table rows, figures and data files, claims."""
+    from drake_pio.scenarios.beam import claims, run
+    _, cfg = load_scenario("beam_noisy_discrete")
+    cfg.q_values = [1e14]
+    cfg.api = [ApiObserverSettings(label="API", q_initial=1e10, q_min=1e10, q_max=1e12,
+                                   criterion="log", mu=4.9e4)]
+    cfg.simulator = dataclasses.replace(cfg.simulator, duration=0.35)
+    result = run(cfg, tmp_path)
+    labels = [r["observer"] for r in result.metrics]
+    assert labels == ["PIO q=1e14", "API", "reference: d_hat = 0"]
+    ref = result.metrics[-1]
+    assert ref["pulses"] >= 1 and ref["d_rms_contact"] > 0
+    assert [p.name for p in result.figures] == ["fig2_13_contact_force.png", "fig2_14_x9.png",
+                                                "fig2_15_q.png"]
+    assert all(p.exists() for p in result.figures + result.data)
+    assert {c["verdict"].split()[0] for c in claims(result)} <= {"reproduced", "not", "partly"}
+    with pytest.raises(ValueError, match="case must be one of"):
+        run(dataclasses.replace(cfg, case="wet"), tmp_path)

@@ -23,6 +23,9 @@ true ``d ≠ 0``):
 * API rows also ``log10q_contact`` / ``log10q_free`` — mean log10 q_m during and between
   contacts.
 
+The last row, ``reference: d_hat = 0``, scores the estimate that is always zero: its
+``d_rms_contact`` is the RMS of the true contact force, the yardstick for the others.
+
 Measured (1 s simulated, seed 1; RMS contact-force error in m/s², the true contact RMS is
 about 23; wall times on the shared 2-core machine under load):
 
@@ -189,6 +192,9 @@ def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
         rows.append(row)
         d_hats.append(Dh[:, 0])
         x9_hats.append(Z[:, tip])
+    # What an estimate d̂ = 0, x̂9 = 0 scores: the yardstick for the RMS columns.
+    rows.append({"observer": "reference: d_hat = 0",
+                 **contact_force_metrics(t, d, np.zeros_like(d), x9, np.zeros_like(x9))})
     y_amp = np.abs(X[:, np.asarray(config.outputs) - 1]).max(axis=0)
     notes = [f"case: {config.case}",
              f"simulated {config.simulator.duration:g} s in {wall:.1f} s wall "
