@@ -230,6 +230,16 @@ class _Alarm:
         return False
 
 
+def _cpu_time() -> float:
+    """CPU time of this process, s (getrusage: a cheaper system call than process_time here)."""
+    try:
+        import resource
+    except ImportError:          # not POSIX
+        return time.process_time()
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return ru.ru_utime + ru.ru_stime
+
+
 def run_case(job: Callable, case_id: str, params: dict, wall_clock_limit: float | None = None,
              non_finite: str = "fail") -> dict:
     """Run ``job(**params)`` under the guard and return its record (never raises, except
@@ -246,7 +256,7 @@ def run_case(job: Callable, case_id: str, params: dict, wall_clock_limit: float 
               "error_type": None, "error": None, "traceback": None, "warnings": [],
               "wall_time": None, "cpu_time": None, "cpu_time": None, "worker": _worker_name(), "finished": None}
     start = time.perf_counter()
-    cpu_start = time.process_time()
+    cpu_start = _cpu_time()
     try:
         with _Alarm(wall_clock_limit, case_id):
             value = job(**params)
@@ -261,7 +271,7 @@ def run_case(job: Callable, case_id: str, params: dict, wall_clock_limit: float 
                       traceback=tb.format_exc())
     elapsed = time.perf_counter() - start
     record["wall_time"] = elapsed
-    record["cpu_time"] = time.process_time() - cpu_start
+    record["cpu_time"] = _cpu_time() - cpu_start
     if record["status"] == "ok":
         bad = _non_finite_entries(record["value"])
         if bad and non_finite == "flag":

@@ -1,0 +1,40 @@
+"""Bench rows of the sweep machinery: what the guard and the case-by-case results file cost.
+
+The per-case overhead of :func:`drake_pio.sweep.sweep` (serial executor, guard, one JSON line
+written, flushed and fsynced per case) on a job that does nothing, against calling the job
+directly. Parallel speed-ups are measured by ``examples/sweep_demo.py``, not here: on a shared
+machine they measure the other users' load.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+
+def bench_rows(n: int = 300) -> list[dict]:
+    from .sweep.core import sweep
+    from .sweep.faults import faulty
+
+    cases = [{"id": i, "value": i} for i in range(n)]
+    start = time.perf_counter()
+    for c in cases:
+        faulty(value=c["value"])
+    direct = (time.perf_counter() - start) / n
+    start = time.perf_counter()
+    sweep(faulty, cases, progress=False)
+    guarded = (time.perf_counter() - start) / n
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        sweep(faulty, cases, progress=False, results=Path(tmp) / "r.jsonl")
+        with_file = (time.perf_counter() - start) / n
+    us = 1e6
+    return [
+        {"name": "sweep: per-case cost, serial, no results file", "value": guarded * us,
+         "unit": "us/case", "reference": direct * us, "ratio": guarded / direct,
+         "target": "< 1 % of a 0.3 s case (3000 us)"},
+        {"name": "sweep: per-case cost, serial, JSON line + fsync per case", "value": with_file * us,
+         "unit": "us/case", "reference": direct * us, "ratio": with_file / direct,
+         "target": "< 1 % of a 0.3 s case (3000 us)"},
+    ]
