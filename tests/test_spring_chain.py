@@ -300,3 +300,21 @@ def test_scenario_files_load():
 def test_bad_controller_name_raises_before_building():
     with pytest.raises(ValueError, match="controller must be one of"):
         sc.build_chain_loop("lue", False)
+
+
+def test_scenario_run_writes_figures_metrics_and_claims(tmp_path):
+    cfg = sc.ChainEflScenario(pk_pole_scales=[1.0], pk_window=0.6, rms_start=0.3,
+                              steady_state_window=0.1, simulator=sc.default_simulator(0.6))
+    res = sc.run(cfg, tmp_path)
+    stems = sorted(p.stem for p in res.figures)
+    assert stems == ["fig3_6_chain_efl_pio", "fig3_7_chain_efl_pio", "fig3_8_chain_efl_pio",
+                     "fig3_9_chain_efl_pio"]
+    assert all(p.exists() for p in res.figures + res.data)
+    labels = [r["case"] for r in res.metrics]
+    assert labels[:4] == ["EFL-PIO, nominal", "EFL-PIO, disturbed", "EFL-Lue, nominal", "EFL-Lue, disturbed"]
+    assert len(labels) == 4 + 4, "4 runs + 2 controllers x 2 cases x 1 gain of P_K"
+    assert any("∫e² with disturbances / without" in n for n in res.notes)
+    found = sc.claims(res)
+    assert {c["verdict"] for c in found} <= {"reproduced", "not reproduced", "partly reproduced",
+                                             "measured, see the figure"}
+    assert len(found) == 6 and all(c["measured"] for c in found)

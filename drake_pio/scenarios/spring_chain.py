@@ -577,3 +577,76 @@ def pk_notes(rows: list[dict]) -> list[str]:
             notes.append(f"P_K {LABELS[c]}: ∫e² disturbed/nominal per pole scale: "
                          + ", ".join(f"×{s:g}: {q:.3g}" for s, q in ratios))
     return notes
+
+
+def claims(result: ScenarioResult) -> list[dict]:
+    """The thesis's claims of §3.4.2 (Figs. 3.6–3.9), read from the measured metrics."""
+    rows = {r["case"]: r for r in result.metrics}
+    out = []
+    for c, lab in LABELS.items():
+        a, b = rows.get(f"{lab}, nominal"), rows.get(f"{lab}, disturbed")
+        if not a or not b or not (np.isfinite(a["int_e2"]) and np.isfinite(b["int_e2"])):
+            continue
+        ratio = b["int_e2"] / a["int_e2"]
+        if c == "pio":
+            ok = 0.8 <= ratio <= 1.25
+            out.append({"claim": "EFL-PIO: the control performance has almost not changed under "
+                                 "the external disturbances",
+                        "reference": "Figs. 3.6-3.7, §3.4.2", "figure": "fig3_7",
+                        "measured": f"∫e² disturbed / nominal = {ratio:.3g} "
+                                    f"({b['int_e2']:.4g} / {a['int_e2']:.4g} m²s); remaining |e| "
+                                    f"x1 {b['ss_err_x1']:.2g} m, x3 {b['ss_err_x3']:.2g} m",
+                        "verdict": "reproduced" if ok else "not reproduced"})
+            if np.isfinite(b.get("rel_rms_eta2", np.nan)):
+                out.append({"claim": "EFL-PIO gives plausible estimates of the disturbances",
+                            "reference": "Fig. 3.9", "figure": "fig3_9",
+                            "measured": f"RMS error (t >= 0.5 s): η1 {b['rms_eta1']:.3g} m/s², "
+                                        f"η2 {b['rms_eta2']:.3g} m/s⁴ ({100 * b['rel_rms_eta2']:.3g} % "
+                                        f"of the true η2, which holds the d3''/m that (3.24) omits), "
+                                        f"η3 {b['rms_eta3']:.3g} m/s²",
+                            "verdict": "reproduced" if b["rel_rms_eta2"] < 0.25 else "partly reproduced"})
+        else:
+            ok = ratio > 3.0 and b["ss_err_x1"] > 0.05
+            out.append({"claim": "EFL-Lue is strongly influenced by the disturbances and shows a "
+                                 "large remaining control error",
+                        "reference": "Fig. 3.7, §3.4.2", "figure": "fig3_7",
+                        "measured": f"∫e² disturbed / nominal = {ratio:.3g}; remaining |e| x1 "
+                                    f"{b['ss_err_x1']:.3g} m (reference 0.25), x3 {b['ss_err_x3']:.3g} m",
+                        "verdict": "reproduced" if ok else "not reproduced"})
+    pk = [r for r in result.metrics if str(r["case"]).startswith("P_K ")]
+    for lab in LABELS.values():
+        pts = {}
+        for r in pk:
+            if r["case"].startswith(f"P_K {lab},") and np.isfinite(r["int_e2"]):
+                scale = r["case"].rsplit("x", 1)[1]
+                pts.setdefault(scale, {})["disturbed" in r["case"]] = r["int_e2"]
+        ratios = [v[True] / v[False] for v in pts.values() if len(v) == 2]
+        if not ratios:
+            continue
+        worst = max(ratios, key=lambda q: abs(np.log(q)))
+        if lab == "EFL-PIO":
+            out.append({"claim": "P_K trajectories of EFL-PIO with and without disturbance are "
+                                 "almost identical", "reference": "Fig. 3.8", "figure": "fig3_8",
+                        "measured": f"∫e² disturbed / nominal over {len(ratios)} gains: "
+                                    f"{min(ratios):.3g} … {max(ratios):.3g}",
+                        "verdict": "reproduced" if abs(np.log(worst)) < np.log(1.25) else "not reproduced"})
+        else:
+            out.append({"claim": "P_K trajectories of EFL-Lue show a large influence of the disturbance",
+                        "reference": "Fig. 3.8", "figure": "fig3_8",
+                        "measured": f"∫e² disturbed / nominal over {len(ratios)} gains: "
+                                    f"{min(ratios):.3g} … {max(ratios):.3g} (largest at the lowest gain)",
+                        "verdict": "reproduced" if min(ratios) > 2.0 else "partly reproduced"})
+    nominal = {lab: {r["case"].rsplit("x", 1)[1]: (r["int_u2"], r["int_e2"]) for r in pk
+                     if r["case"].startswith(f"P_K {lab}, nominal")} for lab in LABELS.values()}
+    common = set(nominal["EFL-PIO"]) & set(nominal["EFL-Lue"])
+    if common:
+        dev = max(max(abs(nominal["EFL-PIO"][s][i] / nominal["EFL-Lue"][s][i] - 1) for i in (0, 1))
+                  for s in common)
+        out.append({"claim": "without disturbance EFL-Lue is more effective than EFL-PIO "
+                             "(its P_K trajectory lies lower)", "reference": "Fig. 3.8",
+                    "figure": "fig3_8",
+                    "measured": f"nominal P_K points of both coincide to {dev:.2g} (relative): with "
+                                f"an exact model and exact initial estimates both loops are the "
+                                f"same linear loop",
+                    "verdict": "not reproduced" if dev < 0.05 else "measured, see the figure"})
+    return out
