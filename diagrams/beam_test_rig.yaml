@@ -47,6 +47,16 @@ api:
     q_min: 1.0e+8
     q_max: 1.0e+12
     mu: 6.9e+3
+  - label: "API innovation 1e8-1e12"         # A2's option: free-running members, EWMA of innovations (tau = 1 ms)
+    criterion: innovation                     # one setting for every case (not tuned per case)
+    log_weight: 0.1
+    adaptation_period: 1.0e-3
+    q_initial: 1.0e+8
+    alpha: 0.1
+    beta: 10.0
+    q_min: 1.0e+8
+    q_max: 1.0e+12
+    mu: 6.9e+3
 log_period: 2.0e-4
 zoom_start: 0.6
 zoom_end: 0.75

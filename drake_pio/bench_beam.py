@@ -20,22 +20,23 @@ from .simulation import run_simulation
 TARGET_RATE = 1.0 / 60.0   # simulated s per wall s: a 1 s scenario in a minute
 
 
-def beam_rate(scenario: str = "beam_noisy", duration: float = 0.4) -> float:
-    """Simulated seconds per wall second of ``scenario`` over ``duration`` s (diagram build excluded)."""
+def beam_rate(scenario: str = "beam_noisy", duration: float = 0.4) -> tuple[float, str]:
+    """Simulated s per wall s of ``scenario`` over ``duration`` s (build excluded), and its observers."""
     _, config = load_scenario(scenario)
+    what = f"{len(config.q_values)} PIO + {len(config.api)} API"
     config.simulator = dataclasses.replace(config.simulator, duration=duration)
     built = make_beam_comparison_diagram(config)
     start = time.perf_counter()
     run_simulation(built.diagram, config.simulator)
-    return duration / (time.perf_counter() - start)
+    return duration / (time.perf_counter() - start), what
 
 
 def bench_rows() -> list[dict]:
     rows = []
     for scenario, what, duration in (("beam_noisy", "continuous", 0.1),
                                      ("beam_noisy_discrete", "discrete 1e-4 s", 0.4)):
-        rate = beam_rate(scenario, duration)
-        rows.append({"name": f"noisy beam scenario ({what}: 3 PIO + 3 API, {duration:g} s)",
+        rate, observers = beam_rate(scenario, duration)
+        rows.append({"name": f"noisy beam scenario ({what}: {observers}, {duration:g} s)",
                      "value": rate, "unit": "simulated s / wall s", "reference": "",
                      "ratio": None, "target": f">= {TARGET_RATE:.3g} (1 s in a minute)"})
     return rows

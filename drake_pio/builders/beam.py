@@ -77,9 +77,14 @@ class ApiObserverSettings:
     q_min, q_max : float
         ``q_range``.
     criterion : str
-        ``"thesis"`` (literal (2.41)) or ``"log"`` (A2's log-q penalty).
+        ``"thesis"`` (literal (2.41)), ``"log"`` (log-q penalty) or ``"innovation"`` (log-q
+        penalty on free-running members' innovations, discrete only); see
+        :mod:`drake_pio.design.api`.
     log_weight : float
-        ``w`` of the log criterion.
+        ``w`` of the log / innovation criterion.
+    max_redos : int
+        Redos per step; -1: until the main member is the smallest (the thesis), 0: at most one
+        triple step per step.
     """
 
     label: str = "API"
@@ -92,6 +97,7 @@ class ApiObserverSettings:
     q_max: float = 1e30
     criterion: str = "thesis"
     log_weight: float = 1.0
+    max_redos: int = -1
 
 
 @dataclass
@@ -245,6 +251,7 @@ def make_beam_comparison_diagram(config: BeamComparisonConfig) -> BeamComparison
             A, B, C, N, q_initial=s.q_initial, alpha=s.alpha, beta=s.beta, mu=s.mu,
             time_period=T, adaptation_period=h_adapt, q_range=(s.q_min, s.q_max),
             criterion=s.criterion, log_weight=s.log_weight,
+            max_redos=None if s.max_redos == -1 else s.max_redos,
             name=s.label.replace(" ", "_")))
         observers[s.label] = obs
         labels.append(s.label)

@@ -26,20 +26,23 @@ true ``d ≠ 0``):
 The last row, ``reference: d_hat = 0``, scores the estimate that is always zero: its
 ``d_rms_contact`` is the RMS of the true contact force, the yardstick for the others.
 
-Measured (1 s simulated, seed 1; RMS contact-force error in m/s², the true contact RMS is
-about 23; wall times on the shared 2-core machine under load):
+Measured (1 s simulated, seed 1; RMS contact-force error in m/s² during contacts; the last
+column is the estimate d̂ = 0, i.e. the true contact RMS; wall times on the shared 2-core
+machine under load):
 
-=====================  =========  =========  =========  ==========  ========  ================
-scenario               q = 1e10   q = 1e14   q = 1e16   API thesis  API log   API log 1e10-1e16
-=====================  =========  =========  =========  ==========  ========  ================
-noise-free, continuous  22.4       20.2       12.1       23.0        23.0      366
-noise-free, discrete    22.4       20.5       11.2       23.0        23.0      131
-noisy, continuous       22.2       21.5       45.6       22.8        22.8      80.3
-noisy, discrete         22.3       21.8       45.3       22.8        22.8      148
-=====================  =========  =========  =========  ==========  ========  ================
+======================  ======  ======  ======  ======  ======  ==========  ==========  =====
+scenario                q=1e10  q=1e14  q=1e16  API     API     API log     API innov.  d̂=0
+                                                thesis  log     [1e10,1e16] [1e10,1e16]
+======================  ======  ======  ======  ======  ======  ==========  ==========  =====
+noise-free, continuous  22.4    20.2    12.1    23.0    23.0    366         (discrete)  23.0
+noise-free, discrete    22.4    20.5    11.2    23.0    23.0    131         20.7        23.0
+noisy, continuous       22.2    21.5    45.6    22.8    22.8    80.3        (discrete)  22.8
+noisy, discrete         22.3    21.8    45.3    22.8    22.8    148         23.2        22.8
+======================  ======  ======  ======  ======  ======  ==========  ==========  =====
 
-Test rig (q = 1e8 / 1e12 / API thesis / API log / API log 1e8-1e12): 50.1 / 50.4 / 50.5 /
-813 / 51.7 (true contact RMS ≈ 50).  Wall: continuous ≈ 145–160 s, discrete ≈ 14–16 s.
+Test rig (q = 1e8 / 1e12 / API thesis / API log / API log [1e8, 1e12] / API innovation
+[1e8, 1e12] / d̂ = 0): 50.1 / 50.4 / 50.5 / 813 / 51.7 / 52.0 / 50.9.
+Wall: continuous ≈ 145–160 s, discrete ≈ 11–16 s.
 
 The thesis's claim does not reproduce: the literal cost (2.41) with μ = 1/(1 µm)² and the log
 criterion over [1, 1e30] both drive q to its lower bound 1 in the first steps (the output error
@@ -48,7 +51,12 @@ one-step difference of the output errors of the three members, started from the 
 is far below one decade's price — so their estimate is d̂ ≈ 0.  Kept within [1e10, 1e16], the
 log criterion does raise q at contacts, but the one-step search then switches q between the
 bounds (every sample in discrete time; a sustained limit cycle in continuous time even without
-noise), and the estimate is worse than every fixed q.
+noise), and the estimate is worse than every fixed q.  A2's ``innovation`` criterion (one
+setting, w = 0.1, τ = 1 ms, for every case) raises q by 1.1–1.4 decades during contacts and is
+quieter between contacts than q = 1e14 (d̂ RMS 2.2 against 6.0 m/s² with noise), but its
+contact-force RMS error is not below every fixed q with noise (23.2 vs 21.8) and 1.8× the best
+fixed q without (20.7 vs 11.2).  With 2–6 ms pulses, no observer here beats d̂ = 0 by much in
+RMS with noise: q = 1e14 detects every pulse 1.2 ms late, q = 1e10 never reaches half a pulse.
 """
 
 from __future__ import annotations
@@ -141,7 +149,7 @@ def _plot(out_dir, stem, t, true, estimates, labels, ylabel, title, zoom, true_l
     for ax, window in zip(axes[:, 0], (None, zoom)):
         sel = slice(None) if window is None else (t >= window[0]) & (t <= window[1])
         if true is not None:
-            ax.plot(t[sel], true[sel], "k-", lw=1.6, label=true_label)
+            ax.plot(t[sel], true[sel], "k-", lw=1.8, label=true_label, zorder=10)
         for est, lab in zip(estimates, labels):
             ax.plot(t[sel], est[sel], lw=0.9, label=lab)
         ax.set_ylabel(ylabel)
