@@ -10,7 +10,8 @@ from pydrake.systems.primitives import Linearize
 from drake_pio.builders.efl import arm_observer_model
 from drake_pio.design import check_pi_observability
 from drake_pio.efl import exact_feedback_linearization, exact_feedback_linearization_from_system
-from drake_pio.scenarios.arm import ArmEflScenario, case_metrics, simulate_case
+from drake_pio.scenarios.arm import (ArmEflScenario, case_metrics, disturbed_equilibrium,
+                                    linearized_spectrum, simulate_case)
 from drake_pio.simulation import SimulatorSettings
 from drake_pio.systems.flexible_joint_arm import (FlexibleJointArm, FlexibleJointArmParameters,
                                                   arm_derivatives, arm_symbolic,
@@ -117,31 +118,42 @@ def test_arm_observer_model_is_observable(design):
 
 
 def _short(controller, **kw):
-    base = dict(controller=controller, reference_step_time=0.0, external_torque_time=1.0,
-                steady_state_window=0.3,
-                simulator=SimulatorSettings(duration=3.0, integrator="radau3", accuracy=1e-6,
-                                            max_step=1e-2, wall_clock_limit=120.0))
+    base = dict(controller=controller, reference_step_time=0.0, external_torque_time=0.6,
+                steady_state_window=0.2, log_period=0.01,
+                simulator=SimulatorSettings(duration=2.4, integrator="runge_kutta3",
+                                            accuracy=1e-4, max_step=1e-2, wall_clock_limit=120.0))
     if controller == "luenberger":
         base["observer_poles"] = [-40.0, -41.0, -42.0, -43.0]
     base.update(kw)
     return ArmEflScenario(**base).validate()
 
 
-def test_efl_pio_zero_steady_state_error_under_the_torque():
-    cfg = _short("pio", cases=["disturbed"])
-    r = simulate_case(cfg, "disturbed")
-    m = case_metrics(cfg, r)
-    assert m["status"] == "ok"
-    assert m["steady_state_error"] < 1e-3, m
-    tail = r["t"] > 2.7
-    np.testing.assert_allclose(r["d_hat"][tail], r["d_true"][tail], rtol=2e-2)
+@pytest.mark.parametrize("design, q", [("loop", 0.0), ("thesis", 1e6)])
+def test_efl_pio_rest_point_under_the_torque_has_zero_error_and_is_stable(design, q):
+    """The true loop (I_real = 0.75 I, M_ex = 3 N·mm) rests at x1 = r with d̂ = d, and that
+    rest point is asymptotically stable (Jacobian spectrum): zero steady-state error.
+    (The full transients are the scenarios arm_efl_pio*.yaml; they run longer than CI allows.)"""
+    cfg = _short("pio", observer_design=design, observer_q=q, external_torque_time=0.0,
+                 cases=["disturbed"])
+    cfg.simulator.duration = 0.3
+    x_star, z_star = disturbed_equilibrium(cfg)
+    r = simulate_case(cfg, "disturbed", initial_state=(x_star, z_star))
+    assert r["status"] == "ok"
+    # integration error (accuracy 1e-4) excites the thesis design's lightly damped joint mode
+    # (-0.17 ± 278j): measured |x1 - r| <= 2.5e-7 and |d̂ - d| <= 5e-3 (loop design: 1e-13, 2e-7)
+    np.testing.assert_allclose(r["x"][:, 0], 1.0, atol=1e-6)
+    np.testing.assert_allclose(r["d_hat"], r["d_true"], rtol=1e-3)
+    ev = linearized_spectrum(cfg, "disturbed", at=(x_star, z_star), time=0.1)
+    assert ev[0].real < 0, ev[:3]
 
 
 def test_efl_lue_under_the_torque_is_far_worse_than_efl_pio():
     cfg_l = _short("luenberger", cases=["disturbed"])
     m_l = case_metrics(cfg_l, simulate_case(cfg_l, "disturbed"))
-    # measured (see the report): EFL-Lue leaves a large error; it must be at least 100x EFL-PIO's
-    assert m_l["status"] != "ok" or m_l["steady_state_error"] > 0.1, m_l
+    # measured (scenario arm_efl_lue.yaml): EFL-Lue stays stable but the torque leaves a
+    # steady offset of about 1.57 rad
+    assert m_l["status"] == "ok", m_l
+    assert m_l["steady_state_error"] > 0.5, m_l
 
 
 def test_scenario_config_errors():

@@ -75,7 +75,7 @@ class ArmEflScenario:
     steady_state_window: float = 0.5
     log_period: float = 0.005
     simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
-        duration=6.0, integrator="radau3", accuracy=1e-6, max_step=1e-2, wall_clock_limit=300.0))
+        duration=6.0, integrator="radau3", accuracy=1e-4, max_step=1e-2, wall_clock_limit=300.0))
 
     def validate(self) -> "ArmEflScenario":
         if self.controller not in ("pio", "luenberger"):
@@ -140,14 +140,73 @@ def build_arm_loop(config: ArmEflScenario, case: str):
     return diagram, logs, ctrl, truth
 
 
-def simulate_case(config: ArmEflScenario, case: str) -> dict:
-    """Run one case; never raises on divergence (status holds the error)."""
+def disturbed_equilibrium(config: ArmEflScenario):
+    """The EFL-PIO loop's rest point under the constant torque, ``(x*, z0*)``.
+
+    With the reference at ``r = reference_step``: ``x* = [r, 0, r + (MgL sin r - M_ex)/k, 0]``
+    (link at the reference; the spring holds gravity and the torque), observer
+    ``ẑ* = T(x*) = [r, 0, z3*, 0]`` and ``d̂* = -z3* = d(x*)`` (so ``ṽ* = 0``).  ``x1* = r``:
+    zero steady-state error, provided the rest point is stable (:func:`linearized_spectrum`
+    with ``at=``).
+    """
+    from ..systems.flexible_joint_arm import thesis_transformation
+    p = FlexibleJointArmParameters()
+    r, m_ex = float(config.reference_step), float(config.external_torque)
+    x = np.array([r, 0.0, r + (p.MgL * np.sin(r) - m_ex) / p.stiffness, 0.0])
+    z = thesis_transformation(p, x)
+    return x, np.concatenate([z, [-z[2]]])
+
+
+def linearized_spectrum(config: ArmEflScenario, case: str, *, at=None, time: float = 0.0
+                        ) -> np.ndarray:
+    """Eigenvalues of the closed loop's Jacobian at the origin (all states 0, t = 0), or at
+    ``at = (x_plant, z_observer)`` and ``time``.
+
+    Central finite differences of the diagram's time derivatives (the Python systems are not
+    scalar-convertible).  The origin is an equilibrium when the reference step and the
+    torque come after t = 0 (the defaults), also with ``I_real != I`` (``sin 0 = 0``).
+    """
+    diagram, _, ctrl, _ = build_arm_loop(config, case)
+    ctx = diagram.CreateDefaultContext()
+    ctx.SetTime(time)
+    n = ctx.num_continuous_states()
+    x0 = np.zeros(n)
+    if at is not None:
+        set_loop_state(diagram, ctrl, ctx, *at)
+        x0 = ctx.get_continuous_state_vector().CopyToVector()
+
+    def F(x):
+        ctx.SetContinuousState(x)
+        return diagram.EvalTimeDerivatives(ctx).CopyToVector()
+
+    J = np.zeros((n, n))
+    for i in range(n):
+        e = np.zeros(n); e[i] = 1e-7 * max(1.0, abs(x0[i]))
+        J[:, i] = (F(x0 + e) - F(x0 - e)) / (2 * e[i])
+    ev = np.linalg.eigvals(J)
+    return ev[np.argsort(-ev.real)]
+
+
+def set_loop_state(diagram, ctrl, root_context, x_plant, z_observer) -> None:
+    """Set the plant state and the observer's estimate in a root context of the loop."""
+    plant = diagram.GetSubsystemByName("flexible_joint_arm")
+    plant.GetMyMutableContextFromRoot(root_context).SetContinuousState(x_plant)
+    ctrl.observer.set_initial_estimate(root_context, np.asarray(z_observer, dtype=float))
+
+
+def simulate_case(config: ArmEflScenario, case: str, *, initial_state=None) -> dict:
+    """Run one case; never raises on divergence (status holds the error).
+
+    ``initial_state = (x_plant, z_observer)`` starts the loop there (default: all zero).
+    """
     diagram, logs, ctrl, truth = build_arm_loop(config, case)
     sim = Simulator(diagram)
     status = "ok"
     t0 = time.perf_counter()
+    init = None if initial_state is None else \
+        (lambda ctx: set_loop_state(diagram, ctrl, ctx, *initial_state))
     try:
-        run_simulation(diagram, config.simulator, simulator=sim)
+        run_simulation(diagram, config.simulator, simulator=sim, set_initial_conditions=init)
     except (NonFiniteError, SingularDecouplingError, TimeoutError, RuntimeError) as e:
         status = f"{type(e).__name__} at t = {sim.get_context().get_time():.4g} s"
     wall = time.perf_counter() - t0
@@ -159,7 +218,8 @@ def simulate_case(config: ArmEflScenario, case: str) -> dict:
     t = t[:n]
     nominal = FlexibleJointArmParameters()
     d_true = lumped_disturbance(nominal, truth, arr["x"], arr["m_ex"][:, 0]) if n else np.zeros(0)
-    return dict(case=case, status=status, wall=wall, t=t, x=arr["x"], u=arr["u"][:, 0],
+    return dict(case=case, status=status, wall=wall, spectrum=linearized_spectrum(config, case),
+                t=t, x=arr["x"], u=arr["u"][:, 0],
                 d_hat=arr["d_hat"][:, 0], z_hat=arr["z_hat"], ref=arr["ref"][:, 0],
                 d_true=d_true, K=ctrl.K, L=ctrl.L)
 
@@ -180,6 +240,7 @@ def case_metrics(config: ArmEflScenario, r: dict) -> dict:
            if config.controller == "pio" and len(t) else float("nan"),
            "d_true_end": float(r["d_true"][-1]) if len(t) else float("nan"),
            "d_hat_end": float(r["d_hat"][-1]) if len(t) else float("nan"),
+           "max_re_eig_at_origin": float(r["spectrum"][0].real),
            "wall_s": r["wall"]}
     return row
 
