@@ -339,3 +339,21 @@ def test_case_config_errors():
         HydraulicCase(reference_values=[0.1, 0.7, 0.2]).validate()
     with pytest.raises(ValueError, match="cases 1..8"):
         HydraulicCase.of_table(9)
+
+
+def test_claims_measurement_on_synthetic_trajectories():
+    from drake_pio.scenarios.hydraulic import claims_table, energy_ratio_at_equal_error, trajectory_change
+    rows = []
+    for case in (1, 3):
+        for ctl, scale in (("p", 2.0), ("efl_lue", 1.5), ("efl_pio", 1.0)):
+            for g, e in zip((1, 2, 4), (1e-2, 5e-3, 2e-3)):
+                grow = 1.0 if ctl == "efl_pio" or case == 1 else 1.3
+                rows.append({"case": case, "controller": ctl, "gain": g,
+                             "input_energy": scale * grow * 0.1 * g, "error_energy": e})
+    med, mx, ov = energy_ratio_at_equal_error(rows, 3, "efl_pio", "p")
+    assert med == pytest.approx(1 / 2.6) and mx == pytest.approx(1 / 2.6) and ov == (2e-3, 1e-2)
+    assert trajectory_change(rows, 3, "efl_pio") == pytest.approx(0.0)
+    assert trajectory_change(rows, 3, "p") == pytest.approx(math.log(1.3))
+    table = claims_table(rows)
+    assert all(r["verdict"].startswith("holds") for r in table if r["case"] == "III")
+    assert table[-1]["verdict"] == "holds", "EFL-PIO moved least"

@@ -222,7 +222,22 @@ def plot_criterion(rows: list[dict], out_dir: Path, stem: str, title: str) -> Pa
     return save_figure(fig, out_dir, stem)
 
 
-@register_scenario("hydraulic_case", HydraulicCase)
+def _case_claims(result: ScenarioResult) -> list[dict]:
+    """The per-case claims of §4.1.5 (Fig. 4.2) measured on one case's metrics rows."""
+    rows = [{"case": m["case"], "controller": m["controller"], "gain": m["gain"],
+             "input_energy": m["int_u2"], "error_energy": m["int_e2"]} for m in result.metrics]
+    out = []
+    for r in claims_table(rows):
+        if r["case"] == "III-VIII vs I":
+            continue
+        out.append({"claim": f"case {r['case']}: {r['claim']}",
+                    "measured": f"energy ratio median {r['median_ratio']:.3g}, max {r['max_ratio']:.3g} "
+                                f"over ∫e² in {r['error_range'] or '(no overlap)'}",
+                    "verdict": r["verdict"]})
+    return out
+
+
+@register_scenario("hydraulic_case", HydraulicCase, claims=_case_claims)
 def run_hydraulic_case(config: HydraulicCase, out_dir: Path) -> ScenarioResult:
     """Table 4.2 case: P, EFL-Lue, EFL-PIO on the full cylinder; P_K (3.32) over each gain family."""
     c = config.validate()
@@ -232,7 +247,9 @@ def run_hydraulic_case(config: HydraulicCase, out_dir: Path) -> ScenarioResult:
         rows.append(row)
     name = f"hydraulic_case_{c.case}"
     metrics = [{"loop": f"{LABELS[r['controller']]} gain={r['gain']:g}", "int_u2": r["input_energy"],
-                "int_e2": r["error_energy"], "final_error_m": r["final_error"]} for r in rows]
+                "int_e2": r["error_energy"], "final_error_m": r["final_error"],
+                "min_pressure_MPa": r["min_pressure"] / 1e6, "case": r["case"], "controller": r["controller"],
+                "gain": r["gain"]} for r in rows]
     data += save_arrays(out_dir, f"{name}_criterion",
                         controller=np.array([r["controller"] for r in rows]),
                         gain=np.array([r["gain"] for r in rows]),
