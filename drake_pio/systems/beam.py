@@ -41,12 +41,12 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import pydrake.math as dm
 import scipy.linalg as sla
-import pydrake.symbolic as sym
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from .._validation import as_matrix, as_real
 from ..errors import NonFiniteError
+from .scalar import ite
 
 #: mm/s² per m/s²: the plant's contact acceleration (mm/s²) over the observer's d (m/s²).
 DISTURBANCE_SCALE = 1000.0
@@ -149,13 +149,6 @@ class ContactParameters:
         return self
 
 
-def _ite(condition, then_value, else_value):
-    """``if_then_else`` for every scalar type: symbolic for a Formula, a plain branch otherwise."""
-    if isinstance(condition, sym.Formula):
-        return sym.if_then_else(condition, then_value, else_value)
-    return then_value if condition else else_value
-
-
 def contact_acceleration(x9, v9, contact: ContactParameters):
     """The contact acceleration ``d`` on node 5 in mm/s² — (2.46) (see :class:`ContactParameters`).
 
@@ -175,7 +168,7 @@ def contact_acceleration(x9, v9, contact: ContactParameters):
     force = -contact.stiffness * penetration * penetration
     if contact.hysteresis > 0.0:
         force = force * dm.max(0.0, 1.0 + contact.hysteresis * v9)
-    return _ite(x9 >= contact.gap, force, 0.0 * x9)
+    return ite(x9 >= contact.gap, force, 0.0 * x9)
 
 
 def _element_matrices(p: BeamParameters) -> tuple[np.ndarray, np.ndarray]:
