@@ -20,6 +20,7 @@ friction: true
 passive_cylinder: false
 added_mass: 0.0
 resets_enabled: true
+reset_persistence_samples: 1   # the printed rule: immediate
 simulator:
   duration: 24.0
   integrator: runge_kutta3

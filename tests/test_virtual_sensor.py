@@ -147,7 +147,7 @@ def test_no_direct_feedthrough_and_discrete_period(sensor):
         for o in range(sensor.num_output_ports()):
             assert not sensor.HasDirectFeedthrough(i, o)
     assert sensor.period == 0.01
-    assert sensor.CreateDefaultContext().num_discrete_state_groups() == 4  # position, z, flags, count
+    assert sensor.CreateDefaultContext().num_discrete_state_groups() == 5  # position, z, flags, count, streaks
     assert sensor.num_continuous_states() == 0
 
 
@@ -218,6 +218,28 @@ def test_force_reset(sensor, position, pressures, fires):
     _, z, flags, _ = _update(sensor, position, Z, pressures, [0.0, 0.0], -1.0 if position > 0.4 else 1.0)
     assert bool(z[3] == -1250.0) == fires
     assert flags[2] == (1.0 if fires else 0.0)
+
+
+def test_position_reset_persistence_option(observer):
+    s = VirtualPositionSensor(observer, ResetRules.for_cylinder(persistence_samples=3))
+    far = [0.75 * P0, 1.4 * PT]
+    pos, z, streaks = 0.3, Z, np.zeros(2)
+    for k in range(3):
+        pos, z, flags, _, streaks = s.step(pos, z, far, [0.0, 0.0], -1.0, streaks)
+        assert streaks[0] == k + 1 and streaks[1] == 0
+        assert bool(pos == 0.5) == (k == 2), f"fires at the 3rd sample in a row, not at sample {k + 1}"
+    _, _, _, _, streaks = s.step(0.3, Z, MID_P, [0.0, 0.0], -1.0, streaks)
+    np.testing.assert_array_equal(streaks, 0.0)
+    # through the Drake update: the streak is discrete state group 4
+    ctx = s.CreateDefaultContext()
+    ctx.get_mutable_discrete_state(4).SetFromVector([2.0, 0.0])
+    ctx.get_mutable_discrete_state(0).SetFromVector([0.3])
+    s.get_measured_pressures_input_port().FixValue(ctx, far)
+    s.get_valve_flows_input_port().FixValue(ctx, [0.0, 0.0])
+    s.get_valve_command_input_port().FixValue(ctx, [-1.0])
+    assert s.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).GetAtIndex(0) == 0.5
+    with pytest.raises(ValueError, match="persistence_samples must be an integer >= 1"):
+        ResetRules(persistence_samples=0).validate()
 
 
 def test_rules_disabled_give_pure_integration(observer):
@@ -335,7 +357,8 @@ def test_closed_loop_on_the_virtual_position_has_a_bounded_error():
 
 def test_scenario_files_load():
     from drake_pio.scenarios.base import load_scenario
-    for stem, noisy in (("virtual_sensor", False), ("virtual_sensor_noisy", True)):
+    for stem, noisy in (("virtual_sensor", False), ("virtual_sensor_noisy", True),
+                        ("virtual_sensor_noisy_persistent", True)):
         kind, config = load_scenario(stem)
         assert kind == "virtual_sensor"
         assert (config.pressure_noise_std > 0) is noisy

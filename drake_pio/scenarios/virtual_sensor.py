@@ -63,6 +63,7 @@ class VirtualSensorScenario:
     passive_cylinder: bool = False         # the opposing cylinder f_syn
     added_mass: float = 0.0                # kg, mass uncertainty of the real cart
     resets_enabled: bool = True            # the reset rules of §4.2.2
+    reset_persistence_samples: int = 1     # rule 1 after this many samples in a row (thesis: 1)
     log_period: float = 0.01               # s
     simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
         duration=24.0, integrator="runge_kutta3", accuracy=1e-4, max_step=1e-2))
@@ -108,7 +109,8 @@ def _add_loop(b, c: VirtualSensorScenario, cylinder, observer, reference, label:
 
     flows = b.AddSystem(ValveFlowModel(cylinder, name=f"{label}_valve_flow_model"))
     sensor = b.AddSystem(VirtualPositionSensor(
-        observer, ResetRules.for_cylinder(cylinder, enabled=c.resets_enabled),
+        observer, ResetRules.for_cylinder(cylinder, enabled=c.resets_enabled,
+                                          persistence_samples=c.reset_persistence_samples),
         initial_position=c.initial_position, name=f"{label}_virtual_sensor"))
     b.Connect(pick_p.get_output_port(), flows.get_measured_pressures_input_port())
     b.Connect(inverse.get_valve_voltage_output_port(), flows.get_valve_voltage_input_port())
@@ -189,10 +191,28 @@ def _rms(e):
     return float(np.sqrt(np.mean(np.square(e))))
 
 
-def virtual_sensor_metrics(t, data, stroke: float) -> list[dict]:
-    """Rows per loop: virtual-position error (RMS, max), control error (RMS, max, ∫e²), ∫u², resets."""
+def _settled_mask(t, reference_times, window: float = 0.5):
+    """Samples in the last ``window`` seconds before each reference change and before the end."""
+    ends = list(reference_times[1:]) + [t[-1] + 1e-9]
+    mask = np.zeros(t.size, bool)
+    for e in ends:
+        mask |= (t >= e - window) & (t < e)
+    return mask
+
+
+def virtual_sensor_metrics(t, data, stroke: float, reference_times=None, period: float | None = None) -> list[dict]:
+    """Rows per loop: virtual-position error (RMS, max), control error (RMS, max, ∫e², settled), ∫u², resets.
+
+    ``virtual pos. ... at samples`` compares the estimate held after the update at ``kT`` with
+    ``x(kT)``, the instant it refers to (needs logs at the sensor's period); the plain
+    columns compare the held signal with the moving truth, as a controller sees it.
+    Control errors are against the reference clipped to ``[0, H]``; ``settled`` is the mean
+    ``|x - r|`` over the last 0.5 s before each reference change.
+    """
     r = np.clip(data["r"], 0.0, stroke)
     dt = np.diff(t, prepend=t[0])
+    aligned = period is not None and t.size > 2 and abs((t[1] - t[0]) - period) < 1e-9
+    settled = _settled_mask(t, reference_times) if reference_times is not None else None
     rows = []
     for label, title in (("measured", "P on measured position"), ("virtual", "P on virtual position")):
         d = data[label]
@@ -201,7 +221,7 @@ def virtual_sensor_metrics(t, data, stroke: float) -> list[dict]:
         ev = xv - x
         ec = x - r
         u = d["u"][:, 0]
-        rows.append({
+        row = {
             "loop": title,
             "virtual pos. RMS err [mm]": 1e3 * _rms(ev),
             "virtual pos. max err [mm]": 1e3 * float(np.abs(ev).max()),
@@ -211,7 +231,14 @@ def virtual_sensor_metrics(t, data, stroke: float) -> list[dict]:
             "int e^2 [m^2 s]": float(np.sum(ec ** 2 * dt)),
             "int u^2 [s]": float(np.sum(u ** 2 * dt)),
             "position resets": int(np.sum(d["resets"][:, 0] > 0)),
-        })
+        }
+        if aligned:
+            es = xv[1:] - x[:-1]
+            row["virtual pos. RMS err at samples [mm]"] = 1e3 * _rms(es)
+            row["virtual pos. max err at samples [mm]"] = 1e3 * float(np.abs(es).max())
+        if settled is not None:
+            row["settled control err [mm]"] = 1e3 * float(np.mean(np.abs(ec[settled])))
+        rows.append(row)
     return rows
 
 
@@ -246,9 +273,10 @@ def run_virtual_sensor(config: VirtualSensorScenario, out_dir: Path) -> Scenario
     """Hydraulic cylinder: P position control on the PI-Observer virtual position vs the measured one."""
     t, data, observer = simulate_virtual_sensor(config)
     cylinder = HydraulicCylinderParameters()
-    rows = virtual_sensor_metrics(t, data, cylinder.stroke)
+    rows = virtual_sensor_metrics(t, data, cylinder.stroke, config.reference_times, config.design.period)
     noisy = config.pressure_noise_std > 0 or config.position_noise_std > 0
-    stem = "virtual_sensor_noisy" if noisy else "virtual_sensor"
+    stem = ("virtual_sensor_noisy" if noisy else "virtual_sensor") + (
+        "_persistent" if config.reset_persistence_samples > 1 else "")
     out = Path(out_dir)
     figures = _figures(t, data, out, stem)
     arrays = {"t": t, "reference": data["r"]}

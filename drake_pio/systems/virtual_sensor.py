@@ -379,6 +379,11 @@ class ResetRules:
         False switches every rule off (pure integration of the estimated velocity).
     clamp_position : bool
         Not in the thesis (default off): clip ``z_0`` to ``[near_position, far_position]``.
+    persistence_samples : int
+        Not in the thesis (default 1 = the printed rule, immediate): rule 1 fires only after
+        its pressure condition has held for this many consecutive samples.  A valve that
+        reverses quickly (e.g. a P loop on a noisy position) makes pressure peaks that meet
+        the printed condition in mid-stroke for a single sample.
     """
 
     supply_pressure: float = _p(8e6, "Pa", "Table 4.1 p_0")
@@ -394,6 +399,7 @@ class ResetRules:
     force_near_threshold: float = _p(0.05, "m", "§4.2.2")
     enabled: bool = True
     clamp_position: bool = False
+    persistence_samples: int = 1
 
     @classmethod
     def for_cylinder(cls, cylinder: HydraulicCylinderParameters | None = None, **overrides) -> "ResetRules":
@@ -409,6 +415,9 @@ class ResetRules:
             if f.name in ("enabled", "clamp_position"):
                 if not isinstance(v, (bool, np.bool_)):
                     raise TypeError(f"ResetRules.{f.name} must be a bool, got {type(v).__name__} {v!r}")
+            elif f.name == "persistence_samples":
+                if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                    raise ValueError(f"ResetRules.persistence_samples must be an integer >= 1, got {v!r}")
             elif f.name in ("supply_pressure", "tank_pressure", "high_pressure_fraction", "low_pressure_factor"):
                 as_real(f"ResetRules.{f.name}", v, low=0.0, low_open=True)
             else:
@@ -423,7 +432,7 @@ class ResetRules:
 
     # The three rules, one place each (used by the system and by the tests) ----------------
     def position_reset(self, p_A: float, p_B: float) -> float | None:
-        """Rule 1: the attachment point the pressures indicate, or None."""
+        """Rule 1 (one sample): the attachment point the pressures indicate, or None."""
         if not self.enabled:
             return None
         high, low = self.high_pressure_fraction * self.supply_pressure, self.low_pressure_factor * self.tank_pressure
@@ -475,11 +484,17 @@ class VirtualPositionSensor(LeafSystem):
         z^+ &= A_d z(k) + B_d Q(k) + L_d y(k),\quad y(k) = c_{coef}\, p(k) / k_{b2p}  &(4.10)\\
         z^+_1 &:= 0 \text{ if rule 2 holds for } (z_0(k), u(k)) \\
         z_0(k+1) &= z_0(k) + T z^+_1 \quad\text{(the latest velocity estimate, held over the period)}\\
-        z_0(k+1) &:= 0.5\,\text{m} \,/\, 0\,\text{m} \text{ if rule 1 holds for } p(k) \\
+        z_0(k+1) &:= 0.5\,\text{m} \,/\, 0\,\text{m} \text{ if rule 1 holds for } p(k)
+                    \text{ (for } N_p \text{ samples in a row; thesis } N_p = 1) \\
         z^+_4 &:= -1250\,\text{N} \text{ if rule 3 holds for } (z_0(k+1), p(k)),\qquad z(k+1) = z^+
 
     (rules of :class:`ResetRules`).  The outputs hold the updated state from ``kT`` to
-    ``(k+1)T`` — no direct feedthrough, like a PLC that writes its outputs after computing:
+    ``(k+1)T`` — no direct feedthrough, like a PLC that writes its outputs after computing.
+    Timing: Drake makes all discrete updates of one instant together, so in a loop with a
+    zero-order hold the command read at ``kT`` is the one applied over the previous period;
+    the flows it gives at ``p(kT)`` are those at ``kT⁻`` and ``z_0(k+1)`` estimates ``x(kT)``
+    (the integral over the past period).  Held until ``(k+1)T``, it lags a moving piston by
+    up to one period (``v T``: 2.5 mm at full speed).  Outputs:
 
     * ``estimated_position`` ``z_0`` (m);
     * ``estimated_state`` ``[v̂ (m/s), p̂_A (Pa), p̂_B (Pa)]``;
@@ -540,6 +555,7 @@ class VirtualPositionSensor(LeafSystem):
         self._z_idx = self.DeclareDiscreteState(BasicVector(np.array([0.0, 0.0, 0.0, f0])))
         self._flag_idx = self.DeclareDiscreteState(3)
         self._count_idx = self.DeclareDiscreteState(1)
+        self._streak_idx = self.DeclareDiscreteState(2)     # consecutive samples of rule 1 (far, near)
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._T, offset_sec=0.0, update=self._update)
         xd = {self.xd_ticket()}
         self._pos_out = self.DeclareStateOutputPort("estimated_position", self._pos_idx)
@@ -606,10 +622,12 @@ class VirtualPositionSensor(LeafSystem):
         return context.get_discrete_state(self._z_idx).CopyToVector()
 
     # the update ------------------------------------------------------------------------------
-    def step(self, position: float, z: np.ndarray, pressures, flows, command):
-        """One sample of the sensor on plain numbers: returns ``(position⁺, z⁺, flags, rejected)``.
+    def step(self, position: float, z: np.ndarray, pressures, flows, command, streaks=(0.0, 0.0)):
+        """One sample of the sensor on plain numbers.
 
-        The arithmetic of the periodic update (kept callable for tests and numpy loops).
+        Returns ``(position⁺, z⁺, flags, rejected, streaks⁺)``; ``streaks`` counts the
+        consecutive samples that met rule 1's far / near condition
+        (:attr:`ResetRules.persistence_samples`).  The arithmetic of the periodic update.
         """
         z = np.asarray(z, dtype=float)
         p = np.asarray(pressures, dtype=float).reshape(-1)
@@ -629,9 +647,12 @@ class VirtualPositionSensor(LeafSystem):
             zn[0] = 0.0
             flags[1] = 1.0
         pos = position + self._T * zn[0]
+        far_n, near_n = 0.0, 0.0
         if p_ok:
             target = r.position_reset(p[0], p[1])
-            if target is not None:
+            far_n = streaks[0] + 1.0 if target is not None and target == r.far_position else 0.0
+            near_n = streaks[1] + 1.0 if target is not None and target == r.near_position else 0.0
+            if max(far_n, near_n) >= r.persistence_samples:
                 pos = target
                 flags[0] = 1.0
         if r.clamp_position:
@@ -640,14 +661,16 @@ class VirtualPositionSensor(LeafSystem):
         if r.force_reset(pos, pa, pb):
             zn[3] = r.force_value
             flags[2] = 1.0
-        return pos, zn, flags, not (p_ok and qu_ok)
+        return pos, zn, flags, not (p_ok and qu_ok), np.array([far_n, near_n])
 
     def _update(self, context, discrete_state):
         pos = context.get_discrete_state(self._pos_idx).GetAtIndex(0)
         z = context.get_discrete_state(self._z_idx).CopyToVector()
         count = context.get_discrete_state(self._count_idx).GetAtIndex(0)
-        pos_n, zn, flags, rejected = self.step(pos, z, self._p_in.Eval(context), self._q_in.Eval(context),
-                                               self._u_in.Eval(context))
+        streaks = context.get_discrete_state(self._streak_idx).CopyToVector()
+        pos_n, zn, flags, rejected, streaks_n = self.step(pos, z, self._p_in.Eval(context),
+                                                          self._q_in.Eval(context), self._u_in.Eval(context),
+                                                          streaks)
         if not (np.isfinite(pos_n) and np.all(np.isfinite(zn))):
             raise NonFiniteError(f"{self.get_name()}: non-finite estimate at t = {context.get_time():.6g} s: "
                                  f"position = {pos_n}, z = {zn} (previous position {pos}, z = {z})")
@@ -655,6 +678,7 @@ class VirtualPositionSensor(LeafSystem):
         discrete_state.get_mutable_vector(self._z_idx).SetFromVector(zn)
         discrete_state.get_mutable_vector(self._flag_idx).SetFromVector(flags)
         discrete_state.get_mutable_vector(self._count_idx).SetAtIndex(0, count + (1.0 if rejected else 0.0))
+        discrete_state.get_mutable_vector(self._streak_idx).SetFromVector(streaks_n)
 
     def _calc_state(self, context, output):
         z = context.get_discrete_state(self._z_idx).CopyToVector()
