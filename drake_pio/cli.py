@@ -2,7 +2,7 @@
 
 ::
 
-    drake-pio run [SCENARIO] [--out DIR]   simulate one scenario file (default: the noisy beam)
+    drake-pio run [SCENARIO] [--out DIR]   simulate one scenario file (default: the noisy beam, discrete)
     drake-pio list                         the scenarios in diagrams/
     drake-pio bench [--quick]              the performance table
     drake-pio sweep SCENARIO --axis NAME=VALUES ...   a parameter sweep
@@ -18,8 +18,10 @@ import sys
 import time
 from pathlib import Path
 
-#: ``drake-pio run`` with no argument runs the first of these that exists in diagrams/.
-DEFAULT_SCENARIOS = ("beam_noisy", "demo_pi_observer")
+#: ``drake-pio run`` with no argument runs the first of these that exists in diagrams/: the
+#: noisy elastic-beam comparison (thesis Figs. 2.13–2.15) in discrete time, ~10x faster than
+#: its continuous twin ``beam_noisy`` with the same observers.
+DEFAULT_SCENARIOS = ("beam_noisy_discrete", "beam_noisy", "demo_pi_observer")
 
 
 def _default_scenario() -> Path:
