@@ -45,6 +45,9 @@ __all__ = ["HydraulicPlantParts", "HydraulicControllerParts", "CONTROLLERS", "ad
            "chain_observer_design"]
 
 CONTROLLERS = ("p", "efl_lue", "efl_pio")
+EXTRA_CONTROLLERS = ("p_voltage",)
+"""``p_voltage``: a P law on the valve voltage without the dead-zone inverse (``u_v = K_p e``), as a
+test-rig P controller is usually wired; not one of the thesis's three, offered for comparison."""
 
 
 @dataclass
@@ -136,9 +139,13 @@ def _valve_inverse(builder, u_port, p, name):
 
 
 def add_p_controller(builder: DiagramBuilder, measured_output, reference, gain: float,
-                     parameters: HydraulicCylinderParameters | None = None, *,
+                     parameters: HydraulicCylinderParameters | None = None, *, invert_valve: bool = True,
                      name: str = "p_controller") -> HydraulicControllerParts:
-    """``u = sat_[-1,1](K_p (r - y_m1))`` and its dead-zone inverse (``K_p`` in 1/m)."""
+    """``u = sat_[-1,1](K_p (r - y_m1))`` and its dead-zone inverse (``K_p`` in 1/m).
+
+    ``invert_valve=False``: ``u_v = sat(K_p (r - y_m1))`` directly on the voltage (``K_p`` in V/m,
+    saturated where the valve saturates, ``|u_v| = dz + sqrt(x_v,max)``), no dead-zone inverse.
+    """
     p = (parameters or HydraulicCylinderParameters()).validate()
     kp = as_real(f"{name} gain", gain, low=0.0, low_open=True)
     if measured_output.size() != 3 or reference.size() != 1:
@@ -148,10 +155,14 @@ def add_p_controller(builder: DiagramBuilder, measured_output, reference, gain: 
     builder.Connect(reference, mux.get_input_port(0))
     builder.Connect(measured_output, mux.get_input_port(1))
     law = builder.AddNamedSystem(f"{name}_law", MatrixGain(np.array([[kp, -kp, 0.0, 0.0]])))
-    sat = builder.AddNamedSystem(f"{name}_saturation", Saturation([-1.0], [1.0]))
+    limit = 1.0 if invert_valve else max(p.valve_dead_zone_positive, -p.valve_dead_zone_negative) \
+        + float(np.sqrt(p.valve_max_opening))
+    sat = builder.AddNamedSystem(f"{name}_saturation", Saturation([-limit], [limit]))
     builder.Connect(mux.get_output_port(0), law.get_input_port())
     builder.Connect(law.get_output_port(), sat.get_input_port())
     u = sat.get_output_port()
+    if not invert_valve:
+        return HydraulicControllerParts(control=u, valve_voltage=u, state_feedback_gain=np.array([[kp]]))
     return HydraulicControllerParts(control=u, valve_voltage=_valve_inverse(builder, u, p, name),
                                     state_feedback_gain=np.array([[kp]]))
 

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from ..builders.hydraulic import (CONTROLLERS, add_hydraulic_efl_controller, add_hydraulic_plant,
+from ..builders.hydraulic import (CONTROLLERS, EXTRA_CONTROLLERS, add_hydraulic_efl_controller, add_hydraulic_plant,
                                   add_p_controller, measurement_noise_std)
 from ..design.criterion import performance_criterion
 from ..plotting import new_figure, save_figure
@@ -64,6 +64,7 @@ class HydraulicCase:
     noise_period: float = 1e-3                 # s, hold period of the noise samples
     controllers: list[str] = field(default_factory=lambda: list(CONTROLLERS))
     p_gains: list[float] = field(default_factory=lambda: [2.0, 4.0, 8.0, 16.0, 32.0])        # 1/m
+    p_voltage_gains: list[float] = field(default_factory=lambda: [8.0, 16.0, 32.0, 64.0, 128.0])  # V/m
     efl_poles: list[float] = field(default_factory=lambda: [1.0, 2.0, 4.0, 6.0, 8.0])        # 1/s
     observer_q: float = 1e10                   # PI-Observer q (2.21): poles ≈ 17.8 rad/s; Lue the same
     initial_position: float = 0.1              # m, at rest
@@ -89,9 +90,10 @@ class HydraulicCase:
                                                  noise_level=level), **overrides)
 
     def validate(self) -> "HydraulicCase":
-        unknown = [c for c in self.controllers if c not in CONTROLLERS]
+        unknown = [c for c in self.controllers if c not in CONTROLLERS + EXTRA_CONTROLLERS]
         if unknown:
-            raise ValueError(f"HydraulicCase.controllers: unknown {unknown}; expected a subset of {CONTROLLERS}")
+            raise ValueError(f"HydraulicCase.controllers: unknown {unknown}; expected a subset of "
+                             f"{CONTROLLERS + EXTRA_CONTROLLERS}")
         if len(self.reference_times) != len(self.reference_values) or not self.reference_times:
             raise ValueError("HydraulicCase: reference_times and reference_values must have the same, "
                              f"non-zero length, got {len(self.reference_times)} and {len(self.reference_values)}")
@@ -123,8 +125,8 @@ def _from_plain(d: dict) -> HydraulicCase:
 def build_hydraulic_loop(config: HydraulicCase, controller: str, gain: float, efl_branches=None):
     """One closed loop of ``config`` with ``controller`` at ``gain``; returns ``(diagram, plant, loggers)``."""
     c = config.validate()
-    if controller not in CONTROLLERS:
-        raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
+    if controller not in CONTROLLERS + EXTRA_CONTROLLERS:
+        raise ValueError(f"controller must be one of {CONTROLLERS + EXTRA_CONTROLLERS}, got {controller!r}")
     p = c.parameters
     b = DiagramBuilder()
     parts = add_hydraulic_plant(
@@ -132,8 +134,9 @@ def build_hydraulic_loop(config: HydraulicCase, controller: str, gain: float, ef
         end_stops=c.end_stops, added_mass=c.added_mass, noise_std=measurement_noise_std(c.noise_level, p),
         noise_period=c.noise_period)
     ref = add_piecewise_constant(b, c.reference_times, c.reference_values, name="position_reference")
-    if controller == "p":
-        ctrl = add_p_controller(b, parts.measured_output, ref, gain, p)
+    if controller in ("p", "p_voltage"):
+        ctrl = add_p_controller(b, parts.measured_output, ref, gain, p, invert_valve=controller == "p",
+                                name="p_controller" if controller == "p" else "p_voltage_controller")
     else:
         ctrl = add_hydraulic_efl_controller(
             b, parts.measured_output, ref, p, controller_pole=gain,
@@ -193,6 +196,8 @@ def hydraulic_loop_job(config: dict, controller: str, gain: float) -> dict:
 
 
 def gains_of(config: HydraulicCase, controller: str) -> list[float]:
+    if controller == "p_voltage":
+        return list(config.p_voltage_gains)
     return list(config.p_gains if controller == "p" else config.efl_poles)
 
 
@@ -203,14 +208,14 @@ def case_jobs(config: HydraulicCase) -> list[dict]:
             for ctl in config.controllers for g in gains_of(config, ctl)]
 
 
-LABELS = {"p": "P", "efl_lue": "EFL-Lue", "efl_pio": "EFL-PIO"}
+LABELS = {"p": "P", "efl_lue": "EFL-Lue", "efl_pio": "EFL-PIO", "p_voltage": "P on u_v (no inverse)"}
 
 
 def plot_criterion(rows: list[dict], out_dir: Path, stem: str, title: str) -> Path:
     """One panel of Fig. 4.2: the P_K trajectories (∫u², ∫e²) of the controllers over their gains."""
     fig, axes = new_figure()
     ax = axes[0, 0]
-    for ctl in CONTROLLERS:
+    for ctl in CONTROLLERS + EXTRA_CONTROLLERS:
         pts = sorted((r for r in rows if r["controller"] == ctl), key=lambda r: r["gain"])
         if pts:
             ax.plot([r["input_energy"] for r in pts], [r["error_energy"] for r in pts], "o-", label=LABELS[ctl])
