@@ -253,3 +253,37 @@ def test_builder_errors():
     with pytest.raises(ValueError, match="needs observer_poles"):
         add_efl_controller(b, efl, measured_output=sel.get_output_port(), reference=ref,
                            controller_poles=[[-5, -5]], observer="luenberger")
+
+
+def test_mimo_builder_two_channels_track_references():
+    """Two double integrators coupled through Γ = [[1, 0.3], [0, 1]] and a nonlinear drift:
+    the generic builder (one PI-Observer per channel) tracks 0.25 and 0.3 under a constant
+    unknown input on each channel that the nominal model lacks."""
+    from pydrake.symbolic import Expression as E
+    from pydrake.systems.primitives import ConstantVectorSource, SymbolicVectorSystem
+    x = MakeVectorContinuousVariable(4, "x")
+    u = MakeVectorContinuousVariable(2, "u")
+    f = [E(x[1]), -sin(x[0]), E(x[3]), x[0] * x[2]]
+    g = np.array([[0, 0], [1.0, 0.3], [0, 0], [0, 1.0]], dtype=object)
+    efl = exact_feedback_linearization(f, g, [x[0], x[2]], x)
+    assert efl.relative_degrees == (2, 2)
+    b = DiagramBuilder()
+    dyn = [f[0], f[1] + u[0] + 0.3 * u[1] + 0.5, f[2], f[3] + u[1] - 0.4]   # truth: +0.5, -0.4
+    plant = b.AddSystem(SymbolicVectorSystem(state=x, input=u, dynamics=dyn, output=x))
+    sel = b.AddSystem(MatrixGain(np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0]])))
+    b.Connect(plant.get_output_port(), sel.get_input_port())
+    ref = add_chain_reference(b, efl.relative_degrees, [0.25, 0.3], 0.0)
+    c = add_efl_controller(b, efl, measured_output=sel.get_output_port(), reference=ref,
+                           controller_poles=[[-4, -4], [-5, -5]], observer="pio",
+                           observer_poles=[[-30] * 3, [-30] * 3])
+    b.Connect(c.control, plant.get_input_port())
+    log = LogVectorOutput(plant.get_output_port(), b, publish_period=0.01)
+    dlog = LogVectorOutput(c.disturbance_estimate, b, publish_period=0.01)
+    sim = Simulator(b.Build())
+    sim.get_mutable_context().SetAccuracy(1e-8)
+    sim.AdvanceTo(6.0)
+    X = log.FindLog(sim.get_context()).data()[:, -1]
+    D = dlog.FindLog(sim.get_context()).data()[:, -1]
+    np.testing.assert_allclose([X[0], X[2]], [0.25, 0.3], atol=1e-5)
+    # the transformed unknown inputs: y1'' = v1 + 0.5, y2'' = v2 - 0.4
+    np.testing.assert_allclose(D, [0.5, -0.4], atol=1e-4)
