@@ -357,3 +357,33 @@ def test_claims_measurement_on_synthetic_trajectories():
     table = claims_table(rows)
     assert all(r["verdict"].startswith("holds") for r in table if r["case"] == "III")
     assert table[-1]["verdict"] == "holds", "EFL-PIO moved least"
+
+
+def test_laminar_patch_is_continuous_with_finite_slope():
+    from drake_pio.systems.hydraulic import LAMINAR_PRESSURE as d, _signed_root
+    for side in (1.0, -1.0):
+        a, b = _signed_root(side * d * (1 - 1e-9)), _signed_root(side * d * (1 + 1e-9))
+        assert a == pytest.approx(b, rel=1e-8), "continuous at the seam"
+        h = 1e-3
+        sa = (_signed_root(side * d * (1 - 1e-6)) - _signed_root(side * d * (1 - 1e-6) - h)) / h
+        sb = (_signed_root(side * d * (1 + 1e-6) + h) - _signed_root(side * d * (1 + 1e-6))) / h
+        assert sa == pytest.approx(sb, rel=1e-4), "C1 at the seam"
+    slope0 = (_signed_root(1.0) - _signed_root(-1.0)) / 2
+    assert _signed_root(0.0) == 0.0 and slope0 == pytest.approx(1.25 / math.sqrt(d), rel=1e-6), "finite slope at 0"
+    np.testing.assert_allclose(_signed_root(np.array([-4e6, 2.0, 9e4])),
+                               [_signed_root(-4e6), _signed_root(2.0), _signed_root(9e4)])
+
+
+def test_radau3_passes_an_end_stop_with_the_valve_open():
+    plant = HydraulicCylinder(P, friction=FrictionParameters())
+    ctx = plant.CreateDefaultContext()
+    plant.set_initial_state(ctx, rest_state(0.45, 0.0, P))
+    plant.get_valve_opening_input_port().FixValue(ctx, [1.0])
+    sim = Simulator(plant, ctx)
+    from pydrake.systems.analysis import ApplySimulatorConfig, SimulatorConfig
+    ApplySimulatorConfig(SimulatorConfig(integration_scheme="radau3", accuracy=1e-5, max_step_size=1e-2), sim)
+    ctx.SetAccuracy(1e-5)
+    sim.AdvanceTo(0.5)
+    x = plant.get_state(ctx)
+    assert x[0] == pytest.approx(0.5, abs=1e-3) and abs(x[1]) < 1e-3, "resting on the stop at H"
+    assert x[2] == pytest.approx(8e6, rel=1e-3) and x[3] == pytest.approx(5e5, rel=1e-2)

@@ -27,7 +27,8 @@ Decisions (SPEC §4; the thesis is silent or garbled):
   ``s(Δp) = sgn(Δp) sqrt(|Δp|)`` of the thesis's own §4.2 flow law.  Inside the physical
   range ``p_t <= p <= p_0`` this is exactly (4.1)'s printed ``sqrt(|Δp|)``; outside it the
   orifice flow reverses (the printed ``|·|`` would keep pumping oil into a chamber that is
-  above supply pressure).
+  above supply pressure).  Below ``|Δp| = 1 kPa`` a laminar cubic patch keeps the slope finite
+  (:data:`LAMINAR_PRESSURE`).
 * **Valve** (:class:`ProportionalValve_`).  The voltage ``u_v`` (V) passes the printed dead
   zone and square law ``x_v,effect = ±(u_v ∓ 0.15)²`` (mm), saturated at ``x_v,max = 2 mm``
   (reached at ``|u_v| = 0.15 + √2 V``); the dead zone of Table 4.1 is read in volts.  A
@@ -279,14 +280,25 @@ def _max0(v):
     return np.maximum(v, 0.0) if isinstance(v, np.ndarray) else dm.max(v, 0.0)
 
 
+LAMINAR_PRESSURE = 1e3
+"""Pa: below this pressure drop the orifice root is replaced by an odd cubic (C¹ at the seam), so
+the flow's slope stays finite at Δp = 0 — an implicit integrator's Newton iteration stalled at an
+end stop with the valve open (p_A -> p_0), where sqrt has an infinite slope.  Exact above it."""
+
+
 def _signed_root(dp):
-    """``sgn(Δp) sqrt(|Δp|)``: the orifice law of §4.2 (equal to (4.1)'s ``sqrt(|Δp|)`` for Δp >= 0)."""
+    """``sgn(Δp) sqrt(|Δp|)`` (the orifice law of §4.2, equal to (4.1)'s ``sqrt(|Δp|)`` for Δp >= 0),
+    with the laminar patch ``(Δp/√δ)(5/4 - (Δp/δ)²/4)`` for ``|Δp| < δ`` (:data:`LAMINAR_PRESSURE`)."""
+    d = LAMINAR_PRESSURE
     if isinstance(dp, float):
-        return math.copysign(math.sqrt(abs(dp)), dp)
+        if abs(dp) >= d:
+            return math.copysign(math.sqrt(abs(dp)), dp)
+        return dp / math.sqrt(d) * (1.25 - 0.25 * (dp / d) ** 2)
+    patch = dp / math.sqrt(d) * (1.25 - 0.25 * (dp / d) ** 2)
     if isinstance(dp, np.ndarray):
-        return np.sign(dp) * np.sqrt(np.abs(dp))
+        return np.where(np.abs(dp) >= d, np.sign(dp) * np.sqrt(np.abs(dp)), patch)
     root = dm.sqrt(dm.abs(dp))
-    return _ite(dp >= 0.0, root, -root)
+    return _ite(dm.abs(dp) >= d, _ite(dp >= 0.0, root, -root), patch)
 
 
 def _principal_root(dp):
