@@ -363,3 +363,26 @@ def test_scenario_files_load():
         assert kind == "virtual_sensor"
         assert (config.pressure_noise_std > 0) is noisy
         config.validate()
+
+
+def test_claims_read_the_metrics():
+    from drake_pio.scenarios.base import ScenarioResult
+    from drake_pio.scenarios.virtual_sensor import virtual_sensor_claims
+
+    def row(loop, est, settled):
+        return {"loop": loop, "virtual pos. RMS err [mm]": est / 2, "virtual pos. max err [mm]": est,
+                "virtual pos. max err at samples [mm]": est, "control RMS err [mm]": 100.0,
+                "settled control err [mm]": settled, "int u^2 [s]": 8.0}
+
+    good = ScenarioResult("x", metrics=[row("P on measured position", 2.0, 0.1),
+                                        row("P on virtual position", 2.0, 0.8)],
+                          notes=["(4.10) spectral radius of A_d: printed 1e-15, ours 5e-13",
+                                 "(4.10) max |L_d[p rows] - I| (pressure rows = identity): printed 1e-16, ours 3e-07",
+                                 "(4.10) A_A/A_B implied by B_d[v]: printed 0.7933, ours 2.042"])
+    verdicts = [c["verdict"] for c in virtual_sensor_claims(good)]
+    assert verdicts == ["reproduced", "reproduced", "partly reproduced"]
+    bad = ScenarioResult("x", metrics=[row("P on measured position", 300.0, 1.0),
+                                       row("P on virtual position", 2.0, 0.7)])
+    verdicts = [c["verdict"] for c in virtual_sensor_claims(bad)]
+    assert verdicts[0] == "partly reproduced" and verdicts[1].startswith("partly reproduced")
+    assert len(verdicts) == 2

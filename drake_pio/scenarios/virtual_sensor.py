@@ -268,7 +268,77 @@ def _figures(t, data, out: Path, stem: str) -> list[Path]:
     return figs
 
 
-@register_scenario("virtual_sensor", VirtualSensorScenario)
+def _printed_comparison_from_notes(result: ScenarioResult) -> dict:
+    out = {}
+    for n in result.notes:
+        if n.startswith("(4.10) "):
+            q, rest = n[len("(4.10) "):].rsplit(": printed ", 1)
+            printed, ours = rest.split(", ours ")
+            out[q] = (float(printed), float(ours))
+    return out
+
+
+ACCEPTABLE_POSITION_ERROR = 5e-3
+"""m: 1 % of the stroke, the bound this page uses for "acceptable" (the thesis gives no number)."""
+
+
+def virtual_sensor_claims(result: ScenarioResult) -> list[dict]:
+    """The thesis's claims of §4.2.3 read from the measured metrics (``drake-pio reproduce``)."""
+    m = {row["loop"]: row for row in result.metrics}
+    meas, virt = m["P on measured position"], m["P on virtual position"]
+    tol_mm = 1e3 * ACCEPTABLE_POSITION_ERROR
+    claims = []
+    est_key = "virtual pos. max err at samples [mm]"
+    est = virt.get(est_key, virt["virtual pos. max err [mm]"])
+    est_meas = meas.get(est_key, meas["virtual pos. max err [mm]"])
+    ok = est <= tol_mm and est_meas <= tol_mm
+    claims.append({
+        "claim": "the position calculated from the PI-Observer's velocity estimate (with the resets at "
+                 "the attachment points) is plausible",
+        "reference": "Figs. 4.7-4.8, §4.2.3",
+        "figure": "fig4_7_4_8",
+        "measured": f"virtual - true position: max {est_meas:.3g} mm (P loop on measured position), "
+                    f"{est:.3g} mm (P loop on virtual position), RMS {meas['virtual pos. RMS err [mm]']:.3g} / "
+                    f"{virt['virtual pos. RMS err [mm]']:.3g} mm; criterion here: max <= {tol_mm:g} mm (1 % of H)",
+        "verdict": "reproduced" if ok else ("partly reproduced" if min(est, est_meas) <= tol_mm else "not reproduced"),
+    })
+    s_virt = virt.get("settled control err [mm]", float("nan"))
+    s_meas = meas.get("settled control err [mm]", float("nan"))
+    worse = s_virt > s_meas          # steady-state accuracy; the RMS is dominated by the step transients
+    settled_ok = s_virt <= tol_mm
+    claims.append({
+        "claim": "position control on the virtual position is not as good as with the position "
+                 "measurement, but acceptable",
+        "reference": "Figs. 4.9-4.10, §4.2.3",
+        "figure": "fig4_9_4_10",
+        "measured": f"settled error (mean |x - r| over the last 0.5 s of each step) {s_virt:.3g} mm "
+                    f"(virtual) vs {s_meas:.3g} mm (measured); control error RMS "
+                    f"{virt['control RMS err [mm]']:.4g} vs {meas['control RMS err [mm]']:.4g} mm; "
+                    f"int u^2 {virt['int u^2 [s]']:.4g} vs {meas['int u^2 [s]']:.4g} s; "
+                    f"acceptable here: settled error <= {tol_mm:g} mm",
+        "verdict": ("reproduced" if worse and settled_ok else
+                    "partly reproduced: acceptable, and not worse than the loop on the measured position "
+                    "(its measurement noise enters the P loop directly)" if settled_ok else
+                    "not reproduced"),
+    })
+    cmp = _printed_comparison_from_notes(result)
+    if cmp:
+        rho = cmp.get("spectral radius of A_d", (np.nan, np.nan))[1]
+        eye = cmp.get("max |L_d[p rows] - I| (pressure rows = identity)", (np.nan, np.nan))[1]
+        ratio = cmp.get("A_A/A_B implied by B_d[v]", (np.nan, np.nan))
+        claims.append({
+            "claim": "(4.10): the discrete PI-Observer at 10 ms is near-deadbeat (A_ed ~ 0) with unit "
+                     "pressure rows of L_d",
+            "reference": "(4.10)",
+            "measured": f"ours: spectral radius {rho:.2g}, max |L_d[p] - I| {eye:.2g}; the printed B_ed, L_d "
+                        f"imply A_A/A_B = {ratio[0]:.3f} (Table 4.1: {ratio[1]:.3f}), so their entries "
+                        f"cannot be reproduced from Table 4.1",
+            "verdict": "partly reproduced" if rho < 1e-6 and eye < 1e-4 else "not reproduced",
+        })
+    return claims
+
+
+@register_scenario("virtual_sensor", VirtualSensorScenario, claims=virtual_sensor_claims)
 def run_virtual_sensor(config: VirtualSensorScenario, out_dir: Path) -> ScenarioResult:
     """Hydraulic cylinder: P position control on the PI-Observer virtual position vs the measured one."""
     t, data, observer = simulate_virtual_sensor(config)
