@@ -50,6 +50,15 @@ Decisions (SPEC §4; the thesis is silent or garbled):
 * **Bulk modulus** is evaluated at ``max(p, 0)`` in the plant (cavitation is not modelled;
   this keeps ``E > 0`` if an overshoot drives a pressure below zero).
 
+* **State scaling.** The context's continuous state holds the pressures in MPa
+  (:data:`PRESSURE_STATE_SCALE`): Drake's error control is absolute, and in Pa an accuracy of
+  1e-6 asked for µPa.  Ports, :meth:`~HydraulicCylinder_.set_initial_state` and ``get_state``
+  are SI.
+
+The linearizing feedback of the cylinder (4.2)–(4.3), with its two flow branches and the valve's
+saturation, is :class:`HydraulicLinearizingFeedback` (derived with B1's
+:func:`~drake_pio.efl.exact_feedback_linearization`, :func:`cylinder_feedback_linearizations`).
+
 This module holds the one implementation of (4.1) (:func:`cylinder_vector_fields`), used by
 the Drake plant and by the symbolic ``f, g, h`` (:func:`hydraulic_symbolic`), plus the
 thesis's printed closed forms (4.3) (:func:`thesis_lie_derivatives`) as the independent
@@ -447,8 +456,8 @@ def steady_motion(u: float, force: float = 0.0, p: HydraulicCylinderParameters |
     r"""Steady motion at a constant opening ``u != 0`` against a constant force (hand computation).
 
     With ``x2' = x3' = x4' = 0`` and the flows inside ``[p_t, p_0]``: for ``u > 0``
-    ``A_A v = B_v u sqrt(p_0 - p_A) = A_B^{-1}...``, i.e. ``p_0 - p_A = φ² (p_B - p_t)`` and
-    ``A_A p_A - A_B p_B + F = 0``, so
+    ``A_A v = B_v u sqrt(p_0 - p_A)`` and ``A_B v = B_v u sqrt(p_B - p_t)``, i.e.
+    ``p_0 - p_A = φ² (p_B - p_t)``, and the force balance ``A_A p_A - A_B p_B + F = 0``, so
 
     .. math:: p_B = \frac{A_A (p_0 + φ^2 p_t) + F}{A_A φ^2 + A_B},\quad
               v = \frac{B_v u \sqrt{p_0 - p_A}}{A_A};
