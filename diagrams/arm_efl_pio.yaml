@@ -5,7 +5,7 @@ controller: pio
 observer_design: loop
 controller_poles: [-10.0, -10.0, -10.0, -10.0]
 observer_q: 0.0
-observer_poles: [-1000.0, -1010.0, -1020.0, -1030.0, -1040.0]
+observer_poles: [-3000.0, -3030.0, -3060.0, -3090.0, -3120.0]
 reference_step: 1.0
 reference_step_time: 0.5
 inertia_factor: 0.75

@@ -147,6 +147,18 @@ def test_efl_pio_rest_point_under_the_torque_has_zero_error_and_is_stable(design
     assert ev[0].real < 0, ev[:3]
 
 
+def test_efl_pio_transient_tracks_the_step_and_rejects_the_torque():
+    """Full transient: unit step at 0, torque from 0.6 s, 2.4 s (measured: |e| = 1.6e-4 over
+    the last 0.2 s and still decaying with the loop's -5.0 pole; |d̂ - d| = 3e-6 at the end)."""
+    cfg = _short("pio", cases=["disturbed"])
+    r = simulate_case(cfg, "disturbed")
+    m = case_metrics(cfg, r)
+    assert m["status"] == "ok"
+    assert m["steady_state_error"] < 1e-3, m
+    tail = r["t"] > 2.2
+    np.testing.assert_allclose(r["d_hat"][tail], r["d_true"][tail], rtol=1e-4)
+
+
 def test_efl_lue_under_the_torque_is_far_worse_than_efl_pio():
     cfg_l = _short("luenberger", cases=["disturbed"])
     m_l = case_metrics(cfg_l, simulate_case(cfg_l, "disturbed"))

@@ -49,6 +49,8 @@ class ArmEflScenario:
     controller_poles : 4 poles of ``A - b K`` (1/s), the same for both controllers.
     observer_q : PI-Observer weight ``q`` of (2.21); 0 means: place ``observer_poles``.
     observer_poles : 5 (PIO) or 4 (Luenberger) observer poles (1/s).
+    disturbance_rejection : keep the ``-K_3 d̂`` and ``c(x̂) d̂`` terms (True); False shows the
+        steady offset they remove.
     reference_step, reference_step_time : the unit step of the link angle (rad, s).
     inertia_factor : ``I_real / I`` in the disturbed case (0.75).
     external_torque, external_torque_time : ``M_ex`` (N·m; 3 N·mm = 3e-3) and its onset (s).
@@ -64,8 +66,9 @@ class ArmEflScenario:
     observer_design: str = "loop"
     controller_poles: list[float] = field(default_factory=lambda: [-10.0, -10.0, -10.0, -10.0])
     observer_q: float = 0.0
-    observer_poles: list[float] = field(default_factory=lambda: [-1000.0, -1010.0, -1020.0,
-                                                          -1030.0, -1040.0])
+    observer_poles: list[float] = field(default_factory=lambda: [-3000.0, -3030.0, -3060.0,
+                                                                 -3090.0, -3120.0])
+    disturbance_rejection: bool = True
     reference_step: float = 1.0
     reference_step_time: float = 0.5
     inertia_factor: float = 0.75
@@ -126,6 +129,7 @@ def build_arm_loop(config: ArmEflScenario, case: str):
         controller_poles=list(config.controller_poles), observer=config.controller,
         observer_q=config.observer_q if config.observer_q > 0 else None, observer_poles=poles,
         observer_design=config.observer_design,
+        disturbance_rejection=config.disturbance_rejection,
         name="efl_pio" if config.controller == "pio" else "efl_lue")
     b.Connect(ctrl.control, plant.get_control_input_port())
     P = config.log_period
