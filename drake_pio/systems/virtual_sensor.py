@@ -187,7 +187,11 @@ class VirtualSensorDesign:
         Pressure (Pa) at which the average bulk modulus is taken (``(p_0 + p_t)/2``).
 
     The defaults give a near-deadbeat observer, as the printed (4.10) is: all four poles of
-    (4.9) faster than 4000 rad/s, ``ρ(A_d) < 1e-12`` at 10 ms.
+    (4.9) faster than 4000 rad/s, ``ρ(A_d) < 1e-12`` at 10 ms.  Its velocity is then the
+    least-squares solution of the two flow balances at the held pressures (compressibility is
+    not used).  Measured on ``diagrams/virtual_sensor.yaml``: virtual-position error 1.18 mm
+    RMS; a moderate design (``Q_x = diag(1, 1e4, 1e4)``, ``q = 1e12``, poles 100–580 rad/s,
+    ``ρ(A_d) = 0.37``) gave 2.65 mm RMS (2.69 mm with sensor noise against 1.21 mm).
     """
 
     q: float = 1e18
