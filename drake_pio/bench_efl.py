@@ -41,13 +41,11 @@ def bench_rows() -> list[dict]:
         fb = ExactLinearizingFeedback(efl, evaluation=evaluation)
         ctx = fb.CreateDefaultContext()
         fb.get_plant_state_input_port().FixValue(ctx, x)
-        v_port = fb.get_linearized_input_input_port()
+        fb.get_linearized_input_input_port().FixValue(ctx, [1.0])
+        ctx.DisableCaching()                   # every Eval recomputes the output
         port = fb.get_control_output_port()
-        val = [0.0]
 
         def step():
-            val[0] += 1e-9
-            v_port.FixValue(ctx, [val[0]])     # invalidates the cache: a fresh evaluation
             port.Eval(ctx)
         sys_times[evaluation] = _median_us(step, 1000 if evaluation == "compiled" else 300)
     rows.append(dict(name="ExactLinearizingFeedback output per step, arm: compiled vs symbolic",

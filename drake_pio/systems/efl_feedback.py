@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
@@ -115,26 +117,31 @@ class ExactLinearizingFeedback(LeafSystem):
         """``u`` of (3.3) at numeric ``x``, ``v`` with every check (the output's formula)."""
         x = np.asarray(x, dtype=float)
         v = np.asarray(v, dtype=float)
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
-            raise NonFiniteError(f"{self.get_name()}: non-finite input at t = {t}: "
-                                 f"x = {x.tolist()}, v = {v.tolist()}")
         G, b = self._eval(x)
-        if not (np.all(np.isfinite(G)) and np.all(np.isfinite(b))):
-            raise NonFiniteError(f"{self.get_name()}: Γ(x) or L_f^r h(x) non-finite at t = {t}, "
-                                 f"x = {x.tolist()}")
-        smin = self._sigma_min(G)
+        if self.m == 1:
+            g = G[0, 0]
+            smin = abs(g)
+        else:
+            smin = self._sigma_min(G) if np.all(np.isfinite(G)) else float("nan")
         if smin < self.singular_tolerance:
             raise SingularDecouplingError(
                 f"{self.get_name()}: decoupling matrix Γ(x) near-singular at t = {t:.6g}, "
                 f"x = {x.tolist()}: σ_min = {smin:.3g} < tolerance {self.singular_tolerance:.3g}")
-        if self.m == 1:
-            u = (v - b) / G[0, 0]
-        else:
-            u = np.linalg.solve(G, v - b)
-        if not np.all(np.isfinite(u)):
-            raise NonFiniteError(f"{self.get_name()}: non-finite control at t = {t}, "
-                                 f"x = {x.tolist()}")
+        u = (v - b) / g if self.m == 1 else np.linalg.solve(G, v - b)
+        # One cheap test on the hot path (NaN/inf propagate through the sum); diagnose after.
+        if not math.isfinite(float(x.sum() + v.sum() + G.sum() + b.sum() + u.sum())):
+            self._raise_non_finite(x, v, G, b, t)
         return u
+
+    def _raise_non_finite(self, x, v, G, b, t):
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
+            raise NonFiniteError(f"{self.get_name()}: non-finite input at t = {t}: "
+                                 f"x = {x.tolist()}, v = {v.tolist()}")
+        if not (np.all(np.isfinite(G)) and np.all(np.isfinite(b))):
+            raise NonFiniteError(f"{self.get_name()}: Γ(x) or L_f^r h(x) non-finite at t = {t}, "
+                                 f"x = {x.tolist()}")
+        raise NonFiniteError(f"{self.get_name()}: non-finite control at t = {t}, "
+                             f"x = {x.tolist()}")
 
     def _calc(self, context, output):
         u = self.control_at(self._x_port.Eval(context), self._v_port.Eval(context),
