@@ -307,6 +307,20 @@ def arm_observer_model(params, *, design: str = "thesis"):
       ``e_z' = A e_z + (e_2 - c e_4) e_d - L1 C e_z``: ``N_design = e_2 - c_0 e_4`` with
       ``c_0 = c(0) = MgL/I + k/I`` (``k/I`` dominates: ``c`` varies by 1 % over all ``x1``).
       Designed there, ``A_e(N_design) - L C_e`` is the true error dynamics (up to that 1 %).
+
+    Measured (Jacobian of the whole loop at the origin, controller poles ``(s+10)^4``; the
+    scenarios ``diagrams/arm_efl_pio*.yaml``):
+
+    * thesis design, Riccati ``q``: stable for ``q <= 1e8`` but with a lightly damped joint
+      mode (``Re = -0.92 … -0.05`` at 243–278 rad/s), unstable from ``q = 1e9``
+      (``Re = +0.11 … +4.5`` up to 1e12); at ``q = 1e10`` the disturbed arm's joint
+      oscillation grows to ``|d| ≈ 1.9e3`` by 15 s.
+    * loop design, 5 placed poles at ``-w``: stable for every ``w >= 300`` tried; with the
+      0.75 I error the dominant pair tends to the roots of
+      ``s^4 + K4 s^3 + 4/3 (K3 s^2 + K2 s + K1)`` (-4.6 ± 2.5j) as ``w`` grows
+      (-0.32 at w = 300, -2.39 at 1000, -5.0 at 3000); unstable at w = 100.
+      (The Riccati gain on this column leaves two poles at -0.98 ± 0.68j for every q: the
+      unit weights are badly scaled for ``c_0 ≈ 5.6e4``; use pole placement.)
     """
     from ..systems.flexible_joint_arm import disturbance_gain
     if design not in ("thesis", "loop"):
