@@ -60,7 +60,6 @@ def main(argv=None):
             ax[0, 0].plot(r["t"], r["d_hat"], "--", label=f"d̂, {cfg.label}")
     r = runs["arm_efl_pio"][1]["disturbed"]
     ax[0, 0].plot(r["t"], r["d_true"], "k", lw=1, label="true d (3.19)")
-    ax[0, 0].set_ylim(-100, 100)
     ax[0, 0].set_xlabel("t / s"); ax[0, 0].set_ylabel("d / (rad/s²)")
     ax[0, 0].set_title("Fig. 3.4: estimation of the unknown effects")
     ax[0, 0].legend(fontsize=8)
