@@ -175,3 +175,16 @@ def test_scenario_config_errors():
         ArmEflScenario(cases=["windy"]).validate()
     with pytest.raises(ValueError, match="observer_design must be"):
         ArmEflScenario(observer_design="magic").validate()
+
+
+def test_claims_verdicts_follow_the_metrics():
+    from drake_pio.scenarios.arm import claims
+    from drake_pio.scenarios.base import ScenarioResult
+    base = dict(max_abs_e_after_torque=2.0, rms_d_hat_error=0.5, max_re_eig_at_origin=-1.0)
+    rows = [dict(case="EFL-Lue, disturbed", status="ok", steady_state_error=1.57, **base),
+            dict(case="EFL-Lue, nominal", status="ok", steady_state_error=0.0, **base),
+            dict(case="EFL-PIO (loop design), disturbed", status="ok", steady_state_error=0.02,
+                 **base)]
+    verdicts = [c["verdict"] for c in claims(ScenarioResult(name="arm", metrics=rows))]
+    assert verdicts == ["partly: the loop stays stable but leaves a large steady offset",
+                        "does not hold"]

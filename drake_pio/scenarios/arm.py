@@ -277,7 +277,33 @@ def _figures(config, name, runs, out_dir):
     return figs
 
 
-@register_scenario("arm_efl", ArmEflScenario)
+def claims(result: ScenarioResult) -> list[dict]:
+    """The thesis's claims of §3.4.1 checked against the disturbed case's metrics."""
+    out = []
+    for row in result.metrics:
+        label = row["case"]
+        if not label.endswith("disturbed"):
+            continue
+        sse, st = row["steady_state_error"], row["status"]
+        if label.startswith("EFL-Lue"):
+            out.append(dict(
+                claim="Fig. 3.3(b): with the unknown effects EFL-Lue cannot stabilise the arm",
+                measured=f"status {st}, steady-state error {sse:.3g} rad, max |e| after the "
+                         f"torque {row['max_abs_e_after_torque']:.3g} rad",
+                verdict=("holds" if st != "ok" else
+                         "partly: the loop stays stable but leaves a large steady offset"
+                         if sse > 0.1 else "does not hold")))
+        else:
+            out.append(dict(
+                claim=f"{label.split(',')[0]}: tracks the unit step with zero steady-state error "
+                      "under the external torque and estimates the unknown effects (Fig. 3.4)",
+                measured=f"status {st}, steady-state error {sse:.3g} rad, RMS(d̂ - d) "
+                         f"{row['rms_d_hat_error']:.3g} rad/s², max Re eig {row['max_re_eig_at_origin']:.3g}",
+                verdict="holds" if st == "ok" and sse < 1e-3 else "does not hold"))
+    return out
+
+
+@register_scenario("arm_efl", ArmEflScenario, claims=claims)
 def run(config: ArmEflScenario, out_dir: Path) -> ScenarioResult:
     """Flexible-joint arm, §3.4.1: EFL-PIO or EFL-Lue, nominal and disturbed (Figs. 3.3, 3.4)."""
     config.validate()
