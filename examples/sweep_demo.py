@@ -71,9 +71,13 @@ def run_engine(engine: str, cases: list[dict], out: Path, workers: int = 2):
     assert not res.failed, [r["error"] for r in res.failed]
     busy = sum(r["wall_time"] for r in res.records)
     cpu = sum(r["cpu_time"] for r in res.records)
+    per_worker: dict[str, float] = {}
+    for r in res.records:
+        per_worker[r["worker"]] = per_worker.get(r["worker"], 0.0) + r["cpu_time"]
     print(f"{engine}: the cases got {100 * cpu / busy:.0f} % of a core on average "
-          f"(CPU {cpu:.1f} s in {busy:.1f} s of case wall time)")
-    return res.values, wall, startup, busy / wall
+          f"(CPU {cpu:.1f} s in {busy:.1f} s of case wall time); CPU per worker "
+          f"{', '.join(f'{v:.1f} s' for v in per_worker.values())}")
+    return res.values, wall, startup, busy / wall, cpu, max(per_worker.values())
 
 
 _KILLED = """
@@ -149,9 +153,10 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     cases = make_cases(args.duration)
     print(f"{len(cases)} cases; load average before: {load()} ({os.cpu_count()} cores)")
-    values, walls, startups, conc = {}, {}, {}, {}
+    values, walls, startups, conc, cpus, critical = {}, {}, {}, {}, {}, {}
     for engine in args.engines:
-        values[engine], walls[engine], startups[engine], conc[engine] = run_engine(engine, cases, out)
+        (values[engine], walls[engine], startups[engine], conc[engine], cpus[engine],
+         critical[engine]) = run_engine(engine, cases, out)
         print(f"{engine:8s} {walls[engine]:7.2f} s (+ {startups[engine]:.2f} s start-up)   "
               f"load average {load()}")
     first = args.engines[0]
@@ -161,12 +166,17 @@ def main(argv=None) -> int:
         speed = walls["serial"] / walls[engine] if "serial" in walls else float("nan")
         cold = (walls["serial"] / (walls[engine] + startups[engine]) if "serial" in walls
                 else float("nan"))
+        # On an idle machine the wall time is the busiest worker's CPU time.
+        idle = cpus["serial"] / critical[engine] if "serial" in cpus else float("nan")
         rows.append({"engine": engine, "wall_s": walls[engine], "startup_s": startups[engine],
                      "speedup": speed, "speedup_with_startup": cold, "concurrency": conc[engine],
-                     f"identical_to_{first}": same})
+                     "cpu_s": cpus[engine], "busiest_worker_cpu_s": critical[engine],
+                     "speedup_cpu_estimate": idle, f"identical_to_{first}": same})
         print(f"{engine:8s} wall {walls[engine]:7.2f} s  start-up {startups[engine]:5.2f} s  "
               f"speed-up {speed:5.2f}x ({cold:5.2f}x with start-up)  concurrency "
-              f"{conc[engine]:4.2f}  identical to {first}: {same}")
+              f"{conc[engine]:4.2f}  CPU {cpus[engine]:5.1f} s, busiest worker "
+              f"{critical[engine]:5.1f} s -> {idle:4.2f}x on an idle machine  "
+              f"identical to {first}: {same}")
     print(f"load average after: {load()}")
     (out / "timings.json").write_text(json.dumps(rows, indent=2))
     if args.kill:

@@ -231,13 +231,14 @@ class _Alarm:
 
 
 def _cpu_time() -> float:
-    """CPU time of this process, s (getrusage: a cheaper system call than process_time here)."""
+    """CPU time of this process and its finished children (a job's own process pool), s."""
     try:
         import resource
     except ImportError:          # not POSIX
         return time.process_time()
-    ru = resource.getrusage(resource.RUSAGE_SELF)
-    return ru.ru_utime + ru.ru_stime
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def run_case(job: Callable, case_id: str, params: dict, wall_clock_limit: float | None = None,
