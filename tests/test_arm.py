@@ -1,7 +1,6 @@
 """Flexible-joint arm (§3.4.1): plant, automatic derivation vs the thesis's closed forms, and
 the EFL-PIO / EFL-Lue closed loops."""
 
-import dataclasses
 
 import numpy as np
 import pytest

@@ -24,17 +24,17 @@ flexible-joint arm (disturbance on ``z2``, measurements ``z1, z3``, the input ``
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
 from pydrake.symbolic import Jacobian
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (ConstantVectorSource, Demultiplexer, MatrixGain,
                                         Multiplexer, TrajectorySource)
 from pydrake.trajectories import PiecewisePolynomial
 
-from .._validation import as_real, as_vector, reject_unknown
+from .._validation import as_vector, reject_unknown
 from ..design import luenberger_gain_place, pi_observer_gain
 from ..efl.derivation import (FeedbackLinearization, chain_feedback_gain, chain_observer_gain,
                               integrator_chain)

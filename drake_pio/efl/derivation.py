@@ -22,7 +22,7 @@ are the design math of the per-channel observers and state feedback.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import Sequence
 
 import numpy as np
 from pydrake.symbolic import (Expression, Jacobian, MakeVectorContinuousVariable, Variable,

@@ -34,7 +34,7 @@ from pydrake.symbolic import Expression, MakeVectorContinuousVariable
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from .._validation import as_real, as_vector
+from .._validation import as_real
 from ..errors import NonFiniteError
 
 __all__ = ["FlexibleJointArmParameters", "FlexibleJointArm_", "FlexibleJointArm",
