@@ -14,7 +14,7 @@ the controller is the generic EFL builder :func:`~drake_pio.builders.efl.add_efl
 
 Two differences from the print, both deliberate: (3.30)–(3.31) use the measured ``x1``/``x3``
 in the position term, the generic (3.12) uses the observers' ``ŷ`` (identical up to the output
-estimation error, which is tiny at the q used here); and the Luenberger gains, which the thesis
+estimation error: nothing for EFL-PIO, ``η1/l2 = 2e-4 m`` of bias for EFL-Lue); and the Luenberger gains, which the thesis
 does not give, are chosen with the **same bandwidth** as the PI-Observer of the same channel:
 Butterworth poles of order ``r`` at the geometric-mean radius of the PI-Observer's ``r + 1``
 poles for the same ``q`` (:func:`luenberger_poles_matching`).
@@ -30,6 +30,25 @@ controller's 50 rad/s, and still 2.5 times the fastest controller of the ``P_K``
 (pole scale 2, 100 rad/s).  ``q1 = q3 = 1e14`` puts the 2-chain observers at 215 rad/s, 21
 times the ``(s + 10)^2`` loop (``q1 = 1e10``, 46 rad/s, gives 0.90); higher values buy nothing
 here and would force a smaller step of the explicit integration (:func:`check_explicit_step`).
+
+Lower ``q2`` (measured the same way, ``∫e²`` disturbed / nominal): ``1e18`` (63 rad/s) EFL-PIO
+1.19, EFL-Lue 13.7; ``1e16`` 3.9 vs 32; at ``1e12`` (16 rad/s) and ``1e8`` both loops diverge
+under the disturbances (the run stops with the feedback's ``SingularDecouplingError`` once
+the state has blown up).  So the robustness needs the high q the SPEC warns about.
+
+Measured with ``diagrams/chain_efl_pio.yaml`` (10 s, fixed-step RK3 at 2 ms):
+
+* ``∫e²`` with / without disturbances: EFL-PIO 0.0128 / 0.01304 = **0.98**; EFL-Lue
+  0.1346 / 0.01304 = **10.3** (remaining error of x1 0.113 m against the reference 0.25 m:
+  ``η1 (1/K1 + 1/l2 + K2 l1/(K1 l2))`` — the 0.1 m of (3.30) under ``d1/m`` plus the bias of the
+  Luenberger velocity estimate).  The thesis's reading holds.
+* ``P_K``: EFL-PIO's trajectories with and without disturbance agree to 0.98–1.01 in ``∫e²``
+  over pole scales 0.4–2; EFL-Lue's move by 2.4 (scale 2) to 129 (scale 0.4).  Not reproduced:
+  "without disturbance EFL-Lue is more effective (lower)": the nominal points of both coincide
+  (to 1e-4), as they must with an exact model and exact initial estimates (SPEC §3).
+* Fig. 3.9: RMS estimate errors over ``t >= 0.5 s``: ``η1`` 8e-13 (of 10 m/s²), ``η3`` 0.66 (of
+  an RMS 14 m/s²), ``η2`` 12 % of the true ``η2``; the printed (3.24) differs from the true
+  ``η2`` by 17 % RMS (its missing ``d3''/m``), and the estimate is closer to the true one.
 
 The criterion ``P_K`` (3.32) is evaluated over a family of gains: both controller pole sets
 are scaled by a common factor ``s`` (poles ``-10 s, -10 s`` and ``(s_pole + 50 s)^4``), the
@@ -525,7 +544,7 @@ def run(config: ChainEflScenario, out_dir: Path) -> ScenarioResult:
     """Mass-spring chain, §3.4.2: EFL-PIO vs EFL-Lue, nominal and disturbed, P_K (Figs. 3.6-3.9)."""
     config.validate()
     out_dir = Path(out_dir)
-    name = f"chain_efl_{config.controller}"
+    name = "chain_efl_pio" if config.controller == "pio" else "chain_efl_lue"
     with _executor(config.pk_workers) as executor:
         runs = _runs(config, executor)
         rows = run_pk_sweep(pk_cases(config.pk_controllers, config.pk_pole_scales,
