@@ -66,7 +66,7 @@ class VirtualSensorScenario:
     reset_persistence_samples: int = 1     # rule 1 after this many samples in a row (thesis: 1)
     log_period: float = 0.01               # s
     simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
-        duration=24.0, integrator="runge_kutta3", accuracy=1e-4, max_step=1e-2))
+        duration=24.0, integrator="radau3", accuracy=1e-5, max_step=1e-2))
 
     def validate(self) -> "VirtualSensorScenario":
         self.design.validate()
