@@ -318,3 +318,13 @@ def test_scenario_run_writes_figures_metrics_and_claims(tmp_path):
     assert {c["verdict"] for c in found} <= {"reproduced", "not reproduced", "partly reproduced",
                                              "measured, see the figure"}
     assert len(found) == 6 and all(c["measured"] for c in found)
+
+
+@pytest.mark.parametrize("x, u, v, match", [
+    (np.zeros((3, 5)), np.zeros((3, 2)), np.zeros((3, 2)), r"x must have 6 columns \(states"),
+    (np.zeros((3, 6)), np.zeros((2, 2)), np.zeros((3, 2)), r"u must have 3 rows \(one per sample of t\)"),
+    (np.zeros((3, 6)), np.zeros((3, 2)), np.full((3, 2), np.nan), "v must be finite"),
+])
+def test_true_transformed_disturbances_rejects_bad_samples(x, u, v, match):
+    with pytest.raises(ValueError, match=match):
+        true_transformed_disturbances([0.0, 0.1, 0.2], x, u, v)

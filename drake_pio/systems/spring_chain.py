@@ -39,7 +39,7 @@ from pydrake.symbolic import Expression, Jacobian, MakeVectorContinuousVariable
 from pydrake.systems.framework import LeafSystem, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from .._validation import as_real, as_vector
+from .._validation import as_matrix, as_real, as_vector
 from ..errors import NonFiniteError
 
 NUM_MASSES = 3
@@ -365,9 +365,10 @@ def true_transformed_disturbances(t, x, u, v, parameters: SpringChainParameters 
     dist = disturbances or SpringChainDisturbances.none()
     t = as_vector("t", t)
     n = t.size
-    X = np.asarray(x, dtype=float).reshape(n, NUM_STATES)
-    U = np.asarray(u, dtype=float).reshape(n, NUM_INPUTS)
-    V = np.asarray(v, dtype=float).reshape(n, 2)
+    X = as_matrix("x", x, n, NUM_STATES, rows_meaning="one per sample of t",
+                  cols_meaning="states [x1, x2, x3, x1', x2', x3']")
+    U = as_matrix("u", u, n, NUM_INPUTS, rows_meaning="one per sample of t", cols_meaning="[u1, u2]")
+    V = as_matrix("v", v, n, 2, rows_meaning="one per sample of t", cols_meaning="[v1, v2]")
     d = dist.value(t)
     d = [np.broadcast_to(di, t.shape) for di in d]
     dd3 = dist.second_derivative(t)[2]
