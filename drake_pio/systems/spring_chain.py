@@ -15,8 +15,11 @@ on mass 2, ``d3`` (unactuated) on mass 3.  The truth disturbances (§3.4.2) are
 
 Exact feedback linearization of the nominal model (``d = 0``) gives the relative degrees 2 (for
 ``y1 = x1``) and 4 (for ``y2 = x3``), a diagonal decoupling matrix
-``Γ(x) = diag(1/m, (k + 3 k_p (x2 - x3)^2)/m^2)`` and the thesis's laws (3.25)–(3.26); the
-internal dynamics are the 2 states of mass 2.  Two errata (SPEC §3):
+``Γ(x) = diag(1/m, (k + 3 k_p (x2 - x3)^2)/m^2)`` and the thesis's laws (3.25)–(3.26).
+``Σ r_i = 6 = n``: there are **no** internal dynamics.  The thesis's "remaining zero dynamics
+ẍ2 = …" are not internal: ``δ = x2 - x3`` follows from ``y2'' = (k δ + k_p δ^3)/m`` (monotone
+in ``δ``) and ``δ'`` from ``y2'''``, so ``ξ = [y1, y1', y2, y2', y2'', y2''']`` is a full
+coordinate change.  Two errata (SPEC §3):
 
 * (3.23) reads ``y1' = v1 + d1/m``; it is ``y1'' = v1 + d1/m`` (the print lost a dot).
 * (3.24) gives ``η2 = [k/m + 3k_p/m (x2 - x3)^2] (d2 - d3)/m``; the true transformed disturbance
