@@ -233,7 +233,7 @@ def _case_claims(result: ScenarioResult) -> list[dict]:
              "input_energy": m["int_u2"], "error_energy": m["int_e2"]} for m in result.metrics]
     out = []
     for r in claims_table(rows):
-        if r["case"] == "III-VIII vs I":
+        if r["case"] in ("III-VIII vs I", "III vs I, IV vs II"):
             continue
         out.append({"claim": f"case {r['case']}: {r['claim']}",
                     "measured": f"energy ratio median {r['median_ratio']:.3g}, max {r['max_ratio']:.3g} "
@@ -336,4 +336,13 @@ def claims_table(rows) -> list[dict]:
                 "median_ratio": mean_change["efl_pio"], "max_ratio": float("nan"),
                 "error_range": ", ".join(f"{LABELS[k]} {v:.3g}" for k, v in mean_change.items()),
                 "verdict": "holds" if best == "efl_pio" else f"does not hold (least: {LABELS[best]})"})
+    # the change due to f_syn alone (Fig. 4.3's reading): III against I and IV against II
+    fs = {ctl: [trajectory_change(rows, 3, ctl, 1), trajectory_change(rows, 4, ctl, 2)] for ctl in CONTROLLERS}
+    fs_mean = {ctl: float(np.nanmean(v)) if np.any(np.isfinite(v)) else float("nan") for ctl, v in fs.items()}
+    if any(np.isfinite(v) for v in fs_mean.values()):
+        best = min(fs_mean, key=lambda k: fs_mean[k] if np.isfinite(fs_mean[k]) else np.inf)
+        out.append({"case": "III vs I, IV vs II", "claim": "f_syn changes EFL-PIO's P_K trajectory least",
+                    "median_ratio": fs_mean["efl_pio"], "max_ratio": float("nan"),
+                    "error_range": ", ".join(f"{LABELS[k]} {v:.3g}" for k, v in fs_mean.items()),
+                    "verdict": "holds" if best == "efl_pio" else f"does not hold (least: {LABELS[best]})"})
     return out
