@@ -148,17 +148,24 @@ def main(argv=None) -> int:
     parser.add_argument("--engines", nargs="+", default=["serial", "process", "dask"],
                         choices=["serial", "process", "dask"])
     parser.add_argument("--kill", action="store_true", help="also the kill-and-resume demos")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="interleaved rounds; each engine's best round is reported")
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     cases = make_cases(args.duration)
     print(f"{len(cases)} cases; load average before: {load()} ({os.cpu_count()} cores)")
     values, walls, startups, conc, cpus, critical = {}, {}, {}, {}, {}, {}
-    for engine in args.engines:
-        (values[engine], walls[engine], startups[engine], conc[engine], cpus[engine],
-         critical[engine]) = run_engine(engine, cases, out)
-        print(f"{engine:8s} {walls[engine]:7.2f} s (+ {startups[engine]:.2f} s start-up)   "
-              f"load average {load()}")
+    for round_ in range(args.repeat):          # interleaved rounds; the best of each engine
+        for engine in args.engines:
+            v, w, st, cc, cp, cr = run_engine(engine, cases, out)
+            print(f"round {round_ + 1}: {engine:8s} {w:7.2f} s (+ {st:.2f} s start-up)   "
+                  f"load average {load()}")
+            if engine in values and v != values[engine]:
+                raise AssertionError(f"{engine}: round {round_ + 1} gave other numbers")
+            if engine not in walls or w < walls[engine]:
+                values[engine], walls[engine], startups[engine] = v, w, st
+                conc[engine], cpus[engine], critical[engine] = cc, cp, cr
     first = args.engines[0]
     rows = []
     for engine in args.engines:
