@@ -19,6 +19,22 @@ as fast as the controller; higher ``q`` amplifies the 2 % / 5 % noise until the 
 (measured: at ``q = 1e12`` case VII's EFL loops leave a 0.15 m RMS error).  Integration: fixed-step
 RK3 at 1 ms, the noise's hold period (error-controlled RK3 at 1e-5 gives the same ``P_K`` to 5e-4).
 
+Measured (``examples/hydraulic_cases.py``, all 8 cases, 120 loops, ~9 min on 2 busy cores):
+
+* Cases I–IV (no noise): EFL-PIO and EFL-Lue coincide to ~1 % (the transformed disturbance of
+  (4.2) is ``d~ = ḋ``: a constant force drops out of the chain, so the Luenberger loop rejects
+  the preload of ``f_syn`` too); P reaches the same ``∫e²`` with 1.7× (median) less ``∫u²``.
+  The change of the trajectories from I to III and II to IV (f_syn alone) is smallest for EFL-PIO
+  (0.019 against Lue 0.023, P 0.031; all small).  With a 10× stiffer/damper f_syn the same holds
+  and EFL-PIO needs 0.4 % less energy than EFL-Lue at equal error (median; max +1.4 %).
+* Cases V–VIII (2 % / 5 % noise of full scale, σ = level·range/2): EFL-PIO needs 1.3–1.7× the
+  energy of EFL-Lue and 2.6–24× that of P for the same error; at 5 % both EFL loops chatter the
+  valve, leave centimetre errors and drive pressures below zero (cavitation, not modelled).  A
+  lower ``q = 1e8`` makes all EFL loops work, with EFL-PIO still 6–35 % above EFL-Lue and ~2× above P.
+* The thesis's claims (EFL-PIO less input energy at equal error with f_syn acting; its trajectory
+  changes least over III–VIII) do not reproduce with these models; P changes least (0.20 against
+  Lue 0.85, PIO 1.34), because it ignores the noisy pressures and velocity estimate.
+
 Per-case jobs are module-level functions of plain parameters (:func:`hydraulic_loop_job`), so a
 sweep can run them on a process pool; :func:`run_hydraulic_case` runs them serially.
 """
@@ -263,7 +279,11 @@ def run_hydraulic_case(config: HydraulicCase, out_dir: Path) -> ScenarioResult:
     fig = plot_criterion(rows, out_dir, f"{name}_criterion",
                          f"Case {ROMAN.get(c.case, c.case)}: Δm = {c.added_mass:g} kg, "
                          f"f_syn {'on' if c.passive_cylinder_acting else 'off'}, noise ±{100 * c.noise_level:g} %")
-    return ScenarioResult(name=name, metrics=metrics, figures=[fig], data=data, notes=[])
+    notes = [f"{LABELS[r['controller']]} gain {r['gain']:g}: a chamber pressure fell to {r['min_pressure'] / 1e6:.2f} MPa "
+             f"(below zero: cavitation, which the model does not describe; E is taken at max(p, 0))"
+             for r in rows if r["min_pressure"] < 0.0]
+    notes += [f"{c['claim']}: {c['measured']} -> {c['verdict']}" for c in _case_claims(ScenarioResult(name, metrics))]
+    return ScenarioResult(name=name, metrics=metrics, figures=[fig], data=data, notes=notes)
 
 
 # --------------------------------------------------------------------------------------------
@@ -323,7 +343,8 @@ def claims_table(rows) -> list[dict]:
             if ov is None:
                 verdict = "no common error range"
             else:
-                verdict = "holds" if mx < 1.0 else ("holds on median" if med < 1.0 else "does not hold")
+                verdict = "holds" if mx < 1.0 else ("mixed: below 1 on the median only" if med < 1.0
+                                                    else "does not hold")
             out.append({"case": ROMAN[case], "claim": claim,
                         "median_ratio": med, "max_ratio": mx,
                         "error_range": "" if ov is None else f"{ov[0]:.3g}..{ov[1]:.3g}",
