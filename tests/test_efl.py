@@ -287,3 +287,22 @@ def test_mimo_builder_two_channels_track_references():
     np.testing.assert_allclose([X[0], X[2]], [0.25, 0.3], atol=1e-5)
     # the transformed unknown inputs: y1'' = v1 + 0.5, y2'' = v2 - 0.4
     np.testing.assert_allclose(D, [0.5, -0.4], atol=1e-4)
+
+
+def test_two_channel_sigma_min_closed_form_matches_svd():
+    from drake_pio.systems.efl_feedback import ExactLinearizingFeedback
+    rng = np.random.default_rng(0)
+
+    class TwoChannels:
+        m = 2
+    for _ in range(200):
+        G = rng.normal(size=(2, 2)) * 10.0 ** rng.uniform(-3, 3)
+        s = np.linalg.svd(G, compute_uv=False)
+        got = ExactLinearizingFeedback._sigma_min(TwoChannels(), G)
+        assert got == pytest.approx(s[-1], rel=1e-9)
+
+
+def test_per_channel_accepts_ragged_pole_lists():
+    from drake_pio.builders.efl import _per_channel
+    assert _per_channel("poles", [[-10, -10], [-50] * 4], 2) == [[-10, -10], [-50] * 4]
+    assert _per_channel("q", 1e14, 3) == [1e14] * 3

@@ -86,8 +86,8 @@ class EflController:
 def _per_channel(name, value, m):
     if value is None:
         return [None] * m
-    if np.ndim(value) == 0:
-        return [value] * m
+    if np.isscalar(value) or (isinstance(value, np.ndarray) and value.ndim == 0):
+        return [value] * m   # one value for every channel (ragged per-channel lists stay lists)
     vals = list(value)
     if len(vals) != m:
         raise DimensionError(f"{name} must give one entry per channel (m = {m}), got {len(vals)}")

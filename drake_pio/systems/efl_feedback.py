@@ -110,6 +110,16 @@ class ExactLinearizingFeedback(LeafSystem):
     def _sigma_min(self, G):
         if self.m == 1:
             return abs(float(G[0, 0]))
+        if self.m == 2:
+            # Closed form, stable near singularity: σ_max² = (s + sqrt(s² - 4 det²)) / 2 with
+            # s = ||Γ||_F², and σ_min = |det| / σ_max (an SVD per call cost ~40 % of a
+            # derivative evaluation of the spring-chain loop).
+            (a, b), (c, d) = G
+            det = abs(a * d - b * c)
+            fro2 = a * a + b * b + c * c + d * d
+            smax = math.sqrt(0.5 * (fro2 + math.sqrt(max(fro2 * fro2 - 4.0 * det * det, 0.0))))
+            smin = det / smax if smax > 0 else 0.0
+            return float(smin) if smax > 0 and smin / smax >= RCOND_TOLERANCE else 0.0
         s = np.linalg.svd(G, compute_uv=False)
         return float(s[-1]) if s[0] > 0 and s[-1] / s[0] >= RCOND_TOLERANCE else 0.0
 
