@@ -356,7 +356,9 @@ def test_claims_measurement_on_synthetic_trajectories():
     assert trajectory_change(rows, 3, "p") == pytest.approx(math.log(1.3))
     table = claims_table(rows)
     assert all(r["verdict"].startswith("holds") for r in table if r["case"] == "III")
-    assert table[-1]["verdict"] == "holds", "EFL-PIO moved least"
+    by = {(r["case"], r["claim"][:7]): r for r in table}
+    assert by[("I", "without")]["verdict"].startswith("does not hold"), "synthetic: EFL-PIO needs least in I"
+    assert [r for r in table if r["case"] == "III-VIII vs I"][0]["verdict"] == "holds", "EFL-PIO moved least"
 
 
 def test_laminar_patch_is_continuous_with_finite_slope():

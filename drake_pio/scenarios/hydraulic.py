@@ -249,12 +249,16 @@ def _case_claims(result: ScenarioResult) -> list[dict]:
              "input_energy": m["int_u2"], "error_energy": m["int_e2"]} for m in result.metrics]
     out = []
     for r in claims_table(rows):
-        if r["case"] in ("III-VIII vs I", "III vs I, IV vs II"):
+        if r["case"] in ("III-VIII vs I", "III vs I, IV vs II", "II vs I"):
             continue
-        out.append({"claim": f"case {r['case']}: {r['claim']}",
-                    "measured": f"energy ratio median {r['median_ratio']:.3g}, max {r['max_ratio']:.3g} "
-                                f"over ∫e² in {r['error_range'] or '(no overlap)'}",
-                    "verdict": r["verdict"]})
+        if r["claim"].startswith("without"):
+            measured = (f"EFL-PIO/P energy ratio at equal error {r['median_ratio']:.3g}, "
+                        f"EFL-PIO/EFL-Lue {r['max_ratio']:.3g} (medians)")
+        else:
+            measured = (f"energy ratio median {r['median_ratio']:.3g}, max {r['max_ratio']:.3g} "
+                        f"over ∫e² in {r['error_range'] or '(no overlap)'}")
+        out.append({"claim": f"case {r['case']}: {r['claim']}", "measured": measured,
+                    "verdict": r["verdict"], "reference": "§4.1.5, Fig. 4.2"})
     return out
 
 
@@ -337,18 +341,39 @@ def claims_table(rows) -> list[dict]:
     """The thesis's claims of §4.1.5 measured on the sweep rows (all eight cases)."""
     out = []
     for case in sorted({r["case"] for r in rows}):
+        ratios = {}
         for other in ("p", "efl_lue"):
             med, mx, ov = energy_ratio_at_equal_error(rows, case, "efl_pio", other)
+            ratios[other] = med
+            if case < 3:
+                continue
             claim = "EFL-PIO less input energy at equal error than " + LABELS[other]
             if ov is None:
+                ea, eb = _trajectory(rows, case, "efl_pio")[1], _trajectory(rows, case, other)[1]
                 verdict = "no common error range"
+                if ea.size and eb.size and ea.min() > eb.max():
+                    verdict = f"does not hold (EFL-PIO's error exceeds {LABELS[other]}'s at every gain)"
             else:
                 verdict = "holds" if mx < 1.0 else ("mixed: below 1 on the median only" if med < 1.0
                                                     else "does not hold")
-            out.append({"case": ROMAN[case], "claim": claim,
-                        "median_ratio": med, "max_ratio": mx,
+            out.append({"case": ROMAN[case], "claim": claim, "median_ratio": med, "max_ratio": mx,
                         "error_range": "" if ov is None else f"{ov[0]:.3g}..{ov[1]:.3g}",
-                        "verdict": verdict + (" (thesis: yes)" if case >= 3 else " (thesis: not claimed)")})
+                        "verdict": verdict})
+        if case < 3:
+            worse = [LABELS[k] for k, v in ratios.items() if np.isfinite(v) and v > 1.0]
+            out.append({"case": ROMAN[case], "claim": "without f_syn and noise EFL-PIO is not the most "
+                                                      "input-energy-efficient",
+                        "median_ratio": ratios["p"], "max_ratio": ratios["efl_lue"],
+                        "error_range": "median ratios vs P, vs EFL-Lue",
+                        "verdict": (f"holds ({', '.join(worse)} needs less)" if worse
+                                    else "does not hold (EFL-PIO needs least)")})
+    if {1, 2} <= {r["case"] for r in rows}:
+        dm_change = {ctl: trajectory_change(rows, 2, ctl, 1) for ctl in CONTROLLERS}
+        small = all(np.isfinite(v) and v < 0.05 for v in dm_change.values())
+        out.append({"case": "II vs I", "claim": "the mass uncertainty has a small influence",
+                    "median_ratio": max(dm_change.values()), "max_ratio": float("nan"),
+                    "error_range": ", ".join(f"{LABELS[k]} {v:.3g}" for k, v in dm_change.items()),
+                    "verdict": "holds (log-distance < 0.05 for all)" if small else "does not hold"})
     changes = {ctl: [trajectory_change(rows, k, ctl) for k in range(3, 9)] for ctl in CONTROLLERS}
     mean_change = {ctl: float(np.nanmean(v)) if np.any(np.isfinite(v)) else float("nan")
                    for ctl, v in changes.items()}
