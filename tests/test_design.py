@@ -122,6 +122,14 @@ def test_luenberger_gains():
     A, B, C, _ = integrator_chain(2)
     L = dp.luenberger_gain_place(A, C, [-3.0, -4.0])
     np.testing.assert_allclose(np.sort(np.linalg.eigvals(A - L @ C).real), [-4.0, -3.0])
+    # Repeated poles with one output (scipy's place_poles refuses them): Ackermann.
+    A4, _, C4, _ = integrator_chain(4)
+    L4 = dp.luenberger_gain_place(A4, C4, [-50.0] * 4)
+    np.testing.assert_allclose(np.poly(A4 - L4 @ C4), np.poly([-50.0] * 4), rtol=1e-9)
+    with pytest.raises(ValueError, match="not observable enough"):
+        dp.luenberger_gain_place(np.diag([-1.0, -2.0]), [[1.0, 0.0]], [-3.0, -4.0])
+    with pytest.raises(ValueError, match="conjugate pairs"):
+        dp.luenberger_gain_place(A, C, [-1 + 1j, -2.0])
     L2 = dp.luenberger_gain_lqr(A, C)
     assert np.linalg.eigvals(A - L2 @ C).real.max() < 0
 

@@ -373,12 +373,16 @@ def luenberger_gain_lqr(A, C, Q=None, R=None) -> np.ndarray:
 def luenberger_gain_place(A, C, poles) -> np.ndarray:
     """Luenberger observer gain by pole placement: ``eig(A - L C) = poles``.
 
-    Uses ``scipy.signal.place_poles`` on the dual pair ``(A^T, C^T)``.
+    One measurement: Ackermann's formula ``L = p(A) O^{-1} e_n`` on the observability matrix
+    ``O``, exact for repeated poles (``scipy.signal.place_poles`` refuses a pole repeated more
+    often than there are outputs).  Several measurements: ``place_poles`` on the dual pair
+    ``(A^T, C^T)``.
 
     Raises
     ------
     ValueError
-        When the poles do not number n, are not finite, or lie in the closed right half-plane.
+        When the poles do not number n, are not finite, lie in the closed right half-plane
+        or are not closed under conjugation, or the pair is (numerically) unobservable.
     """
     from scipy.signal import place_poles
     A = as_matrix("A", A)
@@ -389,4 +393,14 @@ def luenberger_gain_place(A, C, poles) -> np.ndarray:
         raise ValueError(f"poles must number {n} (states of A), got {p.size}")
     if not np.all(np.isfinite(p)) or np.any(p.real >= 0):
         raise ValueError(f"poles must be finite with negative real part, got {p}")
-    return place_poles(A.T, C.T, p).gain_matrix.T
+    coeffs = np.poly(p)
+    if np.abs(coeffs.imag).max() > 1e-9 * max(1.0, np.abs(coeffs.real).max()):
+        raise ValueError(f"complex poles must come in conjugate pairs, got {p}")
+    if C.shape[0] > 1:
+        return place_poles(A.T, C.T, p).gain_matrix.T
+    O = np.vstack([C @ np.linalg.matrix_power(A, k) for k in range(n)])
+    if np.linalg.cond(O) > 1e12:
+        raise ValueError(f"(A, C) is not observable enough for pole placement: cond(O) = "
+                         f"{np.linalg.cond(O):.3g}")
+    pA = sum(c * np.linalg.matrix_power(A, n - k) for k, c in enumerate(coeffs.real))
+    return pA @ np.linalg.solve(O, np.eye(n)[:, [n - 1]])
