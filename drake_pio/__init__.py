@@ -10,11 +10,12 @@ use (``dp.PIObserver``), so ``import drake_pio`` stays light.
 
 import importlib
 
-from .design import (Q_MAX, Q_MIN, DiscreteObserver, ExtendedModel, ObserverGainGrid,  # noqa: F401
-                     PIObserverGain, check_pi_observability, convergence_condition,
-                     discrete_pi_observer, discretize_observer, extended_model,
-                     luenberger_gain_lqr, luenberger_gain_place, pi_observer_gain,
-                     solve_observer_riccati, zoh)
+from .design import (Q_MAX, Q_MIN, CriterionPoint, DiscreteObserver, ExtendedModel,  # noqa: F401
+                     ObserverGainGrid, PIObserverGain, api_cost, check_pi_observability,
+                     convergence_condition, discrete_pi_observer, discretize_observer,
+                     extended_model, luenberger_gain_lqr, luenberger_gain_place,
+                     performance_criterion, pi_observer_gain, q_lattice, q_triple,
+                     select_design_parameter, solve_observer_riccati, zoh)
 from .errors import (DimensionError, NonFiniteError, ObservabilityError, RiccatiError,  # noqa: F401
                      SingularDecouplingError)
 
@@ -22,15 +23,30 @@ __version__ = "0.1.0"
 
 #: Public names loaded on first access: name -> module.
 _LAZY = {
+    # observers
     "PIObserver": "drake_pio.systems.observers",
     "LuenbergerObserver": "drake_pio.systems.observers",
     "make_pi_observer_from_q": "drake_pio.systems.observers",
     "AdvancedPIObserver": "drake_pio.systems.api_observer",
+    # exact feedback linearization (Chapter 3)
     "exact_feedback_linearization": "drake_pio.efl",
     "exact_feedback_linearization_from_system": "drake_pio.efl",
     "FeedbackLinearization": "drake_pio.efl",
     "RelativeDegreeError": "drake_pio.efl",
-    "performance_criterion": "drake_pio.design.criterion",
+    "chain_feedback_gain": "drake_pio.efl",
+    "chain_observer_gain": "drake_pio.efl",
+    "ExactLinearizingFeedback": "drake_pio.systems.efl_feedback",
+    "add_efl_controller": "drake_pio.builders.efl",
+    # plants and the virtual sensor
+    "ElasticBeam": "drake_pio.systems.beam",
+    "beam_model": "drake_pio.systems.beam",
+    "FlexibleJointArm": "drake_pio.systems.flexible_joint_arm",
+    "SpringChain": "drake_pio.systems.spring_chain",
+    "HydraulicCylinder": "drake_pio.systems.hydraulic",
+    "HydraulicCylinderParameters": "drake_pio.systems.hydraulic",
+    "VirtualPositionSensor": "drake_pio.systems.virtual_sensor",
+    # diagrams, simulation, sweeps
+    "make_beam_comparison_diagram": "drake_pio.builders.beam",
     "SimulatorSettings": "drake_pio.simulation",
     "run_simulation": "drake_pio.simulation",
     "sweep": "drake_pio.sweep",

@@ -131,3 +131,12 @@ def test_save_arrays_and_table(tmp_path):
     assert (tmp_path / "x.csv").read_text().splitlines()[0] == "t,X[0],X[1]"
     table = format_table([{"a": "row", "b": 1.23456}])
     assert "1.235" in table
+
+
+def test_every_public_name_resolves():
+    import drake_pio
+    for name in drake_pio._LAZY:
+        assert getattr(drake_pio, name) is not None, name
+    assert "PIObserver" in dir(drake_pio)
+    with pytest.raises(AttributeError, match="has no attribute 'NoSuchThing'"):
+        drake_pio.NoSuchThing  # noqa: B018

@@ -1,5 +1,9 @@
-"""Design math (numpy/scipy only, no pydrake): extended model, checks, Riccati gains, discretisation."""
+"""Design math (numpy/scipy only, no pydrake): extended model, checks, Riccati gains,
+discretisation, the API-Observer's selection rule, the criterion P_K (3.32)."""
 
+from .api import (CRITERIA, APIParameters, DiscreteAPIBank, QLattice, Selection, api_cost,
+                  q_lattice, q_triple, select_design_parameter, validate_api_parameters)
+from .criterion import CriterionPoint, performance_criterion
 from .discrete import DiscreteObserver, discrete_pi_observer, discretize_observer, zoh
 from .extended import ExtendedModel, check_pi_observability, convergence_condition, extended_model
 from .riccati import (Q_MAX, Q_MIN, ObserverGainGrid, PIObserverGain, luenberger_gain_lqr,
