@@ -337,6 +337,8 @@ def test_case_config_errors():
         HydraulicCase(controllers=["pid"]).validate()
     with pytest.raises(ValueError, match="outside the stroke"):
         HydraulicCase(reference_values=[0.1, 0.7, 0.2]).validate()
+    with pytest.raises(ValueError, match="noise_weights"):
+        HydraulicCase(noise_weights=[1.0, -1.0, 0.0]).validate()
     with pytest.raises(ValueError, match="cases 1..8"):
         HydraulicCase.of_table(9)
 

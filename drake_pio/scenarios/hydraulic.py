@@ -31,6 +31,10 @@ Measured (``examples/hydraulic_cases.py``, all 8 cases, 120 loops, ~9 min on 2 b
   energy of EFL-Lue and 2.6–24× that of P for the same error; at 5 % both EFL loops chatter the
   valve, leave centimetre errors and drive pressures below zero (cavitation, not modelled).  A
   lower ``q = 1e8`` makes all EFL loops work, with EFL-PIO still 6–35 % above EFL-Lue and ~2× above P.
+* What breaks the EFL loops under noise is the *position* noise through the chain observers, not
+  the pressures used in (4.3): case VII with the position channel's noise only (``noise_weights
+  = [1, 0, 0]``) gives EFL-PIO λ = 8 (1.68, 0.0104) and EFL-Lue (0.77, 0.0057); with pressure
+  noise only (``[0, 1, 1]``) both are back at the noise-free (0.41, 0.0033).
 * The thesis's claims (EFL-PIO less input energy at equal error with f_syn acting; its trajectory
   changes least over III–VIII) do not reproduce with these models; P changes least (0.20 against
   Lue 0.85, PIO 1.34), because it ignores the noisy pressures and velocity estimate.
@@ -78,6 +82,7 @@ class HydraulicCase:
     passive_cylinder_acting: bool = False      # f_syn != 0
     noise_level: float = 0.0                   # "about ±level" of full scale (0, 0.02, 0.05)
     noise_period: float = 1e-3                 # s, hold period of the noise samples
+    noise_weights: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0])  # per channel [x1, p_A, p_B]
     controllers: list[str] = field(default_factory=lambda: list(CONTROLLERS))
     p_gains: list[float] = field(default_factory=lambda: [2.0, 4.0, 8.0, 16.0, 32.0])        # 1/m
     p_voltage_gains: list[float] = field(default_factory=lambda: [8.0, 16.0, 32.0, 64.0, 128.0])  # V/m
@@ -117,6 +122,9 @@ class HydraulicCase:
             if not 0.0 <= r <= self.parameters.stroke:
                 raise ValueError(f"HydraulicCase.reference_values: {r!r} m is outside the stroke "
                                  f"[0, {self.parameters.stroke:g}] m")
+        if len(self.noise_weights) != 3 or any(not (w >= 0.0) for w in self.noise_weights):
+            raise ValueError(f"HydraulicCase.noise_weights must be 3 factors >= 0 ([x1, p_A, p_B]), "
+                             f"got {self.noise_weights!r}")
         if self.window > self.simulator.duration:
             raise ValueError(f"HydraulicCase.window = {self.window:g} s exceeds simulator.duration = "
                              f"{self.simulator.duration:g} s")
@@ -147,7 +155,8 @@ def build_hydraulic_loop(config: HydraulicCase, controller: str, gain: float, ef
     b = DiagramBuilder()
     parts = add_hydraulic_plant(
         b, p, friction=c.friction, passive_cylinder=c.passive_cylinder if c.passive_cylinder_acting else None,
-        end_stops=c.end_stops, added_mass=c.added_mass, noise_std=measurement_noise_std(c.noise_level, p),
+        end_stops=c.end_stops, added_mass=c.added_mass,
+        noise_std=measurement_noise_std(c.noise_level, p) * np.asarray(c.noise_weights, dtype=float),
         noise_period=c.noise_period)
     ref = add_piecewise_constant(b, c.reference_times, c.reference_values, name="position_reference")
     if controller in ("p", "p_voltage"):
