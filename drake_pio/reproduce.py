@@ -260,7 +260,7 @@ def _claims_html(claims: list[dict]) -> str:
 
 _CSS = """body{font-family:sans-serif;max-width:1200px;margin:2em auto;color:#222}
 .row{display:flex;gap:1.5em;align-items:flex-start;margin:1em 0;border-top:1px solid #ddd;padding-top:1em}
-.row img{max-width:640px;width:55%}.claims{flex:1}.claim{border-left:5px solid #999;padding:.4em .8em;margin-bottom:.6em;background:#fafafa}
+.row>img,.figs{max-width:640px;width:55%}.figs img{width:100%;display:block;margin-bottom:.5em}.claims{flex:1}.claim{border-left:5px solid #999;padding:.4em .8em;margin-bottom:.6em;background:#fafafa}
 .claim.pass{border-color:#2a2}.claim.fail{border-color:#c22}.claim.partial{border-color:#e90}
 .verdict{font-weight:bold}.measured{font-family:monospace;font-size:90%;margin-top:.3em}.ref{color:#666}
 table{border-collapse:collapse;font-size:85%;margin:.5em 0}td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}
@@ -319,24 +319,35 @@ def write_report(records: list[dict], out: Path, *, wall_time: float | None = No
             continue
         v = r["value"]
         if r.get("warnings"):
-            md += [f"> ⚠️ {w}" for w in r["warnings"]] + [""]
-            page.append("".join(f"<p class='ref'>⚠️ {html.escape(w)}</p>" for w in r["warnings"]))
+            where = "; ".join(w.removeprefix("non-finite result: result") for w in r["warnings"])
+            warning = f"⚠️ non-finite numbers in the results (shown as nan): {where}"
+            md += [f"> {warning}", ""]
+            page.append(f"<p class='ref'>{html.escape(warning)}</p>")
         claims = v.get("claims", [])
         figures = [Path(f) for f in v.get("figures", [])]
-        shared = [c for c in claims if not c.get("figure")]
-        placed = set()
+        # A claim naming a figure sits beside it; the others sit once beside all the figures
+        # that are not tied to a claim of their own.
+        placed, loose = set(), []
         for fig in figures:
-            mine = _figure_claims(claims, fig) + shared
+            mine = _figure_claims(claims, fig)
+            if not mine:
+                loose.append(fig)
+                continue
             placed.update(id(c) for c in mine)
             rel = _rel(str(fig), out)
-            md += [f"![{fig.stem}]({rel})", ""] + (_claims_md(mine) or ["- (no claim registered for this figure)"]) + [""]
+            md += [f"![{fig.stem}]({rel})", ""] + _claims_md(mine) + [""]
             page.append(f"<div class='row'><img src='{html.escape(rel)}' alt='{html.escape(fig.stem)}'>"
                         f"<div class='claims'><div class='ref'>{html.escape(fig.name)}</div>"
                         f"{_claims_html(mine)}</div></div>")
         rest = [c for c in claims if id(c) not in placed]
-        if rest:
-            md += _claims_md(rest) + [""]
-            page.append(f"<div class='claims'>{_claims_html(rest)}</div>")
+        if loose or rest:
+            rels = [_rel(str(f), out) for f in loose]
+            md += [" ".join(f"![{f.stem}]({r})" for f, r in zip(loose, rels)), ""] if loose else []
+            md += (_claims_md(rest) if rest else ["- (no claim registered for these figures)"]) + [""]
+            imgs = "".join(f"<img src='{html.escape(r)}' alt='{html.escape(f.stem)}'>"
+                           for f, r in zip(loose, rels))
+            page.append(f"<div class='row'><div class='figs'>{imgs}</div><div class='claims'>"
+                        f"{_claims_html(rest) if rest else _claims_html([])}</div></div>")
         md += _metrics_md(v.get("metrics", []))
         page.append(_metrics_html(v.get("metrics", [])))
         if v.get("notes"):
