@@ -29,8 +29,8 @@ function::
 ``claims(result)`` is called in the worker right after ``run``, on the
 :class:`~drake_pio.scenarios.base.ScenarioResult`; it returns plain data (str / numbers).
 ``claim``, ``measured`` and ``verdict`` are required; ``figure`` ties the claim to one of
-``result.figures`` (by stem or file name; claims without one are shown with every figure
-of the scenario), ``reference`` names the thesis figure/equation. A module-level function
+``result.figures`` (by stem or file name; claims without one are shown once, beside the
+scenario's figures that no claim names), ``reference`` names the thesis figure/equation. A module-level function
 named ``claims`` beside the run function is used when ``claims=`` is not given. Verdicts
 are the measurement's honest reading: a claim that does not reproduce says so, with the
 numbers.
