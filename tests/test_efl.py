@@ -306,3 +306,16 @@ def test_per_channel_accepts_ragged_pole_lists():
     from drake_pio.builders.efl import _per_channel
     assert _per_channel("poles", [[-10, -10], [-50] * 4], 2) == [[-10, -10], [-50] * 4]
     assert _per_channel("q", 1e14, 3) == [1e14] * 3
+
+
+def test_structural_zero_test_accepts_if_then_else():
+    from pydrake.symbolic import Expression, Variable, if_then_else
+    from drake_pio.efl import is_structurally_zero
+    x = Variable("x")
+    assert not is_structurally_zero(if_then_else(x > 0, x, -x))
+    assert is_structurally_zero(Expression(0.0))
+    # The cylinder with its signed orifice root (if_then_else in g) now derives: r = 3.
+    from drake_pio.systems.hydraulic import hydraulic_symbolic
+    efl = exact_feedback_linearization(*hydraulic_symbolic(root="signed"))
+    assert efl.relative_degrees == (3,) or list(efl.relative_degrees) == [3]
+    assert efl.internal_dimension == 1

@@ -63,8 +63,17 @@ def _expression_vector(name: str, value, size: int | None = None) -> np.ndarray:
 
 
 def is_structurally_zero(e: Expression) -> bool:
-    """True when ``e`` expands to the constant 0 (a structural test, see the module docstring)."""
-    return bool(e.Expand().EqualTo(Expression(0.0)))
+    """True when ``e`` expands to the constant 0 (a structural test, see the module docstring).
+
+    Drake cannot ``Expand()`` an expression holding ``if_then_else`` (piecewise plant laws such
+    as the valve's signed orifice root); such an expression is compared unexpanded, so it
+    counts as zero only when it is structurally the constant 0.
+    """
+    try:
+        e = e.Expand()
+    except RuntimeError:
+        pass
+    return bool(e.EqualTo(Expression(0.0)))
 
 
 def _lie_derivative(phi: Expression, vector_field: np.ndarray, x: np.ndarray) -> Expression:

@@ -73,12 +73,13 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 import pydrake.math as dm
-from pydrake.symbolic import Expression, Formula, MakeVectorContinuousVariable, if_then_else
+from pydrake.symbolic import Expression, MakeVectorContinuousVariable
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from .._validation import as_real, as_vector
 from ..errors import NonFiniteError, SingularDecouplingError
+from .scalar import ite
 
 NUM_STATES = 4
 LN10 = math.log(10.0)
@@ -87,13 +88,6 @@ PRESSURE_STATE_SCALE = 1e6
 MPa, so Drake's absolute error control weighs 1 µm, 1 µm/s and 1 Pa alike (in Pa, an accuracy of
 1e-6 asked for µPa and took ~1e5 steps per 0.2 s).  Every port and ``set_initial_state`` use Pa."""
 _STATE_SCALE = np.array([1.0, 1.0, PRESSURE_STATE_SCALE, PRESSURE_STATE_SCALE])
-
-
-def _ite(cond, a, b):
-    """``a if cond else b`` for floats; ``if_then_else`` for symbolic formulas."""
-    if isinstance(cond, Formula):
-        return if_then_else(cond, a, b)
-    return a if cond else b
 
 
 # --------------------------------------------------------------------------------------------
@@ -307,7 +301,7 @@ def _signed_root(dp):
     if isinstance(dp, np.ndarray):
         return np.where(np.abs(dp) >= d, np.sign(dp) * np.sqrt(np.abs(dp)), patch)
     root = dm.sqrt(dm.abs(dp))
-    return _ite(dm.abs(dp) >= d, _ite(dp >= 0.0, root, -root), patch)
+    return ite(dm.abs(dp) >= d, ite(dp >= 0.0, root, -root), patch)
 
 
 def _principal_root(dp):
@@ -346,7 +340,7 @@ def valve_flows(x3, x4, u, p: HydraulicCylinderParameters):
         pos = u >= 0
         return np.where(pos, qa_p, qa_n) * u, np.where(pos, qb_p, qb_n) * u
     pos = u >= 0.0
-    return _ite(pos, qa_p, qa_n) * u, _ite(pos, qb_p, qb_n) * u
+    return ite(pos, qa_p, qa_n) * u, ite(pos, qb_p, qb_n) * u
 
 
 def cylinder_vector_fields(x, p: HydraulicCylinderParameters, branch: int, *, added_mass: float = 0.0,
@@ -407,8 +401,8 @@ def disturbance_force(x, p: HydraulicCylinderParameters, friction: FrictionParam
             lower = np.where(x1 < 0, np.maximum(0.0, -k * x1 - c * x2), 0.0)
             upper = np.where(x1 > p.stroke, -np.maximum(0.0, k * (x1 - p.stroke) + c * x2), 0.0)
         else:
-            lower = _ite(x1 < 0.0, dm.max(0.0 * x1, -k * x1 - c * x2), 0.0 * x1)
-            upper = _ite(x1 > p.stroke, -dm.max(0.0 * x1, k * (x1 - p.stroke) + c * x2), 0.0 * x1)
+            lower = ite(x1 < 0.0, dm.max(0.0 * x1, -k * x1 - c * x2), 0.0 * x1)
+            upper = ite(x1 > p.stroke, -dm.max(0.0 * x1, k * (x1 - p.stroke) + c * x2), 0.0 * x1)
         total = total + lower + upper
     return total
 
@@ -428,7 +422,7 @@ def valve_opening(u_v, p: HydraulicCylinderParameters):
     if isinstance(u_v, np.ndarray):
         xv = np.where(u_v >= dzp, (u_v - dzp) ** 2, np.where(u_v <= dzn, -(u_v - dzn) ** 2, 0.0))
         return np.clip(xv, -xmax, xmax) / xmax
-    xv = _ite(u_v >= dzp, (u_v - dzp) ** 2, _ite(u_v <= dzn, -(u_v - dzn) ** 2, 0.0 * u_v))
+    xv = ite(u_v >= dzp, (u_v - dzp) ** 2, ite(u_v <= dzn, -(u_v - dzn) ** 2, 0.0 * u_v))
     return dm.min(dm.max(xv, -xmax), xmax) / xmax
 
 
@@ -445,7 +439,7 @@ def valve_voltage_for_opening(u, p: HydraulicCylinderParameters):
                         np.where(uc < 0, dzn - np.sqrt(np.abs(uc) * xmax), 0.0))
     uc = dm.min(dm.max(u, -1.0), 1.0)
     root = dm.sqrt(dm.abs(uc) * xmax)
-    return _ite(uc > 0.0, dzp + root, _ite(uc < 0.0, dzn - root, 0.0 * uc))
+    return ite(uc > 0.0, dzp + root, ite(uc < 0.0, dzn - root, 0.0 * uc))
 
 
 # --------------------------------------------------------------------------------------------
