@@ -50,6 +50,10 @@ _LAZY = {
     "SimulatorSettings": "drake_pio.simulation",
     "run_simulation": "drake_pio.simulation",
     "sweep": "drake_pio.sweep",
+    "SweepResult": "drake_pio.sweep",
+    "load_results": "drake_pio.sweep",
+    "local_process_pool": "drake_pio.sweep",
+    "dask_executor": "drake_pio.sweep",
 }
 
 

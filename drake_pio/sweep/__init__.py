@@ -15,6 +15,9 @@ Examples
 ...     result = sweep(toy_closed_loop, cases, executor=pool, results="out/toy2.jsonl")
 """
 
+import sys as _sys
+import types as _types
+
 from .core import (CaseTimeout, SweepError, SweepResult, load_results, run_case, sweep,
                    validate_cases)
 from .executors import (DaskExecutor, SerialExecutor, dask_executor, local_process_pool,
@@ -23,3 +26,14 @@ from .executors import (DaskExecutor, SerialExecutor, dask_executor, local_proce
 __all__ = ["CaseTimeout", "DaskExecutor", "SerialExecutor", "SweepError", "SweepResult",
            "dask_executor", "load_results", "local_process_pool", "rebuild_executor", "run_case",
            "sweep", "validate_cases"]
+
+
+class _CallableModule(_types.ModuleType):
+    """``drake_pio.sweep(job, cases, ...)`` (the name issue 6 and SPEC §5 use) calls :func:`sweep`,
+    whichever way the package was imported (``import drake_pio.sweep`` binds the module)."""
+
+    def __call__(self, *args, **kwargs):
+        return sweep(*args, **kwargs)
+
+
+_sys.modules[__name__].__class__ = _CallableModule
