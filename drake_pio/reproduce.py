@@ -366,17 +366,13 @@ def write_report(records: list[dict], out: Path, *, wall_time: float | None = No
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``reproduce`` arguments to ``parser`` (the lead's ``drake-pio`` sub-command)."""
+    from .sweep.cli import add_executor_arguments
     parser.add_argument("--out", default="out/reproduce", metavar="DIR",
                         help="output folder (default out/reproduce)")
     parser.add_argument("--only", action="append", default=None, metavar="NAME",
                         help="run only this scenario (a stem in diagrams/); repeatable")
-    where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=2, metavar="N",
-                       help="local spawn processes (default 2; 1 = in-process)")
-    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                       help="a dask.distributed scheduler, tcp://host:port")
-    where.add_argument("--local-dask", type=int, default=None, metavar="N",
-                       help="a dask LocalCluster of N workers on 127.0.0.1")
+    add_executor_arguments(parser, default_workers=2,
+                           workers_help="local spawn processes (default 2; 1 = in-process)")
     parser.add_argument("--resume", action="store_true",
                         help="keep the scenarios finished by an interrupted run in DIR")
     parser.add_argument("--wall-clock-limit", type=float, default=900.0, metavar="S",

@@ -24,7 +24,7 @@ from .core import sweep
 from .executors import SerialExecutor, dask_executor, local_process_pool
 from .scenario import is_sweep_file, load_sweep_config, parse_axis, scenario_case, scenario_cases
 
-__all__ = ["add_arguments", "make_executor", "run_from_args", "write_summary"]
+__all__ = ["add_arguments", "add_executor_arguments", "make_executor", "run_from_args", "write_summary"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -34,13 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--axis", action="append", default=[], metavar="NAME=VALUES",
                         help="a swept field (dotted for nested fields): a,b,c | lin:A:B:N | "
                              "log:A:B:N | range:A:B[:S]; repeat for a grid")
-    where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=None, metavar="N",
-                       help="local spawn processes (default 2 or the sweep file's; 1 = in-process)")
-    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                       help="a dask.distributed scheduler, tcp://host:port (needs the dask extra)")
-    where.add_argument("--local-dask", type=int, default=None, metavar="N",
-                       help="a dask LocalCluster of N workers on 127.0.0.1 (needs the dask extra)")
+    add_executor_arguments(parser, default_workers=None,
+                           workers_help="local spawn processes (default 2 or the sweep file's; "
+                                        "1 = in-process)")
     parser.add_argument("--out", default=None, metavar="DIR",
                         help="output folder (default out/sweeps/<scenario stem>)")
     parser.add_argument("--wall-clock-limit", type=float, default=None, metavar="S",
@@ -48,6 +44,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--retry-failed", action="store_true",
                         help="re-run the cases recorded as failed in DIR/results.jsonl")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def add_executor_arguments(parser: argparse.ArgumentParser, *, default_workers: int | None,
+                           workers_help: str) -> None:
+    """The mutually exclusive ``--workers N | --scheduler ADDRESS | --local-dask N`` flags
+    (shared by ``drake-pio sweep`` and ``drake-pio reproduce``); see :func:`make_executor`."""
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=default_workers, metavar="N", help=workers_help)
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="a dask.distributed scheduler, tcp://host:port (needs the dask extra)")
+    where.add_argument("--local-dask", type=int, default=None, metavar="N",
+                       help="a dask LocalCluster of N workers on 127.0.0.1 (needs the dask extra)")
 
 
 def make_executor(*, workers: int | None = None, scheduler: str | None = None,
