@@ -148,3 +148,11 @@ def test_drake_pio_sweep_is_callable_as_the_spec_names_it():
     from drake_pio.sweep.faults import sleeps
     result = drake_pio.sweep(sleeps, [{"id": "a", "seconds": 0.0, "value": 3}], progress=False)
     assert [(r["id"], r["status"], r["value"]) for r in result.records] == [("a", "ok", 3)]
+
+
+def test_riccati_identity_example_runs(capsys):
+    import runpy
+    from pathlib import Path
+    runpy.run_path(str(Path(__file__).parents[1] / "examples" / "riccati_identity.py"), run_name="__main__")
+    out = capsys.readouterr().out
+    assert "10-mass chain, r = 2" in out and "counterexample" in out
