@@ -29,7 +29,10 @@ error-controlled integrators hang.  ``measurement_policy``:
     prediction (exactly, in continuous time; for the discrete observer the replaced sample
     equals ``ŷ(k)``).  Finite channels still correct.  The output port
     ``measurement_valid`` (1.0 / 0.0 per channel) shows which samples were used; log it to
-    count rejections.  Costs one small Python system (a few µs per evaluation).
+    count rejections.  Costs one small Python system (a few µs per evaluation; a C++
+    ``SymbolicVectorSystem`` guard was tried, but pydrake 1.51.1 aborts in its
+    ``DoCalcTimeDerivatives`` — "condition 'dynamics_.size() > 0' failed" — when a stateless
+    one sits in a continuous diagram).
 ``"trust"``
     No guard: the caller guarantees finite measurements (every plant of this library
     checks its own outputs).  Fastest.
