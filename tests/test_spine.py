@@ -156,3 +156,13 @@ def test_riccati_identity_example_runs(capsys):
     runpy.run_path(str(Path(__file__).parents[1] / "examples" / "riccati_identity.py"), run_name="__main__")
     out = capsys.readouterr().out
     assert "10-mass chain, r = 2" in out and "counterexample" in out
+
+
+def test_readme_snippet_runs():
+    import re
+    from pathlib import Path
+    text = (Path(__file__).parents[1] / "README.md").read_text()
+    code = re.search(r"## Using the blocks\n\n```python\n(.*?)```", text, re.S).group(1)
+    namespace = {}
+    exec(code, namespace)  # noqa: S102 - the README's own example
+    assert namespace["obs"].get_estimated_disturbance_output_port().size() == 1
