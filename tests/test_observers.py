@@ -219,3 +219,20 @@ def test_bad_observer_inputs(kwargs, exc, match):
     args.update(kwargs)
     with pytest.raises(exc, match=match):
         PIObserver(**args)
+
+
+def test_discrete_riccati_design_drops_in():
+    disc, K = dp.discrete_pi_observer(A, B, C, N, 1e8, 1e-3)
+    obs = PIObserver(A, B, C, N, K, time_period=1e-3, discrete_design=disc)
+    assert obs.discrete is disc
+    ctx = obs.CreateDefaultContext()
+    z = np.array([0.1, 0.2, 0.3])
+    obs.set_initial_estimate(ctx, z)
+    obs.get_observed_system_input_input_port().FixValue(ctx, [0.5])
+    obs.get_observed_system_output_input_port().FixValue(ctx, [0.05])
+    nxt = obs.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).CopyToVector()
+    np.testing.assert_allclose(nxt, disc.A_d @ z + disc.B_d @ [0.5] + disc.L_d @ [0.05], rtol=1e-12)
+    with pytest.raises(ValueError, match=r"discrete_design has period 0.001 s but time_period is 0.002 s"):
+        PIObserver(A, B, C, N, K, time_period=2e-3, discrete_design=disc)
+    with pytest.raises(TypeError, match="discrete_design must be a DiscreteObserver"):
+        PIObserver(A, B, C, N, K, time_period=1e-3, discrete_design=np.eye(3))

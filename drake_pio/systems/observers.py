@@ -226,6 +226,19 @@ def _check_period(name, time_period) -> float:
     return as_real(f"{name} time_period", time_period, low=0.0)
 
 
+def _checked_discrete_design(disc, model: ExtendedModel, period: float, name: str) -> DiscreteObserver:
+    if not isinstance(disc, DiscreteObserver):
+        raise TypeError(f"{name}: discrete_design must be a DiscreteObserver, got {type(disc).__name__}")
+    if period <= 0 or abs(disc.period - period) > 1e-12 * period:
+        raise ValueError(f"{name}: discrete_design has period {disc.period:g} s but time_period is "
+                         f"{period:g} s")
+    nz = model.n + model.r
+    as_matrix("discrete_design.A_d", disc.A_d, rows=nz, cols=nz)
+    as_matrix("discrete_design.B_d", disc.B_d, rows=nz, cols=model.p)
+    as_matrix("discrete_design.L_d", disc.L_d, rows=nz, cols=model.m)
+    return disc
+
+
 class PIObserver(_LinearObserverDiagram):
     r"""Proportional-Integral-Observer (2.9)–(2.10), continuous or discrete (4.10).
 
@@ -272,6 +285,10 @@ class PIObserver(_LinearObserverDiagram):
         What to do with non-finite measurement samples (module docstring).
     implementation : {"drake", "python"}
         C++ ``LinearSystem`` core (default) or the Python ``LeafSystem`` realisation.
+    discrete_design : DiscreteObserver, optional
+        With ``time_period > 0``: use these matrices instead of the ZOH of ``L`` — e.g. the
+        discrete-Riccati design of :func:`~drake_pio.design.discrete_pi_observer` (pass its
+        predictor gain as ``L``); its period must equal ``time_period``.
     name : str
         System name (shown in Graphviz).
 
@@ -282,7 +299,8 @@ class PIObserver(_LinearObserverDiagram):
     """
 
     def __init__(self, A, B, C, N, L, V=None, time_period=0.0, *, initial_estimate=None,
-                 measurement_policy="hold", implementation="drake", name="pi_observer", **kwargs):
+                 measurement_policy="hold", implementation="drake", discrete_design=None,
+                 name="pi_observer", **kwargs):
         super().__init__()
         reject_unknown("PIObserver", kwargs)
         T = _check_period(name, time_period)
@@ -292,8 +310,11 @@ class PIObserver(_LinearObserverDiagram):
                       cols_meaning="measurements m")
         self._model, self._L = model, L
         self._discrete = None
-        if T > 0:
+        if discrete_design is not None:
+            self._discrete = _checked_discrete_design(discrete_design, model, T, name)
+        elif T > 0:
             self._discrete = discretize_observer(model, L, T)
+        if T > 0:
             F, G = self._discrete.A_d, np.hstack([self._discrete.B_d, self._discrete.L_d])
         else:
             F, G = model.A_e - L @ model.C_e, np.hstack([model.B_e, L])
