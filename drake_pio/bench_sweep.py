@@ -1,7 +1,7 @@
 """Bench rows of the sweep machinery: what the guard and the case-by-case results file cost.
 
 The per-case overhead of :func:`drake_pio.sweep.sweep` (serial executor, guard, one JSON line
-written, flushed and fsynced per case) on a job that does nothing, against calling the job
+written and flushed per case, fsynced at most once a second) on a job that does nothing, against calling the job
 directly. Parallel speed-ups are measured by ``examples/sweep_demo.py``, not here: on a shared
 machine they measure the other users' load.
 """
@@ -34,7 +34,7 @@ def bench_rows(n: int = 300) -> list[dict]:
         {"name": "sweep: per-case cost, serial, no results file", "value": guarded * us,
          "unit": "us/case", "reference": direct * us, "ratio": guarded / direct,
          "target": "< 1 % of a 0.3 s case (3000 us)"},
-        {"name": "sweep: per-case cost, serial, JSON line + fsync per case", "value": with_file * us,
+        {"name": "sweep: per-case cost, serial, JSON line flushed per case (fsync <= 1/s)", "value": with_file * us,
          "unit": "us/case", "reference": direct * us, "ratio": with_file / direct,
          "target": "< 1 % of a 0.3 s case (3000 us)"},
     ]

@@ -21,7 +21,8 @@ The contract (``shared/RELIABILITY.md``, "Scale: sweeps"):
   worker (a thread) it can only be checked when the job returns, so there the job's own
   budget (``SimulatorSettings.wall_clock_limit``) is what stops a runaway simulation.
 - **Results are written case by case** as they complete: one JSON line per case in the
-  results file, flushed and fsynced. A sweep started again on the same file skips the
+  results file, flushed at once (a killed sweep loses nothing) and fsynced at most once a
+  second and at the end (a machine crash loses at most the last second). A sweep started again on the same file skips the
   cases already recorded (a line cut short by a kill is ignored and its case re-run), so
   an interrupted sweep loses no finished case. A failing case is recorded with its error
   type, message and traceback while the others go on.
@@ -321,6 +322,7 @@ class _ResultsWriter:
     def __init__(self, path: Path | None):
         self.path = path
         self._f = None
+        self._last_sync = float("-inf")
         if path is not None:
             path.parent.mkdir(parents=True, exist_ok=True)
             # A kill may have cut the last line short: start on a fresh line.
@@ -330,15 +332,25 @@ class _ResultsWriter:
             if needs_newline:
                 self._f.write("\n")
 
+    #: Seconds between fsyncs. Every record is flushed to the OS at once, so a killed sweep
+    #: loses nothing; fsync (for a machine crash) costs ~4 ms, more than 1 % of a 0.3 s case,
+    #: so it is done at most this often and at close.
+    FSYNC_INTERVAL = 1.0
+
     def write(self, record: dict) -> None:
         if self._f is None:
             return
         self._f.write(json.dumps(record, allow_nan=True) + "\n")
         self._f.flush()
-        os.fsync(self._f.fileno())
+        now = time.monotonic()
+        if now - self._last_sync >= self.FSYNC_INTERVAL:
+            os.fsync(self._f.fileno())
+            self._last_sync = now
 
     def close(self):
         if self._f is not None:
+            self._f.flush()
+            os.fsync(self._f.fileno())
             self._f.close()
             self._f = None
 
