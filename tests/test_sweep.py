@@ -212,14 +212,17 @@ def test_broken_process_pool_rebuilt_and_culprit_recorded(tmp_path):
              {"id": "b", "value": 2}, {"id": "c", "mode": "os_exit_once",
                                        "marker": str(tmp_path / "once"), "value": 3},
              {"id": "d", "value": 4}, {"id": "slow", "seconds": 60.0}]
+    # max_worker_deaths=2: "c" dies exactly once, and whether that death happens in a batch
+    # or alone depends on which worker the killer took down first; with 2 allowed deaths
+    # alone it completes either way (with 1 the test was order-dependent, seen failing in CI).
     with local_process_pool(2) as pool:
         res = sweep(faults.faulty, cases, executor=pool, results=tmp_path / "r.jsonl",
-                    progress=False, max_worker_deaths=1, wall_clock_limit=1.0)
+                    progress=False, max_worker_deaths=2, wall_clock_limit=1.0)
     assert res.values == {"a": 1, "b": 2, "c": 3, "d": 4}, "every other case completes"
     assert res["slow"]["error_type"] == "CaseTimeout", "the alarm works in pool workers too"
     killer = res["killer"]
     assert killer["status"] == "failed" and killer["error_type"] == "BrokenProcessPool"
-    assert "worker process died 1 time(s) while running case 'killer' alone" in killer["error"]
+    assert "worker process died 2 time(s) while running case 'killer' alone" in killer["error"]
     assert load_results(tmp_path / "r.jsonl")["killer"]["error_type"] == "BrokenProcessPool"
     assert res.pool_rebuilds >= 3
 

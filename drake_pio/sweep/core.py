@@ -65,7 +65,7 @@ from typing import Any, Callable, Iterable, Mapping
 
 from .._validation import as_real, reject_unknown
 from ..errors import NonFiniteError
-from .executors import SerialExecutor, rebuild_executor
+from .executors import SerialExecutor, discard_broken_executor, rebuild_executor
 
 __all__ = ["CaseTimeout", "SweepError", "SweepResult", "load_results", "run_case", "sweep",
            "validate_cases"]
@@ -619,8 +619,9 @@ def sweep(job: Callable, cases: Iterable[Mapping], *, executor: cf.Executor | No
                     raise SweepError(f"the executor {type(ex).__name__} broke and drake_pio cannot "
                                      f"rebuild it; finished cases are saved in {path}: run again "
                                      f"to resume")
-                if ex in rebuilt:                   # a pool of ours that broke in turn
-                    ex.shutdown(wait=False, cancel_futures=True)
+                # A broken pool is unusable, ours or the caller's: stop it and its stray workers.
+                if isinstance(ex, cf.ProcessPoolExecutor):
+                    discard_broken_executor(ex)
                 rebuilt.append(new)
                 ex = new
     finally:

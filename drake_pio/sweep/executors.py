@@ -103,6 +103,20 @@ def rebuild_executor(executor: cf.Executor) -> cf.Executor | None:
     return None
 
 
+def discard_broken_executor(executor: cf.Executor) -> None:
+    """Shut a broken process pool down without waiting, and kill the workers it left alive.
+
+    CPython's pool marks itself broken in a manager thread that terminates the workers it
+    knows, then joins them; a worker spawned by a ``submit`` racing with the break is not
+    terminated and waits on the call queue forever, so that join — and interpreter exit,
+    which joins the manager thread — hangs (seen in CI after the broken-pool test).
+    """
+    executor.shutdown(wait=False, cancel_futures=True)
+    for process in list((getattr(executor, "_processes", None) or {}).values()):
+        if process.is_alive():
+            process.kill()
+
+
 def _import_distributed():
     try:
         import distributed  # noqa: F401
