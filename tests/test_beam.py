@@ -7,9 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 from pydrake.symbolic import Expression, Variable
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, Linearize
+from pydrake.systems.primitives import Linearize
 from pydrake.autodiffutils import AutoDiffXd
 
 from drake_pio.builders.beam import (ApiObserverSettings, BeamComparisonConfig,

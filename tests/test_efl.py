@@ -260,7 +260,7 @@ def test_mimo_builder_two_channels_track_references():
     the generic builder (one PI-Observer per channel) tracks 0.25 and 0.3 under a constant
     unknown input on each channel that the nominal model lacks."""
     from pydrake.symbolic import Expression as E
-    from pydrake.systems.primitives import ConstantVectorSource, SymbolicVectorSystem
+    from pydrake.systems.primitives import SymbolicVectorSystem
     x = MakeVectorContinuousVariable(4, "x")
     u = MakeVectorContinuousVariable(2, "u")
     f = [E(x[1]), -sin(x[0]), E(x[3]), x[0] * x[2]]

@@ -3,7 +3,6 @@ exact feedback linearization against the thesis's closed forms (3.25)–(3.26)."
 
 import numpy as np
 import pytest
-from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Linearize
 
 from drake_pio.errors import NonFiniteError

@@ -5,7 +5,6 @@ import re
 import numpy as np
 import pytest
 import scipy.signal
-from pydrake.systems.framework import DiagramBuilder
 
 from drake_pio.errors import DimensionError
 from drake_pio.systems.hydraulic import (HydraulicCylinderParameters, bulk_modulus, chamber_volumes,

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from .._validation import as_matrix, as_real, symmetric
+from .._validation import as_matrix, as_real
 from ..errors import RiccatiError
 from .extended import ExtendedModel, check_pi_observability
 from .riccati import _checked_q, _continuation_path, _scaling_from, _weights

@@ -141,7 +141,7 @@ def compile_expressions(expressions: Sequence[Expression], variables: Sequence[V
         e = e if isinstance(e, Expression) else Expression(float(e))
         outs.append(em.expr(e))
     unpack = (", ".join(names.values()) + ("," if len(names) == 1 else "")) if names else "_"
-    body = [f"def _compiled(values):", f"    {unpack} = values"] if names else \
+    body = ["def _compiled(values):", f"    {unpack} = values"] if names else \
         ["def _compiled(values):"]
     body += em.lines
     body.append(f"    return _np.array([{', '.join(outs)}], dtype=float)")

@@ -256,7 +256,7 @@ def run_case(job: Callable, case_id: str, params: dict, wall_clock_limit: float 
     """
     record = {"id": case_id, "status": "ok", "params": params, "value": None,
               "error_type": None, "error": None, "traceback": None, "warnings": [],
-              "wall_time": None, "cpu_time": None, "cpu_time": None, "worker": _worker_name(), "finished": None}
+              "wall_time": None, "cpu_time": None, "worker": _worker_name(), "finished": None}
     start = time.perf_counter()
     cpu_start = _cpu_time()
     try:

@@ -19,8 +19,7 @@ from ..errors import NonFiniteError
 from ..scenarios.base import ScenarioResult, register_scenario, save_arrays
 from ..simulation import SimulatorSettings
 
-__all__ = ["ToyLoopConfig", "faulty", "run_toy_scenario", "toy_claims", "toy_closed_loop", "always_fails", "calls_system_exit", "exits_worker",
-           "exits_worker_once", "returns_nan", "sleeps"]
+__all__ = ["ToyLoopConfig", "run_toy_scenario", "toy_claims", "toy_closed_loop"]
 
 
 def _make_plant(mass, stiffness, damping, disturbance, disturbance_time):
