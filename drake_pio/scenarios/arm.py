@@ -29,7 +29,7 @@ from ..plotting import new_figure, save_figure
 from ..simulation import SimulatorSettings, add_logger, log_arrays, run_simulation
 from ..systems.flexible_joint_arm import (FlexibleJointArm, FlexibleJointArmParameters,
                                           arm_symbolic, lumped_disturbance)
-from .base import ScenarioResult, register_scenario, save_arrays
+from .base import ScenarioResult, register_scenario, rms, save_arrays
 
 CASES = ("nominal", "disturbed")
 
@@ -240,7 +240,7 @@ def case_metrics(config: ArmEflScenario, r: dict) -> dict:
            "steady_state_error": float(np.mean(np.abs(e[tail]))) if finished else float("nan"),
            "max_abs_e_after_torque": float(np.max(np.abs(e[after]))) if after.any() else
            float("nan"),
-           "rms_d_hat_error": float(np.sqrt(np.mean((r["d_hat"] - r["d_true"]) ** 2)))
+           "rms_d_hat_error": rms(r["d_hat"] - r["d_true"])
            if config.controller == "pio" and len(t) else float("nan"),
            "d_true_end": float(r["d_true"][-1]) if len(t) else float("nan"),
            "d_hat_end": float(r["d_hat"][-1]) if len(t) else float("nan"),

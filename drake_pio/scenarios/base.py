@@ -235,6 +235,11 @@ def save_arrays(out_dir, stem: str, **arrays) -> list[Path]:
     return paths
 
 
+def rms(values) -> float:
+    """Root mean square of all entries of ``values`` (the metrics tables' RMS errors)."""
+    return float(np.sqrt(np.mean(np.square(values))))
+
+
 def format_table(rows: list[dict]) -> str:
     """A plain-text table of metrics rows (floats in %.4g)."""
     if not rows:

@@ -70,7 +70,7 @@ import numpy as np
 from ..builders.beam import ApiObserverSettings, BeamComparisonConfig, make_beam_comparison_diagram
 from ..plotting import new_figure, save_figure
 from ..simulation import log_arrays, run_simulation
-from .base import ScenarioResult, register_scenario, save_arrays
+from .base import ScenarioResult, register_scenario, rms, save_arrays
 
 __all__ = ["BeamScenario", "contact_pulses", "contact_force_metrics", "run", "claims"]
 
@@ -113,10 +113,10 @@ def contact_force_metrics(t, d_true, d_hat, x9, x9_hat, *, min_pulse_fraction: f
     contact = d != 0.0
     err = dh - d
     pulses = contact_pulses(d)
-    out = {"d_rms_contact": float(np.sqrt(np.mean(err[contact] ** 2))) if contact.any() else np.nan,
+    out = {"d_rms_contact": rms(err[contact]) if contact.any() else np.nan,
            "d_peak_contact": float(np.abs(err[contact]).max()) if contact.any() else np.nan,
-           "d_rms_free": float(np.sqrt(np.mean(dh[~contact] ** 2))) if (~contact).any() else np.nan,
-           "x9_rms": float(np.sqrt(np.mean((x9h - x9) ** 2)))}
+           "d_rms_free": rms(dh[~contact]) if (~contact).any() else np.nan,
+           "x9_rms": rms(x9h - x9)}
     peaks = [float(d[a:b].min()) for a, b in pulses]
     big = min(peaks) if peaks else 0.0
     delays, used = [], 0

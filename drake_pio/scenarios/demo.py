@@ -21,7 +21,7 @@ from ..plotting import new_figure, save_figure
 from ..simulation import SimulatorSettings, add_logger, add_measurement_noise, log_arrays, run_simulation
 from ..signals import add_piecewise_constant, add_sine, add_sum
 from ..systems.observers import LuenbergerObserver, PIObserver
-from .base import ScenarioResult, register_scenario, save_arrays
+from .base import ScenarioResult, register_scenario, rms, save_arrays
 
 
 @dataclass
@@ -103,10 +103,6 @@ def build_demo_diagram(c: PIObserverDemo):
     return diagram, logs, gain
 
 
-def _rms(e):
-    return float(np.sqrt(np.mean(np.square(e))))
-
-
 @register_scenario("pi_observer_demo", PIObserverDemo)
 def run_demo(config: PIObserverDemo, out_dir: Path) -> ScenarioResult:
     """Mass-spring-damper with an unknown step + sine load: PI-Observer against Luenberger."""
@@ -123,9 +119,9 @@ def run_demo(config: PIObserverDemo, out_dir: Path) -> ScenarioResult:
         e = xh - x
         rows.append({
             "observer": label,
-            "rms position error [m]": _rms(e[late, 0]),
-            "rms velocity error [m/s]": _rms(e[late, 1]),
-            "rms load error [N]": _rms(dh[late] - d[late]) if dh is not None else None,
+            "rms position error [m]": rms(e[late, 0]),
+            "rms velocity error [m/s]": rms(e[late, 1]),
+            "rms load error [N]": rms(dh[late] - d[late]) if dh is not None else None,
             "peak load error [N]": float(np.abs(dh[late] - d[late]).max()) if dh is not None else None,
         })
     stem = "demo_pi_observer" + ("_discrete" if config.time_period > 0 else "")

@@ -60,7 +60,7 @@ from ..signals import add_piecewise_constant
 from ..simulation import SimulatorSettings, add_logger, log_arrays, run_simulation
 from ..systems.hydraulic import (EndStopParameters, FrictionParameters, HydraulicCylinderParameters,
                                  PassiveCylinderParameters, disturbance_force, rest_state)
-from .base import ScenarioResult, register_scenario, save_arrays
+from .base import ScenarioResult, register_scenario, rms, save_arrays
 
 TABLE_4_2 = {  # case: (Δm kg, f_syn acting, measurement error level)
     1: (0.0, False, 0.0), 2: (150.0, False, 0.0),
@@ -216,7 +216,7 @@ def hydraulic_loop_job(config: dict, controller: str, gain: float) -> dict:
     late = t >= c.window - 1.0
     return {"case": int(c.case), "controller": controller, "gain": float(gain),
             "input_energy": float(out["input_energy"]), "error_energy": float(out["error_energy"]),
-            "final_error": float(e[-1]), "rms_error_last_second": float(np.sqrt(np.mean(e[late] ** 2))),
+            "final_error": float(e[-1]), "rms_error_last_second": rms(e[late]),
             "min_pressure": float(out["x"][:, 2:].min()), "max_pressure": float(out["x"][:, 2:].max())}
 
 

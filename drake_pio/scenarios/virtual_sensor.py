@@ -43,7 +43,7 @@ from ..systems.hydraulic import (EndStopParameters, FrictionParameters, Hydrauli
                                  ProportionalValve, ValveInverse, rest_state)
 from ..systems.virtual_sensor import (ResetRules, ValveFlowModel, VirtualPositionSensor,
                                       VirtualSensorDesign, compare_with_printed, design_virtual_sensor)
-from .base import ScenarioResult, register_scenario, save_arrays
+from .base import ScenarioResult, register_scenario, rms, save_arrays
 
 
 @dataclass
@@ -187,10 +187,6 @@ def simulate_virtual_sensor(c: VirtualSensorScenario):
     return t, data, observer
 
 
-def _rms(e):
-    return float(np.sqrt(np.mean(np.square(e))))
-
-
 def _settled_mask(t, reference_times, window: float = 0.5):
     """Samples in the last ``window`` seconds before each reference change and before the end."""
     ends = list(reference_times[1:]) + [t[-1] + 1e-9]
@@ -223,10 +219,10 @@ def virtual_sensor_metrics(t, data, stroke: float, reference_times=None, period:
         u = d["u"][:, 0]
         row = {
             "loop": title,
-            "virtual pos. RMS err [mm]": 1e3 * _rms(ev),
+            "virtual pos. RMS err [mm]": 1e3 * rms(ev),
             "virtual pos. max err [mm]": 1e3 * float(np.abs(ev).max()),
-            "velocity RMS err [mm/s]": 1e3 * _rms(d["xhat"][:, 0] - d["x"][:, 1]),
-            "control RMS err [mm]": 1e3 * _rms(ec),
+            "velocity RMS err [mm/s]": 1e3 * rms(d["xhat"][:, 0] - d["x"][:, 1]),
+            "control RMS err [mm]": 1e3 * rms(ec),
             "control max err [mm]": 1e3 * float(np.abs(ec).max()),
             "int e^2 [m^2 s]": float(np.sum(ec ** 2 * dt)),
             "int u^2 [s]": float(np.sum(u ** 2 * dt)),
@@ -234,7 +230,7 @@ def virtual_sensor_metrics(t, data, stroke: float, reference_times=None, period:
         }
         if aligned:
             es = xv[1:] - x[:-1]
-            row["virtual pos. RMS err at samples [mm]"] = 1e3 * _rms(es)
+            row["virtual pos. RMS err at samples [mm]"] = 1e3 * rms(es)
             row["virtual pos. max err at samples [mm]"] = 1e3 * float(np.abs(es).max())
         if settled is not None:
             row["settled control err [mm]"] = 1e3 * float(np.mean(np.abs(ec[settled])))
