@@ -11,13 +11,13 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from .._validation import as_vector, require_finite
+from .._validation import as_vector
 from ..design.api import DiscreteAPIBank, api_cost, q_lattice, select_design_parameter, \
     validate_api_parameters
 from ..design.discrete import discretize_observer
 from ..design.extended import extended_model
 from ..design.riccati import Q_MAX, Q_MIN, ObserverGainGrid
-from ..errors import DimensionError, NonFiniteError
+from ..errors import NonFiniteError
 
 
 def _is_zero(value) -> bool:
@@ -278,11 +278,8 @@ class AdvancedPIObserver(LeafSystem):
             prerequisites_of_calc=ticket)
 
     def _discrete_update(self, context, discrete_state):
-        u = self._u_port.Eval(context) if self._u_port is not None else self._no_u
+        u = self._u(context)
         y = self._y_port.Eval(context)
-        if not math.isfinite(u[0] if self._p == 1 else u.sum()):   # NaN/inf propagate
-            raise NonFiniteError(f"{self.get_name()}: known input u is not finite at "
-                                 f"t = {context.get_time():g}: {u}")
         self._bank.step(discrete_state.get_mutable_vector(self._state_index).get_mutable_value(),
                         u, y)
         # No state check here: with finite u, finite gains and y screened by the bank, the
@@ -290,10 +287,12 @@ class AdvancedPIObserver(LeafSystem):
         # rejected).  run_simulation's monitor checks every state anyway.
 
     def _u(self, context):
-        return self._u_port.Eval(context) if self._u_port is not None else self._no_u
-
-    def _q_main(self, s):
-        return float(self._lattice.values[int(s[self._sl["k"].start])])
+        """The known input; a non-finite ``u`` is a fault (NaN/inf propagate through the sum)."""
+        u = self._u_port.Eval(context) if self._u_port is not None else self._no_u
+        if not math.isfinite(u[0] if self._p == 1 else u.sum()):
+            raise NonFiniteError(f"{self.get_name()}: known input u is not finite at "
+                                 f"t = {context.get_time():g}: {u}")
+        return u
 
     # ------------------------------------------------------------------ continuous realisation
     def _build_continuous(self):
@@ -373,11 +372,8 @@ class AdvancedPIObserver(LeafSystem):
     # ------------------------------------------------------------------ initial conditions
     def set_initial_estimate(self, context, z0) -> None:
         """Set every member of the bank to ``z0 = [x_hat0; d_hat0]`` and ``q_m`` to ``q_initial``."""
-        z0 = np.asarray(z0, dtype=float).reshape(-1)
-        if z0.size != self._nz:
-            raise DimensionError(f"{self.get_name()}: z0 must have {self._nz} entries "
-                                 f"(n + r = {self._n} + {self._nz - self._n}), got {z0.size}")
-        require_finite("z0", z0)
+        z0 = as_vector(f"{self.get_name()}: z0", z0, self._nz,
+                       meaning=f"n + r = {self._n} + {self._nz - self._n}")
         if self._params.is_discrete:
             context.get_mutable_discrete_state(self._state_index).SetFromVector(
                 self._bank.initial_state(z0))
@@ -428,11 +424,8 @@ class _ContinuousAdvancedPIObserver(AdvancedPIObserver):
     def DoCalcTimeDerivatives(self, context, derivatives):
         nz, m = self._nz, self._model.m
         x = context.get_continuous_state_vector().CopyToVector()
-        u = self._u_port.Eval(context) if self._u_port is not None else self._no_u
+        u = self._u(context)
         y = self._y_port.Eval(context)
-        if not math.isfinite(u[0] if self._p == 1 else u.sum()):   # NaN/inf propagate
-            raise NonFiniteError(f"{self.get_name()}: known input u is not finite at "
-                                 f"t = {context.get_time():g}: {u}")
         out = np.empty_like(x)
         if math.isfinite(y.sum()):
             k = int(context.get_discrete_state(self._disc_index).get_value()[0])

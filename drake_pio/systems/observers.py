@@ -100,7 +100,6 @@ class _PythonObserverCore(LeafSystem):
         super().__init__()
         self._F, self._G, self._C_out = F, G, C_out
         nz, nw = G.shape
-        self._is_discrete = time_period > 0
         self._w = self.DeclareVectorInputPort("u0", nw)
         if time_period > 0:
             self._state = self.DeclareDiscreteState(BasicVector(z0))
@@ -114,18 +113,21 @@ class _PythonObserverCore(LeafSystem):
         self.DeclareVectorOutputPort("y0", C_out.shape[0], self._output,
                                      prerequisites_of_calc={ticket})
 
-    def DoCalcTimeDerivatives(self, context, derivatives):
-        if self._is_discrete:
-            return
-        derivatives.get_mutable_vector().SetFromVector(
-            self._F @ self._read(context) + self._G @ self._w.Eval(context))
-
     def _update(self, context, discrete_state):
         discrete_state.get_mutable_vector(self._state).SetFromVector(
             self._F @ self._read(context) + self._G @ self._w.Eval(context))
 
     def _output(self, context, output):
         output.SetFromVector(self._C_out @ self._read(context))
+
+
+class _PythonContinuousObserverCore(_PythonObserverCore):
+    """The continuous realisation: only it overrides ``DoCalcTimeDerivatives``, which Drake
+    calls on every derivative evaluation of the diagram even for a discrete system."""
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        derivatives.get_mutable_vector().SetFromVector(
+            self._F @ self._read(context) + self._G @ self._w.Eval(context))
 
 
 class _LinearObserverDiagram(Diagram):
@@ -151,7 +153,8 @@ class _LinearObserverDiagram(Diagram):
                                 time_period=time_period)
             core.configure_default_state(z0)
         else:
-            core = _PythonObserverCore(F, G, C_out, time_period, z0)
+            core_type = _PythonObserverCore if time_period > 0 else _PythonContinuousObserverCore
+            core = core_type(F, G, C_out, time_period, z0)
         core = b.AddNamedSystem("observer_core", core)
         self._core = core
         split = b.AddNamedSystem("split", Demultiplexer([n] + ([r] if r else []) + [m]))
