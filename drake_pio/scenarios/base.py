@@ -41,6 +41,8 @@ class ScenarioResult:
         Files written (PNG; ``.npz`` / ``.csv``).
     notes : list of str
         Findings worth printing below the table.
+    kind : str
+        The registered scenario kind (set by :func:`run_scenario`).
     """
 
     name: str
@@ -48,6 +50,7 @@ class ScenarioResult:
     figures: list = field(default_factory=list)
     data: list = field(default_factory=list)
     notes: list = field(default_factory=list)
+    kind: str = ""
 
 
 @dataclass(frozen=True)
@@ -180,15 +183,22 @@ def load_scenario(path):
     return kind, config
 
 
-def run_scenario(path, out_dir) -> ScenarioResult:
-    """Load and run one scenario file, writing its figures and data under ``out_dir``."""
+def run_scenario(path, out_dir, *, configure: Callable | None = None) -> ScenarioResult:
+    """Load and run one scenario file, writing its figures and data under ``out_dir``.
+
+    ``configure(config) -> config``, when given, edits the loaded config before the run
+    (a sweep's overrides).  The result's ``kind`` is set to the file's kind.
+    """
     path = resolve_scenario_path(path)
     kind, config = load_scenario(path)
+    if configure is not None:
+        config = configure(config)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     result = _REGISTRY[kind].run(config, out)
     if not result.name:
         result.name = path.stem
+    result.kind = kind
     return result
 
 

@@ -221,16 +221,11 @@ def scenario_case(scenario: str, overrides: dict, out_dir: str) -> dict:
     Returns ``{"name", "kind", "metrics", "figures", "data", "notes", "claims"}``, plain data
     (paths as strings).
     """
-    from ..scenarios.base import load_scenario
+    from ..scenarios.base import run_scenario
     from . import toy  # noqa: F401 - registers the demo kind "sweep_toy"
 
-    kind, config = load_scenario(scenario)
-    config = apply_overrides(config, overrides)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    result = _registration(kind).run(config, out)
-    if not result.name:
-        result.name = Path(scenario).stem
+    result = run_scenario(scenario, out_dir, configure=lambda c: apply_overrides(c, overrides))
+    kind = result.kind
     return {"name": result.name, "kind": kind,
             "metrics": _to_plain_result(list(result.metrics), "metrics"),
             "figures": [str(p) for p in result.figures], "data": [str(p) for p in result.data],
