@@ -46,10 +46,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
+from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 
 from .._validation import as_real, as_vector
-from ..signals import add_sine
+from ..signals import add_sine, add_sum
 from ..simulation import SimulatorSettings, add_logger, add_measurement_noise
 from ..systems.beam import (BeamParameters, ContactParameters, ElasticBeam, beam_model)
 from ..systems.observers import make_pi_observer_from_q
@@ -222,11 +222,8 @@ def make_beam_comparison_diagram(config: BeamComparisonConfig) -> BeamComparison
         h = add_measurement_noise(b, zero.get_output_port(), [c.noise_std], c.noise_period,
                                   name="noise_h")
         Ch = b.AddNamedSystem("noise_C_h", MatrixGain(np.asarray(c.noise_gains, float)[:, None]))
-        add = b.AddNamedSystem("noisy_measurement", Adder(2, y.size()))
         b.Connect(h, Ch.get_input_port())
-        b.Connect(y, add.get_input_port(0))
-        b.Connect(Ch.get_output_port(), add.get_input_port(1))
-        y = add.get_output_port()
+        y = add_sum(b, [y, Ch.get_output_port()], "noisy_measurement")
 
     lp = c.log_period
     loggers = {"state": add_logger(b, plant.get_state_output_port(), "log_state", lp),

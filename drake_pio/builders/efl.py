@@ -30,10 +30,9 @@ from typing import Callable, Sequence
 import numpy as np
 from pydrake.symbolic import Jacobian
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import (ConstantVectorSource, Demultiplexer, MatrixGain,
-                                        Multiplexer, TrajectorySource)
-from pydrake.trajectories import PiecewisePolynomial
+from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, MatrixGain, Multiplexer
 
+from ..signals import add_piecewise_constant
 from .._validation import as_vector, reject_unknown
 from ..design import luenberger_gain_place, pi_observer_gain
 from ..efl.derivation import (FeedbackLinearization, chain_feedback_gain, chain_observer_gain,
@@ -284,10 +283,7 @@ def add_chain_reference(builder: DiagramBuilder, relative_degrees: Sequence[int]
             yi = vals[i] if tb >= times[i] else init[i]
             col += [yi] + [0.0] * (r[i] - 1)
         samples.append(col)
-    traj = PiecewisePolynomial.ZeroOrderHold(breaks + [breaks[-1] + 1.0],
-                                             np.array(samples + [samples[-1]]).T)
-    src = builder.AddNamedSystem(name, TrajectorySource(traj, 0, True))
-    return src.get_output_port(0)
+    return add_piecewise_constant(builder, breaks, np.array(samples).T, name)
 
 
 # --- the flexible-joint arm (§3.4.1): input-state-output linearization ----------------------

@@ -63,17 +63,13 @@ from .._validation import as_real, as_vector
 from ..design import (DiscreteObserver, ExtendedModel, PIObserverGain, discretize_observer,
                       extended_model, pi_observer_gain, zoh)
 from ..errors import DimensionError, NonFiniteError
-from .hydraulic import (HydraulicCylinderParameters, bulk_modulus, chamber_volumes, moving_mass,
-                        valve_flows, valve_opening)
+from .hydraulic import (HydraulicCylinderParameters, _p, bulk_modulus, chamber_volumes,
+                        moving_mass, valve_flows, valve_opening)
 
 NUM_OBSERVER_STATES = 4
 """``z = [v̂, p̂_A, p̂_B, f̂_d]`` (m/s, bar, bar, N)."""
 
 PASCAL_PER_BAR = 1e5
-
-
-def _p(default, unit, source):
-    return field(default=default, metadata={"unit": unit, "source": source})
 
 
 # --------------------------------------------------------------------------------------------
