@@ -110,19 +110,6 @@ def _check_plain(value, where: str) -> None:
                     f"a job must build pydrake objects inside the worker")
 
 
-def _normalise(value):
-    """Plain-data copy: tuples -> lists, float/int subclasses (numpy scalars) -> float/int."""
-    if isinstance(value, bool) or value is None or isinstance(value, str):
-        return value
-    if isinstance(value, int):
-        return int(value)
-    if isinstance(value, float):
-        return float(value)
-    if isinstance(value, (list, tuple)):
-        return [_normalise(v) for v in value]
-    return {k: _normalise(v) for k, v in value.items()}
-
-
 def validate_cases(cases: Iterable[Mapping], id_key: str = "id") -> list[dict]:
     """Check and normalise sweep cases; return them as plain dicts (in order).
 
@@ -155,7 +142,7 @@ def validate_cases(cases: Iterable[Mapping], id_key: str = "id") -> list[dict]:
         seen[key] = i
         case = dict(case)
         _check_plain(case, f"case {key!r}")
-        params = {k: _normalise(v) for k, v in case.items() if k != id_key}
+        params = {k: _to_plain_result(v, f"case {key!r}[{k!r}]") for k, v in case.items() if k != id_key}
         out.append({"id": key, "params": params})
     return out
 
@@ -242,6 +229,15 @@ def _cpu_time() -> float:
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
+def _blank_record(case_id, params, **fields) -> dict:
+    """A case's record with every field of the results file (one place, so they cannot drift)."""
+    record = {"id": case_id, "status": "ok", "params": params, "value": None,
+              "error_type": None, "error": None, "traceback": None, "warnings": [],
+              "wall_time": None, "cpu_time": None, "worker": None, "finished": None}
+    record.update(fields)
+    return record
+
+
 def run_case(job: Callable, case_id: str, params: dict, wall_clock_limit: float | None = None,
              non_finite: str = "fail") -> dict:
     """Run ``job(**params)`` under the guard and return its record (never raises, except
@@ -254,9 +250,7 @@ def run_case(job: Callable, case_id: str, params: dict, wall_clock_limit: float 
     for results where NaN may mean "not applicable", e.g. a scenario's metrics); exceeding
     ``wall_clock_limit`` gives ``CaseTimeout``.
     """
-    record = {"id": case_id, "status": "ok", "params": params, "value": None,
-              "error_type": None, "error": None, "traceback": None, "warnings": [],
-              "wall_time": None, "cpu_time": None, "worker": _worker_name(), "finished": None}
+    record = _blank_record(case_id, params, worker=_worker_name())
     start = time.perf_counter()
     cpu_start = _cpu_time()
     try:
@@ -433,10 +427,8 @@ def _max_in_flight(executor) -> int:
 
 
 def _infrastructure_failure(case: dict, error_type: str, message: str) -> dict:
-    return {"id": case["id"], "status": "failed", "params": case["params"], "value": None,
-            "error_type": error_type, "error": message, "traceback": None, "warnings": [],
-            "wall_time": None, "cpu_time": None,
-            "worker": None, "finished": _now()}
+    return _blank_record(case["id"], case["params"], status="failed", error_type=error_type,
+                         error=message, finished=_now())
 
 
 def sweep(job: Callable, cases: Iterable[Mapping], *, executor: cf.Executor | None = None,
@@ -597,9 +589,7 @@ def sweep(job: Callable, cases: Iterable[Mapping], *, executor: cf.Executor | No
                 for fut in list(in_flight):
                     broken.append(in_flight.pop(fut))
                     fut.cancel()
-                if not broken:
-                    pass
-                elif len(broken) == 1 and broken[0].get("_isolated"):
+                if len(broken) == 1 and broken[0].get("_isolated"):
                     case = broken[0]
                     case["_deaths"] = case.get("_deaths", 0) + 1
                     if case["_deaths"] >= max_worker_deaths:
@@ -610,7 +600,7 @@ def sweep(job: Callable, cases: Iterable[Mapping], *, executor: cf.Executor | No
                             f"job); the pool was rebuilt and the other cases went on"))
                     else:
                         quarantine.append(case)
-                else:
+                elif broken:
                     for case in broken:
                         case.pop("_isolated", None)
                     quarantine.extend(broken)
