@@ -204,22 +204,16 @@ def _rel(path: str, out: Path) -> str:
         return path
 
 
-def _cell(v) -> str:
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    return "" if v is None else str(v)
-
-
 def _md_cell(v) -> str:
-    return _cell(v).replace("|", "\\|").replace("\n", " ")
+    from .scenarios.base import format_cell
+    return format_cell(v).replace("|", "\\|").replace("\n", " ")
 
 
 def _metrics_md(rows: list[dict]) -> list[str]:
     if not rows:
         return []
-    keys: list[str] = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
+    from .scenarios.base import table_columns
+    keys = table_columns(rows)
     lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
     lines += ["| " + " | ".join(_md_cell(r.get(k)) for k in keys) + " |" for r in rows]
     return lines
@@ -228,11 +222,10 @@ def _metrics_md(rows: list[dict]) -> list[str]:
 def _metrics_html(rows: list[dict]) -> str:
     if not rows:
         return ""
-    keys: list[str] = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
+    from .scenarios.base import format_cell, table_columns
+    keys = table_columns(rows)
     head = "".join(f"<th>{html.escape(k)}</th>" for k in keys)
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(_cell(r.get(k)))}</td>" for k in keys) + "</tr>"
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(format_cell(r.get(k)))}</td>" for k in keys) + "</tr>"
                    for r in rows)
     return f"<table class='metrics'><tr>{head}</tr>{body}</table>"
 

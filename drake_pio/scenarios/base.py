@@ -250,22 +250,27 @@ def rms(values) -> float:
     return float(np.sqrt(np.mean(np.square(values))))
 
 
+def table_columns(rows: list[dict]) -> list[str]:
+    """Every key of the metrics rows, in order of first appearance (a table's columns)."""
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    return keys
+
+
+def format_cell(value) -> str:
+    """A metrics cell as text: floats in %.4g, None empty."""
+    if isinstance(value, (float, np.floating)):
+        return f"{value:.4g}"
+    return "" if value is None else str(value)
+
+
 def format_table(rows: list[dict]) -> str:
     """A plain-text table of metrics rows (floats in %.4g)."""
     if not rows:
         return "(no metrics)"
-    keys: list[str] = []
-    for r in rows:
-        for k in r:
-            if k not in keys:
-                keys.append(k)
-
-    def cell(v):
-        if isinstance(v, (float, np.floating)):
-            return f"{v:.4g}"
-        return "" if v is None else str(v)
-
-    table = [keys] + [[cell(r.get(k)) for k in keys] for r in rows]
+    keys = table_columns(rows)
+    table = [keys] + [[format_cell(r.get(k)) for k in keys] for r in rows]
     widths = [max(len(row[j]) for row in table) for j in range(len(keys))]
     lines = ["  ".join(c.ljust(w) if j == 0 else c.rjust(w) for j, (c, w) in enumerate(zip(row, widths)))
              for row in table]

@@ -79,9 +79,8 @@ def write_summary(records: list[dict], path: Path) -> list[dict]:
         overrides = rec["params"].get("overrides", {})
         for m in rec["value"].get("metrics", []) or [{}]:
             rows.append({"case": rec["id"], **overrides, **m})
-    keys: list[str] = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
+    from ..scenarios.base import table_columns
+    keys = table_columns(rows)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys)
