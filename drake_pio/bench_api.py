@@ -36,6 +36,7 @@ from .design.api import DiscreteAPIBank, q_lattice, select_design_parameter, \
 from .design.discrete import discretize_observer, zoh
 from .design.extended import extended_model
 from .design.reference_models import linear_spring_chain
+from .scenarios.base import format_table, rms
 from .design.riccati import ObserverGainGrid
 
 
@@ -346,9 +347,9 @@ def criterion_comparison(*, duration: float = 4.0, T: float = 1e-3, seed: int = 
         def row(label, Z, Q):
             err = Z[:, model.n] - d_true
             return {"observer": label, "case": case,
-                    "rms_pulse [N]": float(np.sqrt(np.mean(err[pulse] ** 2))),
-                    "rms_quiet [N]": float(np.sqrt(np.mean(err[quiet] ** 2))),
-                    "rms_all [N]": float(np.sqrt(np.mean(err ** 2))),
+                    "rms_pulse [N]": rms(err[pulse]),
+                    "rms_quiet [N]": rms(err[quiet]),
+                    "rms_all [N]": rms(err),
                     "log10 q pulse": float(np.median(np.log10(Q[pulse]))),
                     "log10 q quiet": float(np.median(np.log10(Q[quiet])))}
 
@@ -363,15 +364,7 @@ def criterion_comparison(*, duration: float = 4.0, T: float = 1e-3, seed: int = 
     return rows
 
 
-def _print_table(rows):
-    keys = list(rows[0])
-    print("  ".join(f"{k:>14}" for k in keys))
-    for r in rows:
-        print("  ".join(f"{v:>14.4g}" if isinstance(v, float) else f"{str(v):>14}"
-                        for v in r.values()))
-
-
 if __name__ == "__main__":  # pragma: no cover
-    _print_table(bench_rows())
+    print(format_table(bench_rows()))
     print()
-    _print_table(criterion_comparison())
+    print(format_table(criterion_comparison()))

@@ -7,19 +7,18 @@ compiled (``drake_pio.efl.compiled``) against ``Expression.Evaluate`` per entry,
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 
+from .bench import timed
+
 
 def _median_us(fn, reps: int, rounds: int = 7) -> float:
-    times = []
-    for _ in range(rounds):
-        t0 = time.perf_counter()
+    """Median over ``rounds`` of the mean time of ``fn()`` over ``reps`` calls, µs."""
+    def batch():
         for _ in range(reps):
             fn()
-        times.append((time.perf_counter() - t0) / reps)
-    return float(np.median(times) * 1e6)
+    return timed(batch, rounds) / reps * 1e6
 
 
 def bench_rows() -> list[dict]:
