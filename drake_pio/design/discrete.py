@@ -20,8 +20,8 @@ import scipy.linalg as sla
 
 from .._validation import as_matrix, as_real
 from ..errors import RiccatiError
-from .extended import ExtendedModel, check_pi_observability
-from .riccati import _checked_q, _continuation_path, _scaling_from, _weights
+from .extended import ExtendedModel, check_pi_observability, extended_model
+from .riccati import _checked_q, _checked_weights, _continuation_path, _extended_weight, _scaling_from
 
 
 @dataclass(frozen=True)
@@ -100,13 +100,13 @@ def discrete_pi_observer(A, B, C, N, q, period, V=None, Q_x=None, R=None) -> tup
     q = _checked_q(q)
     T = _checked_period(period)
     model = check_pi_observability(A, C, N, V)
-    Bm = np.zeros((model.n, 0)) if B is None else as_matrix("B", B, rows=model.n,
-                                                              rows_meaning="states of A")
-    Phi, Gam = zoh(model.A_e, np.vstack([Bm, np.zeros((model.r, Bm.shape[1]))]), T)
+    B_e = extended_model(A, B, C, N, V).B_e
+    Phi, Gam = zoh(model.A_e, B_e, T)
     Ce = model.C_e
+    Qx, Rm = _checked_weights(model, Q_x, R)
     P = None
     for qk in _continuation_path(q):
-        Q, Rm = _weights(model, qk, Q_x, R)
+        Q = _extended_weight(Qx, qk, model.r)
         s = _scaling_from(P, Phi.shape[0])
         Phs = Phi * (1.0 / s)[:, None] * s[None, :]
         Cs = Ce * s[None, :]

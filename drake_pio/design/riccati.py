@@ -203,18 +203,25 @@ class PIObserverGain:
         return float(np.linalg.norm(self.L2) / np.linalg.norm(self.L1))
 
 
-def _weights(model: ExtendedModel, q: float, Q_x, R):
-    n, r, m = model.n, model.r, model.m
+def _checked_weights(model: ExtendedModel, Q_x, R) -> tuple[np.ndarray, np.ndarray]:
+    """``(Q_x, R)`` validated once per design: defaults ``I``, symmetric, ``Q_x`` PSD, ``R`` PD."""
+    n, m = model.n, model.m
     Qx = np.eye(n) if Q_x is None else symmetric(
         "Q_x", as_matrix("Q_x", Q_x, rows=n, cols=n, rows_meaning="states of A",
                          cols_meaning="states of A"), psd=True)
     Rm = np.eye(m) if R is None else symmetric(
         "R", as_matrix("R", R, rows=m, cols=m, rows_meaning="measurements, rows of C",
                        cols_meaning="measurements, rows of C"), pd=True)
+    return Qx, Rm
+
+
+def _extended_weight(Qx: np.ndarray, q: float, r: int) -> np.ndarray:
+    """``Q = diag(Q_x, q I_r)`` (2.22)."""
+    n = Qx.shape[0]
     Q = np.zeros((n + r, n + r))
     Q[:n, :n] = Qx
     Q[n:, n:] = q * np.eye(r)
-    return Q, Rm
+    return Q
 
 
 def _identity_error(model: ExtendedModel, L: np.ndarray, Q: np.ndarray, R: np.ndarray):
@@ -239,8 +246,9 @@ def _continuation_path(q: float, start: float = Q_MIN) -> list[float]:
     return path
 
 
-def _gain_at(model, q, Q_x, R, scaling_from):
-    Q, Rm = _weights(model, q, Q_x, R)
+def _gain_at(model, q, Qx, Rm, scaling_from):
+    Q = _extended_weight(Qx, q, model.r)
+
     def identity_at_round_off(s):
         err = _identity_error(model, s.L, Q, Rm)
         return err is None or err <= 1e-12
@@ -255,6 +263,15 @@ def _gain_at(model, q, Q_x, R, scaling_from):
                            f"residual {sol.residual:.3g}")
     return PIObserverGain(q=q, L=sol.L, P=sol.P, model=model, Q=Q, R=Rm, residual=sol.residual,
                           identity_error=ident, max_real_pole=sol.max_real_pole)
+
+
+def _warm_start(model, q, Qx, Rm) -> np.ndarray | None:
+    """The solution ``P`` at the continuation step below ``q`` (×100 steps from q = 1), whose
+    diagonal scales the solve at ``q``; None when ``q`` is the first step."""
+    P = None
+    for qk in _continuation_path(q)[:-1]:
+        P = _gain_at(model, qk, Qx, Rm, P).P
+    return P
 
 
 def pi_observer_gain(A, C, N, q, V=None, Q_x=None, R=None) -> PIObserverGain:
@@ -302,10 +319,8 @@ def pi_observer_gain(A, C, N, q, V=None, Q_x=None, R=None) -> PIObserverGain:
     """
     q = _checked_q(q)
     model = check_pi_observability(A, C, N, V)
-    P = None
-    for qk in _continuation_path(q)[:-1]:
-        P = _gain_at(model, qk, Q_x, R, P).P
-    return _gain_at(model, q, Q_x, R, P)
+    Qx, Rm = _checked_weights(model, Q_x, R)
+    return _gain_at(model, q, Qx, Rm, _warm_start(model, q, Qx, Rm))
 
 
 class ObserverGainGrid:
@@ -334,12 +349,10 @@ class ObserverGainGrid:
         self.model = check_pi_observability(A, C, N, V)
         self.q_values = qs
         self.gains: list[PIObserverGain] = []
-        P = None
-        path = _continuation_path(qs[0])[:-1]
-        for qk in path:
-            P = _gain_at(self.model, qk, Q_x, R, P).P
+        Qx, Rm = _checked_weights(self.model, Q_x, R)
+        P = _warm_start(self.model, qs[0], Qx, Rm)
         for qk in qs:
-            g = _gain_at(self.model, qk, Q_x, R, P)
+            g = _gain_at(self.model, qk, Qx, Rm, P)
             self.gains.append(g)
             P = g.P
 
