@@ -130,6 +130,11 @@ def test_luenberger_gains():
         dp.luenberger_gain_place(np.diag([-1.0, -2.0]), [[1.0, 0.0]], [-3.0, -4.0])
     with pytest.raises(ValueError, match="conjugate pairs"):
         dp.luenberger_gain_place(A, C, [-1 + 1j, -2.0])
+    # Two outputs: scipy's place_poles, its spectrum verified inside.
+    A4b, C4b = np.eye(4, k=1), np.eye(4)[[0, 2]]
+    L4b = dp.luenberger_gain_place(A4b, C4b, [-1.0, -2.0, -3.0, -4.0])
+    np.testing.assert_allclose(np.sort(np.linalg.eigvals(A4b - L4b @ C4b).real), [-4, -3, -2, -1],
+                               rtol=1e-6)
     L2 = dp.luenberger_gain_lqr(A, C)
     assert np.linalg.eigvals(A - L2 @ C).real.max() < 0
 

@@ -330,24 +330,6 @@ def arm_observer_model(params, *, design: str = "thesis"):
     return A, b, C, N, N_design
 
 
-def _placed_gain(A, C, poles, what):
-    """``luenberger_gain_place`` with the placement verified.
-
-    scipy's ``place_poles`` warns when its robustness iteration (not the placement) stops
-    early; the warning is replaced by a check of the placed spectrum (relative 1e-6).
-    """
-    import warnings
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="Convergence was not reached")
-        L = luenberger_gain_place(A, C, poles)
-    got = np.sort_complex(np.linalg.eigvals(A - L @ C))
-    want = np.sort_complex(np.asarray(poles, dtype=complex))
-    if got.shape != want.shape or np.max(np.abs(got - want)) > 1e-6 * np.max(np.abs(want)):
-        raise ValueError(f"{what}: pole placement failed: asked {want.tolist()}, "
-                         f"got {got.tolist()}")
-    return L
-
-
 class ArmCoordinateMaps(LeafSystem):
     """The nonlinear maps around the arm's observer (§3.4.1), one system.
 
@@ -477,7 +459,7 @@ def add_arm_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, 
         if observer_poles is not None:
             from ..design import extended_model
             mod = extended_model(A, b, C, N_design)
-            L = _placed_gain(mod.A_e, mod.C_e, observer_poles, "PI-Observer")
+            L = luenberger_gain_place(mod.A_e, mod.C_e, observer_poles)
         elif observer_q is not None:
             L = pi_observer_gain(A, C, N_design, observer_q).L
         else:
@@ -487,7 +469,7 @@ def add_arm_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, 
     else:
         if observer_poles is None:
             raise ValueError("observer='luenberger' needs observer_poles (4 poles)")
-        L = _placed_gain(A, C, observer_poles, "Luenberger observer")
+        L = luenberger_gain_place(A, C, observer_poles)
         obs = builder.AddSystem(obs_mod.LuenbergerObserver(A, b, C, L, name=f"{name}_observer"))
         d_port = builder.AddNamedSystem(f"{name}_no_disturbance_estimate",
                                         ConstantVectorSource(np.zeros(1))).get_output_port(0)

@@ -30,6 +30,7 @@ from pydrake.symbolic import (Expression, Jacobian, MakeVectorContinuousVariable
 
 from .._validation import as_vector, reject_unknown
 from ..errors import DimensionError, SingularDecouplingError
+from ..design.riccati import characteristic_polynomial
 
 __all__ = ["RelativeDegreeError", "FeedbackLinearization", "exact_feedback_linearization",
            "exact_feedback_linearization_from_system", "symbolic_dynamics", "integrator_chain",
@@ -437,10 +438,7 @@ def chain_feedback_gain(poles: Sequence[complex]) -> np.ndarray:
     p = np.asarray(poles, dtype=complex).reshape(-1)
     if p.size == 0 or not np.all(np.isfinite(p)):
         raise ValueError(f"poles must be a non-empty finite sequence, got {poles!r}")
-    coeffs = np.poly(p)
-    if np.max(np.abs(coeffs.imag)) > 1e-9 * max(1.0, np.max(np.abs(coeffs.real))):
-        raise ValueError(f"complex poles must come in conjugate pairs, got {poles!r}")
-    return coeffs.real[1:][::-1].reshape(1, -1).copy()
+    return characteristic_polynomial(p)[1:][::-1].reshape(1, -1).copy()
 
 
 def chain_observer_gain(poles: Sequence[complex]) -> np.ndarray:
