@@ -700,6 +700,14 @@ def HydraulicCylinder_(T):
         # dynamics --------------------------------------------------------------------------
         def _xdot(self, x, u):
             """``x'`` in SI units (4.1): ``f + g u`` with the branch of ``sgn u``, plus ``f_d / m``."""
+            if isinstance(u, float):
+                # A float u selects its branch here: one set of flow gains, volumes and
+                # bulk moduli per call (the generic path below evaluates both branches).
+                f, g = cylinder_vector_fields(x, self._p, 1 if u >= 0.0 else -1,
+                                              added_mass=self._added_mass, clamp_pressure=True)
+                fd = disturbance_force(x, self._p, self._friction, self._passive, self._stops)
+                m = moving_mass(x[0], self._p, self._added_mass)
+                return [f[0], f[1] + fd / m, f[2] + g[2] * u, f[3] + g[3] * u]
             f, _ = cylinder_vector_fields(x, self._p, 1, added_mass=self._added_mass, clamp_pressure=True)
             qa, qb = valve_flows(x[2], x[3], u, self._p)
             va, vb = chamber_volumes(x[0], self._p)
