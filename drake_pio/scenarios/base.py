@@ -129,15 +129,27 @@ def registered_kinds() -> list[str]:
 
 
 def diagrams_dir() -> Path:
-    """The scenario folder: ``$DRAKE_PIO_DIAGRAMS``, else ``./diagrams``, else the repository's."""
+    """The scenario folder: ``$DRAKE_PIO_DIAGRAMS`` if set, else the files shipped with the package.
+
+    The scenario files live in the repository's top-level ``diagrams/`` folder; the build maps
+    that folder into the package as ``drake_pio.diagrams`` (package data, see ``pyproject.toml``),
+    so an editable install reads the repository's folder and a wheel its own copy, from any
+    working directory.
+    """
     env = os.environ.get("DRAKE_PIO_DIAGRAMS")
-    candidates = ([Path(env)] if env else []) + [Path.cwd() / "diagrams",
-                                                  Path(__file__).resolve().parents[2] / "diagrams"]
+    if env:
+        if not Path(env).is_dir():
+            raise FileNotFoundError(f"DRAKE_PIO_DIAGRAMS={env!r} is not a folder")
+        return Path(env)
+    package = Path(__file__).resolve().parents[1]
+    candidates = (package / "diagrams",          # an installed wheel: the package data
+                  package.parent / "diagrams")   # a source checkout or an editable install
     for c in candidates:
         if c.is_dir():
             return c
-    raise FileNotFoundError(f"no diagrams/ folder found (looked in {', '.join(map(str, candidates))}); "
-                            f"set DRAKE_PIO_DIAGRAMS or run from the repository")
+    raise FileNotFoundError(f"the scenario files are missing from this installation (looked in "
+                            f"{', '.join(map(str, candidates))}); reinstall drake_pio or set "
+                            f"DRAKE_PIO_DIAGRAMS to a folder of scenario files")
 
 
 def resolve_scenario_path(name_or_path) -> Path:
