@@ -44,7 +44,7 @@ _LAZY = {
     "SpringChain": "drake_pio.systems.spring_chain",
     "HydraulicCylinder": "drake_pio.systems.hydraulic",
     "HydraulicCylinderParameters": "drake_pio.systems.hydraulic",
-    "VirtualPositionSensor": "drake_pio.systems.virtual_sensor",
+    "VirtualPositionSensor": "drake_pio.systems.hydraulic",
     # diagrams, simulation, sweeps
     "make_beam_comparison_diagram": "drake_pio.builders.beam",
     "SimulatorSettings": "drake_pio.simulation",

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from drake_pio.scenarios.base import format_table, load_scenario, resolve_scenario_path
 from drake_pio.scenarios.virtual_sensor import run_virtual_sensor, virtual_sensor_claims
-from drake_pio.systems.virtual_sensor import compare_with_printed, design_virtual_sensor
+from drake_pio.systems.hydraulic import compare_with_printed, design_virtual_sensor
 
 STEMS = ("virtual_sensor", "virtual_sensor_noisy", "virtual_sensor_noisy_persistent")
 

@@ -364,7 +364,7 @@ def test_claims_measurement_on_synthetic_trajectories():
 
 
 def test_laminar_patch_is_continuous_with_finite_slope():
-    from drake_pio.systems.hydraulic import LAMINAR_PRESSURE as d, _signed_root
+    from drake_pio.systems.hydraulic.model import LAMINAR_PRESSURE as d, _signed_root
     for side in (1.0, -1.0):
         a, b = _signed_root(side * d * (1 - 1e-9)), _signed_root(side * d * (1 + 1e-9))
         assert a == pytest.approx(b, rel=1e-8), "continuous at the seam"

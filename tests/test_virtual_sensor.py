@@ -9,11 +9,11 @@ import scipy.signal
 from drake_pio.errors import DimensionError
 from drake_pio.systems.hydraulic import (HydraulicCylinderParameters, bulk_modulus, chamber_volumes,
                                          moving_mass, valve_flows, valve_opening)
-from drake_pio.systems.virtual_sensor import (PRINTED_4_10, ResetRules, SimplifiedCylinderParameters,
-                                              ValveFlowModel, VirtualPositionSensor, VirtualSensorDesign,
-                                              compare_with_printed, deadbeat_flow_map_areas,
-                                              design_virtual_sensor, simplified_cylinder_model,
-                                              simplified_parameters)
+from drake_pio.systems.hydraulic import (PRINTED_4_10, ResetRules, SimplifiedCylinderParameters,
+                                         ValveFlowModel, VirtualPositionSensor, VirtualSensorDesign,
+                                         compare_with_printed, deadbeat_flow_map_areas,
+                                         design_virtual_sensor, simplified_cylinder_model,
+                                         simplified_parameters)
 
 CYL = HydraulicCylinderParameters()
 P0, PT = CYL.supply_pressure, CYL.tank_pressure

@@ -10,8 +10,8 @@ Table 4.1, friction, end stops), simulated side by side in one diagram:
 Each loop is a PLC at ``T = 10 ms``: ``u(k) = sat(K_p (r(k) - x_fb(k)), ±1)`` held over the
 period, through the dead-zone inverse (:class:`~drake_pio.systems.hydraulic.ValveInverse`) to
 the valve voltage and the valve (:class:`~drake_pio.systems.hydraulic.ProportionalValve`).  The
-virtual sensor (:class:`~drake_pio.systems.virtual_sensor.VirtualPositionSensor`) gets the
-measured pressures and the flows of :class:`~drake_pio.systems.virtual_sensor.ValveFlowModel`
+virtual sensor (:class:`~drake_pio.systems.hydraulic.VirtualPositionSensor`) gets the
+measured pressures and the flows of :class:`~drake_pio.systems.hydraulic.ValveFlowModel`
 (the full model's valve law at the measured pressures and the commanded voltage — the valve's
 lookup tables, Figs. 4.5–4.6, are not available).  Because Drake updates all discrete systems
 of one sample together, the virtual loop's controller reads the sensor's estimate of the
@@ -41,8 +41,8 @@ from ..simulation import SimulatorSettings, add_logger, add_measurement_noise, l
 from ..systems.hydraulic import (EndStopParameters, FrictionParameters, HydraulicCylinder,
                                  HydraulicCylinderParameters, PassiveCylinderParameters,
                                  ProportionalValve, ValveInverse, rest_state)
-from ..systems.virtual_sensor import (ResetRules, ValveFlowModel, VirtualPositionSensor,
-                                      VirtualSensorDesign, compare_with_printed, design_virtual_sensor)
+from ..systems.hydraulic import (ResetRules, ValveFlowModel, VirtualPositionSensor,
+                                 VirtualSensorDesign, compare_with_printed, design_virtual_sensor)
 from .base import ScenarioResult, register_scenario, rms, save_arrays
 
 

@@ -1,0 +1,47 @@
+"""The hydraulic differential cylinder of thesis Chapter 4 and its PI-Observer virtual position sensor.
+
+* :mod:`.model` — parameters (Table 4.1), the model (4.1) on every scalar type, the valve law;
+* :mod:`.plant` — :class:`HydraulicCylinder`, :class:`ProportionalValve`, :class:`ValveInverse`;
+* :mod:`.feedback` — the linearizing feedback (4.2)–(4.3): :class:`HydraulicLinearizingFeedback`,
+  :func:`cylinder_feedback_linearizations`;
+* :mod:`.simplified` — the simplified model (4.8), the observer design (4.9)–(4.10), the printed
+  (4.10) and its comparison;
+* :mod:`.virtual_sensor` — the reset rules of §4.2.2, :class:`VirtualPositionSensor`,
+  :class:`ValveFlowModel`.
+
+Every public name of the five modules is importable from here.
+"""
+
+from .feedback import PRESSURE_MARGIN, HydraulicLinearizingFeedback, cylinder_feedback_linearizations
+from .model import (LAMINAR_PRESSURE, LN10, NUM_STATES, PRESSURE_STATE_SCALE, ROOTS, EndStopParameters,
+                    FrictionParameters, HydraulicCylinderParameters, PassiveCylinderParameters, bulk_modulus,
+                    chamber_volumes, cylinder_vector_fields, disturbance_force, hydraulic_symbolic, moving_mass,
+                    rest_state, steady_motion, thesis_lie_derivatives, validate_cylinder_state, valve_flow_gains,
+                    valve_flows, valve_opening, valve_voltage_for_opening)
+from .plant import (HydraulicCylinder, HydraulicCylinder_, ProportionalValve, ProportionalValve_, ValveInverse,
+                    ValveInverse_)
+from .simplified import (NUM_OBSERVER_STATES, PASCAL_PER_BAR, PRINTED_4_10, SimplifiedCylinderParameters,
+                         VirtualSensorDesign, VirtualSensorObserver, compare_with_printed,
+                         deadbeat_flow_map_areas, design_virtual_sensor, simplified_cylinder_model,
+                         simplified_parameters)
+from .virtual_sensor import ResetRules, ValveFlowModel, VirtualPositionSensor
+
+__all__ = [
+    # model
+    "NUM_STATES", "LN10", "PRESSURE_STATE_SCALE", "HydraulicCylinderParameters", "FrictionParameters",
+    "PassiveCylinderParameters", "EndStopParameters", "chamber_volumes", "moving_mass", "bulk_modulus",
+    "LAMINAR_PRESSURE", "ROOTS", "valve_flow_gains", "valve_flows", "cylinder_vector_fields",
+    "disturbance_force", "valve_opening", "valve_voltage_for_opening", "steady_motion",
+    "thesis_lie_derivatives", "hydraulic_symbolic", "validate_cylinder_state", "rest_state",
+    # plant
+    "HydraulicCylinder_", "HydraulicCylinder", "ProportionalValve_", "ProportionalValve", "ValveInverse_",
+    "ValveInverse",
+    # feedback
+    "cylinder_feedback_linearizations", "PRESSURE_MARGIN", "HydraulicLinearizingFeedback",
+    # simplified
+    "NUM_OBSERVER_STATES", "PASCAL_PER_BAR", "SimplifiedCylinderParameters", "simplified_parameters",
+    "simplified_cylinder_model", "VirtualSensorDesign", "VirtualSensorObserver", "design_virtual_sensor",
+    "PRINTED_4_10", "deadbeat_flow_map_areas", "compare_with_printed",
+    # virtual sensor
+    "ResetRules", "VirtualPositionSensor", "ValveFlowModel",
+]

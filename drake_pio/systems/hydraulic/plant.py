@@ -1,0 +1,297 @@
+r"""The Drake systems of the hydraulic differential cylinder (4.1) and its proportional valve (thesis §4.1).
+
+:class:`HydraulicCylinder_` (the plant), :class:`ProportionalValve_` (dead zone, square law,
+saturation) and :class:`ValveInverse_` (a controller's opening to the valve voltage).  The
+model they evaluate, its parameters (Table 4.1) and the decisions behind it are in
+:mod:`drake_pio.systems.hydraulic.model`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from ..._validation import as_real
+from ...errors import NonFiniteError
+from .model import (NUM_STATES, PRESSURE_STATE_SCALE, _STATE_SCALE, EndStopParameters,
+                    HydraulicCylinderParameters, _max0, bulk_modulus,
+                    chamber_volumes, cylinder_vector_fields, disturbance_force, moving_mass,
+                    validate_cylinder_state, valve_flows, valve_opening, valve_voltage_for_opening)
+
+@TemplateSystem.define("HydraulicCylinder_")
+def HydraulicCylinder_(T):
+    """Template over float, AutoDiffXd and Expression; use :data:`HydraulicCylinder` for float."""
+
+    class Impl(LeafSystem_[T]):
+        r"""The full nonlinear differential cylinder (4.1) with friction, ``f_syn`` and end stops.
+
+        .. pydrake_system::
+
+            name: HydraulicCylinder
+            input_ports:
+            - valve_opening
+            output_ports:
+            - state
+            - measured_output
+            - valve_flows
+            - disturbance_force
+
+        The context's continuous state is ``[x1, x2, p_A/1e6, p_B/1e6]`` (pressures in MPa, see
+        :data:`PRESSURE_STATE_SCALE`); use :meth:`set_initial_state` / :meth:`get_state` (SI).
+        ``valve_opening`` is ``u = x_v,effect / x_v,max`` (``[-1, 1]``; not clipped here — the
+        :class:`ProportionalValve_` saturates); ``state`` ``[x1, x2, x3, x4]`` (m, m/s, Pa, Pa);
+        ``measured_output`` ``[x1, x3, x4]``; ``valve_flows`` ``[Q_A u, Q_B u]`` (m³/s, into the
+        chambers; direct feedthrough of ``u``); ``disturbance_force`` ``f_d`` (N), for logging.
+
+        Parameters
+        ----------
+        parameters : HydraulicCylinderParameters, optional
+            Table 4.1 (default).
+        friction : FrictionParameters or None
+            Friction (default: none).
+        passive_cylinder : PassiveCylinderParameters or None
+            The opposing passive cylinder ``f_syn`` (default: none).
+        end_stops : EndStopParameters or None
+            End stops (default: ``EndStopParameters()``; ``None`` removes them, for the derivation).
+        added_mass : float
+            Mass uncertainty ``Δm`` carried by the real cart, kg (Table 4.2: 0 or 150).
+
+        Raises
+        ------
+        ValueError
+            Non-finite or out-of-range parameters (at construction); out-of-stroke position or
+            negative pressure in :meth:`set_initial_state`.
+        NonFiniteError
+            (float) when the state or the input is NaN/inf during a simulation, naming t and x.
+        """
+
+        def _construct(self, parameters=None, friction=None, passive_cylinder=None,
+                       end_stops=EndStopParameters(), added_mass=0.0, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._p = (parameters if parameters is not None else HydraulicCylinderParameters()).validate()
+            self._friction = friction.validate() if friction is not None else None
+            self._passive = passive_cylinder.validate() if passive_cylinder is not None else None
+            self._stops = end_stops.validate() if end_stops is not None else None
+            self._added_mass = as_real("HydraulicCylinder added_mass", added_mass, low=-self._p.basic_mass,
+                                       low_open=True)
+            self._u = self.DeclareVectorInputPort("valve_opening", 1)
+            self.DeclareContinuousState(1, 1, 2)          # q = x1, v = x2, z = [p_A, p_B]
+            xc = {self.xc_ticket()}
+            self._state = self.DeclareVectorOutputPort("state", NUM_STATES, self._calc_state,
+                                                       prerequisites_of_calc=xc)
+            self._measured = self.DeclareVectorOutputPort("measured_output", 3, self._calc_measured,
+                                                          prerequisites_of_calc=xc)
+            self._flows = self.DeclareVectorOutputPort("valve_flows", 2, self._calc_flows)
+            self._force = self.DeclareVectorOutputPort("disturbance_force", 1, self._calc_force,
+                                                       prerequisites_of_calc=xc)
+            self.set_name("hydraulic_cylinder")
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._p, other._friction, other._passive, other._stops,
+                            other._added_mass, converter=converter)
+
+        # read-only views ------------------------------------------------------------------
+        @property
+        def parameters(self) -> HydraulicCylinderParameters:
+            return self._p
+
+        @property
+        def friction(self):
+            return self._friction
+
+        @property
+        def passive_cylinder(self):
+            return self._passive
+
+        @property
+        def end_stops(self):
+            return self._stops
+
+        @property
+        def added_mass(self) -> float:
+            return self._added_mass
+
+        def get_valve_opening_input_port(self):
+            return self._u
+
+        def get_state_output_port(self):
+            return self._state
+
+        def get_measured_output_port(self):
+            return self._measured
+
+        def get_valve_flows_output_port(self):
+            return self._flows
+
+        def get_disturbance_force_output_port(self):
+            return self._force
+
+        def set_initial_state(self, context, x0):
+            """Set ``x(0)`` (SI units) in this plant's or the root context after checking it
+            (:func:`validate_cylinder_state`)."""
+            x0 = validate_cylinder_state(x0, self._p, f"{self.get_name()} initial state")
+            self.GetMyMutableContextFromRoot(context).SetContinuousState(x0 / _STATE_SCALE)
+
+        def get_state(self, context) -> np.ndarray:
+            """The state in SI units ``[m, m/s, Pa, Pa]`` from this plant's (or the root) context."""
+            return self.GetMyContextFromRoot(context).get_continuous_state_vector().CopyToVector() * _STATE_SCALE
+
+        def _x(self, context):
+            x = context.get_continuous_state_vector().CopyToVector()
+            if T is float:
+                return x * _STATE_SCALE
+            return np.array([x[0], x[1], x[2] * PRESSURE_STATE_SCALE, x[3] * PRESSURE_STATE_SCALE])
+
+        # dynamics --------------------------------------------------------------------------
+        def _xdot(self, x, u):
+            """``x'`` in SI units (4.1): ``f + g u`` with the branch of ``sgn u``, plus ``f_d / m``."""
+            if isinstance(u, float):
+                # A float u selects its branch here: one set of flow gains, volumes and
+                # bulk moduli per call (the generic path below evaluates both branches).
+                f, g = cylinder_vector_fields(x, self._p, 1 if u >= 0.0 else -1,
+                                              added_mass=self._added_mass, clamp_pressure=True)
+                fd = disturbance_force(x, self._p, self._friction, self._passive, self._stops)
+                m = moving_mass(x[0], self._p, self._added_mass)
+                return [f[0], f[1] + fd / m, f[2] + g[2] * u, f[3] + g[3] * u]
+            f, _ = cylinder_vector_fields(x, self._p, 1, added_mass=self._added_mass, clamp_pressure=True)
+            qa, qb = valve_flows(x[2], x[3], u, self._p)
+            va, vb = chamber_volumes(x[0], self._p)
+            m = moving_mass(x[0], self._p, self._added_mass)
+            fd = disturbance_force(x, self._p, self._friction, self._passive, self._stops)
+            ea = bulk_modulus(_max0(x[2]), self._p)
+            eb = bulk_modulus(_max0(x[3]), self._p)
+            return [f[0], f[1] + fd / m, f[2] + ea / va * qa, f[3] + eb / vb * qb]
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            x = self._x(context)
+            u = self._u.Eval(context)[0]
+            if T is float:
+                x, u = x.tolist(), float(u)        # python floats: the fast path of the model functions
+                if not (all(map(math.isfinite, x)) and math.isfinite(u)):
+                    raise NonFiniteError(f"{self.get_name()}: non-finite state or input at t = "
+                                         f"{context.get_time():.6g} s: x = {x}, u = {u}")
+            xdot = self._xdot(x, u)
+            if T is float and not all(map(math.isfinite, xdot)):
+                raise NonFiniteError(f"{self.get_name()}: non-finite derivative at t = "
+                                     f"{context.get_time():.6g} s: x = {x}, u = {u}, xdot = {xdot}")
+            derivatives.get_mutable_vector().SetFromVector(
+                np.array([xdot[0], xdot[1], xdot[2] / PRESSURE_STATE_SCALE, xdot[3] / PRESSURE_STATE_SCALE]))
+
+
+        def _calc_state(self, context, output):
+            output.SetFromVector(self._x(context))
+
+        def _calc_measured(self, context, output):
+            x = self._x(context)
+            output.SetFromVector(np.array([x[0], x[2], x[3]]))
+
+        def _calc_flows(self, context, output):
+            x = self._x(context)
+            qa, qb = valve_flows(x[2], x[3], self._u.Eval(context)[0], self._p)
+            output.SetFromVector(np.array([qa, qb]))
+
+        def _calc_force(self, context, output):
+            x = self._x(context)
+            output.SetFromVector(np.array([disturbance_force(x, self._p, self._friction, self._passive,
+                                                             self._stops)]))
+
+    return Impl
+
+
+HydraulicCylinder = HydraulicCylinder_[None]
+"""The float instantiation of :func:`HydraulicCylinder_`."""
+
+
+@TemplateSystem.define("ProportionalValve_")
+def ProportionalValve_(T):
+    """Template of the valve's static map; use :data:`ProportionalValve` for float."""
+
+    class Impl(LeafSystem_[T]):
+        r"""The proportional valve: voltage -> opening, dead zone, square law, saturation (below (4.1)).
+
+        .. pydrake_system::
+
+            name: ProportionalValve
+            input_ports:
+            - valve_voltage
+            output_ports:
+            - valve_opening
+
+        ``valve_opening = valve_opening(valve_voltage)`` (:func:`valve_opening`), direct
+        feedthrough, no state (perfect electrodynamics, as the thesis assumes).
+        """
+
+        def _construct(self, parameters=None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._p = (parameters if parameters is not None else HydraulicCylinderParameters()).validate()
+            self._uv = self.DeclareVectorInputPort("valve_voltage", 1)
+            self._out = self.DeclareVectorOutputPort("valve_opening", 1, self._calc)
+            self.set_name("proportional_valve")
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._p, converter=converter)
+
+        def get_valve_voltage_input_port(self):
+            return self._uv
+
+        def get_valve_opening_output_port(self):
+            return self._out
+
+        def _calc(self, context, output):
+            output.SetFromVector(np.array([valve_opening(self._uv.Eval(context)[0], self._p)]))
+
+    return Impl
+
+
+ProportionalValve = ProportionalValve_[None]
+
+
+@TemplateSystem.define("ValveInverse_")
+def ValveInverse_(T):
+    """Template of the dead-zone inverse; use :data:`ValveInverse` for float."""
+
+    class Impl(LeafSystem_[T]):
+        r"""The dead-zone inverse of the valve: commanded opening ``u`` -> voltage ``u_v``.
+
+        .. pydrake_system::
+
+            name: ValveInverse
+            input_ports:
+            - valve_opening_command
+            output_ports:
+            - valve_voltage
+
+        ``valve_voltage = valve_voltage_for_opening(u)`` (:func:`valve_voltage_for_opening`),
+        direct feedthrough; ``ProportionalValve ∘ ValveInverse = clip(u, -1, 1)``.
+        """
+
+        def _construct(self, parameters=None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._p = (parameters if parameters is not None else HydraulicCylinderParameters()).validate()
+            self._u = self.DeclareVectorInputPort("valve_opening_command", 1)
+            self._out = self.DeclareVectorOutputPort("valve_voltage", 1, self._calc)
+            self.set_name("valve_inverse")
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._p, converter=converter)
+
+        def get_valve_opening_command_input_port(self):
+            return self._u
+
+        def get_valve_voltage_output_port(self):
+            return self._out
+
+        def _calc(self, context, output):
+            u = self._u.Eval(context)[0]
+            if T is float and not np.isfinite(u):
+                raise NonFiniteError(f"{self.get_name()}: non-finite opening command u = {u} at t = "
+                                     f"{context.get_time():.6g} s")
+            output.SetFromVector(np.array([valve_voltage_for_opening(u, self._p)]))
+
+    return Impl
+
+
+ValveInverse = ValveInverse_[None]
