@@ -19,6 +19,9 @@ Choices (the thesis is silent):
 * The Luenberger poles are ``-ω_o`` (triple), ``ω_o`` the geometric mean of the PI-Observer's
   pole magnitudes at the same ``q`` — the same bandwidth, no disturbance state.
 
+:func:`make_hydraulic_diagram` wires one closed loop of a Table 4.2 case
+(:class:`HydraulicLoopConfig`: plant, noise, reference, one controller at one gain) into a Diagram.
+
 B1's generic :func:`~drake_pio.builders.efl.add_efl_controller` is not used: the cylinder's
 ``g(x)`` depends on ``sgn u`` (two linearizations) and the valve saturates, which the generic
 builder does not model; the parts (derivation, compiled evaluation, chain gains) are B1's.
@@ -26,7 +29,8 @@ builder does not model; the parts (derivation, compiled evaluation, chain gains)
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
@@ -35,14 +39,17 @@ from pydrake.systems.primitives import MatrixGain, Multiplexer, Saturation
 from .._validation import as_real, as_vector, reject_unknown
 from ..design import pi_observer_gain
 from ..efl.derivation import chain_feedback_gain, chain_observer_gain, integrator_chain
-from ..simulation import add_measurement_noise
-from ..systems.hydraulic import (EndStopParameters, HydraulicCylinder, HydraulicCylinderParameters,
-                                 HydraulicLinearizingFeedback, ProportionalValve, ValveInverse,
+from ..signals import add_piecewise_constant
+from ..simulation import SimulatorSettings, add_logger, add_measurement_noise
+from ..systems.hydraulic import (EndStopParameters, FrictionParameters, HydraulicCylinder,
+                                 HydraulicCylinderParameters, HydraulicLinearizingFeedback,
+                                 PassiveCylinderParameters, ProportionalValve, ValveInverse,
                                  cylinder_feedback_linearizations)
+from .base import BuiltDiagram
 
 __all__ = ["HydraulicPlantParts", "HydraulicControllerParts", "CONTROLLERS", "add_hydraulic_plant",
            "measurement_noise_std", "add_p_controller", "add_hydraulic_efl_controller",
-           "chain_observer_design"]
+           "chain_observer_design", "TABLE_4_2", "HydraulicLoopConfig", "make_hydraulic_diagram"]
 
 CONTROLLERS = ("p", "efl_lue", "efl_pio")
 EXTRA_CONTROLLERS = ("p_voltage",)
@@ -265,3 +272,145 @@ def add_hydraulic_efl_controller(builder: DiagramBuilder, measured_output, refer
         control=u, valve_voltage=_valve_inverse(builder, u, p, name), linearized_input=v,
         applied_linearized_input=fb.get_applied_linearized_input_output_port(), chain_estimate=zeta,
         disturbance_estimate=d_hat, observer=obs, feedback=fb, state_feedback_gain=K, observer_gain=L)
+
+
+# --------------------------------------------------------------------------------------------
+# One closed loop of Table 4.2 as a diagram
+# --------------------------------------------------------------------------------------------
+
+TABLE_4_2 = {  # case: (Δm kg, f_syn acting, measurement error level)
+    1: (0.0, False, 0.0), 2: (150.0, False, 0.0),
+    3: (0.0, True, 0.0), 4: (150.0, True, 0.0),
+    5: (0.0, True, 0.02), 6: (150.0, True, 0.02),
+    7: (0.0, True, 0.05), 8: (150.0, True, 0.05),
+}
+
+
+@dataclass
+class HydraulicLoopConfig:
+    """One position loop of the cylinder (§4.1.5): the plant of a Table 4.2 case and one controller.
+
+    ``controller`` and ``gain`` select the loop (``K_p`` in 1/m for ``"p"``, V/m for
+    ``"p_voltage"``, the triple pole ``λ`` in 1/s for ``"efl_lue"`` / ``"efl_pio"``); a case
+    that runs gain families replaces them per loop (docs/decisions/hydraulic-loops.md).
+    """
+
+    case: int = 1                              # Table 4.2 row (1..8), for labels
+    added_mass: float = 0.0                    # Δm, kg (0 or 150)
+    passive_cylinder_acting: bool = False      # f_syn != 0
+    noise_level: float = 0.0                   # "about ±level" of full scale (0, 0.02, 0.05)
+    noise_period: float = 1e-3                 # s, hold period of the noise samples
+    noise_weights: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0])  # per channel [x1, p_A, p_B]
+    controller: str = "efl_pio"                # one of CONTROLLERS + EXTRA_CONTROLLERS
+    gain: float = 4.0                          # K_p (1/m; p_voltage: V/m) or λ (1/s)
+    observer_q: float = 1e10                   # PI-Observer q (2.21): poles ≈ 17.8 rad/s; Lue the same
+    initial_position: float = 0.1              # m, at rest
+    reference_times: list[float] = field(default_factory=lambda: [0.0, 0.5, 4.0])   # s
+    reference_values: list[float] = field(default_factory=lambda: [0.1, 0.2, 0.15])  # m
+    log_period: float = 5e-3                   # s
+    parameters: HydraulicCylinderParameters = field(default_factory=HydraulicCylinderParameters)
+    friction: FrictionParameters = field(default_factory=FrictionParameters)
+    passive_cylinder: PassiveCylinderParameters = field(default_factory=PassiveCylinderParameters)
+    end_stops: EndStopParameters = field(default_factory=EndStopParameters)
+    simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
+        duration=8.0, integrator="runge_kutta3", accuracy=1e-5, max_step=1e-3, fixed_step=True, seed=1,
+        wall_clock_limit=180.0))
+
+    @classmethod
+    def of_table(cls, case: int, **overrides):
+        """The configuration of Table 4.2's row ``case`` (1..8)."""
+        if case not in TABLE_4_2:
+            raise ValueError(f"Table 4.2 has cases 1..8, got {case!r}")
+        dm_, fsyn, level = TABLE_4_2[case]
+        return dataclasses.replace(cls(case=case, added_mass=dm_, passive_cylinder_acting=fsyn,
+                                       noise_level=level), **overrides)
+
+    def validate(self):
+        name = type(self).__name__
+        if self.controller not in CONTROLLERS + EXTRA_CONTROLLERS:
+            raise ValueError(f"controller must be one of {CONTROLLERS + EXTRA_CONTROLLERS}, got {self.controller!r}")
+        if len(self.reference_times) != len(self.reference_values) or not self.reference_times:
+            raise ValueError(f"{name}: reference_times and reference_values must have the same, "
+                             f"non-zero length, got {len(self.reference_times)} and {len(self.reference_values)}")
+        for r in self.reference_values:
+            if not 0.0 <= r <= self.parameters.stroke:
+                raise ValueError(f"{name}.reference_values: {r!r} m is outside the stroke "
+                                 f"[0, {self.parameters.stroke:g}] m")
+        if len(self.noise_weights) != 3 or any(not (w >= 0.0) for w in self.noise_weights):
+            raise ValueError(f"{name}.noise_weights must be 3 factors >= 0 ([x1, p_A, p_B]), "
+                             f"got {self.noise_weights!r}")
+        self.parameters.validate()
+        return self
+
+
+def _to_plain(config: HydraulicLoopConfig) -> dict:
+    return dataclasses.asdict(config)
+
+
+def _from_plain(d: dict, cls: type = HydraulicLoopConfig):
+    """Inverse of :func:`_to_plain` for ``cls`` (a :class:`HydraulicLoopConfig` or a subclass)."""
+    d = dict(d)
+    d["parameters"] = HydraulicCylinderParameters(**d["parameters"])
+    d["friction"] = FrictionParameters(**d["friction"])
+    d["passive_cylinder"] = PassiveCylinderParameters(**d["passive_cylinder"])
+    d["end_stops"] = EndStopParameters(**d["end_stops"])
+    d["simulator"] = SimulatorSettings(**d["simulator"])
+    return cls(**d)
+
+
+def make_hydraulic_diagram(config: HydraulicLoopConfig, *, efl_branches=None) -> BuiltDiagram:
+    """One closed loop of ``config``: its ``controller`` at its ``gain`` on the case's plant.
+
+    Parameters
+    ----------
+    config : HydraulicLoopConfig
+    efl_branches : optional
+        Pre-computed :func:`~drake_pio.systems.hydraulic.cylinder_feedback_linearizations` of
+        ``config.parameters`` (derived when omitted; EFL controllers only).
+
+    Returns
+    -------
+    BuiltDiagram
+        ``loggers``: ``"state"``, ``"u"`` (valve opening), ``"reference"``, ``"measured"`` and,
+        with EFL-PIO, ``"d_hat"``; ``parts``: ``"plant"``, ``"valve"`` and, with an EFL
+        controller, ``"observer"`` and ``"feedback"``.
+
+    Raises
+    ------
+    TypeError, ValueError
+        Bad configuration (before anything is built).
+    """
+    if not isinstance(config, HydraulicLoopConfig):
+        raise TypeError(f"make_hydraulic_diagram: config must be a HydraulicLoopConfig, "
+                        f"got {type(config).__name__}")
+    c = config.validate()
+    controller, gain = c.controller, c.gain
+    p = c.parameters
+    b = DiagramBuilder()
+    parts = add_hydraulic_plant(
+        b, p, friction=c.friction, passive_cylinder=c.passive_cylinder if c.passive_cylinder_acting else None,
+        end_stops=c.end_stops, added_mass=c.added_mass,
+        noise_std=measurement_noise_std(c.noise_level, p) * np.asarray(c.noise_weights, dtype=float),
+        noise_period=c.noise_period)
+    ref = add_piecewise_constant(b, c.reference_times, c.reference_values, name="position_reference")
+    if controller in ("p", "p_voltage"):
+        ctrl = add_p_controller(b, parts.measured_output, ref, gain, p, invert_valve=controller == "p",
+                                name="p_controller" if controller == "p" else "p_voltage_controller")
+    else:
+        ctrl = add_hydraulic_efl_controller(
+            b, parts.measured_output, ref, p, controller_pole=gain,
+            observer="pio" if controller == "efl_pio" else "luenberger", observer_q=c.observer_q,
+            initial_position=c.initial_position, efl_branches=efl_branches, name=controller)
+    b.Connect(ctrl.valve_voltage, parts.valve_voltage)
+    period = c.log_period
+    loggers = {"state": add_logger(b, parts.state, "log_state", period),
+               "u": add_logger(b, parts.valve_opening, "log_u", period),
+               "reference": add_logger(b, ref, "log_reference", period),
+               "measured": add_logger(b, parts.measured_output, "log_measured", period)}
+    if ctrl.disturbance_estimate is not None:
+        loggers["d_hat"] = add_logger(b, ctrl.disturbance_estimate, "log_d_hat", period)
+    diagram = b.Build()
+    diagram.set_name(f"hydraulic_case_{c.case}_{controller}")
+    systems = {"plant": parts.plant, "valve": parts.valve}
+    systems.update({k: v for k, v in (("observer", ctrl.observer), ("feedback", ctrl.feedback)) if v is not None})
+    return BuiltDiagram(diagram=diagram, config=c, loggers=loggers, parts=systems)

@@ -50,140 +50,53 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder
 
-from ..builders.hydraulic import (CONTROLLERS, EXTRA_CONTROLLERS, add_hydraulic_efl_controller, add_hydraulic_plant,
-                                  add_p_controller, measurement_noise_std)
+from ..builders.hydraulic import (CONTROLLERS, EXTRA_CONTROLLERS, TABLE_4_2, HydraulicLoopConfig,  # noqa: F401
+                                  _from_plain, _to_plain, make_hydraulic_diagram)
 from ..design.criterion import performance_criterion
 from ..plotting import new_figure, save_figure
-from ..signals import add_piecewise_constant
-from ..simulation import SimulatorSettings, add_logger, log_arrays, run_simulation
-from ..systems.hydraulic import (EndStopParameters, FrictionParameters, HydraulicCylinderParameters,
-                                 PassiveCylinderParameters, disturbance_force, rest_state)
+from ..simulation import log_arrays, run_simulation
+from ..systems.hydraulic import disturbance_force, rest_state
 from .base import ScenarioResult, register_scenario, rms, save_arrays
 
-TABLE_4_2 = {  # case: (Δm kg, f_syn acting, measurement error level)
-    1: (0.0, False, 0.0), 2: (150.0, False, 0.0),
-    3: (0.0, True, 0.0), 4: (150.0, True, 0.0),
-    5: (0.0, True, 0.02), 6: (150.0, True, 0.02),
-    7: (0.0, True, 0.05), 8: (150.0, True, 0.05),
-}
 ROMAN = {1: "I", 2: "II", 3: "III", 4: "IV", 5: "V", 6: "VI", 7: "VII", 8: "VIII"}
 
 
 @dataclass
-class HydraulicCase:
-    """One case of Table 4.2: the three position controllers over their gain families."""
+class HydraulicCase(HydraulicLoopConfig):
+    """One case of Table 4.2: the three position controllers over their gain families.
+
+    The plant, noise, reference and observer fields are those of
+    :class:`~drake_pio.builders.hydraulic.HydraulicLoopConfig`; ``controller`` and ``gain`` are
+    replaced for each loop of the families (docs/decisions/hydraulic-loops.md).
+    """
 
     kind: str = "hydraulic_case"
     description: str = ""
-    case: int = 1                              # Table 4.2 row (1..8), for labels
-    added_mass: float = 0.0                    # Δm, kg (0 or 150)
-    passive_cylinder_acting: bool = False      # f_syn != 0
-    noise_level: float = 0.0                   # "about ±level" of full scale (0, 0.02, 0.05)
-    noise_period: float = 1e-3                 # s, hold period of the noise samples
-    noise_weights: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0])  # per channel [x1, p_A, p_B]
     controllers: list[str] = field(default_factory=lambda: list(CONTROLLERS))
     p_gains: list[float] = field(default_factory=lambda: [2.0, 4.0, 8.0, 16.0, 32.0])        # 1/m
     p_voltage_gains: list[float] = field(default_factory=lambda: [8.0, 16.0, 32.0, 64.0, 128.0])  # V/m
     efl_poles: list[float] = field(default_factory=lambda: [1.0, 2.0, 4.0, 6.0, 8.0])        # 1/s
-    observer_q: float = 1e10                   # PI-Observer q (2.21): poles ≈ 17.8 rad/s; Lue the same
-    initial_position: float = 0.1              # m, at rest
-    reference_times: list[float] = field(default_factory=lambda: [0.0, 0.5, 4.0])   # s
-    reference_values: list[float] = field(default_factory=lambda: [0.1, 0.2, 0.15])  # m
     window: float = 8.0                        # T of (3.32), s
-    log_period: float = 5e-3                   # s
-    parameters: HydraulicCylinderParameters = field(default_factory=HydraulicCylinderParameters)
-    friction: FrictionParameters = field(default_factory=FrictionParameters)
-    passive_cylinder: PassiveCylinderParameters = field(default_factory=PassiveCylinderParameters)
-    end_stops: EndStopParameters = field(default_factory=EndStopParameters)
-    simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
-        duration=8.0, integrator="runge_kutta3", accuracy=1e-5, max_step=1e-3, fixed_step=True, seed=1,
-        wall_clock_limit=180.0))
-
-    @staticmethod
-    def of_table(case: int, **overrides) -> "HydraulicCase":
-        """The configuration of Table 4.2's row ``case`` (1..8)."""
-        if case not in TABLE_4_2:
-            raise ValueError(f"Table 4.2 has cases 1..8, got {case!r}")
-        dm_, fsyn, level = TABLE_4_2[case]
-        return dataclasses.replace(HydraulicCase(case=case, added_mass=dm_, passive_cylinder_acting=fsyn,
-                                                 noise_level=level), **overrides)
 
     def validate(self) -> "HydraulicCase":
         unknown = [c for c in self.controllers if c not in CONTROLLERS + EXTRA_CONTROLLERS]
         if unknown:
             raise ValueError(f"HydraulicCase.controllers: unknown {unknown}; expected a subset of "
                              f"{CONTROLLERS + EXTRA_CONTROLLERS}")
-        if len(self.reference_times) != len(self.reference_values) or not self.reference_times:
-            raise ValueError("HydraulicCase: reference_times and reference_values must have the same, "
-                             f"non-zero length, got {len(self.reference_times)} and {len(self.reference_values)}")
-        for r in self.reference_values:
-            if not 0.0 <= r <= self.parameters.stroke:
-                raise ValueError(f"HydraulicCase.reference_values: {r!r} m is outside the stroke "
-                                 f"[0, {self.parameters.stroke:g}] m")
-        if len(self.noise_weights) != 3 or any(not (w >= 0.0) for w in self.noise_weights):
-            raise ValueError(f"HydraulicCase.noise_weights must be 3 factors >= 0 ([x1, p_A, p_B]), "
-                             f"got {self.noise_weights!r}")
+        super().validate()
         if self.window > self.simulator.duration:
             raise ValueError(f"HydraulicCase.window = {self.window:g} s exceeds simulator.duration = "
                              f"{self.simulator.duration:g} s")
-        self.parameters.validate()
         return self
-
-
-def _to_plain(config: HydraulicCase) -> dict:
-    return dataclasses.asdict(config)
-
-
-def _from_plain(d: dict) -> HydraulicCase:
-    d = dict(d)
-    d["parameters"] = HydraulicCylinderParameters(**d["parameters"])
-    d["friction"] = FrictionParameters(**d["friction"])
-    d["passive_cylinder"] = PassiveCylinderParameters(**d["passive_cylinder"])
-    d["end_stops"] = EndStopParameters(**d["end_stops"])
-    d["simulator"] = SimulatorSettings(**d["simulator"])
-    return HydraulicCase(**d)
-
-
-def build_hydraulic_loop(config: HydraulicCase, controller: str, gain: float, efl_branches=None):
-    """One closed loop of ``config`` with ``controller`` at ``gain``; returns ``(diagram, plant, loggers)``."""
-    c = config.validate()
-    if controller not in CONTROLLERS + EXTRA_CONTROLLERS:
-        raise ValueError(f"controller must be one of {CONTROLLERS + EXTRA_CONTROLLERS}, got {controller!r}")
-    p = c.parameters
-    b = DiagramBuilder()
-    parts = add_hydraulic_plant(
-        b, p, friction=c.friction, passive_cylinder=c.passive_cylinder if c.passive_cylinder_acting else None,
-        end_stops=c.end_stops, added_mass=c.added_mass,
-        noise_std=measurement_noise_std(c.noise_level, p) * np.asarray(c.noise_weights, dtype=float),
-        noise_period=c.noise_period)
-    ref = add_piecewise_constant(b, c.reference_times, c.reference_values, name="position_reference")
-    if controller in ("p", "p_voltage"):
-        ctrl = add_p_controller(b, parts.measured_output, ref, gain, p, invert_valve=controller == "p",
-                                name="p_controller" if controller == "p" else "p_voltage_controller")
-    else:
-        ctrl = add_hydraulic_efl_controller(
-            b, parts.measured_output, ref, p, controller_pole=gain,
-            observer="pio" if controller == "efl_pio" else "luenberger", observer_q=c.observer_q,
-            initial_position=c.initial_position, efl_branches=efl_branches, name=controller)
-    b.Connect(ctrl.valve_voltage, parts.valve_voltage)
-    period = c.log_period
-    loggers = {"state": add_logger(b, parts.state, "log_state", period),
-               "u": add_logger(b, parts.valve_opening, "log_u", period),
-               "reference": add_logger(b, ref, "log_reference", period),
-               "measured": add_logger(b, parts.measured_output, "log_measured", period)}
-    if ctrl.disturbance_estimate is not None:
-        loggers["d_hat"] = add_logger(b, ctrl.disturbance_estimate, "log_d_hat", period)
-    diagram = b.Build()
-    diagram.set_name(f"hydraulic_case_{c.case}_{controller}")
-    return diagram, parts.plant, loggers
 
 
 def simulate_hydraulic_loop(config: HydraulicCase, controller: str, gain: float, efl_branches=None):
     """Simulate one loop; returns a dict of arrays ``t, x, u, r, y_m`` (and ``d_hat``) and the P_K point."""
     c = config.validate()
-    diagram, plant, loggers = build_hydraulic_loop(c, controller, gain, efl_branches)
+    built = make_hydraulic_diagram(dataclasses.replace(c, controller=controller, gain=gain),
+                                   efl_branches=efl_branches)
+    diagram, plant, loggers = built.diagram, built.parts["plant"], built.loggers
     p = c.parameters
     f0 = 0.0
     if c.passive_cylinder_acting:
@@ -210,7 +123,7 @@ def hydraulic_loop_job(config: dict, controller: str, gain: float) -> dict:
     ``config`` is ``dataclasses.asdict(HydraulicCase)``.  Returns plain floats: ``input_energy``
     (∫u², s), ``error_energy`` (∫e², m²·s), ``final_error`` (m), ``max_abs_error_after_settle`` (m).
     """
-    c = _from_plain(config)
+    c = _from_plain(config, HydraulicCase)
     out = simulate_hydraulic_loop(c, controller, float(gain))
     t, e = out["t"], out["r"] - out["x"][:, 0]
     late = t >= c.window - 1.0
