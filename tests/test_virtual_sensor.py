@@ -285,6 +285,32 @@ def test_set_initial_estimate_and_outputs_in_si(sensor):
         sensor.set_initial_estimate(ctx, 0.0, state=[1.0, 2.0])
 
 
+def test_set_initial_estimate_on_the_root_context_writes_only_its_own_sensor():
+    from pydrake.systems.framework import DiagramBuilder
+    b = DiagramBuilder()
+    first = b.AddSystem(VirtualPositionSensor(initial_position=0.05, name="first"))
+    second = b.AddSystem(VirtualPositionSensor(initial_position=0.05, name="second"))
+    for s in (first, second):
+        for port in (s.get_measured_pressures_input_port(), s.get_valve_flows_input_port(),
+                     s.get_valve_command_input_port()):
+            b.ExportInput(port, f"{s.get_name()}_{port.get_name()}")
+    diagram = b.Build()
+    root = diagram.CreateDefaultContext()
+    default = first.observer_state(root)
+    second.set_initial_estimate(root, 0.3, state=[0.01, 2e6, 5e6], force=-50.0)
+    np.testing.assert_allclose(second.observer_state(root), [0.01, 20.0, 50.0, -50.0])
+    assert second.get_estimated_position_output_port().Eval(second.GetMyContextFromRoot(root))[0] == 0.3
+    np.testing.assert_array_equal(first.observer_state(root), default)
+    assert first.get_estimated_position_output_port().Eval(first.GetMyContextFromRoot(root))[0] == 0.05
+    # the sensor's own (sub)context is accepted too, and writes only that sensor
+    first.set_initial_estimate(first.GetMyMutableContextFromRoot(root), 0.2, force=10.0)
+    np.testing.assert_allclose(first.observer_state(root), [0.0, 0.0, 0.0, 10.0])
+    assert first.get_estimated_position_output_port().Eval(first.GetMyContextFromRoot(root))[0] == 0.2
+    np.testing.assert_allclose(second.observer_state(root), [0.01, 20.0, 50.0, -50.0])
+    with pytest.raises(ValueError, match="first: context must be this sensor's context or the root"):
+        first.set_initial_estimate(VirtualPositionSensor(name="other").CreateDefaultContext(), 0.1)
+
+
 # ------------------------------------------------------------------------------ bad inputs
 
 @pytest.mark.parametrize("kwargs, exc, match", [

@@ -278,9 +278,28 @@ class VirtualPositionSensor(LeafSystem):
         return self._count_out
 
     # state access -----------------------------------------------------------------------------
+    def _own_context(self, context):
+        """This sensor's context from ``context``: its own context, or the root context of a
+        diagram that contains it (docs/decisions/hydraulic-loops.md)."""
+        try:
+            self.ValidateContext(context)
+            return context
+        except RuntimeError:
+            pass
+        try:
+            return self.GetMyMutableContextFromRoot(context)
+        except RuntimeError as e:
+            raise ValueError(f"{self.get_name()}: context must be this sensor's context or the root "
+                             f"context of a diagram that contains it ({e})") from e
+
     def set_initial_estimate(self, context, position: float, state=None, force: float | None = None):
-        """Set ``z_0`` (m) and, optionally, ``[v̂ (m/s), p̂_A (Pa), p̂_B (Pa)]`` and ``f̂_d`` (N)."""
+        """Set ``z_0`` (m) and, optionally, ``[v̂ (m/s), p̂_A (Pa), p̂_B (Pa)]`` and ``f̂_d`` (N).
+
+        ``context`` is this sensor's context or the root context of a diagram that contains it;
+        only this sensor's state is written.
+        """
         pos = as_real(f"{self.get_name()} initial position", position)
+        context = self._own_context(context)
         context.get_mutable_discrete_state(self._pos_idx).SetFromVector([pos])
         z = context.get_discrete_state(self._z_idx).CopyToVector()
         if state is not None:
@@ -291,8 +310,9 @@ class VirtualPositionSensor(LeafSystem):
         context.get_mutable_discrete_state(self._z_idx).SetFromVector(z)
 
     def observer_state(self, context) -> np.ndarray:
-        """``z = [v̂ (m/s), p̂_A (bar), p̂_B (bar), f̂_d (N)]`` in observer units."""
-        return context.get_discrete_state(self._z_idx).CopyToVector()
+        """``z = [v̂ (m/s), p̂_A (bar), p̂_B (bar), f̂_d (N)]`` in observer units (this sensor's
+        context or the root context)."""
+        return self._own_context(context).get_discrete_state(self._z_idx).CopyToVector()
 
     # the update ------------------------------------------------------------------------------
     def step(self, position: float, z: np.ndarray, pressures, flows, command, streaks=(0.0, 0.0)):
