@@ -7,15 +7,8 @@ Table 4.1, friction, end stops), simulated side by side in one diagram:
   watches it (position estimation only, Figs. 4.7–4.8);
 * **virtual loop** — the same P controller closed on the *virtual* position (Figs. 4.9–4.10).
 
-Each loop is a PLC at ``T = 10 ms``: ``u(k) = sat(K_p (r(k) - x_fb(k)), ±1)`` held over the
-period, through the dead-zone inverse (:class:`~drake_pio.systems.hydraulic.ValveInverse`) to
-the valve voltage and the valve (:class:`~drake_pio.systems.hydraulic.ProportionalValve`).  The
-virtual sensor (:class:`~drake_pio.systems.hydraulic.VirtualPositionSensor`) gets the
-measured pressures and the flows of :class:`~drake_pio.systems.hydraulic.ValveFlowModel`
-(the full model's valve law at the measured pressures and the commanded voltage — the valve's
-lookup tables, Figs. 4.5–4.6, are not available).  Because Drake updates all discrete systems
-of one sample together, the virtual loop's controller reads the sensor's estimate of the
-previous sample (one period of extra delay; the measured loop samples the plant directly).
+The loops (PLCs at ``T = 10 ms``, the flow model, the timing of the discrete updates) are wired by
+:func:`~drake_pio.builders.virtual_sensor.make_virtual_sensor_diagram`.
 
 The reference is a sequence of steps; by default it drives the piston twice into an end stop
 (to ``0.52 m`` and ``-0.02 m``, beyond the stroke) so that the reset rules of §4.2.2 act, as
@@ -27,164 +20,50 @@ Run: ``drake-pio run diagrams/virtual_sensor.yaml`` (and ``virtual_sensor_noisy.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import MatrixGain, Multiplexer, Saturation, ZeroOrderHold
 
-from .._validation import as_real, as_vector
+from ..builders.virtual_sensor import LOOPS, VirtualSensorLoopConfig, make_virtual_sensor_diagram
 from ..plotting import new_figure, save_figure
-from ..signals import add_piecewise_constant
-from ..simulation import SimulatorSettings, add_logger, add_measurement_noise, log_arrays, run_simulation
-from ..systems.hydraulic import (EndStopParameters, FrictionParameters, HydraulicCylinder,
-                                 HydraulicCylinderParameters, PassiveCylinderParameters,
-                                 ProportionalValve, ValveInverse, rest_state)
-from ..systems.hydraulic import (ResetRules, ValveFlowModel, VirtualPositionSensor,
-                                 VirtualSensorDesign, compare_with_printed, design_virtual_sensor)
+from ..simulation import log_arrays, run_simulation
+from ..systems.hydraulic import HydraulicCylinderParameters, compare_with_printed, rest_state
 from .base import ScenarioResult, register_scenario, rms, save_arrays
 
 
 @dataclass
-class VirtualSensorScenario:
+class VirtualSensorScenario(VirtualSensorLoopConfig):
     """P position control on the virtual position against the measured position (thesis §4.2)."""
 
     kind: str = "virtual_sensor"
     description: str = ""
-    design: VirtualSensorDesign = field(default_factory=VirtualSensorDesign)
-    reference_times: list[float] = field(default_factory=lambda: [0.0, 4.0, 8.0, 12.0, 16.0, 20.0])
-    reference_positions: list[float] = field(default_factory=lambda: [0.25, 0.52, 0.15, 0.35, -0.02, 0.30])
-    proportional_gain: float = 20.0        # valve opening per metre of position error (1/m)
-    initial_position: float = 0.0          # m, the plant starts at rest here; the sensor knows it
-    pressure_noise_std: float = 0.0        # Pa, on both measured pressures (held per sample)
-    position_noise_std: float = 0.0        # m, on the measured position (held per sample)
-    friction: bool = True                  # FrictionParameters() of the full model
-    passive_cylinder: bool = False         # the opposing cylinder f_syn
-    added_mass: float = 0.0                # kg, mass uncertainty of the real cart
-    resets_enabled: bool = True            # the reset rules of §4.2.2
-    reset_persistence_samples: int = 1     # rule 1 after this many samples in a row (thesis: 1)
-    log_period: float = 0.01               # s
-    simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
-        duration=24.0, integrator="radau3", accuracy=1e-5, max_step=1e-2))
-
-    def validate(self) -> "VirtualSensorScenario":
-        self.design.validate()
-        t = as_vector("reference_times", self.reference_times)
-        r = as_vector("reference_positions", self.reference_positions)
-        if t.size != r.size or t.size == 0:
-            raise ValueError(f"reference_times and reference_positions must have the same, non-zero "
-                             f"length, got {t.size} and {r.size}")
-        as_real("proportional_gain", self.proportional_gain, low=0.0, low_open=True)
-        as_real("initial_position", self.initial_position, low=0.0, high=HydraulicCylinderParameters().stroke)
-        as_real("pressure_noise_std", self.pressure_noise_std, low=0.0)
-        as_real("position_noise_std", self.position_noise_std, low=0.0)
-        as_real("added_mass", self.added_mass, low=0.0)
-        as_real("log_period", self.log_period, low=0.0, low_open=True)
-        return self
-
-
-def _add_loop(b, c: VirtualSensorScenario, cylinder, observer, reference, label: str, feedback: str):
-    """One closed loop: plant, valve, noise, flow model, virtual sensor and the P controller."""
-    plant = b.AddSystem(HydraulicCylinder(
-        cylinder, friction=FrictionParameters() if c.friction else None,
-        passive_cylinder=PassiveCylinderParameters() if c.passive_cylinder else None,
-        end_stops=EndStopParameters(), added_mass=c.added_mass))
-    plant.set_name(f"{label}_cylinder")
-    valve = b.AddSystem(ProportionalValve(cylinder))
-    valve.set_name(f"{label}_valve")
-    inverse = b.AddSystem(ValveInverse(cylinder))
-    inverse.set_name(f"{label}_valve_inverse")
-    b.Connect(inverse.get_valve_voltage_output_port(), valve.get_valve_voltage_input_port())
-    b.Connect(valve.get_valve_opening_output_port(), plant.get_valve_opening_input_port())
-
-    T = c.design.period
-    measured = add_measurement_noise(b, plant.get_measured_output_port(),
-                                     [c.position_noise_std, c.pressure_noise_std, c.pressure_noise_std],
-                                     T, name=f"{label}_sensor_noise")
-    pick_p = b.AddNamedSystem(f"{label}_pick_pressures", MatrixGain(np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])))
-    pick_x = b.AddNamedSystem(f"{label}_pick_position", MatrixGain(np.array([[1.0, 0.0, 0.0]])))
-    b.Connect(measured, pick_p.get_input_port())
-    b.Connect(measured, pick_x.get_input_port())
-
-    flows = b.AddSystem(ValveFlowModel(cylinder, name=f"{label}_valve_flow_model"))
-    sensor = b.AddSystem(VirtualPositionSensor(
-        observer, ResetRules.for_cylinder(cylinder, enabled=c.resets_enabled,
-                                          persistence_samples=c.reset_persistence_samples),
-        initial_position=c.initial_position, name=f"{label}_virtual_sensor"))
-    b.Connect(pick_p.get_output_port(), flows.get_measured_pressures_input_port())
-    b.Connect(inverse.get_valve_voltage_output_port(), flows.get_valve_voltage_input_port())
-    b.Connect(pick_p.get_output_port(), sensor.get_measured_pressures_input_port())
-    b.Connect(flows.get_valve_flows_output_port(), sensor.get_valve_flows_input_port())
-    b.Connect(inverse.get_valve_voltage_output_port(), sensor.get_valve_command_input_port())
-
-    # The P controller of the PLC: u(k) = sat(Kp (r - x_fb)), held over the period.
-    fb = pick_x.get_output_port() if feedback == "measured" else sensor.get_estimated_position_output_port()
-    mux = b.AddNamedSystem(f"{label}_error_mux", Multiplexer([1, 1]))
-    b.Connect(reference, mux.get_input_port(0))
-    b.Connect(fb, mux.get_input_port(1))
-    kp = b.AddNamedSystem(f"{label}_p_controller", MatrixGain(np.array([[c.proportional_gain, -c.proportional_gain]])))
-    sat = b.AddNamedSystem(f"{label}_saturation", Saturation([-1.0], [1.0]))
-    hold = b.AddNamedSystem(f"{label}_plc_hold", ZeroOrderHold(T, 1))
-    b.Connect(mux.get_output_port(0), kp.get_input_port())
-    b.Connect(kp.get_output_port(), sat.get_input_port())
-    b.Connect(sat.get_output_port(), hold.get_input_port())
-    b.Connect(hold.get_output_port(), inverse.get_valve_opening_command_input_port())
-
-    P = c.log_period
-    logs = {
-        "x": add_logger(b, plant.get_state_output_port(), f"log_{label}_x", P),
-        "f_d": add_logger(b, plant.get_disturbance_force_output_port(), f"log_{label}_fd", P),
-        "u": add_logger(b, hold.get_output_port(), f"log_{label}_u", P),
-        "x_virtual": add_logger(b, sensor.get_estimated_position_output_port(), f"log_{label}_xv", P),
-        "xhat": add_logger(b, sensor.get_estimated_state_output_port(), f"log_{label}_xhat", P),
-        "fhat": add_logger(b, sensor.get_estimated_disturbance_output_port(), f"log_{label}_fhat", P),
-        "resets": add_logger(b, sensor.get_reset_flags_output_port(), f"log_{label}_resets", P),
-    }
-    return plant, sensor, logs
-
-
-def build_virtual_sensor_diagram(c: VirtualSensorScenario):
-    """Both loops in one diagram; returns ``(diagram, plants, sensors, logs, observer)``."""
-    c.validate()
-    cylinder = HydraulicCylinderParameters()
-    observer = design_virtual_sensor(design=c.design)
-    b = DiagramBuilder()
-    reference = add_piecewise_constant(b, c.reference_times, [[v] for v in c.reference_positions],
-                                       "position_reference")
-    plants, sensors, logs = {}, {}, {"r": add_logger(b, reference, "log_reference", c.log_period)}
-    for label in ("measured", "virtual"):
-        plants[label], sensors[label], logs[label] = _add_loop(b, c, cylinder, observer, reference,
-                                                               label, feedback=label)
-    diagram = b.Build()
-    diagram.set_name("virtual_sensor_position_control")
-    return diagram, plants, sensors, logs, observer
 
 
 def simulate_virtual_sensor(c: VirtualSensorScenario):
     """Run the scenario; returns ``(t, data, observer)`` with ``data[loop][signal]`` arrays."""
-    diagram, plants, sensors, logs, observer = build_virtual_sensor_diagram(c)
+    built = make_virtual_sensor_diagram(c)
     cylinder = HydraulicCylinderParameters()
     x0 = rest_state(c.initial_position, 0.0, cylinder)
 
     def init(root):
-        for label, plant in plants.items():
-            plant.set_initial_state(root, x0)
-            sensors[label].set_initial_estimate(sensors[label].GetMyMutableContextFromRoot(root),
-                                                c.initial_position, state=[0.0, x0[2], x0[3]])
+        for label in LOOPS:
+            built.parts[f"{label}/plant"].set_initial_state(root, x0)
+            built.parts[f"{label}/sensor"].set_initial_estimate(root, c.initial_position,
+                                                                state=[0.0, x0[2], x0[3]])
 
-    sim = run_simulation(diagram, c.simulator, set_initial_conditions=init)
+    sim = run_simulation(built.diagram, c.simulator, set_initial_conditions=init)
     ctx = sim.get_context()
-    t, r = log_arrays(logs["r"], ctx)
+    t, r = log_arrays(built.loggers["r"], ctx)
     data = {"r": r[:, 0]}
-    for label in ("measured", "virtual"):
-        data[label] = {k: log_arrays(v, ctx)[1] for k, v in logs[label].items()}
-    n = min([t.size] + [a.shape[0] for L in ("measured", "virtual") for a in data[L].values()])
+    for label in LOOPS:
+        data[label] = {k: log_arrays(v, ctx)[1] for k, v in built.loop_loggers(label).items()}
+    n = min([t.size] + [a.shape[0] for L in LOOPS for a in data[L].values()])
     t = t[:n]
     data["r"] = data["r"][:n]
-    for label in ("measured", "virtual"):
+    for label in LOOPS:
         data[label] = {k: v[:n] for k, v in data[label].items()}
-    return t, data, observer
+    return t, data, built.observer
 
 
 def _settled_mask(t, reference_times, window: float = 0.5):
