@@ -47,6 +47,8 @@ _LAZY = {
     "VirtualPositionSensor": "drake_pio.systems.hydraulic",
     # diagrams, simulation, sweeps
     "make_beam_comparison_diagram": "drake_pio.builders.beam",
+    "make_hydraulic_diagram": "drake_pio.builders.hydraulic",
+    "make_virtual_sensor_diagram": "drake_pio.builders.virtual_sensor",
     "SimulatorSettings": "drake_pio.simulation",
     "run_simulation": "drake_pio.simulation",
     "sweep": "drake_pio.sweep",

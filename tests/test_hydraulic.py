@@ -331,6 +331,25 @@ def test_job_returns_plain_data_and_the_scenarios_load():
     assert row["input_energy"] > 0
 
 
+def test_make_hydraulic_diagram_builds_the_configured_loop(branches):
+    from drake_pio.builders.base import BuiltDiagram
+    from drake_pio.builders.hydraulic import HydraulicLoopConfig, make_hydraulic_diagram
+    from drake_pio.scenarios.hydraulic import HydraulicCase
+    built = make_hydraulic_diagram(HydraulicLoopConfig.of_table(5, controller="efl_pio", gain=2.0),
+                                   efl_branches=branches)
+    assert isinstance(built, BuiltDiagram) and built.diagram.get_name() == "hydraulic_case_5_efl_pio"
+    assert set(built.loggers) == {"state", "u", "reference", "measured", "d_hat"}
+    assert set(built.parts) == {"plant", "valve", "observer", "feedback"}
+    assert built.config.noise_level == 0.02
+    p_loop = make_hydraulic_diagram(HydraulicCase.of_table(2, controller="p", gain=8.0))
+    assert set(p_loop.loggers) == {"state", "u", "reference", "measured"}
+    assert set(p_loop.parts) == {"plant", "valve"} and p_loop.parts["plant"].added_mass == 150.0
+    with pytest.raises(TypeError, match="config must be a HydraulicLoopConfig, got dict"):
+        make_hydraulic_diagram({"controller": "p"})
+    with pytest.raises(ValueError, match="controller must be one of"):
+        make_hydraulic_diagram(HydraulicLoopConfig(controller="pid"))
+
+
 def test_case_config_errors():
     from drake_pio.scenarios.hydraulic import HydraulicCase
     with pytest.raises(ValueError, match="unknown"):

@@ -380,6 +380,25 @@ def test_closed_loop_on_the_virtual_position_has_a_bounded_error():
     assert [r["loop"] for r in rows] == ["P on measured position", "P on virtual position"]
 
 
+def test_make_virtual_sensor_diagram_names_both_loops():
+    from drake_pio.builders.virtual_sensor import (LOOPS, VirtualSensorLoopConfig,
+                                                   make_virtual_sensor_diagram)
+    built = make_virtual_sensor_diagram(VirtualSensorLoopConfig())
+    assert set(built.parts) == {f"{L}/{role}" for L in LOOPS for role in ("plant", "sensor")}
+    assert isinstance(built.parts["virtual/sensor"], VirtualPositionSensor)
+    signals = {"x", "f_d", "u", "x_virtual", "xhat", "fhat", "resets"}
+    for L in LOOPS:
+        assert set(built.loop_loggers(L)) == signals
+    assert set(built.loggers) == {"r"} | {f"{L}/{k}" for L in LOOPS for k in signals}
+    assert built.observer.discrete.period == 0.01
+    with pytest.raises(ValueError, match="loop must be one of"):
+        built.loop_loggers("open")
+    with pytest.raises(TypeError, match="config must be a VirtualSensorLoopConfig, got dict"):
+        make_virtual_sensor_diagram({})
+    with pytest.raises(ValueError, match="proportional_gain"):
+        make_virtual_sensor_diagram(VirtualSensorLoopConfig(proportional_gain=0.0))
+
+
 def test_scenario_files_load():
     from drake_pio.scenarios.base import load_scenario
     for stem, noisy in (("virtual_sensor", False), ("virtual_sensor_noisy", True),
