@@ -44,9 +44,11 @@ _LAZY = {
     "SpringChain": "drake_pio.systems.spring_chain",
     "HydraulicCylinder": "drake_pio.systems.hydraulic",
     "HydraulicCylinderParameters": "drake_pio.systems.hydraulic",
-    "VirtualPositionSensor": "drake_pio.systems.virtual_sensor",
+    "VirtualPositionSensor": "drake_pio.systems.hydraulic",
     # diagrams, simulation, sweeps
     "make_beam_comparison_diagram": "drake_pio.builders.beam",
+    "make_hydraulic_diagram": "drake_pio.builders.hydraulic",
+    "make_virtual_sensor_diagram": "drake_pio.builders.virtual_sensor",
     "SimulatorSettings": "drake_pio.simulation",
     "run_simulation": "drake_pio.simulation",
     "sweep": "drake_pio.sweep",

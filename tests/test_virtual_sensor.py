@@ -9,11 +9,11 @@ import scipy.signal
 from drake_pio.errors import DimensionError
 from drake_pio.systems.hydraulic import (HydraulicCylinderParameters, bulk_modulus, chamber_volumes,
                                          moving_mass, valve_flows, valve_opening)
-from drake_pio.systems.virtual_sensor import (PRINTED_4_10, ResetRules, SimplifiedCylinderParameters,
-                                              ValveFlowModel, VirtualPositionSensor, VirtualSensorDesign,
-                                              compare_with_printed, deadbeat_flow_map_areas,
-                                              design_virtual_sensor, simplified_cylinder_model,
-                                              simplified_parameters)
+from drake_pio.systems.hydraulic import (PRINTED_4_10, ResetRules, SimplifiedCylinderParameters,
+                                         ValveFlowModel, VirtualPositionSensor, VirtualSensorDesign,
+                                         compare_with_printed, deadbeat_flow_map_areas,
+                                         design_virtual_sensor, simplified_cylinder_model,
+                                         simplified_parameters)
 
 CYL = HydraulicCylinderParameters()
 P0, PT = CYL.supply_pressure, CYL.tank_pressure
@@ -285,6 +285,32 @@ def test_set_initial_estimate_and_outputs_in_si(sensor):
         sensor.set_initial_estimate(ctx, 0.0, state=[1.0, 2.0])
 
 
+def test_set_initial_estimate_on_the_root_context_writes_only_its_own_sensor():
+    from pydrake.systems.framework import DiagramBuilder
+    b = DiagramBuilder()
+    first = b.AddSystem(VirtualPositionSensor(initial_position=0.05, name="first"))
+    second = b.AddSystem(VirtualPositionSensor(initial_position=0.05, name="second"))
+    for s in (first, second):
+        for port in (s.get_measured_pressures_input_port(), s.get_valve_flows_input_port(),
+                     s.get_valve_command_input_port()):
+            b.ExportInput(port, f"{s.get_name()}_{port.get_name()}")
+    diagram = b.Build()
+    root = diagram.CreateDefaultContext()
+    default = first.observer_state(root)
+    second.set_initial_estimate(root, 0.3, state=[0.01, 2e6, 5e6], force=-50.0)
+    np.testing.assert_allclose(second.observer_state(root), [0.01, 20.0, 50.0, -50.0])
+    assert second.get_estimated_position_output_port().Eval(second.GetMyContextFromRoot(root))[0] == 0.3
+    np.testing.assert_array_equal(first.observer_state(root), default)
+    assert first.get_estimated_position_output_port().Eval(first.GetMyContextFromRoot(root))[0] == 0.05
+    # the sensor's own (sub)context is accepted too, and writes only that sensor
+    first.set_initial_estimate(first.GetMyMutableContextFromRoot(root), 0.2, force=10.0)
+    np.testing.assert_allclose(first.observer_state(root), [0.0, 0.0, 0.0, 10.0])
+    assert first.get_estimated_position_output_port().Eval(first.GetMyContextFromRoot(root))[0] == 0.2
+    np.testing.assert_allclose(second.observer_state(root), [0.01, 20.0, 50.0, -50.0])
+    with pytest.raises(ValueError, match="first: context must be this sensor's context or the root"):
+        first.set_initial_estimate(VirtualPositionSensor(name="other").CreateDefaultContext(), 0.1)
+
+
 # ------------------------------------------------------------------------------ bad inputs
 
 @pytest.mark.parametrize("kwargs, exc, match", [
@@ -352,6 +378,25 @@ def test_closed_loop_on_the_virtual_position_has_a_bounded_error():
     assert np.abs(d["x"][late, 0] - 0.08).max() < 0.01, "the loop on the virtual position tracks"
     rows = virtual_sensor_metrics(t, data, CYL.stroke)
     assert [r["loop"] for r in rows] == ["P on measured position", "P on virtual position"]
+
+
+def test_make_virtual_sensor_diagram_names_both_loops():
+    from drake_pio.builders.virtual_sensor import (LOOPS, VirtualSensorLoopConfig,
+                                                   make_virtual_sensor_diagram)
+    built = make_virtual_sensor_diagram(VirtualSensorLoopConfig())
+    assert set(built.parts) == {f"{L}/{role}" for L in LOOPS for role in ("plant", "sensor")}
+    assert isinstance(built.parts["virtual/sensor"], VirtualPositionSensor)
+    signals = {"x", "f_d", "u", "x_virtual", "xhat", "fhat", "resets"}
+    for L in LOOPS:
+        assert set(built.loop_loggers(L)) == signals
+    assert set(built.loggers) == {"r"} | {f"{L}/{k}" for L in LOOPS for k in signals}
+    assert built.observer.discrete.period == 0.01
+    with pytest.raises(ValueError, match="loop must be one of"):
+        built.loop_loggers("open")
+    with pytest.raises(TypeError, match="config must be a VirtualSensorLoopConfig, got dict"):
+        make_virtual_sensor_diagram({})
+    with pytest.raises(ValueError, match="proportional_gain"):
+        make_virtual_sensor_diagram(VirtualSensorLoopConfig(proportional_gain=0.0))
 
 
 def test_scenario_files_load():
