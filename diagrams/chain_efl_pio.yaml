@@ -9,7 +9,6 @@ disturbances: {d1_offset: 5.0, d2_amplitude: 10.0, d2_frequency: 5.0, d3_amplitu
 pk_controllers: [pio, luenberger]
 pk_pole_scales: [0.4, 0.6, 0.8, 1.0, 1.25, 1.6, 2.0]
 pk_window: 10.0
-pk_workers: 2
 steady_state_window: 1.0
 rms_start: 0.5
 log_period: 0.002

@@ -3,7 +3,8 @@
 Sweeps the family of controller gains (the poles of (3.30)–(3.31) times a common factor) for
 both controllers, without and with the disturbances ``d1 = 5``, ``d2 = 10 sin 5t``,
 ``d3 = 20 sin 10t`` (N), over ``T = 10 s``; each point is one call of the picklable job
-``drake_pio.scenarios.spring_chain.chain_pk_case`` on a spawn process pool.  Prints the P_K
+``drake_pio.scenarios.spring_chain.chain_pk_case``, run by ``scenarios.base.run_family``
+(the sweep engine on a spawn process pool).  Prints the P_K
 table and, per controller, ∫e² with disturbances divided by ∫e² without; draws Fig. 3.8.
 
     PYTHONPATH=. python examples/chain_pk.py --out out/chain_pk [--workers 2]
@@ -12,13 +13,11 @@ table and, per controller, ∫e² with disturbances divided by ∫e² without; d
 
 import argparse
 import csv
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from drake_pio.scenarios.base import format_table
-from drake_pio.scenarios.spring_chain import (DEFAULT_Q, pk_cases, pk_figure, pk_notes,
-                                              run_pk_sweep)
+from drake_pio.scenarios.base import format_table, run_family
+from drake_pio.scenarios.spring_chain import (DEFAULT_Q, chain_pk_case, pk_cases, pk_figure,
+                                              pk_notes)
 
 
 def main(argv=None):
@@ -32,11 +31,7 @@ def main(argv=None):
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     cases = pk_cases(["pio", "luenberger"], args.scales, observer_q=args.q, window=args.window)
-    if args.workers > 1:
-        with ProcessPoolExecutor(args.workers, mp_context=multiprocessing.get_context("spawn")) as ex:
-            rows = run_pk_sweep(cases, ex)
-    else:
-        rows = run_pk_sweep(cases)
+    rows = run_family(chain_pk_case, cases, workers=args.workers, description="P_K family")
     table = [{"case": f"{r['controller']}, {'disturbed' if r['disturbed'] else 'nominal'}, "
                       f"x{r['pole_scale']:g}", "status": r["status"][:30],
               "int_u2": r["input_energy"], "int_e2": r["error_energy"], "wall_s": r["wall"]}

@@ -217,3 +217,42 @@ def test_discretize_bad_inputs():
 def test_unknown_keyword_is_type_error():
     with pytest.raises(TypeError):
         dp.pi_observer_gain(A2, C2, N2, 10.0, Qx=np.eye(2))
+
+
+@pytest.mark.parametrize("q", [1e8, 1e14, 1e24])
+def test_matched_luenberger_rule_reproduces_the_cylinder_chain_and_demo_rules(q):
+    """One rule, three shapes: the hydraulic builder's triple real pole, the chain's
+    Butterworth poles and the demo's fastest poles (docs/decisions/luenberger-baseline.md)."""
+    from drake_pio.builders.hydraulic import chain_observer_design
+    from drake_pio.design.placement import (butterworth_poles, characteristic_polynomial, fastest_poles,
+                                            luenberger_poles_matching, matched_luenberger_poles)
+    A, _, C, N = integrator_chain(3)
+    gain = dp.pi_observer_gain(A, C, N, q)
+    L_cyl, p_cyl = chain_observer_design("luenberger", q)
+    real = matched_luenberger_poles(gain, 3, shape="real")
+    np.testing.assert_array_equal(real, p_cyl)
+    np.testing.assert_array_equal(dp.chain_observer_gain(real), L_cyl)
+    radius = np.prod(np.abs(gain.observer_poles)) ** (1 / 4)
+    np.testing.assert_allclose(np.abs(real), radius, rtol=1e-12)
+    for r in (2, 4):
+        Ar, _, Cr, Nr = integrator_chain(r)
+        pr = dp.pi_observer_gain(Ar, Cr, Nr, q).observer_poles
+        bw = matched_luenberger_poles(pr, r)             # default shape: the chain's
+        np.testing.assert_array_equal(bw, luenberger_poles_matching(r, q))
+        np.testing.assert_allclose(bw, butterworth_poles(r, np.prod(np.abs(pr)) ** (1 / (r + 1))),
+                                   rtol=1e-12)
+    fast = matched_luenberger_poles(gain.observer_poles, 3, shape="fastest")
+    np.testing.assert_array_equal(fast, fastest_poles(gain.observer_poles, 3))
+    # the pair cut by the third pole is made real, so the polynomial stays real
+    assert fast.size == 3 and characteristic_polynomial(fast).size == 4
+
+
+def test_matched_luenberger_rule_rejects_bad_input():
+    from drake_pio.design.placement import matched_luenberger_poles
+    p = [-1.0, -2.0, -3.0]
+    with pytest.raises(ValueError, match="shape must be one of"):
+        matched_luenberger_poles(p, 2, shape="chebyshev")
+    with pytest.raises(ValueError, match=r"order must be an integer in \[1, 3\].*got 4"):
+        matched_luenberger_poles(p, 4)
+    with pytest.raises(ValueError, match="finite and stable"):
+        matched_luenberger_poles([-1.0, 2.0, -3.0], 2)

@@ -164,6 +164,7 @@ def test_true_eta2_holds_the_d3_second_derivative_that_3_24_omits():
 
 import pickle  # noqa: E402
 
+from drake_pio.builders import chain as bc  # noqa: E402
 from drake_pio.scenarios import spring_chain as sc  # noqa: E402
 from drake_pio.scenarios.base import load_scenario, registered_kinds  # noqa: E402
 from drake_pio.systems.spring_chain import SpringChainEstimateMaps  # noqa: E402
@@ -190,14 +191,15 @@ def test_estimate_maps_against_numpy():
 
 
 def test_luenberger_poles_have_the_pio_bandwidth():
-    p = sc.butterworth_poles(4, 100.0)
+    from drake_pio.design.placement import butterworth_poles, luenberger_poles_matching
+    p = butterworth_poles(4, 100.0)
     np.testing.assert_allclose(np.abs(p), 100.0)
     assert np.all(p.real < 0) and np.allclose(np.sort_complex(p), np.sort_complex(p.conj()))
     from drake_pio.design import pi_observer_gain
     from drake_pio.efl import integrator_chain
     A, _, C, N = integrator_chain(4)
     pio = pi_observer_gain(A, C, N, 1e24).observer_poles
-    np.testing.assert_allclose(np.abs(sc.luenberger_poles_matching(4, 1e24)),
+    np.testing.assert_allclose(np.abs(luenberger_poles_matching(4, 1e24)),
                                np.exp(np.mean(np.log(np.abs(pio)))), rtol=1e-12)
     np.testing.assert_allclose(np.abs(pio), 1e24 ** 0.1, rtol=1e-3), "PIO radius q^(1/10) on the 4-chain"
 
@@ -260,16 +262,16 @@ def test_pk_case_is_plain_picklable_data():
 
 
 def test_family_of_gains_scales_the_thesis_poles():
-    assert sc.scaled_controller_poles(1.0) == [[-10.0, -10.0], [-50.0] * 4], "(3.30)-(3.31)"
-    assert sc.scaled_controller_poles(2.0)[1] == [-100.0] * 4
+    assert bc.scaled_controller_poles(1.0) == [[-10.0, -10.0], [-50.0] * 4], "(3.30)-(3.31)"
+    assert bc.scaled_controller_poles(2.0)[1] == [-100.0] * 4
     with pytest.raises(ValueError, match=r"pole_scale must be in \(0"):
-        sc.scaled_controller_poles(0.0)
+        bc.scaled_controller_poles(0.0)
 
 
 def test_unstable_explicit_step_is_refused():
     with pytest.raises(ValueError, match=r"fixed step 0.002 s with runge_kutta3 is unstable .* need step"):
-        sc.check_explicit_step(sc.default_simulator(1.0), [1e20, 1e24, 1e14])
-    sc.check_explicit_step(sc.default_simulator(1.0), sc.DEFAULT_Q)
+        bc.check_explicit_step(sc.default_simulator(1.0), [1e20, 1e24, 1e14])
+    bc.check_explicit_step(sc.default_simulator(1.0), bc.DEFAULT_Q)
 
 
 @pytest.mark.parametrize("field, value, exc, match", [
@@ -278,7 +280,7 @@ def test_unstable_explicit_step_is_refused():
     ("observer_q", [1e14, 1e24], ValueError, "observer_q must have 3 entries"),
     ("observer_q", [1e14, 0.5, 1e14], ValueError, r"observer_q\[1\] must be in \[1, 1e\+30\]"),
     ("pk_controllers", ["pid"], ValueError, "pk_controllers must be a subset"),
-    ("pk_workers", 0, ValueError, "pk_workers must be an integer >= 1"),
+    ("luenberger_shape", "chebyshev", ValueError, "luenberger_shape must be one of"),
     ("pk_window", -1.0, ValueError, r"pk_window must be in \(0"),
 ])
 def test_bad_scenario_config_raises(field, value, exc, match):
@@ -296,9 +298,18 @@ def test_scenario_files_load():
         assert list(cfg.references) == [0.25, 0.3] and cfg.disturbances == SpringChainDisturbances()
 
 
+def test_removed_pk_workers_key_is_rejected(tmp_path):
+    """The P_K family runs through the sweep engine (run_family): no private pool, no key."""
+    f = tmp_path / "chain.yaml"
+    f.write_text(open("diagrams/chain_efl_pio.yaml").read() + "pk_workers: 2\n")
+    with pytest.raises(ValueError, match=r"chain.yaml: .*\['pk_workers'\] were unknown"):
+        load_scenario(f)
+
+
 def test_bad_controller_name_raises_before_building():
+    from drake_pio.builders.chain import ChainLoopConfig, make_chain_diagram
     with pytest.raises(ValueError, match="controller must be one of"):
-        sc.build_chain_loop("lue", False)
+        make_chain_diagram(ChainLoopConfig(controller="lue"), disturbed=False)
 
 
 def test_scenario_run_writes_figures_metrics_and_claims(tmp_path):

@@ -25,7 +25,6 @@ silently wrong gain.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -382,61 +381,3 @@ def luenberger_gain_lqr(A, C, Q=None, R=None) -> np.ndarray:
     Rm = np.eye(C.shape[0]) if R is None else symmetric(
         "R", as_matrix("R", R, rows=C.shape[0], cols=C.shape[0]), pd=True)
     return solve_observer_riccati(A, C, Qm, Rm, what="Luenberger observer Riccati equation").L
-
-
-def characteristic_polynomial(poles) -> np.ndarray:
-    """Real coefficients ``[1, a_{k-1}, …, a_0]`` of ``Π (s - p_j)``.
-
-    Raises
-    ------
-    ValueError
-        When the poles are not closed under conjugation (the polynomial is not real).
-    """
-    coeffs = np.poly(np.asarray(poles, dtype=complex).reshape(-1))
-    if np.abs(coeffs.imag).max() > 1e-9 * max(1.0, np.abs(coeffs.real).max()):
-        raise ValueError(f"complex poles must come in conjugate pairs, got {poles!r}")
-    return coeffs.real.copy()
-
-
-def luenberger_gain_place(A, C, poles) -> np.ndarray:
-    """Luenberger observer gain by pole placement: ``eig(A - L C) = poles``.
-
-    One measurement: Ackermann's formula ``L = p(A) O^{-1} e_n`` on the observability matrix
-    ``O``, exact for repeated poles (``scipy.signal.place_poles`` refuses a pole repeated more
-    often than there are outputs).  Several measurements: ``place_poles`` on the dual pair
-    ``(A^T, C^T)``.
-
-    Raises
-    ------
-    ValueError
-        When the poles do not number n, are not finite, lie in the closed right half-plane
-        or are not closed under conjugation, or the pair is (numerically) unobservable.
-    """
-    from scipy.signal import place_poles
-    A = as_matrix("A", A)
-    n = A.shape[0]
-    C = as_matrix("C", C, cols=n, cols_meaning="states of A")
-    p = np.asarray(poles, dtype=complex).reshape(-1)
-    if p.size != n:
-        raise ValueError(f"poles must number {n} (states of A), got {p.size}")
-    if not np.all(np.isfinite(p)) or np.any(p.real >= 0):
-        raise ValueError(f"poles must be finite with negative real part, got {p}")
-    coeffs = characteristic_polynomial(p)
-    if C.shape[0] > 1:
-        # place_poles warns when its robustness iteration (not the placement) stops early;
-        # the placed spectrum is checked instead (relative 1e-6; distinct poles here, since
-        # place_poles refuses a pole repeated more often than there are outputs).
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="Convergence was not reached")
-            L = place_poles(A.T, C.T, p).gain_matrix.T
-        got = np.sort_complex(np.linalg.eigvals(A - L @ C))
-        want = np.sort_complex(p)
-        if np.max(np.abs(got - want)) > 1e-6 * np.max(np.abs(want)):
-            raise ValueError(f"pole placement failed: asked {want.tolist()}, got {got.tolist()}")
-        return L
-    O = np.vstack([C @ np.linalg.matrix_power(A, k) for k in range(n)])
-    if np.linalg.cond(O) > 1e12:
-        raise ValueError(f"(A, C) is not observable enough for pole placement: cond(O) = "
-                         f"{np.linalg.cond(O):.3g}")
-    pA = sum(c * np.linalg.matrix_power(A, n - k) for k, c in enumerate(coeffs))
-    return pA @ np.linalg.solve(O, np.eye(n)[:, [n - 1]])

@@ -15,14 +15,15 @@ derivation computes, channel by channel,
 recognised; write such models in a simplified form).  Whether ``Γ`` is structurally singular
 (``m > 1``) is decided by evaluating it at random states (``Γ`` singular at every one of them).
 
-The numpy-only helpers :func:`integrator_chain` (3.10) and :func:`chain_feedback_gain` (3.12)
-are the design math of the per-channel observers and state feedback.
+The numpy-only design math of the per-channel observers and state feedback,
+:func:`~drake_pio.design.placement.integrator_chain` (3.10) and
+:func:`~drake_pio.design.placement.chain_feedback_gain` (3.12), lives in
+:mod:`drake_pio.design.placement`; it is re-exported here for existing importers.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 from pydrake.symbolic import (Expression, Jacobian, MakeVectorContinuousVariable, Variable,
@@ -30,11 +31,11 @@ from pydrake.symbolic import (Expression, Jacobian, MakeVectorContinuousVariable
 
 from .._validation import as_vector, reject_unknown
 from ..errors import DimensionError, SingularDecouplingError
-from ..design.riccati import characteristic_polynomial
+# Re-exported from their home, design/placement.py, for existing importers.
+from ..design.placement import chain_feedback_gain, chain_observer_gain, integrator_chain  # noqa: F401
 
 __all__ = ["RelativeDegreeError", "FeedbackLinearization", "exact_feedback_linearization",
-           "exact_feedback_linearization_from_system", "symbolic_dynamics", "integrator_chain",
-           "chain_feedback_gain", "chain_observer_gain"]
+           "exact_feedback_linearization_from_system", "symbolic_dynamics"]
 
 
 class RelativeDegreeError(ValueError):
@@ -406,53 +407,3 @@ def exact_feedback_linearization_from_system(system, output, *, input_port: int 
                              f"{system.get_name()!r}), got {bad}")
         h = [Expression(xs[i]) for i in idx]
     return exact_feedback_linearization(f, g, h, xs, **kwargs)
-
-
-def integrator_chain(r: int):
-    """The per-channel integrator chain (3.10): ``A_i, B_i, C_i, N_i`` for relative degree r.
-
-    ``A_i`` has ones on the superdiagonal, ``B_i = N_i = e_r`` (the unknown input enters the
-    last state, like ``v_i``), ``C_i = e_1^T`` (the measured output ``y_i``).
-    """
-    r = int(r)
-    if r < 1:
-        raise ValueError(f"relative degree r must be >= 1, got {r}")
-    A = np.eye(r, k=1)
-    B = np.zeros((r, 1)); B[-1, 0] = 1.0
-    C = np.zeros((1, r)); C[0, 0] = 1.0
-    return A, B, C, B.copy()
-
-
-def chain_feedback_gain(poles: Sequence[complex]) -> np.ndarray:
-    """State feedback ``K^i`` (3.12) placing the poles of an integrator chain.
-
-    For the chain (3.10) ``A_i - B_i K^i`` is a companion matrix, so
-    ``K^i = [a_0, a_1, …, a_{r-1}]`` with ``s^r + a_{r-1} s^{r-1} + … + a_0 = Π (s - p_j)``
-    (exact for repeated poles, unlike general pole placement).  Complex poles must come in
-    conjugate pairs.
-
-    Returns
-    -------
-    (1, r) ndarray
-    """
-    p = np.asarray(poles, dtype=complex).reshape(-1)
-    if p.size == 0 or not np.all(np.isfinite(p)):
-        raise ValueError(f"poles must be a non-empty finite sequence, got {poles!r}")
-    return characteristic_polynomial(p)[1:][::-1].reshape(1, -1).copy()
-
-
-def chain_observer_gain(poles: Sequence[complex]) -> np.ndarray:
-    """Observer gain ``L`` placing the poles of ``A - L C`` for an integrator chain of length
-    ``k = len(poles)`` measured at its first state (``C = e_1^T``).
-
-    The extended model (3.11) of a chain (3.10) with ``N_i = e_{r_i}`` is itself a chain of
-    length ``r_i + 1``, so this gives both the Luenberger (``k = r_i``) and the PI-Observer
-    (``k = r_i + 1``, ``L = [L_1i; L_2i]``) gains, exactly for repeated poles (which
-    ``scipy.signal.place_poles`` refuses with one output):
-    ``det(sI - A + L C) = s^k + L_1 s^{k-1} + … + L_k = Π (s - p_j)``.
-
-    Returns
-    -------
-    (k, 1) ndarray
-    """
-    return chain_feedback_gain(poles)[0, ::-1].reshape(-1, 1).copy()

@@ -245,6 +245,42 @@ def save_arrays(out_dir, stem: str, **arrays) -> list[Path]:
     return paths
 
 
+def run_family(job: Callable, cases: list[dict], *, workers: int | None = None,
+               description: str = "family") -> list:
+    """Run a scenario's family of runs through the sweep engine; the jobs' values, in order.
+
+    ``job(**case)`` for every case of ``cases`` (plain-data keyword arguments, no ``id``) with
+    :func:`drake_pio.sweep.sweep`: serially when there is one case or when this process is
+    already a sweep worker (:func:`drake_pio.sweep.executors.in_sweep_worker`; pools do not
+    nest), otherwise on a :func:`~drake_pio.sweep.local_process_pool` of ``workers``
+    processes (default: the number of cores, at most one per case).  Non-finite numbers in a
+    value are kept (a diverged run reports NaN energies).
+
+    Raises
+    ------
+    RuntimeError
+        A case whose job raised (the first one, with its error type and message).
+    """
+    from ..sweep import SerialExecutor, local_process_pool, sweep
+    from ..sweep.executors import in_sweep_worker
+    cases = [dict(c) for c in cases]
+    if not cases:
+        return []
+    serial = len(cases) == 1 or in_sweep_worker()
+    executor = SerialExecutor() if serial else \
+        local_process_pool(min(workers or os.cpu_count() or 1, len(cases)))
+    try:
+        result = sweep(job, [dict(c, id=str(i)) for i, c in enumerate(cases)], executor=executor,
+                       progress=False, description=description, non_finite="flag")
+    finally:
+        executor.shutdown(wait=True)
+    if result.failed:
+        bad = result.failed[0]
+        raise RuntimeError(f"{description}: case {bad['params']!r} failed: "
+                           f"{bad['error_type']}: {bad['error']}")
+    return [r["value"] for r in result.records]
+
+
 def rms(values) -> float:
     """Root mean square of all entries of ``values`` (the metrics tables' RMS errors)."""
     return float(np.sqrt(np.mean(np.square(values))))

@@ -2,7 +2,7 @@ r"""The MIMO mass-spring chain under EFL-PIO and EFL-Lue (thesis §3.4.2, Figs. 
 
 Kind ``chain_efl``.  The plant is :class:`~drake_pio.systems.spring_chain.SpringChain` (3.22);
 the controller is the generic EFL builder :func:`~drake_pio.builders.efl.add_efl_controller`
-(engineer B1's) on the automatic derivation of the nominal chain, with
+on the automatic derivation of the nominal chain, with
 
 * observer 1 (3.27) on ``y1 = x1`` (relative degree 2) and observer 2 (3.28) on ``y2 = x3``
   (relative degree 4), PI-Observers (EFL-PIO) or Luenberger observers (EFL-Lue);
@@ -17,7 +17,9 @@ in the position term, the generic (3.12) uses the observers' ``ŷ`` (identical u
 estimation error: nothing for EFL-PIO, ``η1/l2 = 2e-4 m`` of bias for EFL-Lue); and the Luenberger gains, which the thesis
 does not give, are chosen with the **same bandwidth** as the PI-Observer of the same channel:
 Butterworth poles of order ``r`` at the geometric-mean radius of the PI-Observer's ``r + 1``
-poles for the same ``q`` (:func:`luenberger_poles_matching`).
+poles for the same ``q`` (:func:`~drake_pio.design.placement.matched_luenberger_poles`,
+``shape="butterworth"``, the config's ``luenberger_shape``).  The loop itself is built by
+:func:`~drake_pio.builders.chain.make_chain_diagram`.
 
 The choice of ``q`` (default ``[1e14, 1e24, 1e14]``, one per observer).  The PI-Observer on a
 chain of ``r`` integrators plus one unknown input has its ``r + 1`` poles on a Butterworth
@@ -53,221 +55,43 @@ Measured with ``diagrams/chain_efl_pio.yaml`` (10 s, fixed-step RK3 at 2 ms):
 The criterion ``P_K`` (3.32) is evaluated over a family of gains: both controller pole sets
 are scaled by a common factor ``s`` (poles ``-10 s, -10 s`` and ``(s_pole + 50 s)^4``), the
 observers unchanged.  :func:`chain_pk_case` is one point of it as a module-level function of
-plain parameters (it builds its own diagram), ready for process pools or dask.
+plain parameters (it builds its own diagram), ready for process pools or dask; the scenario
+runs the family with :func:`~drake_pio.scenarios.base.run_family`.
 """
 
 from __future__ import annotations
 
-import contextlib
-import multiprocessing
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import MatrixGain
 
-from .._validation import as_real, as_vector
-from ..builders.efl import add_chain_reference, add_efl_controller
-from ..design import pi_observer_gain
+from .._validation import as_real
+from ..builders.chain import (CASES, CONTROLLERS, DEFAULT_Q, DEFAULT_STEP, ChainLoopConfig,
+                              check_explicit_step, default_simulator, make_chain_diagram)
 from ..design.criterion import performance_criterion
-from ..efl import chain_observer_gain, exact_feedback_linearization, integrator_chain
 from ..errors import NonFiniteError, SingularDecouplingError
 from ..plotting import new_figure, save_figure
-from ..simulation import SimulatorSettings, add_logger, log_arrays, run_simulation
-from ..systems.observers import LuenbergerObserver, PIObserver
-from ..systems.spring_chain import (SpringChain, SpringChainDisturbances, SpringChainEstimateMaps,
-                                    SpringChainParameters, spring_chain_symbolic,
+from ..simulation import SimulatorSettings, log_arrays, run_simulation
+from ..systems.spring_chain import (SpringChainDisturbances, SpringChainParameters,
                                     true_transformed_disturbances)
-from .base import ScenarioResult, register_scenario, save_arrays
+from .base import ScenarioResult, register_scenario, run_family, save_arrays
 
-CONTROLLERS = ("pio", "luenberger")
 LABELS = {"pio": "EFL-PIO", "luenberger": "EFL-Lue"}
-CASES = ("nominal", "disturbed")
-THESIS_POLES = ([-10.0, -10.0], [-50.0] * 4)
-"""Controller poles of (3.30) and (3.31): ``(s + 10)^2`` and ``(s + 50)^4``."""
-DEFAULT_Q = (1e14, 1e24, 1e14)
-DEFAULT_STEP = 2e-3
-"""Fixed step of the explicit RK3 integration, s (and the logging period)."""
-_RK3_STABLE = 1.5
-"""Largest ``h·ρ`` (step × observer spectral radius) accepted for explicit fixed-step schemes
-(RK3's real stability limit is 2.51; its region is smaller off the axis)."""
-
-
-# --- design helpers -------------------------------------------------------------------------
-
-def butterworth_poles(order: int, radius: float) -> np.ndarray:
-    """The ``order`` stable Butterworth poles of radius ``radius`` (1/s), conjugates exact."""
-    order = int(order)
-    radius = as_real("radius", radius, low=0.0, low_open=True)
-    k = np.arange(order // 2)
-    ang = np.pi / 2 + np.pi * (2 * k + 1) / (2 * order)
-    upper = radius * np.exp(1j * ang)
-    poles = np.concatenate([upper, upper.conj()])
-    if order % 2:
-        poles = np.append(poles, -radius)
-    return poles
-
-
-def luenberger_poles_matching(r: int, q: float) -> np.ndarray:
-    """Luenberger poles with the same bandwidth as the PI-Observer of an ``r``-chain at ``q``.
-
-    Butterworth of order ``r`` at the geometric-mean radius of the PI-Observer's ``r + 1``
-    poles (Riccati design (2.21), ``Q = diag(I, q)``, ``R = 1``).
-    """
-    A, _, C, N = integrator_chain(r)
-    p = pi_observer_gain(A, C, N, q).observer_poles
-    return butterworth_poles(r, float(np.exp(np.mean(np.log(np.abs(p))))))
-
-
-def scaled_controller_poles(pole_scale: float):
-    """(3.30)–(3.31)'s poles times ``pole_scale`` (the family of gains of ``P_K``)."""
-    s = as_real("pole_scale", pole_scale, low=0.0, low_open=True)
-    return [[p * s for p in THESIS_POLES[0]], [p * s for p in THESIS_POLES[1]]]
-
-
-def _ragged(per_channel) -> np.ndarray:
-    """Per-channel pole lists of different lengths as a 1-D object array (numpy 2 refuses
-    ``np.ndim`` of a ragged list, which the builder calls)."""
-    out = np.empty(len(per_channel), dtype=object)
-    for i, p in enumerate(per_channel):
-        out[i] = list(p)
-    return out
-
-
-def default_simulator(duration: float = 10.0, step: float = DEFAULT_STEP) -> SimulatorSettings:
-    """Fixed-step RK3 at ``step`` (default 2 ms) over ``duration`` s.
-
-    Measured on the disturbed EFL-PIO loop (2 s): against error-controlled RK3 at accuracy 1e-6
-    the fixed step changes ``∫u²`` by 3e-5 and ``∫e²`` by 6e-8 (relative) and is 20× faster
-    (2.8 s against 60 s; error control takes ~1e-4 s steps here, radau3 with its
-    finite-difference Jacobians of the Python systems ~300 s for 10 s).
-    """
-    return SimulatorSettings(duration=as_real("duration", duration, low=0.0, low_open=True),
-                             integrator="runge_kutta3", accuracy=1e-3,
-                             max_step=as_real("step", step, low=0.0, low_open=True),
-                             fixed_step=True, wall_clock_limit=600.0)
-
-
-def check_explicit_step(settings: SimulatorSettings, observer_q) -> None:
-    """Refuse an explicit fixed step that the fastest observer would make unstable.
-
-    Raises ``ValueError`` when ``max_step · ρ > 1.5`` (``ρ``: the largest observer pole
-    magnitude, ``q^(1/6)`` for the 2-chains, ``q^(1/10)`` for the 4-chain), naming the fix.
-    """
-    if not settings.fixed_step or settings.integrator not in (
-            "runge_kutta2", "runge_kutta3", "runge_kutta5", "explicit_euler", "semi_explicit_euler",
-            "bogacki_shampine3"):
-        return
-    qs = as_vector("observer_q", observer_q, 3)
-    rho = max(qs[0] ** (1 / 6), qs[1] ** (1 / 10), qs[2] ** (1 / 6))
-    if settings.max_step * rho > _RK3_STABLE:
-        raise ValueError(
-            f"simulator: fixed step {settings.max_step:g} s with {settings.integrator} is unstable "
-            f"for observers of spectral radius {rho:.4g} rad/s (q = {list(qs)}): need step <= "
-            f"{_RK3_STABLE / rho:.3g} s, or an implicit / error-controlled integrator")
-
-
-# --- the closed loop ------------------------------------------------------------------------
-
-def build_chain_loop(controller: str, disturbed: bool, *, pole_scale: float = 1.0,
-                     observer_q=DEFAULT_Q, references=(0.25, 0.3), log_period: float = DEFAULT_STEP,
-                     parameters: SpringChainParameters | None = None,
-                     disturbances: SpringChainDisturbances | None = None):
-    """Build the chain's closed loop; returns ``(diagram, loggers, controller, plant)``.
-
-    Parameters
-    ----------
-    controller : {"pio", "luenberger"}
-        EFL-PIO or EFL-Lue.
-    disturbed : bool
-        Apply the truth disturbances (default: those of §3.4.2) to the plant.
-    pole_scale : float
-        Factor on the controller poles (3.30)–(3.31).
-    observer_q : 3 floats
-        ``q`` of observers 1 (3.27), 2 (3.28) and 3 (3.29); for EFL-Lue they set the
-        bandwidth (:func:`luenberger_poles_matching`).
-    references : 2 floats
-        ``x1_ref, x3_ref`` (m), steps at ``t = 0``.
-    log_period : float
-        Logging period, s.
-    """
-    if controller not in CONTROLLERS:
-        raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
-    qs = as_vector("observer_q", observer_q, 3, meaning="one q per observer (3.27), (3.28), (3.29)")
-    for i, q in enumerate(qs):
-        as_real(f"observer_q[{i}]", float(q), low=1.0, high=1e30)
-    refs = as_vector("references", references, 2, meaning="x1_ref, x3_ref")
-    params = (parameters or SpringChainParameters()).validate()
-    dist = (disturbances or SpringChainDisturbances()) if disturbed else SpringChainDisturbances.none()
-    name = "efl_pio" if controller == "pio" else "efl_lue"
-
-    b = DiagramBuilder()
-    plant = b.AddSystem(SpringChain(parameters=params, disturbances=dist))
-    efl = exact_feedback_linearization(*spring_chain_symbolic(params))
-    r = efl.relative_degrees
-    ref = add_chain_reference(b, r, refs, 0.0, name="reference")
-    maps = b.AddSystem(SpringChainEstimateMaps(params, name=f"{name}_estimate_maps"))
-    b.Connect(plant.get_measured_output_port(), maps.GetInputPort("measured_output"))
-
-    # Observer 3 (3.29): x2 measured, known input v3, unknown input η3 = d2/m.
-    A, B, C, N = integrator_chain(2)
-    if controller == "pio":
-        third = b.AddSystem(PIObserver(A, B, C, N, pi_observer_gain(A, C, N, qs[2]).L,
-                                       name=f"{name}_observer_2"))
-    else:
-        third = b.AddSystem(LuenbergerObserver(
-            A, B, C, chain_observer_gain(luenberger_poles_matching(2, qs[2])),
-            name=f"{name}_observer_2"))
-    b.Connect(maps.get_third_observer_input_output_port(),
-              third.GetInputPort("observed_system_input"))
-    pick_x2 = b.AddNamedSystem(f"{name}_pick_x2", MatrixGain(np.array([[0.0, 1.0, 0.0]])))
-    b.Connect(plant.get_measured_output_port(), pick_x2.get_input_port())
-    b.Connect(pick_x2.get_output_port(), third.GetInputPort("observed_system_output"))
-
-    def state_estimate(builder, *, chain_estimate, disturbance_estimate, measured_output,
-                       linearized_input):
-        builder.Connect(chain_estimate, maps.GetInputPort("chain_estimate"))
-        builder.Connect(third.GetOutputPort("estimated_state"),
-                        maps.GetInputPort("second_mass_estimate"))
-        return maps.get_state_estimate_output_port()
-
-    kw = dict(observer_q=[float(qs[0]), float(qs[1])]) if controller == "pio" else \
-        dict(observer_poles=_ragged([luenberger_poles_matching(r[0], qs[0]),
-                                     luenberger_poles_matching(r[1], qs[1])]))
-    ctrl = add_efl_controller(b, efl, measured_output=plant.get_controlled_output_port(),
-                              reference=ref, controller_poles=_ragged(scaled_controller_poles(pole_scale)),
-                              observer=controller, state_estimate=state_estimate, name=name, **kw)
-    b.Connect(ctrl.control, plant.get_control_input_port())
-    b.Connect(ctrl.control, maps.GetInputPort("control"))
-
-    P = log_period
-    logs = {"x": add_logger(b, plant.get_state_output_port(), "log_state", P),
-            "u": add_logger(b, ctrl.control, "log_control", P),
-            "v": add_logger(b, ctrl.linearized_input, "log_linearized_input", P),
-            "xi_hat": add_logger(b, ctrl.chain_estimate, "log_chain_estimate", P),
-            "x_hat": add_logger(b, ctrl.state_estimate, "log_state_estimate", P),
-            "ref": add_logger(b, ref, "log_reference", P),
-            "d": add_logger(b, plant.get_disturbance_output_port(), "log_disturbance", P)}
-    if controller == "pio":
-        logs["eta_hat"] = add_logger(b, ctrl.disturbance_estimate, "log_eta_hat", P)
-        logs["eta3_hat"] = add_logger(b, third.GetOutputPort("estimated_disturbance"),
-                                      "log_eta3_hat", P)
-    diagram = b.Build()
-    diagram.set_name(f"chain_{name}_{'disturbed' if disturbed else 'nominal'}")
-    ctrl.third_observer = third
-    return diagram, logs, ctrl, plant
 
 
 def simulate_chain_case(controller: str, disturbed: bool, *, pole_scale: float = 1.0,
                         observer_q=DEFAULT_Q, references=(0.25, 0.3), duration: float = 10.0,
                         log_period: float = DEFAULT_STEP, simulator: SimulatorSettings | None = None,
                         parameters: SpringChainParameters | None = None,
-                        disturbances: SpringChainDisturbances | None = None) -> dict:
+                        disturbances: SpringChainDisturbances | None = None,
+                        luenberger_shape: str = "butterworth") -> dict:
     """Simulate one case and return plain arrays (never raises on divergence: see ``status``).
+
+    The loop is :func:`~drake_pio.builders.chain.make_chain_diagram` of a
+    :class:`~drake_pio.builders.chain.ChainLoopConfig` made of these arguments.
 
     Returns a dict with ``status`` ("ok" or the error), ``wall`` (s), ``t`` (N,), ``x`` (N, 6),
     ``u`` (N, 2), ``v`` (N, 2), ``e`` (N, 2) = ``[x1, x3] - ref``, ``eta`` (N, 3) the true
@@ -275,12 +99,14 @@ def simulate_chain_case(controller: str, disturbed: bool, *, pole_scale: float =
     estimates (NaN for EFL-Lue), ``K`` and ``L`` (the gains).
     """
     settings = simulator or default_simulator(duration)
-    check_explicit_step(settings, observer_q)
     dist = disturbances or SpringChainDisturbances()
     params = parameters or SpringChainParameters()
-    diagram, logs, ctrl, plant = build_chain_loop(
-        controller, disturbed, pole_scale=pole_scale, observer_q=observer_q,
-        references=references, log_period=log_period, parameters=params, disturbances=dist)
+    loop = ChainLoopConfig(controller=controller, observer_q=list(observer_q),
+                           luenberger_shape=luenberger_shape, references=list(references),
+                           parameters=params, disturbances=dist, log_period=log_period,
+                           simulator=settings)
+    built = make_chain_diagram(loop, disturbed=disturbed, pole_scale=pole_scale)
+    diagram, logs, ctrl = built.diagram, built.loggers, built.parts["controller"]
     sim = Simulator(diagram)
     status = "ok"
     t0 = time.perf_counter()
@@ -308,7 +134,8 @@ def simulate_chain_case(controller: str, disturbed: bool, *, pole_scale: float =
 
 
 def chain_pk_case(controller: str, disturbed: bool, pole_scale: float, observer_q=DEFAULT_Q,
-                  window: float = 10.0, references=(0.25, 0.3), step: float = DEFAULT_STEP) -> dict:
+                  window: float = 10.0, references=(0.25, 0.3), step: float = DEFAULT_STEP,
+                  luenberger_shape: str = "butterworth") -> dict:
     """One point of ``P_K`` (3.32): plain parameters in, plain numbers out (picklable).
 
     Builds its own diagram (no pydrake object crosses a process boundary), simulates
@@ -318,7 +145,8 @@ def chain_pk_case(controller: str, disturbed: bool, pole_scale: float, observer_
     """
     r = simulate_chain_case(controller, disturbed, pole_scale=pole_scale, observer_q=observer_q,
                             references=references, log_period=step,
-                            simulator=default_simulator(window, step))
+                            simulator=default_simulator(window, step),
+                            luenberger_shape=luenberger_shape)
     row = dict(controller=controller, disturbed=bool(disturbed), pole_scale=float(pole_scale),
                observer_q=[float(q) for q in observer_q], status=r["status"], wall=r["wall"],
                input_energy=float("nan"), error_energy=float("nan"))
@@ -328,66 +156,47 @@ def chain_pk_case(controller: str, disturbed: bool, pole_scale: float, observer_
     return row
 
 
-def pk_cases(controllers, pole_scales, cases=CASES, observer_q=DEFAULT_Q, window=10.0) -> list[dict]:
-    """The keyword arguments of every :func:`chain_pk_case` of a sweep (plain data)."""
+def pk_cases(controllers, pole_scales, cases=CASES, observer_q=DEFAULT_Q, window=10.0,
+             luenberger_shape: str = "butterworth") -> list[dict]:
+    """The keyword arguments of every :func:`chain_pk_case` of a sweep (plain data).
+
+    Run them with ``scenarios.base.run_family(chain_pk_case, cases)`` or
+    ``drake_pio.sweep.sweep``."""
     return [dict(controller=c, disturbed=(case == "disturbed"), pole_scale=float(s),
-                 observer_q=[float(q) for q in observer_q], window=float(window))
+                 observer_q=[float(q) for q in observer_q], window=float(window),
+                 luenberger_shape=luenberger_shape)
             for c in controllers for case in cases for s in pole_scales]
-
-
-def run_pk_sweep(cases: list[dict], executor=None) -> list[dict]:
-    """Run :func:`chain_pk_case` for every case, serially or on ``executor`` (``.submit``)."""
-    if executor is None:
-        return [chain_pk_case(**kw) for kw in cases]
-    futures = [executor.submit(chain_pk_case, **kw) for kw in cases]
-    return [f.result() for f in futures]
 
 
 # --- the scenario ---------------------------------------------------------------------------
 
 @dataclass
-class ChainEflScenario:
-    """The chain of §3.4.2 under one controller, with a comparison (units: m, N, s).
+class ChainEflScenario(ChainLoopConfig):
+    """The chain of §3.4.2 under one controller, with a comparison and the ``P_K`` family.
+
+    The loop's fields are those of :class:`~drake_pio.builders.chain.ChainLoopConfig`
+    (``simulator.duration`` is the simulated time of Figs. 3.6–3.7); the report adds:
 
     Attributes
     ----------
-    kind : "chain_efl".
-    description : one line for ``drake-pio list``.
-    controller : "pio" (EFL-PIO) or "luenberger" (EFL-Lue) — the controller under test.
     comparison : the other controller, drawn beside it in Figs. 3.6–3.7 ("" for none).
-    observer_q : ``q`` of observers (3.27), (3.28), (3.29); see the module docstring.
-    references : ``[x1_ref, x3_ref]`` (m), thesis 0.25 and 0.3.
-    disturbances : the truth disturbances of the disturbed case (§3.4.2).
-    pk_controllers : controllers of the ``P_K`` sweep (Fig. 3.8), ``[]`` for none.
+    pk_controllers : controllers of the ``P_K`` family (Fig. 3.8), ``[]`` for none; its runs
+        go through ``scenarios.base.run_family`` (local processes, serial inside a sweep).
     pk_pole_scales : the family of gains: factors on the poles of (3.30)–(3.31).
     pk_window : ``T`` of (3.32), s.
-    pk_workers : processes for the runs (1: serial; more: a spawn ``ProcessPoolExecutor``).
     steady_state_window : s at the end over which the remaining error is measured.
     rms_start : s; the RMS error of the disturbance estimates is taken over ``t >= rms_start``.
-    log_period : s.
-    simulator : integrator settings; ``duration`` is the simulated time of Figs. 3.6–3.7.
     """
 
-    kind: str = "chain_efl"
-    description: str = ""
-    controller: str = "pio"
     comparison: str = "luenberger"
-    observer_q: list[float] = field(default_factory=lambda: list(DEFAULT_Q))
-    references: list[float] = field(default_factory=lambda: [0.25, 0.3])
-    disturbances: SpringChainDisturbances = field(default_factory=SpringChainDisturbances)
     pk_controllers: list[str] = field(default_factory=lambda: ["pio", "luenberger"])
     pk_pole_scales: list[float] = field(default_factory=lambda: [0.4, 0.6, 0.8, 1.0, 1.25, 1.6, 2.0])
     pk_window: float = 10.0
-    pk_workers: int = 1
     steady_state_window: float = 1.0
     rms_start: float = 0.5
-    log_period: float = DEFAULT_STEP
-    simulator: SimulatorSettings = field(default_factory=default_simulator)
 
     def validate(self) -> "ChainEflScenario":
-        if self.controller not in CONTROLLERS:
-            raise ValueError(f"ChainEflScenario.controller must be one of {CONTROLLERS}, got "
-                             f"{self.controller!r}")
+        super().validate()
         if self.comparison not in ("",) + CONTROLLERS or self.comparison == self.controller:
             raise ValueError(f"ChainEflScenario.comparison must be '' or the other controller, "
                              f"got {self.comparison!r}")
@@ -395,25 +204,12 @@ class ChainEflScenario:
         if bad:
             raise ValueError(f"ChainEflScenario.pk_controllers must be a subset of {CONTROLLERS}, "
                              f"got {self.pk_controllers!r}")
-        qs = as_vector("ChainEflScenario.observer_q", self.observer_q, 3,
-                       meaning="one q per observer (3.27), (3.28), (3.29)")
-        for i, q in enumerate(qs):
-            as_real(f"ChainEflScenario.observer_q[{i}]", float(q), low=1.0, high=1e30)
-        as_vector("ChainEflScenario.references", self.references, 2, meaning="x1_ref, x3_ref")
         for s in self.pk_pole_scales:
             as_real("ChainEflScenario.pk_pole_scales entry", s, low=0.0, low_open=True)
         as_real("ChainEflScenario.pk_window", self.pk_window, low=0.0, low_open=True)
-        if isinstance(self.pk_workers, bool) or not isinstance(self.pk_workers, int) \
-                or self.pk_workers < 1:
-            raise ValueError(f"ChainEflScenario.pk_workers must be an integer >= 1, got "
-                             f"{self.pk_workers!r}")
-        check_explicit_step(self.simulator, self.observer_q)
         as_real("ChainEflScenario.steady_state_window", self.steady_state_window, low=0.0,
                 low_open=True)
         as_real("ChainEflScenario.rms_start", self.rms_start, low=0.0)
-        as_real("ChainEflScenario.log_period", self.log_period, low=0.0, low_open=True)
-        self.disturbances.validate()
-        self.simulator.validate()
         return self
 
 
@@ -509,22 +305,13 @@ def pk_figure(rows: list[dict], out_dir, stem: str = "fig3_8_chain_pk"):
     return save_figure(fig, out_dir, stem)
 
 
-def _runs(config: ChainEflScenario, executor=None) -> list[dict]:
+def _runs(config: ChainEflScenario) -> list[dict]:
     ctrls = [config.controller] + ([config.comparison] if config.comparison else [])
     kw = dict(observer_q=list(config.observer_q), references=list(config.references),
               log_period=config.log_period, simulator=config.simulator,
-              disturbances=config.disturbances)
-    cases = [(c, case == "disturbed") for c in ctrls for case in CASES]
-    if executor is None:
-        return [simulate_chain_case(c, d, **kw) for c, d in cases]
-    futures = [executor.submit(simulate_chain_case, c, d, **kw) for c, d in cases]
-    return [f.result() for f in futures]
-
-
-def _executor(workers: int):
-    if workers <= 1:
-        return contextlib.nullcontext(None)
-    return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+              parameters=config.parameters, disturbances=config.disturbances,
+              luenberger_shape=config.luenberger_shape)
+    return [simulate_chain_case(c, case == "disturbed", **kw) for c in ctrls for case in CASES]
 
 
 def _ratio_notes(runs) -> list[str]:
@@ -545,11 +332,11 @@ def run(config: ChainEflScenario, out_dir: Path) -> ScenarioResult:
     config.validate()
     out_dir = Path(out_dir)
     name = "chain_efl_pio" if config.controller == "pio" else "chain_efl_lue"
-    with _executor(config.pk_workers) as executor:
-        runs = _runs(config, executor)
-        rows = run_pk_sweep(pk_cases(config.pk_controllers, config.pk_pole_scales,
-                                     observer_q=config.observer_q, window=config.pk_window),
-                            executor) if config.pk_controllers and config.pk_pole_scales else []
+    runs = _runs(config)
+    rows = run_family(chain_pk_case, pk_cases(
+        config.pk_controllers, config.pk_pole_scales, observer_q=config.observer_q,
+        window=config.pk_window, luenberger_shape=config.luenberger_shape),
+        description="P_K family") if config.pk_controllers and config.pk_pole_scales else []
     metrics = [case_metrics(config, r) for r in runs]
     data, figs = [], []
     for r in runs:

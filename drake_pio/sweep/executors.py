@@ -6,7 +6,9 @@ Every one is a :class:`concurrent.futures.Executor`, so any other executor works
 - :func:`local_process_pool` is a :class:`~concurrent.futures.ProcessPoolExecutor` on the
   **spawn** start method: pydrake starts threads, and forking a threaded process is unsafe.
   Workers get ``OPENBLAS_NUM_THREADS=OMP_NUM_THREADS=MKL_NUM_THREADS=1`` unless already set,
-  so two processes on two cores do not fight over BLAS threads.
+  so two processes on two cores do not fight over BLAS threads, and are marked as sweep
+  workers (:func:`in_sweep_worker`), so that work nested in a case runs serially there
+  instead of starting a pool per worker.
 - :func:`dask_executor` is dask.distributed's ``client.get_executor(pure=False)`` on a
   scheduler you name, or on a :class:`distributed.LocalCluster` bound to ``127.0.0.1`` only
   (no dashboard), one single-threaded worker process per core. It needs the optional
@@ -20,10 +22,17 @@ import concurrent.futures as cf
 import multiprocessing
 import os
 
-__all__ = ["DaskExecutor", "SerialExecutor", "dask_executor", "local_process_pool",
-           "rebuild_executor"]
+__all__ = ["DaskExecutor", "SerialExecutor", "dask_executor", "in_sweep_worker",
+           "local_process_pool", "rebuild_executor"]
 
 _BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+SWEEP_WORKER_VAR = "DRAKE_PIO_SWEEP_WORKER"
+"""Environment variable set to ``"1"`` in every :func:`local_process_pool` worker."""
+
+
+def in_sweep_worker() -> bool:
+    """True in a worker process of :func:`local_process_pool` (nested work should run serially)."""
+    return os.environ.get(SWEEP_WORKER_VAR) == "1"
 
 
 class SerialExecutor(cf.Executor):
@@ -53,8 +62,10 @@ class SerialExecutor(cf.Executor):
 
 
 def _limit_blas_threads() -> None:
+    """Worker initializer: one BLAS thread, and the sweep-worker mark."""
     for var in _BLAS_THREAD_VARS:
         os.environ.setdefault(var, "1")
+    os.environ[SWEEP_WORKER_VAR] = "1"
 
 
 class LocalProcessPool(cf.ProcessPoolExecutor):
