@@ -35,6 +35,7 @@ _LAZY = {
     "RelativeDegreeError": "drake_pio.efl",
     "chain_feedback_gain": "drake_pio.efl",
     "chain_observer_gain": "drake_pio.efl",
+    "matched_luenberger_poles": "drake_pio.design.placement",
     "ExactLinearizingFeedback": "drake_pio.systems.efl_feedback",
     "add_efl_controller": "drake_pio.builders.efl",
     # plants and the virtual sensor
@@ -47,6 +48,9 @@ _LAZY = {
     "VirtualPositionSensor": "drake_pio.systems.virtual_sensor",
     # diagrams, simulation, sweeps
     "make_beam_comparison_diagram": "drake_pio.builders.beam",
+    "make_chain_diagram": "drake_pio.builders.chain",
+    "make_arm_diagram": "drake_pio.builders.arm",
+    "make_demo_diagram": "drake_pio.builders.demo",
     "SimulatorSettings": "drake_pio.simulation",
     "run_simulation": "drake_pio.simulation",
     "sweep": "drake_pio.sweep",

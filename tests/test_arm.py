@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from pydrake.systems.primitives import Linearize
 
-from drake_pio.builders.efl import arm_observer_model
+from drake_pio.builders.arm import arm_observer_model
 from drake_pio.design import check_pi_observability
 from drake_pio.efl import exact_feedback_linearization, exact_feedback_linearization_from_system
 from drake_pio.scenarios.arm import (ArmEflScenario, case_metrics, disturbed_equilibrium,
@@ -187,3 +187,14 @@ def test_claims_verdicts_follow_the_metrics():
     verdicts = [c["verdict"] for c in claims(ScenarioResult(name="arm", metrics=rows))]
     assert verdicts == ["partly: the loop stays stable but leaves a large steady offset",
                         "does not hold"]
+
+
+def test_arm_builder_returns_a_built_diagram_and_checks_the_case():
+    from drake_pio.builders.arm import ArmLoopConfig, make_arm_diagram
+    from drake_pio.builders.base import BuiltDiagram
+    built = make_arm_diagram(ArmLoopConfig(), "disturbed")
+    assert isinstance(built, BuiltDiagram) and built.diagram.get_name() == "arm_pio_disturbed"
+    assert built.parts["truth"].link_inertia == pytest.approx(0.75 * P.link_inertia)
+    assert set(built.loggers) == {"x", "u", "d_hat", "z_hat", "ref", "m_ex"}
+    with pytest.raises(ValueError, match="case must be one of"):
+        make_arm_diagram(ArmLoopConfig(), "windy")

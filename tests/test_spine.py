@@ -166,3 +166,26 @@ def test_readme_snippet_runs():
     namespace = {}
     exec(code, namespace)  # noqa: S102 - the README's own example
     assert namespace["obs"].get_estimated_disturbance_output_port().size() == 1
+
+
+@pytest.mark.parametrize("shape", ["fastest", "butterworth", "real"])
+def test_demo_builder_places_the_matched_luenberger_poles(shape):
+    """make_demo_diagram: one verb, a BuiltDiagram; its Luenberger observer has the poles of the
+    matched rule of its config's shape (default "fastest": the demo's published baseline)."""
+    from drake_pio.builders.base import BuiltDiagram
+    from drake_pio.builders.demo import PIObserverDemo, _plant_matrices, make_demo_diagram
+    from drake_pio.design.placement import matched_luenberger_poles
+    cfg = PIObserverDemo(luenberger_shape=shape)
+    built = make_demo_diagram(cfg)
+    assert isinstance(built, BuiltDiagram) and built.config is cfg
+    assert set(built.loggers) == {"x", "d", "x_pio", "d_pio", "x_lue"}
+    A, _, C, _ = _plant_matrices(cfg)
+    L = built.parts["luenberger_observer"].L
+    want = matched_luenberger_poles(built.gain, 2, shape=shape)
+    # characteristic polynomials: the eigenvalues of a double pole are only sqrt(eps)-accurate
+    np.testing.assert_allclose(np.poly(A - L @ C), np.poly(want).real, rtol=1e-12)
+    if shape == "fastest":
+        fastest = sorted(built.gain.observer_poles, key=abs)[-2:]
+        np.testing.assert_allclose(np.sort_complex(want), np.sort_complex(fastest))
+    with pytest.raises(ValueError, match="luenberger_shape must be one of"):
+        make_demo_diagram(PIObserverDemo(luenberger_shape="slow"))

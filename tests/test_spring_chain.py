@@ -338,3 +338,22 @@ def test_scenario_run_writes_figures_metrics_and_claims(tmp_path):
 def test_true_transformed_disturbances_rejects_bad_samples(x, u, v, match):
     with pytest.raises(ValueError, match=match):
         true_transformed_disturbances([0.0, 0.1, 0.2], x, u, v)
+
+
+@pytest.mark.parametrize("shape", ["butterworth", "real"])
+def test_chain_builder_uses_the_matched_luenberger_rule_of_its_config(shape):
+    from drake_pio.builders.base import BuiltDiagram
+    from drake_pio.design import pi_observer_gain
+    from drake_pio.design.placement import (chain_observer_gain, integrator_chain,
+                                            matched_luenberger_poles)
+    cfg = bc.ChainLoopConfig(controller="luenberger", luenberger_shape=shape)
+    built = bc.make_chain_diagram(cfg, disturbed=False)
+    assert isinstance(built, BuiltDiagram) and built.diagram.get_name() == "chain_efl_lue_nominal"
+    assert {"plant", "controller", "third_observer", "estimate_maps"} <= set(built.parts)
+    assert "eta_hat" not in built.loggers and {"x", "u", "v", "ref"} <= set(built.loggers)
+    for r, q, L in zip((2, 4, 2), cfg.observer_q, built.parts["controller"].observer_gains
+                       + [built.parts["third_observer"].L]):
+        A, _, C, N = integrator_chain(r)
+        want = chain_observer_gain(matched_luenberger_poles(pi_observer_gain(A, C, N, q), r,
+                                                            shape=shape))
+        np.testing.assert_array_equal(L, want)

@@ -6,7 +6,8 @@ for ``t >= 3 s``), with a unit step of the link-angle reference, and reports per
 ``∫e² dt``, ``∫u² dt``, the steady-state error (mean ``|e|`` over the last
 ``steady_state_window`` s), the largest ``|e|`` after the torque starts, the RMS error of
 ``d̂`` against the true ``d = x2'_true - f_2(x)`` along the true trajectory (PIO only), and the
-run's status (a diverging loop is recorded with its error, not raised).
+run's status (a diverging loop is recorded with its error, not raised).  The loop is
+:func:`drake_pio.builders.arm.make_arm_diagram`.
 """
 
 from __future__ import annotations
@@ -17,131 +18,38 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import TrajectorySource
-from pydrake.trajectories import PiecewisePolynomial
 
 from .._validation import as_real
-from ..builders.efl import add_arm_efl_controller, add_chain_reference
-from ..efl import exact_feedback_linearization
+from ..builders.arm import CASES, ArmLoopConfig, make_arm_diagram, set_loop_state
 from ..errors import NonFiniteError, SingularDecouplingError
 from ..plotting import new_figure, save_figure
-from ..simulation import SimulatorSettings, add_logger, log_arrays, run_simulation
-from ..systems.flexible_joint_arm import (FlexibleJointArm, FlexibleJointArmParameters,
-                                          arm_symbolic, lumped_disturbance)
+from ..simulation import log_arrays, run_simulation
+from ..systems.flexible_joint_arm import FlexibleJointArmParameters, lumped_disturbance
 from .base import ScenarioResult, register_scenario, rms, save_arrays
-
-CASES = ("nominal", "disturbed")
 
 
 @dataclass
-class ArmEflScenario:
-    """One closed loop of §3.4.1 (units: rad, s, N·m).
+class ArmEflScenario(ArmLoopConfig):
+    """One closed loop of §3.4.1 (:class:`~drake_pio.builders.arm.ArmLoopConfig`), run per case.
 
-    Attributes
+    Attributes (the report's, besides the loop's)
     ----------
-    kind : "arm_efl".
-    description : one line for ``drake-pio list``.
-    controller : "pio" (EFL-PIO) or "luenberger" (EFL-Lue).
-    observer_design : "thesis" (PIO gain designed on (3.21) with ``N = e_2``) or "loop"
-        (gain designed for the error dynamics' real column ``e_2 - c_0 e_4``; see
-        ``drake_pio.builders.efl.arm_observer_model``).  Ignored for "luenberger".
-    controller_poles : 4 poles of ``A - b K`` (1/s), the same for both controllers.
-    observer_q : PI-Observer weight ``q`` of (2.21); 0 means: place ``observer_poles``.
-    observer_poles : 5 (PIO) or 4 (Luenberger) observer poles (1/s).
-    disturbance_rejection : keep the ``-K_3 d̂`` and ``c(x̂) d̂`` terms (True); False shows the
-        steady offset they remove.
-    reference_step, reference_step_time : the unit step of the link angle (rad, s).
-    inertia_factor : ``I_real / I`` in the disturbed case (0.75).
-    external_torque, external_torque_time : ``M_ex`` (N·m; 3 N·mm = 3e-3) and its onset (s).
     cases : subset of ("nominal", "disturbed").
     steady_state_window : s at the end over which the steady-state error is averaged.
-    log_period : s.
-    simulator : integrator settings and duration.
     """
 
-    kind: str = "arm_efl"
-    description: str = ""
-    controller: str = "pio"
-    observer_design: str = "loop"
-    controller_poles: list[float] = field(default_factory=lambda: [-10.0, -10.0, -10.0, -10.0])
-    observer_q: float = 0.0
-    observer_poles: list[float] = field(default_factory=lambda: [-3000.0, -3030.0, -3060.0,
-                                                                 -3090.0, -3120.0])
-    disturbance_rejection: bool = True
-    reference_step: float = 1.0
-    reference_step_time: float = 0.5
-    inertia_factor: float = 0.75
-    external_torque: float = 3e-3
-    external_torque_time: float = 3.0
     cases: list[str] = field(default_factory=lambda: ["nominal", "disturbed"])
     steady_state_window: float = 0.5
-    log_period: float = 0.005
-    simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
-        duration=6.0, integrator="radau3", accuracy=1e-4, max_step=1e-2, wall_clock_limit=300.0))
 
     def validate(self) -> "ArmEflScenario":
-        if self.controller not in ("pio", "luenberger"):
-            raise ValueError(f"ArmEflScenario.controller must be 'pio' or 'luenberger', got "
-                             f"{self.controller!r}")
-        if self.observer_design not in ("thesis", "loop"):
-            raise ValueError(f"ArmEflScenario.observer_design must be 'thesis' or 'loop', got "
-                             f"{self.observer_design!r}")
+        super().validate()
         bad = [c for c in self.cases if c not in CASES]
         if bad or not self.cases:
             raise ValueError(f"ArmEflScenario.cases must be a non-empty subset of {CASES}, got "
                              f"{self.cases!r}")
-        as_real("ArmEflScenario.observer_q", self.observer_q, low=0.0, high=1e30)
-        as_real("ArmEflScenario.inertia_factor", self.inertia_factor, low=0.0, low_open=True)
         as_real("ArmEflScenario.steady_state_window", self.steady_state_window, low=0.0,
                 low_open=True)
-        as_real("ArmEflScenario.log_period", self.log_period, low=0.0, low_open=True)
-        self.simulator.validate()
         return self
-
-    @property
-    def label(self) -> str:
-        if self.controller == "luenberger":
-            return "EFL-Lue"
-        return f"EFL-PIO ({self.observer_design} design)"
-
-
-def build_arm_loop(config: ArmEflScenario, case: str):
-    """Build the diagram of one case; returns ``(diagram, loggers, controller, truth)``."""
-    nominal = FlexibleJointArmParameters()
-    disturbed = case == "disturbed"
-    truth = nominal.with_link_inertia_factor(config.inertia_factor) if disturbed else nominal
-    m_ex = config.external_torque if disturbed else 0.0
-    b = DiagramBuilder()
-    plant = b.AddSystem(FlexibleJointArm(truth, name="flexible_joint_arm"))
-    t_on = max(float(config.external_torque_time), 0.0)
-    knots = [0.0, t_on, t_on + 1.0] if t_on > 0 else [0.0, 1.0]
-    vals = [[0.0, m_ex, m_ex]] if t_on > 0 else [[m_ex, m_ex]]
-    torque = b.AddNamedSystem("external_torque", TrajectorySource(
-        PiecewisePolynomial.ZeroOrderHold(knots, np.array(vals)), 0, True))
-    b.Connect(torque.get_output_port(0), plant.get_external_torque_input_port())
-    efl = exact_feedback_linearization(*arm_symbolic(nominal))
-    ref = add_chain_reference(b, efl.relative_degrees, [config.reference_step],
-                              config.reference_step_time, name="reference")
-    poles = list(config.observer_poles) if config.observer_q == 0.0 else None
-    ctrl = add_arm_efl_controller(
-        b, efl, nominal, measured_angles=plant.get_measured_output_port(), reference=ref,
-        controller_poles=list(config.controller_poles), observer=config.controller,
-        observer_q=config.observer_q if config.observer_q > 0 else None, observer_poles=poles,
-        observer_design=config.observer_design,
-        disturbance_rejection=config.disturbance_rejection,
-        name="efl_pio" if config.controller == "pio" else "efl_lue")
-    b.Connect(ctrl.control, plant.get_control_input_port())
-    P = config.log_period
-    logs = {"x": add_logger(b, plant.get_state_output_port(), "log_state", P),
-            "u": add_logger(b, ctrl.control, "log_control", P),
-            "d_hat": add_logger(b, ctrl.disturbance_estimate, "log_d_hat", P),
-            "z_hat": add_logger(b, ctrl.estimated_z, "log_z_hat", P),
-            "ref": add_logger(b, ref, "log_reference", P),
-            "m_ex": add_logger(b, torque.get_output_port(0), "log_torque", P)}
-    diagram = b.Build()
-    diagram.set_name(f"arm_{config.controller}_{case}")
-    return diagram, logs, ctrl, truth
 
 
 def disturbed_equilibrium(config: ArmEflScenario):
@@ -170,13 +78,14 @@ def linearized_spectrum(config: ArmEflScenario, case: str, *, at=None, time: flo
     scalar-convertible).  The origin is an equilibrium when the reference step and the
     torque come after t = 0 (the defaults), also with ``I_real != I`` (``sin 0 = 0``).
     """
-    diagram, _, ctrl, _ = build_arm_loop(config, case)
+    built = make_arm_diagram(config, case)
+    diagram = built.diagram
     ctx = diagram.CreateDefaultContext()
     ctx.SetTime(time)
     n = ctx.num_continuous_states()
     x0 = np.zeros(n)
     if at is not None:
-        set_loop_state(diagram, ctrl, ctx, *at)
+        set_loop_state(built, ctx, *at)
         x0 = ctx.get_continuous_state_vector().CopyToVector()
 
     def F(x):
@@ -191,24 +100,19 @@ def linearized_spectrum(config: ArmEflScenario, case: str, *, at=None, time: flo
     return ev[np.argsort(-ev.real)]
 
 
-def set_loop_state(diagram, ctrl, root_context, x_plant, z_observer) -> None:
-    """Set the plant state and the observer's estimate in a root context of the loop."""
-    plant = diagram.GetSubsystemByName("flexible_joint_arm")
-    plant.GetMyMutableContextFromRoot(root_context).SetContinuousState(x_plant)
-    ctrl.observer.set_initial_estimate(root_context, np.asarray(z_observer, dtype=float))
-
-
 def simulate_case(config: ArmEflScenario, case: str, *, initial_state=None) -> dict:
     """Run one case; never raises on divergence (status holds the error).
 
     ``initial_state = (x_plant, z_observer)`` starts the loop there (default: all zero).
     """
-    diagram, logs, ctrl, truth = build_arm_loop(config, case)
+    built = make_arm_diagram(config, case)
+    diagram, logs = built.diagram, built.loggers
+    ctrl, truth = built.parts["controller"], built.parts["truth"]
     sim = Simulator(diagram)
     status = "ok"
     t0 = time.perf_counter()
     init = None if initial_state is None else \
-        (lambda ctx: set_loop_state(diagram, ctrl, ctx, *initial_state))
+        (lambda ctx: set_loop_state(built, ctx, *initial_state))
     try:
         run_simulation(diagram, config.simulator, simulator=sim, set_initial_conditions=init)
     except (NonFiniteError, SingularDecouplingError, TimeoutError, RuntimeError) as e:

@@ -31,7 +31,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pydrake.math as dm
 from pydrake.symbolic import Expression, MakeVectorContinuousVariable
-from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.framework import LeafSystem, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from .._validation import as_real
@@ -40,7 +40,7 @@ from ..errors import NonFiniteError
 __all__ = ["FlexibleJointArmParameters", "FlexibleJointArm_", "FlexibleJointArm",
            "arm_derivatives", "arm_symbolic", "thesis_transformation", "thesis_drift",
            "thesis_decoupling", "disturbance_gain", "inverse_transformation",
-           "lumped_disturbance"]
+           "lumped_disturbance", "ArmCoordinateMaps"]
 
 NUM_STATES = 4
 
@@ -245,3 +245,65 @@ def lumped_disturbance(nominal: FlexibleJointArmParameters, true: FlexibleJointA
     d = np.array([arm_derivatives(true, xi, 0.0, m)[1] - arm_derivatives(nominal, xi, 0.0)[1]
                   for xi, m in zip(X, Mex)])
     return d if np.ndim(x) > 1 else d[0]
+
+
+class ArmCoordinateMaps(LeafSystem):
+    """The nonlinear maps around the arm's observer (§3.4.1), one system.
+
+    .. pydrake_system::
+
+        name: ArmCoordinateMaps
+        input_ports:
+        - measured_angles
+        - estimated_z
+        - estimated_disturbance
+        - shifted_input
+        output_ports:
+        - measured_z
+        - state_estimate
+        - linearized_input
+
+    * ``measured_z = [z1, z3](x1, x3)`` — ``z1 = x1``, ``z3 = -MgL/I sin x1 - k/I (x1 - x3)``;
+    * ``state_estimate = x̂ = T^-1(ẑ)``;
+    * ``linearized_input = v = ṽ + c(x̂1) d̂`` (inverse of ``ṽ = v - c(x) d``, (3.21)),
+      so ``u = (I J/k)[ṽ - a(x̂) + c(x̂1) d̂]`` once (3.3) is applied to ``v``.
+    All with the nominal parameters.
+    """
+
+    def __init__(self, params, name: str = "arm_coordinate_maps"):
+        super().__init__()
+        self.params = params
+        self.set_name(name)
+        self._y = self.DeclareVectorInputPort("measured_angles", 2)
+        self._z = self.DeclareVectorInputPort("estimated_z", 4)
+        self._d = self.DeclareVectorInputPort("estimated_disturbance", 1)
+        self._vt = self.DeclareVectorInputPort("shifted_input", 1)
+        self.DeclareVectorOutputPort("measured_z", 2, self._calc_zm,
+                                     prerequisites_of_calc={self._y.ticket()})
+        self.DeclareVectorOutputPort("state_estimate", 4, self._calc_x,
+                                     prerequisites_of_calc={self._z.ticket()})
+        self.DeclareVectorOutputPort("linearized_input", 1, self._calc_v,
+                                     prerequisites_of_calc={self._z.ticket(), self._d.ticket(),
+                                                            self._vt.ticket()})
+
+    def _check(self, context, what, val):
+        if not np.all(np.isfinite(val)):
+            raise NonFiniteError(f"{self.get_name()}: non-finite {what} at t = "
+                                 f"{context.get_time()}: {np.asarray(val).tolist()}")
+        return val
+
+    def _calc_zm(self, context, output):
+        x1, x3 = self._y.Eval(context)
+        z = thesis_transformation(self.params, [x1, 0.0, x3, 0.0])
+        output.SetFromVector(self._check(context, "measured z", np.array([z[0], z[2]])))
+
+    def _calc_x(self, context, output):
+        output.SetFromVector(self._check(context, "state estimate",
+                                         inverse_transformation(self.params,
+                                                                          self._z.Eval(context))))
+
+    def _calc_v(self, context, output):
+        z1 = self._z.Eval(context)[0]
+        v = self._vt.Eval(context)[0] + disturbance_gain(self.params, z1) * \
+            self._d.Eval(context)[0]
+        output.SetFromVector(self._check(context, "linearized input", np.array([v])))
