@@ -189,3 +189,34 @@ def test_demo_builder_places_the_matched_luenberger_poles(shape):
         np.testing.assert_allclose(np.sort_complex(want), np.sort_complex(fastest))
     with pytest.raises(ValueError, match="luenberger_shape must be one of"):
         make_demo_diagram(PIObserverDemo(luenberger_shape="slow"))
+
+
+def family_pid_job(tag):
+    """A family member that reports where it ran (module level: pickled by reference)."""
+    import os
+    from drake_pio.sweep.executors import in_sweep_worker
+    return {"tag": tag, "pid": os.getpid(), "worker": in_sweep_worker()}
+
+
+def family_nested_job(tag):
+    """A family member that runs a family of its own (as a scenario inside a sweep does)."""
+    import os
+    from drake_pio.scenarios.base import run_family
+    return {"pid": os.getpid(),
+            "inner": run_family(family_pid_job, [{"tag": f"{tag}.0"}, {"tag": f"{tag}.1"}])}
+
+
+def test_run_family_uses_a_pool_outside_and_runs_serially_inside_a_sweep_worker():
+    import os
+    from drake_pio.scenarios.base import run_family
+    assert run_family(family_pid_job, []) == []
+    one = run_family(family_pid_job, [{"tag": "a"}])
+    assert one == [{"tag": "a", "pid": os.getpid(), "worker": False}], "one case: in this process"
+    outer = run_family(family_nested_job, [{"tag": "a"}, {"tag": "b"}], workers=2)
+    assert all(o["pid"] != os.getpid() for o in outer), "two cases: on the local pool"
+    for o in outer:
+        assert [i["tag"] for i in o["inner"]] in (["a.0", "a.1"], ["b.0", "b.1"])
+        assert all(i["pid"] == o["pid"] and i["worker"] for i in o["inner"]), \
+            "nested family: serial in the sweep worker, no pool per worker"
+    with pytest.raises(RuntimeError, match=r"family: case \{'size': 1\} failed: TypeError"):
+        run_family(family_pid_job, [{"size": 1}])
