@@ -36,7 +36,7 @@ here and would force a smaller step of the explicit integration (:func:`check_ex
 Lower ``q2`` (measured the same way, ``∫e²`` disturbed / nominal): ``1e18`` (63 rad/s) EFL-PIO
 1.19, EFL-Lue 13.7; ``1e16`` 3.9 vs 32; at ``1e12`` (16 rad/s) and ``1e8`` both loops diverge
 under the disturbances (the run stops with the feedback's ``SingularDecouplingError`` once
-the state has blown up).  So the robustness needs the high q the SPEC warns about.
+the state has blown up).  So the robustness needs a high q.
 
 Measured with ``diagrams/chain_efl_pio.yaml`` (10 s, fixed-step RK3 at 2 ms):
 
@@ -47,7 +47,7 @@ Measured with ``diagrams/chain_efl_pio.yaml`` (10 s, fixed-step RK3 at 2 ms):
 * ``P_K``: EFL-PIO's trajectories with and without disturbance agree to 0.98–1.01 in ``∫e²``
   over pole scales 0.4–2; EFL-Lue's move by 2.4 (scale 2) to 129 (scale 0.4).  Not reproduced:
   "without disturbance EFL-Lue is more effective (lower)": the nominal points of both coincide
-  (to 1e-3), as they must with an exact model and exact initial estimates (SPEC §3).
+  (to 1e-3), as they must with an exact model and exact initial estimates.
 * Fig. 3.9: RMS estimate errors over ``t >= 0.5 s``: ``η1`` 8e-13 (of 10 m/s²), ``η3`` 0.66 (of
   an RMS 14 m/s²), ``η2`` 12 % of the true ``η2``; the printed (3.24) differs from the true
   ``η2`` by 17 % RMS (its missing ``d3''/m``), and the estimate is closer to the true one.

@@ -9,7 +9,7 @@ state ``x = [q1, q1', q2, q2']`` (rad, rad/s): ``q1`` the link angle, ``q2`` the
 ``u`` the motor torque and ``M_ex`` an external torque on the link (N·m).  Measured
 ``[x1, x3]``, controlled ``y = x1``.
 
-Erratum (SPEC §3): the thesis prints the rotor row as ``x4' = -(k/J)(x1 - x3) + u/J``; the
+Erratum (docs/decisions/arm-loop.md): the thesis prints the rotor row as ``x4' = -(k/J)(x1 - x3) + u/J``; the
 physics and the printed ``T(x)``, ``a(x)`` need ``x4' = +(k/J)(x1 - x3) + u/J``, used here.
 
 With the nominal parameters, exact linearization of ``y = x1`` gives relative degree 4
