@@ -38,7 +38,8 @@ from pydrake.systems.primitives import MatrixGain, Multiplexer, Saturation
 
 from .._validation import as_real, as_vector, reject_unknown
 from ..design import pi_observer_gain
-from ..efl.derivation import chain_feedback_gain, chain_observer_gain, integrator_chain
+from ..design.placement import (chain_feedback_gain, chain_observer_gain, integrator_chain,
+                                matched_luenberger_poles)
 from ..signals import add_piecewise_constant
 from ..simulation import SimulatorSettings, add_logger, add_measurement_noise
 from ..systems.hydraulic import (EndStopParameters, FrictionParameters, HydraulicCylinder,
@@ -179,16 +180,17 @@ def chain_observer_design(observer: str, q: float):
 
     ``"pio"``: the PI-Observer (2.21)–(2.24) of the extended triple chain (4.6) (``Q = diag(I_3, q)``).
     ``"luenberger"``: the 3-chain with poles ``-ω_o`` (triple), ``ω_o`` the geometric mean of the
-    PI-Observer's pole magnitudes at the same ``q`` (:func:`~drake_pio.efl.derivation.chain_observer_gain`).
+    PI-Observer's pole magnitudes at the same ``q``: the ``"real"`` shape of
+    :func:`~drake_pio.design.placement.matched_luenberger_poles`
+    (docs/decisions/luenberger-baseline.md).
     """
     A, _, C, N = integrator_chain(3)
     gain = pi_observer_gain(A, C, N, q)
     if observer == "pio":
         return gain.L, np.asarray(gain.observer_poles)
     if observer == "luenberger":
-        w = float(np.exp(np.mean(np.log(np.abs(gain.observer_poles)))))
-        poles = [-w, -w, -w]
-        return chain_observer_gain(poles), np.array(poles)
+        poles = matched_luenberger_poles(gain, 3, shape="real")
+        return chain_observer_gain(poles), poles
     raise ValueError(f"observer must be 'pio' or 'luenberger', got {observer!r}")
 
 
