@@ -27,7 +27,9 @@ _LAZY = {
     "PIObserver": "drake_pio.systems.observers",
     "LuenbergerObserver": "drake_pio.systems.observers",
     "make_pi_observer_from_q": "drake_pio.systems.observers",
-    "AdvancedPIObserver": "drake_pio.systems.api_observer",
+    "AdvancedPIObserver": "drake_pio.systems.advanced_observer",
+    "DiscreteAdvancedPIObserver": "drake_pio.systems.advanced_observer",
+    "ContinuousAdvancedPIObserver": "drake_pio.systems.advanced_observer",
     # exact feedback linearization (Chapter 3)
     "exact_feedback_linearization": "drake_pio.efl",
     "exact_feedback_linearization_from_system": "drake_pio.efl",

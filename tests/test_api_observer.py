@@ -9,8 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drake_pio.design.api import (DiscreteAPIBank, api_cost, q_lattice, q_triple,
-                                  select_design_parameter, validate_api_parameters)
+from drake_pio.design.advanced import (api_cost, q_lattice, q_triple, select_design_parameter,
+                                       validate_api_parameters)
+from drake_pio.design.advanced_bank import DiscreteAPIBank, InnovationBank, make_bank
 from drake_pio.design.discrete import discretize_observer
 from drake_pio.design.riccati import ObserverGainGrid, pi_observer_gain
 
@@ -181,7 +182,7 @@ def _bank(M=1, q_initial=1.0, mu=1e6, T=1e-2, q_range=(1.0, 1e12), criterion="th
     lat = q_lattice(p.q_initial, p.alpha, p.beta, p.q_range)
     grid = ObserverGainGrid(A2, C2, N2, lat.values)
     obs = [discretize_observer(model, g.L, T) for g in grid.gains]
-    return DiscreteAPIBank(model, obs, lat, p), obs, lat, p
+    return make_bank(model, obs, lat, p), obs, lat, p
 
 
 def _signals(steps, T, seed=0):
@@ -229,27 +230,27 @@ def test_bank_redo_matches_brute_force_and_reseeds(M, criterion):
     bank, obs, lat, p = _bank(M=M, mu=1e9 if criterion == "thesis" else 1e8, criterion=criterion)
     n_samples = 90
     us, ys = _signals(n_samples, p.time_period)
-    L = bank.layout()
+    L = bank.layout
     s = bank.initial_state()
     for i in range(M):
         bank.step(s, us[i], ys[i])
     s0, moves = 0, 0
     while s0 + 2 * M <= n_samples:
-        z_start, k0 = s[L["z_start"]].copy(), int(s[L["k"]][0])
+        z_start, k0 = s[L.z_start].copy(), int(s[L.k][0])
         bank.step(s, us[s0 + M], ys[s0 + M])
         kk, z_acc, J = _brute_force(obs, lat, p, z_start, us[s0:s0 + M], ys[s0:s0 + M + 1], k0)
-        assert int(s[L["k"]][0]) == kk, f"step starting at sample {s0}"
-        np.testing.assert_allclose(s[L["z_start"]], z_acc, rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(s[L["costs"]], J, rtol=1e-9)
+        assert int(s[L.k][0]) == kk, f"step starting at sample {s0}"
+        np.testing.assert_allclose(s[L.z_start], z_acc, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(s[L.costs], J, rtol=1e-9)
         z_next = [obs[i].A_d @ z_acc + obs[i].B_d @ us[s0 + M] + obs[i].L_d @ ys[s0 + M]
                   for i in lat.triple_of(kk)]
-        np.testing.assert_allclose(s[L["bank"]].reshape(3, -1), z_next, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(s[L.bank].reshape(3, -1), z_next, rtol=1e-9, atol=1e-12)
         moves += int(kk != k0)
         for i in range(s0 + M + 1, s0 + 2 * M):
             bank.step(s, us[i], ys[i])
         s0 += M
     assert moves >= 1, "the unknown-input step at sample 20 must move q"
-    assert s[L["redos"]][0] >= moves
+    assert s[L.redos][0] >= moves
 
 
 @pytest.mark.parametrize("M", [1, 3])
@@ -258,24 +259,24 @@ def test_max_redos_zero_moves_one_triple_step_per_step(M):
     free, _, _, _ = _bank(M=M, mu=1e9, q_initial=1e8)
     one, _, lat, p = _bank(M=M, mu=1e9, q_initial=1e8, max_redos=0)
     us, ys = _signals(90, p.time_period)
-    L = one.layout()
+    L = one.layout
     s_free, s_one = free.initial_state(), one.initial_state()
     k_free, k_one = [], []
     for k in range(90):
         free.step(s_free, us[k], ys[k])
         one.step(s_one, us[k], ys[k])
-        k_free.append(int(s_free[L["k"]][0]))
-        k_one.append(int(s_one[L["k"]][0]))
+        k_free.append(int(s_free[L.k][0]))
+        k_one.append(int(s_one[L.k][0]))
     jumps = np.abs(np.diff(k_one))
     assert jumps.max() == 1, "one triple step at most"
-    assert s_one[L["redos"]][0] == 0
+    assert s_one[L.redos][0] == 0
     assert np.abs(np.diff(k_free)).max() > 1, "the thesis's redo loop jumps further"
 
 
 def test_innovation_bank_members_are_free_running_pi_observers():
     bank, obs, lat, p = _bank(M=5, mu=1e8, criterion="innovation")
     us, ys = _signals(80, p.time_period)
-    L = bank.layout()
+    L = bank.layout
     s = bank.initial_state()
     ref = np.zeros((len(lat), 3))
     ew = np.zeros(len(lat))
@@ -288,10 +289,10 @@ def test_innovation_bank_members_are_free_running_pi_observers():
                 ei = ys[k] - o.C_e @ ref[i]
                 ew[i] = (1 - a) * ew[i] + a * float(ei @ ei)
             ref[i] = o.A_d @ ref[i] + o.B_d @ us[k] + o.L_d @ ys[k]
-        np.testing.assert_allclose(s[L["bank_all"]].reshape(len(lat), 3), ref, rtol=1e-9,
+        np.testing.assert_allclose(s[L.members].reshape(len(lat), 3), ref, rtol=1e-9,
                                    atol=1e-12, err_msg=f"sample {k}: every member is its own PIO")
-        np.testing.assert_allclose(s[L["ew_all"]], ew, rtol=1e-9, atol=1e-30)
-        ks.append(int(s[L["k"]][0]))
+        np.testing.assert_allclose(s[L.innovation_means], ew, rtol=1e-9, atol=1e-30)
+        ks.append(int(s[L.k][0]))
         if k > 0:
             J = p.mu * ew + p.log_weight * np.log10(lat.values)
             kk = ks[-1]
@@ -304,7 +305,7 @@ def test_innovation_bank_members_are_free_running_pi_observers():
 def test_bank_rejects_non_finite_samples(M):
     bank, obs, lat, p = _bank(M=M, mu=1e9, q_initial=1e4)
     us, ys = _signals(40, p.time_period)
-    L = bank.layout()
+    L = bank.layout
     s = bank.initial_state()
     ks = []
     for k in range(40):
@@ -312,9 +313,9 @@ def test_bank_rejects_non_finite_samples(M):
         if k in (1, 2, 3, 4, 30):
             y[:] = np.nan
         bank.step(s, us[k], y)
-        ks.append(int(s[L["k"]][0]))
+        ks.append(int(s[L.k][0]))
         assert np.isfinite(s).all()
-    assert s[L["rejected"]][0] == 5
+    assert s[L.rejected][0] == 5
     # q_initial = 1e4 falls to 1 at once when the samples are there (the error is ~0);
     # with samples 1-4 missing there is no evidence about q up to sample 5: q is held
     assert ks[:6] == [4] * 6, ks
@@ -322,14 +323,17 @@ def test_bank_rejects_non_finite_samples(M):
 
 
 # ============================================================================ the Drake system
-from pydrake.systems.framework import DiagramBuilder  # noqa: E402
+from pydrake.systems.framework import DiagramBuilder, LeafSystem  # noqa: E402
 from pydrake.systems.primitives import (ConstantVectorSource, LinearSystem,  # noqa: E402
                                         LogVectorOutput, Multiplexer, TrajectorySource)
 from pydrake.trajectories import PiecewisePolynomial  # noqa: E402
 
 from drake_pio.errors import DimensionError, NonFiniteError  # noqa: E402
 from drake_pio.simulation import SimulatorSettings, run_simulation  # noqa: E402
-from drake_pio.systems.api_observer import AdvancedPIObserver  # noqa: E402
+from drake_pio.systems.advanced_observer import (AdvancedPIObserver,  # noqa: E402
+                                                 AdvancedPIObserverBase,
+                                                 ContinuousAdvancedPIObserver,
+                                                 DiscreteAdvancedPIObserver)
 
 
 def _loop(api, *, d_step=1.0, t_step=1.0, duration=2.5, y_override=None, u_value=0.0,
@@ -367,7 +371,8 @@ def test_ports_by_name_and_docstring_block():
     api = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, time_period=1e-2, q_range=(1.0, 1e6))
     ins = [api.get_input_port(i).get_name() for i in range(api.num_input_ports())]
     outs = [api.get_output_port(i).get_name() for i in range(api.num_output_ports())]
-    block = AdvancedPIObserver.__doc__.split(".. pydrake_system::")[1]
+    assert isinstance(api, DiscreteAdvancedPIObserver)
+    block = AdvancedPIObserverBase.__doc__.split(".. pydrake_system::")[1]
     doc_in = re.findall(r"- (\w+)", block.split("output_ports:")[0])
     doc_out = re.findall(r"- (\w+)", block.split("output_ports:")[1].split("\n\n")[0])
     assert ins == doc_in == ["observed_system_input", "observed_system_output"]
@@ -381,9 +386,10 @@ def test_ports_by_name_and_docstring_block():
     cont = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, adaptation_period=1e-2, q_range=(1.0, 1e6))
     assert not cont.HasAnyDirectFeedthrough()
     assert cont.num_continuous_states() == 3 * 3 + 3, "three members plus three cost integrals"
-    assert isinstance(cont, AdvancedPIObserver) and "DoCalcTimeDerivatives" in type(cont).__dict__
-    assert not hasattr(AdvancedPIObserver, "DoCalcTimeDerivatives") or \
-        "DoCalcTimeDerivatives" not in AdvancedPIObserver.__dict__, \
+    assert type(cont) is ContinuousAdvancedPIObserver
+    assert "DoCalcTimeDerivatives" in ContinuousAdvancedPIObserver.__dict__
+    assert all("DoCalcTimeDerivatives" not in c.__dict__
+               for c in DiscreteAdvancedPIObserver.__mro__ if c is not LeafSystem), \
         "the discrete realisation must not pay Drake's Python derivative call"
     no_u = AdvancedPIObserver(A2, None, C2, N2, mu=1.0, time_period=1e-2, q_range=(1.0, 1e6))
     assert no_u.num_input_ports() == 1 and no_u.get_observed_system_input_input_port() is None
@@ -598,3 +604,157 @@ def test_gains_are_the_verified_riccati_gains():
     assert len(api.gain_grid) == 9
     g = pi_observer_gain(A2, C2, N2, 1e8)
     np.testing.assert_allclose(api.gain_grid.gain(1e8).L, g.L, rtol=1e-9)
+
+
+# ============================================================================ checks at the boundaries
+@pytest.mark.parametrize("args, kwargs, match", [
+    ((0.0, 0.1, 10.0), {}, r"q_triple: q_m must be in \[1, 1e\+30\], got 0.0"),
+    ((-1.0, 0.1, 10.0), {}, r"q_triple: q_m must be in \[1, 1e\+30\], got -1.0"),
+    ((2.0, 0.5, 4.0), dict(q_range=(3.0, 10.0)), r"q_triple: q_m must be in \[3, 10\], got 2.0"),
+    ((10.0, 5.0, 10.0), {}, r"q_triple: alpha must be in \(0, 1\), got 5.0"),
+    ((10.0, 1.5, 10.0), {}, r"alpha must be in \(0, 1\)"),
+    ((10.0, 0.1, 1.0), {}, r"beta must be in \(1, inf\]"),
+    ((10.0, 0.1, 10.0), dict(q_range=(20.0, 5.0)), "q_range must be ordered"),
+])
+def test_q_triple_rejects_bad_input(args, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        q_triple(*args, **kwargs)
+
+
+@pytest.mark.parametrize("kwargs, exc, match", [
+    (dict(h=0.0), ValueError, r"api_cost: h must be in \(0, inf\], got 0.0"),
+    (dict(h=-1e-3), ValueError, r"api_cost: h must be in \(0, inf\]"),
+    (dict(mu=-1.0), ValueError, r"api_cost: mu must be in \(0, inf\], got -1.0"),
+    (dict(mu=0.0), ValueError, r"api_cost: mu must be in \(0, inf\]"),
+    (dict(q=-1.0, criterion="log"), ValueError, r"api_cost: q must be finite and in \[1, 1e\+30\], got -1.0"),
+    (dict(q=[1.0, np.nan]), ValueError, "api_cost: q must be finite"),
+    (dict(error_integral=-1.0), ValueError, "api_cost: error_integral must be finite and in"),
+    (dict(error_integral=np.nan), ValueError, "api_cost: error_integral must be finite"),
+    (dict(log_weight=0.0, criterion="log"), ValueError, "api_cost: log_weight must be in"),
+    (dict(h="1"), TypeError, "api_cost: h must be a real number"),
+])
+def test_api_cost_rejects_bad_input(kwargs, exc, match):
+    args = dict(error_integral=1.0, h=1e-3, q=10.0, mu=1.0)
+    args.update(kwargs)
+    with pytest.raises(exc, match=match):
+        api_cost(args.pop("error_integral"), args.pop("h"), args.pop("q"), args.pop("mu"), **args)
+
+
+def test_selection_rule_rejects_nan_costs_and_foreign_indices():
+    f = np.array([1.0, np.nan, 1.0, 2.0])
+    with pytest.raises(ValueError, match="the cost of lattice index 1 is NaN"):
+        _rule(f, 2)
+    with pytest.raises(ValueError, match=r"index must be in \[0, 4\], got 7"):
+        _rule(np.arange(5.0), 7)
+    with pytest.raises(ValueError, match=r"index must be in \[0, 4\], got -1"):
+        _rule(np.arange(5.0), -1)
+    with pytest.raises(TypeError, match="index must be an integer, got 1.5"):
+        _rule(np.arange(5.0), 1.5)
+
+
+def test_criteria_are_a_registry_of_small_classes():
+    from drake_pio.design.advanced import (CRITERIA, Criterion, InnovationCriterion,
+                                           LogCriterion, ThesisCriterion, criterion_of,
+                                           register_criterion)
+    assert CRITERIA == {"thesis": ThesisCriterion, "log": LogCriterion,
+                        "innovation": InnovationCriterion}
+    assert criterion_of("log", log_weight=2.0, q_min=10.0).penalty(1e3) == pytest.approx(4.0)
+    assert criterion_of("thesis").penalty(7.0) == 7.0
+
+    @register_criterion
+    class SquareRoot(Criterion):           # a further criterion is one new class
+        name = "sqrt_test"
+
+        def penalty(self, q):
+            return np.sqrt(q)
+    try:
+        assert api_cost(2e-3, 1e-3, 100.0, 4.0, criterion="sqrt_test") == pytest.approx(18.0)
+        assert validate_api_parameters(**{**_GOOD, "criterion": "sqrt_test"}).rule.penalty(4.0) \
+            == 2.0
+        bank, *_ = _bank(criterion="sqrt_test")
+        assert type(bank) is DiscreteAPIBank
+        with pytest.raises(ValueError, match="already registered"):
+            register_criterion(SquareRoot)
+    finally:
+        del CRITERIA["sqrt_test"]
+    with pytest.raises(TypeError, match="named Criterion subclass"):
+        register_criterion(int)
+
+
+def test_make_bank_picks_the_bank_of_the_criterion():
+    assert type(_bank(criterion="thesis")[0]) is DiscreteAPIBank
+    assert type(_bank(criterion="log")[0]) is DiscreteAPIBank
+    inn, obs, lat, p = _bank(M=5, criterion="innovation")
+    assert type(inn) is InnovationBank
+    from drake_pio.design.extended import extended_model
+    with pytest.raises(ValueError, match="use InnovationBank"):
+        DiscreteAPIBank(extended_model(A2, B2, C2, N2), obs, lat, p)
+
+
+def test_factory_returns_one_realisation_per_time_period():
+    d = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, time_period=1e-2, q_range=(1.0, 1e4))
+    c = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, adaptation_period=1e-2, q_range=(1.0, 1e4))
+    assert type(d) is DiscreteAdvancedPIObserver and type(c) is ContinuousAdvancedPIObserver
+    assert isinstance(d, AdvancedPIObserverBase) and isinstance(c, AdvancedPIObserverBase)
+    with pytest.raises(ValueError, match=r"time_period must be in \[0, inf\], got -1.0"):
+        AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, time_period=-1.0)
+    with pytest.raises(ValueError, match=r"DiscreteAdvancedPIObserver: time_period .* must be "
+                                         r"in \(0, inf\], got 0.0"):
+        DiscreteAdvancedPIObserver(A2, B2, C2, N2, mu=1.0, time_period=0.0)
+    with pytest.raises(TypeError, match="ContinuousAdvancedPIObserver takes no time_period"):
+        ContinuousAdvancedPIObserver(A2, B2, C2, N2, mu=1.0, time_period=1e-2)
+
+
+@pytest.mark.parametrize("T", [1e-2, 0.0])
+def test_scalar_conversion_is_refused_clearly(T):
+    api = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, q_range=(1.0, 1e4), time_period=T,
+                             adaptation_period=1e-2)
+    assert "supports ``float`` only" in AdvancedPIObserverBase.__doc__
+    with pytest.raises(RuntimeError, match="does not support scalar conversion to type "
+                                           "drake::AutoDiffXd"):
+        api.ToAutoDiffXd()
+    with pytest.raises(RuntimeError, match="does not support scalar conversion to type "
+                                           "drake::symbolic::Expression"):
+        api.ToSymbolic()
+
+
+@pytest.mark.parametrize("T", [1e-2, 0.0])
+def test_set_initial_estimate_from_the_root_context_writes_only_this_observer(T):
+    b = DiagramBuilder()
+    kw = dict(mu=1.0, q_range=(1.0, 1e4), time_period=T, adaptation_period=1e-2)
+    api1 = b.AddSystem(AdvancedPIObserver(A2, B2, C2, N2, name="api1", **kw))
+    api2 = b.AddSystem(AdvancedPIObserver(A2, B2, C2, N2, name="api2", **kw))
+    for api in (api1, api2):
+        api.get_observed_system_input_input_port()
+    u = b.AddSystem(ConstantVectorSource([0.0]))
+    y = b.AddSystem(ConstantVectorSource([0.0]))
+    for api in (api1, api2):
+        b.Connect(u.get_output_port(), api.get_observed_system_input_input_port())
+        b.Connect(y.get_output_port(), api.get_observed_system_output_input_port())
+    diagram = b.Build()
+    root = diagram.CreateDefaultContext()
+    api2.set_initial_estimate(root, [1.0, 2.0, 3.0])
+    c1, c2 = api1.GetMyContextFromRoot(root), api2.GetMyContextFromRoot(root)
+    np.testing.assert_array_equal(api2.get_estimated_state_output_port().Eval(c2), [1.0, 2.0])
+    np.testing.assert_array_equal(api2.get_estimated_disturbance_output_port().Eval(c2), [3.0])
+    np.testing.assert_array_equal(api1.get_estimated_state_output_port().Eval(c1), [0.0, 0.0])
+    np.testing.assert_array_equal(api1.get_estimated_disturbance_output_port().Eval(c1), [0.0])
+    assert api1.switch_count(root) == api2.switch_count(c2) == 0
+
+
+@pytest.mark.parametrize("T", [1e-3, 0.0])
+def test_switch_count_counts_changes_of_q_in_both_realisations(T):
+    api = AdvancedPIObserver(A2, B2, C2, N2, mu=1e12, q_initial=1.0, q_range=(1.0, 1e20),
+                             time_period=T, adaptation_period=1e-3)
+    logs, sim = _loop(api, duration=2.5, log_period=1e-3)
+    q = logs["design_parameter"][1][0]
+    changes = int(np.count_nonzero(np.diff(q)))
+    ctx = sim.get_context()
+    switches = api.switch_count(ctx)
+    assert switches >= 1, "q moves after the unknown-input step"
+    # the log samples every adaptation (period h), so each change of the logged q is one switch
+    assert switches == changes, (switches, changes)
+    if T:
+        assert api.redo_count(ctx) >= 0
+    else:
+        assert api.redo_count(ctx) == 0, "a continuous step is never redone"

@@ -79,7 +79,7 @@ class ApiObserverSettings:
     criterion : str
         ``"thesis"`` (literal (2.41)), ``"log"`` (log-q penalty) or ``"innovation"`` (log-q
         penalty on free-running members' innovations, discrete only); see
-        :mod:`drake_pio.design.api`.
+        :mod:`drake_pio.design.advanced`.
     log_weight : float
         ``w`` of the log / innovation criterion.
     max_redos : int
@@ -242,7 +242,7 @@ def make_beam_comparison_diagram(config: BeamComparisonConfig) -> BeamComparison
         observers[label] = obs
         labels.append(label)
     for s in c.api:
-        from ..systems.api_observer import AdvancedPIObserver   # A2's module
+        from ..systems.advanced_observer import AdvancedPIObserver
         h_adapt = s.adaptation_period or (T if T > 0 else c.noise_period)
         obs = b.AddSystem(AdvancedPIObserver(
             A, B, C, N, q_initial=s.q_initial, alpha=s.alpha, beta=s.beta, mu=s.mu,

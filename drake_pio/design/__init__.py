@@ -1,8 +1,10 @@
 """Design math (numpy/scipy only, no pydrake): extended model, checks, Riccati gains,
 discretisation, the API-Observer's selection rule, the criterion P_K (3.32)."""
 
-from .api import (CRITERIA, APIParameters, DiscreteAPIBank, QLattice, Selection, api_cost,
-                  q_lattice, q_triple, select_design_parameter, validate_api_parameters)
+from .advanced import (CRITERIA, APIParameters, Criterion, QLattice, Selection, api_cost,
+                       q_lattice, q_triple, register_criterion, select_design_parameter,
+                       validate_api_parameters)
+from .advanced_bank import DiscreteAPIBank, InnovationBank
 from .criterion import CriterionPoint, performance_criterion
 from .discrete import DiscreteObserver, discrete_pi_observer, discretize_observer, zoh
 from .extended import ExtendedModel, check_pi_observability, convergence_condition, extended_model

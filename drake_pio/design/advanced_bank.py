@@ -1,0 +1,492 @@
+r"""Per-sample arithmetic of the discrete Advanced PI-Observer, in numpy — thesis §2.4, (4.10).
+
+Two banks, chosen by the criterion (:func:`make_bank`, docs/decisions/advanced-observer.md):
+
+* :class:`DiscreteAPIBank` — the thesis's rule (``criterion="thesis"`` or ``"log"``): a triple
+  of re-seeded members; a step of ``M`` samples is redone from its starting estimate for every
+  newly needed q.
+* :class:`InnovationBank` — this library's ``criterion="innovation"``: every lattice point
+  runs on as its own discrete PI-Observer (never re-seeded), and the rule compares the
+  exponentially weighted means of their own innovations.
+
+Each lattice point ``k`` has the ZOH observer (4.10)
+``z(j+1) = A_d,k z(j) + B_d u(j) + L_d,k y(j)``; the stacked step matrix
+``G_k = [[A_d,k, B_d, L_d,k]; C_e [A_d,k, B_d, L_d,k]]`` also yields the predicted output.
+A bank works in place on one flat state vector (the Drake system's discrete state), whose
+slices are named by the bank's ``layout`` (a frozen ``NamedTuple``).  Every entry stays
+finite, so Drake's finiteness monitor applies to it.
+
+A non-finite measurement sample is rejected in both banks: its correction is skipped (the
+member is advanced with the open-loop ZOH ``z(j+1) = Φ z(j) + Γ u(j)``), it adds nothing to
+the costs, and it is counted.
+
+Counters kept in the state (the same meaning in the continuous realisation):
+``switches`` — adaptations at which the accepted ``q_m`` differs from the previous one;
+``redos`` — triples evaluated beyond the first, summed over the steps (0 in the continuous
+realisation, which cannot redo a step).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from .advanced import APIParameters, QLattice, select_design_parameter
+from .discrete import DiscreteObserver, zoh
+from .extended import ExtendedModel
+
+_INF = math.inf
+
+
+class BankLayout(NamedTuple):
+    """Slices of the flat state of a :class:`DiscreteAPIBank`, in this order.
+
+    ``z_start`` (n_z: the step's starting estimate), ``u_buf`` (M p) and ``y_buf`` (M m: the
+    step's inputs), ``bank`` (3 n_z: members l, m, r), ``yhat`` (3 m: their predicted
+    outputs), ``sq`` (3: Σ e^T e in the step), ``j`` (samples into the step), ``valid``
+    (finite cost samples in the step), ``k`` (main lattice index), ``costs`` (3: J of the
+    last adaptation), ``rejected`` (non-finite y samples), ``redos``, ``switches`` (see the
+    module), ``v_buf`` (M: 1 when the buffered y was finite); ``size`` the total.
+    ``z_start, u_buf, y_buf`` are adjacent (for M = 1 the operand ``[z; u; y]`` of one
+    matmul), and so are ``bank, yhat`` (its result).
+    """
+
+    z_start: slice
+    u_buf: slice
+    y_buf: slice
+    bank: slice
+    yhat: slice
+    sq: slice
+    j: slice
+    valid: slice
+    k: slice
+    costs: slice
+    rejected: slice
+    redos: slice
+    switches: slice
+    v_buf: slice
+    size: int
+
+
+class InnovationLayout(NamedTuple):
+    """Slices of the flat state of an :class:`InnovationBank`, in this order.
+
+    ``bank`` (3 n_z) and ``yhat`` (3 m): copies of the current triple (the outputs),
+    ``j`` (1 once a sample was processed), ``k``, ``costs``, ``rejected``, ``redos``,
+    ``switches`` as in :class:`BankLayout`; ``members`` (K n_z: every lattice point's
+    estimate), ``predictions`` (K m: their predicted outputs), ``innovation_means`` (K: the
+    exponentially weighted means ``ē_i``); ``size`` the total.
+    """
+
+    bank: slice
+    yhat: slice
+    j: slice
+    k: slice
+    costs: slice
+    rejected: slice
+    redos: slice
+    switches: slice
+    members: slice
+    predictions: slice
+    innovation_means: slice
+    size: int
+
+
+def consecutive_layout(layout: type, sizes: dict[str, int]):
+    """``layout`` (a NamedTuple of slices and ``size``) with consecutive slices of ``sizes``."""
+    out, i = {}, 0
+    for name in layout._fields[:-1]:
+        out[name] = slice(i, i + sizes[name])
+        i += sizes[name]
+    return layout(**out, size=i)
+
+
+class _Bank:
+    """What both banks share: the step matrices per lattice point, the penalties, the state."""
+
+    def __init__(self, model: ExtendedModel, observers: list[DiscreteObserver], lattice: QLattice,
+                 params: APIParameters):
+        if len(observers) != len(lattice):
+            raise ValueError(f"{type(self).__name__}: one observer per lattice point expected "
+                             f"({len(lattice)}), got {len(observers)}")
+        self.model, self.lattice, self.params = model, lattice, params
+        nz, p, m = model.A_e.shape[0], model.p, model.m
+        self.nz, self.p, self.m, self.M = nz, p, m, params.samples_per_step
+        K = nz + p + m
+        self.G = np.empty((len(lattice), nz + m, K))
+        for k, obs in enumerate(observers):
+            top = np.hstack([obs.A_d, obs.B_d, obs.L_d])
+            self.G[k, :nz] = top
+            self.G[k, nz:] = model.C_e @ top
+        Phi, Gam = zoh(model.A_e, model.B_e, params.time_period)
+        top = np.hstack([Phi, Gam, np.zeros((nz, m))])
+        self.G_open = np.vstack([top, model.C_e @ top])
+        self.rule = params.rule
+        #: ``penalty(q_k)`` of every lattice point (the cost of a member with zero error).
+        self.penalties = np.asarray(self.rule.penalty(lattice.values), dtype=float)
+        self.layout = self._layout()
+
+    @property
+    def size(self) -> int:
+        return self.layout.size
+
+    @property
+    def main_estimate(self) -> slice:
+        """Slice of the main member's estimate ``z_m = [x_hat; d_hat]``."""
+        b = self.layout.bank.start + self.nz
+        return slice(b, b + self.nz)
+
+    @property
+    def main_output(self) -> slice:
+        """Slice of the main member's predicted output ``C_e z_m``."""
+        b = self.layout.yhat.start + self.m
+        return slice(b, b + self.m)
+
+    def initial_state(self, z0=None) -> np.ndarray:
+        """State with every member at ``z0`` (default 0), the main index at ``q_initial``."""
+        s, L = np.zeros(self.size), self.layout
+        z0 = np.zeros(self.nz) if z0 is None else np.asarray(z0, dtype=float)
+        self.seed(s, z0)
+        k = self.lattice.initial_index
+        s[L.k] = k
+        s[L.costs] = self.penalties[list(self.lattice.triple_of(k))]
+        return s
+
+    def _open_loop(self, Z: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Rows ``[z(j+1); C_e z(j+1)]`` of the open-loop ZOH prediction of every row of ``Z``."""
+        nz, p = self.nz, self.p
+        w = np.zeros((Z.shape[0], nz + p + self.m))
+        w[:, :nz] = Z
+        w[:, nz:nz + p] = u
+        return w @ self.G_open.T
+
+
+class DiscreteAPIBank(_Bank):
+    r"""The thesis's rule (§2.4.2, Fig. 2.3) on a triple of re-seeded discrete members.
+
+    A step of the selection rule is ``M`` samples: it starts from the accepted estimate
+    ``z(s)``, and its cost sums ``e_y(j)^T e_y(j)`` over the samples ``s+1 … s+M`` (those that
+    depend on q); a redo re-runs the ``M`` buffered samples from ``z(s)`` for every new lattice
+    point.  The three members of a triple advance with one matmul.  A step whose samples were
+    all rejected does not adapt.
+
+    ``M = 1`` with finite samples (the common case) takes a fast path with the same
+    arithmetic: one matmul ``G2_k [z_start; u; y]`` per sample and the three costs in Python
+    floats (measured 8.6× faster than the general path; docs/decisions/advanced-observer.md).
+    The state slices are :attr:`layout` (:class:`BankLayout`).
+    """
+
+    def __init__(self, model, observers, lattice, params):
+        super().__init__(model, observers, lattice, params)
+        if self.rule.free_running:
+            raise ValueError(f"DiscreteAPIBank: criterion {params.criterion!r} runs free "
+                             f"members; use InnovationBank (make_bank chooses)")
+        nz, m, K = self.nz, self.m, self.G.shape[2]
+        self._triples: dict[tuple, np.ndarray] = {}
+        # M = 1: per lattice point the flat step matrix whose rows are
+        # [z_l; z_m; z_r; yhat_l; yhat_m; yhat_r], and the penalties of its triple.
+        self._tri = [lattice.triple_of(k) for k in range(len(lattice))]
+        self._G2 = [np.ascontiguousarray(np.vstack([self.G[list(t), :nz].reshape(3 * nz, K),
+                                                    self.G[list(t), nz:].reshape(3 * m, K)]))
+                    for t in self._tri]
+        self._pen3 = [tuple(float(v) for v in self.penalties[list(t)]) for t in self._tri]
+        p = params
+        self._c1 = p.mu * p.time_period / p.adaptation_period      # μ T / h
+        self.step = self._fast_step() if self.M == 1 else self._step
+
+    def _layout(self) -> BankLayout:
+        nz, p, m, M = self.nz, self.p, self.m, self.M
+        return consecutive_layout(BankLayout, dict(
+            z_start=nz, u_buf=M * p, y_buf=M * m, bank=3 * nz, yhat=3 * m, sq=3, j=1, valid=1,
+            k=1, costs=3, rejected=1, redos=1, switches=1, v_buf=M))
+
+    def seed(self, s: np.ndarray, z: np.ndarray) -> None:
+        """Re-seed the bank of ``s`` from ``z``: every member, the predicted outputs, the sums."""
+        L = self.layout
+        s[L.z_start] = z
+        s[L.bank].reshape(3, self.nz)[:] = z
+        s[L.yhat].reshape(3, self.m)[:] = self.model.C_e @ z
+        s[L.sq] = 0.0
+        s[L.j] = 0.0
+        s[L.valid] = 0.0
+
+    def stacked(self, tri: tuple) -> np.ndarray:
+        """Cached ``(3, n_z+m, n_z+p+m)`` step matrices of a triple."""
+        G = self._triples.get(tri)
+        if G is None:
+            G = self._triples[tri] = np.ascontiguousarray(self.G[list(tri)])
+        return G
+
+    def step(self, s: np.ndarray, u: np.ndarray, y: np.ndarray) -> None:
+        """Process the sample ``(u(k), y(k))`` in place: close the step if due, then advance.
+
+        ``u`` must be finite (the caller checks); ``y`` may hold non-finite entries.  (For
+        ``M = 1`` the instance binds the fast path over this general one.)
+        """
+        self._step(s, u, y)
+
+    # -- M = 1 fast path ---------------------------------------------------------------------
+    def _fast_step(self):
+        """The ``M = 1`` step as a closure over the state indices (no attribute look-ups)."""
+        L, nz, m = self.layout, self.nz, self.m
+        jx, vx, kx = L.j.start, L.v_buf.start, L.k.start
+        zs0, zs1, yb0, yb1 = L.z_start.start, L.z_start.stop, L.y_buf.start, L.y_buf.stop
+        b0, yh0, yh1 = L.bank.start, L.yhat.start, L.yhat.stop
+        main0, main1 = b0 + nz, b0 + 2 * nz
+        c0, c1x = L.costs.start, L.costs.stop
+        G2, pen3, c1, general, redo = self._G2, self._pen3, self._c1, self._step, self._redo1
+        dot, isfinite = np.dot, math.isfinite
+        rm = range(m)
+
+        def step(s, u, y):
+            if s[jx] > 0.0:
+                if s[vx] == 0.0:             # the step's advance had no measurement
+                    return general(s, u, y)
+                k = int(s[kx])
+                yh = s[yh0:yh1].tolist()
+                yl = y.tolist()
+                sq = [0.0, 0.0, 0.0]
+                for i in range(3):
+                    acc = 0.0
+                    for r in rm:
+                        e = yh[i * m + r] - yl[r]
+                        acc += e * e
+                    sq[i] = acc
+                pl, pm, pr = pen3[k]
+                J = (c1 * sq[0] + pl, c1 * sq[1] + pm, c1 * sq[2] + pr)
+                # A non-finite y makes every cost NaN or inf (the predictions are finite):
+                # this comparison is the finiteness test of the sample, at no extra cost.
+                if not J[1] < _INF:
+                    return general(s, u, y)
+                if J[1] <= J[0] and J[1] <= J[2]:
+                    s[zs0:zs1] = s[main0:main1]
+                    s[c0:c1x] = J
+                else:
+                    k = redo(s, k, y, sq)
+            else:
+                if not isfinite(sum(y.tolist())):    # NaN and inf propagate through a sum
+                    return general(s, u, y)
+                k = int(s[kx])
+            s[zs1:yb0] = u
+            s[yb0:yb1] = y
+            dot(G2[k], s[zs0:yb1], out=s[b0:yh1])
+            s[vx] = 1.0
+            s[jx] = 1.0
+
+        return step
+
+    def _redo1(self, s, k, y, sq) -> int:
+        """``M = 1`` redo: one matmul ``G_k [z_start; u; y]`` per newly needed lattice point."""
+        nz, L = self.nz, self.layout
+        b0 = L.bank.start
+        tri = self._tri[k]
+        w = s[L.z_start.start:L.y_buf.stop]          # the step's start and its inputs
+        finals = {tri[j]: s[b0 + j * nz:b0 + (j + 1) * nz] for j in (0, 2, 1)}
+        known = {tri[j]: float(sq[j]) for j in (0, 2, 1)}
+        G, c1, pen = self.G, self._c1, self.penalties
+
+        def cost_of(kk):
+            if kk not in known:
+                r = G[kk] @ w
+                e = y - r[nz:]
+                known[kk], finals[kk] = float(e @ e), r[:nz]
+            return c1 * known[kk] + pen[kk]
+
+        sel = select_design_parameter(k, cost_of, self.lattice.triple_of, len(self.lattice),
+                                      max_evaluations=self.params.max_evaluations)
+        s[L.z_start] = finals[sel.index]
+        s[L.costs] = sel.costs
+        s[L.redos] += sel.evaluations - 1
+        if sel.index != k:
+            s[L.switches] += 1.0
+        s[L.k] = sel.index
+        return sel.index
+
+    # -- general path ------------------------------------------------------------------------
+    def _step(self, s: np.ndarray, u: np.ndarray, y: np.ndarray) -> None:
+        L, nz, m, p = self.layout, self.nz, self.m, self.p
+        ok = bool(np.isfinite(y).all())
+        if not ok:
+            s[L.rejected] += 1.0
+        j = int(s[L.j][0])
+        if j > 0:
+            if ok:
+                e = y - s[L.yhat].reshape(3, m)
+                s[L.sq] += np.einsum("ij,ij->i", e, e)
+                s[L.valid] += 1.0
+            if j == self.M:
+                self._close_step(s, y, ok)
+                j = 0
+        # advance every member by one sample with (u, y)
+        s[L.u_buf][j * p:(j + 1) * p] = u
+        s[L.y_buf][j * m:(j + 1) * m] = y if ok else 0.0
+        s[L.v_buf][j] = 1.0 if ok else 0.0
+        bank = s[L.bank].reshape(3, nz)
+        if ok:
+            G = self.stacked(self.lattice.triple_of(int(s[L.k][0])))
+            w = np.empty((3, nz + p + m))
+            w[:, :nz] = bank
+            w[:, nz:nz + p] = u
+            w[:, nz + p:] = y
+            out = np.matmul(G, w[:, :, None])[:, :, 0]
+        else:
+            out = self._open_loop(bank, u)
+        bank[:] = out[:, :nz]
+        s[L.yhat].reshape(3, m)[:] = out[:, nz:]
+        s[L.j] = j + 1
+
+    def _run_member(self, s: np.ndarray, k: int, y_end: np.ndarray, ok_end: bool):
+        """Re-run the buffered step from ``z_start`` for lattice point ``k``: (Σ e^T e, z_end)."""
+        L, nz, p, m, M = self.layout, self.nz, self.p, self.m, self.M
+        G = self.G[k]
+        z = s[L.z_start].copy()
+        ub, yb, vb = s[L.u_buf], s[L.y_buf], s[L.v_buf]
+        sq = 0.0
+        w = np.empty(nz + p + m)
+        for j in range(M):
+            w[:nz] = z
+            w[nz:nz + p] = ub[j * p:(j + 1) * p]
+            if vb[j]:
+                w[nz + p:] = yb[j * m:(j + 1) * m]
+                out = G @ w
+            else:
+                w[nz + p:] = 0.0
+                out = self.G_open @ w
+            z = out[:nz]
+            # the cost sample after this advance is y(s + j + 1)
+            if j + 1 < M:
+                if vb[j + 1]:
+                    e = yb[(j + 1) * m:(j + 2) * m] - out[nz:]
+                    sq += float(e @ e)
+            elif ok_end:
+                e = y_end - out[nz:]
+                sq += float(e @ e)
+        return sq, z
+
+    def _close_step(self, s: np.ndarray, y_end: np.ndarray, ok_end: bool) -> None:
+        L, nz = self.layout, self.nz
+        k = int(s[L.k][0])
+        tri = self.lattice.triple_of(k)
+        bank = s[L.bank].reshape(3, nz)
+        if s[L.valid][0] == 0 or not s[L.v_buf].any():
+            # no finite cost sample, or no corrected advance (the members then ran the same
+            # open-loop prediction): no evidence about q, no adaptation
+            self.seed(s, bank[1].copy())
+            return
+        sq = s[L.sq]
+        # at a bound two members share an index (and a gain): the main's values win
+        finals = {tri[i]: bank[i].copy() for i in (0, 2, 1)}
+        known = {tri[i]: float(sq[i]) for i in (0, 2, 1)}
+        T, h, mu, rule = (self.params.time_period, self.params.adaptation_period,
+                          self.params.mu, self.rule)
+        q = self.lattice.values
+
+        def cost_of(kk):
+            if kk not in known:
+                known[kk], finals[kk] = self._run_member(s, kk, y_end, ok_end)
+            return rule.cost(T * known[kk] / h, q[kk], mu)
+
+        sel = select_design_parameter(k, cost_of, self.lattice.triple_of, len(self.lattice),
+                                      max_evaluations=self.params.max_evaluations)
+        s[L.redos] += sel.evaluations - 1
+        if sel.index != k:
+            s[L.switches] += 1.0
+        s[L.k] = sel.index
+        s[L.costs] = sel.costs
+        self.seed(s, finals[sel.index])
+
+
+class InnovationBank(_Bank):
+    r"""``criterion="innovation"``: every lattice point a free-running discrete PI-Observer.
+
+    .. math::  \bar e_i(k) = (1 - a)\,\bar e_i(k-1) + a\, e_{y,i}(k)^T e_{y,i}(k),\quad a = T/h,
+               \qquad J_i = \mu\,\bar e_i + w\log_{10}(q_i/q_{\min}).
+
+    The selection rule is the thesis's, applied to these costs at every sample: from q_m, move
+    to the best of the triple until the main one is the smallest; "redoing the step" with a
+    new q_m is exact and free, because the member at that q has already run the step (on its
+    own history rather than from the accepted estimate).  Why not re-seeded members: with
+    re-seeding, the members are compared over one step from the same start, and a high-q
+    member always fits the output best within the step (it is the closest to deadbeat)
+    whatever its disturbance estimate; over steps of a few samples the redo scheme then
+    switches chaotically between the ends of the range (measured by
+    ``examples/criterion_study.py``).  All members advance with one batched matmul.  The
+    state slices are :attr:`layout` (:class:`InnovationLayout`).
+    """
+
+    def __init__(self, model, observers, lattice, params):
+        super().__init__(model, observers, lattice, params)
+        if not self.rule.free_running:
+            raise ValueError(f"InnovationBank: criterion {params.criterion!r} re-seeds its "
+                             f"members; use DiscreteAPIBank (make_bank chooses)")
+        nz, p, m, K = self.nz, self.p, self.m, len(lattice)
+        self._ewma = params.time_period / params.adaptation_period
+        self._ewma_ones = np.full(m, self._ewma)
+        self._tri_idx = [np.array(lattice.triple_of(k)) for k in range(K)]
+        self._Gz = np.ascontiguousarray(self.G[:, :, :nz])
+        self._Guy = np.ascontiguousarray(self.G[:, :, nz:]).reshape(K * (nz + m), p + m)
+
+    def _layout(self) -> InnovationLayout:
+        nz, m, K = self.nz, self.m, len(self.lattice)
+        return consecutive_layout(InnovationLayout, dict(
+            bank=3 * nz, yhat=3 * m, j=1, k=1, costs=3, rejected=1, redos=1, switches=1,
+            members=K * nz, predictions=K * m, innovation_means=K))
+
+    def seed(self, s: np.ndarray, z: np.ndarray) -> None:
+        """Every member (of the triple and of the lattice) at ``z``, the means at 0."""
+        L = self.layout
+        y = self.model.C_e @ z
+        s[L.bank].reshape(3, self.nz)[:] = z
+        s[L.yhat].reshape(3, self.m)[:] = y
+        s[L.members].reshape(-1, self.nz)[:] = z
+        s[L.predictions].reshape(-1, self.m)[:] = y
+        s[L.innovation_means] = 0.0
+        s[L.j] = 0.0
+
+    def step(self, s: np.ndarray, u: np.ndarray, y: np.ndarray) -> None:
+        """Process the sample ``(u(k), y(k))`` in place (``u`` finite; ``y`` may not be)."""
+        L, nz, m, K = self.layout, self.nz, self.m, len(self.lattice)
+        Z = s[L.members].reshape(K, nz)
+        Yh = s[L.predictions].reshape(K, m)
+        ew = s[L.innovation_means]
+        k = int(s[L.k.start])
+        ok = math.isfinite(y.sum())
+        if not ok:
+            s[L.rejected] += 1.0
+        elif s[L.j.start] > 0.0:
+            e = Yh - y
+            ew *= (1.0 - self._ewma)
+            ew += (e * e) @ self._ewma_ones
+            J = self.params.mu * ew + self.penalties
+            Jt = J[self._tri_idx[k]]
+            if not (Jt[1] <= Jt[0] and Jt[1] <= Jt[2]):
+                sel = select_design_parameter(k, J.__getitem__, self.lattice.triple_of, K,
+                                              max_evaluations=self.params.max_evaluations)
+                s[L.redos] += sel.evaluations - 1
+                if sel.index != k:
+                    s[L.switches] += 1.0
+                k = sel.index
+                s[L.k] = k
+                Jt = J[self._tri_idx[k]]
+            s[L.costs] = Jt
+        if ok:
+            out = np.matmul(self._Gz, Z[:, :, None])[:, :, 0]
+            out += (self._Guy @ np.concatenate((u, y))).reshape(K, nz + m)
+        else:
+            out = self._open_loop(Z, u)
+        Z[:] = out[:, :nz]
+        Yh[:] = out[:, nz:]
+        t = self._tri_idx[k]
+        s[L.bank] = Z[t].reshape(-1)
+        s[L.yhat] = Yh[t].reshape(-1)
+        s[L.j] = 1.0
+
+
+def make_bank(model: ExtendedModel, observers: list[DiscreteObserver], lattice: QLattice,
+              params: APIParameters) -> _Bank:
+    """The bank of ``params.criterion``: :class:`InnovationBank` for a free-running criterion
+    (``Criterion.free_running``), else :class:`DiscreteAPIBank`."""
+    cls = InnovationBank if params.rule.free_running else DiscreteAPIBank
+    return cls(model, observers, lattice, params)

@@ -1,0 +1,548 @@
+r"""The Advanced PI-Observer (API-Observer) as Drake systems — thesis §2.4, Fig. 2.3.
+
+Two realisations share :class:`AdvancedPIObserverBase` (parameters, q lattice, gain grid, ports
+and accessors): :class:`DiscreteAdvancedPIObserver` (one periodic discrete update per sample
+runs the whole rule) and :class:`ContinuousAdvancedPIObserver` (members integrated by the
+simulator, a periodic unrestricted update per step ``h``).  :func:`AdvancedPIObserver` returns
+the one ``time_period`` selects, as Drake's ``SteadyStateKalmanFilter`` returns a system
+(docs/decisions/advanced-observer.md).  The design math (cost (2.41), triple, q lattice,
+selection rule) is :mod:`drake_pio.design.advanced`, the discrete banks'
+arithmetic :mod:`drake_pio.design.advanced_bank`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from .._validation import as_real, as_vector
+from ..design.advanced import q_lattice, select_design_parameter, validate_api_parameters
+from ..design.advanced_bank import consecutive_layout, make_bank
+from ..design.discrete import discretize_observer
+from ..design.extended import extended_model
+from ..design.riccati import Q_MAX, Q_MIN, ObserverGainGrid
+from ..errors import NonFiniteError
+
+
+class AdvancedPIObserverBase(LeafSystem):
+    r"""Advanced PI-Observer: a bank of three PI-Observers whose design parameter q adapts online.
+
+    Each member ``i ∈ {l, m, r}`` is the PI-Observer (2.9) with the Riccati gain
+    ``L(q_i)`` of (2.21)–(2.24), on the extended model (2.5)–(2.8):
+
+    .. math::
+
+        \dot z_i = A_e z_i + B_e u + L(q_i)\,(y - C_e z_i),\qquad
+        z_i = [\hat x_i;\ \hat d_i],\qquad
+        (q_l, q_m, q_r) = (\alpha q_m,\ q_m,\ \beta q_m)\ \text{clamped to}\ q_\text{range}.
+
+    After each step of length ``h`` (``adaptation_period``) the costs (2.41)
+
+    .. math::  J_i = \mu\,\frac{1}{h}\int_{t-h}^{t} e_{y,i}^T e_{y,i}\,d\tau + q_i,
+               \qquad e_{y,i} = y - C_e z_i
+
+    are compared (``criterion="thesis"``; ``criterion="log"`` replaces ``+ q_i`` by
+    ``+ w log10(q_i / q_min)``; ``criterion="innovation"`` keeps that penalty but runs every
+    lattice point as a free PI-Observer — no re-seeding — and compares the exponentially
+    weighted means, time constant ``h``, of their own output errors; see
+    :mod:`drake_pio.design.advanced`).  If ``J_m`` is the smallest
+    the main estimate is accepted; otherwise ``q_m = argmin J``, the triple is rebuilt around
+    it and the step is redone from the same starting estimate, until the main one is the
+    smallest or a bound of ``q_range`` is reached.  The estimate outputs are the main
+    member's.  q moves on the lattice ``q_initial ρ^k`` of :func:`~drake_pio.design.advanced.q_lattice`,
+    whose gains are designed once (:class:`~drake_pio.design.ObserverGainGrid`) and cached.
+
+    **How "redo the step" is realised.**
+
+    * *Discrete* (``time_period = T > 0``): every member is the exact ZOH observer (4.10),
+      ``z(k+1) = A_d z(k) + B_d u(k) + L_d y(k)``, with ``A_d, B_d, L_d`` cached per lattice
+      point.  One periodic discrete update per sample runs the whole rule as a plain loop
+      (:class:`~drake_pio.design.advanced_bank.DiscreteAPIBank`): the step is ``M = h / T`` samples; its
+      inputs ``u, y`` are buffered in the state, and a redo re-runs those ``M`` samples from
+      the step's starting estimate for each newly needed q.  The redo is exact and complete
+      (the search ends only when the main member is the smallest or at a bound).  The cost
+      of a step sums ``T e_y^T e_y`` over the samples after its start (the ones that depend
+      on q).  With a fixed q the estimate is exactly the discrete PI-Observer's: after the
+      update at ``t_k`` the output is the prediction ``z(k+1)``.
+    * *Continuous* (``time_period = 0``): the three members and the three integrals
+      ``∫ e_{y,i}^T e_{y,i} dτ`` are continuous states, integrated by the simulator's
+      integrator.  A periodic unrestricted-update event with period ``h`` (first at ``t = h``)
+      evaluates the costs, moves ``q_m`` to the argmin of the triple, and re-seeds all three
+      members from the accepted estimate (the argmin member's: the estimate the redo with the
+      new ``q_m`` would produce, because that member already ran the step from the same
+      start with that q) and the integrals to 0.  A continuous Drake system keeps no input
+      history, so the step is **not** re-integrated: the search for the new triple's
+      neighbours continues over the following steps — q moves at most one triple step per
+      ``h`` instead of to the local minimum within one step.
+
+    * *``criterion="innovation"``* (discrete only): every lattice point runs as a free
+      PI-Observer; redoing the step with a new q_m is a look-up of the member that already
+      ran it, so the rule walks to the local minimum of the costs at every sample.
+
+    **Non-finite measurements.**  A sample of ``y`` with a NaN or infinite entry is rejected:
+    the correction ``L (y - C_e z)`` is skipped (the members follow the model's prediction),
+    the sample adds nothing to the costs, and it is counted in the output
+    ``rejected_measurements`` (discrete: samples; continuous: adaptation events at which
+    ``y`` was non-finite — a derivative evaluation cannot count).  A step without evidence
+    about q does not adapt it: discrete, when no cost sample or no corrected advance of the
+    step was finite (the members then ran the same prediction); continuous, when ``y`` is
+    non-finite at the event.  A non-finite known input ``u`` is a fault:
+    :class:`~drake_pio.errors.NonFiniteError`.
+
+    .. pydrake_system::
+
+        name: AdvancedPIObserver
+        input_ports:
+        - observed_system_input
+        - observed_system_output
+        output_ports:
+        - estimated_state
+        - estimated_disturbance
+        - estimated_output
+        - design_parameter
+        - costs
+        - rejected_measurements
+
+    ``observed_system_input`` exists only when ``B`` has columns (as for
+    :class:`~drake_pio.systems.observers.PIObserver`).  ``design_parameter`` is ``q_m`` (1),
+    ``costs`` is ``(J_l, J_m, J_r)`` of the last adaptation (before the first one, the q terms
+    only), ``rejected_measurements`` the count above.  No output depends directly on an input
+    (no algebraic loop with a controller).  After the discrete update at ``t_k`` the estimate
+    outputs are the main member's prediction ``z_m(k+1)``, made with the ``q_m`` chosen at
+    ``t_k`` (the information pattern of the fixed-q :class:`~drake_pio.systems.observers.PIObserver`).
+
+    **Counters.**  :meth:`switch_count` is, in both realisations, the number of adaptations at
+    which the accepted ``q_m`` differs from the previous one.  :meth:`redo_count` is the number
+    of triples evaluated beyond the first, summed over the steps (discrete; always 0 in the
+    continuous realisation, which cannot redo a step).
+
+    **Scalar types.**  The API-Observer switches between gains by comparing costs (an
+    ``argmin``), which is not differentiable and not symbolic: it supports ``float`` only.
+    ``ToAutoDiffXd()`` and ``ToSymbolic()`` raise ``RuntimeError`` (Drake's refusal for a
+    system without a scalar converter); use a fixed-q
+    :class:`~drake_pio.systems.observers.PIObserver` to linearise a loop.
+
+    Parameters
+    ----------
+    A, B, C, N : array_like
+        Plant (2.1)–(2.2): ``(n, n)``, ``(n, p)`` (``None`` for ``p = 0``), ``(m, n)``, ``(n, r)``.
+    q_initial : float
+        Initial ``q_m``, in ``q_range`` (default 1).
+    alpha, beta : float
+        Triple factors, ``0 < α < 1 < β`` (defaults 0.1, 10: one decade).
+    mu : float
+        Normalisation of (2.41), > 0, in 1/(unit of y)²; the thesis suggests the inverse of
+        the acceptable estimation error (squared, for a squared error).
+    time_period : float
+        0 (continuous) or the sampling period ``T_dis`` > 0 (s).
+    adaptation_period : float
+        Step ``h`` (s) over which the costs are compared.  Discrete: a multiple of
+        ``time_period`` (default ``time_period``); continuous: required (the event period).
+        For ``criterion="innovation"``: the time constant of the innovations' mean.
+    q_range : (float, float)
+        Bounds of q within ``[1, 1e30]`` (default the whole range).
+    criterion : {"thesis", "log", "innovation"}
+        The literal cost (2.41), the log-q penalty with re-seeded members, or the log-q
+        penalty on free-running members' innovation means (see above).
+    log_weight : float
+        Price ``w`` of one decade of q for ``"log"`` and ``"innovation"`` (default 1).
+    V, Q_x, R : array_like, optional
+        Disturbance model and Riccati weights, as :func:`~drake_pio.design.pi_observer_gain`.
+    max_redos : int, optional
+        Discrete: redos allowed per step — None (default) redoes until the main member is
+        the smallest (the thesis); 0 accepts the best of the triple and moves one triple
+        step per step (no redo; what the continuous realisation always does).
+    initial_estimate : array_like, shape (n+r,), optional
+        Default estimate ``[x_hat0; d_hat0]`` of every member (zero when omitted).
+    name : str
+        System name.
+
+    Raises
+    ------
+    TypeError, ValueError
+        Bad parameters (:func:`~drake_pio.design.advanced.validate_api_parameters`).
+    DimensionError, ObservabilityError, RiccatiError
+        From the model and the gain design.
+    """
+
+    def __init__(self, A, B, C, N, *, q_initial=1.0, alpha=0.1, beta=10.0, mu=None,
+                 time_period=0.0, adaptation_period=None, q_range=(Q_MIN, Q_MAX),
+                 criterion="thesis", log_weight=1.0, V=None, Q_x=None, R=None,
+                 max_redos=None, initial_estimate=None, name="api_observer", **kwargs):
+        if mu is None:
+            raise TypeError(f"{type(self).__name__}: mu (the normalisation of the cost (2.41), "
+                            f"> 0) must be given")
+        params = validate_api_parameters(q_initial=q_initial, alpha=alpha, beta=beta, mu=mu,
+                                         time_period=time_period,
+                                         adaptation_period=adaptation_period, q_range=q_range,
+                                         criterion=criterion, log_weight=log_weight,
+                                         max_redos=max_redos, name=type(self).__name__,
+                                         **kwargs)
+        super().__init__()
+        self.set_name(name)
+        model = extended_model(A, B, C, N, V)
+        lattice = q_lattice(params.q_initial, params.alpha, params.beta, params.q_range)
+        grid = ObserverGainGrid(model.A, model.C, model.N, lattice.values, V=V, Q_x=Q_x, R=R)
+        if grid.q_values.size != len(lattice):
+            raise ValueError(f"{name}: q lattice points are not distinct: {lattice.values}")
+        self._params, self._model, self._lattice, self._grid = params, model, lattice, grid
+        n, r, m, p = model.n, model.r, model.m, model.p
+        self._n, self._nz, self._p = n, n + r, p
+        self._no_u = np.zeros(0)
+        self._z0 = np.zeros(n + r) if initial_estimate is None else as_vector(
+            f"{name} initial_estimate", initial_estimate, n + r, meaning="[x_hat0; d_hat0]")
+        # As PIObserver: the known-input port exists only when B has columns.
+        self._u_port = self.DeclareVectorInputPort("observed_system_input", p) if p else None
+        self._y_port = self.DeclareVectorInputPort("observed_system_output", m)
+        self._declare_state_and_outputs()
+
+    # ------------------------------------------------------------------ read-only accessors
+    @property
+    def parameters(self):
+        """The checked :class:`~drake_pio.design.advanced.APIParameters`."""
+        return self._params
+
+    @property
+    def model(self):
+        return self._model
+
+    @property
+    def lattice(self):
+        """The :class:`~drake_pio.design.advanced.QLattice` of reachable q (the gain grid)."""
+        return self._lattice
+
+    @property
+    def gain_grid(self) -> ObserverGainGrid:
+        return self._grid
+
+    @property
+    def q_values(self) -> np.ndarray:
+        return self._lattice.values.copy()
+
+    def get_observed_system_input_input_port(self):
+        """The known input ``u`` (absent, ``None``, when ``B`` has no columns)."""
+        return self._u_port
+
+    def get_observed_system_output_input_port(self):
+        return self._y_port
+
+    def get_estimated_state_output_port(self):
+        return self._x_port
+
+    def get_estimated_disturbance_output_port(self):
+        return self._d_port
+
+    def get_estimated_output_output_port(self):
+        return self._yhat_port
+
+    def get_design_parameter_output_port(self):
+        return self._q_port
+
+    def get_costs_output_port(self):
+        return self._J_port
+
+    def get_rejected_measurements_output_port(self):
+        return self._rej_port
+
+    # ------------------------------------------------------------------ shared helpers
+    def _u(self, context):
+        """The known input; a non-finite ``u`` is a fault (NaN/inf propagate through the sum)."""
+        if self._u_port is None:
+            return self._no_u
+        u = self._u_port.Eval(context)
+        if not math.isfinite(sum(u.tolist())):
+            raise NonFiniteError(f"{self.get_name()}: known input u is not finite at "
+                                 f"t = {context.get_time():g}: {u}")
+        return u
+
+    def _declare_outputs(self, estimate_ticket, adaptation_ticket, estimate, output, k_of,
+                         costs_of, rejected_of):
+        """Declare the six outputs from functions of the context: the estimates depend on
+        ``estimate_ticket``, q, the costs and the count on ``adaptation_ticket``."""
+        n, nz, m, r = self._n, self._nz, self._model.m, self._model.r
+        q = self._lattice.values
+        pre, ada = {estimate_ticket}, {adaptation_ticket}
+        self._x_port = self.DeclareVectorOutputPort(
+            "estimated_state", n, lambda c, o: o.SetFromVector(estimate(c)[:n]),
+            prerequisites_of_calc=pre)
+        self._d_port = self.DeclareVectorOutputPort(
+            "estimated_disturbance", r, lambda c, o: o.SetFromVector(estimate(c)[n:nz]),
+            prerequisites_of_calc=pre)
+        self._yhat_port = self.DeclareVectorOutputPort(
+            "estimated_output", m, lambda c, o: o.SetFromVector(output(c)),
+            prerequisites_of_calc=pre)
+        self._q_port = self.DeclareVectorOutputPort(
+            "design_parameter", 1, lambda c, o: o.SetAtIndex(0, q[k_of(c)]),
+            prerequisites_of_calc=ada)
+        self._J_port = self.DeclareVectorOutputPort(
+            "costs", 3, lambda c, o: o.SetFromVector(costs_of(c)), prerequisites_of_calc=ada)
+        self._rej_port = self.DeclareVectorOutputPort(
+            "rejected_measurements", 1, lambda c, o: o.SetAtIndex(0, rejected_of(c)),
+            prerequisites_of_calc=ada)
+
+    def _initial_costs(self) -> np.ndarray:
+        """``(J_l, J_m, J_r)`` before the first adaptation: the q terms of the initial triple."""
+        tri = self._lattice.triple_of(self._lattice.initial_index)
+        return np.asarray(self._params.rule.penalty(self._lattice.values[list(tri)]), dtype=float)
+
+    # ------------------------------------------------------------------ initial conditions
+    def set_initial_estimate(self, context, z0) -> None:
+        """Set every member to ``z0 = [x_hat0; d_hat0]``, ``q_m`` to ``q_initial``, counters to 0.
+
+        ``context`` may be this system's context or the root context of a diagram holding it
+        (``GetMyMutableContextFromRoot``): only this observer's state is written.
+        """
+        z0 = as_vector(f"{self.get_name()}: z0", z0, self._nz,
+                       meaning=f"n + r = {self._n} + {self._nz - self._n}")
+        self._write_initial_state(self._my_context(context, mutable=True), z0)
+
+    def switch_count(self, context) -> int:
+        """Adaptations so far at which the accepted ``q_m`` differed from the previous one
+        (``context``: this system's or the root context)."""
+        return int(self._counter(self._my_context(context), "switches"))
+
+    def redo_count(self, context) -> int:
+        """Triples evaluated beyond the first, summed over the steps (continuous: always 0)."""
+        return int(self._counter(self._my_context(context), "redos"))
+
+    def _my_context(self, context, *, mutable: bool = False):
+        """This system's context, given it or the root context of a diagram holding it."""
+        try:
+            self.ValidateContext(context)
+            return context
+        except RuntimeError:       # not ours: a root context (else Drake's clear refusal)
+            pass
+        return self.GetMyMutableContextFromRoot(context) if mutable else \
+            self.GetMyContextFromRoot(context)
+
+
+class DiscreteAdvancedPIObserver(AdvancedPIObserverBase):
+    r"""The discrete realisation (``time_period = T > 0``) of :class:`AdvancedPIObserverBase`.
+
+    Every member is the exact ZOH observer (4.10); one periodic discrete update per sample
+    runs the whole rule in the bank :func:`~drake_pio.design.advanced_bank.make_bank` chooses
+    (:class:`~drake_pio.design.advanced_bank.DiscreteAPIBank` for the thesis's rule,
+    :class:`~drake_pio.design.advanced_bank.InnovationBank` for ``criterion="innovation"``).
+    The discrete state is the bank's flat state; its slices are ``bank.layout``.  Parameters,
+    ports and errors: :class:`AdvancedPIObserverBase` (``time_period`` > 0 required).
+    """
+
+    def __init__(self, A, B, C, N, *, time_period, **kwargs):
+        T = as_real("DiscreteAdvancedPIObserver: time_period (use ContinuousAdvancedPIObserver "
+                    "for 0)", time_period, low=0.0, low_open=True)
+        super().__init__(A, B, C, N, time_period=T, **kwargs)
+
+    @property
+    def bank(self):
+        """The per-sample engine (read-only use: its ``layout`` names the state's slices)."""
+        return self._bank
+
+    def _declare_state_and_outputs(self):
+        T, model = self._params.time_period, self._model
+        observers = [discretize_observer(model, g.L, T) for g in self._grid.gains]
+        self._bank = bank = make_bank(model, observers, self._lattice, self._params)
+        self._state_index = idx = self.DeclareDiscreteState(
+            BasicVector(bank.initial_state(self._z0)))
+        L, est, out = bank.layout, bank.main_estimate, bank.main_output
+        ks, cs, rj = L.k.start, L.costs, L.rejected.start
+        get = lambda c: c.get_discrete_state(idx).get_value()  # noqa: E731
+        ticket = self.discrete_state_ticket(idx)
+        self._declare_outputs(ticket, ticket, lambda c: get(c)[est],
+                              lambda c: get(c)[out], lambda c: int(get(c)[ks]),
+                              lambda c: get(c)[cs], lambda c: get(c)[rj])
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=T, offset_sec=0.0,
+                                                update=self._update_function())
+
+    def _update_function(self):
+        """The per-sample update as a closure: two port evaluations, one bank step in place.
+
+        No state check here: with finite u, finite gains and y screened by the bank, the
+        state stays finite (Schur-stable members; open-loop prediction only while y is
+        rejected).  run_simulation's monitor checks every state anyway.
+        """
+        step, y_port, ix = self._bank.step, self._y_port, int(self._state_index)
+        known_input = self._u
+
+        def update(context, discrete_state):
+            step(discrete_state.get_mutable_value(ix), known_input(context),
+                 y_port.Eval(context))
+
+        return update
+
+    def _write_initial_state(self, context, z0):
+        context.get_mutable_discrete_state(self._state_index).SetFromVector(
+            self._bank.initial_state(z0))
+
+    def _counter(self, context, name):
+        return context.get_discrete_state(self._state_index).get_value()[
+            getattr(self._bank.layout, name).start]
+
+
+class AdaptationLayout(NamedTuple):
+    """Slices of the continuous realisation's discrete state: ``k`` (main lattice index),
+    ``costs`` (J_l, J_m, J_r of the last adaptation), ``rejected`` (events with a non-finite
+    y), ``switches``; ``size`` the total.  (No redo counter: a continuous step is not redone.)"""
+
+    k: slice
+    costs: slice
+    rejected: slice
+    switches: slice
+    size: int
+
+
+class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
+    r"""The continuous realisation (``time_period = 0``) of :class:`AdvancedPIObserverBase`.
+
+    Continuous state: the members ``[z_l; z_m; z_r]`` (3 n_z) and the cost integrals
+    ``∫ e_{y,i}^T e_{y,i} dτ`` (3), integrated by the simulator.  Discrete state: the
+    :class:`AdaptationLayout` (``k, costs, rejected, switches``).  A periodic
+    unrestricted update with period ``h`` (first at ``t = h``) runs one move of the rule.
+    Parameters, ports and errors: :class:`AdvancedPIObserverBase` (``adaptation_period``
+    required).
+
+    It is the only realisation that overrides ``DoCalcTimeDerivatives``: Drake calls a Python
+    override on every derivative evaluation of the diagram, even for a system without
+    continuous state, so the discrete realisation does not pay that call.
+    """
+
+    layout = consecutive_layout(AdaptationLayout, dict(k=1, costs=3, rejected=1, switches=1))
+
+    def __init__(self, A, B, C, N, **kwargs):
+        if "time_period" in kwargs:
+            raise TypeError("ContinuousAdvancedPIObserver takes no time_period (it is 0); use "
+                            "DiscreteAdvancedPIObserver or AdvancedPIObserver(time_period=T)")
+        super().__init__(A, B, C, N, time_period=0.0, **kwargs)
+
+    def _declare_state_and_outputs(self):
+        model, nz, m = self._model, self._nz, self._model.m
+        gains = self._grid.gains
+        self._F = np.stack([g.observer_matrix for g in gains])     # (K, nz, nz)
+        self._L = np.stack([g.L for g in gains])                    # (K, nz, m)
+        self._Be, self._Ce, self._Ae = model.B_e, model.C_e, model.A_e
+        self._flow_cache = {}
+        self._ones_m = np.ones(m)
+        self.DeclareContinuousState(BasicVector(self._initial_continuous(self._z0)))
+        self._disc_index = idx = self.DeclareDiscreteState(BasicVector(self._initial_discrete()))
+        h = self._params.adaptation_period
+        self.DeclarePeriodicUnrestrictedUpdateEvent(h, h, self._adapt)
+        L = self.layout
+        ks, cs, rj = L.k.start, L.costs, L.rejected.start
+        xv = lambda c: c.get_continuous_state_vector().CopyToVector()  # noqa: E731
+        dv = lambda c: c.get_discrete_state(idx).get_value()  # noqa: E731
+        self._declare_outputs(self.xc_ticket(), self.discrete_state_ticket(idx),
+                              lambda c: xv(c)[nz:2 * nz], lambda c: self._Ce @ xv(c)[nz:2 * nz],
+                              lambda c: int(dv(c)[ks]), lambda c: dv(c)[cs],
+                              lambda c: dv(c)[rj])
+
+    def _initial_continuous(self, z0) -> np.ndarray:
+        return np.concatenate([np.tile(z0, 3), np.zeros(3)])
+
+    def _initial_discrete(self) -> np.ndarray:
+        d = np.zeros(self.layout.size)
+        d[self.layout.k] = self._lattice.initial_index
+        d[self.layout.costs] = self._initial_costs()
+        return d
+
+    def _write_initial_state(self, context, z0):
+        context.SetContinuousState(self._initial_continuous(z0))
+        context.get_mutable_discrete_state(self._disc_index).SetFromVector(
+            self._initial_discrete())
+
+    def _counter(self, context, name):
+        if name == "redos":
+            return 0
+        return context.get_discrete_state(self._disc_index).get_value()[
+            getattr(self.layout, name).start]
+
+    def _flow_matrix(self, k: int) -> np.ndarray:
+        """Cached ``[[blkdiag(F_i), 1⊗B_e, L_i]; [-blkdiag(C_e), 0, 1⊗I_m]]`` of the triple of k.
+
+        One matmul with ``[z_l; z_m; z_r; u; y]`` gives the three members' derivatives (2.9)
+        and their output errors ``e_i = y - C_e z_i``.
+        """
+        M = self._flow_cache.get(k)
+        if M is None:
+            nz, m, p = self._nz, self._model.m, self._model.p
+            M = np.zeros((3 * nz + 3 * m, 3 * nz + p + m))
+            for i, kk in enumerate(self._lattice.triple_of(k)):
+                rows = slice(i * nz, (i + 1) * nz)
+                M[rows, rows] = self._F[kk]
+                M[rows, 3 * nz:3 * nz + p] = self._Be
+                M[rows, 3 * nz + p:] = self._L[kk]
+                erows = slice(3 * nz + i * m, 3 * nz + (i + 1) * m)
+                M[erows, rows] = -self._Ce
+                M[erows, 3 * nz + p:] = np.eye(m)
+            self._flow_cache[k] = M
+        return M
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        nz, m = self._nz, self._model.m
+        x = context.get_continuous_state_vector().CopyToVector()
+        u = self._u(context)
+        y = self._y_port.Eval(context)
+        out = np.empty_like(x)
+        if math.isfinite(sum(y.tolist())):
+            k = int(context.get_discrete_state(self._disc_index).get_value()[0])
+            r = self._flow_matrix(k) @ np.concatenate((x[:3 * nz], u, y))
+            out[:3 * nz] = r[:3 * nz]
+            e = r[3 * nz:].reshape(3, m)
+            out[3 * nz:] = (e * e) @ self._ones_m
+        else:                      # rejected sample: the members follow the model's prediction
+            out[:3 * nz] = (x[:3 * nz].reshape(3, nz) @ self._Ae.T + self._Be @ u).reshape(-1)
+            out[3 * nz:] = 0.0
+        if not math.isfinite(out.sum()):
+            raise NonFiniteError(f"{self.get_name()}: non-finite derivative at "
+                                 f"t = {context.get_time():g}, x = {x}")
+        derivatives.get_mutable_vector().SetFromVector(out)
+
+    def _adapt(self, context, state):
+        """One move of the rule (``max_evaluations = 1``) and the re-seeding of the members."""
+        nz, L, p = self._nz, self.layout, self._params
+        x = context.get_continuous_state_vector().CopyToVector()
+        d = context.get_discrete_state(self._disc_index).get_value().copy()
+        k = int(d[L.k.start])
+        y = self._y_port.Eval(context)
+        if not np.isfinite(y).all():
+            # no evidence about q: count, keep q_m, re-seed from the main member
+            d[L.rejected] += 1.0
+            z_acc = x[nz:2 * nz]
+        else:
+            integrals = x[3 * nz:]
+            tri = self._lattice.triple_of(k)
+            # at a bound two members share an index: the main's values win
+            local = {tri[i]: float(integrals[i]) for i in (0, 2, 1)}
+            h, q, rule = p.adaptation_period, self._lattice.values, p.rule
+            sel = select_design_parameter(k, lambda kk: rule.cost(local[kk] / h, q[kk], p.mu),
+                                          self._lattice.triple_of, len(self._lattice),
+                                          max_evaluations=1)
+            member = tri.index(sel.index) if sel.index != k else 1
+            z_acc = x[member * nz:(member + 1) * nz]
+            if sel.index != k:
+                d[L.switches] += 1.0
+            d[L.k], d[L.costs] = sel.index, sel.costs
+        state.get_mutable_continuous_state().get_mutable_vector().SetFromVector(
+            self._initial_continuous(z_acc))
+        state.get_mutable_discrete_state(self._disc_index).SetFromVector(d)
+
+
+def AdvancedPIObserver(A, B, C, N, *, time_period=0.0, **kwargs) -> AdvancedPIObserverBase:
+    """The Advanced PI-Observer of the realisation ``time_period`` selects (thesis §2.4).
+
+    As Drake's ``SteadyStateKalmanFilter`` returns a system, this factory returns a
+    :class:`DiscreteAdvancedPIObserver` (``time_period > 0``) or a
+    :class:`ContinuousAdvancedPIObserver` (``time_period = 0``, the default); both are
+    :class:`AdvancedPIObserverBase`, whose docstring gives the equations, the ports and every
+    parameter (docs/decisions/advanced-observer.md).
+
+    Raises
+    ------
+    TypeError, ValueError
+        A ``time_period`` that is not a real number ≥ 0, and every error of the realisation.
+    """
+    T = as_real("AdvancedPIObserver: time_period", time_period, low=0.0)
+    if T > 0.0:
+        return DiscreteAdvancedPIObserver(A, B, C, N, time_period=T, **kwargs)
+    return ContinuousAdvancedPIObserver(A, B, C, N, **kwargs)
