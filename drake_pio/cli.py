@@ -4,7 +4,7 @@
 
     drake-pio run [SCENARIO] [--out DIR]   simulate one scenario file (default: the noisy beam, discrete)
     drake-pio list                         the scenarios in diagrams/
-    drake-pio bench [--quick]              the performance table
+    drake-pio bench [--quick] [--json F]   the performance table (F = "-": JSON to stdout)
     drake-pio sweep SCENARIO --axis NAME=VALUES ...   a parameter sweep
     drake-pio reproduce [--out DIR]        every thesis figure and table, with a report page
 """
@@ -66,7 +66,7 @@ def _cmd_list(args) -> int:
 
 def _cmd_bench(args) -> int:
     from .bench import main as bench_main
-    return bench_main(quick=args.quick, only=args.only)
+    return bench_main(quick=args.quick, only=args.only, json_path=args.json)
 
 
 def _optional(module: str):
@@ -96,6 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="the performance table (against plain numpy / hand-built Drake)")
     p.add_argument("--quick", action="store_true", help="fewer repetitions")
     p.add_argument("--only", default=None, help="run only rows whose group name contains this")
+    p.add_argument("--json", default=None, metavar="FILE",
+                   help="also write the rows as JSON to FILE ('-': JSON to stdout, no table)")
     p.set_defaults(func=_cmd_bench)
 
     for name, module in (("sweep", "drake_pio.sweep.cli"), ("reproduce", "drake_pio.reproduce")):

@@ -4,7 +4,7 @@
 ``Expression.Unapply()``, emits straight-line Python source with common subexpressions
 shared (one temporary per distinct subtree) and ``math`` functions on floats, and ``exec``s it
 once.  The result is evaluated per control step at a few µs, against about 7 µs per entry
-for ``Expression.Evaluate`` (measured by ``drake-pio bench``, ``drake_pio/bench_efl.py``).
+for ``Expression.Evaluate`` (measured by ``drake-pio bench``, ``drake_pio/bench/efl.py``).
 
 Supported: constants, variables, ``+ * / pow``, ``abs exp sqrt log sin cos tan asin acos
 atan atan2 sinh cosh tanh min max ceil floor`` and ``if_then_else`` with relational / and /

@@ -12,10 +12,14 @@ import tempfile
 import time
 from pathlib import Path
 
+from . import Target
 
-def bench_rows(n: int = 300) -> list[dict]:
-    from .sweep.core import sweep
-    from .sweep.faults import faulty
+
+def bench_rows(quick: bool = False) -> list[dict]:
+    from ..sweep.core import sweep
+    from ..sweep.faults import faulty
+
+    n = 100 if quick else 300
 
     cases = [{"id": i, "value": i} for i in range(n)]
     start = time.perf_counter()
@@ -33,8 +37,8 @@ def bench_rows(n: int = 300) -> list[dict]:
     return [
         {"name": "sweep: per-case cost, serial, no results file", "value": guarded * us,
          "unit": "us/case", "reference": direct * us, "ratio": guarded / direct,
-         "target": "< 1 % of a 0.3 s case (3000 us)"},
+         "target": Target("value", "<=", 3000.0, "1 % of a 0.3 s case")},
         {"name": "sweep: per-case cost, serial, JSON line flushed per case (fsync <= 1/s)", "value": with_file * us,
          "unit": "us/case", "reference": direct * us, "ratio": with_file / direct,
-         "target": "< 1 % of a 0.3 s case (3000 us)"},
+         "target": Target("value", "<=", 3000.0, "1 % of a 0.3 s case")},
     ]

@@ -7,10 +7,9 @@ compiled (``drake_pio.efl.compiled``) against ``Expression.Evaluate`` per entry,
 
 from __future__ import annotations
 
-
 import numpy as np
 
-from .bench import timed
+from . import Target, timed
 
 
 def _median_us(fn, reps: int, rounds: int = 7) -> float:
@@ -34,7 +33,7 @@ def bench_rows() -> list[dict]:
     t_eval = _median_us(lambda: efl.evaluate(x), 400)
     rows = [dict(name="EFL Γ(x), L_f^r h(x) per step, arm: compiled vs Expression.Evaluate",
                  value=t_comp, unit="µs", reference=t_eval, ratio=t_comp / t_eval,
-                 target="ratio < 0.5")]
+                 target=Target("ratio", "<=", 0.5, "Expression.Evaluate"))]
     sys_times = {}
     for evaluation in ("compiled", "symbolic"):
         fb = ExactLinearizingFeedback(efl, evaluation=evaluation)
@@ -49,5 +48,6 @@ def bench_rows() -> list[dict]:
         sys_times[evaluation] = _median_us(step, 1000 if evaluation == "compiled" else 300)
     rows.append(dict(name="ExactLinearizingFeedback output per step, arm: compiled vs symbolic",
                      value=sys_times["compiled"], unit="µs", reference=sys_times["symbolic"],
-                     ratio=sys_times["compiled"] / sys_times["symbolic"], target="ratio < 1"))
+                     ratio=sys_times["compiled"] / sys_times["symbolic"],
+                     target=Target("ratio", "<=", 1.0, "symbolic")))
     return rows

@@ -1,0 +1,68 @@
+"""Bench rows of the elastic-beam comparison (thesis §2.5.1) and of ``drake-pio run``.
+
+The noisy beam scenarios (``diagrams/beam_noisy.yaml`` continuous, ``beam_noisy_discrete.yaml``)
+are run over their first seconds and reported in simulated seconds per wall second: the
+continuous one over 0.1 s (it integrates with fixed steps at the noise period, so its rate does
+not depend on the contacts), the discrete one over 0.4 s (the beam hits the contact from
+0.31 s on).  The continuous scenario's target is 0.2 simulated s per wall s.  The default
+``drake-pio run`` (the first of ``cli.DEFAULT_SCENARIOS``, figures and data included) has a
+target of 10 s wall.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tempfile
+import time
+
+from ..builders.beam import make_beam_comparison_diagram
+from ..scenarios.base import load_scenario
+from ..simulation import run_simulation
+from . import Target
+
+CONTINUOUS_TARGET_RATE = 0.2   # simulated s per wall s
+RUN_TARGET_S = 10.0            # wall s of the default `drake-pio run`
+
+
+def beam_rate(scenario: str = "beam_noisy", duration: float = 0.4) -> tuple[float, str]:
+    """Simulated s per wall s of ``scenario`` over ``duration`` s (build excluded), and its observers."""
+    _, config = load_scenario(scenario)
+    what = f"{len(config.q_values)} PIO + {len(config.api)} API"
+    config.simulator = dataclasses.replace(config.simulator, duration=duration)
+    built = make_beam_comparison_diagram(config)
+    start = time.perf_counter()
+    run_simulation(built.diagram, config.simulator)
+    return duration / (time.perf_counter() - start), what
+
+
+def bench_rows(quick: bool = False) -> list[dict]:
+    rows = []
+    for scenario, what, duration, target in (
+            ("beam_noisy", "continuous", 0.1, Target("value", ">=", CONTINUOUS_TARGET_RATE)),
+            ("beam_noisy_discrete", "discrete 1e-4 s", 0.4, "informative")):
+        if quick:
+            duration /= 5
+        rate, observers = beam_rate(scenario, duration)
+        rows.append({"name": f"noisy beam scenario ({what}: {observers}, {duration:g} s)",
+                     "value": rate, "unit": "simulated s / wall s", "reference": None,
+                     "ratio": None, "target": target})
+    return rows
+
+
+def default_run_rows(quick: bool = False) -> list[dict]:
+    """Wall time of ``drake-pio run`` with no scenario (in this process, output to a temporary
+    folder); not run with ``quick`` (the row is then reported without a value)."""
+    from ..cli import DEFAULT_SCENARIOS, main
+    name = f"drake-pio run (default scenario, {DEFAULT_SCENARIOS[0]}), wall"
+    wall = None
+    if not quick:
+        import contextlib
+        import io
+        with tempfile.TemporaryDirectory() as out, contextlib.redirect_stdout(io.StringIO()):
+            start = time.perf_counter()
+            code = main(["run", "--out", out])
+            wall = time.perf_counter() - start
+        if code != 0:
+            raise RuntimeError(f"drake-pio run exited with {code}")
+    return [dict(name=name, value=wall, unit="s", reference=None, ratio=None,
+                 target=Target("value", "<=", RUN_TARGET_S))]
