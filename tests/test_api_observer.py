@@ -503,12 +503,16 @@ def test_continuous_event_reseeds_the_bank():
     x = np.array([0.0, 0.0, 0.0, 0.1, 0.2, 0.3, 0.9, 1.0, 1.1, 5.0, 3.0, 1e-9])
     ctx.SetContinuousState(x)
     state = ctx.Clone().get_mutable_state()
+    api._adapt(ctx, state)                 # the event at t = 0: no step has run, no change
+    np.testing.assert_array_equal(state.get_continuous_state().get_vector().CopyToVector(), x)
+    ctx.SetTime(1e-2)                      # the first adaptation, t = h
     api._adapt(ctx, state)
     new = state.get_continuous_state().get_vector().CopyToVector()
     np.testing.assert_array_equal(new[:9], np.tile([0.9, 1.0, 1.1], 3))
     np.testing.assert_array_equal(new[9:], 0.0)
     disc = state.get_discrete_state().get_vector(0).CopyToVector()
-    assert api.q_values[int(disc[0])] == 100.0 and disc[5] == 1.0
+    L = api.layout
+    assert api.q_values[int(disc[L.k][0])] == 100.0 and disc[L.switches][0] == 1.0
     np.testing.assert_allclose(disc[1:4], [1e8 * 5.0 / 1e-2 + 1.0, 1e8 * 3.0 / 1e-2 + 10.0,
                                            1e8 * 1e-9 / 1e-2 + 100.0])
     # main smallest: no switch, re-seeded from the main member

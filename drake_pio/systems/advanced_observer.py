@@ -254,9 +254,12 @@ class AdvancedPIObserverBase(LeafSystem):
             return self._no_u
         u = self._u_port.Eval(context)
         if not math.isfinite(sum(u.tolist())):
-            raise NonFiniteError(f"{self.get_name()}: known input u is not finite at "
-                                 f"t = {context.get_time():g}: {u}")
+            self._non_finite_input(context, u)
         return u
+
+    def _non_finite_input(self, context, u):
+        raise NonFiniteError(f"{self.get_name()}: known input u is not finite at "
+                             f"t = {context.get_time():g}: {u}")
 
     def _declare_outputs(self, estimate_ticket, adaptation_ticket, estimate, output, k_of,
                          costs_of, rejected_of):
@@ -364,11 +367,19 @@ class DiscreteAdvancedPIObserver(AdvancedPIObserverBase):
         rejected).  run_simulation's monitor checks every state anyway.
         """
         step, y_port, ix = self._bank.step, self._y_port, int(self._state_index)
-        known_input = self._u
+        if self._u_port is None:
+            no_u = self._no_u
+
+            def update(context, discrete_state):
+                step(discrete_state.get_mutable_value(ix), no_u, y_port.Eval(context))
+            return update
+        u_port, isfinite, fault = self._u_port, math.isfinite, self._non_finite_input
 
         def update(context, discrete_state):
-            step(discrete_state.get_mutable_value(ix), known_input(context),
-                 y_port.Eval(context))
+            u = u_port.Eval(context)
+            if not isfinite(sum(u.tolist())):
+                fault(context, u)
+            step(discrete_state.get_mutable_value(ix), u, y_port.Eval(context))
 
         return update
 
@@ -399,7 +410,8 @@ class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
     Continuous state: the members ``[z_l; z_m; z_r]`` (3 n_z) and the cost integrals
     ``∫ e_{y,i}^T e_{y,i} dτ`` (3), integrated by the simulator.  Discrete state: the
     :class:`AdaptationLayout` (``k, costs, rejected, switches``).  A periodic
-    unrestricted update with period ``h`` (first at ``t = h``) runs one move of the rule.
+    unrestricted update with period ``h`` (first at ``t = h``; the event at ``t = 0`` is a
+    no-op) runs one move of the rule.
     Parameters, ports and errors: :class:`AdvancedPIObserverBase` (``adaptation_period``
     required).
 
@@ -427,7 +439,11 @@ class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
         self.DeclareContinuousState(BasicVector(self._initial_continuous(self._z0)))
         self._disc_index = idx = self.DeclareDiscreteState(BasicVector(self._initial_discrete()))
         h = self._params.adaptation_period
-        self.DeclarePeriodicUnrestrictedUpdateEvent(h, h, self._adapt)
+        # Offset 0 (the event at t <= 0 is a no-op: no step has run), so that the events fall
+        # on exactly the times k h of other period-h events (e.g. Drake's RandomSource):
+        # offset h gives h + (k-1) h, which can differ from k h by one ulp and then costs the
+        # integrator an extra, tiny step at every such event.
+        self.DeclarePeriodicUnrestrictedUpdateEvent(h, 0.0, self._adapt)
         L = self.layout
         ks, cs, rj = L.k.start, L.costs, L.rejected.start
         xv = lambda c: c.get_continuous_state_vector().CopyToVector()  # noqa: E731
@@ -479,20 +495,24 @@ class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
         return M
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        nz, m = self._nz, self._model.m
+        nz3, m = 3 * self._nz, self._model.m
         x = context.get_continuous_state_vector().CopyToVector()
         u = self._u(context)
         y = self._y_port.Eval(context)
-        out = np.empty_like(x)
-        if math.isfinite(sum(y.tolist())):
+        yl = y.tolist()
+        if math.isfinite(sum(yl)):
             k = int(context.get_discrete_state(self._disc_index).get_value()[0])
-            r = self._flow_matrix(k) @ np.concatenate((x[:3 * nz], u, y))
-            out[:3 * nz] = r[:3 * nz]
-            e = r[3 * nz:].reshape(3, m)
-            out[3 * nz:] = (e * e) @ self._ones_m
+            r = self._flow_matrix(k) @ np.concatenate((x[:nz3], u, y))
+            e = r[nz3:].tolist()
+            out = r[:nz3 + 3]      # the members' derivatives, then the three e_i^T e_i
+            for i in range(3):
+                acc = 0.0
+                for v in e[i * m:(i + 1) * m]:
+                    acc += v * v
+                out[nz3 + i] = acc
         else:                      # rejected sample: the members follow the model's prediction
-            out[:3 * nz] = (x[:3 * nz].reshape(3, nz) @ self._Ae.T + self._Be @ u).reshape(-1)
-            out[3 * nz:] = 0.0
+            out = np.zeros(nz3 + 3)
+            out[:nz3] = (x[:nz3].reshape(3, -1) @ self._Ae.T + self._Be @ u).reshape(-1)
         if not math.isfinite(out.sum()):
             raise NonFiniteError(f"{self.get_name()}: non-finite derivative at "
                                  f"t = {context.get_time():g}, x = {x}")
@@ -500,6 +520,8 @@ class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
 
     def _adapt(self, context, state):
         """One move of the rule (``max_evaluations = 1``) and the re-seeding of the members."""
+        if context.get_time() <= 0.0:
+            return                 # no step has run yet: the state is left as it is
         nz, L, p = self._nz, self.layout, self._params
         x = context.get_continuous_state_vector().CopyToVector()
         d = context.get_discrete_state(self._disc_index).get_value().copy()
