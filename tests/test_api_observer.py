@@ -762,3 +762,20 @@ def test_switch_count_counts_changes_of_q_in_both_realisations(T):
         assert api.redo_count(ctx) >= 0
     else:
         assert api.redo_count(ctx) == 0, "a continuous step is never redone"
+
+
+@pytest.mark.parametrize("criterion", ["thesis", "log"])
+def test_fast_path_is_the_general_path(criterion):
+    """M = 1: the fast path and the general path give the same q and estimates."""
+    bank, *_ = _bank(M=1, mu=1e9 if criterion == "thesis" else 1e8, criterion=criterion)
+    us, ys = _signals(90, bank.params.time_period)
+    fast, general = bank.initial_state(), bank.initial_state()
+    L = bank.layout
+    for k in range(90):
+        bank.step(fast, us[k], ys[k])
+        bank._step(general, us[k], ys[k])
+        assert fast[L.k][0] == general[L.k][0], f"sample {k}"
+        np.testing.assert_allclose(fast[bank.main_estimate], general[bank.main_estimate],
+                                   rtol=1e-12, atol=1e-12, err_msg=f"sample {k}")
+    assert fast[L.switches][0] == general[L.switches][0] >= 1
+    assert fast[L.redos][0] == general[L.redos][0]
