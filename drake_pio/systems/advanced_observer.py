@@ -125,6 +125,10 @@ class AdvancedPIObserverBase(LeafSystem):
     system without a scalar converter); use a fixed-q
     :class:`~drake_pio.systems.observers.PIObserver` to linearise a loop.
 
+    Build one with the factory :func:`AdvancedPIObserver` (it picks the realisation from
+    ``time_period``) or with :class:`DiscreteAdvancedPIObserver` /
+    :class:`ContinuousAdvancedPIObserver` directly (docs/decisions/advanced-observer.md).
+
     Parameters
     ----------
     A, B, C, N : array_like
