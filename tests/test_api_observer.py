@@ -569,7 +569,7 @@ def test_non_finite_known_input_is_a_fault():
     ctx = api.CreateDefaultContext()
     api.get_observed_system_input_input_port().FixValue(ctx, [np.inf])
     api.get_observed_system_output_input_port().FixValue(ctx, [0.0])
-    with pytest.raises(NonFiniteError, match="api_observer: known input u is not finite at t = 0"):
+    with pytest.raises(NonFiniteError, match="DiscreteAdvancedPIObserver: known input u is not finite at t = 0"):
         api.EvalUniquePeriodicDiscreteUpdate(ctx)
 
 
@@ -779,3 +779,15 @@ def test_fast_path_is_the_general_path(criterion):
                                    rtol=1e-12, atol=1e-12, err_msg=f"sample {k}")
     assert fast[L.switches][0] == general[L.switches][0] >= 1
     assert fast[L.redos][0] == general[L.redos][0]
+
+
+def test_unnamed_instances_get_unique_default_names():
+    builder = DiagramBuilder()
+    for T in (0.0, 1e-2, 0.0, 1e-2):
+        builder.AddSystem(AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, q_range=(1.0, 1e4), time_period=T,
+                                             adaptation_period=1e-2))
+    named = builder.AddSystem(AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, q_range=(1.0, 1e4),
+                                                 time_period=1e-2, name="mine"))
+    diagram = builder.Build()
+    names = [s.get_name() for s in diagram.GetSystems()]
+    assert len(set(names)) == 5 and named.get_name() == "mine"

@@ -25,6 +25,7 @@ from ..design.discrete import discretize_observer
 from ..design.extended import extended_model
 from ..design.riccati import Q_MAX, Q_MIN, ObserverGainGrid
 from ..errors import NonFiniteError
+from .naming import apply_name, system_label
 
 
 class AdvancedPIObserverBase(LeafSystem):
@@ -161,8 +162,9 @@ class AdvancedPIObserverBase(LeafSystem):
         step per step (no redo; what the continuous realisation always does).
     initial_estimate : array_like, shape (n+r,), optional
         Default estimate ``[x_hat0; d_hat0]`` of every member (zero when omitted).
-    name : str
-        System name.
+    name : str, optional
+        System name; ``None`` (default) leaves Drake's unique default (type and address), so
+        any number of unnamed instances go into one builder (:func:`~drake_pio.systems.naming.apply_name`).
 
     Raises
     ------
@@ -175,7 +177,7 @@ class AdvancedPIObserverBase(LeafSystem):
     def __init__(self, A, B, C, N, *, q_initial=1.0, alpha=0.1, beta=10.0, mu=None,
                  time_period=0.0, adaptation_period=None, q_range=(Q_MIN, Q_MAX),
                  criterion="thesis", log_weight=1.0, V=None, Q_x=None, R=None,
-                 max_redos=None, initial_estimate=None, name="api_observer", **kwargs):
+                 max_redos=None, initial_estimate=None, name=None, **kwargs):
         if mu is None:
             raise TypeError(f"{type(self).__name__}: mu (the normalisation of the cost (2.41), "
                             f"> 0) must be given")
@@ -186,7 +188,7 @@ class AdvancedPIObserverBase(LeafSystem):
                                          max_redos=max_redos, name=type(self).__name__,
                                          **kwargs)
         super().__init__()
-        self.set_name(name)
+        name = apply_name(self, name, type(self).__name__)
         model = extended_model(A, B, C, N, V)
         lattice = q_lattice(params.q_initial, params.alpha, params.beta, params.q_range)
         grid = ObserverGainGrid(model.A, model.C, model.N, lattice.values, V=V, Q_x=Q_x, R=R)
@@ -262,7 +264,7 @@ class AdvancedPIObserverBase(LeafSystem):
         return u
 
     def _non_finite_input(self, context, u):
-        raise NonFiniteError(f"{self.get_name()}: known input u is not finite at "
+        raise NonFiniteError(f"{system_label(self)}: known input u is not finite at "
                              f"t = {context.get_time():g}: {u}")
 
     def _declare_outputs(self, estimate_ticket, adaptation_ticket, estimate, output, k_of,
@@ -302,7 +304,7 @@ class AdvancedPIObserverBase(LeafSystem):
         ``context`` may be this system's context or the root context of a diagram holding it
         (``GetMyMutableContextFromRoot``): only this observer's state is written.
         """
-        z0 = as_vector(f"{self.get_name()}: z0", z0, self._nz,
+        z0 = as_vector(f"{system_label(self)}: z0", z0, self._nz,
                        meaning=f"n + r = {self._n} + {self._nz - self._n}")
         self._write_initial_state(self._my_context(context, mutable=True), z0)
 
@@ -518,7 +520,7 @@ class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
             out = np.zeros(nz3 + 3)
             out[:nz3] = (x[:nz3].reshape(3, -1) @ self._Ae.T + self._Be @ u).reshape(-1)
         if not math.isfinite(out.sum()):
-            raise NonFiniteError(f"{self.get_name()}: non-finite derivative at "
+            raise NonFiniteError(f"{system_label(self)}: non-finite derivative at "
                                  f"t = {context.get_time():g}, x = {x}")
         derivatives.get_mutable_vector().SetFromVector(out)
 
