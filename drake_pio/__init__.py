@@ -28,6 +28,8 @@ _LAZY = {
     "LuenbergerObserver": "drake_pio.systems.observers",
     "make_pi_observer_from_q": "drake_pio.systems.observers",
     "AdvancedPIObserver": "drake_pio.systems.api_observer",
+    "pi_observer_from_system": "drake_pio.systems.from_system",
+    "NonlinearPIObserver": "drake_pio.systems.from_system",
     # exact feedback linearization (Chapter 3)
     "exact_feedback_linearization": "drake_pio.efl",
     "exact_feedback_linearization_from_system": "drake_pio.efl",

@@ -1,0 +1,259 @@
+"""PI-Observers built from a Drake System: the nonlinear model, ports, design, the four plants."""
+
+import re
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.estimators import SteadyStateKalmanFilter
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+
+import drake_pio as dp
+from drake_pio.builders.own_plant import CASES, cart_pole_plant, make_observer_comparison_diagram
+from drake_pio.systems.from_system import ExtendedPlant, NonlinearPIObserver
+from drake_pio.systems.observers import PIObserver
+
+
+def _pendulum():
+    return CASES["pendulum"].make_plant()
+
+
+def _kwargs(case):
+    return dict(input_port=case.input_port, disturbance_port=case.disturbance_port,
+                output_port=case.output_port, C=case.C)
+
+
+def _port_block(cls):
+    doc = cls.__doc__
+    block = doc[doc.index(".. pydrake_system::"):]
+    ins = re.findall(r"input_ports:\n((?:\s+- \w+\n)+)", block)[0]
+    outs = re.findall(r"output_ports:\n((?:\s+- \w+\n?)+)", block)[0]
+    return re.findall(r"- (\w+)", ins), re.findall(r"- (\w+)", outs)
+
+
+@pytest.mark.parametrize("time_period", [0.0, 1e-3])
+def test_ports_match_the_docstring_port_block_and_estimates_have_no_feedthrough(time_period):
+    plant = _pendulum()
+    obs = dp.pi_observer_from_system(plant, plant.CreateDefaultContext(), q=1e6,
+                                     C=[[1.0, 0.0]], time_period=time_period)
+    ins, outs = _port_block(NonlinearPIObserver)
+    assert [obs.get_input_port(i).get_name() for i in range(obs.num_input_ports())] == ins
+    assert [obs.get_output_port(i).get_name() for i in range(obs.num_output_ports())] == outs
+    assert obs.get_estimated_state_output_port().size() == 2, "pendulum: θ, θ'"
+    assert obs.get_estimated_disturbance_output_port().size() == 1, "one unknown torque"
+    assert obs.get_estimated_output_output_port().size() == 1, "θ measured"
+    for o in range(obs.num_output_ports()):
+        for i in range(obs.num_input_ports()):
+            assert not obs.HasDirectFeedthrough(i, o) or outs[o] == "measurement_valid"
+
+
+def test_two_default_observers_in_one_builder_build_with_unique_names():
+    plant = _pendulum()
+    ctx = plant.CreateDefaultContext()
+    b = DiagramBuilder()
+    a = b.AddSystem(dp.pi_observer_from_system(plant, ctx, q=1e4, C=[[1.0, 0.0]]))
+    c = b.AddSystem(dp.pi_observer_from_system(plant, ctx, q=1e4, C=[[1.0, 0.0]]))
+    assert a.get_name() != c.get_name()
+    b.Build()
+
+
+@pytest.mark.parametrize("implementation", ["drake", "python"])
+def test_pendulum_derivative_is_the_nonlinear_model_plus_output_injection(implementation):
+    """ż = [(u + d̂ − b θ̂' − m g l sin θ̂)/(m l²); θ̂'; 0] + L (y − θ̂), (2.9) on the true model."""
+    plant = _pendulum()
+    obs = dp.pi_observer_from_system(plant, plant.CreateDefaultContext(), q=1e6,
+                                     C=[[1.0, 0.0]], implementation=implementation)
+    plant_ctx = plant.CreateDefaultContext()
+    prm = plant.get_parameters(plant_ctx)
+    m, l, b, g = prm.mass(), prm.length(), prm.damping(), prm.gravity()
+    ctx = obs.CreateDefaultContext()
+    z = np.array([0.9, -0.4, 0.25])
+    u, y = 0.1, 0.8
+    obs.set_initial_estimate(ctx, z)
+    obs.get_observed_system_input_input_port().FixValue(ctx, [u])
+    obs.get_observed_system_output_input_port().FixValue(ctx, [y])
+    f = np.array([z[1], (u + z[2] - b * z[1] - m * g * l * np.sin(z[0])) / (m * l * l), 0.0])
+    L = dp.pi_observer_gain(obs.model.A, obs.model.C, obs.model.N, 1e6).L
+    np.testing.assert_allclose(obs.EvalTimeDerivatives(ctx).CopyToVector(),
+                               f + L[:, 0] * (y - z[0]), rtol=1e-12)
+    np.testing.assert_allclose(obs.get_estimated_output_output_port().Eval(ctx), [z[0]])
+    np.testing.assert_allclose(obs.get_estimated_disturbance_output_port().Eval(ctx), [z[2]])
+
+
+def test_a_nan_measurement_is_held_at_the_model_prediction():
+    plant = _pendulum()
+    obs = dp.pi_observer_from_system(plant, plant.CreateDefaultContext(), q=1e6, C=[[1.0, 0.0]])
+    ctx = obs.CreateDefaultContext()
+    obs.set_initial_estimate(ctx, [0.3, 0.1, 0.0])
+    obs.get_observed_system_input_input_port().FixValue(ctx, [0.0])
+    obs.get_observed_system_output_input_port().FixValue(ctx, [0.3])
+    exact = obs.EvalTimeDerivatives(ctx).CopyToVector()
+    obs.get_observed_system_output_input_port().FixValue(ctx, [np.nan])
+    np.testing.assert_allclose(obs.EvalTimeDerivatives(ctx).CopyToVector(), exact, atol=1e-15)
+    assert obs.GetOutputPort("measurement_valid").Eval(ctx)[0] == 0.0
+
+
+def test_gain_is_drakes_steady_state_kalman_gain_of_the_extended_model():
+    case = CASES["cart_pole"]
+    plant = case.make_plant()
+    ctx = plant.CreateDefaultContext()
+    ext = ExtendedPlant(plant, ctx, **_kwargs(case))
+    q = 1e8
+    drake = SteadyStateKalmanFilter(ext.diagram, ext.context,
+                                    np.diag(np.r_[np.ones(ext.n), q * np.ones(ext.r)]),
+                                    np.eye(ext.m))
+    ours = dp.pi_observer_from_system(plant, ctx, q=q, **_kwargs(case))
+    assert ext.r == 2 and ext.m == 2, "generalized force on x and θ; x and θ measured"
+    # Drake's LuenbergerObserver shows no gain accessor: compare the derivatives it gives.
+    dctx, octx = drake.CreateDefaultContext(), ours.CreateDefaultContext()
+    z = np.array([0.1, 0.7, -0.2, 0.3, 0.05, -0.02])
+    y, u = np.array([0.12, 0.65]), np.array([0.4])
+    dctx.SetContinuousState(z)
+    drake.get_input_port(0).FixValue(dctx, y)
+    drake.get_input_port(1).FixValue(dctx, u)
+    ours.set_initial_estimate(octx, z)
+    ours.get_observed_system_output_input_port().FixValue(octx, y)
+    ours.get_observed_system_input_input_port().FixValue(octx, u)
+    np.testing.assert_allclose(ours.EvalTimeDerivatives(octx).CopyToVector(),
+                               drake.EvalTimeDerivatives(dctx).CopyToVector(), rtol=1e-6)
+
+
+def _linearised_pi_observer(case, q):
+    def make(plant, ctx):
+        m = ExtendedPlant(plant, ctx, **_kwargs(case)).linearization()
+        g = dp.pi_observer_gain(m.A, m.C, m.N, q, Q_x=case.state_weight * np.eye(m.n))
+        return PIObserver(m.A, m.B, m.C, m.N, g.L)
+    return make
+
+
+def _nonlinear_pi_observer(case, q, **kw):
+    def make(plant, ctx):
+        return dp.pi_observer_from_system(plant, ctx, q=q, Q_x=case.state_weight *
+                                          np.eye(ctx.num_continuous_states()),
+                                          **_kwargs(case), **kw)
+    return make
+
+
+def _run(case, observers):
+    built = make_observer_comparison_diagram(case, observers)
+    sim = Simulator(built.diagram)
+    ctx = sim.get_mutable_context()
+    built.set_initial_conditions(ctx)
+    sim.AdvanceTo(case.duration)
+    return built.errors(ctx, case.transient)
+
+
+@pytest.mark.parametrize("name", ["pendulum", "acrobot", "cart_pole", "duffing"])
+def test_nonlinear_pi_observer_estimates_the_unknown_input_itself(name):
+    """d̂ − d <= 1e-6 after the transient; the linearised PI-Observer's d̂ carries the
+    linearisation error (a lumped uncertainty), printed beside."""
+    case = CASES[name]
+    q = 1e8
+    err = _run(case, {"nonlinear": _nonlinear_pi_observer(case, q),
+                      "linearised": _linearised_pi_observer(case, q)})
+    nl, lin = err["nonlinear"], err["linearised"]
+    print(f"{name}: max|d̂ − d| over t >= {case.transient} s: nonlinear {nl['d']:.3g}, "
+          f"linearised {lin['d']:.3g} (rms {lin['rms_d']:.3g})")
+    assert nl["d"] <= 1e-6, f"{name}: nonlinear PI-Observer d̂ error {nl['d']:.3g}"
+    assert np.all(nl["x"] <= 1e-5), f"{name}: state error {nl['x']}"
+    assert lin["d"] > 1e3 * nl["d"], "the linearised observer's d̂ absorbs the model error"
+
+
+def test_python_and_drake_cores_and_drakes_kalman_filter_give_one_trajectory():
+    case = CASES["pendulum"]
+
+    def drake_sskf(plant, ctx):
+        ext = ExtendedPlant(plant, ctx, **_kwargs(case))
+        W = np.diag(np.r_[np.ones(ext.n), 1e8 * np.ones(ext.r)])
+        return SteadyStateKalmanFilter(ext.diagram, ext.context, W, np.eye(ext.m)), ext
+
+    err = _run(case, {"drake": _nonlinear_pi_observer(case, 1e8, implementation="drake"),
+                      "python": _nonlinear_pi_observer(case, 1e8, implementation="python"),
+                      "sskf": drake_sskf})
+    for label in ("python", "sskf"):
+        assert abs(err[label]["d"] - err["drake"]["d"]) <= 1e-9
+
+
+def test_discrete_observer_update_is_the_integrated_model_plus_predictor_gain():
+    plant = _pendulum()
+    ctx = plant.CreateDefaultContext()
+    T = 1e-3
+    obs = dp.pi_observer_from_system(plant, ctx, q=1e8, C=[[1.0, 0.0]], time_period=T)
+    assert obs.implementation == "python"
+    _, K = dp.discrete_pi_observer(obs.model.A, obs.model.B, obs.model.C, obs.model.N, 1e8, T)
+    np.testing.assert_allclose(obs.L, K)
+    octx = obs.CreateDefaultContext()
+    z = np.array([0.5, 0.2, 0.1])
+    obs.set_initial_estimate(octx, z)
+    obs.get_observed_system_input_input_port().FixValue(octx, [0.0])
+    obs.get_observed_system_output_input_port().FixValue(octx, [0.52])
+    nxt = obs.EvalUniquePeriodicDiscreteUpdate(octx).value()
+    # the model over one period, from a fine simulation of the extended plant
+    ext = ExtendedPlant(plant, ctx, C=[[1.0, 0.0]])
+    sim = Simulator(ext.diagram)
+    sim.get_mutable_context().SetContinuousState(z)
+    ext.diagram.get_input_port(0).FixValue(sim.get_mutable_context(), [0.0])
+    sim.get_mutable_context().SetAccuracy(1e-10)
+    sim.AdvanceTo(T)
+    flow = sim.get_context().get_continuous_state_vector().CopyToVector()
+    np.testing.assert_allclose(nxt, flow + K[:, 0] * (0.52 - z[0]), atol=1e-8)
+
+
+def test_discrete_nonlinear_observer_converges_on_the_pendulum():
+    case = CASES["pendulum"]
+    err = _run(case, {"discrete": _nonlinear_pi_observer(case, 1e8, time_period=1e-3),
+                      "linear": _linearised_pi_observer(case, 1e8)})
+    print(f"discrete 1 ms: max|d̂ − d| = {err['discrete']['d']:.3g}")
+    # u = 0.2 sin(2π 0.2 t) changes within a sample; the held input bounds the accuracy.
+    assert err["discrete"]["d"] < 1e-2 * err["linear"]["d"]
+
+
+def test_multibody_plant_needs_a_named_output_port():
+    plant = cart_pole_plant()
+    with pytest.raises(ValueError, match="vector output ports .* name the output_port"):
+        dp.pi_observer_from_system(plant, plant.CreateDefaultContext(), q=1e4,
+                                   input_port="actuation")
+
+
+@pytest.mark.parametrize("kwargs, error, match", [
+    (dict(input_port="torque"), ValueError, "has no input port 'torque'; its input ports are"),
+    (dict(input_port=3), ValueError, r"must be in \[0, 1\), got 3"),
+    (dict(input_port=1.5), TypeError, "input_port must be a port name"),
+    (dict(output_port="y"), ValueError, "has no output port 'y'"),
+    (dict(C=[[1.0, 0.0, 0.0]]), ValueError, "C must have 2 columns"),
+    (dict(V=[[0.0, 1.0]]), ValueError, r"V must have 1 columns \(unknown inputs\), got \(1, 2\)"),
+    (dict(time_period=-1.0), ValueError, "time_period must be in"),
+    (dict(time_period=1e-3, implementation="drake"), ValueError, "continuous only"),
+    (dict(implementation="cpp"), ValueError, "implementation must be one of"),
+    (dict(measurment_policy="hold"), TypeError, "unexpected keyword argument"),
+    (dict(input_port=0, disturbance_port=0), ValueError, "same port"),
+])
+def test_bad_arguments_raise_clear_errors(kwargs, error, match):
+    plant = _pendulum()
+    kw = dict(q=1e4, C=[[1.0, 0.0]])
+    kw.update(kwargs)
+    with pytest.raises(error, match=match):
+        dp.pi_observer_from_system(plant, plant.CreateDefaultContext(), **kw)
+
+
+def test_abstract_ports_and_unclonable_systems_are_refused_clearly():
+    plant = cart_pole_plant()
+    with pytest.raises(ValueError, match="'geometry_query' .* is abstract"):
+        dp.pi_observer_from_system(plant, plant.CreateDefaultContext(), q=1e4,
+                                   input_port="geometry_query", output_port="state")
+
+    class Plain(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareContinuousState(1)
+            self.DeclareVectorInputPort("u", 1)
+            self.DeclareVectorOutputPort("y", 1, lambda c, o: o.SetFromVector(
+                c.get_continuous_state_vector().CopyToVector()))
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            derivatives.get_mutable_vector().SetFromVector(
+                self.get_input_port(0).Eval(context))
+
+    plain = Plain()
+    with pytest.raises(TypeError, match="cannot be cloned"):
+        dp.pi_observer_from_system(plain, plain.CreateDefaultContext(), q=1e4)
