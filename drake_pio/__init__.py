@@ -30,6 +30,7 @@ _LAZY = {
     "AdvancedPIObserver": "drake_pio.systems.api_observer",
     "pi_observer_from_system": "drake_pio.systems.from_system",
     "NonlinearPIObserver": "drake_pio.systems.from_system",
+    "eso_gain": "drake_pio.design.eso",
     # exact feedback linearization (Chapter 3)
     "exact_feedback_linearization": "drake_pio.efl",
     "exact_feedback_linearization_from_system": "drake_pio.efl",

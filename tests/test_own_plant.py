@@ -257,3 +257,113 @@ def test_abstract_ports_and_unclonable_systems_are_refused_clearly():
     plain = Plain()
     with pytest.raises(TypeError, match="cannot be cloned"):
         dp.pi_observer_from_system(plain, plain.CreateDefaultContext(), q=1e4)
+
+
+# --- design: the Kalman reading of (2.21), general disturbance models, the ESO ---
+
+def _pendulum_linearisation():
+    plant = _pendulum()
+    return ExtendedPlant(plant, plant.CreateDefaultContext(), C=[[1.0, 0.0]]).linearization()
+
+
+@pytest.mark.parametrize("q, rtol", [(1e2, 1e-13), (1e6, 1e-12), (1e10, 1e-10), (1e14, 5e-8)])
+def test_pi_observer_gain_is_drakes_steady_state_kalman_gain(q, rtol):
+    """W = diag(Q_x, q I), V = R (docstring of pi_observer_gain); the tolerance is the accuracy
+    of Drake's solver, which degrades with q (its last success is at 1e14)."""
+    m = _pendulum_linearisation()
+    Qx, R = np.diag([2.0, 0.5]), np.array([[0.3]])
+    ours = dp.pi_observer_gain(m.A, m.C, m.N, q, Q_x=Qx, R=R).L
+    W = np.zeros((3, 3))
+    W[:2, :2], W[2, 2] = Qx, q
+    drake = SteadyStateKalmanFilter(m.A_e, m.C_e, W, R)
+    np.testing.assert_allclose(ours, drake, rtol=rtol)
+
+
+def test_drakes_kalman_solver_fails_where_the_design_still_verifies():
+    m = _pendulum_linearisation()
+    with pytest.raises(RuntimeError, match="not detectable"):
+        SteadyStateKalmanFilter(m.A_e, m.C_e, np.diag([1.0, 1.0, 1e20]), np.eye(1))
+    g = dp.pi_observer_gain(m.A, m.C, m.N, 1e30)
+    assert g.identity_error <= 1e-9 and g.max_real_pole < 0
+
+
+HARMONIC_OMEGA = 3.0
+HARMONIC_V = np.array([[0.0, 1.0], [-HARMONIC_OMEGA ** 2, 0.0]])
+
+
+def test_a_harmonic_disturbance_with_more_states_than_measurements_is_accepted():
+    A, C = np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[1.0, 0.0]])
+    N = np.array([[0.0, 0.0], [1.0, 0.0]])
+    model = dp.check_pi_observability(A, C, N, V=HARMONIC_V)
+    assert (model.r, model.m) == (2, 1)
+    with pytest.raises(dp.ObservabilityError, match=r"model \(V = 0\), r = 2 unknown inputs"):
+        dp.check_pi_observability(A, C, N)
+    with pytest.raises(dp.ObservabilityError, match=r"mode λ = 0 \(on x1"):
+        dp.check_pi_observability(A, [[0.0, 1.0]], N, V=HARMONIC_V)
+
+
+@pytest.mark.parametrize("tol, error", [(float("nan"), ValueError), (0.0, ValueError),
+                                        (2.0, ValueError), ("1e-9", TypeError)])
+def test_check_pi_observability_tolerance_is_validated(tol, error):
+    with pytest.raises(error, match="tol must be"):
+        dp.check_pi_observability([[0.0]], [[1.0]], [[1.0]], tol=tol)
+
+
+def test_harmonic_disturbance_is_designed_and_estimated_to_1e_6():
+    """ẍ = u + d, d = 0.7 sin(3 t + 0.4): V = [[0, 1], [−ω², 0]], d = first disturbance state."""
+    from pydrake.systems.primitives import LinearSystem, Sine
+    A, B, C = np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]])
+    N = np.array([[0.0, 0.0], [1.0, 0.0]])
+    gain = dp.pi_observer_gain(A, C, N, 1e8, V=HARMONIC_V)
+    b = DiagramBuilder()
+    plant = b.AddSystem(LinearSystem(A, np.hstack([B, B]), np.eye(2), np.zeros((2, 2))))
+    from pydrake.systems.primitives import Multiplexer
+    mux = b.AddSystem(Multiplexer([1, 1]))
+    u = b.AddSystem(Sine([0.2], [1.0], [0.0]))
+    d = b.AddSystem(Sine([0.7], [HARMONIC_OMEGA], [0.4]))
+    b.Connect(u.get_output_port(0), mux.get_input_port(0))
+    b.Connect(d.get_output_port(0), mux.get_input_port(1))
+    b.Connect(mux.get_output_port(0), plant.get_input_port(0))
+    obs = b.AddSystem(PIObserver(A, B, C, N, gain.L, V=HARMONIC_V))
+    from pydrake.systems.primitives import MatrixGain, LogVectorOutput
+    meas = b.AddSystem(MatrixGain(C))
+    b.Connect(plant.get_output_port(0), meas.get_input_port(0))
+    b.Connect(meas.get_output_port(0), obs.get_observed_system_output_input_port())
+    b.Connect(u.get_output_port(0), obs.get_observed_system_input_input_port())
+    log_d = LogVectorOutput(obs.get_estimated_disturbance_output_port(), b, 1e-2)
+    diagram = b.Build()
+    # the slowest observer mode is -1 rad/s for every q (it is the disturbance channel's
+    # zero, printed by g.observer_poles): the transient lasts ~15 s.  RK3 at accuracy 1e-10
+    # leaves a 1.7e-6 floor on d̂; RK5 does not.
+    assert -1.01 < gain.observer_poles.real.max() < -0.99
+    from drake_pio.simulation import SimulatorSettings, run_simulation
+    sim = run_simulation(diagram, SimulatorSettings(duration=20.0, integrator="runge_kutta5",
+                                                    accuracy=1e-10, max_step=1e-2))
+    log = log_d.FindLog(sim.get_context())
+    t, dhat = log.sample_times(), log.data()[0]
+    keep = t >= 15.0
+    err = np.abs(dhat[keep] - 0.7 * np.sin(HARMONIC_OMEGA * t[keep] + 0.4)).max()
+    assert err <= 1e-6, f"harmonic d̂ error {err:.3g}"
+
+
+def test_eso_gain_places_every_pole_at_minus_the_bandwidth():
+    A, C, N = np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[1.0, 0.0]]), np.array([[0.0], [1.0]])
+    L = dp.eso_gain(A, C, N, 50.0)
+    np.testing.assert_allclose(L.ravel(), [150.0, 7500.0, 125000.0], rtol=1e-12)
+    model = dp.extended_model(A, np.zeros((2, 0)), C, N, HARMONIC_V[:1, :1] * 0)
+    poly = np.poly(model.A_e - L @ model.C_e)
+    np.testing.assert_allclose(poly, np.poly([-50.0] * 3), rtol=1e-9)
+    Lh = dp.eso_gain(A, C, np.array([[0.0, 0.0], [1.0, 0.0]]), 20.0, V=HARMONIC_V)
+    Ae = dp.extended_model(A, None, C, np.array([[0.0, 0.0], [1.0, 0.0]]), HARMONIC_V).A_e
+    np.testing.assert_allclose(np.poly(Ae - Lh @ np.hstack([C, np.zeros((1, 2))])),
+                               np.poly([-20.0] * 4), rtol=1e-8)
+
+
+@pytest.mark.parametrize("bandwidth, C, error, match", [
+    (0.0, [[1.0, 0.0]], ValueError, "bandwidth must be in"),
+    (float("nan"), [[1.0, 0.0]], ValueError, "bandwidth must be in"),
+    (10.0, np.eye(2), ValueError, "through one measurement; C has m = 2 rows"),
+])
+def test_eso_gain_bad_input(bandwidth, C, error, match):
+    with pytest.raises(error, match=match):
+        dp.eso_gain([[0.0, 1.0], [0.0, 0.0]], C, [[0.0], [1.0]], bandwidth)

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validation import as_matrix
+from .._validation import as_matrix, as_real
 from ..errors import DimensionError, ObservabilityError
 
 
@@ -141,12 +141,17 @@ def check_pi_observability(A, C, N, V=None, *, tol: float = 1e-9) -> ExtendedMod
     ``λ`` the smallest singular value of ``[λI - A_e; C_e]`` is compared with
     ``tol · max(1, ||A_e||)``.
 
+    With a constant disturbance model (``V = 0``) the pair cannot be observable when
+    ``r > m`` (at λ = 0 the PBH matrix has rank at most ``n + m``), and that is reported
+    first; with a general ``V`` (a harmonic disturbance: r = 2 states for one measured sine)
+    only the PBH test decides.
+
     Parameters
     ----------
     A, C, N, V : array_like
         As in :func:`extended_model`.
     tol : float
-        Relative rank tolerance.
+        Relative rank tolerance, finite and in ``(0, 1)``.
 
     Returns
     -------
@@ -156,15 +161,20 @@ def check_pi_observability(A, C, N, V=None, *, tol: float = 1e-9) -> ExtendedMod
     Raises
     ------
     ObservabilityError
-        When ``r > m`` (more unknown inputs than measurements) or a mode is unobservable;
-        the message names the mode ``λ`` and the states it lives on.
+        When ``V = 0`` and ``r > m`` (more constant unknown inputs than measurements) or a
+        mode is unobservable; the message names the mode ``λ`` and the states it lives on.
+    TypeError, ValueError
+        ``tol`` not a number, NaN or outside ``(0, 1)``.
     """
+    tol = as_real("check_pi_observability tol", tol, low=0.0, high=1.0, low_open=True,
+                  high_open=True)
     A = as_matrix("A", A)
     model = extended_model(A, np.zeros((A.shape[0], 0)), C, N, V)
-    if model.r > model.m:
+    if model.r > model.m and model.has_constant_disturbance_model:
         raise ObservabilityError(
-            f"the extended pair (A_e, C_e) cannot be observable with r = {model.r} unknown inputs "
-            f"and only m = {model.m} measurements (need r <= m)")
+            f"the extended pair (A_e, C_e) cannot be observable with a constant disturbance "
+            f"model (V = 0), r = {model.r} unknown inputs and only m = {model.m} measurements "
+            f"(need r <= m, or a disturbance model V)")
     Ae, Ce = model.A_e, model.C_e
     from scipy.linalg import matrix_balance
     Ab, (scaling, _perm) = matrix_balance(Ae, permute=False, separate=True)
