@@ -319,3 +319,171 @@ def test_structural_zero_test_accepts_if_then_else():
     efl = exact_feedback_linearization(*hydraulic_symbolic(root="signed"))
     assert efl.relative_degrees == (3,) or list(efl.relative_degrees) == [3]
     assert efl.internal_dimension == 1
+
+
+# --- EFL on plants not written for the library: rational models, Drake plants, MultibodyPlant ---
+
+def test_rational_drift_gives_relative_degree_three_not_two():
+    """x0' = x1/(1+x1²), x1' = x2, x2' = u, y = x0: Drake's ∂/∂x2 of the rational L_f h is
+    ``0 / pow(1 + x1², 2)``, which must count as zero."""
+    x = MakeVectorContinuousVariable(3, "x")
+    efl = exact_feedback_linearization([x[1] / (1 + x[1] ** 2), x[2], Expression(0.0)],
+                                       [0, 0, 1], [x[0]], x)
+    assert efl.relative_degrees == (3,)
+    assert efl.internal_dimension == 0
+    G, _ = efl.compile().decoupling_and_drift([0.3, 0.5, -0.2])
+    np.testing.assert_allclose(G[0, 0], (1 - 0.5 ** 2) / (1 + 0.5 ** 2) ** 2, rtol=1e-12)
+
+
+def test_rational_output_of_a_triple_integrator_has_relative_degree_two():
+    x = MakeVectorContinuousVariable(3, "x")
+    efl = exact_feedback_linearization([x[1], x[2], Expression(0.0)], [0, 0, 1],
+                                       [x[0] / (1 + x[1] ** 2)], x)
+    assert efl.relative_degrees == (2,)
+
+
+def test_round_off_coefficient_is_not_a_relative_degree():
+    """L_g h = (0.1 + 0.2 − 0.3)·x2 = 5.55e-17·x2 is round-off: the relative degree is 2."""
+    x = MakeVectorContinuousVariable(3, "x")
+    c = 0.1 + 0.2 - 0.3
+    assert c != 0.0
+    efl = exact_feedback_linearization([x[1], Expression(0.0), Expression(0.0)],
+                                       [c * x[2], 1, 0], [x[0]], x)
+    assert efl.relative_degrees == (2,)
+
+
+def test_singularity_check_samples_the_models_domain():
+    """Γ = diag(log(x0 − 10), 1) is regular on x0 > 10, where standard normal states never go."""
+    from pydrake.symbolic import log
+    x = MakeVectorContinuousVariable(2, "x")
+    g = np.array([[log(x[0] - 10), 0], [0, 1]], dtype=object)
+    efl = exact_feedback_linearization([Expression(0.0), Expression(0.0)], g, [x[0], x[1]], x)
+    assert efl.relative_degrees == (1, 1)
+    efl = exact_feedback_linearization([Expression(0.0), Expression(0.0)], g, [x[0], x[1]], x,
+                                       sample_states=[[12.0, 0.0], [20.0, 1.0]])
+    assert efl.relative_degrees == (1, 1)
+    with pytest.raises(SingularDecouplingError, match="at all 0 sampled states where it is finite"):
+        exact_feedback_linearization([Expression(0.0), Expression(0.0)], g, [x[0], x[1]], x,
+                                     sample_states=[[0.0, 0.0]])
+    with pytest.raises(DimensionError, match=r"sample_states must be a \(k, n\) = \(k, 2\)"):
+        exact_feedback_linearization([Expression(0.0), Expression(0.0)], g, [x[0], x[1]], x,
+                                     sample_states=[1.0, 2.0])
+
+
+def test_siso_gamma_that_vanishes_on_the_samples_is_refused():
+    x = MakeVectorContinuousVariable(2, "x")
+    from pydrake.symbolic import log
+    with pytest.raises(SingularDecouplingError, match="structurally singular"):
+        exact_feedback_linearization([x[1], Expression(0.0)], [0, log(x[0])], [x[0]], x,
+                                     sample_states=[[-1.0, 0.0]])
+
+
+@pytest.mark.parametrize("output, entry", [([0], 1), ([1], 3)])
+def test_acrobot_is_input_affine_and_gamma_is_the_inverse_mass_matrix_entry(output, entry):
+    """h = θ1 (θ2): Γ = (M⁻¹ B)_θ1 (θ2) with B = [0, 1]ᵀ (elbow torque), at random states."""
+    from pydrake.examples import AcrobotPlant
+    plant = AcrobotPlant()
+    efl = exact_feedback_linearization_from_system(plant, output, input_port="elbow_torque")
+    assert efl.relative_degrees == (2,) and efl.internal_dimension == 2
+    ctx = plant.CreateDefaultContext()
+    compiled = efl.compile()
+    rng = np.random.default_rng(3)
+    for xv in rng.normal(size=(10, 4)) * 2.0:
+        ctx.SetContinuousState(xv)
+        Minv = np.linalg.inv(plant.MassMatrix(ctx))
+        plant.get_input_port(0).FixValue(ctx, [0.0])
+        accel = plant.EvalTimeDerivatives(ctx).CopyToVector()[2:]
+        G, b = compiled.decoupling_and_drift(xv)
+        np.testing.assert_allclose(G[0, 0], Minv.flat[entry], rtol=1e-9)
+        np.testing.assert_allclose(b[0], accel[output[0]], rtol=1e-9, atol=1e-12)
+
+
+def test_multibody_cart_pole_from_its_manipulator_terms():
+    from drake_pio.builders.own_plant import cart_pole_plant
+    plant = cart_pole_plant()
+    efl = exact_feedback_linearization_from_system(plant, [0], input_port="actuation")
+    assert efl.relative_degrees == (2,) and efl.internal_dimension == 2
+    ctx = plant.CreateDefaultContext()
+    rng = np.random.default_rng(4)
+    for xv in rng.normal(size=(10, 4)):
+        ctx.SetContinuousState(xv)
+        plant.get_actuation_input_port().FixValue(ctx, [0.0])
+        Minv = np.linalg.inv(plant.CalcMassMatrix(ctx))
+        G, b = efl.compile().decoupling_and_drift(xv)
+        np.testing.assert_allclose(G[0, 0], (Minv @ plant.MakeActuationMatrix())[0, 0],
+                                   rtol=1e-9)
+        np.testing.assert_allclose(b[0], plant.EvalTimeDerivatives(ctx).CopyToVector()[2],
+                                   rtol=1e-9, atol=1e-12)
+
+
+def test_multibody_plant_errors_name_what_is_unsupported():
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+    from drake_pio.builders.own_plant import CART_POLE_URDF
+    with pytest.raises(ValueError, match="only the 'actuation' input port is supported"):
+        from drake_pio.builders.own_plant import cart_pole_plant
+        exact_feedback_linearization_from_system(cart_pole_plant(), [0],
+                                                 input_port="applied_generalized_force")
+    discrete = MultibodyPlant(1e-3)
+    Parser(discrete).AddModelsFromString(CART_POLE_URDF, "urdf")
+    discrete.Finalize()
+    with pytest.raises(ValueError, match="is discrete"):
+        exact_feedback_linearization_from_system(discrete, [0], input_port="actuation")
+    damped = MultibodyPlant(0.0)
+    Parser(damped).AddModelsFromString(CART_POLE_URDF.replace(
+        '<axis xyz="0 1 0"/>', '<axis xyz="0 1 0"/><dynamics damping="0.3"/>'), "urdf")
+    damped.Finalize()
+    with pytest.raises(ValueError, match="joint damping, force elements or contact"):
+        exact_feedback_linearization_from_system(damped, [0], input_port="actuation")
+    with pytest.raises(ValueError, match="is abstract"):
+        exact_feedback_linearization_from_system(damped, [0], input_port="geometry_query")
+
+
+def test_a_diagram_needing_geometry_is_refused_without_a_pybind_type_error():
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.multibody.parsing import Parser
+    from drake_pio.builders.own_plant import CART_POLE_URDF
+    b = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(b, 0.0)
+    Parser(plant).AddModelsFromString(CART_POLE_URDF, "urdf")
+    plant.Finalize()
+    b.ExportInput(plant.get_actuation_input_port(), "u")
+    diagram = b.Build()
+    with pytest.raises((ValueError, TypeError), match=r"symbolic|scalar conversion"):
+        exact_feedback_linearization_from_system(diagram, [0], input_port="u")
+
+
+def test_compiled_evaluator_keys_by_variable_identity_not_name():
+    from pydrake.symbolic import Variable
+    a, b = Variable("x"), Variable("x")
+    fn = compile_expressions([sin(a), sin(b), a - b, b - a], [a, b])
+    np.testing.assert_allclose(fn([0.1, 0.7]), [np.sin(0.1), np.sin(0.7), -0.6, 0.6])
+    x = [Variable("q"), Variable("q")]
+    efl = exact_feedback_linearization([x[1], -sin(x[0]) - 0.5 * sin(x[1])], [0, 1], [x[0]], x)
+    xv = [0.2, 1.1]
+    np.testing.assert_allclose(efl.compile().decoupling_and_drift(xv)[1], efl.evaluate(xv)[1],
+                               rtol=1e-14)
+
+
+def test_compiled_gradient_is_the_derivations_gradient():
+    f, g, h, x = two_link_like()
+    efl = exact_feedback_linearization(f, g, h, x)
+    assert len(efl.last_coordinate_gradients) == 2
+    xv = np.array([0.3, -0.1, 0.4, 0.2])
+    J = efl.compile().last_coordinate_gradient(xv)
+    np.testing.assert_allclose(J[0], [0, 1, 0, 0])
+    np.testing.assert_allclose(J[1], [0, 0, 1, 0])
+
+
+def test_cubic_chain_derivation_of_three_masses():
+    from drake_pio.bench_own_plant import cubic_spring_chain
+    efl = exact_feedback_linearization(*cubic_spring_chain(3))
+    assert efl.relative_degrees == (6,) and efl.internal_dimension == 0
+
+
+@pytest.mark.parametrize("poles", [[1.0, -2.0], [0.0, -1.0], [0.5 + 1j, 0.5 - 1j]])
+def test_right_half_plane_closed_loop_is_refused(poles):
+    with pytest.raises(ValueError, match="right half-plane"):
+        chain_feedback_gain(poles)
+    with pytest.raises(ValueError, match="right half-plane"):
+        chain_observer_gain(poles)

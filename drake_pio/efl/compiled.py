@@ -42,9 +42,9 @@ class _Emitter:
     def __init__(self, var_names: dict):
         self.var_names = var_names            # Variable id -> argument name
         self.lines: list[str] = []
-        self.memo: dict[str, str] = {}        # to_string() of a subtree -> temporary name
+        self.memo: dict[tuple, str] = {}      # (to_string(), variable ids) -> temporary name
 
-    def _tmp(self, code: str, key: str) -> str:
+    def _tmp(self, code: str, key: tuple) -> str:
         name = f"t{len(self.lines)}"
         self.lines.append(f"    {name} = {code}")
         self.memo[key] = name
@@ -63,7 +63,10 @@ class _Emitter:
                 return self.var_names[v.get_id()]
             except KeyError:
                 raise ValueError(f"expression depends on the unbound variable {v}") from None
-        key = e.to_string()
+        # Keyed by the printed subtree and the identities of its variables; the variables of
+        # ``compile_expressions`` have unique names by then (it renames repeats), so two
+        # Variables that share a name never share a temporary.
+        key = (e.to_string(), tuple(sorted(v.get_id() for v in e.GetVariables())))
         if key in self.memo:
             return self.memo[key]
         if kind == ExpressionKind.Add:
@@ -134,12 +137,17 @@ def compile_expressions(expressions: Sequence[Expression], variables: Sequence[V
         An expression depends on a variable not in ``variables``.
     """
     variables = list(variables)
+    expressions = [e if isinstance(e, Expression) else Expression(float(e)) for e in expressions]
+    if len({v.get_name() for v in variables}) != len(variables):
+        # Repeated names (``[Variable("x") for _ in range(n)]``): rename by position, so a
+        # printed subtree identifies its variables.
+        fresh = [Variable(f"_compiled_arg{k}") for k in range(len(variables))]
+        rename = {v: Expression(w) for v, w in zip(variables, fresh)}
+        expressions = [e.Substitute(rename) for e in expressions]
+        variables = fresh
     names = {v.get_id(): f"a{k}" for k, v in enumerate(variables)}
     em = _Emitter(names)
-    outs = []
-    for e in expressions:
-        e = e if isinstance(e, Expression) else Expression(float(e))
-        outs.append(em.expr(e))
+    outs = [em.expr(e) for e in expressions]
     unpack = (", ".join(names.values()) + ("," if len(names) == 1 else "")) if names else "_"
     body = ["def _compiled(values):", f"    {unpack} = values"] if names else \
         ["def _compiled(values):"]
@@ -175,8 +183,11 @@ class CompiledFeedbackLinearization:
         gd = list(efl.decoupling_matrix.reshape(-1)) + list(efl.drift_terms)
         self._gd = compile_expressions(gd, efl.x)
         self._xi = compile_expressions(list(efl.coordinates), efl.x)
-        last = np.array([Ls[-2] for Ls in efl.lie_derivatives], dtype=object)
-        self._grad = compile_expressions(list(Jacobian(last, efl.x).reshape(-1)), efl.x)
+        grads = getattr(efl, "last_coordinate_gradients", ())
+        if not grads:   # a FeedbackLinearization built by hand, without the derivation's gradients
+            last = np.array([Ls[-2] for Ls in efl.lie_derivatives], dtype=object)
+            grads = Jacobian(last, efl.x)
+        self._grad = compile_expressions(list(np.asarray(grads, dtype=object).reshape(-1)), efl.x)
 
     def _x(self, x):
         x = np.asarray(x, dtype=float).reshape(-1)

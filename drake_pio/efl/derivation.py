@@ -10,10 +10,17 @@ derivation computes, channel by channel,
 * the external coordinates (3.5) ``ξ^i = [h_i, L_f h_i, …, L_f^{r_i-1} h_i]`` and the
   dimension ``n - Σ r_i`` of the internal dynamics (3.7).
 
-"Identically zero" is decided **structurally**: an expression counts as zero when
-``Expand()`` reduces it to the constant 0 (identities such as ``sin² + cos² - 1`` are not
-recognised; write such models in a simplified form).  Whether ``Γ`` is structurally singular
-(``m > 1``) is decided by evaluating it at random states (``Γ`` singular at every one of them).
+"Identically zero" is decided in two steps.  **Structurally**: an expression counts as zero
+when ``Expand()`` reduces it to the constant 0 once quotients with a zero numerator are
+dropped (Drake differentiates a rational expression by a variable it does not contain into
+``0 / pow(den, 2)``, which ``Expand()`` keeps).  **Numerically**, for ``L_g L_f^k h``: a
+structurally non-zero value counts as zero when, at every sampled state where it is finite,
+``|L_g φ| <= 1e-12 ‖∇φ‖ ‖g‖`` (Cauchy–Schwarz bound of the sum it is) — this catches
+round-off coefficients such as ``(0.1 + 0.2 - 0.3)·x`` and identities such as
+``sin² + cos² - 1``.  Whether ``Γ`` is singular is decided by evaluating it at sampled states
+(SISO and MIMO alike).  The states are sampled from the model's domain: the user's
+``sample_states``, else normal draws at scales 1, 10 and 100 of which those where the model
+is finite are kept (``log(x0 - 10)`` is then sampled on ``x0 > 10``).
 
 The numpy-only helpers :func:`integrator_chain` (3.10) and :func:`chain_feedback_gain` (3.12)
 are the design math of the per-channel observers and state feedback.
@@ -25,8 +32,8 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
-from pydrake.symbolic import (Expression, Jacobian, MakeVectorContinuousVariable, Variable,
-                              Variables)
+from pydrake.symbolic import (Expression, ExpressionKind, Jacobian, MakeVectorContinuousVariable,
+                              Variable, Variables)
 
 from .._validation import as_vector, reject_unknown
 from ..errors import DimensionError, SingularDecouplingError
@@ -63,13 +70,25 @@ def _expression_vector(name: str, value, size: int | None = None) -> np.ndarray:
         raise TypeError(f"{name} must hold pydrake.symbolic Expressions or numbers") from exc
 
 
-def is_structurally_zero(e: Expression) -> bool:
-    """True when ``e`` expands to the constant 0 (a structural test, see the module docstring).
+def _without_zero_quotients(e: Expression) -> Expression:
+    """``e`` rebuilt with every quotient whose numerator expands to 0 replaced by 0 (Drake's
+    own operators then fold the zeros away: ``0 · a = 0``, ``a + 0 = a``)."""
+    kind = e.get_kind()
+    if kind in (ExpressionKind.Constant, ExpressionKind.Var, ExpressionKind.NaN):
+        return e
+    fn, args = e.Unapply()
+    if kind == ExpressionKind.Div:
+        num = _without_zero_quotients(args[0])
+        if _expands_to_zero(num):
+            return Expression(0.0)
+        return fn(num, _without_zero_quotients(args[1]))
+    if kind == ExpressionKind.IfThenElse:
+        cond, a, b = args
+        return fn(cond, _without_zero_quotients(a), _without_zero_quotients(b))
+    return fn(*[_without_zero_quotients(a) if isinstance(a, Expression) else a for a in args])
 
-    Drake cannot ``Expand()`` an expression holding ``if_then_else`` (piecewise plant laws such
-    as the valve's signed orifice root); such an expression is compared unexpanded, so it
-    counts as zero only when it is structurally the constant 0.
-    """
+
+def _expands_to_zero(e: Expression) -> bool:
     try:
         e = e.Expand()
     except RuntimeError:
@@ -77,14 +96,108 @@ def is_structurally_zero(e: Expression) -> bool:
     return bool(e.EqualTo(Expression(0.0)))
 
 
+def is_structurally_zero(e: Expression) -> bool:
+    """True when ``e`` expands to the constant 0, quotients with a zero numerator dropped (a
+    structural test, see the module docstring).
+
+    Drake cannot ``Expand()`` an expression holding ``if_then_else`` (piecewise plant laws such
+    as the valve's signed orifice root); such an expression is compared unexpanded, so it
+    counts as zero only when it is structurally the constant 0.
+    """
+    if _expands_to_zero(e):
+        return True
+    if e.is_polynomial():
+        return False
+    return _expands_to_zero(_without_zero_quotients(e))
+
+
+def _is_constant_zero(e: Expression) -> bool:
+    return e.get_kind() == ExpressionKind.Constant and float(e.Evaluate()) == 0.0
+
+
+def _expanded(e: Expression) -> Expression:
+    """``e.Expand()`` when Drake can expand it (not through ``if_then_else``), else ``e``."""
+    try:
+        return e.Expand()
+    except RuntimeError:
+        return e
+
+
+def _directional(grad: np.ndarray, field: np.ndarray, field_zero: np.ndarray) -> Expression:
+    """``∇φ · F`` (footnote 6: ``L_F φ = ∇φ · F``), expanded once.
+
+    ``field_zero[k]`` is F_k's structural zero test, taken once per model; a gradient entry is
+    skipped when it is the constant 0 (``Jacobian`` returns that for an absent variable).
+    Cancelling terms are left to the one ``Expand`` of the sum, so no entry is expanded twice
+    (the derivation's cost on polynomial models was in repeated ``Expand`` calls).
+    """
+    out = Expression(0.0)
+    for gk, fk, zero in zip(grad, field, field_zero):
+        if not zero and not _is_constant_zero(gk):
+            out = out + gk * fk
+    return _expanded(out)
+
+
 def _lie_derivative(phi: Expression, vector_field: np.ndarray, x: np.ndarray) -> Expression:
     """``L_F φ = ∇φ · F`` (footnote 6)."""
     grad = Jacobian(np.array([phi]), x)[0]
-    out = Expression(0.0)
-    for gk, fk in zip(grad, vector_field):
-        if not is_structurally_zero(gk) and not is_structurally_zero(fk):
-            out = out + gk * fk
-    return out
+    return _directional(grad, vector_field, [is_structurally_zero(fk) for fk in vector_field])
+
+
+class _DomainSamples:
+    """States sampled from the model's domain, with a numeric evaluator (module docstring).
+
+    ``sample_states`` given: those.  Otherwise ``count`` normal draws at each of the scales
+    1, 10 and 100, in that order; :meth:`values` skips states where an expression is not
+    finite, so a model defined on ``x0 > 10`` is judged where it is defined.
+    """
+
+    SCALES = (1.0, 10.0, 100.0)
+
+    def __init__(self, x: np.ndarray, count: int, seed: int, sample_states=None):
+        n = len(x)
+        if sample_states is not None:
+            S = np.asarray(sample_states, dtype=float)
+            if S.ndim != 2 or S.shape[1] != n or S.shape[0] == 0:
+                raise DimensionError(f"sample_states must be a (k, n) = (k, {n}) array of "
+                                     f"states, k >= 1, got shape {S.shape}")
+            if not np.all(np.isfinite(S)):
+                raise ValueError("sample_states must be finite")
+            self.states = S
+        else:
+            rng = np.random.default_rng(seed)
+            count = max(int(count), 1)
+            self.states = np.vstack([scale * rng.normal(size=(count, n)) for scale in self.SCALES])
+        self.x = list(x)
+
+    def values(self, expressions) -> np.ndarray:
+        """``(k, len(expressions))`` values at the samples; rows with a non-finite entry or an
+        evaluation error are dropped."""
+        # Expression.Evaluate (C++) rather than compiling: each expression is evaluated at a
+        # few dozen states only, where compiling a large Lie derivative costs more.
+        expressions = list(expressions)
+        rows = []
+        for xv in self.states:
+            env = {xi: float(val) for xi, val in zip(self.x, xv)}
+            try:
+                v = np.array([e.Evaluate(env) for e in expressions], dtype=float)
+            except (RuntimeError, ValueError):   # NaN, log or sqrt outside the domain
+                continue
+            if np.all(np.isfinite(v)):
+                rows.append(v)
+        return np.array(rows).reshape(len(rows), len(expressions))
+
+
+def _numerically_zero(value: Expression, grad: np.ndarray, field: np.ndarray,
+                      samples: _DomainSamples) -> bool:
+    """``value = ∇φ · F`` counts as zero when ``|value| <= 1e-12 ‖∇φ‖ ‖F‖`` at every sampled
+    state where all three are finite (and there is at least one such state)."""
+    V = samples.values([value, *grad, *field])
+    if V.shape[0] == 0:
+        return False
+    n = len(grad)
+    bound = np.linalg.norm(V[:, 1:1 + n], axis=1) * np.linalg.norm(V[:, 1 + n:], axis=1)
+    return bool(np.all(np.abs(V[:, 0]) <= 1e-12 * bound))
 
 
 @dataclass(frozen=True)
@@ -100,6 +213,9 @@ class FeedbackLinearization:
     decoupling_matrix : (m, m) object array of Expressions, ``Γ(x)`` (3.4).
     drift_terms : (m,) object array, ``[L_f^{r_i} h_i]`` (the first term of (3.3)).
     internal_dimension : int, ``n - Σ r_i`` (dimension of the internal dynamics (3.7)).
+    last_coordinate_gradients : tuple (per output) of n Expressions, ``∇ L_f^{r_i-1} h_i`` —
+        the gradient the derivation took for ``Γ`` and the drift, kept so that
+        :meth:`compile` does not differentiate it again.
     """
 
     f: np.ndarray
@@ -111,6 +227,7 @@ class FeedbackLinearization:
     decoupling_matrix: np.ndarray
     drift_terms: np.ndarray
     internal_dimension: int
+    last_coordinate_gradients: tuple = field(default=(), repr=False, compare=False)
     _compiled: list = field(default_factory=list, repr=False, compare=False)
 
     @property
@@ -181,12 +298,8 @@ class FeedbackLinearization:
         return G, b
 
 
-def _random_states(n: int, count: int, seed: int) -> np.ndarray:
-    return np.random.default_rng(seed).normal(size=(count, n))
-
-
 def exact_feedback_linearization(f, g, h, x, *, singular_check_points: int = 8, seed: int = 0,
-                                 **kwargs) -> FeedbackLinearization:
+                                 sample_states=None, **kwargs) -> FeedbackLinearization:
     """Derive the exact input-output linearization of ``x' = f(x) + g(x) u``, ``y = h(x)``.
 
     Thesis (3.2)–(3.7) (the unknown input ``E d`` of (3.1) is not part of the nominal
@@ -203,10 +316,12 @@ def exact_feedback_linearization(f, g, h, x, *, singular_check_points: int = 8, 
     x : sequence of n ``pydrake.symbolic.Variable``
         The state variables ``f``, ``g``, ``h`` are written in.
     singular_check_points : int
-        Number of random states (standard normal) at which ``Γ`` is evaluated to decide
-        structural singularity (only when ``m > 1``).
+        Number of random states drawn at each scale (1, 10, 100) at which ``L_g L_f^k h`` is
+        tested numerically for zero and ``Γ`` for singularity (module docstring).
     seed : int
         Seed of those random states.
+    sample_states : (k, n) array_like, optional
+        States of the model's domain to test at instead of the random draws.
 
     Returns
     -------
@@ -223,7 +338,7 @@ def exact_feedback_linearization(f, g, h, x, *, singular_check_points: int = 8, 
         (a ``ValueError``) an output ``h_i`` with ``L_g L_f^k h_i ≡ 0`` for every
         ``k = 0 … n-1``: the input never reaches it.
     SingularDecouplingError
-        ``m > 1`` and ``Γ(x)`` is singular at every sampled state (structurally singular),
+        ``Γ(x)`` is singular at every sampled state (structurally singular),
         or the total relative degree exceeds ``n``.
     """
     reject_unknown("exact_feedback_linearization", kwargs)
@@ -252,24 +367,25 @@ def exact_feedback_linearization(f, g, h, x, *, singular_check_points: int = 8, 
             if extra:
                 raise ValueError(f"{name}[{k}] depends on variables not in x: {', '.join(extra)}")
 
-    degrees, lie, gamma_rows = [], [], []
+    samples = _DomainSamples(xs, singular_check_points, seed, sample_states)
+    f_zero = [is_structurally_zero(e) for e in fs]
+    G_zero = [[is_structurally_zero(e) for e in G[:, j]] for j in range(m)]
+    degrees, lie, gamma_rows, last_grads = [], [], [], []
     for i, hi in enumerate(hs):
         chain = [hi]
         for k in range(n):
+            # one gradient of L_f^k h_i serves both L_g L_f^k h_i and L_f^(k+1) h_i
             grad = Jacobian(np.array([chain[-1]]), xs)[0]
-            lg = []
-            for j in range(m):
-                acc = Expression(0.0)
-                for gk, Gk in zip(grad, G[:, j]):
-                    if not is_structurally_zero(gk) and not is_structurally_zero(Gk):
-                        acc = acc + gk * Gk
-                lg.append(acc)
+            lg = [_directional(grad, G[:, j], G_zero[j]) for j in range(m)]
+            for j, e in enumerate(lg):
+                if not is_structurally_zero(e) and _numerically_zero(e, grad, G[:, j], samples):
+                    lg[j] = Expression(0.0)
+            chain.append(_directional(grad, fs, f_zero))
             if any(not is_structurally_zero(e) for e in lg):
                 degrees.append(k + 1)
                 gamma_rows.append(lg)
-                chain.append(_lie_derivative(chain[-1], fs, xs))
+                last_grads.append(tuple(grad))
                 break
-            chain.append(_lie_derivative(chain[-1], fs, xs))
         else:
             raise RelativeDegreeError(
                 f"output h[{i}] = {hi} has no relative degree: L_g L_f^k h[{i}] is identically "
@@ -284,46 +400,157 @@ def exact_feedback_linearization(f, g, h, x, *, singular_check_points: int = 8, 
             "chains are not independent, so Γ(x) cannot be invertible on an open set")
     result = FeedbackLinearization(f=fs, g=G, h=hs, x=xs, relative_degrees=tuple(degrees),
                                    lie_derivatives=tuple(lie), decoupling_matrix=Gamma,
-                                   drift_terms=drift, internal_dimension=n - r_total)
-    if m > 1:
-        _check_structural_rank(result, singular_check_points, seed)
+                                   drift_terms=drift, internal_dimension=n - r_total,
+                                   last_coordinate_gradients=tuple(last_grads))
+    _check_structural_rank(result, samples)
     return result
 
 
-def _check_structural_rank(efl: FeedbackLinearization, points: int, seed: int) -> None:
-    best = (0.0, None, None)
-    for xv in _random_states(efl.num_states, max(int(points), 1), seed):
-        try:
-            Gv, _ = efl.evaluate(xv)
-        except (RuntimeError, ValueError):
-            continue
-        if not np.all(np.isfinite(Gv)):
-            continue
-        s = np.linalg.svd(Gv, compute_uv=False)
+def _check_structural_rank(efl: FeedbackLinearization, samples: _DomainSamples) -> None:
+    """Raise unless ``σ_min/σ_max(Γ) > 1e-10`` at one sampled state where Γ is finite."""
+    m = efl.num_channels
+    values = samples.values(efl.decoupling_matrix.reshape(-1))
+    best = 0.0
+    for row in values:
+        s = np.linalg.svd(row.reshape(m, m), compute_uv=False)
         ratio = s[-1] / s[0] if s[0] > 0 else 0.0
-        if ratio > best[0]:
-            best = (ratio, xv, s)
+        best = max(best, ratio)
         if ratio > 1e-10:
             return
     raise SingularDecouplingError(
         f"the decoupling matrix Γ(x) (3.4) is structurally singular: σ_min/σ_max <= 1e-10 at "
-        f"all {points} random states (best {best[0]:.3g}); relative degrees "
+        f"all {values.shape[0]} sampled states where it is finite (of "
+        f"{samples.states.shape[0]}; best {best:.3g}); relative degrees "
         f"{list(efl.relative_degrees)}, rows L_g L_f^(r_i-1) h_i = "
         f"{[[str(e) for e in row] for row in efl.decoupling_matrix]}")
 
 
-def symbolic_dynamics(system, *, input_port: int = 0, x=None):
+def _input_port_index(system, input_port) -> int:
+    """The index of a vector input port of ``system`` given by index or name."""
+    names = [system.get_input_port(k).get_name() for k in range(system.num_input_ports())]
+    if isinstance(input_port, str):
+        if input_port not in names:
+            raise ValueError(f"system {system.get_name()!r} has no input port {input_port!r}; "
+                             f"its input ports are {names}")
+        k = names.index(input_port)
+    elif isinstance(input_port, (int, np.integer)) and not isinstance(input_port, bool) \
+            or type(input_port).__name__ == "InputPortIndex":
+        k = int(input_port)
+        if not 0 <= k < len(names):
+            raise ValueError(f"input_port must be in [0, {len(names)}) for system "
+                             f"{system.get_name()!r}, got {k}")
+    else:
+        raise TypeError(f"input_port must be a port index (int) or name (str), got "
+                        f"{type(input_port).__name__} {input_port!r}")
+    from pydrake.systems.framework import PortDataType
+    if system.get_input_port(k).get_data_type() != PortDataType.kVectorValued:
+        raise ValueError(f"input port {names[k]!r} of {system.get_name()!r} is abstract; the "
+                         f"control input must be a vector port")
+    return k
+
+
+def _check_input_affine(name, port_name, xdot, f, g, xs, us, seed) -> None:
+    """Raise unless ``ẋ(x, u) = f(x) + g(x) u`` — structurally (``∂g/∂u ≡ 0``) or, for rational
+    models whose zero Drake does not reduce, at sampled ``(x, u)`` to 1e-9 relative."""
+    if all(is_structurally_zero(e) for e in Jacobian(g.reshape(-1), us).reshape(-1)):
+        return
+    n, m = len(xs), len(us)
+    samples = _DomainSamples(np.concatenate([xs, us]), 8, seed)
+    V = samples.values([*xdot, *f, *g.reshape(-1)])
+    if V.shape[0] == 0:
+        raise ValueError(f"system {name!r}: its dynamics are not finite at any sampled state, "
+                         f"so input-affinity in port {port_name!r} cannot be checked")
+    for row, xu in zip(V, samples.states):
+        u = xu[n:]
+        xd, fv, gv = row[:n], row[n:2 * n], row[2 * n:].reshape(n, m)
+        scale = np.abs(xd) + np.abs(fv) + np.abs(gv) @ np.abs(u)
+        if np.any(np.abs(xd - fv - gv @ u) > 1e-9 * np.maximum(scale, 1e-300)):
+            raise ValueError(f"system {name!r} is not input-affine in port {port_name!r}: "
+                             f"ẋ(x, u) differs from f(x) + g(x) u at a sampled state")
+
+
+def _multibody_dynamics(plant, input_port, x):
+    r"""``f, g`` of a continuous ``MultibodyPlant`` from its manipulator terms, symbolically:
+
+    .. math::  \dot q = N(q) v,\quad M(q)\,\dot v = τ_g(q) - C(q, v) v + B u
+
+    (``CalcMassMatrix``, ``CalcBiasTerm``, ``CalcGravityGeneralizedForces``,
+    ``MakeActuationMatrix`` on ``MultibodyPlant_[Expression]``; ``M^{-1}`` written out).  The
+    result is checked against the plant's own time derivatives at sampled states, so terms
+    these do not cover (joint damping, force elements, contact) are refused, not dropped.
+    """
+    name = plant.get_name()
+    if plant.time_step() != 0:
+        raise ValueError(f"MultibodyPlant {name!r} is discrete (time_step = "
+                         f"{plant.time_step():g} s); feedback linearization needs a continuous "
+                         f"plant, MultibodyPlant(0.0)")
+    k = _input_port_index(plant, input_port)
+    if k != int(plant.get_actuation_input_port().get_index()):
+        raise ValueError(f"for a MultibodyPlant only the 'actuation' input port is supported as "
+                         f"the control input, got {plant.get_input_port(k).get_name()!r}")
+    import pydrake.math as drake_math
+    ps = plant.ToSymbolic()
+    ctx = ps.CreateDefaultContext()
+    nq, nv = ps.num_positions(), ps.num_velocities()
+    n = nq + nv
+    xs = MakeVectorContinuousVariable(n, "x") if x is None else np.asarray(x, dtype=object)
+    if len(xs) != n:
+        raise DimensionError(f"x must have {n} Variables (positions and velocities of "
+                             f"{name!r}), got {len(xs)}")
+    q = np.array([Expression(v) for v in xs[:nq]], dtype=object)
+    v = np.array([Expression(w) for w in xs[nq:]], dtype=object)
+    ps.SetPositions(ctx, q)
+    ps.SetVelocities(ctx, v)
+    M = ps.CalcMassMatrix(ctx)
+    Minv = drake_math.inv(M)
+    rhs = np.array([a - b for a, b in zip(ps.CalcGravityGeneralizedForces(ctx),
+                                          ps.CalcBiasTerm(ctx))], dtype=object)
+    B = ps.MakeActuationMatrix()
+    qdot = ps.MapVelocityToQDot(ctx, v)
+    B = np.asarray(B, dtype=object).reshape(nv, -1)
+
+    def times(A, X):   # Expression matrix product, term by term (numpy's object matmul warns)
+        return np.array([[sum((A[i, k] * X[k, j] for k in range(A.shape[1])), Expression(0.0))
+                          for j in range(X.shape[1])] for i in range(A.shape[0])], dtype=object)
+
+    f = np.concatenate([np.asarray(qdot, dtype=object), times(Minv, rhs.reshape(-1, 1))[:, 0]])
+    g = np.vstack([np.full((nq, B.shape[1]), Expression(0.0), dtype=object), times(Minv, B)])
+    # the plant's own derivatives at sampled states (float), with a random actuation
+    fctx = plant.CreateDefaultContext()
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        xv, u = rng.normal(size=n), rng.normal(size=B.shape[1])
+        fctx.SetContinuousState(xv)
+        plant.get_actuation_input_port().FixValue(fctx, u)
+        want = plant.EvalTimeDerivatives(fctx).CopyToVector()
+        env = {xi: float(val) for xi, val in zip(xs, xv)}
+        got = np.array([e.Evaluate(env) for e in f]) + \
+            np.array([[e.Evaluate(env) for e in row] for row in g]) @ u
+        if not np.allclose(got, want, rtol=1e-9, atol=1e-9 * max(1.0, np.abs(want).max())):
+            raise ValueError(
+                f"MultibodyPlant {name!r} has dynamics beyond M(q) v' = τ_g - C v + B u "
+                f"(joint damping, force elements or contact are not supported by the "
+                f"feedback-linearization path): they differ by "
+                f"{np.abs(got - want).max():.3g} at a sampled state")
+    return f, g, xs
+
+
+def symbolic_dynamics(system, *, input_port=0, x=None):
     """Extract ``f(x)``, ``g(x)`` of an input-affine Drake system by symbolic scalar conversion.
 
     Recipe of PYDRAKE_NOTES §3: ``system.ToSymbolic()``, the continuous state set to symbolic
     variables, the chosen input port fixed to symbolic ``u``, every other vector input port
-    fixed to zero; ``g = ∂ẋ/∂u``, ``f = ẋ|_{u=0}``.
+    fixed to zero (abstract ports are left alone); ``g = ∂ẋ/∂u`` with zero quotients
+    dropped, ``f = ẋ|_{u=0}``; affinity in ``u`` is checked structurally or, for rational
+    models (``AcrobotPlant``'s ``M^{-1}``), at sampled states.  A ``MultibodyPlant`` takes its
+    own path (:func:`_multibody_dynamics`, its manipulator terms).
 
     Parameters
     ----------
     system : a Drake ``System`` supporting conversion to ``Expression`` (C++ systems such as
-        ``pydrake.examples.PendulumPlant``, ``@TemplateSystem`` Python systems, diagrams of them).
-    input_port : int, index of the control input port.
+        ``pydrake.examples.PendulumPlant``, ``@TemplateSystem`` Python systems, diagrams of
+        them, a continuous ``MultibodyPlant``).
+    input_port : int or str, the control input port (index or name).
     x : optional n Variables to use (default ``x(0) … x(n-1)``).
 
     Returns
@@ -333,10 +560,16 @@ def symbolic_dynamics(system, *, input_port: int = 0, x=None):
     Raises
     ------
     TypeError
-        The system does not support symbolic scalar conversion.
+        The system does not support symbolic scalar conversion; a bad ``input_port`` type.
     ValueError
-        The system has discrete state or no continuous state, or is not affine in ``u``.
+        The system has discrete state or no continuous state, is not affine in ``u``, needs
+        an abstract input (e.g. geometry) to evaluate, or — a ``MultibodyPlant`` — has terms
+        beyond its manipulator equation or a control port other than ``actuation``.
     """
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.systems.framework import PortDataType
+    if isinstance(system, MultibodyPlant):
+        return _multibody_dynamics(system, input_port, x)
     try:
         ss = system.ToSymbolic()
     except RuntimeError as exc:
@@ -348,9 +581,7 @@ def symbolic_dynamics(system, *, input_port: int = 0, x=None):
         raise ValueError(f"system {system.get_name()!r} must have only continuous state for "
                          f"feedback linearization; it has {n} continuous states and "
                          f"{ctx.num_discrete_state_groups()} discrete state groups")
-    if not 0 <= input_port < ss.num_input_ports():
-        raise ValueError(f"input_port must be in [0, {ss.num_input_ports()}) for system "
-                         f"{system.get_name()!r}, got {input_port}")
+    input_port = _input_port_index(ss, input_port)
     xs = MakeVectorContinuousVariable(n, "x") if x is None else np.asarray(x, dtype=object)
     if len(xs) != n:
         raise DimensionError(f"x must have {n} Variables (continuous states of "
@@ -359,23 +590,30 @@ def symbolic_dynamics(system, *, input_port: int = 0, x=None):
     m = port.size()
     us = MakeVectorContinuousVariable(m, "u")
     ctx.SetContinuousState([Expression(v) for v in xs])
+    abstract = []
     for k in range(ss.num_input_ports()):
         p = ss.get_input_port(k)
         if k == input_port:
             p.FixValue(ctx, [Expression(v) for v in us])
+        elif p.get_data_type() != PortDataType.kVectorValued:
+            abstract.append(p.get_name())
         elif not p.HasValue(ctx):
             p.FixValue(ctx, [Expression(0.0)] * p.size())
-    xdot = ss.EvalTimeDerivatives(ctx).CopyToVector()
-    g = Jacobian(xdot, us)
-    if any(not is_structurally_zero(e) for e in Jacobian(g.reshape(-1), us).reshape(-1)):
-        raise ValueError(f"system {system.get_name()!r} is not input-affine in port "
-                         f"{port.get_name()!r}: ∂ẋ/∂u depends on u")
+    try:
+        xdot = ss.EvalTimeDerivatives(ctx).CopyToVector()
+    except RuntimeError as exc:
+        raise ValueError(f"system {system.get_name()!r}: its symbolic time derivatives cannot be "
+                         f"evaluated (abstract input ports left unset: {abstract or 'none'}): "
+                         f"{exc}") from exc
+    g = np.array([[_without_zero_quotients(e) for e in row] for row in Jacobian(xdot, us)],
+                 dtype=object)
     zero = {uj: Expression(0.0) for uj in us}
     f = np.array([e.Substitute(zero) for e in xdot], dtype=object)
+    _check_input_affine(system.get_name(), port.get_name(), xdot, f, g, xs, us, seed=0)
     return f, g, xs
 
 
-def exact_feedback_linearization_from_system(system, output, *, input_port: int = 0,
+def exact_feedback_linearization_from_system(system, output, *, input_port=0,
                                              **kwargs) -> FeedbackLinearization:
     """:func:`exact_feedback_linearization` of any Drake system with symbolic scalar conversion.
 
@@ -385,7 +623,7 @@ def exact_feedback_linearization_from_system(system, output, *, input_port: int 
     output : sequence of int, or callable
         Either indices of the continuous state that are the controlled outputs
         (``h = [x[i] for i in output]``), or a function ``output(x) -> m Expressions``.
-    input_port : int, index of the control input port (other inputs are fixed at zero).
+    input_port : int or str, the control input port (other vector inputs are fixed at zero).
     **kwargs : passed on to :func:`exact_feedback_linearization`.
 
     Examples
@@ -429,7 +667,8 @@ def chain_feedback_gain(poles: Sequence[complex]) -> np.ndarray:
     For the chain (3.10) ``A_i - B_i K^i`` is a companion matrix, so
     ``K^i = [a_0, a_1, …, a_{r-1}]`` with ``s^r + a_{r-1} s^{r-1} + … + a_0 = Π (s - p_j)``
     (exact for repeated poles, unlike general pole placement).  Complex poles must come in
-    conjugate pairs.
+    conjugate pairs and lie in the open left half-plane (a right-half-plane root is refused,
+    for the controller and for the observer gains of :func:`chain_observer_gain`).
 
     Returns
     -------
@@ -438,6 +677,10 @@ def chain_feedback_gain(poles: Sequence[complex]) -> np.ndarray:
     p = np.asarray(poles, dtype=complex).reshape(-1)
     if p.size == 0 or not np.all(np.isfinite(p)):
         raise ValueError(f"poles must be a non-empty finite sequence, got {poles!r}")
+    if np.any(p.real >= 0):
+        raise ValueError(f"the closed-loop polynomial Π (s - p_j) has roots in the closed right "
+                         f"half-plane {p[p.real >= 0].tolist()}: the linearized loop (3.12) "
+                         f"would be unstable; poles must have negative real parts, got {poles!r}")
     return characteristic_polynomial(p)[1:][::-1].reshape(1, -1).copy()
 
 
