@@ -146,10 +146,9 @@ def loop_rows(cases=("pendulum", "cart_pole"), repeats: int = 3) -> list[dict]:
     ``SteadyStateKalmanFilter(system, context, W, V)`` on the same extended diagram (the
     same gain, a bare C++ ``LuenbergerObserver``)."""
     from pydrake.systems.analysis import Simulator
-    from pydrake.systems.estimators import SteadyStateKalmanFilter
 
-    from .builders.own_plant import CASES, make_observer_comparison_diagram
-    from .systems.from_system import ExtendedPlant, pi_observer_from_system
+    from .builders.own_plant import CASES, make_observer_comparison_diagram, standard_observers
+    from .systems.from_system import pi_observer_from_system
 
     rows = []
     for name in cases:
@@ -158,17 +157,12 @@ def loop_rows(cases=("pendulum", "cart_pole"), repeats: int = 3) -> list[dict]:
                   output_port=case.output_port, C=case.C)
         q = 1e8
 
-        def sskf(plant, ctx):
-            ext = ExtendedPlant(plant, ctx, **kw)
-            W = np.diag(np.r_[case.state_weight * np.ones(ext.n), q * np.ones(ext.r)])
-            return SteadyStateKalmanFilter(ext.diagram, ext.context, W, np.eye(ext.m)), ext
-
         def ours(implementation, policy):
             return lambda plant, ctx: pi_observer_from_system(
                 plant, ctx, q=q, Q_x=case.state_weight * np.eye(ctx.num_continuous_states()),
                 implementation=implementation, measurement_policy=policy, **kw)
 
-        variants = {"drake_sskf": sskf, "cpp_hold": ours("drake", "hold"),
+        variants = {"drake_sskf": standard_observers(case, q)["drake_sskf"], "cpp_hold": ours("drake", "hold"),
                     "cpp_trust": ours("drake", "trust"), "python_hold": ours("python", "hold")}
         times = {}
         for label, factory in variants.items():

@@ -9,7 +9,8 @@ from pydrake.systems.estimators import SteadyStateKalmanFilter
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 import drake_pio as dp
-from drake_pio.builders.own_plant import CASES, cart_pole_plant, make_observer_comparison_diagram
+from drake_pio.builders.own_plant import (CASES, cart_pole_plant, make_observer_comparison_diagram,
+                                         standard_observers)
 from drake_pio.systems.from_system import ExtendedPlant, NonlinearPIObserver
 from drake_pio.systems.observers import PIObserver
 
@@ -118,14 +119,6 @@ def test_gain_is_drakes_steady_state_kalman_gain_of_the_extended_model():
                                drake.EvalTimeDerivatives(dctx).CopyToVector(), rtol=1e-6)
 
 
-def _linearised_pi_observer(case, q):
-    def make(plant, ctx):
-        m = ExtendedPlant(plant, ctx, **_kwargs(case)).linearization()
-        g = dp.pi_observer_gain(m.A, m.C, m.N, q, Q_x=case.state_weight * np.eye(m.n))
-        return PIObserver(m.A, m.B, m.C, m.N, g.L)
-    return make
-
-
 def _nonlinear_pi_observer(case, q, **kw):
     def make(plant, ctx):
         return dp.pi_observer_from_system(plant, ctx, q=q, Q_x=case.state_weight *
@@ -148,9 +141,9 @@ def test_nonlinear_pi_observer_estimates_the_unknown_input_itself(name):
     """d̂ − d <= 1e-6 after the transient; the linearised PI-Observer's d̂ carries the
     linearisation error (a lumped uncertainty), printed beside."""
     case = CASES[name]
-    q = 1e8
-    err = _run(case, {"nonlinear": _nonlinear_pi_observer(case, q),
-                      "linearised": _linearised_pi_observer(case, q)})
+    observers = standard_observers(case, q=1e8)
+    err = _run(case, {"nonlinear": observers["nonlinear_pio"],
+                      "linearised": observers["linearised_pio"]})
     nl, lin = err["nonlinear"], err["linearised"]
     print(f"{name}: max|d̂ − d| over t >= {case.transient} s: nonlinear {nl['d']:.3g}, "
           f"linearised {lin['d']:.3g} (rms {lin['rms_d']:.3g})")
@@ -161,15 +154,9 @@ def test_nonlinear_pi_observer_estimates_the_unknown_input_itself(name):
 
 def test_python_and_drake_cores_and_drakes_kalman_filter_give_one_trajectory():
     case = CASES["pendulum"]
-
-    def drake_sskf(plant, ctx):
-        ext = ExtendedPlant(plant, ctx, **_kwargs(case))
-        W = np.diag(np.r_[np.ones(ext.n), 1e8 * np.ones(ext.r)])
-        return SteadyStateKalmanFilter(ext.diagram, ext.context, W, np.eye(ext.m)), ext
-
     err = _run(case, {"drake": _nonlinear_pi_observer(case, 1e8, implementation="drake"),
                       "python": _nonlinear_pi_observer(case, 1e8, implementation="python"),
-                      "sskf": drake_sskf})
+                      "sskf": standard_observers(case, q=1e8)["drake_sskf"]})
     for label in ("python", "sskf"):
         assert abs(err[label]["d"] - err["drake"]["d"]) <= 1e-9
 
@@ -202,7 +189,7 @@ def test_discrete_observer_update_is_the_integrated_model_plus_predictor_gain():
 def test_discrete_nonlinear_observer_converges_on_the_pendulum():
     case = CASES["pendulum"]
     err = _run(case, {"discrete": _nonlinear_pi_observer(case, 1e8, time_period=1e-3),
-                      "linear": _linearised_pi_observer(case, 1e8)})
+                      "linear": standard_observers(case, q=1e8)["linearised_pio"]})
     print(f"discrete 1 ms: max|d̂ − d| = {err['discrete']['d']:.3g}")
     # u = 0.2 sin(2π 0.2 t) changes within a sample; the held input bounds the accuracy.
     assert err["discrete"]["d"] < 1e-2 * err["linear"]["d"]
@@ -367,3 +354,19 @@ def test_eso_gain_places_every_pole_at_minus_the_bandwidth():
 def test_eso_gain_bad_input(bandwidth, C, error, match):
     with pytest.raises(error, match=match):
         dp.eso_gain([[0.0, 1.0], [0.0, 0.0]], C, [[0.0], [1.0]], bandwidth)
+
+
+# --- the examples, plotting off ---
+
+@pytest.mark.parametrize("name", ["pendulum", "acrobot", "cart_pole"])
+def test_own_plant_example_runs_and_prints_the_errors(name, capsys, monkeypatch):
+    import runpy
+    import sys
+    from pathlib import Path
+    script = Path(__file__).parents[1] / "examples" / f"own_plant_{name}.py"
+    monkeypatch.setattr(sys, "argv", [str(script)])
+    runpy.run_path(str(script), run_name="__main__")
+    out = capsys.readouterr().out
+    for label in ("nonlinear_pio", "linearised_pio", "drake_sskf"):
+        assert label in out
+    assert "saved" not in out, "no figure without --out"

@@ -272,3 +272,65 @@ def make_observer_comparison_diagram(case: OwnPlantCase, observers: dict,
     diagram.set_name(f"{case.name}_observers")
     return ObserverComparison(diagram=diagram, config=case, loggers=loggers,
                               parts={"plant": plant, "keep_alive": keep_alive}, n=n, case=case, observers=systems)
+
+
+def standard_observers(case: OwnPlantCase, q: float = 1e8) -> dict:
+    """The observers the examples compare on ``case``, as factories for
+    :func:`make_observer_comparison_diagram`, all with ``Q = diag(Q_x, q I)``, ``R = I``:
+
+    ``nonlinear_pio``
+        :func:`~drake_pio.systems.from_system.pi_observer_from_system` (the plant's own model);
+    ``linearised_pio``
+        :class:`~drake_pio.systems.observers.PIObserver` on the linearisation at the design
+        point (its d̂ absorbs the linearisation error);
+    ``drake_sskf``
+        Drake's ``SteadyStateKalmanFilter(system, context, W, V)`` — a C++
+        ``LuenbergerObserver`` — on the extended diagram, built by hand as a Drake user would.
+    """
+    from pydrake.systems.estimators import SteadyStateKalmanFilter
+
+    from ..design.riccati import pi_observer_gain
+    from ..systems.from_system import ExtendedPlant, pi_observer_from_system
+    from ..systems.observers import PIObserver
+
+    kw = dict(input_port=case.input_port, disturbance_port=case.disturbance_port,
+              output_port=case.output_port, C=case.C)
+
+    def nonlinear(plant, ctx):
+        return pi_observer_from_system(
+            plant, ctx, q=q, Q_x=case.state_weight * np.eye(ctx.num_continuous_states()), **kw)
+
+    def linearised(plant, ctx):
+        m = ExtendedPlant(plant, ctx, **kw).linearization()
+        gain = pi_observer_gain(m.A, m.C, m.N, q, Q_x=case.state_weight * np.eye(m.n))
+        return PIObserver(m.A, m.B, m.C, m.N, gain.L)
+
+    def drake_sskf(plant, ctx):
+        ext = ExtendedPlant(plant, ctx, **kw)
+        W = np.diag(np.r_[case.state_weight * np.ones(ext.n), q * np.ones(ext.r)])
+        return SteadyStateKalmanFilter(ext.diagram, ext.context, W, np.eye(ext.m)), ext
+
+    return {"nonlinear_pio": nonlinear, "linearised_pio": linearised, "drake_sskf": drake_sskf}
+
+
+def compare_observers(name: str, q: float = 1e8, log_period: float = 1e-2):
+    """Simulate ``CASES[name]`` with :func:`standard_observers` (Drake's default simulator).
+
+    Returns
+    -------
+    (rows, built, context)
+        ``rows``: one dict per observer (``observer``, ``max |d̂−d|``, ``rms(d̂−d)``,
+        ``max |x̂−x|``) over ``t >= case.transient``; the :class:`ObserverComparison` and the
+        simulated root context, for plots.
+    """
+    from pydrake.systems.analysis import Simulator
+    case = CASES[name]
+    built = make_observer_comparison_diagram(case, standard_observers(case, q), log_period)
+    sim = Simulator(built.diagram)
+    ctx = sim.get_mutable_context()
+    built.set_initial_conditions(ctx)
+    sim.AdvanceTo(case.duration)
+    rows = [{"observer": label, "max |d̂−d|": e["d"], "rms(d̂−d)": e["rms_d"],
+             "max |x̂−x|": float(np.max(e["x"]))}
+            for label, e in built.errors(ctx, case.transient).items()]
+    return rows, built, ctx

@@ -358,7 +358,7 @@ class NonlinearPIObserver(Diagram):
     """
 
     def __init__(self, extended: ExtendedPlant, L, time_period: float, *, gain=None,
-                 measurement_policy="hold", implementation=None, name=None):
+                 model=None, measurement_policy="hold", implementation=None, name=None):
         """Wire the observer; use :func:`pi_observer_from_system` to build one."""
         super().__init__()
         name = f"nonlinear_pi_observer_{next(_instance_counter)}" if name is None else str(name)
@@ -377,6 +377,7 @@ class NonlinearPIObserver(Diagram):
         self._implementation = implementation
         n, r, m, p = extended.n, extended.r, extended.m, extended.p
         self._extended, self._gain, self._time_period = extended, gain, float(time_period)
+        self._linear = extended.linearization() if model is None else model
         self._L = as_matrix("L", L, rows=n + r, cols=m, rows_meaning="extended states n+r",
                             cols_meaning="measurements m")
         self._n, self._r, self._m, self._p = n, r, m, p
@@ -572,7 +573,6 @@ def pi_observer_from_system(system, context, *, q, input_port=None, disturbance_
         _, L = discrete_pi_observer(lin.A, lin.B, lin.C, lin.N, q, T, V=lin.V, Q_x=Q_x, R=R)
     else:
         L = gain.L
-    obs = NonlinearPIObserver(extended, L, T, gain=gain, measurement_policy=measurement_policy,
-                              implementation=implementation, name=name)
-    obs._linear = lin
-    return obs
+    return NonlinearPIObserver(extended, L, T, gain=gain, model=lin,
+                               measurement_policy=measurement_policy,
+                               implementation=implementation, name=name)
