@@ -31,6 +31,8 @@ _LAZY = {
     "pi_observer_from_system": "drake_pio.systems.from_system",
     "NonlinearPIObserver": "drake_pio.systems.from_system",
     "eso_gain": "drake_pio.design.eso",
+    "advanced_pi_observer_from_system": "drake_pio.systems.advanced_from_system",
+    "NonlinearAdvancedPIObserver": "drake_pio.systems.advanced_from_system",
     # exact feedback linearization (Chapter 3)
     "exact_feedback_linearization": "drake_pio.efl",
     "exact_feedback_linearization_from_system": "drake_pio.efl",

@@ -370,3 +370,73 @@ def test_own_plant_example_runs_and_prints_the_errors(name, capsys, monkeypatch)
     for label in ("nonlinear_pio", "linearised_pio", "drake_sskf"):
         assert label in out
     assert "saved" not in out, "no figure without --out"
+
+
+# --- the Advanced PI-Observer on the plant's own model ---
+
+def _api_factory(case, **kw):
+    def make(plant, ctx):
+        return dp.advanced_pi_observer_from_system(
+            plant, ctx, mu=1e6, Q_x=case.state_weight * np.eye(ctx.num_continuous_states()),
+            **_kwargs(case), **kw)
+    return make
+
+
+def test_advanced_observer_ports_match_the_docstring_port_block():
+    from drake_pio.systems.advanced_from_system import NonlinearAdvancedPIObserver
+    plant = _pendulum()
+    for T in (0.0, 1e-3):
+        obs = dp.advanced_pi_observer_from_system(plant, plant.CreateDefaultContext(), mu=1e6,
+                                                  C=[[1.0, 0.0]], adaptation_period=0.05,
+                                                  q_initial=1e4, q_range=(1e2, 1e6),
+                                                  time_period=T)
+        ins, outs = _port_block(NonlinearAdvancedPIObserver)
+        assert [obs.get_input_port(i).get_name() for i in range(obs.num_input_ports())] == ins
+        assert [obs.get_output_port(i).get_name() for i in range(obs.num_output_ports())] == outs
+        for o in range(obs.num_output_ports()):
+            for i in range(obs.num_input_ports()):
+                assert not obs.HasDirectFeedthrough(i, o)
+
+
+@pytest.mark.parametrize("time_period", [0.0, 1e-3])
+def test_advanced_observer_with_one_lattice_point_is_the_nonlinear_pi_observer(time_period):
+    case = CASES["pendulum"]
+    err = _run(case, {
+        "api": _api_factory(case, q_initial=1e8, q_range=(1e8, 1e8), adaptation_period=0.05,
+                            time_period=time_period),
+        "fixed": _nonlinear_pi_observer(case, 1e8, time_period=time_period)})
+    assert abs(err["api"]["d"] - err["fixed"]["d"]) <= 1e-9
+    np.testing.assert_allclose(err["api"]["x"], err["fixed"]["x"], atol=1e-9)
+
+
+@pytest.mark.parametrize("name", ["pendulum", "cart_pole"])
+def test_advanced_observer_adapts_q_and_estimates_on_the_nonlinear_model(name):
+    """With the plant's own model the output error is small at every q, so the cost (2.41)
+    drives q to its lower bound (the thesis cost's known behaviour); d̂ stays estimated."""
+    case = CASES[name]
+    built = make_observer_comparison_diagram(case, {"api": _api_factory(
+        case, q_initial=1e8, q_range=(1e2, 1e16), adaptation_period=0.05, criterion="log")})
+    sim = Simulator(built.diagram)
+    ctx = sim.get_mutable_context()
+    built.set_initial_conditions(ctx)
+    sim.AdvanceTo(case.duration)
+    api = built.observers["api"]
+    q_end = api.get_design_parameter_output_port().Eval(api.GetMyContextFromRoot(ctx))[0]
+    err = built.errors(ctx, case.transient)["api"]
+    print(f"{name}: API q(end) = {q_end:g}, max|d̂ − d| = {err['d']:.3g}")
+    assert q_end == 1e2
+    assert err["d"] < 0.1 * np.abs(case.disturbance).max(), "d̂ within 10 % of d at q = 1e2"
+
+
+def test_advanced_observer_bad_arguments():
+    plant = _pendulum()
+    ctx = plant.CreateDefaultContext()
+    with pytest.raises(ValueError, match="criterion='innovation'"):
+        dp.advanced_pi_observer_from_system(plant, ctx, mu=1.0, C=[[1.0, 0.0]],
+                                            adaptation_period=0.1, criterion="innovation")
+    with pytest.raises(TypeError, match="unexpected keyword"):
+        dp.advanced_pi_observer_from_system(plant, ctx, mu=1.0, C=[[1.0, 0.0]],
+                                            adaptation_period=0.1, max_redos=3)
+    with pytest.raises((TypeError, ValueError), match="mu"):
+        dp.advanced_pi_observer_from_system(plant, ctx, mu=-1.0, C=[[1.0, 0.0]],
+                                            adaptation_period=0.1)
