@@ -362,7 +362,7 @@ def test_singularity_check_samples_the_models_domain():
     efl = exact_feedback_linearization([Expression(0.0), Expression(0.0)], g, [x[0], x[1]], x,
                                        sample_states=[[12.0, 0.0], [20.0, 1.0]])
     assert efl.relative_degrees == (1, 1)
-    with pytest.raises(SingularDecouplingError, match="at all 0 sampled states where it is finite"):
+    with pytest.raises(SingularDecouplingError, match="not finite at any of the 1 sampled states"):
         exact_feedback_linearization([Expression(0.0), Expression(0.0)], g, [x[0], x[1]], x,
                                      sample_states=[[0.0, 0.0]])
     with pytest.raises(DimensionError, match=r"sample_states must be a \(k, n\) = \(k, 2\)"):
@@ -370,10 +370,14 @@ def test_singularity_check_samples_the_models_domain():
                                      sample_states=[1.0, 2.0])
 
 
-def test_siso_gamma_that_vanishes_on_the_samples_is_refused():
+def test_siso_gamma_is_checked_on_the_samples_too():
+    """SISO Γ = log(x0): regular on x0 > 0 (found by the default draws); at states outside
+    its domain only, the check refuses and asks for sample_states."""
     x = MakeVectorContinuousVariable(2, "x")
     from pydrake.symbolic import log
-    with pytest.raises(SingularDecouplingError, match="structurally singular"):
+    efl = exact_feedback_linearization([x[1], Expression(0.0)], [0, log(x[0])], [x[0]], x)
+    assert efl.relative_degrees == (2,)
+    with pytest.raises(SingularDecouplingError, match="pass sample_states"):
         exact_feedback_linearization([x[1], Expression(0.0)], [0, log(x[0])], [x[0]], x,
                                      sample_states=[[-1.0, 0.0]])
 

@@ -19,7 +19,7 @@ structurally non-zero value counts as zero when, at every sampled state where it
 round-off coefficients such as ``(0.1 + 0.2 - 0.3)·x`` and identities such as
 ``sin² + cos² - 1``.  Whether ``Γ`` is singular is decided by evaluating it at sampled states
 (SISO and MIMO alike).  The states are sampled from the model's domain: the user's
-``sample_states``, else normal draws at scales 1, 10 and 100 of which those where the model
+``sample_states``, else normal draws at scales 1, 10, …, 1e8 of which those where the model
 is finite are kept (``log(x0 - 10)`` is then sampled on ``x0 > 10``).
 
 The numpy-only helpers :func:`integrator_chain` (3.10) and :func:`chain_feedback_gain` (3.12)
@@ -148,11 +148,12 @@ class _DomainSamples:
     """States sampled from the model's domain, with a numeric evaluator (module docstring).
 
     ``sample_states`` given: those.  Otherwise ``count`` normal draws at each of the scales
-    1, 10 and 100, in that order; :meth:`values` skips states where an expression is not
-    finite, so a model defined on ``x0 > 10`` is judged where it is defined.
+    1, 10, …, 1e8, in that order; :meth:`values` skips states where an expression is not
+    finite, so a model defined on ``x0 > 10`` (or on pressures of 5e5–8e6 Pa, the cylinder of
+    §4.1) is judged where it is defined.
     """
 
-    SCALES = (1.0, 10.0, 100.0)
+    SCALES = tuple(10.0 ** k for k in range(9))
 
     def __init__(self, x: np.ndarray, count: int, seed: int, sample_states=None):
         n = len(x)
@@ -164,20 +165,23 @@ class _DomainSamples:
             if not np.all(np.isfinite(S)):
                 raise ValueError("sample_states must be finite")
             self.states = S
+            self.scales = np.ones(S.shape[0])
         else:
             rng = np.random.default_rng(seed)
             count = max(int(count), 1)
             self.states = np.vstack([scale * rng.normal(size=(count, n)) for scale in self.SCALES])
+            self.scales = np.repeat(self.SCALES, count)
         self.x = list(x)
 
-    def values(self, expressions) -> np.ndarray:
-        """``(k, len(expressions))`` values at the samples; rows with a non-finite entry or an
-        evaluation error are dropped."""
+    def values(self, expressions, max_scale: float = np.inf) -> np.ndarray:
+        """``(k, len(expressions))`` values at the samples drawn at scales up to ``max_scale``
+        (all given ``sample_states``); rows with a non-finite entry or an evaluation error are
+        dropped."""
         # Expression.Evaluate (C++) rather than compiling: each expression is evaluated at a
         # few dozen states only, where compiling a large Lie derivative costs more.
         expressions = list(expressions)
         rows = []
-        for xv in self.states:
+        for xv in self.states[self.scales <= max_scale]:
             env = {xi: float(val) for xi, val in zip(self.x, xv)}
             try:
                 v = np.array([e.Evaluate(env) for e in expressions], dtype=float)
@@ -191,8 +195,15 @@ class _DomainSamples:
 def _numerically_zero(value: Expression, grad: np.ndarray, field: np.ndarray,
                       samples: _DomainSamples) -> bool:
     """``value = ∇φ · F`` counts as zero when ``|value| <= 1e-12 ‖∇φ‖ ‖F‖`` at every sampled
-    state where all three are finite (and there is at least one such state)."""
-    V = samples.values([value, *grad, *field])
+    state where all three are finite (and there is at least one such state).
+
+    States of unit scale (draws at scales up to 100) are used when the model is finite at
+    any of them: a round-off coefficient such as ``5.6e-17 · x2`` is below the bound there
+    but not at ``x2 ~ 1e8``.
+    """
+    V = samples.values([value, *grad, *field], max_scale=100.0)
+    if V.shape[0] == 0:
+        V = samples.values([value, *grad, *field])
     if V.shape[0] == 0:
         return False
     n = len(grad)
@@ -316,7 +327,7 @@ def exact_feedback_linearization(f, g, h, x, *, singular_check_points: int = 8, 
     x : sequence of n ``pydrake.symbolic.Variable``
         The state variables ``f``, ``g``, ``h`` are written in.
     singular_check_points : int
-        Number of random states drawn at each scale (1, 10, 100) at which ``L_g L_f^k h`` is
+        Number of random states drawn at each scale (1, 10, …, 1e8) at which ``L_g L_f^k h`` is
         tested numerically for zero and ``Γ`` for singularity (module docstring).
     seed : int
         Seed of those random states.
@@ -410,6 +421,11 @@ def _check_structural_rank(efl: FeedbackLinearization, samples: _DomainSamples) 
     """Raise unless ``σ_min/σ_max(Γ) > 1e-10`` at one sampled state where Γ is finite."""
     m = efl.num_channels
     values = samples.values(efl.decoupling_matrix.reshape(-1))
+    if values.shape[0] == 0:
+        raise SingularDecouplingError(
+            f"the decoupling matrix Γ(x) (3.4) is not finite at any of the "
+            f"{samples.states.shape[0]} sampled states, so its regularity cannot be checked; "
+            f"pass sample_states from the model's domain")
     best = 0.0
     for row in values:
         s = np.linalg.svd(row.reshape(m, m), compute_uv=False)
