@@ -491,3 +491,25 @@ def test_right_half_plane_closed_loop_is_refused(poles):
         chain_feedback_gain(poles)
     with pytest.raises(ValueError, match="right half-plane"):
         chain_observer_gain(poles)
+
+
+def test_compiled_expanded_polynomial_with_thousands_of_terms():
+    """An expanded Lie derivative of the 5-mass chain has thousands of terms: the generated
+    source chains them in partial sums (one long line overflows Python's parser)."""
+    from pydrake.symbolic import Variable
+    a, b = Variable("a"), Variable("b")
+    e = sum((float(k) * a ** (k % 7) * b ** (k % 5) for k in range(1, 3000)), Expression(0.0))
+    e = e.Expand()
+    fn = compile_expressions([e], [a, b])
+    np.testing.assert_allclose(fn([0.9, 1.1])[0], e.Evaluate({a: 0.9, b: 1.1}), rtol=1e-12)
+
+
+def test_compiled_chain_feedback_equals_evaluate():
+    from drake_pio.bench_own_plant import cubic_spring_chain
+    efl = exact_feedback_linearization(*cubic_spring_chain(3))
+    compiled = efl.compile()
+    for xv in np.random.default_rng(5).normal(size=(5, 6)) * 0.1:
+        G, b = compiled.decoupling_and_drift(xv)
+        Ge, be = efl.evaluate(xv)
+        np.testing.assert_allclose(G, Ge, rtol=1e-12)
+        np.testing.assert_allclose(b, be, rtol=1e-10, atol=1e-9 * np.abs(be).max())

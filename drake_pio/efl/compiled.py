@@ -44,11 +44,25 @@ class _Emitter:
         self.lines: list[str] = []
         self.memo: dict[tuple, str] = {}      # (to_string(), variable ids) -> temporary name
 
-    def _tmp(self, code: str, key: tuple) -> str:
+    def _tmp(self, code: str, key: tuple | None) -> str:
         name = f"t{len(self.lines)}"
         self.lines.append(f"    {name} = {code}")
-        self.memo[key] = name
+        if key is not None:
+            self.memo[key] = name
         return name
+
+    #: Longest operator chain on one generated line: an expanded polynomial can have thousands
+    #: of terms, and a line that long overflows the parser's recursion limit.
+    CHAIN = 64
+
+    def _chained(self, operands: list, op: str, empty: str) -> str:
+        """``op``-joined operands, in partial results of at most :attr:`CHAIN` operands."""
+        if not operands:
+            return empty
+        while len(operands) > self.CHAIN:
+            operands = [self._tmp(op.join(operands[i:i + self.CHAIN]), None)
+                        for i in range(0, len(operands), self.CHAIN)]
+        return op.join(operands)
 
     def expr(self, e: Expression) -> str:
         kind = e.get_kind()
@@ -72,11 +86,11 @@ class _Emitter:
         if kind == ExpressionKind.Add:
             terms = [repr(float(args[0]))] if float(args[0]) != 0.0 else []
             terms += [self.expr(a) for a in args[1:]]
-            code = " + ".join(terms) if terms else "0.0"
+            code = self._chained(terms, " + ", "0.0")
         elif kind == ExpressionKind.Mul:
             factors = [repr(float(args[0]))] if float(args[0]) != 1.0 else []
             factors += [self.expr(a) for a in args[1:]]
-            code = " * ".join(factors) if factors else "1.0"
+            code = self._chained(factors, " * ", "1.0")
         elif kind == ExpressionKind.Div:
             code = f"{self.expr(args[0])} / {self.expr(args[1])}"
         elif kind == ExpressionKind.Pow:
