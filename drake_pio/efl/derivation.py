@@ -20,7 +20,8 @@ round-off coefficients such as ``(0.1 + 0.2 - 0.3)·x`` and identities such as
 ``sin² + cos² - 1``.  Whether ``Γ`` is singular is decided by evaluating it at sampled states
 (SISO and MIMO alike).  The states are sampled from the model's domain: the user's
 ``sample_states``, else normal draws at scales 1, 10, …, 1e8 of which those where the model
-is finite are kept (``log(x0 - 10)`` is then sampled on ``x0 > 10``).
+is finite are kept (``log(x0 - 10)`` is then sampled on ``x0 > 10``); see
+docs/decisions/own_plant.md §6.
 
 The numpy-only helpers :func:`integrator_chain` (3.10) and :func:`chain_feedback_gain` (3.12)
 are the design math of the per-channel observers and state feedback.

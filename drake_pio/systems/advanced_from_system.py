@@ -16,7 +16,7 @@ of :func:`~drake_pio.design.discrete_pi_observer`).  Every ``h`` the costs (2.41
 with :func:`~drake_pio.design.select_design_parameter` and all members are re-seeded from the
 accepted estimate.  As in the continuous linear realisation, a step is not re-integrated: q
 moves at most one triple step per ``h`` (``max_evaluations = 1``), in discrete time too (the
-linear discrete bank's redo needs the linear ZOH matrices).
+linear discrete bank's redo needs the linear ZOH matrices; docs/decisions/own_plant.md §5).
 """
 
 from __future__ import annotations

@@ -39,7 +39,7 @@ import itertools
 import numpy as np
 from pydrake.systems.analysis import DiscreteTimeApproximation
 from pydrake.systems.estimators import LuenbergerObserver as _DrakeLuenbergerObserver
-from pydrake.systems.framework import (BasicVector, Diagram, DiagramBuilder, InputPortIndex,
+from pydrake.systems.framework import (Diagram, DiagramBuilder, InputPortIndex,
                                        LeafSystem, OutputPortIndex, PortDataType)
 from pydrake.systems.primitives import (Adder, AffineSystem, ConstantVectorSource, Demultiplexer,
                                         FirstOrderTaylorApproximation, LinearSystem, MatrixGain)
