@@ -125,7 +125,8 @@ def chain_feedback_gain(poles: Sequence[complex]) -> np.ndarray:
     For the chain (3.10) ``A_i - B_i K^i`` is a companion matrix, so
     ``K^i = [a_0, a_1, …, a_{r-1}]`` with ``s^r + a_{r-1} s^{r-1} + … + a_0 = Π (s - p_j)``
     (exact for repeated poles, unlike general pole placement).  Complex poles must come in
-    conjugate pairs.
+    conjugate pairs and lie in the open left half-plane (a right-half-plane root is refused,
+    for the controller and for the observer gains of :func:`chain_observer_gain`).
 
     Returns
     -------
@@ -134,6 +135,10 @@ def chain_feedback_gain(poles: Sequence[complex]) -> np.ndarray:
     p = np.asarray(poles, dtype=complex).reshape(-1)
     if p.size == 0 or not np.all(np.isfinite(p)):
         raise ValueError(f"poles must be a non-empty finite sequence, got {poles!r}")
+    if np.any(p.real >= 0):
+        raise ValueError(f"the closed-loop polynomial Π (s - p_j) has roots in the closed right "
+                         f"half-plane {p[p.real >= 0].tolist()}: the linearized loop (3.12) "
+                         f"would be unstable; poles must have negative real parts, got {poles!r}")
     return characteristic_polynomial(p)[1:][::-1].reshape(1, -1).copy()
 
 
