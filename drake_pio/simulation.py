@@ -13,7 +13,7 @@ import numpy as np
 from pydrake.common import RandomDistribution, RandomGenerator
 from pydrake.systems.analysis import (ApplySimulatorConfig, GetIntegrationSchemes, Simulator,
                                       SimulatorConfig)
-from pydrake.systems.framework import EventStatus
+from pydrake.systems.framework import Diagram, EventStatus, PortDataType
 from pydrake.systems.primitives import Adder, Gain, LogVectorOutput, RandomSource
 
 from ._validation import as_real, as_vector
@@ -66,18 +66,92 @@ class SimulatorSettings:
         return self
 
 
+def _leaf_systems(system, root_context):
+    """Every leaf system under ``system`` (nested diagrams walked) with its context in ``root_context``."""
+    for sub in system.GetSystems():
+        if isinstance(sub, Diagram):
+            yield from _leaf_systems(sub, root_context)
+        else:
+            yield sub, sub.GetMyContextFromRoot(root_context)
+
+
+def _path_in(diagram, sub) -> str:
+    """``sub``'s path below ``diagram`` (``pi_observer::observer_core``)."""
+    full, root = sub.GetSystemPathname(), diagram.GetSystemPathname()
+    return full[len(root) + 2:] if full.startswith(root + "::") else full
+
+
+def _non_finite_entries(values) -> list[int]:
+    return np.flatnonzero(~np.isfinite(values))[:5].tolist()
+
+
+def _vector_inputs(system, context):
+    """``(name, value)`` of every connected vector input port of a leaf ``system``."""
+    for i in range(system.num_input_ports()):
+        port = system.get_input_port(i)
+        if port.get_data_type() == PortDataType.kVectorValued and port.HasValue(context):
+            yield port.get_name(), np.asarray(port.Eval(context), dtype=float)
+
+
 def _first_non_finite_subsystem(diagram, context) -> str:
     """Name the subsystem whose state holds the first non-finite value (only on failure)."""
-    for sub in diagram.GetSystems():
-        sub_ctx = sub.GetMyContextFromRoot(context)
+    for sub, sub_ctx in _leaf_systems(diagram, context):
         xc = sub_ctx.get_continuous_state_vector().CopyToVector()
         if xc.size and not np.all(np.isfinite(xc)):
-            return f"{sub.get_name()} (continuous state {np.flatnonzero(~np.isfinite(xc))[:5].tolist()})"
+            return f"{_path_in(diagram, sub)} (continuous state {_non_finite_entries(xc)})"
         for g in range(sub_ctx.num_discrete_state_groups()):
             xd = sub_ctx.get_discrete_state(g).CopyToVector()
             if xd.size and not np.all(np.isfinite(xd)):
-                return f"{sub.get_name()} (discrete state group {g})"
+                return f"{_path_in(diagram, sub)} (discrete state group {g})"
     return "unknown subsystem"
+
+
+def non_finite_derivative_report(diagram, root_context) -> str | None:
+    """Describe the first leaf system whose time derivative is NaN/inf at ``root_context``, or None.
+
+    Names the system by its path, the non-finite derivative entries, the time, and every
+    non-finite vector input port of that system (the port a NaN arrived through).  This is
+    the check that keeps non-finite values away from Drake's implicit integrators, whose
+    finite-difference Jacobian crashes on them (docs/decisions/observers.md).
+    """
+    t = root_context.get_time()
+    for sub, sub_ctx in _leaf_systems(diagram, root_context):
+        if sub_ctx.num_continuous_states() == 0:
+            continue
+        xdot = sub.EvalTimeDerivatives(sub_ctx).CopyToVector()
+        if np.all(np.isfinite(xdot)):
+            continue
+        bad_inputs = [f"{name} = {value.tolist()}" for name, value in _vector_inputs(sub, sub_ctx)
+                      if not np.all(np.isfinite(value))]
+        where = f"; non-finite input port(s): {', '.join(bad_inputs)}" if bad_inputs else \
+            "; all its inputs are finite, so the system's own dynamics made it"
+        return (f"non-finite derivative at t = {t:.6g} s in {_path_in(diagram, sub)} "
+                f"(derivative entries {_non_finite_entries(xdot)}){where}")
+    return None
+
+
+def _probe_after(diagram, root_context, steps=(1e-12, 1e-10, 1e-8, 1e-6, 1e-4, 1e-3)) -> str | None:
+    """Look for a non-finite derivative at ``t`` and just after it, on an Euler-extrapolated state.
+
+    Used after Drake's integrator gave up or the budget ran out: the failing derivative lies in
+    the step the integrator could not take, after the last accepted state.
+    """
+    report = non_finite_derivative_report(diagram, root_context)
+    if report is not None:
+        return report
+    t = root_context.get_time()
+    xc = root_context.get_continuous_state_vector().CopyToVector()
+    if xc.size == 0:
+        return None
+    xdot = diagram.EvalTimeDerivatives(root_context).CopyToVector()
+    probe = root_context.Clone()
+    for h in steps:
+        probe.SetTime(t + h)
+        probe.SetContinuousState(xc + h * xdot)
+        report = non_finite_derivative_report(diagram, probe)
+        if report is not None:
+            return report
+    return None
 
 
 def _state_is_finite(context) -> bool:
@@ -91,61 +165,178 @@ def _state_is_finite(context) -> bool:
     return True
 
 
-def run_simulation(diagram, settings: SimulatorSettings, *, set_initial_conditions=None,
-                   simulator: Simulator | None = None) -> Simulator:
-    """Simulate ``diagram`` under ``settings`` and return the simulator (its context holds the logs).
+def _numeric_values(context) -> list[np.ndarray]:
+    """Continuous state, each discrete group and each numeric parameter of ``context``, as copies."""
+    values = [context.get_continuous_state_vector().CopyToVector()]
+    values += [context.get_discrete_state(g).CopyToVector()
+               for g in range(context.num_discrete_state_groups())]
+    values += [context.get_numeric_parameter(i).CopyToVector()
+               for i in range(context.num_numeric_parameter_groups())]
+    return values
 
-    Order (PYDRAKE_NOTES §6): seed every random source from ``settings.seed``, *then* call
+
+def _set_numeric_values(context, values) -> None:
+    context.SetContinuousState(values[0])
+    ng = context.num_discrete_state_groups()
+    for g in range(ng):
+        context.SetDiscreteState(g, values[1 + g])
+    for i in range(context.num_numeric_parameter_groups()):
+        context.get_mutable_numeric_parameter(i).SetFromVector(values[1 + ng + i])
+
+
+def _differs(a, b) -> np.ndarray:
+    """Entries of ``a`` and ``b`` that differ, bit for bit (NaN equal to NaN)."""
+    return ~((a == b) | (np.isnan(a) & np.isnan(b)))
+
+
+def seed_keeping_user_state(diagram, context, seed: int) -> None:
+    """Seed every random source of ``diagram`` from ``seed`` without losing state the user set.
+
+    Drake's ``SetRandomContext`` resets *all* state and parameters to their default or
+    random values (PYDRAKE_NOTES §6), so a θ = 1.0 set on the simulator's context would
+    come back as 0.0.  Here every numeric entry (continuous state, discrete state, numeric
+    parameters) that differs from the diagram's default is put back after seeding.
+
+    Raises
+    ------
+    ValueError
+        When an entry the user set is one that seeding draws at random (it differs between
+        two seeds): the two wishes conflict.  The message says how to set initial
+        conditions after seeding (``set_initial_conditions=``).
+    """
+    default = diagram.CreateDefaultContext()
+    user, base = _numeric_values(context), _numeric_values(default)
+    changed = [_differs(u, b) for u, b in zip(user, base)]
+    if any(c.any() for c in changed):
+        other = default.Clone()
+        diagram.SetRandomContext(default, RandomGenerator(int(seed)))
+        diagram.SetRandomContext(other, RandomGenerator(int(seed) + 1))
+        drawn = [_differs(a, b) for a, b in zip(_numeric_values(default), _numeric_values(other))]
+        if any((c & d).any() for c, d in zip(changed, drawn)):
+            raise ValueError(
+                f"{diagram.get_name() or 'diagram'}: the simulator's context holds state you set "
+                f"that seeding (seed {seed}) draws at random; set it after seeding instead: "
+                f"run_simulation(..., set_initial_conditions=lambda root_context: ...), which "
+                f"runs after the random sources are seeded")
+    diagram.SetRandomContext(context, RandomGenerator(int(seed)))
+    if any(c.any() for c in changed):
+        seeded = _numeric_values(context)
+        _set_numeric_values(context, [np.where(c, u, s) for c, u, s in zip(changed, user, seeded)])
+
+
+def _as_settings(settings, duration, seed, wall_clock_limit):
+    """``(SimulatorConfig, duration, seed, wall_clock_limit)`` from either settings type."""
+    if isinstance(settings, SimulatorSettings):
+        extra = {k: v for k, v in dict(duration=duration, seed=seed,
+                                       wall_clock_limit=wall_clock_limit).items() if v is not None}
+        if extra:
+            raise TypeError(f"run_simulation: {sorted(extra)} are fields of SimulatorSettings; "
+                            f"set them there (keywords are for a SimulatorConfig)")
+        settings.validate()
+        config = SimulatorConfig(integration_scheme=settings.integrator,
+                                 max_step_size=settings.max_step, accuracy=settings.accuracy,
+                                 use_error_control=not settings.fixed_step,
+                                 target_realtime_rate=0.0, publish_every_time_step=False)
+        return config, settings.duration, settings.seed, settings.wall_clock_limit
+    if isinstance(settings, SimulatorConfig):
+        if duration is None:
+            raise TypeError("run_simulation: with a SimulatorConfig, pass duration= (s)")
+        checked = SimulatorSettings(duration=duration, integrator=settings.integration_scheme,
+                                    accuracy=settings.accuracy, max_step=settings.max_step_size,
+                                    seed=0 if seed is None else seed,
+                                    wall_clock_limit=600.0 if wall_clock_limit is None
+                                    else wall_clock_limit).validate()
+        return settings, checked.duration, checked.seed, checked.wall_clock_limit
+    raise TypeError(f"run_simulation: settings must be a SimulatorSettings or a pydrake "
+                    f"SimulatorConfig, got {type(settings).__name__}")
+
+
+def run_simulation(diagram, settings, *, set_initial_conditions=None,
+                   simulator: Simulator | None = None, duration: float | None = None,
+                   seed: int | None = None, wall_clock_limit: float | None = None) -> Simulator:
+    """Simulate ``diagram`` and return the simulator (its context holds the logs).
+
+    Parameters
+    ----------
+    diagram : Diagram
+    settings : SimulatorSettings or pydrake.systems.analysis.SimulatorConfig
+        A ``SimulatorConfig`` is applied as given with ``ApplySimulatorConfig`` (its
+        ``accuracy`` is also set on the context, which Drake's error control needs); then
+        ``duration`` (s) is required and ``seed`` (default 0) and ``wall_clock_limit``
+        (s, default 600) are keywords.
+    set_initial_conditions : callable(root_context), optional
+        Runs after seeding, before ``Initialize()``.
+    simulator : Simulator, optional
+        Use this simulator (e.g. to read its context afterwards).  State the user set on its
+        context is kept through seeding (:func:`seed_keeping_user_state`).
+
+    Order (PYDRAKE_NOTES §6): seed every random source, *then* call
     ``set_initial_conditions(root_context)``, configure the integrator, set the context's
-    accuracy, initialise and advance to ``settings.duration``.
+    accuracy, ``Initialize()``, check every derivative, advance to ``duration``.
 
     A monitor checks after every step that all continuous and discrete state is finite and
-    that the wall-clock budget holds.
+    that the wall-clock budget holds.  Right after ``Initialize()`` every continuous
+    subsystem's derivative is checked, so that no NaN/inf reaches Drake's implicit
+    integrators (they crash on one at the first step); when Drake's integrator gives up, or the
+    budget runs out, the derivatives just after the last accepted step are probed, so a NaN
+    derivative is reported as such (docs/decisions/observers.md).
 
     Raises
     ------
     NonFiniteError
-        With the time and the subsystem whose state became NaN/inf.
+        With the time and the subsystem whose state or derivative became NaN/inf (and the
+        non-finite input port).
     TimeoutError
-        When ``settings.wall_clock_limit`` is exceeded.
+        When the wall-clock budget is exceeded.
+    ValueError
+        State set on ``simulator``'s context conflicts with seeding (message says what to do).
+    TypeError
+        ``settings`` of another type, or keywords that belong in ``SimulatorSettings``.
     """
-    settings.validate()
+    config, end_time, seed, limit = _as_settings(settings, duration, seed, wall_clock_limit)
     sim = simulator or Simulator(diagram)
     ctx = sim.get_mutable_context()
-    diagram.SetRandomContext(ctx, RandomGenerator(int(settings.seed)))
+    name = diagram.get_name() or "diagram"
+    if simulator is None:
+        diagram.SetRandomContext(ctx, RandomGenerator(int(seed)))
+    else:
+        seed_keeping_user_state(diagram, ctx, seed)
     if set_initial_conditions is not None:
         set_initial_conditions(ctx)
-    ApplySimulatorConfig(SimulatorConfig(integration_scheme=settings.integrator,
-                                         max_step_size=settings.max_step,
-                                         accuracy=settings.accuracy,
-                                         use_error_control=not settings.fixed_step,
-                                         target_realtime_rate=0.0,
-                                         publish_every_time_step=False), sim)
-    ctx.SetAccuracy(settings.accuracy)
+    ApplySimulatorConfig(config, sim)
+    ctx.SetAccuracy(config.accuracy)
     failure: dict = {}
     start = time.perf_counter()
-    limit = settings.wall_clock_limit
 
     def monitor(context):
         if not _state_is_finite(context):
             failure["error"] = NonFiniteError(
-                f"{diagram.get_name() or 'diagram'}: state became non-finite at t = "
+                f"{name}: state became non-finite at t = "
                 f"{context.get_time():.6g} s in {_first_non_finite_subsystem(diagram, context)}")
             return EventStatus.Failed(None, str(failure["error"]))
         if time.perf_counter() - start > limit:
             failure["error"] = TimeoutError(
-                f"{diagram.get_name() or 'diagram'}: wall-clock budget of {limit:g} s exceeded at "
-                f"t = {context.get_time():.6g} s of {settings.duration:g} s")
+                f"{name}: wall-clock budget of {limit:g} s exceeded at "
+                f"t = {context.get_time():.6g} s of {end_time:g} s")
             return EventStatus.Failed(None, str(failure["error"]))
         return EventStatus.DidNothing()
 
     sim.set_monitor(monitor)
     try:
         sim.Initialize()
-        sim.AdvanceTo(settings.duration)
+        report = non_finite_derivative_report(diagram, ctx)
+        if report is not None:
+            raise NonFiniteError(f"{name}: {report}")
+        sim.AdvanceTo(end_time)
     except RuntimeError as e:
-        if "error" in failure:
-            raise failure["error"] from e
+        error = failure.get("error")
+        if not isinstance(error, NonFiniteError):
+            report = _probe_after(diagram, ctx)
+            if report is not None:
+                raise NonFiniteError(f"{name}: {report} (Drake's integrator stopped at t = "
+                                     f"{ctx.get_time():.6g} s: {str(error or e)[:200]})") from e
+        if error is not None:
+            raise error from e
         raise
     finally:
         sim.clear_monitor()

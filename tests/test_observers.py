@@ -208,7 +208,7 @@ def test_initial_estimate_survives_random_context():
 @pytest.mark.parametrize("kwargs, exc, match", [
     (dict(L=np.zeros((2, 1))), dp.DimensionError, r"L must have 3 rows \(extended states n\+r\), got \(2, 1\)"),
     (dict(L=np.full((3, 1), np.nan)), ValueError, r"L must be finite; entry \(0, 0\) is nan"),
-    (dict(time_period=-1e-3), ValueError, r"pi_observer time_period must be in \[0, inf\], got -0.001"),
+    (dict(time_period=-1e-3), ValueError, r"PIObserver time_period must be in \[0, inf\], got -0.001"),
     (dict(measurement_policy="ignore"), ValueError, r"measurement_policy must be one of \('hold', 'trust'\)"),
     (dict(implementation="cython"), ValueError, r"implementation must be one of"),
     (dict(initial_estimate=[0.0, 0.0]), dp.DimensionError, r"initial_estimate must have 3 entries"),

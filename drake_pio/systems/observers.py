@@ -41,53 +41,130 @@ error-controlled integrators hang.  ``measurement_policy``:
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem, LeafSystem_
 from pydrake.systems.primitives import Demultiplexer, LinearSystem, Multiplexer
+from pydrake.systems.scalar_conversion import TemplateSystem
 
 from .._validation import as_matrix, as_real, as_vector, reject_unknown
 from ..design.discrete import DiscreteObserver, discretize_observer
 from ..design.extended import ExtendedModel, extended_model
 from ..design.riccati import pi_observer_gain
+from ..errors import NonFiniteError
+from .naming import apply_name, system_label
 
 MEASUREMENT_POLICIES = ("hold", "trust")
 IMPLEMENTATIONS = ("drake", "python")
 
 
-class MeasurementGuard(LeafSystem):
-    r"""Replace non-finite measurement channels by the observer's own output estimate.
+@TemplateSystem.define("MeasurementGuard_")
+def MeasurementGuard_(T):
+    """Scalar-type template of :class:`MeasurementGuard` (float, AutoDiffXd, Expression)."""
 
-    .. math::  y_g[i] = y[i]\ \text{if finite},\ \hat y[i]\ \text{otherwise};\qquad
-               \text{valid}[i] = 1\ \text{or}\ 0.
+    class Impl(LeafSystem_[T]):
+        r"""Replace non-finite measurement channels by the observer's own output estimate.
 
-    .. pydrake_system::
+        .. math::  y_g[i] = y[i]\ \text{if finite},\ \hat y[i]\ \text{otherwise};\qquad
+                   \text{valid}[i] = 1\ \text{or}\ 0.
 
-        name: MeasurementGuard
-        input_ports:
-        - measurement
-        - estimated_output
-        output_ports:
-        - guarded_measurement
-        - measurement_valid
-    """
+        A non-finite known input ``u`` (port ``known_input``) raises
+        :class:`~drake_pio.errors.NonFiniteError` naming this system, the port and ``t``:
+        the observer's model needs ``u``, so there is nothing to hold it with.
 
-    def __init__(self, size: int):
-        super().__init__()
-        self._y = self.DeclareVectorInputPort("measurement", size)
-        self._yhat = self.DeclareVectorInputPort("estimated_output", size)
-        self.DeclareVectorOutputPort("guarded_measurement", size, self._calc_guarded)
-        self.DeclareVectorOutputPort("measurement_valid", size, self._calc_valid,
-                                     prerequisites_of_calc={self._y.ticket()})
+        Only the float instantiation checks; the AutoDiffXd and Expression ones (made by
+        ``ToAutoDiffXd()``, ``ToSymbolic()``, ``Linearize``) pass ``y`` through and report
+        every channel valid, so that scalar conversion sees the observer's linear law
+        (docs/decisions/observers.md).
 
-    def _calc_guarded(self, context, output):
-        y = self._y.Eval(context)
-        ok = np.isfinite(y)
-        if ok.all():
-            output.SetFromVector(y)
-        else:
-            output.SetFromVector(np.where(ok, y, self._yhat.Eval(context)))
+        .. pydrake_system::
 
-    def _calc_valid(self, context, output):
-        output.SetFromVector(np.isfinite(self._y.Eval(context)).astype(float))
+            name: MeasurementGuard
+            input_ports:
+            - measurement
+            - estimated_output
+            - known_input (optional)
+            output_ports:
+            - guarded_measurement
+            - measurement_valid
+
+        ``known_input`` exists when ``input_size > 0``; unconnected, it is not checked.
+
+        Parameters
+        ----------
+        size : int
+            Number of measurement channels ``m``.
+        input_size : int
+            Number of known inputs ``p`` to check (0: no ``known_input`` port).
+        name : str, optional
+            System name; none gives Drake's unique default.
+        """
+
+        def _construct(self, size, input_size=0, name=None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._size, self._input_size = int(size), int(input_size)
+            self._y = self.DeclareVectorInputPort("measurement", self._size)
+            self._yhat = self.DeclareVectorInputPort("estimated_output", self._size)
+            self._u = (self.DeclareVectorInputPort("known_input", self._input_size)
+                       if self._input_size else None)
+            if T is float:
+                self.DeclareVectorOutputPort("guarded_measurement", self._size, self._calc_guarded)
+                self.DeclareVectorOutputPort("measurement_valid", self._size, self._calc_valid,
+                                             prerequisites_of_calc={self._y.ticket()})
+            else:
+                self.DeclareVectorOutputPort("guarded_measurement", self._size, self._pass_through,
+                                             prerequisites_of_calc={self._y.ticket()})
+                self.DeclareVectorOutputPort("measurement_valid", self._size, self._all_valid,
+                                             prerequisites_of_calc={self.nothing_ticket()})
+            apply_name(self, name, "MeasurementGuard")
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._size, other._input_size, converter=converter)
+
+        def _calc_guarded(self, context, output):
+            if self._u is not None and self._u.HasValue(context):
+                u = self._u.Eval(context)
+                if not np.isfinite(u).all():
+                    raise NonFiniteError(
+                        f"{self.GetSystemPathname()}: known input is not finite at t = "
+                        f"{context.get_time():.6g} s (port known_input, fed by the observer's "
+                        f"observed_system_input): u = {u.tolist()}")
+            y = self._y.Eval(context)
+            ok = np.isfinite(y)
+            if ok.all():
+                output.SetFromVector(y)
+            else:
+                output.SetFromVector(np.where(ok, y, self._yhat.Eval(context)))
+
+        def _calc_valid(self, context, output):
+            output.SetFromVector(np.isfinite(self._y.Eval(context)).astype(float))
+
+        def _pass_through(self, context, output):
+            output.SetFromVector(self._y.Eval(context))
+
+        def _all_valid(self, context, output):
+            output.SetFromVector(np.ones(self._size))
+
+        def get_measurement_input_port(self):
+            return self._y
+
+        def get_estimated_output_input_port(self):
+            return self._yhat
+
+        def get_known_input_input_port(self):
+            if self._u is None:
+                raise RuntimeError(f"{system_label(self)}: input_size is 0, so there is no "
+                                   f"known_input port")
+            return self._u
+
+        def get_guarded_measurement_output_port(self):
+            return self.GetOutputPort("guarded_measurement")
+
+        def get_measurement_valid_output_port(self):
+            return self.GetOutputPort("measurement_valid")
+
+    return Impl
+
+
+MeasurementGuard = MeasurementGuard_[None]
 
 
 class _PythonObserverCore(LeafSystem):
@@ -135,6 +212,8 @@ class _LinearObserverDiagram(Diagram):
 
     def _build(self, *, F, G, C_e, n, r, p, time_period, measurement_policy, implementation,
                initial_estimate, name):
+        """Wire the observer; ``name`` is the label of error messages (the system's name is set
+        by :func:`~drake_pio.systems.naming.apply_name` in the constructor)."""
         if measurement_policy not in MEASUREMENT_POLICIES:
             raise ValueError(f"{name}: measurement_policy must be one of {MEASUREMENT_POLICIES}, "
                              f"got {measurement_policy!r}")
@@ -146,6 +225,7 @@ class _LinearObserverDiagram(Diagram):
             f"{name} initial_estimate", initial_estimate, nz, meaning="[x_hat0; d_hat0]")
         C_out = np.vstack([np.eye(nz), C_e])
         self._n, self._r, self._m, self._p = n, r, m, p
+        self._policy = measurement_policy
         self._time_period = float(time_period)
         b = DiagramBuilder()
         if implementation == "drake":
@@ -162,16 +242,18 @@ class _LinearObserverDiagram(Diagram):
         if p:
             mux = b.AddNamedSystem("stack_u_y", Multiplexer([p, m]))
             b.Connect(mux.get_output_port(0), core.get_input_port(0))
-            b.ExportInput(mux.get_input_port(0), "observed_system_input")
+            u_name = b.ExportInput(mux.get_input_port(0), "observed_system_input")
             y_sink = mux.get_input_port(1)
         else:
             y_sink = core.get_input_port(0)
         yhat_port = split.get_output_port(2 if r else 1)
         if measurement_policy == "hold":
-            guard = b.AddNamedSystem("measurement_guard", MeasurementGuard(m))
-            b.Connect(guard.get_output_port(0), y_sink)
-            b.Connect(yhat_port, guard.get_input_port(1))
-            b.ExportInput(guard.get_input_port(0), "observed_system_output")
+            guard = b.AddNamedSystem("measurement_guard", MeasurementGuard(m, p))
+            b.Connect(guard.get_guarded_measurement_output_port(), y_sink)
+            b.Connect(yhat_port, guard.get_estimated_output_input_port())
+            b.ExportInput(guard.get_measurement_input_port(), "observed_system_output")
+            if p:
+                b.ConnectInput(u_name, guard.get_known_input_input_port())
         else:
             b.ExportInput(y_sink, "observed_system_output")
         b.ExportOutput(split.get_output_port(0), "estimated_state")
@@ -179,25 +261,35 @@ class _LinearObserverDiagram(Diagram):
             b.ExportOutput(split.get_output_port(1), "estimated_disturbance")
         b.ExportOutput(yhat_port, "estimated_output")
         if measurement_policy == "hold":
-            b.ExportOutput(guard.get_output_port(1), "measurement_valid")
+            b.ExportOutput(guard.get_measurement_valid_output_port(), "measurement_valid")
         b.BuildInto(self)
-        self.set_name(name)
 
     # --- ports (Drake's LuenbergerObserver names) ---
     def get_observed_system_input_input_port(self):
+        """The known input ``u`` (size p); RuntimeError when ``B`` has no columns."""
         if not self._p:
-            raise RuntimeError(f"{self.get_name()}: B has no columns, so this observer has no "
+            raise RuntimeError(f"{system_label(self)}: B has no columns, so this observer has no "
                                f"observed_system_input port")
         return self.GetInputPort("observed_system_input")
 
     def get_observed_system_output_input_port(self):
+        """The measurement ``y`` (size m)."""
         return self.GetInputPort("observed_system_output")
 
     def get_estimated_state_output_port(self):
+        """The state estimate ``x_hat`` (size n)."""
         return self.GetOutputPort("estimated_state")
 
     def get_estimated_output_output_port(self):
+        """The output estimate ``y_hat = C_e z`` (size m)."""
         return self.GetOutputPort("estimated_output")
+
+    def get_measurement_valid_output_port(self):
+        """1.0 / 0.0 per measurement channel used / held; RuntimeError under ``"trust"``."""
+        if self._policy != "hold":
+            raise RuntimeError(f"{system_label(self)}: measurement_policy is {self._policy!r}, so "
+                               f"this observer has no measurement_valid port (only \"hold\" has one)")
+        return self.GetOutputPort("measurement_valid")
 
     @property
     def time_period(self) -> float:
@@ -209,7 +301,7 @@ class _LinearObserverDiagram(Diagram):
         Call after ``SetRandomContext`` (which resets all state); to make ``z0`` the
         default that survives such resets, pass ``initial_estimate`` to the constructor.
         """
-        z0 = as_vector(f"{self.get_name()} initial estimate", z0, self._n + self._r,
+        z0 = as_vector(f"{system_label(self)} initial estimate", z0, self._n + self._r,
                        meaning="[x_hat0; d_hat0]")
         ctx = self._core.GetMyMutableContextFromRoot(root_context)
         if self._time_period > 0:
@@ -264,7 +356,8 @@ class PIObserver(_LinearObserverDiagram):
         - measurement_valid
 
     ``observed_system_input`` exists when ``B`` has columns; ``measurement_valid`` with
-    ``measurement_policy="hold"``.  No output has direct feedthrough.
+    ``measurement_policy="hold"``.  Both inputs must be connected.  No output has direct
+    feedthrough except ``measurement_valid``.
 
     Parameters
     ----------
@@ -292,8 +385,9 @@ class PIObserver(_LinearObserverDiagram):
         With ``time_period > 0``: use these matrices instead of the ZOH of ``L`` — e.g. the
         discrete-Riccati design of :func:`~drake_pio.design.discrete_pi_observer` (pass its
         predictor gain as ``L``); its period must equal ``time_period``.
-    name : str
-        System name (shown in Graphviz).
+    name : str, optional
+        System name (shown in Graphviz); none gives Drake's unique default, as for Drake's
+        own systems (docs/decisions/observers.md).
 
     Raises
     ------
@@ -303,9 +397,10 @@ class PIObserver(_LinearObserverDiagram):
 
     def __init__(self, A, B, C, N, L, V=None, time_period=0.0, *, initial_estimate=None,
                  measurement_policy="hold", implementation="drake", discrete_design=None,
-                 name="pi_observer", **kwargs):
+                 name=None, **kwargs):
         super().__init__()
         reject_unknown("PIObserver", kwargs)
+        name = apply_name(self, name, "PIObserver")
         T = _check_period(name, time_period)
         model = extended_model(A, B, C, N, V)
         nz = model.n + model.r
@@ -357,15 +452,39 @@ class LuenbergerObserver(_LinearObserverDiagram):
         - estimated_output
         - measurement_valid
 
-    Parameters as :class:`PIObserver` without ``N`` and ``V``; ``L`` has shape ``(n, m)``
-    (from :func:`~drake_pio.design.luenberger_gain_place` or ``luenberger_gain_lqr``).
+    ``observed_system_input`` exists when ``B`` has columns; ``measurement_valid`` with
+    ``measurement_policy="hold"``.  Both inputs must be connected.  No output has direct
+    feedthrough except ``measurement_valid``.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        Plant state matrix.
+    B : array_like, shape (n, p), or None
+        Known-input matrix (``p`` may be 0).
+    C : array_like, shape (m, n)
+        Measurement matrix.
+    L : array_like, shape (n, m)
+        Observer gain, from :func:`~drake_pio.design.luenberger_gain_place` or
+        ``luenberger_gain_lqr``.
+    time_period : float
+        0 for continuous time, else the sampling period in s (exact ZOH of ``A - L C``).
+    initial_estimate : array_like, shape (n,), optional
+        Default estimate; zero when omitted.
+    measurement_policy : {"hold", "trust"}
+        Non-finite ``y`` and ``u`` (module docstring).
+    implementation : {"drake", "python"}
+        C++ ``LinearSystem`` core (default) or the Python ``LeafSystem`` realisation.
+    name : str, optional
+        System name; none gives Drake's unique default.
     """
 
     def __init__(self, A, B, C, L, time_period=0.0, *, initial_estimate=None,
-                 measurement_policy="hold", implementation="drake", name="luenberger_observer",
+                 measurement_policy="hold", implementation="drake", name=None,
                  **kwargs):
         super().__init__()
         reject_unknown("LuenbergerObserver", kwargs)
+        name = apply_name(self, name, "LuenbergerObserver")
         T = _check_period(name, time_period)
         A = as_matrix("A", A)
         n = A.shape[0]
@@ -385,6 +504,10 @@ class LuenbergerObserver(_LinearObserverDiagram):
     @property
     def L(self) -> np.ndarray:
         return self._L.copy()
+
+
+PIObserver.__init__.__doc__ = PIObserver.__doc__
+LuenbergerObserver.__init__.__doc__ = LuenbergerObserver.__doc__
 
 
 def make_pi_observer_from_q(A, B, C, N, q, time_period=0.0, *, V=None, Q_x=None, R=None,
