@@ -150,3 +150,78 @@ def test_users_own_simulator_with_the_default_policy(integrator):
             print("RESULT: NonFiniteError:", e)
     ''')
     assert "known input is not finite at t = 0 s" in out, out
+
+
+# --- run_simulation(simulator=...) keeps the user's state; SimulatorConfig -----------------
+
+def _noisy_integrator_loop():
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource, LinearSystem
+    from drake_pio.simulation import add_logger, add_measurement_noise
+    b = DiagramBuilder()
+    src = b.AddSystem(ConstantVectorSource([0.0]))
+    noisy = add_measurement_noise(b, src.get_output_port(), [1.0], 1e-2)
+    theta = b.AddNamedSystem("theta", LinearSystem([[0.0]], [[1.0]], [[1.0]], [[0.0]]))
+    b.Connect(noisy, theta.get_input_port())
+    log = add_logger(b, noisy, "noise", 1e-2)
+    return b.Build(), theta, log
+
+
+def test_state_set_on_the_simulators_context_survives_seeding():
+    import numpy as np
+    from pydrake.systems.analysis import Simulator
+    from drake_pio.simulation import SimulatorSettings, log_arrays, run_simulation
+    d, theta, log = _noisy_integrator_loop()
+    sim = Simulator(d)
+    theta.GetMyMutableContextFromRoot(sim.get_mutable_context()).SetContinuousState([1.0])
+    run_simulation(d, SimulatorSettings(duration=0.05, seed=4), simulator=sim)
+    ref_sim = run_simulation(d, SimulatorSettings(duration=0.05, seed=4))
+    noise = log_arrays(log, sim.get_context())[1]
+    np.testing.assert_array_equal(noise, log_arrays(log, ref_sim.get_context())[1])  # seeded alike
+    x_user = theta.GetMyContextFromRoot(sim.get_context()).get_continuous_state_vector()[0]
+    x_ref = theta.GetMyContextFromRoot(ref_sim.get_context()).get_continuous_state_vector()[0]
+    assert abs((x_user - x_ref) - 1.0) < 1e-9, "theta started at 1.0, not at the default 0.0"
+
+
+def test_state_that_seeding_draws_is_refused_with_a_way_out():
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import RevoluteJoint, SpatialInertia
+    from pydrake.symbolic import Variable
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from drake_pio.simulation import SimulatorSettings, run_simulation
+    b = DiagramBuilder()
+    plant = b.AddSystem(MultibodyPlant(0.0))
+    body = plant.AddRigidBody("link", SpatialInertia.SolidCubeWithMass(1.0, 0.1) if hasattr(
+        SpatialInertia, "SolidCubeWithMass") else SpatialInertia.SolidCubeWithDensity(1000.0, 0.1))
+    joint = plant.AddJoint(RevoluteJoint("pin", plant.world_frame(), body.body_frame(), [0, 0, 1]))
+    plant.Finalize()
+    joint.set_random_angle_distribution(Variable("w", Variable.Type.RANDOM_UNIFORM) - 0.5)
+    d = b.Build()
+    sim = Simulator(d)
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(sim.get_mutable_context()), [0.3])
+    with pytest.raises(ValueError, match=r"draws at random; set it after seeding instead: "
+                                         r"run_simulation\(\.\.\., set_initial_conditions="):
+        run_simulation(d, SimulatorSettings(duration=0.01), simulator=sim)
+    sim2 = run_simulation(d, SimulatorSettings(duration=0.01), simulator=Simulator(d),
+                          set_initial_conditions=lambda ctx: plant.SetPositions(
+                              plant.GetMyMutableContextFromRoot(ctx), [0.3]))
+    assert plant.GetPositions(plant.GetMyContextFromRoot(sim2.get_context()))[0] == pytest.approx(0.3)
+
+
+def test_run_simulation_takes_drakes_simulator_config():
+    from pydrake.systems.analysis import SimulatorConfig
+    from drake_pio.simulation import SimulatorSettings, run_simulation
+    d, theta, _ = _noisy_integrator_loop()
+    sim = run_simulation(d, SimulatorConfig(integration_scheme="implicit_euler", accuracy=1e-3,
+                                            max_step_size=1e-2), duration=0.2, seed=1)
+    assert sim.get_context().get_time() == pytest.approx(0.2)
+    from pydrake.systems.analysis import ExtractSimulatorConfig
+    assert ExtractSimulatorConfig(sim).integration_scheme == "implicit_euler"
+    with pytest.raises(TypeError, match="with a SimulatorConfig, pass duration="):
+        run_simulation(d, SimulatorConfig())
+    with pytest.raises(TypeError, match="settings must be a SimulatorSettings or a pydrake "
+                                        "SimulatorConfig, got dict"):
+        run_simulation(d, {"duration": 1.0})
+    with pytest.raises(TypeError, match=r"\['duration'\] are fields of SimulatorSettings"):
+        run_simulation(d, SimulatorSettings(), duration=2.0)
