@@ -1,8 +1,9 @@
 """What every scenario shares: simulator settings, seeded noise, logging, and a fault guard.
 
-One place for the integrator choice (``shared/PYDRAKE_NOTES.md`` §5), the seeding rule
-(§6: seed first, then set initial conditions) and the finiteness / wall-clock monitor
-(``shared/RELIABILITY.md``: a NaN derivative makes RK3 hang, so the monitor stops it).
+One place for the integrator choice, the seeding rule (seed first, then set initial
+conditions; state set on a given simulator's context is kept) and the finiteness checks:
+the per-step monitor, the derivative check after ``Initialize()`` and the probe after an
+integrator failure (docs/decisions/observers.md).
 """
 
 
@@ -29,9 +30,11 @@ class SimulatorSettings:
     duration : float
         Simulated time, s.
     integrator : str
-        A Drake scheme name (``GetIntegrationSchemes()``). Default ``radau3``: the high-gain
-        observers are stiff (poles to ~1e5 at q = 1e30) and one integrator drives the whole
-        diagram, so an explicit scheme would take ~40k steps per simulated second.
+        A Drake scheme name (``GetIntegrationSchemes()``).  Default ``runge_kutta3``, Drake's
+        own default: measured faster than ``radau3`` on the stiff beam loop and on the pendulum
+        at q = 1e12 and 1e20, and it does not stall at the thesis's highest q = 1e30, where
+        ``radau3``'s step collapses (docs/decisions/observers.md).  Scenario files name their
+        scheme explicitly.
     accuracy : float
         Target accuracy of error-controlled integration (set on the context, as Drake needs).
     max_step : float
@@ -45,7 +48,7 @@ class SimulatorSettings:
     """
 
     duration: float = 1.0
-    integrator: str = "radau3"
+    integrator: str = "runge_kutta3"
     accuracy: float = 1e-6
     max_step: float = 1e-3
     fixed_step: bool = False
@@ -193,7 +196,7 @@ def seed_keeping_user_state(diagram, context, seed: int) -> None:
     """Seed every random source of ``diagram`` from ``seed`` without losing state the user set.
 
     Drake's ``SetRandomContext`` resets *all* state and parameters to their default or
-    random values (PYDRAKE_NOTES §6), so a θ = 1.0 set on the simulator's context would
+    random values, so a θ = 1.0 set on the simulator's context would
     come back as 0.0.  Here every numeric entry (continuous state, discrete state, numeric
     parameters) that differs from the diagram's default is put back after seeding.
 
@@ -270,7 +273,7 @@ def run_simulation(diagram, settings, *, set_initial_conditions=None,
         Use this simulator (e.g. to read its context afterwards).  State the user set on its
         context is kept through seeding (:func:`seed_keeping_user_state`).
 
-    Order (PYDRAKE_NOTES §6): seed every random source, *then* call
+    Order: seed every random source, *then* call
     ``set_initial_conditions(root_context)``, configure the integrator, set the context's
     accuracy, ``Initialize()``, check every derivative, advance to ``duration``.
 

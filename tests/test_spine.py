@@ -24,7 +24,7 @@ def test_load_typed_scenario(tmp_path):
     kind, cfg = load_scenario(f)
     assert kind == "pi_observer_demo" and cfg.q == 1e6
     assert cfg.simulator.duration == 3.0 and cfg.simulator.seed == 4
-    assert cfg.simulator.integrator == "radau3", "unspecified fields keep their defaults"
+    assert cfg.simulator.integrator == "runge_kutta3", "unspecified fields keep their defaults"
 
 
 @pytest.mark.parametrize("text, match", [

@@ -18,10 +18,11 @@ numpy arithmetic itself, while the C++ core stays within the targets.  The Pytho
 ``LeafSystem`` realisation remains available as ``implementation="python"`` with the same
 ports and the same policy, and is the reference the tests compare the core with.
 
-Non-finite measurements
------------------------
-A NaN sample would poison a linear observer forever, and a NaN derivative makes Drake's
-error-controlled integrators hang.  ``measurement_policy``:
+Non-finite measurements and inputs
+----------------------------------
+A NaN sample would poison a linear observer forever, a NaN derivative makes Drake's
+error-controlled integrators hang, and one at the first step crashes its implicit ones.
+``measurement_policy``:
 
 ``"hold"`` (default)
     A non-finite channel of ``y`` is replaced by the observer's own output ``ŷ`` for that
@@ -29,13 +30,21 @@ error-controlled integrators hang.  ``measurement_policy``:
     prediction (exactly, in continuous time; for the discrete observer the replaced sample
     equals ``ŷ(k)``).  Finite channels still correct.  The output port
     ``measurement_valid`` (1.0 / 0.0 per channel) shows which samples were used; log it to
-    count rejections.  Costs one small Python system (a few µs per evaluation; a C++
-    ``SymbolicVectorSystem`` guard was tried, but pydrake 1.51.1 aborts in its
-    ``DoCalcTimeDerivatives`` — "condition 'dynamics_.size() > 0' failed" — when a stateless
-    one sits in a continuous diagram).
+    count rejections.  A non-finite known input ``u`` cannot be held (the model needs it):
+    it raises :class:`~drake_pio.errors.NonFiniteError` naming the guard, the port and
+    ``t``, at the derivative evaluation or sample where it arrives.  The check is a small
+    Python :class:`MeasurementGuard`, evaluated where Drake evaluates the core's input
+    (every derivative evaluation; once per sample in discrete time); its AutoDiffXd and
+    Expression copies pass ``y`` through, so ``Linearize``, ``ToAutoDiffXd()`` and
+    ``ToSymbolic()`` see the linear law.  No C++ primitive of pydrake 1.51.1 realises it:
+    ``Saturation`` propagates NaN, and a stateless ``SymbolicVectorSystem`` (which can test
+    ``abs(y) < inf``) aborts in ``DoCalcTimeDerivatives`` inside any diagram with continuous
+    state.  Measured cost and the choice: docs/decisions/observers.md.
 ``"trust"``
-    No guard: the caller guarantees finite measurements (every plant of this library
-    checks its own outputs).  Fastest.
+    No guard: the caller guarantees finite ``y`` and ``u``.  The C++ speed floor.
+    :func:`~drake_pio.simulation.run_simulation` still turns a non-finite value into a
+    ``NonFiniteError`` (derivative check after ``Initialize()``, state monitor); a user's own
+    ``Simulator`` with an implicit integrator gets Drake's behaviour.
 """
 
 from __future__ import annotations
