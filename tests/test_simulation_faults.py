@@ -126,6 +126,28 @@ def test_nan_known_input_mid_run(integrator):
     assert "known input is not finite at t = 0.5" in out, out
 
 
+@pytest.mark.parametrize("integrator", ["radau3", "implicit_euler"])
+def test_nan_known_input_mid_run_under_trust(integrator):
+    out = _route(f'''
+        run(observer_loop([0.0, float("nan")], [0.0, 0.0], switch_time=0.5,
+                          measurement_policy="trust"), "{integrator}", limit=30.0)
+    ''')
+    assert "NonFiniteError" in out and "in obs::observer_core" in out, out
+    assert "non-finite input port(s): u0" in out and "t = 0.5" in out, out
+
+
+@pytest.mark.parametrize("policy, match", [
+    ("hold", "known input is not finite at t = 0.5"),
+    ("trust", "state became non-finite at t = 0.50"),
+])
+def test_nan_known_input_into_a_discrete_observer(policy, match):
+    out = _route(f'''
+        run(observer_loop([0.0, float("nan")], [0.0, 0.0], switch_time=0.5, time_period=1e-3,
+                          measurement_policy="{policy}"), "radau3")
+    ''')
+    assert match in out, out
+
+
 @pytest.mark.parametrize("integrator", ["radau3", "implicit_euler", "runge_kutta3"])
 def test_nan_derivative_of_a_users_plant_mid_run(integrator):
     out = _route(f'''
