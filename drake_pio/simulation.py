@@ -157,6 +157,10 @@ def _probe_after(diagram, root_context, steps=(1e-12, 1e-10, 1e-8, 1e-6, 1e-4, 1
     return None
 
 
+_STUCK_STEP = 1e-12    # a step shorter than this (relative to max(1, |t|)) makes no progress
+_STUCK_STEPS = 100     # that many in a row: probe the derivatives for a NaN/inf
+
+
 def _state_is_finite(context) -> bool:
     xc = context.get_continuous_state_vector().CopyToVector()
     if not np.all(np.isfinite(xc)):
@@ -277,8 +281,9 @@ def run_simulation(diagram, settings, *, set_initial_conditions=None,
     ``set_initial_conditions(root_context)``, configure the integrator, set the context's
     accuracy, ``Initialize()``, check every derivative, advance to ``duration``.
 
-    A monitor checks after every step that all continuous and discrete state is finite and
-    that the wall-clock budget holds.  Right after ``Initialize()`` every continuous
+    A monitor checks after every step that all continuous and discrete state is finite, that
+    steps still advance time (100 steps in a row shorter than 1e-12 s make it probe the
+    derivatives) and that the wall-clock budget holds.  Right after ``Initialize()`` every continuous
     subsystem's derivative is checked, so that no NaN/inf reaches Drake's implicit
     integrators (they crash on one at the first step); when Drake's integrator gives up, or the
     budget runs out, the derivatives just after the last accepted step are probed, so a NaN
@@ -310,8 +315,21 @@ def run_simulation(diagram, settings, *, set_initial_conditions=None,
     ctx.SetAccuracy(config.accuracy)
     failure: dict = {}
     start = time.perf_counter()
+    progress = {"t": -np.inf, "stuck": 0}
 
     def monitor(context):
+        t = context.get_time()
+        if t - progress["t"] <= _STUCK_STEP * max(1.0, abs(t)):
+            progress["stuck"] += 1      # RK3 on a NaN derivative: steps that do not advance
+            if progress["stuck"] >= _STUCK_STEPS:
+                progress["stuck"] = 0
+                report = _probe_after(diagram, context)
+                if report is not None:
+                    failure["error"] = NonFiniteError(
+                        f"{name}: {report} (the integrator's steps stopped advancing at t = {t:.6g} s)")
+                    return EventStatus.Failed(None, str(failure["error"]))
+        else:
+            progress["t"], progress["stuck"] = t, 0
         if not _state_is_finite(context):
             failure["error"] = NonFiniteError(
                 f"{name}: state became non-finite at t = "

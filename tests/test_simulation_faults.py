@@ -155,6 +155,7 @@ def test_nan_derivative_of_a_users_plant_mid_run(integrator):
     ''')
     assert "NonFiniteError" in out and "in user_plant" in out, out
     assert "t = 0.5" in out and "own dynamics" in out, out
+    assert "wall-clock budget" not in out, "found by the derivative probe, not by the budget"
 
 
 @pytest.mark.parametrize("integrator", ["radau3", "implicit_euler"])
