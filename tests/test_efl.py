@@ -480,7 +480,7 @@ def test_compiled_gradient_is_the_derivations_gradient():
 
 
 def test_cubic_chain_derivation_of_three_masses():
-    from drake_pio.bench_own_plant import cubic_spring_chain
+    from drake_pio.bench.own_plant import cubic_spring_chain
     efl = exact_feedback_linearization(*cubic_spring_chain(3))
     assert efl.relative_degrees == (6,) and efl.internal_dimension == 0
 
@@ -505,7 +505,7 @@ def test_compiled_expanded_polynomial_with_thousands_of_terms():
 
 
 def test_compiled_chain_feedback_equals_evaluate():
-    from drake_pio.bench_own_plant import cubic_spring_chain
+    from drake_pio.bench.own_plant import cubic_spring_chain
     efl = exact_feedback_linearization(*cubic_spring_chain(3))
     compiled = efl.compile()
     for xv in np.random.default_rng(5).normal(size=(5, 6)) * 0.1:

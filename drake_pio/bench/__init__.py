@@ -35,6 +35,7 @@ ROWS: list[tuple[str, str]] = [
     ("efl", "drake_pio.bench.efl:bench_rows"),
     ("sweep", "drake_pio.bench.sweep:bench_rows"),
     ("cli run", "drake_pio.bench.beam:default_run_rows"),
+    ("own plant", "drake_pio.bench.own_plant:bench_rows"),
 ]
 
 

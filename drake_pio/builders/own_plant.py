@@ -4,7 +4,7 @@
 constant unknown input ``d`` (matched: added to ``u``; or fed to another input port) and a
 measurement ``y = C · output``, and feeds the same ``u`` and ``y`` to any number of observers,
 logging the true state, the true ``d`` and every estimate.  The examples
-(``examples/own_plant_*.py``), the tests and :mod:`drake_pio.bench_own_plant` share it.
+(``examples/own_plant_*.py``), the tests and :mod:`drake_pio.bench.own_plant` share it.
 
 The plants: Drake's ``PendulumPlant`` and ``AcrobotPlant``, a cart-pole ``MultibodyPlant``
 parsed from :data:`CART_POLE_URDF`, and a Duffing oscillator as a ``SymbolicVectorSystem``.

@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from .bench import timed
+from . import timed
 
 
 def _median_us(fn, reps: int, rounds: int = 5) -> float:
@@ -54,8 +54,8 @@ def observer_rows(cases=("pendulum", "acrobot", "cart_pole"), reps: int = 2000) 
     """Per-derivative and per-sample cost of the nonlinear PI-Observer on each plant, µs."""
     from pydrake.systems.estimators import LuenbergerObserver
 
-    from .builders.own_plant import CASES
-    from .systems.from_system import ExtendedPlant, pi_observer_from_system
+    from ..builders.own_plant import CASES
+    from ..systems.from_system import ExtendedPlant, pi_observer_from_system
 
     rows = []
     for name in cases:
@@ -121,7 +121,7 @@ def cubic_spring_chain(num_masses: int):
     """
     from pydrake.symbolic import Expression, MakeVectorContinuousVariable
 
-    from .systems.spring_chain import SpringChainParameters
+    from ..systems.spring_chain import SpringChainParameters
     p = SpringChainParameters()
     N = int(num_masses)
     x = MakeVectorContinuousVariable(2 * N, "x")
@@ -147,8 +147,8 @@ def loop_rows(cases=("pendulum", "cart_pole"), repeats: int = 3) -> list[dict]:
     same gain, a bare C++ ``LuenbergerObserver``)."""
     from pydrake.systems.analysis import Simulator
 
-    from .builders.own_plant import CASES, make_observer_comparison_diagram, standard_observers
-    from .systems.from_system import pi_observer_from_system
+    from ..builders.own_plant import CASES, make_observer_comparison_diagram, standard_observers
+    from ..systems.from_system import pi_observer_from_system
 
     rows = []
     for name in cases:
@@ -187,7 +187,7 @@ def loop_rows(cases=("pendulum", "cart_pole"), repeats: int = 3) -> list[dict]:
 def efl_chain_rows(max_masses: int = 5) -> list[dict]:
     """Time of :func:`~drake_pio.efl.exact_feedback_linearization` on a cubic spring chain
     of 1…``max_masses`` masses (force on the last, position of the first; ``r = 2N``)."""
-    from .efl import exact_feedback_linearization
+    from ..efl import exact_feedback_linearization
 
     rows, prev = [], None
     for N in range(1, max_masses + 1):
@@ -203,6 +203,9 @@ def efl_chain_rows(max_masses: int = 5) -> list[dict]:
     return rows
 
 
-def bench_rows() -> list[dict]:
-    """Rows for ``drake-pio bench``: the observer rows and the chain up to 4 masses."""
-    return observer_rows(reps=500) + loop_rows(repeats=1) + efl_chain_rows(4)
+def bench_rows(quick: bool = False) -> list[dict]:
+    """Rows for ``drake-pio bench``: the observer rows and the EFL derivation on chains of 1–5
+    masses (1–3 with ``quick``)."""
+    if quick:
+        return observer_rows(cases=("pendulum",), reps=100) + efl_chain_rows(3)
+    return observer_rows(reps=500) + loop_rows(repeats=1) + efl_chain_rows(5)
