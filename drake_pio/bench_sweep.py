@@ -13,21 +13,26 @@ import time
 from pathlib import Path
 
 
+def _echo(value: int = 0) -> int:
+    """The job that does nothing (returns its parameter): the sweep's own cost is all there is."""
+    return value
+
+
 def bench_rows(n: int = 300) -> list[dict]:
     from .sweep.core import sweep
-    from .sweep.faults import faulty
+
 
     cases = [{"id": i, "value": i} for i in range(n)]
     start = time.perf_counter()
     for c in cases:
-        faulty(value=c["value"])
+        _echo(value=c["value"])
     direct = (time.perf_counter() - start) / n
     start = time.perf_counter()
-    sweep(faulty, cases, progress=False)
+    sweep(_echo, cases, progress=False)
     guarded = (time.perf_counter() - start) / n
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        sweep(faulty, cases, progress=False, results=Path(tmp) / "r.jsonl")
+        sweep(_echo, cases, progress=False, results=Path(tmp) / "r.jsonl")
         with_file = (time.perf_counter() - start) / n
     us = 1e6
     return [

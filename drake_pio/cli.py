@@ -7,6 +7,12 @@
     drake-pio bench [--quick]              the performance table
     drake-pio sweep SCENARIO --axis NAME=VALUES ...   a parameter sweep
     drake-pio reproduce [--out DIR]        every thesis figure and table, with a report page
+
+A failure ends with one line on stderr, ``drake-pio COMMAND: error: Type: message``, and exit
+status 2 for bad input (a wrong file, field, value or argument; a missing optional
+dependency; an output folder that cannot be written) or 1 for a run that failed (a time
+limit, a non-finite signal, a design that did not verify); 130 after Ctrl-C. ``--debug``
+(before or after the command) shows the traceback instead (docs/decisions/reliability.md).
 """
 
 from __future__ import annotations
@@ -78,9 +84,16 @@ def _optional(module: str):
         raise
 
 
+_DEBUG_HELP = "show the full traceback of a failure (default: one line on stderr)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="drake-pio", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser.add_argument("--debug", action="store_true", help=_DEBUG_HELP)
+    # --debug is accepted after the command too; SUPPRESS keeps the top-level value then.
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=_DEBUG_HELP)
+    sub = _SubParsers(parser.add_subparsers(dest="command", required=True), common)
 
     p = sub.add_parser("run", help="simulate one scenario; print its metrics, write figures and data")
     p.add_argument("scenario", nargs="?", help="a scenario YAML path or a name in diagrams/ "
@@ -107,14 +120,63 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _SubParsers:
+    """``add_subparsers()`` whose every sub-command also takes the shared flags (``--debug``)."""
+
+    def __init__(self, action, common: argparse.ArgumentParser):
+        self._action, self._common = action, common
+
+    def add_parser(self, name, **kwargs):
+        return self._action.add_parser(name, parents=[self._common], **kwargs)
+
+
+#: Failures that mean "the input was wrong" (exit status 2); everything else is 1. A
+#: ``TimeoutError`` is an ``OSError`` but a failed run, so it is tested first.
+_BAD_INPUT = (ValueError, TypeError, LookupError, ImportError, OSError)
+
+
+def exit_status(error: BaseException) -> int:
+    """2 for bad input (see :data:`_BAD_INPUT`), 1 for a run that failed."""
+    if isinstance(error, TimeoutError):
+        return 1
+    from numpy.linalg import LinAlgError
+
+    if isinstance(error, LinAlgError):      # RiccatiError: the design did not verify
+        return 1
+    return 2 if isinstance(error, _BAD_INPUT) else 1
+
+
+def error_line(error: BaseException) -> str:
+    """``Type: message`` on one line (a multi-line message is joined)."""
+    text = " ".join(str(error).split()) or repr(error)
+    if isinstance(error, OSError) and error.filename is not None and str(error.filename) not in text:
+        text = f"{text}: {error.filename}"
+    return f"{type(error).__name__}: {text}"
+
+
 def main(argv=None) -> int:
     os.environ.setdefault("MPLBACKEND", "Agg")
     args = build_parser().parse_args(argv)
+    debug = getattr(args, "debug", False)
     try:
         return int(args.func(args) or 0)
-    except (FileNotFoundError, ValueError) as e:
-        print(f"drake-pio {args.command}: error: {e}", file=sys.stderr)
-        return 2
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        print(f"drake-pio {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except SystemExit as e:
+        # Drake's DRAKE_DEMAND failures arrive as SystemExit with a message.
+        if debug or not isinstance(e.code, str):
+            raise
+        print(f"drake-pio {args.command}: error: Drake aborted: {' '.join(e.code.split())}",
+              file=sys.stderr)
+        return 1
+    except Exception as e:  # noqa: BLE001 - one line, the traceback only with --debug
+        if debug:
+            raise
+        print(f"drake-pio {args.command}: error: {error_line(e)}", file=sys.stderr)
+        return exit_status(e)
 
 
 if __name__ == "__main__":

@@ -82,7 +82,7 @@ def test_verdict_class(verdict, cls):
 def test_claims_must_have_the_protocol_keys(monkeypatch):
     from drake_pio.scenarios import base
     from drake_pio.scenarios.base import ScenarioResult
-    from drake_pio.sweep import toy
+    import toy
 
     reg = base.discover()["sweep_toy"]
     monkeypatch.setitem(base._REGISTRY, "sweep_toy",

@@ -145,7 +145,7 @@ def test_every_public_name_resolves():
 def test_drake_pio_sweep_is_callable_as_the_spec_names_it():
     import drake_pio
     import drake_pio.sweep
-    from drake_pio.sweep.faults import sleeps
+    from faults import sleeps
     result = drake_pio.sweep(sleeps, [{"id": "a", "seconds": 0.0, "value": 3}], progress=False)
     assert [(r["id"], r["status"], r["value"]) for r in result.records] == [("a", "ok", 3)]
 

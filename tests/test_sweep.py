@@ -15,13 +15,34 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drake_pio.sweep import (CaseTimeout, SerialExecutor, load_results, local_process_pool,
+from drake_pio.sweep import (CaseTimeout, ResultsFileWarning, SerialExecutor, load_results,
+                             local_process_pool,
                              run_case, sweep, validate_cases)
-from drake_pio.sweep import faults, toy
+import faults
+import toy
 from drake_pio.sweep.scenario import (apply_overrides, load_sweep_config, parse_axis,
                                       scenario_cases)
 
 REPO = Path(__file__).resolve().parents[1]
+SUPPORT = REPO / "tests" / "support"
+
+
+def _child_env() -> dict:
+    """Environment of a driver subprocess: the worktree and the test support on its path."""
+    return dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), str(SUPPORT)]))
+
+
+def _records_on_disk(path: Path) -> list[dict]:
+    """The complete record lines of a results file (not the started/interrupted markers)."""
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(rec, dict) and rec.get("status") not in ("started", "interrupted"):
+            out.append(rec)
+    return out
 
 
 class CountingExecutor(SerialExecutor):
@@ -138,7 +159,7 @@ def test_non_plain_result_is_a_failure():
 _INTERRUPTED = textwrap.dedent("""
     import sys
     from drake_pio.sweep import sweep
-    from drake_pio.sweep.faults import sleeps
+    from faults import sleeps
     cases = [{"id": f"c{i}", "seconds": 0.25, "value": i} for i in range(12)]
     sweep(sleeps, cases, results=sys.argv[1], progress=False)
 """)
@@ -146,12 +167,11 @@ _INTERRUPTED = textwrap.dedent("""
 
 def test_killed_sweep_resumes_without_redoing_finished_cases(tmp_path):
     path = tmp_path / "r.jsonl"
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    proc = subprocess.Popen([sys.executable, "-c", _INTERRUPTED, str(path)], env=env)
+    proc = subprocess.Popen([sys.executable, "-c", _INTERRUPTED, str(path)], env=_child_env())
     try:
         deadline = time.time() + 60
         while time.time() < deadline:
-            if path.exists() and len(path.read_text().splitlines()) >= 3:
+            if path.exists() and len(_records_on_disk(path)) >= 3:
                 break
             time.sleep(0.05)
         os.kill(proc.pid, signal.SIGKILL)
@@ -162,14 +182,14 @@ def test_killed_sweep_resumes_without_redoing_finished_cases(tmp_path):
     with open(path, "a") as f:
         f.write('{"id": "c11", "status": "ok", "par')     # a line cut short by the kill
     cases = [{"id": f"c{i}", "seconds": 0.25, "value": i} for i in range(12)]
-    res = sweep(faults.sleeps, cases, results=path, progress=False)
+    with pytest.warns(ResultsFileWarning, match=r"line \d+: not a JSON record"):
+        res = sweep(faults.sleeps, cases, results=path, progress=False)
     assert res.resumed == len(before)
     assert [r["value"] for r in res.records] == list(range(12))
     for cid, rec in before.items():
         assert res[cid]["finished"] == rec["finished"] and res[cid]["worker"] == rec["worker"], \
             f"{cid} finished before the kill and must not run again"
-    lines = [json.loads(x) for x in path.read_text().splitlines() if x.startswith('{"id"')
-             and x.endswith("}")]
+    lines = _records_on_disk(path)
     assert sorted(r["id"] for r in lines) == sorted(f"c{i}" for i in range(12)), \
         "one record per case on disk"
 
@@ -187,7 +207,7 @@ def test_retry_failed_reruns_only_failures(tmp_path):
     res = sweep(faults.faulty, [{"id": "a"}, {"id": "b", "mode": "raise"}], results=path,
                 progress=False, retry_failed=True)
     assert res.resumed == 1 and res["b"]["status"] == "failed"
-    assert len((tmp_path / "r.jsonl").read_text().splitlines()) == 3, "b ran again, a did not"
+    assert len(_records_on_disk(tmp_path / "r.jsonl")) == 3, "b ran again, a did not"
 
 
 # ---- executors -------------------------------------------------------------------------

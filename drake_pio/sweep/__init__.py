@@ -8,24 +8,24 @@ guard, resumable JSON-lines results, broken-pool recovery) and
 Examples
 --------
 >>> from drake_pio.sweep import sweep, local_process_pool
->>> from drake_pio.sweep.toy import toy_closed_loop
+>>> from mypackage.jobs import closed_loop      # a module-level job(**params) -> plain data
 >>> cases = [{"id": f"pole={p}", "pole": p, "duration": 1.0} for p in (1.0, 2.0)]
->>> result = sweep(toy_closed_loop, cases, results="out/toy.jsonl", progress=False)  # doctest: +SKIP
->>> with local_process_pool(2) as pool:                                             # doctest: +SKIP
-...     result = sweep(toy_closed_loop, cases, executor=pool, results="out/toy2.jsonl")
+>>> result = sweep(closed_loop, cases, results="out/loop.jsonl", progress=False)   # doctest: +SKIP
+>>> with local_process_pool(2) as pool:                                         # doctest: +SKIP
+...     result = sweep(closed_loop, cases, executor=pool, results="out/loop2.jsonl")
 """
 
 import sys as _sys
 import types as _types
 
-from .core import (CaseTimeout, SweepError, SweepResult, load_results, run_case, sweep,
-                   validate_cases)
+from .core import (CaseTimeout, ResultsFileWarning, SweepError, SweepResult, load_results,
+                   run_case, sweep, validate_cases)
 from .executors import (DaskExecutor, SerialExecutor, dask_executor, local_process_pool,
                         rebuild_executor)
 
-__all__ = ["CaseTimeout", "DaskExecutor", "SerialExecutor", "SweepError", "SweepResult",
-           "dask_executor", "load_results", "local_process_pool", "rebuild_executor", "run_case",
-           "sweep", "validate_cases"]
+__all__ = ["CaseTimeout", "DaskExecutor", "ResultsFileWarning", "SerialExecutor", "SweepError",
+           "SweepResult", "dask_executor", "load_results", "local_process_pool",
+           "rebuild_executor", "run_case", "sweep", "validate_cases"]
 
 
 class _CallableModule(_types.ModuleType):

@@ -10,7 +10,10 @@ Writes ``DIR/results.jsonl`` (one line per finished case; run the same command a
 resume), ``DIR/cases/<case id>/`` (each case's figures and data) and ``DIR/summary.csv``
 (one row per metrics row of every case, with the case's axis values), and prints the
 summary table. Exit status 0 when every case succeeded, 1 otherwise (the failures are
-listed with their messages), 2 for bad arguments.
+listed with their messages), 2 for bad arguments — including an output folder that cannot
+be written, a missing dask extra and a dask scheduler that does not answer within
+:data:`SCHEDULER_CONNECT_TIMEOUT` s (each one line on stderr; ``drake-pio --debug`` for the
+traceback).
 """
 
 from __future__ import annotations
@@ -24,7 +27,11 @@ from .core import sweep
 from .executors import SerialExecutor, dask_executor, local_process_pool
 from .scenario import is_sweep_file, load_sweep_config, parse_axis, scenario_case, scenario_cases
 
-__all__ = ["add_arguments", "add_executor_arguments", "make_executor", "run_from_args", "write_summary"]
+__all__ = ["SCHEDULER_CONNECT_TIMEOUT", "add_arguments", "add_executor_arguments", "make_executor",
+           "run_from_args", "write_summary"]
+
+#: Seconds ``--scheduler ADDRESS`` waits for the scheduler to answer (dask's own default is 60).
+SCHEDULER_CONNECT_TIMEOUT = 10.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -60,9 +67,17 @@ def add_executor_arguments(parser: argparse.ArgumentParser, *, default_workers: 
 
 def make_executor(*, workers: int | None = None, scheduler: str | None = None,
                   local_dask: int | None = None):
-    """The executor the flags ask for (serial for ``workers == 1``)."""
+    """The executor the flags ask for (serial for ``workers == 1``).
+
+    Raises
+    ------
+    ImportError
+        dask asked for and not installed.
+    OSError
+        The scheduler did not answer within :data:`SCHEDULER_CONNECT_TIMEOUT` s.
+    """
     if scheduler:
-        return dask_executor(scheduler_address=scheduler)
+        return dask_executor(scheduler_address=scheduler, timeout=SCHEDULER_CONNECT_TIMEOUT)
     if local_dask is not None:
         return dask_executor(local_workers=local_dask)
     if workers == 1:

@@ -16,16 +16,34 @@ The contract (``shared/RELIABILITY.md``, "Scale: sweeps"):
   Drake's ``DRAKE_DEMAND`` failures surface in Python and which ``except Exception`` misses —
   becomes an ordinary recorded failure; a non-finite number anywhere in the result marks
   the case failed (``NonFiniteError``, naming the entry); a wall-clock limit stops the case
-  with ``CaseTimeout``. The limit interrupts the job (``SIGALRM``) where the job runs on
-  its process's main thread — the serial executor and the local process pool; on a dask
-  worker (a thread) it can only be checked when the job returns, so there the job's own
-  budget (``SimulatorSettings.wall_clock_limit``) is what stops a runaway simulation.
+  with ``CaseTimeout``. The limit interrupts the job with ``SIGALRM`` where the job runs on
+  its process's main thread (the serial executor, the local process pool) and with an
+  asynchronous ``CaseTimeout`` on any other thread (a dask worker); both stop Python code,
+  neither stops C++ code that never returns to Python (e.g.
+  ``AdvanceTo(t, interruptible=False)``). A worker *process* (pool or dask) therefore
+  also has a hard backstop: a case still running ``kill_grace(limit)`` s past its limit
+  ends its worker with ``os._exit``, and the case is recorded as a worker death (pool:
+  ``BrokenProcessPool``; dask: ``KilledWorker``). In the driver's own process (the serial
+  executor) there is no such backstop: C++ code that ignores signals cannot be stopped
+  there (docs/decisions/reliability.md, "Time limits").
+- **Crash isolation in the driver's process.** An in-process executor runs a case in the
+  driver itself, so a case that kills its process (a segfault, ``os._exit``) kills the
+  sweep. Before each such case a ``"started"`` line is written; a resumed sweep finds the
+  started-but-unfinished case, runs it after every other case, and once it has been
+  started ``max_worker_deaths`` times without finishing records it as failed
+  (``ProcessDied``) without running it again — a serial sweep with one crashing case
+  completes every other case within three invocations (docs/decisions/reliability.md).
+- **One sweep per results file.** The results file is locked (``fcntl.flock``) while a
+  sweep writes it; a second sweep on the same file is refused with :class:`SweepError`.
 - **Results are written case by case** as they complete: one JSON line per case in the
   results file, flushed at once (a killed sweep loses nothing) and fsynced at most once a
   second and at the end (a machine crash loses at most the last second). A sweep started again on the same file skips the
   cases already recorded (a line cut short by a kill is ignored and its case re-run), so
   an interrupted sweep loses no finished case. A failing case is recorded with its error
-  type, message and traceback while the others go on.
+  type, message and traceback while the others go on. The file is strict JSON: a
+  non-finite float is written as ``{"$float": "nan"}`` (``"inf"``, ``"-inf"``) and read
+  back as the float; a line that is not UTF-8 or not JSON (external corruption, a tail cut
+  short) is skipped with a :class:`ResultsFileWarning` naming the file and line.
 - **Executors** are any :class:`concurrent.futures.Executor`: serial in-process by default,
   :func:`~drake_pio.sweep.executors.local_process_pool` (spawn context) or
   :func:`~drake_pio.sweep.executors.dask_executor`. A process pool broken by a dying worker
@@ -36,7 +54,8 @@ The contract (``shared/RELIABILITY.md``, "Scale: sweeps"):
   is re-run by dask itself; after ``distributed.scheduler.allowed-failures`` deaths dask
   gives up with ``KilledWorker``, which is recorded as that case's failure.
 
-Record fields (one JSON object per line): ``id``, ``status`` (``"ok"`` or ``"failed"``),
+Record fields (one JSON object per line): ``id``, ``status`` (``"ok"`` or ``"failed"``; the
+markers ``"started"`` and ``"interrupted"`` are not records),
 ``params``, ``value`` (the job's return, or ``None``), ``error_type``, ``error``,
 ``traceback``, ``warnings`` (list of str), ``wall_time`` and ``cpu_time`` (s, in the
 worker; their ratio shows how much of a core the case got on a shared machine), ``worker`` (``host:pid``), ``finished``
@@ -46,6 +65,7 @@ worker; their ratio shows how much of a core the case got on a shared machine), 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import ctypes
 import datetime
 import json
 import math
@@ -58,6 +78,7 @@ import sys
 import threading
 import time
 import traceback as tb
+import warnings
 from collections import deque
 from dataclasses import asdict, dataclass, field, is_dataclass
 from pathlib import Path
@@ -67,14 +88,18 @@ from .._validation import as_real, reject_unknown
 from ..errors import NonFiniteError
 from .executors import SerialExecutor, discard_broken_executor, rebuild_executor
 
-__all__ = ["CaseTimeout", "SweepError", "SweepResult", "load_results", "run_case", "sweep",
-           "validate_cases"]
+__all__ = ["CaseTimeout", "ResultsFileWarning", "SweepError", "SweepResult", "kill_grace",
+           "load_results", "run_case", "sweep", "validate_cases"]
 
 _PLAIN_SCALARS = (str, bool, int, float, type(None))
 
 
 class CaseTimeout(TimeoutError):
     """A case exceeded the sweep's wall-clock limit."""
+
+
+class ResultsFileWarning(UserWarning):
+    """A line of a results file was skipped (not UTF-8, not a JSON record)."""
 
 
 class SweepError(RuntimeError):
@@ -192,27 +217,88 @@ def _now() -> str:
     return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
 
 
-class _Alarm:
-    """Raise :class:`CaseTimeout` in the job after ``limit`` s (main thread only, POSIX)."""
+#: Exit status of a worker process ended by the hard wall-clock backstop (as timeout(1)).
+TIMEOUT_EXIT_CODE = 124
 
-    def __init__(self, limit: float | None, case_id: str):
+
+def kill_grace(limit: float) -> float:
+    """Seconds past a case's wall-clock ``limit`` before its worker process is ended:
+    ``max(5, limit / 4)`` (time for the job to unwind after ``CaseTimeout``)."""
+    return max(5.0, 0.25 * limit)
+
+
+def _set_async_exc(thread_id: int, exc_type) -> None:
+    ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread_id),
+                                               ctypes.py_object(exc_type) if exc_type else None)
+
+
+class _Alarm:
+    """Stop the job after ``limit`` s with :class:`CaseTimeout`; end its process later if need be.
+
+    On the main thread a ``SIGALRM`` handler raises; on another thread (a dask worker) an
+    asynchronous exception is set for that thread (``PyThreadState_SetAsyncExc``), raised
+    at its next Python instruction. With ``hard=True`` (only in a worker process, never in
+    the driver) a watchdog ends the process with :data:`TIMEOUT_EXIT_CODE` when the job is
+    still running ``kill_grace(limit)`` s after the limit: C++ code that never returns to
+    Python is stopped that way only.
+    """
+
+    def __init__(self, limit: float | None, case_id: str, hard: bool = False):
         self.limit, self.case_id = limit, case_id
-        self.armed = (limit is not None and hasattr(signal, "setitimer")
-                      and threading.current_thread() is threading.main_thread())
+        on_main = threading.current_thread() is threading.main_thread()
+        self.signal_armed = limit is not None and on_main and hasattr(signal, "setitimer")
+        self.hard = hard and limit is not None
         self._previous = None
+        self._lock = threading.Lock()
+        self._running = False
+        self._fired = False
+        self._timers: list[threading.Timer] = []
+
+    def message(self) -> str:
+        return f"case {self.case_id!r} exceeded the sweep's wall-clock limit of {self.limit:g} s"
 
     def _fire(self, signum, frame):
-        raise CaseTimeout(f"case {self.case_id!r} exceeded the sweep's wall-clock limit of "
-                          f"{self.limit:g} s")
+        raise CaseTimeout(self.message())
+
+    def _interrupt_thread(self, thread_id: int) -> None:
+        with self._lock:
+            if self._running:
+                self._fired = True
+                _set_async_exc(thread_id, CaseTimeout)
+
+    def _kill_process(self) -> None:
+        with self._lock:
+            if self._running:
+                sys.stderr.write(f"drake_pio sweep: {self.message()} and had not stopped "
+                                 f"{kill_grace(self.limit):g} s later; ending worker process "
+                                 f"{os.getpid()}\n")
+                sys.stderr.flush()
+                os._exit(TIMEOUT_EXIT_CODE)
 
     def __enter__(self):
-        if self.armed:
+        self._running = True
+        if self.signal_armed:
             self._previous = signal.signal(signal.SIGALRM, self._fire)
             signal.setitimer(signal.ITIMER_REAL, self.limit)
+        elif self.limit is not None:
+            self._timers.append(threading.Timer(self.limit, self._interrupt_thread,
+                                                args=(threading.get_ident(),)))
+        if self.hard:
+            self._timers.append(threading.Timer(self.limit + kill_grace(self.limit),
+                                                self._kill_process))
+        for t in self._timers:
+            t.daemon = True
+            t.start()
         return self
 
     def __exit__(self, *exc):
-        if self.armed:
+        with self._lock:
+            self._running = False
+            if self._fired:      # delivered already, or still pending: clear it
+                _set_async_exc(threading.get_ident(), None)
+        for t in self._timers:
+            t.cancel()
+        if self.signal_armed:
             signal.setitimer(signal.ITIMER_REAL, 0.0)
             signal.signal(signal.SIGALRM, self._previous)
         return False
@@ -239,30 +325,36 @@ def _blank_record(case_id, params, **fields) -> dict:
 
 
 def run_case(job: Callable, case_id: str, params: dict, wall_clock_limit: float | None = None,
-             non_finite: str = "fail") -> dict:
+             non_finite: str = "fail", driver_pid: int | None = None) -> dict:
     """Run ``job(**params)`` under the guard and return its record (never raises, except
     ``KeyboardInterrupt``).
 
-    ``SystemExit`` (Drake's ``DRAKE_DEMAND``) and every ``Exception`` become a ``"failed"``
-    record with the error type, message and traceback; a non-finite number in the result
+    ``SystemExit`` (Drake's ``DRAKE_DEMAND``) and every other ``BaseException`` but
+    ``KeyboardInterrupt`` (``Exception``, ``GeneratorExit``, a job's own ``BaseException``
+    subclass) become a ``"failed"`` record with the error type, message and traceback; a
+    non-finite number in the result
     gives a ``"failed"`` record of type ``NonFiniteError`` that keeps the value (with
     ``non_finite="flag"``: an ``"ok"`` record whose ``warnings`` list every non-finite entry,
     for results where NaN may mean "not applicable", e.g. a scenario's metrics); exceeding
-    ``wall_clock_limit`` gives ``CaseTimeout``.
+    ``wall_clock_limit`` gives ``CaseTimeout``. ``driver_pid`` is the sweep driver's pid:
+    in any other process the hard backstop of the limit is armed (see the module docstring).
     """
     record = _blank_record(case_id, params, worker=_worker_name())
     start = time.perf_counter()
     cpu_start = _cpu_time()
+    hard = driver_pid is not None and os.getpid() != driver_pid
     try:
-        with _Alarm(wall_clock_limit, case_id):
+        with _Alarm(wall_clock_limit, case_id, hard=hard):
             value = job(**params)
         record["value"] = _to_plain_result(value)
+    except KeyboardInterrupt:
+        raise                    # the user stopping the sweep, not a case failing
     except SystemExit as e:  # DRAKE_DEMAND failures arrive as SystemExit
         record.update(status="failed", error_type="SystemExit",
                       error=f"the job raised SystemExit({e.code!r}) (Drake's DRAKE_DEMAND "
                             f"failures surface this way)",
                       traceback=tb.format_exc())
-    except Exception as e:  # noqa: BLE001 - recorded, the sweep goes on
+    except BaseException as e:  # noqa: BLE001 - recorded, the sweep goes on
         record.update(status="failed", error_type=type(e).__name__, error=str(e) or repr(e),
                       traceback=tb.format_exc())
     elapsed = time.perf_counter() - start
@@ -280,7 +372,7 @@ def run_case(job: Callable, case_id: str, params: dict, wall_clock_limit: float 
             record.update(status="failed", error_type=CaseTimeout.__name__,
                           error=f"case {case_id!r} took {elapsed:.3g} s, over the sweep's "
                                 f"wall-clock limit of {wall_clock_limit:g} s (checked on return: "
-                                f"this worker runs jobs on a thread that cannot be interrupted)")
+                                f"the job was not interrupted in time)")
     record["finished"] = _now()
     return record
 
@@ -289,42 +381,110 @@ def run_case(job: Callable, case_id: str, params: dict, wall_clock_limit: float 
 # Results file
 # --------------------------------------------------------------------------------------
 
+_FLOAT_KEY = "$float"
+_NON_FINITE_NAMES = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}
+
+
+def _encode_non_finite(value):
+    """``value`` with every non-finite float replaced by ``{"$float": "nan" | "inf" | "-inf"}``
+    (strict JSON: ``NaN``/``Infinity`` tokens are not JSON, and jq or browsers refuse them)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return {_FLOAT_KEY: "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")}
+    if isinstance(value, dict):
+        return {k: _encode_non_finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_encode_non_finite(v) for v in value]
+    return value
+
+
+def _decode_non_finite(obj: dict):
+    if len(obj) == 1 and obj.get(_FLOAT_KEY) in _NON_FINITE_NAMES:
+        return _NON_FINITE_NAMES[obj[_FLOAT_KEY]]
+    return obj
+
+
+def dumps_record(record: dict) -> str:
+    """One strict-JSON line of a results file (non-finite floats encoded, see the module docstring)."""
+    return json.dumps(_encode_non_finite(record), allow_nan=False)
+
+
+def _canonical(params) -> str:
+    """Parameters as comparable text: NaN equals NaN here (``nan != nan`` in a dict comparison)."""
+    return json.dumps(_encode_non_finite(params), sort_keys=True, allow_nan=False)
+
+
+def _scan_results(path: Path) -> tuple[dict[str, dict], dict[str, int]]:
+    """``(records, starts)``: the records by id (the last line of an id wins), and for each
+    case whose last line is a ``"started"`` marker, how many times it was started since its
+    last record (an in-process case that killed the driver)."""
+    records: dict[str, dict] = {}
+    starts: dict[str, int] = {}
+    if not path.is_file():
+        return records, starts
+    with open(path, "rb") as f:
+        for number, raw in enumerate(f, start=1):
+            raw = raw.strip()
+            if not raw.strip(b"\x00"):
+                continue
+            try:
+                text = raw.decode("utf-8")
+            except UnicodeDecodeError as e:
+                warnings.warn(f"results file {path}, line {number}: not UTF-8 ({e.reason} at byte "
+                              f"{e.start}); line skipped", ResultsFileWarning, stacklevel=3)
+                continue
+            try:
+                rec = json.loads(text, object_hook=_decode_non_finite)
+            except (json.JSONDecodeError, RecursionError):
+                warnings.warn(f"results file {path}, line {number}: not a JSON record (cut short by "
+                              f"a kill?); line skipped and its case run again", ResultsFileWarning,
+                              stacklevel=3)
+                continue
+            if not (isinstance(rec, dict) and "id" in rec and "status" in rec):
+                continue
+            cid = str(rec["id"])
+            if rec["status"] == "started":
+                starts[cid] = starts.get(cid, 0) + 1
+            elif rec["status"] == "interrupted":
+                starts.pop(cid, None)
+            else:
+                records[cid] = rec
+                starts.pop(cid, None)
+    return records, starts
+
+
 def load_results(path) -> dict[str, dict]:
     """Records of a results file by case id (the last line of an id wins).
 
-    Lines that do not parse — the tail a kill cut short — are skipped.
+    Lines that do not parse — the tail a kill cut short, external corruption, bytes that are
+    not UTF-8 — are skipped with a :class:`ResultsFileWarning` naming the line; ``"started"``
+    and ``"interrupted"`` markers are not records. Non-finite floats are decoded back.
     """
-    path = Path(path)
-    records: dict[str, dict] = {}
-    if not path.is_file():
-        return records
-    with open(path, encoding="utf-8") as f:
-        for line in f:
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                rec = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            if isinstance(rec, dict) and "id" in rec and "status" in rec:
-                records[str(rec["id"])] = rec
-    return records
+    return _scan_results(Path(path))[0]
 
 
 class _ResultsWriter:
+    """Appends records to a results file it holds locked (``fcntl.flock``, exclusive)."""
+
     def __init__(self, path: Path | None):
         self.path = path
         self._f = None
         self._last_sync = float("-inf")
         if path is not None:
             path.parent.mkdir(parents=True, exist_ok=True)
-            # A kill may have cut the last line short: start on a fresh line.
-            needs_newline = path.is_file() and path.stat().st_size > 0 and \
-                path.read_bytes()[-1:] != b"\n"
             self._f = open(path, "a", encoding="utf-8")
-            if needs_newline:
-                self._f.write("\n")
+            try:
+                _lock(self._f, path)
+                # A kill may have cut the last line short: start on a fresh line.
+                size = os.fstat(self._f.fileno()).st_size
+                if size > 0:
+                    with open(path, "rb") as f:
+                        f.seek(size - 1)
+                        if f.read(1) != b"\n":
+                            self._f.write("\n")
+            except BaseException:
+                self._f.close()
+                self._f = None
+                raise
 
     #: Seconds between fsyncs. Every record is flushed to the OS at once, so a killed sweep
     #: loses nothing; fsync (for a machine crash) costs ~4 ms, more than 1 % of a 0.3 s case,
@@ -334,7 +494,7 @@ class _ResultsWriter:
     def write(self, record: dict) -> None:
         if self._f is None:
             return
-        self._f.write(json.dumps(record, allow_nan=True) + "\n")
+        self._f.write(dumps_record(record) + "\n")
         self._f.flush()
         now = time.monotonic()
         if now - self._last_sync >= self.FSYNC_INTERVAL:
@@ -345,8 +505,21 @@ class _ResultsWriter:
         if self._f is not None:
             self._f.flush()
             os.fsync(self._f.fileno())
-            self._f.close()
+            self._f.close()      # releases the lock
             self._f = None
+
+
+def _lock(f, path: Path) -> None:
+    """Lock the open results file ``f`` for this sweep, or refuse with :class:`SweepError`."""
+    try:
+        import fcntl
+    except ImportError:          # not POSIX: no lock
+        return
+    try:
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise SweepError(f"results file {path} is in use by another sweep (it holds the file's "
+                         f"lock); wait for that sweep to finish, or use another results file") from None
 
 
 # --------------------------------------------------------------------------------------
@@ -426,6 +599,13 @@ def _max_in_flight(executor) -> int:
     return max(1, int(n))
 
 
+def _backstop_note(limit: float | None) -> str:
+    if limit is None:
+        return ""
+    return (f", or the case ran {kill_grace(limit):g} s past its wall-clock limit of {limit:g} s "
+            f"and its worker was ended")
+
+
 def _infrastructure_failure(case: dict, error_type: str, message: str) -> dict:
     return _blank_record(case["id"], case["params"], status="failed", error_type=error_type,
                          error=message, finished=_now())
@@ -468,7 +648,9 @@ def sweep(job: Callable, cases: Iterable[Mapping], *, executor: cf.Executor | No
     max_worker_deaths : int
         A case whose process-pool worker died this many times while it ran alone is
         recorded as failed (``BrokenProcessPool``); before that it is retried. (dask has its
-        own count, ``distributed.scheduler.allowed-failures``.)
+        own count, ``distributed.scheduler.allowed-failures``.) Likewise a case run in the
+        driver's process (serial) that was started this many times without finishing —
+        it killed the driver each time — is recorded as failed (``ProcessDied``) on resume.
 
     Returns
     -------
@@ -482,7 +664,8 @@ def sweep(job: Callable, cases: Iterable[Mapping], *, executor: cf.Executor | No
         Duplicate case ids; a results file that holds a case of the same id with different
         parameters (another sweep's file).
     SweepError
-        The executor broke and cannot be rebuilt (finished cases are saved: resume).
+        The executor broke and cannot be rebuilt (finished cases are saved: resume); the
+        results file is in use by another sweep.
     """
     reject_unknown("sweep", kwargs)
     cases = validate_cases(cases, id_key)
@@ -497,27 +680,44 @@ def sweep(job: Callable, cases: Iterable[Mapping], *, executor: cf.Executor | No
     path = Path(results) if results is not None else None
     start = time.perf_counter()
 
+    writer = _ResultsWriter(path)       # locks the file before it is read
     done: dict[str, dict] = {}
-    if path is not None:
-        previous = load_results(path)
+    died: list[dict] = []               # in-process cases that killed the driver
+    last: list[dict] = []               # ... once: run after every other case
+    try:
+        previous, starts = _scan_results(path) if path is not None else ({}, {})
         for case in cases:
             rec = previous.get(case["id"])
-            if rec is None:
-                continue
-            if rec.get("params") != case["params"]:
+            if rec is not None and _canonical(rec.get("params")) != _canonical(case["params"]):
                 raise ValueError(
                     f"results file {path} already holds case {case['id']!r} with other parameters "
                     f"({rec.get('params')!r}, now {case['params']!r}); use a new results file "
                     f"for a different sweep")
-            if rec["status"] == "ok" or not retry_failed:
+            n_starts = starts.get(case["id"], 0)
+            if n_starts >= max_worker_deaths:
+                died.append(_infrastructure_failure(
+                    case, "ProcessDied",
+                    f"the sweep's process died each of the {n_starts} time(s) it ran case "
+                    f"{case['id']!r} in-process (a crash, os._exit or a kill during the case); "
+                    f"not run again — use a process pool to isolate it, or retry_failed"))
+            elif rec is not None and (rec["status"] == "ok" or not retry_failed):
                 done[case["id"]] = rec
+            elif n_starts:
+                last.append(case)
+    except BaseException:
+        writer.close()
+        raise
     resumed = len(done)
 
-    todo = deque(c for c in cases if c["id"] not in done)
+    later = {c["id"] for c in last} | {d["id"] for d in died}
+    todo = deque(c for c in cases if c["id"] not in done and c["id"] not in later)
+    todo.extend(last)
     quarantine: deque = deque()     # suspects of a broken pool, re-run one at a time
-    writer = _ResultsWriter(path)
     own_executor = executor is None
     ex = executor if executor is not None else SerialExecutor()
+    # A case run in this process can kill it: mark it started first (see the module docstring).
+    in_process = isinstance(ex, SerialExecutor) or getattr(ex, "runs_in_process", False)
+    driver_pid = os.getpid()
     rebuilt: list[cf.Executor] = []
     in_flight: dict[cf.Future, dict] = {}
     bar = _progress_bar(len(cases), resumed, description, progress)
@@ -533,6 +733,8 @@ def sweep(job: Callable, cases: Iterable[Mapping], *, executor: cf.Executor | No
         bar.update(1)
 
     try:
+        for rec in died:
+            record(rec)
         width = _max_in_flight(ex)
         while todo or quarantine or in_flight:
             # Submit: suspects alone, everything else up to one case per worker.
@@ -547,9 +749,16 @@ def sweep(job: Callable, cases: Iterable[Mapping], *, executor: cf.Executor | No
                     case = todo.popleft()
                 else:
                     break
+                if in_process:
+                    writer.write({"id": case["id"], "status": "started", "worker": _worker_name(),
+                                  "started": _now()})
                 try:
                     fut = ex.submit(run_case, job, case["id"], case["params"], wall_clock_limit,
-                                    non_finite)
+                                    non_finite, driver_pid)
+                except KeyboardInterrupt:
+                    if in_process:   # the user stopped it: not a crash of the case
+                        writer.write({"id": case["id"], "status": "interrupted", "finished": _now()})
+                    raise
                 except cf.BrokenExecutor:
                     # It broke under a case already in flight; this one never ran.
                     (quarantine if case.pop("_isolated", False) else todo).appendleft(case)
@@ -578,7 +787,7 @@ def sweep(job: Callable, cases: Iterable[Mapping], *, executor: cf.Executor | No
                     msg = str(e) or repr(e)
                     if name == "KilledWorker":
                         msg = (f"the worker died each time it ran this case (dask gave up after "
-                               f"its allowed failures): {msg}")
+                               f"its allowed failures{_backstop_note(wall_clock_limit)}): {msg}")
                     elif "deserializ" in msg.lower():
                         msg = (f"{msg} — every worker needs the job's module importable "
                                f"(install drake_pio, or set PYTHONPATH, on each worker)")
@@ -597,7 +806,8 @@ def sweep(job: Callable, cases: Iterable[Mapping], *, executor: cf.Executor | No
                             case, "BrokenProcessPool",
                             f"the worker process died {case['_deaths']} time(s) while running "
                             f"case {case['id']!r} alone (a crash, os._exit or a signal in the "
-                            f"job); the pool was rebuilt and the other cases went on"))
+                            f"job{_backstop_note(wall_clock_limit)}); the pool was rebuilt and "
+                            f"the other cases went on"))
                     else:
                         quarantine.append(case)
                 elif broken:

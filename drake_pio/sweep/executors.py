@@ -6,7 +6,9 @@ Every one is a :class:`concurrent.futures.Executor`, so any other executor works
 - :func:`local_process_pool` is a :class:`~concurrent.futures.ProcessPoolExecutor` on the
   **spawn** start method: pydrake starts threads, and forking a threaded process is unsafe.
   Workers get ``OPENBLAS_NUM_THREADS=OMP_NUM_THREADS=MKL_NUM_THREADS=1`` unless already set,
-  so two processes on two cores do not fight over BLAS threads.
+  so two processes on two cores do not fight over BLAS threads. Each worker watches its
+  parent (the sweep driver) and exits when the driver is gone: a driver killed with
+  ``kill -9`` leaves no worker behind to pick up queued cases (docs/decisions/reliability.md).
 - :func:`dask_executor` is dask.distributed's ``client.get_executor(pure=False)`` on a
   scheduler you name, or on a :class:`distributed.LocalCluster` bound to ``127.0.0.1`` only
   (no dashboard), one single-threaded worker process per core. It needs the optional
@@ -19,6 +21,8 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing
 import os
+import threading
+import time
 
 __all__ = ["DaskExecutor", "SerialExecutor", "dask_executor", "local_process_pool",
            "rebuild_executor"]
@@ -57,13 +61,40 @@ def _limit_blas_threads() -> None:
         os.environ.setdefault(var, "1")
 
 
+#: Seconds between a worker's checks that its parent (the driver) is alive.
+PARENT_POLL_INTERVAL = 0.25
+
+
+def watch_parent(parent_pid: int, interval: float = PARENT_POLL_INTERVAL) -> threading.Thread:
+    """Start a daemon thread that ends this process (``os._exit``) once ``parent_pid`` is no
+    longer its parent: the driver died (``kill -9``, a crash) and this worker was re-parented.
+
+    A poll of ``os.getppid()`` rather than Linux's ``PR_SET_PDEATHSIG``, which fires when the
+    *thread* that spawned the worker ends — a process pool may spawn from a helper thread.
+    """
+    def watch():
+        while os.getppid() == parent_pid:
+            time.sleep(interval)
+        os._exit(1)
+
+    thread = threading.Thread(target=watch, name="drake_pio-watch-parent", daemon=True)
+    thread.start()
+    return thread
+
+
+def _init_pool_worker(parent_pid: int) -> None:
+    _limit_blas_threads()
+    watch_parent(parent_pid)
+
+
 class LocalProcessPool(cf.ProcessPoolExecutor):
-    """A spawn-context process pool that :func:`rebuild_executor` knows how to rebuild."""
+    """A spawn-context process pool that :func:`rebuild_executor` knows how to rebuild; its
+    workers exit when the process that made the pool dies (:func:`watch_parent`)."""
 
     def __init__(self, workers: int):
         self.workers = workers
         super().__init__(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                         initializer=_limit_blas_threads)
+                         initializer=_init_pool_worker, initargs=(os.getpid(),))
 
     def rebuild(self) -> "LocalProcessPool":
         return LocalProcessPool(self.workers)

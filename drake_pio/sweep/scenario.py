@@ -15,11 +15,21 @@ Axis values (``NAME=VALUES``):
 - ``log:START:STOP:N`` — N values spaced evenly in log10 from START to STOP (both > 0);
 - ``range:START:STOP[:STEP]`` — integers as Python's ``range``.
 
+An axis holds at most :data:`MAX_AXIS_VALUES` values and a sweep at most :data:`MAX_CASES`
+cases; beyond that is a ``ValueError`` before anything is allocated (an axis such as
+``lin:1:2:1000000000`` would ask numpy for 7.45 GiB).
+
+A scenario kind registered outside ``drake_pio.scenarios`` (a user's own module, or the
+tests' toy) is unknown to a freshly started worker: the case then names the module that
+registered it, and :func:`scenario_case` imports it in the worker before running
+(docs/decisions/reliability.md). That module must be importable there (``PYTHONPATH``).
+
 A sweep YAML (``diagrams/sweeps/*.yaml``) holds the same in a typed file (see
 :class:`SweepConfig`).
 """
 
 import dataclasses
+import importlib
 import itertools
 import math
 import re
@@ -29,8 +39,19 @@ import numpy as np
 
 from .core import _to_plain_result
 
-__all__ = ["SweepConfig", "apply_overrides", "case_folder", "load_sweep_config", "parse_axis",
-           "scenario_case", "scenario_cases", "scenario_claims"]
+__all__ = ["MAX_AXIS_VALUES", "MAX_CASES", "SweepConfig", "apply_overrides", "case_folder",
+           "load_sweep_config", "parse_axis", "scenario_case", "scenario_cases", "scenario_claims"]
+
+#: Most values one axis may hold (``lin``/``log`` N, ``range`` length, a list).
+MAX_AXIS_VALUES = 100_000
+#: Most cases one scenario sweep may hold (the product of its axis sizes).
+MAX_CASES = 100_000
+
+
+def _check_axis_size(spec: str, n: int) -> None:
+    if n > MAX_AXIS_VALUES:
+        raise ValueError(f"axis {spec!r} has {n} values, more than the {MAX_AXIS_VALUES} an axis "
+                         f"may hold; split the sweep")
 
 
 # --------------------------------------------------------------------------------------
@@ -77,13 +98,19 @@ def parse_axis(spec: str) -> tuple[str, list]:
             if head == "range":
                 if len(parts) not in (2, 3):
                     raise ValueError
-                return name, list(range(*(int(p) for p in parts)))
+                values_range = range(*(int(p) for p in parts))
             if len(parts) != 3:
                 raise ValueError
             start, stop, n = float(parts[0]), float(parts[1]), int(parts[2])
         except ValueError:
             form = "range:START:STOP[:STEP]" if head == "range" else f"{head}:START:STOP:N"
             raise ValueError(f"axis {spec!r}: expected {form}") from None
+        if head == "range":
+            _check_axis_size(spec, len(values_range))
+            if not values_range:
+                raise ValueError(f"axis {spec!r} has no values")
+            return name, list(values_range)
+        _check_axis_size(spec, n)
         if n < 1:
             raise ValueError(f"axis {spec!r}: N must be >= 1, got {n}")
         if head == "log":
@@ -93,6 +120,7 @@ def parse_axis(spec: str) -> tuple[str, list]:
         else:
             pts = np.linspace(start, stop, n)
         return name, [float(f"{p:.12g}") for p in pts]
+    _check_axis_size(spec, values.count(",") + 1)
     items = [_parse_scalar(v) for v in values.split(",")]
     if any(v == "" for v in items):
         raise ValueError(f"axis {spec!r} has an empty value")
@@ -215,15 +243,35 @@ def scenario_claims(kind: str, result) -> list[dict]:
     return plain
 
 
-def scenario_case(scenario: str, overrides: dict, out_dir: str) -> dict:
+def _registering_module(kind: str) -> str | None:
+    """The module that registered ``kind`` when it is not one of ``drake_pio.scenarios``."""
+    module = _registration(kind).run.__module__
+    return None if module.startswith("drake_pio.scenarios.") else module
+
+
+def scenario_case(scenario: str, overrides: dict, out_dir: str, modules: list | tuple = ()) -> dict:
     """Run one scenario file with ``overrides`` into ``out_dir`` (a sweep job: runs in the worker).
+
+    ``modules`` are imported first: the modules that register a scenario kind defined
+    outside ``drake_pio.scenarios`` (a fresh worker process knows only the library's kinds).
 
     Returns ``{"name", "kind", "metrics", "figures", "data", "notes", "claims"}``, plain data
     (paths as strings).
+
+    Raises
+    ------
+    ImportError
+        A module of ``modules`` cannot be imported in this worker (names it and the fix).
     """
     from ..scenarios.base import run_scenario
-    from . import toy  # noqa: F401 - registers the demo kind "sweep_toy"
 
+    for module in modules:
+        try:
+            importlib.import_module(module)
+        except ImportError as e:
+            raise ImportError(f"scenario {scenario}: its kind is registered by module {module!r}, "
+                              f"which this worker cannot import ({e}); put its folder on the "
+                              f"workers' PYTHONPATH") from e
     result = run_scenario(scenario, out_dir, configure=lambda c: apply_overrides(c, overrides))
     kind = result.kind
     return {"name": result.name, "kind": kind,
@@ -239,13 +287,18 @@ def scenario_cases(scenario, axes: list[tuple[str, list]], out_dir) -> list[dict
     type fails before anything is submitted.
     """
     from ..scenarios.base import load_scenario, resolve_scenario_path
-    from . import toy  # noqa: F401
 
     path = resolve_scenario_path(scenario).resolve()
-    _, config = load_scenario(path)
+    kind, config = load_scenario(path)
     names = [n for n, _ in axes]
     if len(set(names)) != len(names):
         raise ValueError(f"an axis is given twice: {names}")
+    total = math.prod(len(values) for _, values in axes)
+    if total > MAX_CASES:
+        raise ValueError(f"the axes {names} make {total} cases, more than the {MAX_CASES} a sweep "
+                         f"may hold; split the sweep")
+    module = _registering_module(kind)
+    extra = {"modules": [module]} if module else {}
     out = Path(out_dir).resolve()
     cases = []
     for combo in itertools.product(*(values for _, values in axes)) if axes else [()]:
@@ -253,7 +306,7 @@ def scenario_cases(scenario, axes: list[tuple[str, list]], out_dir) -> list[dict
         apply_overrides(config, overrides)
         cid = ",".join(f"{n}={_format_value(v)}" for n, v in overrides.items()) or path.stem
         cases.append({"id": cid, "scenario": str(path), "overrides": overrides,
-                      "out_dir": str(out / "cases" / case_folder(cid))})
+                      "out_dir": str(out / "cases" / case_folder(cid)), **extra})
     return cases
 
 

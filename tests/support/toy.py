@@ -3,9 +3,13 @@
 :func:`toy_closed_loop` is a real, seeded Drake simulation built inside the worker (a Python
 LeafSystem plant, Drake primitives for the controller and the noise), used by the tests, the
 demo (``examples/sweep_demo.py``) and the speed-up measurement. Jobs that fail on purpose
-are in :mod:`drake_pio.sweep.faults`. Importing this module registers the
-scenario kind ``sweep_toy`` (the same loop with a figure and a claim), which the sweep and
-reproduce tests use; no file in ``diagrams/`` uses it.
+are in ``faults`` beside it. Importing this module registers the scenario kind
+``sweep_toy`` (the same loop with a figure and a claim), which the sweep and reproduce tests
+use; no file in ``diagrams/`` uses it.
+
+Test support, not part of the shipped package (docs/decisions/reliability.md): the tests'
+``conftest.py`` puts this folder on ``sys.path`` and ``PYTHONPATH`` (so that spawned pool
+workers and dask workers import it too) and imports this module, which registers the kind.
 """
 
 from __future__ import annotations
@@ -15,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import NonFiniteError
-from ..scenarios.base import ScenarioResult, register_scenario, save_arrays
-from ..simulation import SimulatorSettings
+from drake_pio.errors import NonFiniteError
+from drake_pio.scenarios.base import ScenarioResult, register_scenario, save_arrays
+from drake_pio.simulation import SimulatorSettings
 
 __all__ = ["ToyLoopConfig", "run_toy_scenario", "toy_claims", "toy_closed_loop"]
 
@@ -61,7 +65,7 @@ def _simulate_toy(pole, disturbance, noise_std, settings, *, log=False):
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
 
-    from ..simulation import add_logger, add_measurement_noise, log_arrays, run_simulation
+    from drake_pio.simulation import add_logger, add_measurement_noise, log_arrays, run_simulation
 
     m, k, c = 1.0, 4.0, 0.4
     K = np.array([[m * pole ** 2 - k, 2.0 * m * pole - c]])   # (s + pole)^2
@@ -97,7 +101,7 @@ def toy_closed_loop(pole: float = 2.0, disturbance: float = 0.0, noise_std: floa
     ``noise_std`` (m, m/s) held for 1 ms and seeded from ``seed``; a step force of
     ``disturbance`` N from t = 1 s. Returns ``{"int_u2", "int_e2", "final_error", "steps"}``.
     """
-    from ..simulation import SimulatorSettings
+    from drake_pio.simulation import SimulatorSettings
 
     settings = SimulatorSettings(duration=float(duration), integrator=integrator, accuracy=1e-6,
                                  max_step=float(max_step), seed=int(seed))
@@ -148,7 +152,7 @@ def toy_claims(result) -> list[dict]:
 @register_scenario("sweep_toy", ToyLoopConfig, claims=toy_claims)
 def run_toy_scenario(config: ToyLoopConfig, out_dir: Path) -> ScenarioResult:
     """Toy closed loop (mass-spring-damper under state feedback) for sweep and reproduce demos."""
-    from ..plotting import new_figure, save_figure
+    from drake_pio.plotting import new_figure, save_figure
 
     x, steps, (t, X) = _simulate_toy(config.pole, config.disturbance, config.noise_std,
                                      config.simulator, log=True)

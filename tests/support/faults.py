@@ -1,6 +1,7 @@
 """Jobs that fail on purpose, each in one of the ways a sweep must survive (tests and demos).
 
-Light on imports (no pydrake), so process-pool tests that rebuild pools stay fast.
+Light on imports (no pydrake), so process-pool tests that rebuild pools stay fast. Test
+support, not part of the shipped package (docs/decisions/reliability.md).
 """
 
 import os
