@@ -6,11 +6,23 @@ actual value (``shared/RELIABILITY.md``).
 
 from __future__ import annotations
 
+import math
 import numbers
 
 import numpy as np
 
 from .errors import DimensionError
+
+#: Largest seed Drake's ``RandomGenerator`` (a 32-bit Mersenne twister) keeps distinct.
+SEED_MAX = 2 ** 32 - 1
+
+
+def _refuse_complex(name: str, value, kind: str) -> None:
+    """Raise ``TypeError`` for a complex array: a float cast would drop the imaginary part."""
+    if np.iscomplexobj(value):
+        raise TypeError(f"{name} must be a real {kind}, got a complex array "
+                        f"(dtype {np.asarray(value).dtype}); casting would drop its imaginary "
+                        f"part — pass .real explicitly if that is meant")
 
 
 def as_matrix(name: str, value, rows: int | None = None, cols: int | None = None,
@@ -18,7 +30,9 @@ def as_matrix(name: str, value, rows: int | None = None, cols: int | None = None
     """Return ``value`` as a finite 2-D float array of the expected shape.
 
     A 1-D input is read as a column when ``cols == 1`` and as a row when ``rows == 1``.
+    A complex array is a ``TypeError`` (never cast to its real part).
     """
+    _refuse_complex(name, value, "matrix")
     try:
         M = np.array(value, dtype=float)
     except (TypeError, ValueError) as e:
@@ -41,7 +55,11 @@ def as_matrix(name: str, value, rows: int | None = None, cols: int | None = None
 
 
 def as_vector(name: str, value, size: int | None = None, *, meaning: str = "") -> np.ndarray:
-    """Return ``value`` as a finite 1-D float array (of ``size`` entries when given)."""
+    """Return ``value`` as a finite 1-D float array (of ``size`` entries when given).
+
+    A complex array is a ``TypeError`` (never cast to its real part).
+    """
+    _refuse_complex(name, value, "vector")
     try:
         v = np.array(value, dtype=float).reshape(-1)
     except (TypeError, ValueError) as e:
@@ -65,12 +83,15 @@ def as_real(name: str, value, *, low: float | None = None, high: float | None = 
             low_open: bool = False, high_open: bool = False) -> float:
     """Return ``value`` as a float in the interval given by ``low``/``high``.
 
-    Raises ``TypeError`` for a non-number (including bool) and ``ValueError`` with the range
-    for NaN, infinity or an out-of-range value.
+    Raises ``TypeError`` for a non-number (including bool and complex) and ``ValueError``
+    with the range for NaN, infinity, an out-of-range value or an int too large for a float.
     """
     if isinstance(value, bool) or not isinstance(value, (numbers.Real, np.floating, np.integer)):
         raise TypeError(f"{name} must be a real number, got {type(value).__name__} {value!r}")
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:
+        x = math.inf if value > 0 else -math.inf
     lo_b = "(" if low_open else "["
     hi_b = ")" if high_open else "]"
     interval = f"{lo_b}{'-inf' if low is None else f'{low:g}'}, {'inf' if high is None else f'{high:g}'}{hi_b}"
@@ -80,8 +101,28 @@ def as_real(name: str, value, *, low: float | None = None, high: float | None = 
     if ok and high is not None:
         ok = x < high if high_open else x <= high
     if not ok:
-        raise ValueError(f"{name} must be in {interval}, got {value!r}")
+        shown = (f"an integer of {len(str(abs(int(value))))} digits" if math.isinf(x)
+                 and isinstance(value, numbers.Integral) else repr(value))
+        raise ValueError(f"{name} must be in {interval}, got {shown}")
     return x
+
+
+def as_seed(name: str, value) -> int:
+    """Return ``value`` as a random seed in ``[0, SEED_MAX]``.
+
+    Drake's ``RandomGenerator`` keeps a seed modulo 2**32, so seeds 0, 2**32 and 2**40 give
+    the same noise; a larger seed is refused rather than silently aliased (hash it to 32
+    bits yourself, e.g. ``seed % 2**32``, if that is what you mean).
+
+    Raises ``TypeError`` for a non-integer (including bool) and ``ValueError`` outside the range.
+    """
+    if isinstance(value, bool) or not isinstance(value, (numbers.Integral, np.integer)):
+        raise TypeError(f"{name} must be a non-negative integer, got {type(value).__name__} {value!r}")
+    if not 0 <= int(value) <= SEED_MAX:
+        raise ValueError(f"{name} must be a non-negative integer below 2**32 (Drake's "
+                         f"RandomGenerator keeps 32 bits: a larger seed repeats the noise of "
+                         f"seed mod 2**32), got {int(value)}")
+    return int(value)
 
 
 def symmetric(name: str, M: np.ndarray, *, psd: bool = False, pd: bool = False) -> np.ndarray:

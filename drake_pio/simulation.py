@@ -16,7 +16,7 @@ from pydrake.systems.analysis import (ApplySimulatorConfig, GetIntegrationScheme
 from pydrake.systems.framework import EventStatus
 from pydrake.systems.primitives import Adder, Gain, LogVectorOutput, RandomSource
 
-from ._validation import as_real, as_vector
+from ._validation import as_real, as_seed, as_vector
 from .errors import NonFiniteError
 
 
@@ -61,8 +61,7 @@ class SimulatorSettings:
         if self.integrator not in schemes:
             raise ValueError(f"simulator.integrator must be one of {sorted(schemes)}, "
                              f"got {self.integrator!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
-            raise ValueError(f"simulator.seed must be a non-negative integer, got {self.seed!r}")
+        as_seed("simulator.seed", self.seed)
         return self
 
 

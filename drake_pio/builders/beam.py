@@ -49,6 +49,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 
 from .._validation import as_real, as_vector
+from ..design.riccati import Q_MAX, Q_MIN
 from ..signals import add_sine, add_sum
 from ..simulation import SimulatorSettings, add_logger, add_measurement_noise
 from ..systems.beam import (BeamParameters, ContactParameters, ElasticBeam, beam_model)
@@ -138,6 +139,8 @@ class BeamComparisonConfig:
         as_real("log_period", self.log_period, low=0.0, low_open=True)
         as_vector("noise_gains", self.noise_gains, len(self.outputs),
                   meaning="one C_h entry per measurement")
+        for i, q in enumerate(self.q_values):
+            as_real(f"q_values[{i}]", q, low=Q_MIN, high=Q_MAX)
         if not self.q_values and not self.api:
             raise ValueError("BeamComparisonConfig: no observers (q_values and api are both empty)")
         labels = [a.label for a in self.api]

@@ -8,7 +8,10 @@ dataclass, including ``kind`` (the registered name)::
     q: 1.0e6
 
 It is read with :func:`pydrake.common.yaml.yaml_load_typed`, which rejects unknown keys;
-errors are re-raised naming the file.
+errors are re-raised naming the file. The loaded config is then checked by
+:func:`validate_config` — its own ``validate()`` and the spine's cross-field rules — so a
+bad value is refused at load time naming the file and the field, before any work
+(docs/decisions/reliability.md).
 """
 
 from __future__ import annotations
@@ -25,6 +28,8 @@ from typing import Callable
 
 import numpy as np
 from pydrake.common.yaml import yaml_load, yaml_load_typed
+
+from .._validation import as_real
 
 
 @dataclass
@@ -180,7 +185,40 @@ def load_scenario(path):
         config = yaml_load_typed(schema=registry[kind].config_type, filename=str(path))
     except (RuntimeError, ValueError, TypeError) as e:
         raise ValueError(f"scenario file {path}: {e}") from e
+    validate_config(config, f"scenario file {path}")
     return kind, config
+
+
+def validate_config(config, where: str):
+    """Check a loaded scenario config; return it, or raise naming ``where`` (the file) and the field.
+
+    Runs the config's own ``validate()`` when it has one, then the spine's cross-field rule:
+    a config with a ``settle_time`` (s, metrics are taken after it) and a ``simulator``
+    needs ``0 <= settle_time < simulator.duration`` (a shorter run has no samples to
+    measure).
+
+    Raises
+    ------
+    ValueError, TypeError
+        The message starts with ``where``.
+    """
+    try:
+        if callable(getattr(config, "validate", None)):
+            config.validate()
+        settle = getattr(config, "settle_time", None)
+        simulator = getattr(config, "simulator", None)
+        if settle is not None and simulator is not None:
+            settle = as_real("settle_time", settle, low=0.0)
+            duration = as_real("simulator.duration", simulator.duration, low=0.0, low_open=True)
+            if settle >= duration:
+                raise ValueError(f"settle_time ({settle:g} s) must be shorter than "
+                                 f"simulator.duration ({duration:g} s): the metrics are taken "
+                                 f"after settle_time")
+    except TypeError as e:
+        raise TypeError(f"{where}: {e}") from e
+    except ValueError as e:
+        raise ValueError(f"{where}: {e}") from e
+    return config
 
 
 def run_scenario(path, out_dir, *, configure: Callable | None = None) -> ScenarioResult:
@@ -192,7 +230,7 @@ def run_scenario(path, out_dir, *, configure: Callable | None = None) -> Scenari
     path = resolve_scenario_path(path)
     kind, config = load_scenario(path)
     if configure is not None:
-        config = configure(config)
+        config = validate_config(configure(config), f"scenario file {path} (as configured)")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     result = _REGISTRY[kind].run(config, out)
