@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import subprocess
@@ -15,11 +16,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drake_pio.sweep import (CaseTimeout, ResultsFileWarning, SerialExecutor, load_results,
-                             local_process_pool,
-                             run_case, sweep, validate_cases)
-import faults
+import faults      # tests/support, on the path by conftest.py
 import toy
+from drake_pio.sweep import (CaseTimeout, ResultsFileWarning, SerialExecutor, SweepError,
+                             load_results, local_process_pool, run_case, sweep, validate_cases)
 from drake_pio.sweep.scenario import (apply_overrides, load_sweep_config, parse_axis,
                                       scenario_cases)
 
@@ -400,3 +400,233 @@ def test_repository_sweep_files_load():
         cfg, scenario = load_sweep_config(f)
         assert scenario.is_file(), f"{f.name}: scenario {cfg.scenario} exists"
         scenario_cases(scenario, [parse_axis(a) for a in cfg.axes], "/tmp/unused")
+
+
+# ---- faults that kill the driver, each in a subprocess ----------------------------------
+
+_SERIAL_SEGFAULT = textwrap.dedent("""
+    import sys
+    from drake_pio.sweep import sweep
+    from faults import faulty
+    cases = [{"id": f"c{i}", "value": i, "mode": "segfault" if i == 3 else "ok"} for i in range(8)]
+    sweep(faulty, cases, results=sys.argv[1], progress=False)
+""")
+
+
+def test_serial_sweep_with_a_segfaulting_case_completes_within_three_invocations(tmp_path):
+    path = tmp_path / "r.jsonl"
+    codes = []
+    for _ in range(3):
+        proc = subprocess.run([sys.executable, "-c", _SERIAL_SEGFAULT, str(path)], env=_child_env(),
+                              capture_output=True, text=True, timeout=120)
+        codes.append(proc.returncode)
+        if proc.returncode == 0:
+            break
+    assert codes[:2] == [-signal.SIGSEGV, -signal.SIGSEGV], codes
+    records = load_results(path)
+    assert sorted(records) == [f"c{i}" for i in range(8)], "every case has a record"
+    assert {cid for cid, r in records.items() if r["status"] == "ok"} == \
+        {f"c{i}" for i in range(8)} - {"c3"}
+    assert records["c3"]["error_type"] == "ProcessDied"
+    assert "died each of the 2 time(s) it ran case 'c3' in-process" in records["c3"]["error"]
+    assert codes == [-signal.SIGSEGV, -signal.SIGSEGV, 0], "the third invocation finishes"
+
+
+def test_keyboard_interrupt_is_not_counted_as_a_crash(tmp_path, monkeypatch):
+    path = tmp_path / "r.jsonl"
+    calls = {"n": 0}
+
+    def interrupting_submit(self, fn, *args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        return real_submit(self, fn, *args, **kwargs)
+
+    real_submit = SerialExecutor.submit
+    monkeypatch.setattr(SerialExecutor, "submit", interrupting_submit)
+    cases = [{"id": i, "value": i} for i in range(3)]
+    with pytest.raises(KeyboardInterrupt):
+        sweep(faults.faulty, cases, results=path, progress=False)
+    monkeypatch.setattr(SerialExecutor, "submit", real_submit)
+    res = sweep(faults.faulty, cases, results=path, progress=False, max_worker_deaths=1)
+    assert res.values == {"0": 0, "1": 1, "2": 2}, "the interrupted case ran again, not failed"
+
+
+_POOL_DRIVER = textwrap.dedent("""
+    import sys
+    from drake_pio.sweep import local_process_pool, sweep
+    from faults import sleeps
+    cases = [{"id": f"c{i}", "seconds": 0.5, "value": i} for i in range(40)]
+    with local_process_pool(2) as pool:
+        sweep(sleeps, cases, executor=pool, results=sys.argv[1], progress=False)
+""")
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
+def test_driver_killed_with_kill_9_leaves_no_process_behind(tmp_path):
+    path = tmp_path / "r.jsonl"
+    proc = subprocess.Popen([sys.executable, "-c", _POOL_DRIVER, str(path)], env=_child_env())
+    try:
+        deadline = time.time() + 90
+        while time.time() < deadline and not (path.exists() and len(_records_on_disk(path)) >= 2):
+            time.sleep(0.05)
+        children = _children(proc.pid)
+        assert len(children) >= 2, f"the pool's workers (and resource tracker): {children}"
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+    done_at_kill = len(_records_on_disk(path))
+    deadline = time.time() + 15
+    while time.time() < deadline and any(_alive(p) for p in children):
+        time.sleep(0.1)
+    left = [p for p in children if _alive(p)]
+    for p in left:
+        os.kill(p, signal.SIGKILL)
+    assert not left, f"processes left behind by the killed driver: {left}"
+    assert len(_records_on_disk(path)) <= done_at_kill + 2, "no orphan went on with the queue"
+
+
+# ---- resume: NaN parameters, strict JSON, corrupt lines, a second sweep ------------------
+
+def _strict_json(line: str):
+    def refuse(token):
+        raise ValueError(f"not strict JSON: {token}")
+    return json.loads(line, parse_constant=refuse)
+
+
+def test_nan_parameter_sweep_resumes_and_file_is_strict_json(tmp_path):
+    path = tmp_path / "r.jsonl"
+    cases = [{"id": "nan", "value": 1, "weights": [float("nan"), float("-inf"), 1.0]},
+             {"id": "inf", "mode": "nan", "value": 2}, {"id": "ok", "value": 3}]
+    first = sweep(_with_weights, cases, results=path, progress=False)
+    again = sweep(_with_weights, cases, results=path, progress=False)
+    assert again.resumed == 3 and [r["finished"] for r in again.records] == \
+        [r["finished"] for r in first.records], "nothing ran again"
+    lines = path.read_text().splitlines()
+    assert all(_strict_json(line) for line in lines), "no NaN/Infinity tokens"
+    rec = load_results(path)["nan"]
+    assert math.isnan(rec["params"]["weights"][0]) and rec["params"]["weights"][1] == -math.inf
+    bad = load_results(path)["inf"]
+    assert bad["error_type"] == "NonFiniteError" and math.isnan(bad["value"]["bad"][1])
+
+
+def _with_weights(weights=None, **params):
+    return faults.faulty(**params)
+
+
+def test_non_utf8_line_is_skipped_with_a_warning(tmp_path):
+    path = tmp_path / "r.jsonl"
+    cases = [{"id": i, "value": i} for i in range(4)]
+    sweep(faults.faulty, cases[:2], results=path, progress=False)
+    with open(path, "ab") as f:
+        f.write(b"\xff\xfe\xfa garbage\n")
+    with pytest.warns(ResultsFileWarning, match=r"line \d+: not UTF-8"):
+        res = sweep(faults.faulty, cases, results=path, progress=False)
+    assert res.resumed == 2 and res.values == {"0": 0, "1": 1, "2": 2, "3": 3}
+
+
+def test_results_file_in_use_by_another_sweep_is_refused(tmp_path):
+    import fcntl
+
+    path = tmp_path / "r.jsonl"
+    with open(path, "a") as other:
+        fcntl.flock(other.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(SweepError, match=r"is in use by another sweep"):
+            sweep(faults.faulty, [{"id": 0}], results=path, progress=False)
+    assert sweep(faults.faulty, [{"id": 0}], results=path, progress=False).values == {"0": 0}
+
+
+# ---- every BaseException but KeyboardInterrupt is a case failure --------------------------
+
+@pytest.mark.parametrize("mode, error_type", [("base_exception", "CustomBaseException"),
+                                              ("generator_exit", "GeneratorExit")])
+def test_base_exceptions_are_recorded_serial_and_pool(tmp_path, mode, error_type):
+    cases = [{"id": "bad", "mode": mode}, {"id": "after", "value": 7}]
+    serial = sweep(faults.faulty, cases, progress=False)
+    with local_process_pool(1) as pool:
+        pooled = sweep(faults.faulty, cases, executor=pool, progress=False)
+    for res in (serial, pooled):
+        assert res["bad"]["status"] == "failed" and res["bad"]["error_type"] == error_type
+        assert res["after"]["value"] == 7, "the sweep went on"
+
+
+# ---- time limits on every executor ------------------------------------------------------
+
+def test_time_limit_stops_a_busy_loop_off_the_main_thread():
+    import threading
+
+    out = {}
+    thread = threading.Thread(target=lambda: out.update(
+        rec=run_case(faults.busy_loop, "spin", {"seconds": 60.0}, wall_clock_limit=0.3)))
+    start = time.perf_counter()
+    thread.start()
+    thread.join(timeout=30)
+    assert not thread.is_alive() and time.perf_counter() - start < 10
+    assert out["rec"]["error_type"] == "CaseTimeout"
+
+
+def test_hard_backstop_ends_a_pool_worker_that_ignores_the_alarm(tmp_path):
+    cases = [{"id": "stuck", "seconds": 600.0}]
+    start = time.perf_counter()
+    with local_process_pool(1) as pool:
+        res = sweep(faults.ignores_alarm, cases, executor=pool, progress=False,
+                    wall_clock_limit=0.2)
+    elapsed = time.perf_counter() - start
+    rec = res["stuck"]
+    assert rec["error_type"] == "BrokenProcessPool"
+    assert "ran 5 s past its wall-clock limit of 0.2 s and its worker was ended" in rec["error"]
+    # three runs of limit + grace (5.2 s), one in the first batch and two alone
+    assert elapsed < 60, elapsed
+
+
+def test_dask_busy_loop_does_not_hang(tmp_path):
+    pytest.importorskip("distributed")
+    from drake_pio.sweep import dask_executor
+
+    ex = dask_executor(local_workers=1)
+    try:
+        start = time.perf_counter()
+        res = sweep(faults.busy_loop, [{"id": "spin", "seconds": 600.0}], executor=ex,
+                    progress=False, wall_clock_limit=0.5)
+        assert time.perf_counter() - start < 30
+    finally:
+        ex.shutdown()
+    assert res["spin"]["error_type"] == "CaseTimeout", res["spin"]["error"]
+
+
+# ---- bounded axes -------------------------------------------------------------------------
+
+@pytest.mark.parametrize("spec", ["pole=lin:1:2:1000000000", "pole=log:1:2:1000000000",
+                                  "simulator.seed=range:0:300000000"])
+def test_huge_axis_refused_before_allocating(spec):
+    start = time.perf_counter()
+    with pytest.raises(ValueError, match=r"more than the 100000 an axis may hold"):
+        parse_axis(spec)
+    assert time.perf_counter() - start < 1.0
+
+
+def test_too_many_cases_refused(tmp_path):
+    scenario = _toy_yaml(tmp_path / "diagrams")
+    axes = [parse_axis("pole=lin:1:2:1000"), parse_axis("simulator.seed=range:0:1000")]
+    with pytest.raises(ValueError, match=r"make 1000000 cases, more than the 100000"):
+        scenario_cases(scenario, axes, tmp_path / "out")

@@ -99,9 +99,10 @@ def parse_axis(spec: str) -> tuple[str, list]:
                 if len(parts) not in (2, 3):
                     raise ValueError
                 values_range = range(*(int(p) for p in parts))
-            if len(parts) != 3:
+            elif len(parts) != 3:
                 raise ValueError
-            start, stop, n = float(parts[0]), float(parts[1]), int(parts[2])
+            else:
+                start, stop, n = float(parts[0]), float(parts[1]), int(parts[2])
         except ValueError:
             form = "range:START:STOP[:STEP]" if head == "range" else f"{head}:START:STOP:N"
             raise ValueError(f"axis {spec!r}: expected {form}") from None

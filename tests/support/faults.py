@@ -5,11 +5,16 @@ support, not part of the shipped package (docs/decisions/reliability.md).
 """
 
 import os
+import signal
 import time
 from pathlib import Path
 
-__all__ = ["always_fails", "calls_system_exit", "exits_worker", "exits_worker_once", "faulty",
-           "returns_nan", "sleeps"]
+__all__ = ["CustomBaseException", "always_fails", "busy_loop", "calls_system_exit", "exits_worker",
+           "exits_worker_once", "faulty", "ignores_alarm", "returns_nan", "segfaults", "sleeps"]
+
+
+class CustomBaseException(BaseException):
+    """A job's own ``BaseException`` subclass (not an ``Exception``)."""
 
 
 def always_fails(message: str = "this case fails on purpose") -> None:
@@ -51,12 +56,38 @@ def exits_worker_once(marker: str, value: int = 0) -> int:
     return value
 
 
+def segfaults() -> None:
+    """Kill this process with SIGSEGV, as a crash in C++ (Drake's integrators on NaN) does."""
+    os.kill(os.getpid(), signal.SIGSEGV)
+    time.sleep(10)
+
+
+def busy_loop(seconds: float = 1e9) -> int:
+    """Spin in Python (no sleep, no I/O) for ``seconds``."""
+    end = time.perf_counter() + seconds
+    n = 0
+    while time.perf_counter() < end:
+        n += 1
+    return n
+
+
+def ignores_alarm(seconds: float = 1e9) -> None:
+    """Ignore ``SIGALRM`` and wait: stands in for C++ code that never returns to Python
+    (``AdvanceTo(t, interruptible=False)``), which no Python-level interrupt reaches."""
+    signal.signal(signal.SIGALRM, signal.SIG_IGN)
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        time.sleep(0.05)
+
+
 def faulty(mode: str = "ok", value: int = 0, marker: str = "", seconds: float = 0.0):
     """One job for mixed sweeps: ``mode`` picks the behaviour of this case.
 
     ``"ok"`` returns ``value`` (after ``seconds``), ``"raise"`` raises ``ValueError``,
     ``"system_exit"`` raises ``SystemExit``, ``"nan"`` returns a NaN, ``"os_exit"`` kills
-    the worker, ``"os_exit_once"`` kills it only the first time (``marker`` file).
+    the worker, ``"os_exit_once"`` kills it only the first time (``marker`` file),
+    ``"segfault"`` kills it with SIGSEGV, ``"base_exception"`` raises
+    :class:`CustomBaseException`, ``"generator_exit"`` raises ``GeneratorExit``.
     """
     if seconds:
         time.sleep(seconds)
@@ -72,4 +103,10 @@ def faulty(mode: str = "ok", value: int = 0, marker: str = "", seconds: float = 
         exits_worker()
     if mode == "os_exit_once":
         return exits_worker_once(marker, value)
+    if mode == "segfault":
+        segfaults()
+    if mode == "base_exception":
+        raise CustomBaseException(f"case with value {value} raises a BaseException")
+    if mode == "generator_exit":
+        raise GeneratorExit(f"case with value {value} raises GeneratorExit")
     raise ValueError(f"faulty: unknown mode {mode!r}")
