@@ -135,7 +135,9 @@ def run_from_args(args: argparse.Namespace) -> int:
         axes = [parse_axis(a) for a in axes_specs]
         cases = scenario_cases(scenario, axes, out)
     except (ValueError, TypeError, FileNotFoundError) as e:
-        print(f"drake-pio sweep: {e}", file=sys.stderr)
+        from ..cli import error_line
+
+        print(f"drake-pio sweep: error: {error_line(e)}", file=sys.stderr)
         return 2
 
     executor = make_executor(workers=workers, scheduler=scheduler, local_dask=local_dask)

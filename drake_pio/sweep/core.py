@@ -249,6 +249,8 @@ class _Alarm:
         self.signal_armed = limit is not None and on_main and hasattr(signal, "setitimer")
         self.hard = hard and limit is not None
         self._previous = None
+        self._outer_timer = (0.0, 0.0)      # a caller's own ITIMER_REAL, restored on exit
+        self._entered = 0.0
         self._lock = threading.Lock()
         self._running = False
         self._fired = False
@@ -261,10 +263,18 @@ class _Alarm:
         raise CaseTimeout(self.message())
 
     def _interrupt_thread(self, thread_id: int) -> None:
+        message = self.message()
+
+        class _CaseTimeout(CaseTimeout):
+            # raised by class (PyThreadState_SetAsyncExc), so the message is the default
+            def __init__(self, *args):
+                super().__init__(*(args or (message,)))
+
+        _CaseTimeout.__name__ = _CaseTimeout.__qualname__ = CaseTimeout.__name__
         with self._lock:
             if self._running:
                 self._fired = True
-                _set_async_exc(thread_id, CaseTimeout)
+                _set_async_exc(thread_id, _CaseTimeout)
 
     def _kill_process(self) -> None:
         with self._lock:
@@ -279,7 +289,8 @@ class _Alarm:
         self._running = True
         if self.signal_armed:
             self._previous = signal.signal(signal.SIGALRM, self._fire)
-            signal.setitimer(signal.ITIMER_REAL, self.limit)
+            self._entered = time.monotonic()
+            self._outer_timer = signal.setitimer(signal.ITIMER_REAL, self.limit)
         elif self.limit is not None:
             self._timers.append(threading.Timer(self.limit, self._interrupt_thread,
                                                 args=(threading.get_ident(),)))
@@ -301,6 +312,10 @@ class _Alarm:
         if self.signal_armed:
             signal.setitimer(signal.ITIMER_REAL, 0.0)
             signal.signal(signal.SIGALRM, self._previous)
+            delay, interval = self._outer_timer
+            if delay > 0:        # the caller's alarm goes on (due now if it fell due meanwhile)
+                left = delay - (time.monotonic() - self._entered)
+                signal.setitimer(signal.ITIMER_REAL, max(left, 1e-6), interval)
         return False
 
 

@@ -284,10 +284,11 @@ def scenario_case(scenario: str, overrides: dict, out_dir: str, modules: list | 
 def scenario_cases(scenario, axes: list[tuple[str, list]], out_dir) -> list[dict]:
     """Every combination of ``axes`` values as a sweep case of :func:`scenario_case`.
 
-    The scenario is loaded and each override applied here first, so a wrong field name or
-    type fails before anything is submitted.
+    The scenario is loaded and each override applied and validated here first
+    (:func:`~drake_pio.scenarios.base.validate_config`), so a wrong field name, type or value
+    fails before anything is submitted.
     """
-    from ..scenarios.base import load_scenario, resolve_scenario_path
+    from ..scenarios.base import load_scenario, resolve_scenario_path, validate_config
 
     path = resolve_scenario_path(scenario).resolve()
     kind, config = load_scenario(path)
@@ -304,8 +305,8 @@ def scenario_cases(scenario, axes: list[tuple[str, list]], out_dir) -> list[dict
     cases = []
     for combo in itertools.product(*(values for _, values in axes)) if axes else [()]:
         overrides = dict(zip(names, combo))
-        apply_overrides(config, overrides)
         cid = ",".join(f"{n}={_format_value(v)}" for n, v in overrides.items()) or path.stem
+        validate_config(apply_overrides(config, overrides), f"scenario file {path}, case {cid}")
         cases.append({"id": cid, "scenario": str(path), "overrides": overrides,
                       "out_dir": str(out / "cases" / case_folder(cid)), **extra})
     return cases
