@@ -1,6 +1,6 @@
 """One sweep, three engines: serial, 2 local processes, a 2-worker dask LocalCluster on 127.0.0.1.
 
-The sweep is the toy Drake closed loop of :mod:`drake_pio.sweep.toy` (a Python LeafSystem
+The sweep is the toy Drake closed loop of ``tests/support/toy.py`` (a Python LeafSystem
 mass-spring-damper under state feedback, seeded measurement noise) over 20 pole locations
 × 2 disturbance cases, the criterion ``P_K = [∫u², ∫e²]`` recorded per case. The script
 checks that the three engines give identical numbers and prints wall times and speed-ups;
@@ -9,6 +9,9 @@ finished cases, and that a dask worker killed mid-sweep does not lose the sweep.
 
     PYTHONPATH=. python examples/sweep_demo.py --out out/sweep_demo            # all three
     PYTHONPATH=. python examples/sweep_demo.py --engines serial process --kill
+
+The toy loop is test support, not part of the shipped package: this script puts
+``tests/support`` on its own path and on the ``PYTHONPATH`` its workers inherit.
 """
 
 from __future__ import annotations
@@ -26,7 +29,12 @@ from pathlib import Path
 import numpy as np
 
 from drake_pio.sweep import dask_executor, load_results, local_process_pool, sweep
-from drake_pio.sweep.toy import toy_closed_loop
+
+SUPPORT = str(Path(__file__).resolve().parents[1] / "tests" / "support")
+sys.path.insert(0, SUPPORT)
+os.environ["PYTHONPATH"] = os.pathsep.join(
+    [SUPPORT] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])
+from toy import toy_closed_loop  # noqa: E402 - after the path is set
 
 
 def make_cases(duration: float, n_poles: int = 20) -> list[dict]:
@@ -83,7 +91,7 @@ def run_engine(engine: str, cases: list[dict], out: Path, workers: int = 2):
 _KILLED = """
 import sys
 from drake_pio.sweep import local_process_pool, sweep
-from drake_pio.sweep.toy import toy_closed_loop
+from toy import toy_closed_loop
 sys.path.insert(0, {examples!r})
 from sweep_demo import make_cases
 with local_process_pool(2) as pool:
@@ -98,7 +106,8 @@ def kill_and_resume(out: Path, duration: float) -> None:
     cases = make_cases(duration)
     code = _KILLED.format(examples=str(Path(__file__).parent), duration=duration)
     proc = subprocess.Popen([sys.executable, "-c", code, str(path)],
-                            env=dict(os.environ, PYTHONPATH=os.getcwd()), start_new_session=True)
+                            env=dict(os.environ, PYTHONPATH=os.pathsep.join([os.getcwd(), SUPPORT])),
+                            start_new_session=True)
     while not path.exists() or len(path.read_text().splitlines()) < len(cases) // 2:
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)       # the driver and its pool, mid-sweep

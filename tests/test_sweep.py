@@ -630,3 +630,22 @@ def test_too_many_cases_refused(tmp_path):
     axes = [parse_axis("pole=lin:1:2:1000"), parse_axis("simulator.seed=range:0:1000")]
     with pytest.raises(ValueError, match=r"make 1000000 cases, more than the 100000"):
         scenario_cases(scenario, axes, tmp_path / "out")
+
+
+def test_scenario_sweep_of_a_kind_registered_outside_the_library_on_a_process_pool(tmp_path):
+    from drake_pio.sweep.scenario import scenario_case
+
+    scenario = _toy_yaml(tmp_path / "diagrams")
+    cases = scenario_cases(scenario, [parse_axis("pole=2,3")], tmp_path / "out")
+    assert [c["modules"] for c in cases] == [["toy"], ["toy"]], "the case names its kind's module"
+    with local_process_pool(2) as pool:     # fresh workers: only the case makes them import toy
+        res = sweep(scenario_case, cases, executor=pool, progress=False)
+    assert not res.failed, [r["error"] for r in res.failed]
+    assert {r["value"]["kind"] for r in res.records} == {"sweep_toy"}
+    params = {k: v for k, v in cases[0].items() if k != "id"}
+    rec = run_case(scenario_case, "bad", dict(params, modules=["no_such_module_xyz"]))
+    assert rec["error_type"] == "ImportError"
+    assert "registered by module 'no_such_module_xyz', which this worker cannot import" in rec["error"]
+    library = scenario_cases(REPO / "diagrams" / "demo_pi_observer.yaml",
+                             [parse_axis("q=1e6")], tmp_path / "out2")
+    assert "modules" not in library[0], "library kinds: the case parameters are as before"
