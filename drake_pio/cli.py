@@ -11,8 +11,10 @@
 A failure ends with one line on stderr, ``drake-pio COMMAND: error: Type: message``, and exit
 status 2 for bad input (a wrong file, field, value or argument; a missing optional
 dependency; an output folder that cannot be written) or 1 for a run that failed (a time
-limit, a non-finite signal, a design that did not verify); 130 after Ctrl-C. ``--debug``
-(before or after the command) shows the traceback instead (docs/decisions/reliability.md).
+limit, a non-finite signal, a design that did not verify); 130 after Ctrl-C and 143 after
+SIGTERM, which stops a run as Ctrl-C does (a sweep shuts its workers down and marks the
+running case interrupted, not crashed). ``--debug`` (before or after the command) shows
+the traceback instead (docs/decisions/reliability.md).
 """
 
 from __future__ import annotations
@@ -20,7 +22,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -154,17 +158,28 @@ def error_line(error: BaseException) -> str:
     return f"{type(error).__name__}: {text}"
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised as an interrupt so that a run stops as after Ctrl-C."""
+
+
+def _raise_terminated(signum, frame):
+    raise _Terminated(f"signal {signal.Signals(signum).name}")
+
+
 def main(argv=None) -> int:
     os.environ.setdefault("MPLBACKEND", "Agg")
     args = build_parser().parse_args(argv)
     debug = getattr(args, "debug", False)
+    on_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if on_main else None
     try:
         return int(args.func(args) or 0)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
         if debug:
             raise
-        print(f"drake-pio {args.command}: interrupted", file=sys.stderr)
-        return 130
+        how = " (SIGTERM)" if isinstance(e, _Terminated) else ""
+        print(f"drake-pio {args.command}: interrupted{how}", file=sys.stderr)
+        return 128 + signal.SIGTERM if isinstance(e, _Terminated) else 130
     except SystemExit as e:
         # Drake's DRAKE_DEMAND failures arrive as SystemExit with a message.
         if debug or not isinstance(e.code, str):
@@ -177,6 +192,9 @@ def main(argv=None) -> int:
             raise
         print(f"drake-pio {args.command}: error: {error_line(e)}", file=sys.stderr)
         return exit_status(e)
+    finally:
+        if on_main:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -649,3 +649,23 @@ def test_scenario_sweep_of_a_kind_registered_outside_the_library_on_a_process_po
     library = scenario_cases(REPO / "diagrams" / "demo_pi_observer.yaml",
                              [parse_axis("q=1e6")], tmp_path / "out2")
     assert "modules" not in library[0], "library kinds: the case parameters are as before"
+
+
+def test_sigterm_stops_a_cli_sweep_like_ctrl_c(tmp_path):
+    scenario = tmp_path / "demo.yaml"
+    scenario.write_text("kind: pi_observer_demo\nsimulator: {duration: 30.0}\n")
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "drake_pio.cli", "sweep", str(scenario),
+                             "--axis", "q=1e6,1e7", "--workers", "1", "--no-progress",
+                             "--out", str(out)], env=_child_env(), stderr=subprocess.PIPE, text=True)
+    path = out / "results.jsonl"
+    deadline = time.time() + 120
+    while time.time() < deadline and not (path.exists() and "started" in path.read_text()):
+        time.sleep(0.05)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert err.strip().splitlines() == ["drake-pio sweep: interrupted (SIGTERM)"], err
+    markers = [json.loads(x)["status"] for x in path.read_text().splitlines()]
+    assert markers[-2:] == ["started", "interrupted"], "not counted as a crash of the case"

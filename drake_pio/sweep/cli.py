@@ -135,6 +135,8 @@ def run_from_args(args: argparse.Namespace) -> int:
         axes = [parse_axis(a) for a in axes_specs]
         cases = scenario_cases(scenario, axes, out)
     except (ValueError, TypeError, FileNotFoundError) as e:
+        if getattr(args, "debug", False):
+            raise
         from ..cli import error_line
 
         print(f"drake-pio sweep: error: {error_line(e)}", file=sys.stderr)
