@@ -1,7 +1,7 @@
 """Input checks shared by every layer: one place, so every message reads the same.
 
 All helpers raise before any work is done and name the object, the expected and the
-actual value (``shared/RELIABILITY.md``).
+actual value (docs/decisions/reliability.md, "Validation where users write").
 """
 
 from __future__ import annotations

@@ -29,7 +29,7 @@ __all__ = ["CaseTimeout", "DaskExecutor", "ResultsFileWarning", "SerialExecutor"
 
 
 class _CallableModule(_types.ModuleType):
-    """``drake_pio.sweep(job, cases, ...)`` (the name issue 6 and SPEC §5 use) calls :func:`sweep`,
+    """``drake_pio.sweep(job, cases, ...)`` (the documented entry point) calls :func:`sweep`,
     whichever way the package was imported (``import drake_pio.sweep`` binds the module)."""
 
     def __call__(self, *args, **kwargs):

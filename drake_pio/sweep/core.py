@@ -1,6 +1,6 @@
 """The sweep driver: plain-data cases, a guarded job per case, results that survive anything.
 
-The contract (``shared/RELIABILITY.md``, "Scale: sweeps"):
+The contract (docs/decisions/reliability.md records the decisions behind it):
 
 - **Cases are plain data.** A case is a mapping with a unique ``id`` (str or int) and
   parameters made of ``str``, ``int``, ``float``, ``bool``, ``None``, lists/tuples and
