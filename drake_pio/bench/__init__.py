@@ -36,6 +36,7 @@ ROWS: list[tuple[str, str]] = [
     ("sweep", "drake_pio.bench.sweep:bench_rows"),
     ("cli run", "drake_pio.bench.beam:default_run_rows"),
     ("own plant", "drake_pio.bench.own_plant:bench_rows"),
+    ("reliability", "drake_pio.bench.reliability:bench_rows"),
 ]
 
 

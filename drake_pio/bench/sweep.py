@@ -15,23 +15,27 @@ from pathlib import Path
 from . import Target
 
 
+def _echo(value: int = 0) -> int:
+    """The job that does nothing (returns its parameter): the sweep's own cost is all there is."""
+    return value
+
+
 def bench_rows(quick: bool = False) -> list[dict]:
     from ..sweep.core import sweep
-    from ..sweep.faults import faulty
 
     n = 100 if quick else 300
 
     cases = [{"id": i, "value": i} for i in range(n)]
     start = time.perf_counter()
     for c in cases:
-        faulty(value=c["value"])
+        _echo(value=c["value"])
     direct = (time.perf_counter() - start) / n
     start = time.perf_counter()
-    sweep(faulty, cases, progress=False)
+    sweep(_echo, cases, progress=False)
     guarded = (time.perf_counter() - start) / n
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        sweep(faulty, cases, progress=False, results=Path(tmp) / "r.jsonl")
+        sweep(_echo, cases, progress=False, results=Path(tmp) / "r.jsonl")
         with_file = (time.perf_counter() - start) / n
     us = 1e6
     return [
