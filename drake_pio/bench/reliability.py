@@ -130,8 +130,8 @@ def crash_isolation_rows(n: int = 300, n_fresh: int = 10, repeats: int = 3) -> l
 
 
 def bench_rows(quick: bool = False) -> list[dict]:
-    """The rows of this module (``quick``: chains of 20 and 50 states, fewer cases)."""
-    sizes = (20, 50) if quick else (50, 100, 200)
+    """The rows of this module (``quick``: a chain of 20 states, fewer cases)."""
+    sizes = (20,) if quick else (50, 100, 200)
     return large_design_rows(sizes) + crash_isolation_rows(100 if quick else 300,
                                                            4 if quick else 10,
                                                            1 if quick else 3)
