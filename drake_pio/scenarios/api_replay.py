@@ -1,0 +1,214 @@
+r"""Replay studies of Advanced PI-Observer criteria on logged plant signals (thesis §2.4–2.5).
+
+A plant diagram is simulated once without noise (its trajectory does not depend on the open-loop
+observers); its sampled known input ``u(k)``, clean output ``C x(t_k)`` and true disturbance
+``d(t_k)`` are stored with the observers' design model in one ``.npz`` file
+(:func:`save_signals`).  A replay then adds a seeded noise draw ``C_h h(k)``
+(``numpy.random.default_rng(seed)``, Gaussian, one value per sample, as (2.44)) and runs in numpy,
+**on the same noisy samples**, every estimator of the comparison:
+
+* a fixed-q ZOH PI-Observer (4.10) at every q of a half-decade grid (the fair baseline: the
+  best fixed q of the whole useful range, not of three values);
+* the predicted-MSE criterion (:mod:`drake_pio.design.predicted_mse`) on a free-running bank;
+* the thesis's API (cost (2.41), Fig. 2.3, re-seeded triple) through the library's own
+  per-sample arithmetic :class:`~drake_pio.design.api.DiscreteAPIBank`, at each ``μ`` given.
+
+The replay reproduces the Drake diagram's discrete PI-Observer to round-off (the estimate at
+``t_k`` is ``ẑ(k)``, which uses ``y`` up to ``y(k−1)``; checked in ``tests/test_predicted_mse.py``).
+Every adaptive estimator outputs at ``t_{k+1}`` a prediction that uses ``y`` up to ``y(k)``,
+the information pattern of the fixed-q observers it is compared with.
+
+Metrics (``d`` in the observer's units; "event" = samples where the true ``d ≠ 0``: the
+beam's contacts, the second plant's bursts): ``rel_event`` = RMS of ``d̂ − d`` during events
+over the RMS of ``d`` there (``d̂ ≡ 0`` scores 1), ``event_rms``, ``quiet_rms`` = RMS of ``d̂``
+between events, and for adaptive estimators the mean ``log10 q`` during and between events.
+Decisions: ``docs/decisions/predicted_mse.md``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..design import ObserverGainGrid, extended_model, discretize_observer
+from ..design.predicted_mse import PredictedMSECriterion, predicted_mse_design, replay_bank
+from .base import rms
+
+__all__ = ["save_signals", "load_signals", "ReplayBank", "event_metrics", "replay_case",
+           "half_decade_grid"]
+
+
+def half_decade_grid(log10_min: float, log10_max: float) -> list[float]:
+    """q = 10^log10_min, 10^(log10_min + 0.5), … 10^log10_max."""
+    n = int(round(2 * (log10_max - log10_min))) + 1
+    return [float(10 ** e) for e in np.linspace(log10_min, log10_max, n)]
+
+
+def save_signals(path, *, t, u, y, d, A, B, C, N, period, noise_gains) -> Path:
+    """Store one noise-free run and the observers' design model for :func:`replay_case`."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, t=t, u=np.asarray(u, float).reshape(len(t), -1),
+             y=np.asarray(y, float).reshape(len(t), -1), d=np.asarray(d, float).reshape(-1),
+             A=A, B=B, C=C, N=N, period=float(period), noise_gains=np.asarray(noise_gains, float))
+    return path
+
+
+def load_signals(path) -> dict:
+    with np.load(Path(path)) as f:
+        return {k: f[k] for k in f.files}
+
+
+class ReplayBank:
+    """ZOH PI-Observers (4.10) of the design model at the given q, ready for :func:`replay_bank`."""
+
+    def __init__(self, signals: dict, q_values):
+        s = signals
+        self.q_values = np.asarray(sorted(q_values), float)
+        self.model = extended_model(s["A"], s["B"], s["C"], s["N"])
+        grid = ObserverGainGrid(s["A"], s["C"], s["N"], self.q_values)
+        T = float(s["period"])
+        self.gains = np.array([g.L for g in grid.gains])
+        self.closed_loops = np.array([self.model.A_e - g.L @ self.model.C_e for g in grid.gains])
+        obs = [discretize_observer(self.model, g.L, T) for g in grid.gains]
+        self.A_d = np.array([o.A_d for o in obs])
+        self.B_d = np.array([o.B_d for o in obs])
+        self.L_d = np.array([o.L_d for o in obs])
+        self.observers = obs
+        self.period = T
+        self.d_index = self.model.n          # one unknown input: the first extended state
+
+    def index(self, q: float) -> int:
+        return int(np.argmin(np.abs(np.log10(self.q_values) - np.log10(q))))
+
+    def run(self, u, y):
+        return replay_bank(self.A_d, self.B_d, self.L_d, self.model.C_e, u, y)
+
+
+def event_metrics(d, d_hat, q=None) -> dict:
+    """``rel_event``, ``event_rms``, ``quiet_rms`` (and mean log10 q in/between events)."""
+    d, dh = np.asarray(d, float), np.asarray(d_hat, float)
+    ev = d != 0.0
+    ref = rms(d[ev])
+    out = {"event_rms": rms(dh[ev] - d[ev]), "quiet_rms": rms(dh[~ev])}
+    out["rel_event"] = out["event_rms"] / ref
+    if q is not None:
+        lq = np.log10(np.asarray(q, float))
+        out["log10q_event"] = float(lq[ev].mean())
+        out["log10q_quiet"] = float(lq[~ev].mean())
+    return out
+
+
+def _predicted_mse_run(bank: ReplayBank, Z, E, signals, settings: dict):
+    """Replay the predicted-MSE criterion over a free-running bank: (d̂ output, q(t))."""
+    lo, hi = settings["q_min"], settings["q_max"]
+    sel = np.flatnonzero((bank.q_values >= lo * (1 - 1e-9)) & (bank.q_values <= hi * (1 + 1e-9)))
+    design = predicted_mse_design(bank.q_values[sel], bank.closed_loops[sel], bank.gains[sel],
+                                  bank.model.C_e, bank.period, disturbance_index=bank.d_index,
+                                  noise_gains=signals["noise_gains"], bandwidth=settings["bandwidth"],
+                                  noise_member_q=settings["noise_member_q"],
+                                  power_member_q=settings["power_member_q"])
+    crit = PredictedMSECriterion(design, noise_window=int(settings["noise_window"]),
+                                 power_time_constant=settings["power_time_constant"])
+    N = E.shape[0]
+    dh = Z[:, sel, bank.d_index]
+    out = np.empty(N)
+    q = np.empty(N)
+    out[0] = dh[0, 0]
+    q[0] = design.q_values[0]
+    Es = E[:, sel]
+    for k in range(N - 1):
+        crit.update(Es[k], dh[k])
+        j = crit.selected()
+        out[k + 1] = dh[k + 1, j]          # member j(k)'s ẑ(k+1): data up to y(k)
+        q[k + 1] = design.q_values[j]
+    return out, q
+
+
+def _thesis_run(bank_signals: dict, u, y, settings: dict):
+    """The thesis's API (2.41), Fig. 2.3, through the library's DiscreteAPIBank arithmetic."""
+    from ..design.api import DiscreteAPIBank, q_lattice, validate_api_parameters
+    s = bank_signals
+    T = float(s["period"])
+    p = validate_api_parameters(q_initial=settings.get("q_initial", 1e10), alpha=0.1, beta=10.0,
+                                mu=settings["mu"], time_period=T,
+                                q_range=(settings.get("q_min", 1.0), settings.get("q_max", 1e30)),
+                                criterion=settings.get("criterion", "thesis"),
+                                log_weight=settings.get("log_weight", 1.0))
+    lattice = q_lattice(p.q_initial, p.alpha, p.beta, p.q_range)
+    model = extended_model(s["A"], s["B"], s["C"], s["N"])
+    grid = ObserverGainGrid(s["A"], s["C"], s["N"], lattice.values)
+    bank = DiscreteAPIBank(model, [discretize_observer(model, g.L, T) for g in grid.gains], lattice, p)
+    st = bank.initial_state()
+    L = bank.layout()
+    main_d = L["bank"].start + (model.n + model.r) + model.n   # the main member's d̂
+    kx = L["k"].start
+    N = y.shape[0]
+    out, q = np.empty(N), np.empty(N)
+    for k in range(N):
+        out[k] = st[main_d]
+        q[k] = lattice.values[int(st[kx])]
+        bank.step(st, u[k], y[k])
+    return out, q
+
+
+def replay_case(signals: str, seed: int = 0, noise_std: float = 0.0, fixed_q: list | None = None,
+                predicted_mse: dict | None = None, thesis: dict | None = None,
+                keep_traces: bool = False) -> dict:
+    """One noise draw of one plant: every estimator's :func:`event_metrics` (a sweep job).
+
+    Parameters
+    ----------
+    signals : str
+        ``.npz`` file of :func:`save_signals`.
+    seed : int
+        Seed of the noise draw (``numpy.random.default_rng(seed)``).
+    noise_std : float
+        Std of ``h`` in (2.44), units of y; 0: no noise.
+    fixed_q : list of float
+        q of the fixed-q observers (and of the predicted-MSE bank's members).
+    predicted_mse : dict of str → dict, optional
+        Label → settings (``q_min``, ``q_max``, ``bandwidth`` rad/s, ``noise_member_q``,
+        ``power_member_q``, ``noise_window`` samples, ``power_time_constant`` s).
+    thesis : dict of str → dict, optional
+        Label → settings of the thesis API (``mu``; optional ``q_initial``, ``q_min``, ``q_max``).
+    keep_traces : bool
+        Also return ``traces`` (label → d̂ list) and ``t``, ``d`` (for figures).
+
+    Returns
+    -------
+    dict
+        ``{"fixed": {q: metrics}, "adaptive": {label: metrics}}`` (q keys as ``"1e14.5"``).
+    """
+    s = load_signals(signals)
+    y = s["y"].copy()
+    if noise_std > 0:
+        h = np.random.default_rng(int(seed)).standard_normal(y.shape[0]) * float(noise_std)
+        y += h[:, None] * s["noise_gains"][None, :]
+    u, d = s["u"], s["d"]
+    qs = list(fixed_q or [])
+    for v in (predicted_mse or {}).values():
+        qs += [v["noise_member_q"], v["power_member_q"]]
+    bank = ReplayBank(s, sorted(set(float(q) for q in qs)))
+    Z, E = bank.run(u, y)
+    res = {"fixed": {}, "adaptive": {}}
+    traces = {}
+    for q in fixed_q or []:
+        dh = Z[:-1, bank.index(q), bank.d_index]
+        key = f"1e{np.log10(q):g}"
+        res["fixed"][key] = event_metrics(d, dh)
+        traces[f"q={key}"] = dh
+    for label, st in (predicted_mse or {}).items():
+        dh, q = _predicted_mse_run(bank, Z[:-1], E, s, st)
+        res["adaptive"][label] = event_metrics(d, dh, q)
+        traces[label] = dh
+    for label, st in (thesis or {}).items():
+        dh, q = _thesis_run(s, u, y, st)
+        res["adaptive"][label] = event_metrics(d, dh, q)
+        traces[label] = dh
+    if keep_traces:
+        res["t"] = s["t"]
+        res["d"] = d
+        res["traces"] = traces
+    return res
