@@ -40,8 +40,8 @@ api:
     q_max: 1.0e+16
     mu: 4.9e+4
 log_period: 2.0e-4
-zoom_start: 0.6
-zoom_end: 0.75
+zoom_start: 0.412               # s: the largest pulse (0.419-0.426 s, 85 m/s^2)
+zoom_end: 0.434
 simulator:
   duration: 1.0
   integrator: radau3

@@ -58,8 +58,8 @@ api:
     q_max: 1.0e+12
     mu: 6.9e+3
 log_period: 2.0e-4
-zoom_start: 0.6
-zoom_end: 0.75
+zoom_start: 0.0                 # s; zoom_end <= zoom_start: zoom on the largest pulse
+zoom_end: 0.0
 simulator:
   duration: 1.0
   integrator: radau3

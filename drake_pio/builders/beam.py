@@ -55,7 +55,7 @@ from ..systems.beam import (BeamParameters, ContactParameters, ElasticBeam, beam
 from ..systems.observers import make_pi_observer_from_q
 
 __all__ = ["ApiObserverSettings", "BeamComparisonConfig", "BeamComparison",
-           "make_beam_comparison_diagram", "observer_models"]
+           "add_compared_observers", "make_beam_comparison_diagram", "observer_models"]
 
 
 @dataclass
@@ -229,25 +229,66 @@ def make_beam_comparison_diagram(config: BeamComparisonConfig) -> BeamComparison
     loggers = {"state": add_logger(b, plant.get_state_output_port(), "log_state", lp),
                "contact": add_logger(b, plant.get_contact_disturbance_output_port(), "log_contact", lp),
                "measurement": add_logger(b, y, "log_measurement", lp)}
-    observers, labels = {}, []
     A, B, C, N = nominal.A, nominal.B, nominal.C, nominal.N
-    for q in c.q_values:
+    observers, labels = add_compared_observers(
+        b, (A, B, C, N), u, y, c.q_values, c.api, time_period=T,
+        adaptation_period=T if T > 0 else c.noise_period, loggers=loggers, log_period=lp)
+    diagram = b.Build()
+    diagram.set_name("beam_observer_comparison")
+    return BeamComparison(diagram=diagram, config=c, plant_model=real, observer_model=nominal,
+                          loggers=loggers, observers=observers, observer_labels=labels,
+                          excitation_frequency=f_exc)
+
+
+def add_compared_observers(builder, model, u, y, q_values, api, *, time_period: float,
+                           adaptation_period: float, loggers: dict, log_period: float):
+    """Add fixed-q PI-Observers and API-Observers fed by ``u`` and ``y``, with their loggers.
+
+    Shared by the beam comparison and the second test plant (:mod:`drake_pio.builders.two_mass`).
+
+    Parameters
+    ----------
+    builder : DiagramBuilder
+    model : (A, B, C, N)
+        The observers' design model.
+    u, y : OutputPort
+        Known input and (noisy) measurement.
+    q_values : list of float
+        Fixed-q PI-Observers (2.21)–(2.24), labelled ``"PIO q=…"``.
+    api : list of ApiObserverSettings
+    time_period : float
+        0: continuous observers; > 0: discrete (4.10).
+    adaptation_period : float
+        s, used when an API entry's ``adaptation_period`` is 0.
+    loggers : dict
+        Filled with ``"<label>/state"``, ``"<label>/disturbance"`` and, for API-Observers,
+        ``"<label>/q"``, ``"<label>/costs"``.
+    log_period : float
+        s.
+
+    Returns
+    -------
+    (observers, labels) : (dict, list)
+    """
+    b, T, lp = builder, float(time_period), log_period
+    A, B, C, N = model
+    observers, labels = {}, []
+    for q in q_values:
         label = _q_label(float(q))
         if label in observers:
-            raise ValueError(f"BeamComparisonConfig: q value {q:g} is listed twice")
+            raise ValueError(f"q value {q:g} is listed twice in q_values")
         # measurement_policy "trust": the plant checks its own derivatives and the noise is finite.
         obs = b.AddSystem(make_pi_observer_from_q(A, B, C, N, float(q), time_period=T,
                                                   measurement_policy="trust",
                                                   name=label.replace(" ", "_").replace("=", "")))
         observers[label] = obs
         labels.append(label)
-    for s in c.api:
-        from ..systems.api_observer import AdvancedPIObserver   # A2's module
-        h_adapt = s.adaptation_period or (T if T > 0 else c.noise_period)
+    for s in api:
+        from ..systems.api_observer import AdvancedPIObserver
         obs = b.AddSystem(AdvancedPIObserver(
             A, B, C, N, q_initial=s.q_initial, alpha=s.alpha, beta=s.beta, mu=s.mu,
-            time_period=T, adaptation_period=h_adapt, q_range=(s.q_min, s.q_max),
-            criterion=s.criterion, log_weight=s.log_weight,
+            time_period=T, adaptation_period=s.adaptation_period or adaptation_period,
+            q_range=(s.q_min, s.q_max), criterion=s.criterion, log_weight=s.log_weight,
             max_redos=None if s.max_redos == -1 else s.max_redos,
             name=s.label.replace(" ", "_")))
         observers[s.label] = obs
@@ -264,8 +305,4 @@ def make_beam_comparison_diagram(config: BeamComparisonConfig) -> BeamComparison
                                                f"log_{label}_state", lp)
         loggers[f"{label}/disturbance"] = add_logger(b, obs.get_estimated_disturbance_output_port(),
                                                      f"log_{label}_d", lp)
-    diagram = b.Build()
-    diagram.set_name("beam_observer_comparison")
-    return BeamComparison(diagram=diagram, config=c, plant_model=real, observer_model=nominal,
-                          loggers=loggers, observers=observers, observer_labels=labels,
-                          excitation_frequency=f_exc)
+    return observers, labels

@@ -284,12 +284,13 @@ class PredictedMSECriterion:
     design : PredictedMSEDesign
     noise_window : int
         ``W``, samples of the running median of ``Δs²`` (e.g. 50 ms of samples).
-    power_time_constant : float
-        ``τ`` of the exponentially weighted mean of ``d̂_ref²``, s (≥ the sampling period).
+    power_time_constant : float, optional
+        ``τ`` of the exponentially weighted mean of ``d̂_ref²``, s (≥ the sampling period);
+        default 5 sampling periods (0.5 ms on the beam, a twelfth of a contact pulse).
     """
 
     def __init__(self, design: PredictedMSEDesign, *, noise_window: int = 501,
-                 power_time_constant: float = 5e-4):
+                 power_time_constant: float | None = None):
         if not isinstance(design, PredictedMSEDesign):
             raise TypeError(f"PredictedMSECriterion: design must be a PredictedMSEDesign, "
                             f"got {type(design).__name__}")
@@ -297,6 +298,8 @@ class PredictedMSECriterion:
                 or noise_window < 3:
             raise ValueError(f"PredictedMSECriterion: noise_window must be an int >= 3 samples, "
                              f"got {noise_window!r}")
+        if power_time_constant is None:
+            power_time_constant = 5 * design.period
         tau = as_real("power_time_constant", power_time_constant, low=design.period)
         self.design = design
         self.noise_window = int(noise_window)

@@ -18,7 +18,11 @@ true ``d ≠ 0``):
 * ``d_rms_free`` — RMS of ``d̂`` between contacts (how quiet the estimate is);
 * ``delay_ms`` — median over the contact pulses of the time from the true ``d`` reaching half
   its pulse peak to ``d̂`` reaching it (searched from the pulse start to one pulse length
-  after its end; ``detected`` counts the pulses where it did);
+  after its end; ``detected`` counts the pulses where it did).  A pulse where ``d̂`` crosses
+  half the peak *before* the true ``d`` does, or already lies beyond it in the quiet stretch
+  of one pulse length before the pulse, is counted in ``noise_crossings`` instead: that is
+  the estimate's noise, not a detection (with noise, q = 1e16 would otherwise read
+  "13/13 detected, −1 ms", faster than the truth);
 * ``x9_rms`` — RMS of ``x̂9 - x9`` over the run, mm;
 * API rows also ``log10q_contact`` / ``log10q_free`` — mean log10 q_m during and between
   contacts.
@@ -72,7 +76,8 @@ from ..plotting import new_figure, save_figure
 from ..simulation import log_arrays, run_simulation
 from .base import ScenarioResult, register_scenario, rms, save_arrays
 
-__all__ = ["BeamScenario", "contact_pulses", "contact_force_metrics", "run", "claims"]
+__all__ = ["BeamScenario", "contact_pulses", "contact_force_metrics", "run", "claims",
+           "replay_signals"]
 
 CASES = ("noise_free", "noisy", "test_rig")
 
@@ -84,8 +89,8 @@ class BeamScenario(BeamComparisonConfig):
     kind: str = "beam_comparison"
     case: str = "noisy"                  # noise_free | noisy | test_rig (selects the claim tested)
     figure_numbers: list[str] = field(default_factory=lambda: ["2.10", "2.11", "2.12"])
-    zoom_start: float = 1.2              # s, zoomed panel of the figures
-    zoom_end: float = 1.4                # s
+    zoom_start: float = 0.0              # s, zoomed panel of the figures; zoom_end <= zoom_start:
+    zoom_end: float = 0.0                # s   around the largest pulse (6 ms before, 12 ms after)
 
 
 def contact_pulses(d_true: np.ndarray) -> list[tuple[int, int]]:
@@ -119,7 +124,7 @@ def contact_force_metrics(t, d_true, d_hat, x9, x9_hat, *, min_pulse_fraction: f
            "x9_rms": rms(x9h - x9)}
     peaks = [float(d[a:b].min()) for a, b in pulses]
     big = min(peaks) if peaks else 0.0
-    delays, used = [], 0
+    delays, used, noise = [], 0, 0
     for (a, b), pk in zip(pulses, peaks):
         if pk > min_pulse_fraction * big:      # peaks are negative
             continue
@@ -128,12 +133,43 @@ def contact_force_metrics(t, d_true, d_hat, x9, x9_hat, *, min_pulse_fraction: f
         i_true = a + int(np.argmax(d[a:b] <= half))
         stop = min(d.size, b + (b - a))
         hit = np.flatnonzero(dh[a:stop] <= half)
-        if hit.size:
+        quiet_before = dh[max(0, a - (b - a)):a]
+        # A crossing before the true one, or d̂ already beyond half the pulse in the quiet
+        # stretch of one pulse length before it, is the estimate's noise, not a detection.
+        if (quiet_before <= half).any() or (hit.size and a + hit[0] < i_true):
+            noise += 1
+        elif hit.size:
             delays.append(t[a + hit[0]] - t[i_true])
     out["delay_ms"] = float(np.median(delays) * 1e3) if delays else np.nan
     out["detected"] = f"{len(delays)}/{used}"
+    out["noise_crossings"] = noise
     out["pulses"] = len(pulses)
     return out
+
+
+def replay_signals(config: BeamComparisonConfig, path) -> Path:
+    """Simulate ``config``'s plant once without noise and store it for a replay study.
+
+    The observers do not act on the plant, so one noise-free run serves every noise draw
+    (:func:`drake_pio.scenarios.api_replay.replay_case` adds ``C_h h(k)``); the observers'
+    design model is the nominal one (:func:`~drake_pio.builders.beam.observer_models`).
+    Requires discrete observers (``time_period > 0``): the samples are taken at that period.
+    """
+    from dataclasses import replace
+    from .api_replay import save_signals
+    if not config.time_period > 0:
+        raise ValueError(f"replay_signals: the beam config must have discrete observers "
+                         f"(time_period > 0), got {config.time_period!r}")
+    c = replace(config, noise_std=0.0, api=[], q_values=[1e14], log_period=config.time_period)
+    built = make_beam_comparison_diagram(c)
+    sim = run_simulation(built.diagram, c.simulator)
+    ctx = sim.get_context()
+    t, X = log_arrays(built.loggers["state"], ctx)
+    _, D = log_arrays(built.loggers["contact"], ctx)
+    m = built.observer_model
+    u = c.excitation_amplitude * np.sin(2 * np.pi * built.excitation_frequency * t)
+    return save_signals(path, t=t, u=u, y=X @ m.C.T, d=D[:, 0], A=m.A, B=m.B, C=m.C, N=m.N,
+                        period=c.time_period, noise_gains=c.noise_gains)
 
 
 def _stem(num: str, what: str) -> str:
@@ -144,22 +180,66 @@ def _safe(label: str) -> str:
     return "".join(ch if ch.isalnum() else "_" for ch in label)
 
 
-def _plot(out_dir, stem, t, true, estimates, labels, ylabel, title, zoom, true_label, ylim=None):
-    fig, axes = new_figure(2, 1, figsize=(9.0, 6.4))
-    for ax, window in zip(axes[:, 0], (None, zoom)):
+#: An estimate whose RMS between contacts exceeds this fraction of the largest |d| would
+#: swamp the force plot; it gets a panel of its own.
+SWAMPING_FRACTION = 0.25
+
+
+def _swamping(d_true, d_hat) -> bool:
+    free = np.asarray(d_true) == 0.0
+    return bool(free.any() and rms(np.asarray(d_hat)[free]) > SWAMPING_FRACTION * np.abs(d_true).max())
+
+
+def _shade_contacts(ax, t, pulses):
+    for i, (a, b) in enumerate(pulses):
+        ax.axvspan(t[a], t[min(b, t.size - 1)], color="0.85", zorder=0,
+                   label="contact" if i == 0 else None)
+
+
+_STYLES = ("-", "--", "-.", ":")
+
+
+def _plot(out_dir, stem, t, true, estimates, labels, swamping, ylabel, title, zoom, true_label,
+          pulses, ylim=None):
+    """Full run and zoom of the readable estimates, plus a panel of the swamping ones (own scale)."""
+    calm = [i for i in range(len(labels)) if not swamping[i]]
+    wild = [i for i in range(len(labels)) if swamping[i]]
+    rows = 2 + bool(wild)
+    fig, axes = new_figure(rows, 1, figsize=(11.0, 2.9 * rows + 0.6))
+    panels = [(axes[0, 0], None, calm), (axes[1, 0], zoom, calm)]
+    if wild:
+        panels.append((axes[2, 0], None, wild))
+    for ax, window, which in panels:
         sel = slice(None) if window is None else (t >= window[0]) & (t <= window[1])
+        _shade_contacts(ax, t, [(a, b) for a, b in pulses
+                                if window is None or (t[a] <= window[1] and t[b - 1] >= window[0])])
         if true is not None:
             ax.plot(t[sel], true[sel], "k-", lw=1.8, label=true_label, zorder=10)
-        for est, lab in zip(estimates, labels):
-            ax.plot(t[sel], est[sel], lw=0.9, label=lab)
+        for i in which:
+            ax.plot(t[sel], estimates[i][sel], lw=1.0 if window else 0.8, label=labels[i],
+                    color=f"C{i % 10}", ls=_STYLES[(i // 10) % 4])
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
-        if ylim is not None:            # noisy estimates would hide the true signal
+        if ylim is not None and which is calm:
             ax.set_ylim(*ylim)
-    axes[0, 0].set_title(title + ("\n(axes clipped to the true signal's range)" if ylim else ""))
-    axes[1, 0].set_xlabel("t [s]  (lower panel: zoom)")
-    axes[0, 0].legend(fontsize=7, ncol=3, loc="lower left")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    axes[0, 0].set_title(title + ("\n(axes clipped to the true signal's range)" if ylim else ""),
+                         fontsize=10)
+    axes[0, 0].set_xlabel("t [s]")
+    axes[1, 0].set_xlabel(f"t [s]  (zoom on {zoom[0]:g}–{zoom[1]:g} s: a large pulse)")
+    if wild:
+        axes[2, 0].set_title("estimates that would swamp the plots above (own scale)", fontsize=9)
+        axes[2, 0].set_xlabel("t [s]")
+    fig.tight_layout()
     return save_figure(fig, out_dir, stem)
+
+
+def _zoom_window(config, t, d) -> tuple[float, float]:
+    """The configured zoom, or (``zoom_end <= zoom_start``) 6 ms before to 12 ms after the largest |d|."""
+    if config.zoom_end > config.zoom_start:
+        return (config.zoom_start, config.zoom_end)
+    tp = float(t[int(np.argmax(np.abs(d)))])
+    return (tp - 6e-3, tp + 12e-3)
 
 
 def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
@@ -218,32 +298,43 @@ def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
                 f"the amplitude of y{len(y_amp)} (C_h = {config.noise_gains})" if config.noise_std > 0 else
                 "; no measurement noise")]
     figs, data = [], []
-    zoom = (config.zoom_start, config.zoom_end)
+    zoom = _zoom_window(config, t, d)
+    pulses = contact_pulses(d)
     nf, nx, nq = config.figure_numbers
     labels = built.observer_labels
+    swamping = [_swamping(d, v) for v in d_hats]
     mode = "discrete" if config.time_period > 0 else "continuous"
-    figs.append(_plot(out_dir, _stem(nf, "contact_force"), t, d, d_hats, labels, "d [m/s²]",
+    figs.append(_plot(out_dir, _stem(nf, "contact_force"), t, d, d_hats, labels, swamping,
+                      "d [m/s²] (tip acceleration)",
                       f"Fig. {nf}: contact force (as tip acceleration), true vs estimated ({config.case}, {mode})",
-                      zoom, "true d", ylim=(1.6 * min(d.min(), -1e-9), 0.6 * max(-d.min(), 1e-9))))
+                      zoom, "true d", pulses, ylim=(1.6 * min(d.min(), -1e-9), 0.6 * max(-d.min(), 1e-9))))
     data += save_arrays(out_dir, _stem(nf, "contact_force"), t=t, d_true=d,
                         **{f"d_hat_{_safe(l)}": v for l, v in zip(labels, d_hats)})
-    figs.append(_plot(out_dir, _stem(nx, "x9"), t, x9, x9_hats, labels, "x9 [mm]",
+    figs.append(_plot(out_dir, _stem(nx, "x9"), t, x9, x9_hats, labels, swamping, "x9 [mm]",
                       f"Fig. {nx}: tip displacement x9, true vs estimated ({config.case}, {mode})",
-                      zoom, "true x9", ylim=(x9.min() - 0.3 * np.ptp(x9), x9.max() + 0.3 * np.ptp(x9))))
+                      zoom, "true x9", pulses,
+                      ylim=(x9.min() - 0.3 * np.ptp(x9), x9.max() + 0.3 * np.ptp(x9))))
     data += save_arrays(out_dir, _stem(nx, "x9"), t=t, x9=x9,
                         **{f"x9_hat_{_safe(l)}": v for l, v in zip(labels, x9_hats)})
     if q_logs:
-        fig, axes = new_figure(2, 1, figsize=(9.0, 5.4), sharex=True)
-        for lab, q in q_logs.items():
-            axes[0, 0].semilogy(t, q, lw=1.0, label=lab)
-        axes[0, 0].set_ylabel("q_m")
-        axes[0, 0].legend(fontsize=7)
-        axes[0, 0].set_title(f"Fig. {nq}: online adapted q of the API-Observer ({config.case}, {mode})")
-        axes[1, 0].plot(t, d, "k-", lw=1.0)
+        fig, axes = new_figure(2, 1, figsize=(11.0, 5.8), sharex=True)
+        ax = axes[0, 0]
+        _shade_contacts(ax, t, pulses)
+        for i, (lab, q) in enumerate(q_logs.items()):
+            # lines that coincide (e.g. two variants at q = 1) stay visible: width and dashes
+            ax.semilogy(t, q, lw=2.4 - 0.5 * (i % 4), ls=_STYLES[i % 4], label=lab)
+        ax.set_ylabel("q_m  (design units: y in mm, d in m/s²)")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+        ax.set_title(f"Fig. {nq}: online adapted q of the API-Observer ({config.case}, {mode}); "
+                     f"contacts shaded", fontsize=10)
+        axes[1, 0].plot(t, d, "k-", lw=1.0, label="true d")
+        _shade_contacts(axes[1, 0], t, pulses)
         axes[1, 0].set_ylabel("true d [m/s²]")
         axes[1, 0].set_xlabel("t [s]")
-        for ax in axes[:, 0]:
-            ax.grid(True, alpha=0.3)
+        axes[1, 0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+        for a in axes[:, 0]:
+            a.grid(True, alpha=0.3)
+        fig.tight_layout()
         figs.append(save_figure(fig, out_dir, _stem(nq, "q")))
         data += save_arrays(out_dir, _stem(nq, "q"), t=t, d_true=d,
                             **{f"q_{_safe(l)}": v for l, v in q_logs.items()})

@@ -1,0 +1,175 @@
+"""The predicted-MSE criterion (design/predicted_mse.py), its replay, and the two-mass burst plant."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from drake_pio.design import ObserverGainGrid, discretize_observer, extended_model
+from drake_pio.design.predicted_mse import (PredictedMSECriterion, PredictedMSEDesign,
+                                            difference_noise_gain, noise_gain,
+                                            predicted_mse_design, replay_bank, tracking_loss)
+from drake_pio.errors import DimensionError
+from drake_pio.scenarios.api_replay import event_metrics, half_decade_grid
+from drake_pio.systems.two_mass import HalfSineBursts, half_sine_bursts, two_mass_model
+
+T = 1e-3
+QS = [1e6, 1e8, 1e10, 1e11]
+
+
+@pytest.fixture(scope="module")
+def bank():
+    m = two_mass_model()
+    grid = ObserverGainGrid(m.A, m.C, m.N, QS)
+    em = extended_model(m.A, m.B, m.C, m.N)
+    obs = [discretize_observer(em, g.L, T) for g in grid.gains]
+    F = np.array([em.A_e - g.L @ em.C_e for g in grid.gains])
+    L = np.array([g.L for g in grid.gains])
+    return dict(model=m, em=em, obs=obs, F=F, L=L,
+                A_d=np.array([o.A_d for o in obs]), B_d=np.array([o.B_d for o in obs]),
+                L_d=np.array([o.L_d for o in obs]))
+
+
+def _design(bank, **kw):
+    args = dict(disturbance_index=4, noise_gains=[1.0], bandwidth=150.0, noise_member_q=1e11,
+                power_member_q=1e8)
+    args.update(kw)
+    return predicted_mse_design(QS, bank["F"], bank["L"], bank["em"].C_e, T, **args)
+
+
+def test_noise_gain_and_difference_gain_match_monte_carlo(bank):
+    """s_j (Lyapunov) and κ (differenced innovation) against 200 000 samples of white noise."""
+    rng = np.random.default_rng(7)
+    n = 200_000
+    h = rng.standard_normal(n)
+    Z, E = replay_bank(bank["A_d"], bank["B_d"], bank["L_d"], bank["em"].C_e, np.zeros((n, 1)),
+                       h[:, None])
+    for k, o in enumerate(bank["obs"]):
+        s = noise_gain(o.A_d, o.L_d, [1.0], 4)
+        measured = Z[1000:, k, 4].std()
+        assert measured == pytest.approx(s, rel=0.02), f"member q = {QS[k]:g}"
+        kappa = difference_noise_gain(o.A_d, o.L_d, bank["em"].C_e, [1.0])
+        assert np.diff(E[1000:, k, 0]).var() == pytest.approx(kappa, rel=0.02)
+    # the noise gain grows with q: the noise side of Fig. 2.2
+    s = [noise_gain(o.A_d, o.L_d, [1.0], 4) for o in bank["obs"]]
+    assert np.all(np.diff(s) > 0)
+
+
+def test_tracking_loss_first_order_and_monotone(bank):
+    """|1 − T(iω)| = ω/√(ω² + a²) for ḋ̂ = −a(d̂ − d); at high q it falls with q (the other side
+    of Fig. 2.2).  At low q it need not: q = 1e8 here tracks worse than 1e6 (0.99 vs 0.92), its
+    d̂ loop is near the plant's 25.8 Hz resonance."""
+    a, w = 40.0, 30.0
+    assert tracking_loss([[-a]], 0, w) == pytest.approx(w / np.hypot(w, a), rel=1e-12)
+    b = [tracking_loss(F, 4, 150.0) for F in bank["F"]]
+    assert np.all(np.diff(b[1:]) < 0) and b[0] > 0.5 and b[-1] < 0.5
+
+
+def test_criterion_estimates_the_noise_and_selects(bank):
+    rng = np.random.default_rng(3)
+    n, sigma = 3000, 0.1
+    design = _design(bank)
+    assert isinstance(design, PredictedMSEDesign) and design.size == 4
+    y = sigma * rng.standard_normal(n)
+    Z, E = replay_bank(bank["A_d"], bank["B_d"], bank["L_d"], bank["em"].C_e, np.zeros((n, 1)),
+                       y[:, None])
+    crit = PredictedMSECriterion(design, noise_window=501, power_time_constant=2e-3)
+    assert crit.selected() == 0 and np.all(np.isinf(crit.predicted_errors()))   # fail-safe
+    chosen = []
+    for k in range(n):
+        crit.update(E[k], Z[k, :, 4])
+        chosen.append(crit.selected())
+    assert crit.sigma == pytest.approx(sigma, rel=0.1)
+    assert set(chosen[:400]) == {0}                  # window not full: the quietest member
+    assert np.mean(np.array(chosen[600:]) == 0) > 0.9   # pure noise, no disturbance: low q
+    # no noise, a disturbance present: the highest q (least tracking loss)
+    crit.reset()
+    assert np.isnan(crit.sigma) and crit.power == 0.0
+    e = np.zeros((4, 1))
+    for k in range(n):
+        e[:] = 1e-9 * np.sin(k)                        # tiny innovations: σ̂ ≈ 0
+        crit.update(e, np.full(4, 5.0))               # the power member sees d̂ = 5
+    assert crit.sigma < 1e-8 and crit.selected() == 3
+    # Â² = d̂_ref² / |T_ref(iω_p)|² once the noise part is negligible
+    assert crit.power == pytest.approx(25.0 / design.power_transfer, rel=1e-6)
+    J = crit.predicted_errors()
+    expected = (design.noise_gains * crit.sigma) ** 2 + design.tracking_losses ** 2 * crit.power
+    assert J == pytest.approx(expected, rel=1e-12) and J.argmin() == 3
+
+
+def test_bad_input_is_named(bank):
+    with pytest.raises(ValueError, match="not a member of the bank"):
+        _design(bank, noise_member_q=1e9)
+    with pytest.raises(ValueError, match="strictly increasing"):
+        predicted_mse_design(QS[::-1], bank["F"], bank["L"], bank["em"].C_e, T, disturbance_index=4,
+                             noise_gains=[1.0], bandwidth=1.0, noise_member_q=1e6, power_member_q=1e6)
+    with pytest.raises(DimensionError, match="closed_loops must have shape"):
+        predicted_mse_design(QS, bank["F"][:3], bank["L"], bank["em"].C_e, T, disturbance_index=4,
+                             noise_gains=[1.0], bandwidth=1.0, noise_member_q=1e6, power_member_q=1e6)
+    with pytest.raises(ValueError, match="not Hurwitz"):
+        F = bank["F"].copy()
+        F[1] = -F[1]
+        predicted_mse_design(QS, F, bank["L"], bank["em"].C_e, T, disturbance_index=4,
+                             noise_gains=[1.0], bandwidth=1.0, noise_member_q=1e6, power_member_q=1e6)
+    with pytest.raises(ValueError, match="bandwidth"):
+        _design(bank, bandwidth=0.0)
+    d = _design(bank)
+    with pytest.raises(ValueError, match="noise_window"):
+        PredictedMSECriterion(d, noise_window=2)
+    with pytest.raises(ValueError, match="power_time_constant"):
+        PredictedMSECriterion(d, power_time_constant=1e-5)
+    with pytest.raises(TypeError, match="PredictedMSEDesign"):
+        PredictedMSECriterion("design")
+    crit = PredictedMSECriterion(d)
+    with pytest.raises(DimensionError, match="innovations must have shape"):
+        crit.update(np.zeros((3, 1)), np.zeros(4))
+    with pytest.raises(DimensionError, match="estimates must have 4"):
+        crit.update(np.zeros((4, 1)), np.zeros(3))
+    crit.update(np.full((4, 1), np.nan), np.zeros(4))     # a rejected sample changes nothing
+    assert crit._last is None
+
+
+def test_replay_matches_the_drake_discrete_observer():
+    """The numpy replay reproduces the library's discrete PI-Observer (4.10) in a Drake diagram:
+    the logged estimate at t_k is ẑ(k), which uses y up to y(k−1)."""
+    from drake_pio.builders.two_mass import TwoMassBurstsConfig, make_two_mass_bursts_diagram
+    from drake_pio.simulation import log_arrays, run_simulation
+    c = TwoMassBurstsConfig(noise_std=0.0, q_values=[1e10], burst_starts=[0.1],
+                            burst_durations=[0.02], burst_amplitudes=[20.0])
+    c.simulator = dataclasses.replace(c.simulator, duration=0.2)
+    built = make_two_mass_bursts_diagram(c)
+    ctx = run_simulation(built.diagram, c.simulator).get_context()
+    t, X = log_arrays(built.loggers["state"], ctx)
+    _, Dh = log_arrays(built.loggers["PIO q=1e10/disturbance"], ctx)
+    _, D = log_arrays(built.loggers["burst"], ctx)
+    m = built.model
+    em = extended_model(m.A, m.B, m.C, m.N)
+    o = discretize_observer(em, ObserverGainGrid(m.A, m.C, m.N, [1e10]).gains[0].L, 1e-3)
+    u = 5.0 * np.sin(2 * np.pi * 3.0 * t)[:, None]
+    Z, _ = replay_bank(o.A_d[None], o.B_d, o.L_d[None], em.C_e, u, X @ m.C.T)
+    assert np.abs(Z[:-1, 0, 4] - Dh[:, 0]).max() < 1e-8 * np.abs(Dh).max()
+    assert np.allclose(D[:, 0], half_sine_bursts(t, [0.1], [0.02], [20.0]), atol=1e-12)
+
+
+def test_event_metrics_and_grid():
+    d = np.array([0, 0, 1, 2, 1, 0, 0.0])
+    m = event_metrics(d, np.zeros_like(d))
+    assert m["rel_event"] == 1.0 and m["quiet_rms"] == 0.0
+    m = event_metrics(d, d + 0.5, q=np.array([1, 1, 100, 100, 100, 1, 1.0]))
+    assert m["event_rms"] == pytest.approx(0.5) and m["log10q_event"] == 2.0 and m["log10q_quiet"] == 0.0
+    assert half_decade_grid(8, 9) == pytest.approx([1e8, 10 ** 8.5, 1e9])
+
+
+def test_two_mass_model_and_bursts():
+    m = two_mass_model()
+    w2 = 1e4 * (3 + np.array([-1, 1]) * np.sqrt(5)) / 2        # k = 1e4 N/m, m = 1 kg
+    assert m.natural_frequencies == pytest.approx(np.sqrt(w2), rel=1e-12)
+    assert m.A.shape == (4, 4) and m.N[3, 0] == 1000.0, "d in N on m2, states in mm"
+    d = half_sine_bursts([0.5, 0.51, 0.52, 0.6], [0.5], [0.02], [20.0])
+    assert d == pytest.approx([0.0, 20.0, 0.0, 0.0], abs=1e-12)
+    with pytest.raises(ValueError, match="not overlap"):
+        HalfSineBursts([0.5, 0.51], [0.02, 0.02], [1.0, 1.0])
+    with pytest.raises(ValueError, match="durations must be > 0"):
+        HalfSineBursts([0.5], [0.0], [1.0])
+    with pytest.raises(DimensionError, match="one per burst"):
+        HalfSineBursts([0.5], [0.02, 0.03], [1.0])
