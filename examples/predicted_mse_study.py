@@ -34,6 +34,9 @@ from drake_pio.sweep import local_process_pool, sweep
 
 TUNING_SEEDS = list(range(1, 6))
 FRESH_SEEDS = list(range(101, 116))
+#: the full μ sweep of the thesis cost runs on these fresh seeds (and noise-free); the other
+#: fresh seeds run its two main settings only (CPU budget of the shared machine)
+MU_SWEEP_SEEDS = list(range(101, 106))
 
 
 def _pmse(q_min, q_max, bandwidth, noise_q, power_q, window, tau):
@@ -50,7 +53,7 @@ PLANTS = {
                   "pmse w=800": _pmse(1e13, 1e17, 800.0, 1e16, 10 ** 14.5, 501, 5e-4),
                   "pmse w=500 tau=1ms": _pmse(1e13, 1e17, 500.0, 1e16, 10 ** 14.5, 501, 1e-3),
                   "pmse w=500 q>=1e12": _pmse(1e12, 1e17, 500.0, 1e16, 10 ** 14.5, 501, 5e-4)},
-        mu=[1e6, 1e14, 1e18, 1e20, 1e22]),
+        mu=[1e6, 1e14, 1e18, 1e20, 1e22], mu_main=[1e6, 1e20]),
     "two_mass": dict(
         noisy="two_mass_bursts", noise_free="two_mass_bursts", noise_std=0.1, event="burst",
         fixed=half_decade_grid(4, 14),
@@ -59,7 +62,7 @@ PLANTS = {
                   "pmse w=250": _pmse(1e8, 10 ** 11.5, 250.0, 10 ** 11.5, 10 ** 9.5, 101, 2e-3),
                   "pmse w=157 tau=5ms": _pmse(1e8, 10 ** 11.5, 157.0, 10 ** 11.5, 10 ** 9.5, 101, 5e-3),
                   "pmse w=157 q>=1e6": _pmse(1e6, 10 ** 11.5, 157.0, 10 ** 11.5, 10 ** 9.5, 101, 2e-3)},
-        mu=[1e2, 1e6, 1e10, 1e14]),
+        mu=[1e2, 1e6, 1e10, 1e14], mu_main=[1e2, 1e6, 1e10, 1e14]),
 }
 
 
@@ -82,27 +85,42 @@ def signals(out: Path) -> dict:
 def cases(files: dict) -> list[dict]:
     out = []
     for plant, spec in PLANTS.items():
-        thesis = {f"API thesis mu={mu:g}": {"mu": mu, "q_initial": 1e10 if plant == "beam" else 1e8}
-                  for mu in spec["mu"]}
+        def thesis(mus):
+            return {f"API thesis mu={mu:g}": {"mu": mu, "q_initial": 1e10 if plant == "beam" else 1e8}
+                    for mu in mus}
         runs = [("noise_free", 0, 0.0)] + [("noisy", s, spec["noise_std"]) for s in TUNING_SEEDS + FRESH_SEEDS]
         for case, seed, sigma in runs:
+            mus = [] if seed in TUNING_SEEDS else spec["mu"] if seed in MU_SWEEP_SEEDS + [0] \
+                else spec["mu_main"]
             out.append({"id": f"{plant}/{case}/seed={seed}", "signals": files[(plant, case)],
                         "seed": seed, "noise_std": sigma, "fixed_q": spec["fixed"],
-                        "predicted_mse": spec["variants"],
-                        "thesis": thesis if seed not in TUNING_SEEDS else {}})
+                        "predicted_mse": spec["variants"], "thesis": thesis(mus)})
     return out
 
 
+class _Runs(dict):
+    """{estimator: (n, 2) array of (rel_event, quiet_rms)}, ``seeds[estimator]`` its seeds."""
+
+    def ratio(self, k, ref):
+        """Per-seed ratio of rel_event of ``k`` to ``ref``, on the seeds ``k`` ran."""
+        rs = self.seeds[ref]
+        return self[k][:, 0] / self[ref][[rs.index(x) for x in self.seeds[k]], 0]
+
+
 def _collect(values: dict, plant: str, case: str, seeds):
-    """{estimator: (len(seeds), 2) array of (rel_event, quiet_rms)}."""
     out = {}
     for s in seeds:
         v = values[f"{plant}/{case}/seed={s}"]
-        for k, m in v["fixed"].items():
-            out.setdefault(f"q={k}", []).append((m["rel_event"], m["quiet_rms"]))
-        for k, m in v["adaptive"].items():
-            out.setdefault(k, []).append((m["rel_event"], m["quiet_rms"]))
-    return {k: np.array(v) for k, v in out.items()}
+        for k, m in [(f"q={k}", m) for k, m in v["fixed"].items()] + list(v["adaptive"].items()):
+            out.setdefault(k, ([], []))
+            out[k][0].append(s)
+            out[k][1].append((m["rel_event"], m["quiet_rms"]))
+    runs = _Runs()
+    runs.seeds = {}
+    for k, (ss, a) in out.items():
+        runs[k] = np.array(a)
+        runs.seeds[k] = ss
+    return runs
 
 
 def report(values: dict, out: Path) -> None:
@@ -121,17 +139,18 @@ def report(values: dict, out: Path) -> None:
               f"(tuning mean rel {tune[chosen][:, 0].mean():.4f} vs best fixed {best_tune} "
               f"{tune[best_tune][:, 0].mean():.4f})")
         best_fresh = min(fixed, key=lambda k: fresh[k][:, 0].mean())
-        ratio = fresh[chosen][:, 0] / fresh[best_fresh][:, 0]
+        ratio = fresh.ratio(chosen, best_fresh)
         print(f"fresh seeds {FRESH_SEEDS[0]}-{FRESH_SEEDS[-1]} (best fixed q chosen on them, in "
               f"hindsight: {best_fresh}):")
-        print("| estimator | rel_event mean (min-max) | quiet RMS mean | ratio to best fixed |")
-        print("|---|---|---|---|")
+        print("| estimator | seeds | rel_event mean (min-max) | quiet RMS mean | ratio to best fixed, mean (min-max) |")
+        print("|---|---|---|---|---|")
         rows = [best_fresh, "q=" + best_tune[2:], chosen] + [v for v in spec["variants"] if v != chosen] \
             + [k for k in fresh if k.startswith("API")]
         for k in dict.fromkeys(rows):
             a = fresh[k]
-            r = a[:, 0] / fresh[best_fresh][:, 0]
-            print(f"| {k} | {a[:, 0].mean():.4f} ({a[:, 0].min():.4f}-{a[:, 0].max():.4f}) | "
+            r = fresh.ratio(k, best_fresh)
+            ss = fresh.seeds[k]
+            print(f"| {k} | {ss[0]}-{ss[-1]} | {a[:, 0].mean():.4f} ({a[:, 0].min():.4f}-{a[:, 0].max():.4f}) | "
                   f"{a[:, 1].mean():.3g} | {r.mean():.3f} ({r.min():.3f}-{r.max():.3f}) |")
         print(f"{chosen}: wins {int((ratio < 1).sum())}/{ratio.size} fresh seeds; mean ratio "
               f"{ratio.mean():.4f}, range {ratio.min():.4f}-{ratio.max():.4f}")
@@ -148,29 +167,34 @@ def frontier(plant, spec, fresh, free, chosen, out: Path) -> Path:
     """Event error against between-event noise: fixed q as points, API variants on the same axes."""
     fig, axes = new_figure(1, 2, figsize=(12.0, 5.2))
     unit = "m/s²" if plant == "beam" else "N"
-    for ax, data, title in ((axes[0, 0], fresh, f"noise (fresh seeds {FRESH_SEEDS[0]}-{FRESH_SEEDS[-1]}, mean and min-max)"),
+    for ax, data, title in ((axes[0, 0], fresh, f"noise: mean over fresh seeds {FRESH_SEEDS[0]}-{FRESH_SEEDS[-1]} "
+                                                f"(bar: min-max of the chosen criterion)"),
                             (axes[0, 1], free, "no noise")):
         fx = [k for k in data if k.startswith("q=")]
         X = np.array([data[k][:, 1].mean() for k in fx])
         Y = np.array([data[k][:, 0].mean() for k in fx])
         keep = Y < 1.5
-        ax.plot(X[keep], Y[keep], "o-", color="0.4", ms=5, label="fixed q (half decades)")
+        ax.plot(X[keep], Y[keep], "o-", color="0.45", ms=4, lw=1.0, label="fixed q (half decades)")
+        best = fx[int(np.argmin(Y))]
         for k, x, y, kp in zip(fx, X, Y, keep):
-            if kp:
-                ax.annotate(k[2:], (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
-        for k, marker in ((chosen, "*"),):
-            a = data[k]
-            ax.errorbar(a[:, 1].mean(), a[:, 0].mean(),
-                        yerr=[[a[:, 0].mean() - a[:, 0].min()], [a[:, 0].max() - a[:, 0].mean()]],
-                        fmt=marker, ms=14, color="C3", label=f"API predicted MSE ({k})", zorder=5)
+            whole = float(k[4:]).is_integer() if k.startswith("q=1e") else False
+            if kp and (whole or k == best):
+                ax.annotate(k[2:] + (" (best)" if k == best else ""), (x, y), fontsize=7,
+                            xytext=(4, -9 if k == best else 3), textcoords="offset points")
+        a = data[chosen]
+        ax.errorbar(a[:, 1].mean(), a[:, 0].mean(),
+                    yerr=[[a[:, 0].mean() - a[:, 0].min()], [a[:, 0].max() - a[:, 0].mean()]],
+                    fmt="*", ms=15, color="C3", label=f"API predicted MSE, chosen ({chosen})", zorder=5)
         for i, k in enumerate(v for v in spec["variants"] if v != chosen):
             a = data[k]
-            ax.plot(a[:, 1].mean(), a[:, 0].mean(), "^", ms=6, color=f"C{4 + i}", label=k)
-        for i, k in enumerate(k for k in data if k.startswith("API")):
+            ax.plot(a[:, 1].mean(), a[:, 0].mean(), "^", ms=6, color=f"C{4 + i}", label=f"{k} (not chosen)")
+        apis = [k for k in data if k.startswith("API")]
+        cmap = __import__("matplotlib").colormaps["viridis"]
+        for i, k in enumerate(apis):
             a = data[k]
             if a[:, 0].mean() < 1.5:
-                ax.plot(a[:, 1].mean(), a[:, 0].mean(), "s", ms=6, color=f"C{i % 3}", mfc="none",
-                        label=k)
+                ax.plot(a[:, 1].mean(), a[:, 0].mean(), "s", ms=7, mfc="none", mew=1.5,
+                        color=cmap(i / max(1, len(apis) - 1)), label=k)
         ax.axhline(1.0, color="k", lw=0.6, ls=":")
         ax.text(ax.get_xlim()[0], 1.0, " d̂ ≡ 0", fontsize=7, va="bottom")
         ax.set_xscale("log")

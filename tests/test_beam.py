@@ -227,6 +227,22 @@ def test_contact_pulses_and_metrics():
         contact_force_metrics(t, d, d[:-1], t, t)
 
 
+def test_noise_crossings_are_not_detections():
+    """An estimate that crosses half the pulse before the truth does, or is already beyond it
+    just before the pulse, is noise: not a detection with a negative delay."""
+    t = np.arange(0, 0.1, 1e-4)
+    d = np.where((t > 0.02) & (t < 0.026), -50 * np.sin(np.pi * (t - 0.02) / 0.006), 0.0)
+    noisy = np.random.default_rng(0).normal(0.0, 40.0, t.size)      # swamps a 50 m/s² pulse
+    m = contact_force_metrics(t, d, noisy, t * 0, t * 0)
+    assert m["detected"] == "0/1" and m["noise_crossings"] == 1 and np.isnan(m["delay_ms"])
+    early = np.interp(t + 1e-3, t, d)                     # "1 ms ahead of the truth"
+    m = contact_force_metrics(t, d, early, t * 0, t * 0)
+    assert m["detected"] == "0/1" and m["noise_crossings"] == 1
+    late = np.interp(t - 1e-3, t, d)
+    m = contact_force_metrics(t, d, late, t * 0, t * 0)
+    assert m["detected"] == "1/1" and m["noise_crossings"] == 0
+
+
 # ------------------------------------------------------------------ diagram and closed loop
 
 def _short_config(**kw):

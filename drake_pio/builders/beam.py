@@ -32,9 +32,9 @@ Choices (measured; the numbers are in the scenario module's docstring and the re
   control (5 digits on the q = 1e16 observer, 3 digits with noise), so the continuous scenarios
   run radau3 fixed at 1e-4 s; the discrete ones keep error control (the plant is then the
   only continuous part).
-* **Sampling period of the discrete observers: 1e-4 s.** A contact pulse lasts 2–6 ms
-  and the fastest disturbance pole (q = 1e16) is about -2.6e3 1/s; at 1e-4 s there are 20–60
-  samples per pulse and a hold delay of 50 µs.  The ZOH design (4.10) assumes ``u`` and
+* **Sampling period of the discrete observers: 1e-4 s.** A contact pulse lasts 5.6–7.1 ms
+  (measured, 1 s at the default excitation) and the fastest disturbance pole (q = 1e16) is
+  about -2.6e3 1/s; at 1e-4 s there are 56–71 samples per pulse and a hold delay of 50 µs.  The ZOH design (4.10) assumes ``u`` and
   ``y`` constant over a sample, and the high-gain members amplify that mismatch: noise-free,
   the q = 1e16 discrete observer's ``d̂`` RMS outside contact is 4–5 m/s² at 1e-4 s and 15 at
   2e-4 s (continuous: 0.2), against contact peaks of 85 m/s².  The noise is sampled at the same period.
@@ -60,7 +60,19 @@ __all__ = ["ApiObserverSettings", "BeamComparisonConfig", "BeamComparison",
 
 @dataclass
 class ApiObserverSettings:
-    """One API-Observer of the comparison (A2's :class:`AdvancedPIObserver`).
+    """One API-Observer of the comparison (:class:`~drake_pio.systems.api_observer.AdvancedPIObserver`).
+
+    Discrete output convention: after the update at ``t_k`` the estimate outputs hold the main
+    member's prediction ``ẑ_m(k+1)``, stepped from the accepted estimate with the q chosen at
+    ``t_k`` — a sample before ``y(k+1)`` could validate that choice.  This is the information
+    pattern of the fixed-q PI-Observers it is compared with (their estimate at ``t_{k+1}`` uses
+    ``y`` up to ``y(k)``).
+
+    Re-seeding hazard: a member of very low q that inherits an estimate keeps it almost for
+    ever (its ``d̂`` pole is slow).  On the simulated test rig the ``log`` variant over
+    ``[1, 1e30]`` swings up to q = 1e27 and drops to q = 1; its ``d̂`` then stays frozen at
+    −30 m/s² from 0.635 s to the end of the run.  Bound ``q_min`` (as the ``1e8-1e12``
+    variants do) when the estimate must recover.
 
     Attributes
     ----------

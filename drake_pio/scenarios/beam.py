@@ -39,9 +39,9 @@ scenario                q=1e10  q=1e14  q=1e16  API     API     API log     API 
                                                 thesis  log     [1e10,1e16] [1e10,1e16]
 ======================  ======  ======  ======  ======  ======  ==========  ==========  =====
 noise-free, continuous  22.4    20.2    12.1    23.0    23.0    366         (discrete)  23.0
-noise-free, discrete    22.4    20.5    11.2    23.0    23.0    131         20.7        23.0
+noise-free, discrete    22.4    20.5    11.2    23.0    23.0    132         20.7        23.0
 noisy, continuous       22.2    21.5    45.6    22.8    22.8    80.3        (discrete)  22.8
-noisy, discrete         22.3    21.8    45.3    22.8    22.8    148         23.2        22.8
+noisy, discrete         22.3    21.8    45.3    22.8    22.8    141         23.2        22.8
 ======================  ======  ======  ======  ======  ======  ==========  ==========  =====
 
 Test rig (q = 1e8 / 1e12 / API thesis / API log / API log [1e8, 1e12] / API innovation
@@ -55,12 +55,24 @@ one-step difference of the output errors of the three members, started from the 
 is far below one decade's price — so their estimate is d̂ ≈ 0.  Kept within [1e10, 1e16], the
 log criterion does raise q at contacts, but the one-step search then switches q between the
 bounds (every sample in discrete time; a sustained limit cycle in continuous time even without
-noise), and the estimate is worse than every fixed q.  A2's ``innovation`` criterion (one
-setting, w = 0.1, τ = 1 ms, for every case) raises q by 1.1–1.4 decades during contacts and is
-quieter between contacts than q = 1e14 (d̂ RMS 2.2 against 6.0 m/s² with noise), but its
+noise), and the estimate is worse than every fixed q.  The library's ``innovation`` criterion
+(one setting, w = 0.1, τ = 1 ms, for every case) raises q by 1.1–1.4 decades during contacts;
+with noise it is the quietest between contacts of the observers that follow the contacts
+(d̂ RMS 2.2 against 6.0 m/s² for q = 1e14 — the literal and log APIs are quieter only because
+they estimate nothing; without noise it is louder than q = 1e14, 1.37 against 1.14), but its
 contact-force RMS error is not below every fixed q with noise (23.2 vs 21.8) and 1.8× the best
-fixed q without (20.7 vs 11.2).  With 2–6 ms pulses, no observer here beats d̂ = 0 by much in
-RMS with noise: q = 1e14 detects every pulse 1.2 ms late, q = 1e10 never reaches half a pulse.
+fixed q without (20.7 vs 11.2).  With 5.6–7.1 ms pulses (56–71 samples at 1e-4 s; 13
+contacts fall between 0.31 s and 1 s, the steady rate is one per period, 17.4 per second), no
+observer here beats d̂ = 0 by much in RMS with noise: q = 1e14 detects every pulse 1.2 ms
+late, q = 1e10 never reaches half a pulse, and q = 1e16's "detections" are its noise
+(``noise_crossings``).  These fixed-q baselines are the thesis's three values only; the best
+fixed q of a half-decade sweep (1e14.5 with noise, 1e17 without) and the predicted-MSE
+criterion that beats it are in ``docs/decisions/predicted_mse.md``.
+
+Discrete output convention of the API rows: the estimate at ``t_{k+1}`` is the main member's
+prediction with the q chosen a sample earlier, at ``t_k`` (see
+:class:`~drake_pio.builders.beam.ApiObserverSettings`; it also documents the re-seeding hazard
+behind the test rig's ``API log`` row: d̂ frozen at −30 m/s² after a switch to q = 1).
 """
 
 from __future__ import annotations
@@ -216,8 +228,8 @@ def _plot(out_dir, stem, t, true, estimates, labels, swamping, ylabel, title, zo
         if true is not None:
             ax.plot(t[sel], true[sel], "k-", lw=1.8, label=true_label, zorder=10)
         for i in which:
-            ax.plot(t[sel], estimates[i][sel], lw=1.0 if window else 0.8, label=labels[i],
-                    color=f"C{i % 10}", ls=_STYLES[(i // 10) % 4])
+            ax.plot(t[sel], estimates[i][sel], lw=1.0 if window else 0.7, label=labels[i],
+                    color=f"C{i % 10}", ls=_STYLES[(i // 10) % 4], alpha=1.0 if window else 0.75)
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
         if ylim is not None and which is calm:
@@ -317,21 +329,25 @@ def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
     data += save_arrays(out_dir, _stem(nx, "x9"), t=t, x9=x9,
                         **{f"x9_hat_{_safe(l)}": v for l, v in zip(labels, x9_hats)})
     if q_logs:
-        fig, axes = new_figure(2, 1, figsize=(11.0, 5.8), sharex=True)
-        ax = axes[0, 0]
-        _shade_contacts(ax, t, pulses)
+        # one panel per API-Observer: a chattering variant cannot hide the others
+        nrow = len(q_logs) + 1
+        fig, axes = new_figure(nrow, 1, figsize=(11.0, 1.5 * nrow + 1.2), sharex=True)
+        qmin = min(float(np.min(q)) for q in q_logs.values())
+        qmax = max(float(np.max(q)) for q in q_logs.values())
         for i, (lab, q) in enumerate(q_logs.items()):
-            # lines that coincide (e.g. two variants at q = 1) stay visible: width and dashes
-            ax.semilogy(t, q, lw=2.4 - 0.5 * (i % 4), ls=_STYLES[i % 4], label=lab)
-        ax.set_ylabel("q_m  (design units: y in mm, d in m/s²)")
-        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
-        ax.set_title(f"Fig. {nq}: online adapted q of the API-Observer ({config.case}, {mode}); "
-                     f"contacts shaded", fontsize=10)
-        axes[1, 0].plot(t, d, "k-", lw=1.0, label="true d")
-        _shade_contacts(axes[1, 0], t, pulses)
-        axes[1, 0].set_ylabel("true d [m/s²]")
-        axes[1, 0].set_xlabel("t [s]")
-        axes[1, 0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+            ax = axes[i, 0]
+            _shade_contacts(ax, t, pulses)
+            ax.semilogy(t, q, lw=1.0, color=f"C{i}", label=lab)
+            ax.set_ylim(qmin / 10, qmax * 10)
+            ax.set_ylabel("q_m")
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+        axes[0, 0].set_title(f"Fig. {nq}: online adapted q of the API-Observers ({config.case}, {mode}); "
+                             f"contacts shaded; q in design units (y in mm, d in m/s²)", fontsize=10)
+        axes[-1, 0].plot(t, d, "k-", lw=1.0, label="true d")
+        _shade_contacts(axes[-1, 0], t, pulses)
+        axes[-1, 0].set_ylabel("true d [m/s²]")
+        axes[-1, 0].set_xlabel("t [s]")
+        axes[-1, 0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
         for a in axes[:, 0]:
             a.grid(True, alpha=0.3)
         fig.tight_layout()
