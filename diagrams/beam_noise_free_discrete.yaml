@@ -2,7 +2,7 @@
 # natural frequency hits the one-sided contact (2.46) at x9 >= 1 mm about every 57 ms.
 # Perfect model, no noise. PI-Observers at q = 1e10, 1e14, 1e16 and four API-Observers
 # (the literal cost (2.41) with mu = 1/(1 um)^2; the log-q criterion with mu = 1/sigma^2,
-# sigma = 0.5 % of the x7 amplitude, over q in [1, 1e30] and over [1e10, 1e16]; A2's innovation criterion over [1e10, 1e16],
+# sigma = 0.5 % of the x7 amplitude, over q in [1, 1e30] and over [1e10, 1e16]; the library's innovation criterion over [1e10, 1e16],
 # one setting for every case) side by side, discrete time, T = 1e-4 s (ZOH (4.10); see builders/beam.py).
 kind: beam_comparison
 description: "Beam + tip contact, no noise, perfect model: PIO q=1e10/1e14/1e16 vs API (discrete, T = 1e-4 s)"
@@ -36,7 +36,7 @@ api:
     q_min: 1.0e+10
     q_max: 1.0e+16
     mu: 4.9e+4
-  - label: "API innovation 1e10-1e16"         # A2's option: free-running members, EWMA of innovations (tau = 1 ms)
+  - label: "API innovation 1e10-1e16"         # the library's option: free-running members, EWMA of innovations (tau = 1 ms)
     criterion: innovation                     # one setting for every case (not tuned per case)
     log_weight: 0.1
     adaptation_period: 1.0e-3

@@ -47,7 +47,7 @@ api:
     q_min: 1.0e+8
     q_max: 1.0e+12
     mu: 6.9e+3
-  - label: "API innovation 1e8-1e12"         # A2's option: free-running members, EWMA of innovations (tau = 1 ms)
+  - label: "API innovation 1e8-1e12"         # the library's option: free-running members, EWMA of innovations (tau = 1 ms)
     criterion: innovation                     # one setting for every case (not tuned per case)
     log_weight: 0.1
     adaptation_period: 1.0e-3
