@@ -173,3 +173,35 @@ def test_two_mass_model_and_bursts():
         HalfSineBursts([0.5], [0.0], [1.0])
     with pytest.raises(DimensionError, match="one per burst"):
         HalfSineBursts([0.5], [0.02, 0.03], [1.0])
+
+
+def test_replay_case_on_a_burst_record(tmp_path):
+    """The sweep job on a short numpy record of the two-mass plant (ZOH-exact samples):
+    every estimator scores; the criterion is quieter between bursts than its top member with
+    noise; the literal cost (2.41) at μ = 1/σ² drives q to its lower bound (d̂ ≈ 0)."""
+    from drake_pio.design.discrete import zoh
+    from drake_pio.scenarios.api_replay import replay_case, save_signals
+    m = two_mass_model()
+    t = np.arange(0.0, 0.8, T)
+    u = 5.0 * np.sin(2 * np.pi * 3.0 * t)
+    d = half_sine_bursts(t, [0.3, 0.6], [0.02, 0.03], [20.0, -15.0])
+    Phi, Gam = zoh(m.A, np.hstack([m.B, m.N]), T)
+    x = np.zeros(4)
+    y = np.empty(t.size)
+    for k in range(t.size):
+        y[k] = (m.C @ x)[0]
+        x = Phi @ x + Gam @ np.array([u[k], d[k]])
+    path = save_signals(tmp_path / "bursts.npz", t=t, u=u, y=y, d=d, A=m.A, B=m.B, C=m.C, N=m.N,
+                        period=T, noise_gains=[1.0])
+    pm = {"pmse": dict(q_min=1e8, q_max=10 ** 11.5, bandwidth=157.0, noise_member_q=10 ** 11.5,
+                       power_member_q=10 ** 9.5, noise_window=101, power_time_constant=2e-3)}
+    r = replay_case(str(path), seed=3, noise_std=0.1, fixed_q=half_decade_grid(8, 11.5),
+                    predicted_mse=pm, thesis={"thesis": {"mu": 100.0, "q_initial": 1e8}})
+    assert set(r["fixed"]) == {"1e8", "1e8.5", "1e9", "1e9.5", "1e10", "1e10.5", "1e11", "1e11.5"}
+    p = r["adaptive"]["pmse"]
+    assert p["quiet_rms"] < r["fixed"]["1e11.5"]["quiet_rms"] / 3
+    assert p["log10q_event"] > p["log10q_quiet"]
+    th = r["adaptive"]["thesis"]
+    assert th["rel_event"] == pytest.approx(1.0, abs=0.01) and th["log10q_event"] < 1.0
+    clean = replay_case(str(path), fixed_q=[1e10], keep_traces=True)
+    assert clean["fixed"]["1e10"]["rel_event"] < 0.7 and len(clean["traces"]["q=1e10"]) == t.size
