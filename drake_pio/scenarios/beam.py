@@ -322,7 +322,8 @@ def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
                       zoom, "true d", pulses, ylim=(1.6 * min(d.min(), -1e-9), 0.6 * max(-d.min(), 1e-9))))
     data += save_arrays(out_dir, _stem(nf, "contact_force"), t=t, d_true=d,
                         **{f"d_hat_{_safe(l)}": v for l, v in zip(labels, d_hats)})
-    figs.append(_plot(out_dir, _stem(nx, "x9"), t, x9, x9_hats, labels, swamping, "x9 [mm]",
+    # x9 estimates stay within the plot's range for every observer here: no separate panel
+    figs.append(_plot(out_dir, _stem(nx, "x9"), t, x9, x9_hats, labels, [False] * len(labels), "x9 [mm]",
                       f"Fig. {nx}: tip displacement x9, true vs estimated ({config.case}, {mode})",
                       zoom, "true x9", pulses,
                       ylim=(x9.min() - 0.3 * np.ptp(x9), x9.max() + 0.3 * np.ptp(x9))))
