@@ -205,3 +205,22 @@ def test_replay_case_on_a_burst_record(tmp_path):
     assert th["rel_event"] == pytest.approx(1.0, abs=0.01) and th["log10q_event"] < 1.0
     clean = replay_case(str(path), fixed_q=[1e10], keep_traces=True)
     assert clean["fixed"]["1e10"]["rel_event"] < 0.7 and len(clean["traces"]["q=1e10"]) == t.size
+
+
+def test_two_mass_scenario_runs(tmp_path):
+    """The shipped scenario file, shortened to its first burst: rows, figure, data."""
+    from drake_pio.scenarios.base import load_scenario
+    from drake_pio.scenarios.two_mass import run
+    kind, cfg = load_scenario("two_mass_bursts")
+    assert kind == "two_mass_bursts" and cfg.noise_std == 0.1
+    cfg.simulator = dataclasses.replace(cfg.simulator, duration=0.6)
+    res = run(cfg, tmp_path)
+    labels = [r["observer"] for r in res.metrics]
+    assert labels[-2:] == ["API thesis", "reference: d_hat = 0"] and len(labels) == 5
+    assert res.metrics[-1]["rel_event"] == 1.0
+    best = min(r["rel_event"] for r in res.metrics if r["observer"].startswith("PIO"))
+    assert best < 0.95, "a fixed q follows the burst"
+    assert res.metrics[-2]["rel_event"] > best, "the literal cost (2.41) does not"
+    assert all(p.exists() for p in res.figures + res.data)
+    with pytest.raises(TypeError, match="TwoMassBurstsScenario"):
+        run(object(), tmp_path)

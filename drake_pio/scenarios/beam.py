@@ -240,7 +240,11 @@ def _plot(out_dir, stem, t, true, estimates, labels, swamping, ylabel, title, zo
     axes[0, 0].set_xlabel("t [s]")
     axes[1, 0].set_xlabel(f"t [s]  (zoom on {zoom[0]:g}–{zoom[1]:g} s: a large pulse)")
     if wild:
-        axes[2, 0].set_title("estimates that would swamp the plots above (own scale)", fontsize=9)
+        # symmetric log beyond the true signal's range: spikes and a frozen offset both show
+        if true is not None and np.abs(true).max() > 0:
+            axes[2, 0].set_yscale("symlog", linthresh=float(np.abs(true).max()), linscale=2.0)
+        axes[2, 0].set_title("estimates that would swamp the plots above (own scale, logarithmic "
+                             "beyond the true signal's range)", fontsize=9)
         axes[2, 0].set_xlabel("t [s]")
     fig.tight_layout()
     return save_figure(fig, out_dir, stem)
