@@ -370,6 +370,9 @@ def claims(result: ScenarioResult) -> list[dict]:
     if not fixed or not apis:
         return []
     best = min(fixed, key=lambda r: r["d_rms_contact"])
+    # The baseline is the best of the listed q only; a half-decade sweep's best is stronger
+    # (docs/decisions/predicted_mse.md), so the verdict names the set it was judged against.
+    among = f" (best of the listed q only: {', '.join(r['observer'][6:] for r in fixed)})"
     out = []
     for a in apis:
         rms = a["d_rms_contact"]
@@ -380,14 +383,14 @@ def claims(result: ScenarioResult) -> list[dict]:
                         "reference": "Figs. 2.10-2.15, §2.5.1" if case == "noisy" else "Fig. 2.17, §2.5.2",
                         "figure": None,
                         "measured": f"{a['observer']} {rms:.4g} m/s² vs best fixed {best['observer']} "
-                                    f"{best['d_rms_contact']:.4g}",
+                                    f"{best['d_rms_contact']:.4g}{among}",
                         "verdict": "reproduced" if ok else "not reproduced"})
         elif case == "noise_free":
             ok = rms <= 1.2 * best["d_rms_contact"]
             out.append({"claim": f"noise-free case: {a['observer']} contact-force RMS error within 20 % of the best fixed q",
                         "reference": "Figs. 2.7-2.9, §2.5.1", "figure": None,
                         "measured": f"{a['observer']} {rms:.4g} m/s² vs best fixed {best['observer']} "
-                                    f"{best['d_rms_contact']:.4g} (ratio {rms / best['d_rms_contact']:.3g})",
+                                    f"{best['d_rms_contact']:.4g} (ratio {rms / best['d_rms_contact']:.3g}){among}",
                         "verdict": "reproduced" if ok else "not reproduced"})
         rise = a["log10q_contact"] - a["log10q_free"]
         verdict = ("reproduced" if rise >= 1.0 else "partly reproduced (less than a decade)"
