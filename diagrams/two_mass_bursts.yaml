@@ -2,18 +2,18 @@
 # (k = 1e4 N/m, 1 kg each: 9.8 and 25.8 Hz), a known 5 N sine at 3 Hz on m1, and an unknown
 # force on m2 made of three half-sine bursts (20 N / 20 ms at 0.5 s, -15 N / 30 ms at 1.2 s,
 # 10 N / 15 ms at 1.9 s) between quiet stretches. x2 is measured with 0.1 mm white noise.
-# Discrete PI-Observers (4.10) at T = 1 ms: q = 1e8, 1e9.5 (the best fixed q with noise on a
+# Discrete PI-Observers (4.10) at T = 1 ms: q = 1e8, 1e9 (the best fixed q with noise on a
 # half-decade sweep), 1e11.5 (the best without), and the thesis's API (2.41), Fig. 2.3, with
 # mu = 1/sigma^2. The predicted-MSE criterion is compared by replay: examples/predicted_mse_study.py.
 kind: two_mass_bursts
-description: "Two masses, 3 half-sine force bursts, 0.1 mm noise: PIO q = 1e8/1e9.5/1e11.5 vs API thesis (discrete, T = 1 ms)"
+description: "Two masses, 3 half-sine force bursts, 0.1 mm noise: PIO q = 1e8/1e9/1e11.5 vs API thesis (discrete, T = 1 ms)"
 excitation_amplitude: 5.0
 excitation_frequency: 3.0
 burst_starts: [0.5, 1.2, 1.9]
 burst_durations: [0.02, 0.03, 0.015]
 burst_amplitudes: [20.0, -15.0, 10.0]
 noise_std: 0.1
-q_values: [1.0e+8, 3.1622776601683795e+9, 3.1622776601683795e+11]
+q_values: [1.0e+8, 1.0e+9, 3.1622776601683795e+11]
 time_period: 1.0e-3
 api:
   - label: "API thesis"
