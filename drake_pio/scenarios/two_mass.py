@@ -24,6 +24,7 @@ from ..builders.two_mass import TwoMassBurstsConfig, make_two_mass_bursts_diagra
 from ..plotting import new_figure, save_figure
 from ..simulation import log_arrays, run_simulation
 from .api_replay import event_metrics, save_signals
+from .beam import _plot, _shade_contacts, _swamping, contact_pulses
 from .base import ScenarioResult, register_scenario, save_arrays
 
 __all__ = ["TwoMassBurstsScenario", "run", "replay_signals"]
@@ -74,32 +75,30 @@ def run(config: TwoMassBurstsScenario, out_dir: Path) -> ScenarioResult:
         rows.append({"observer": label, **event_metrics(d, Dh[:, 0], q)})
         est[label] = Dh[:, 0]
     rows.append({"observer": "reference: d_hat = 0", **event_metrics(d, np.zeros_like(d))})
-    fig, axes = new_figure(3 if qs else 2, 1, figsize=(9.0, 8.0 if qs else 6.0))
+    # the beam's figure layout: estimates that would swamp the plot get a panel of their own
+    labels = list(est)
+    pulses = contact_pulses(d)
+    big = float(np.abs(d).max())
     i0 = int(np.argmax(np.abs(d)))
-    a, b = config.burst_starts[0], config.burst_starts[0] + config.burst_durations[0]
-    zoom = (a - 0.03, b + 0.05)
-    for ax, window in zip(axes[:2, 0], (None, zoom)):
-        sel = slice(None) if window is None else (t >= window[0]) & (t <= window[1])
-        ax.plot(t[sel], d[sel], "k-", lw=1.8, label="true d", zorder=10)
-        for label, v in est.items():
-            ax.plot(t[sel], v[sel], lw=0.9, label=label)
-        ax.set_ylabel("d [N]")
-        ax.set_ylim(-1.6 * np.abs(d).max(), 1.6 * np.abs(d).max())
-        ax.grid(True, alpha=0.3)
-    axes[0, 0].set_title(f"two masses, half-sine bursts, noise {config.noise_std:g} mm "
-                         f"(axes clipped to 1.6x the largest burst)")
-    axes[1, 0].set_xlabel(f"t [s]  (zoom on the first burst, peak at {t[i0]:.3g} s)")
-    axes[0, 0].legend(fontsize=7, ncol=2, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    zoom = (float(t[i0]) - 0.04, float(t[i0]) + 0.06)
+    figs = [_plot(out_dir, "two_mass_bursts_force", t, d, [est[k] for k in labels], labels,
+                  [_swamping(d, est[k]) for k in labels], "d [N] (force on m2)",
+                  f"two masses, half-sine bursts, noise {config.noise_std:g} mm: true vs estimated d",
+                  zoom, "true d", pulses, ylim=(-1.6 * big, 1.6 * big))]
     if qs:
-        for label, q in qs.items():
-            axes[2, 0].semilogy(t, q, lw=1.0, label=label)
-        for s0, tau in zip(config.burst_starts, config.burst_durations):
-            axes[2, 0].axvspan(s0, s0 + tau, color="0.8", zorder=0)
-        axes[2, 0].set_ylabel("q (design units)")
-        axes[2, 0].set_xlabel("t [s]  (bursts shaded)")
-        axes[2, 0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-        axes[2, 0].grid(True, alpha=0.3)
-    figs = [save_figure(fig, out_dir, "two_mass_bursts")]
+        fig, axes = new_figure(len(qs), 1, figsize=(11.0, 1.8 * len(qs) + 1.2), sharex=True)
+        for i, (label, q) in enumerate(qs.items()):
+            ax = axes[i, 0]
+            _shade_contacts(ax, t, pulses)
+            ax.semilogy(t, q, lw=1.0, color=f"C{i}", label=label)
+            ax.set_ylabel("q (design units)")
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+            ax.grid(True, alpha=0.3)
+        axes[0, 0].set_title("online adapted q of the API-Observers; bursts shaded "
+                             "(q in design units: y in mm, d in N)", fontsize=10)
+        axes[-1, 0].set_xlabel("t [s]")
+        fig.tight_layout()
+        figs.append(save_figure(fig, out_dir, "two_mass_bursts_q"))
     data = save_arrays(out_dir, "two_mass_bursts", t=t, d_true=d,
                        **{f"d_hat_{''.join(ch if ch.isalnum() else '_' for ch in k)}": v
                           for k, v in est.items()})
