@@ -47,7 +47,7 @@ api:
     q_min: 1.0e+8
     q_max: 1.0e+12
     mu: 6.9e+3
-  - label: "API innovation 1e8-1e12"         # A2's option: free-running members, EWMA of innovations (tau = 1 ms)
+  - label: "API innovation 1e8-1e12"         # the library's option: free-running members, EWMA of innovations (tau = 1 ms)
     criterion: innovation                     # one setting for every case (not tuned per case)
     log_weight: 0.1
     adaptation_period: 1.0e-3
@@ -58,8 +58,8 @@ api:
     q_max: 1.0e+12
     mu: 6.9e+3
 log_period: 2.0e-4
-zoom_start: 0.6
-zoom_end: 0.75
+zoom_start: 0.0                 # s; zoom_end <= zoom_start: zoom on the largest pulse
+zoom_end: 0.0
 simulator:
   duration: 1.0
   integrator: radau3

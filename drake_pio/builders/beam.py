@@ -32,9 +32,9 @@ Choices (measured; the numbers are in the scenario module's docstring and the re
   control (5 digits on the q = 1e16 observer, 3 digits with noise), so the continuous scenarios
   run radau3 fixed at 1e-4 s; the discrete ones keep error control (the plant is then the
   only continuous part).
-* **Sampling period of the discrete observers: 1e-4 s.** A contact pulse lasts 2–6 ms
-  and the fastest disturbance pole (q = 1e16) is about -2.6e3 1/s; at 1e-4 s there are 20–60
-  samples per pulse and a hold delay of 50 µs.  The ZOH design (4.10) assumes ``u`` and
+* **Sampling period of the discrete observers: 1e-4 s.** A contact pulse lasts 5.6–7.1 ms
+  (measured, 1 s at the default excitation) and the fastest disturbance pole (q = 1e16) is
+  about -2.6e3 1/s; at 1e-4 s there are 56–71 samples per pulse and a hold delay of 50 µs.  The ZOH design (4.10) assumes ``u`` and
   ``y`` constant over a sample, and the high-gain members amplify that mismatch: noise-free,
   the q = 1e16 discrete observer's ``d̂`` RMS outside contact is 4–5 m/s² at 1e-4 s and 15 at
   2e-4 s (continuous: 0.2), against contact peaks of 85 m/s².  The noise is sampled at the same period.
@@ -56,12 +56,24 @@ from ..systems.beam import (BeamParameters, ContactParameters, ElasticBeam, beam
 from ..systems.observers import make_pi_observer_from_q
 
 __all__ = ["ApiObserverSettings", "BeamComparisonConfig", "BeamComparison",
-           "make_beam_comparison_diagram", "observer_models"]
+           "add_compared_observers", "make_beam_comparison_diagram", "observer_models"]
 
 
 @dataclass
 class ApiObserverSettings:
-    """One API-Observer of the comparison (A2's :class:`AdvancedPIObserver`).
+    """One API-Observer of the comparison (:class:`~drake_pio.systems.advanced_observer.AdvancedPIObserver`).
+
+    Discrete output convention: after the update at ``t_k`` the estimate outputs hold the main
+    member's prediction ``ẑ_m(k+1)``, stepped from the accepted estimate with the q chosen at
+    ``t_k`` — a sample before ``y(k+1)`` could validate that choice.  This is the information
+    pattern of the fixed-q PI-Observers it is compared with (their estimate at ``t_{k+1}`` uses
+    ``y`` up to ``y(k)``).
+
+    Re-seeding hazard: a member of very low q that inherits an estimate keeps it almost for
+    ever (its ``d̂`` pole is slow).  On the simulated test rig the ``log`` variant over
+    ``[1, 1e30]`` swings up to q = 1e27 and drops to q = 1; its ``d̂`` then stays frozen at
+    −30 m/s² from 0.635 s to the end of the run.  Bound ``q_min`` (as the ``1e8-1e12``
+    variants do) when the estimate must recover.
 
     Attributes
     ----------
@@ -232,25 +244,66 @@ def make_beam_comparison_diagram(config: BeamComparisonConfig) -> BeamComparison
     loggers = {"state": add_logger(b, plant.get_state_output_port(), "log_state", lp),
                "contact": add_logger(b, plant.get_contact_disturbance_output_port(), "log_contact", lp),
                "measurement": add_logger(b, y, "log_measurement", lp)}
-    observers, labels = {}, []
     A, B, C, N = nominal.A, nominal.B, nominal.C, nominal.N
-    for q in c.q_values:
+    observers, labels = add_compared_observers(
+        b, (A, B, C, N), u, y, c.q_values, c.api, time_period=T,
+        adaptation_period=T if T > 0 else c.noise_period, loggers=loggers, log_period=lp)
+    diagram = b.Build()
+    diagram.set_name("beam_observer_comparison")
+    return BeamComparison(diagram=diagram, config=c, plant_model=real, observer_model=nominal,
+                          loggers=loggers, observers=observers, observer_labels=labels,
+                          excitation_frequency=f_exc)
+
+
+def add_compared_observers(builder, model, u, y, q_values, api, *, time_period: float,
+                           adaptation_period: float, loggers: dict, log_period: float):
+    """Add fixed-q PI-Observers and API-Observers fed by ``u`` and ``y``, with their loggers.
+
+    Shared by the beam comparison and the second test plant (:mod:`drake_pio.builders.two_mass`).
+
+    Parameters
+    ----------
+    builder : DiagramBuilder
+    model : (A, B, C, N)
+        The observers' design model.
+    u, y : OutputPort
+        Known input and (noisy) measurement.
+    q_values : list of float
+        Fixed-q PI-Observers (2.21)–(2.24), labelled ``"PIO q=…"``.
+    api : list of ApiObserverSettings
+    time_period : float
+        0: continuous observers; > 0: discrete (4.10).
+    adaptation_period : float
+        s, used when an API entry's ``adaptation_period`` is 0.
+    loggers : dict
+        Filled with ``"<label>/state"``, ``"<label>/disturbance"`` and, for API-Observers,
+        ``"<label>/q"``, ``"<label>/costs"``.
+    log_period : float
+        s.
+
+    Returns
+    -------
+    (observers, labels) : (dict, list)
+    """
+    b, T, lp = builder, float(time_period), log_period
+    A, B, C, N = model
+    observers, labels = {}, []
+    for q in q_values:
         label = _q_label(float(q))
         if label in observers:
-            raise ValueError(f"BeamComparisonConfig: q value {q:g} is listed twice")
+            raise ValueError(f"q value {q:g} is listed twice in q_values")
         # measurement_policy "trust": the plant checks its own derivatives and the noise is finite.
         obs = b.AddSystem(make_pi_observer_from_q(A, B, C, N, float(q), time_period=T,
                                                   measurement_policy="trust",
                                                   name=label.replace(" ", "_").replace("=", "")))
         observers[label] = obs
         labels.append(label)
-    for s in c.api:
+    for s in api:
         from ..systems.advanced_observer import AdvancedPIObserver
-        h_adapt = s.adaptation_period or (T if T > 0 else c.noise_period)
         obs = b.AddSystem(AdvancedPIObserver(
             A, B, C, N, q_initial=s.q_initial, alpha=s.alpha, beta=s.beta, mu=s.mu,
-            time_period=T, adaptation_period=h_adapt, q_range=(s.q_min, s.q_max),
-            criterion=s.criterion, log_weight=s.log_weight,
+            time_period=T, adaptation_period=s.adaptation_period or adaptation_period,
+            q_range=(s.q_min, s.q_max), criterion=s.criterion, log_weight=s.log_weight,
             max_redos=None if s.max_redos == -1 else s.max_redos,
             name=s.label.replace(" ", "_")))
         observers[s.label] = obs
@@ -267,8 +320,4 @@ def make_beam_comparison_diagram(config: BeamComparisonConfig) -> BeamComparison
                                                f"log_{label}_state", lp)
         loggers[f"{label}/disturbance"] = add_logger(b, obs.get_estimated_disturbance_output_port(),
                                                      f"log_{label}_d", lp)
-    diagram = b.Build()
-    diagram.set_name("beam_observer_comparison")
-    return BeamComparison(diagram=diagram, config=c, plant_model=real, observer_model=nominal,
-                          loggers=loggers, observers=observers, observer_labels=labels,
-                          excitation_frequency=f_exc)
+    return observers, labels

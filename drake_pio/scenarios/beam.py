@@ -18,7 +18,11 @@ true ``d ≠ 0``):
 * ``d_rms_free`` — RMS of ``d̂`` between contacts (how quiet the estimate is);
 * ``delay_ms`` — median over the contact pulses of the time from the true ``d`` reaching half
   its pulse peak to ``d̂`` reaching it (searched from the pulse start to one pulse length
-  after its end; ``detected`` counts the pulses where it did);
+  after its end; ``detected`` counts the pulses where it did).  A pulse where ``d̂`` crosses
+  half the peak *before* the true ``d`` does, or already lies beyond it in the quiet stretch
+  of one pulse length before the pulse, is counted in ``noise_crossings`` instead: that is
+  the estimate's noise, not a detection (with noise, q = 1e16 would otherwise read
+  "13/13 detected, −1 ms", faster than the truth);
 * ``x9_rms`` — RMS of ``x̂9 - x9`` over the run, mm;
 * API rows also ``log10q_contact`` / ``log10q_free`` — mean log10 q_m during and between
   contacts.
@@ -35,9 +39,9 @@ scenario                q=1e10  q=1e14  q=1e16  API     API     API log     API 
                                                 thesis  log     [1e10,1e16] [1e10,1e16]
 ======================  ======  ======  ======  ======  ======  ==========  ==========  =====
 noise-free, continuous  22.4    20.2    12.1    23.0    23.0    366         (discrete)  23.0
-noise-free, discrete    22.4    20.5    11.2    23.0    23.0    131         20.7        23.0
+noise-free, discrete    22.4    20.5    11.2    23.0    23.0    132         20.7        23.0
 noisy, continuous       22.2    21.5    45.6    22.8    22.8    80.3        (discrete)  22.8
-noisy, discrete         22.3    21.8    45.3    22.8    22.8    148         23.2        22.8
+noisy, discrete         22.3    21.8    45.3    22.8    22.8    141         23.2        22.8
 ======================  ======  ======  ======  ======  ======  ==========  ==========  =====
 
 Test rig (q = 1e8 / 1e12 / API thesis / API log / API log [1e8, 1e12] / API innovation
@@ -51,12 +55,24 @@ one-step difference of the output errors of the three members, started from the 
 is far below one decade's price — so their estimate is d̂ ≈ 0.  Kept within [1e10, 1e16], the
 log criterion does raise q at contacts, but the one-step search then switches q between the
 bounds (every sample in discrete time; a sustained limit cycle in continuous time even without
-noise), and the estimate is worse than every fixed q.  A2's ``innovation`` criterion (one
-setting, w = 0.1, τ = 1 ms, for every case) raises q by 1.1–1.4 decades during contacts and is
-quieter between contacts than q = 1e14 (d̂ RMS 2.2 against 6.0 m/s² with noise), but its
+noise), and the estimate is worse than every fixed q.  The library's ``innovation`` criterion
+(one setting, w = 0.1, τ = 1 ms, for every case) raises q by 1.1–1.4 decades during contacts;
+with noise it is the quietest between contacts of the observers that follow the contacts
+(d̂ RMS 2.2 against 6.0 m/s² for q = 1e14 — the literal and log APIs are quieter only because
+they estimate nothing; without noise it is louder than q = 1e14, 1.37 against 1.14), but its
 contact-force RMS error is not below every fixed q with noise (23.2 vs 21.8) and 1.8× the best
-fixed q without (20.7 vs 11.2).  With 2–6 ms pulses, no observer here beats d̂ = 0 by much in
-RMS with noise: q = 1e14 detects every pulse 1.2 ms late, q = 1e10 never reaches half a pulse.
+fixed q without (20.7 vs 11.2).  With 5.6–7.1 ms pulses (56–71 samples at 1e-4 s; 13
+contacts fall between 0.31 s and 1 s, the steady rate is one per period, 17.4 per second), no
+observer here beats d̂ = 0 by much in RMS with noise: q = 1e14 detects every pulse 1.2 ms
+late, q = 1e10 never reaches half a pulse, and q = 1e16's "detections" are its noise
+(``noise_crossings``).  These fixed-q baselines are the thesis's three values only; the best
+fixed q of a half-decade sweep (1e14.5 with noise, 1e17 without) and the predicted-MSE
+criterion that beats it are in ``docs/decisions/predicted_mse.md``.
+
+Discrete output convention of the API rows: the estimate at ``t_{k+1}`` is the main member's
+prediction with the q chosen a sample earlier, at ``t_k`` (see
+:class:`~drake_pio.builders.beam.ApiObserverSettings`; it also documents the re-seeding hazard
+behind the test rig's ``API log`` row: d̂ frozen at −30 m/s² after a switch to q = 1).
 """
 
 from __future__ import annotations
@@ -72,7 +88,8 @@ from ..plotting import new_figure, save_figure
 from ..simulation import log_arrays, run_simulation
 from .base import ScenarioResult, register_scenario, rms, save_arrays
 
-__all__ = ["BeamScenario", "contact_pulses", "contact_force_metrics", "run", "claims"]
+__all__ = ["BeamScenario", "contact_pulses", "contact_force_metrics", "run", "claims",
+           "replay_signals"]
 
 CASES = ("noise_free", "noisy", "test_rig")
 
@@ -84,8 +101,8 @@ class BeamScenario(BeamComparisonConfig):
     kind: str = "beam_comparison"
     case: str = "noisy"                  # noise_free | noisy | test_rig (selects the claim tested)
     figure_numbers: list[str] = field(default_factory=lambda: ["2.10", "2.11", "2.12"])
-    zoom_start: float = 1.2              # s, zoomed panel of the figures
-    zoom_end: float = 1.4                # s
+    zoom_start: float = 0.0              # s, zoomed panel of the figures; zoom_end <= zoom_start:
+    zoom_end: float = 0.0                # s   around the largest pulse (6 ms before, 12 ms after)
 
 
 def contact_pulses(d_true: np.ndarray) -> list[tuple[int, int]]:
@@ -119,7 +136,7 @@ def contact_force_metrics(t, d_true, d_hat, x9, x9_hat, *, min_pulse_fraction: f
            "x9_rms": rms(x9h - x9)}
     peaks = [float(d[a:b].min()) for a, b in pulses]
     big = min(peaks) if peaks else 0.0
-    delays, used = [], 0
+    delays, used, noise = [], 0, 0
     for (a, b), pk in zip(pulses, peaks):
         if pk > min_pulse_fraction * big:      # peaks are negative
             continue
@@ -128,12 +145,43 @@ def contact_force_metrics(t, d_true, d_hat, x9, x9_hat, *, min_pulse_fraction: f
         i_true = a + int(np.argmax(d[a:b] <= half))
         stop = min(d.size, b + (b - a))
         hit = np.flatnonzero(dh[a:stop] <= half)
-        if hit.size:
+        quiet_before = dh[max(0, a - (b - a)):a]
+        # A crossing before the true one, or d̂ already beyond half the pulse in the quiet
+        # stretch of one pulse length before it, is the estimate's noise, not a detection.
+        if (quiet_before <= half).any() or (hit.size and a + hit[0] < i_true):
+            noise += 1
+        elif hit.size:
             delays.append(t[a + hit[0]] - t[i_true])
     out["delay_ms"] = float(np.median(delays) * 1e3) if delays else np.nan
     out["detected"] = f"{len(delays)}/{used}"
+    out["noise_crossings"] = noise
     out["pulses"] = len(pulses)
     return out
+
+
+def replay_signals(config: BeamComparisonConfig, path) -> Path:
+    """Simulate ``config``'s plant once without noise and store it for a replay study.
+
+    The observers do not act on the plant, so one noise-free run serves every noise draw
+    (:func:`drake_pio.scenarios.api_replay.replay_case` adds ``C_h h(k)``); the observers'
+    design model is the nominal one (:func:`~drake_pio.builders.beam.observer_models`).
+    Requires discrete observers (``time_period > 0``): the samples are taken at that period.
+    """
+    from dataclasses import replace
+    from .api_replay import save_signals
+    if not config.time_period > 0:
+        raise ValueError(f"replay_signals: the beam config must have discrete observers "
+                         f"(time_period > 0), got {config.time_period!r}")
+    c = replace(config, noise_std=0.0, api=[], q_values=[1e14], log_period=config.time_period)
+    built = make_beam_comparison_diagram(c)
+    sim = run_simulation(built.diagram, c.simulator)
+    ctx = sim.get_context()
+    t, X = log_arrays(built.loggers["state"], ctx)
+    _, D = log_arrays(built.loggers["contact"], ctx)
+    m = built.observer_model
+    u = c.excitation_amplitude * np.sin(2 * np.pi * built.excitation_frequency * t)
+    return save_signals(path, t=t, u=u, y=X @ m.C.T, d=D[:, 0], A=m.A, B=m.B, C=m.C, N=m.N,
+                        period=c.time_period, noise_gains=c.noise_gains)
 
 
 def _stem(num: str, what: str) -> str:
@@ -144,22 +192,70 @@ def _safe(label: str) -> str:
     return "".join(ch if ch.isalnum() else "_" for ch in label)
 
 
-def _plot(out_dir, stem, t, true, estimates, labels, ylabel, title, zoom, true_label, ylim=None):
-    fig, axes = new_figure(2, 1, figsize=(9.0, 6.4))
-    for ax, window in zip(axes[:, 0], (None, zoom)):
+#: An estimate whose RMS between contacts exceeds this fraction of the largest |d| would
+#: swamp the force plot; it gets a panel of its own.
+SWAMPING_FRACTION = 0.25
+
+
+def _swamping(d_true, d_hat) -> bool:
+    free = np.asarray(d_true) == 0.0
+    return bool(free.any() and rms(np.asarray(d_hat)[free]) > SWAMPING_FRACTION * np.abs(d_true).max())
+
+
+def _shade_contacts(ax, t, pulses):
+    for i, (a, b) in enumerate(pulses):
+        ax.axvspan(t[a], t[min(b, t.size - 1)], color="0.85", zorder=0,
+                   label="contact" if i == 0 else None)
+
+
+_STYLES = ("-", "--", "-.", ":")
+
+
+def _plot(out_dir, stem, t, true, estimates, labels, swamping, ylabel, title, zoom, true_label,
+          pulses, ylim=None):
+    """Full run and zoom of the readable estimates, plus a panel of the swamping ones (own scale)."""
+    calm = [i for i in range(len(labels)) if not swamping[i]]
+    wild = [i for i in range(len(labels)) if swamping[i]]
+    rows = 2 + bool(wild)
+    fig, axes = new_figure(rows, 1, figsize=(11.0, 2.9 * rows + 0.6))
+    panels = [(axes[0, 0], None, calm), (axes[1, 0], zoom, calm)]
+    if wild:
+        panels.append((axes[2, 0], None, wild))
+    for ax, window, which in panels:
         sel = slice(None) if window is None else (t >= window[0]) & (t <= window[1])
+        _shade_contacts(ax, t, [(a, b) for a, b in pulses
+                                if window is None or (t[a] <= window[1] and t[b - 1] >= window[0])])
         if true is not None:
             ax.plot(t[sel], true[sel], "k-", lw=1.8, label=true_label, zorder=10)
-        for est, lab in zip(estimates, labels):
-            ax.plot(t[sel], est[sel], lw=0.9, label=lab)
+        for i in which:
+            ax.plot(t[sel], estimates[i][sel], lw=1.0 if window else 0.7, label=labels[i],
+                    color=f"C{i % 10}", ls=_STYLES[(i // 10) % 4], alpha=1.0 if window else 0.75)
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
-        if ylim is not None:            # noisy estimates would hide the true signal
+        if ylim is not None and which is calm:
             ax.set_ylim(*ylim)
-    axes[0, 0].set_title(title + ("\n(axes clipped to the true signal's range)" if ylim else ""))
-    axes[1, 0].set_xlabel("t [s]  (lower panel: zoom)")
-    axes[0, 0].legend(fontsize=7, ncol=3, loc="lower left")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    axes[0, 0].set_title(title + ("\n(axes clipped to the true signal's range)" if ylim else ""),
+                         fontsize=10)
+    axes[0, 0].set_xlabel("t [s]")
+    axes[1, 0].set_xlabel(f"t [s]  (zoom on {zoom[0]:g}–{zoom[1]:g} s: a large pulse)")
+    if wild:
+        # symmetric log beyond the true signal's range: spikes and a frozen offset both show
+        if true is not None and np.abs(true).max() > 0:
+            axes[2, 0].set_yscale("symlog", linthresh=float(np.abs(true).max()), linscale=2.0)
+        axes[2, 0].set_title("estimates that would swamp the plots above (own scale, logarithmic "
+                             "beyond the true signal's range)", fontsize=9)
+        axes[2, 0].set_xlabel("t [s]")
+    fig.tight_layout()
     return save_figure(fig, out_dir, stem)
+
+
+def _zoom_window(config, t, d) -> tuple[float, float]:
+    """The configured zoom, or (``zoom_end <= zoom_start``) 6 ms before to 12 ms after the largest |d|."""
+    if config.zoom_end > config.zoom_start:
+        return (config.zoom_start, config.zoom_end)
+    tp = float(t[int(np.argmax(np.abs(d)))])
+    return (tp - 6e-3, tp + 12e-3)
 
 
 def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
@@ -218,32 +314,48 @@ def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
                 f"the amplitude of y{len(y_amp)} (C_h = {config.noise_gains})" if config.noise_std > 0 else
                 "; no measurement noise")]
     figs, data = [], []
-    zoom = (config.zoom_start, config.zoom_end)
+    zoom = _zoom_window(config, t, d)
+    pulses = contact_pulses(d)
     nf, nx, nq = config.figure_numbers
     labels = built.observer_labels
+    swamping = [_swamping(d, v) for v in d_hats]
     mode = "discrete" if config.time_period > 0 else "continuous"
-    figs.append(_plot(out_dir, _stem(nf, "contact_force"), t, d, d_hats, labels, "d [m/s²]",
+    figs.append(_plot(out_dir, _stem(nf, "contact_force"), t, d, d_hats, labels, swamping,
+                      "d [m/s²] (tip acceleration)",
                       f"Fig. {nf}: contact force (as tip acceleration), true vs estimated ({config.case}, {mode})",
-                      zoom, "true d", ylim=(1.6 * min(d.min(), -1e-9), 0.6 * max(-d.min(), 1e-9))))
+                      zoom, "true d", pulses, ylim=(1.6 * min(d.min(), -1e-9), 0.6 * max(-d.min(), 1e-9))))
     data += save_arrays(out_dir, _stem(nf, "contact_force"), t=t, d_true=d,
                         **{f"d_hat_{_safe(l)}": v for l, v in zip(labels, d_hats)})
-    figs.append(_plot(out_dir, _stem(nx, "x9"), t, x9, x9_hats, labels, "x9 [mm]",
+    # x9 estimates stay within the plot's range for every observer here: no separate panel
+    figs.append(_plot(out_dir, _stem(nx, "x9"), t, x9, x9_hats, labels, [False] * len(labels), "x9 [mm]",
                       f"Fig. {nx}: tip displacement x9, true vs estimated ({config.case}, {mode})",
-                      zoom, "true x9", ylim=(x9.min() - 0.3 * np.ptp(x9), x9.max() + 0.3 * np.ptp(x9))))
+                      zoom, "true x9", pulses,
+                      ylim=(x9.min() - 0.3 * np.ptp(x9), x9.max() + 0.3 * np.ptp(x9))))
     data += save_arrays(out_dir, _stem(nx, "x9"), t=t, x9=x9,
                         **{f"x9_hat_{_safe(l)}": v for l, v in zip(labels, x9_hats)})
     if q_logs:
-        fig, axes = new_figure(2, 1, figsize=(9.0, 5.4), sharex=True)
-        for lab, q in q_logs.items():
-            axes[0, 0].semilogy(t, q, lw=1.0, label=lab)
-        axes[0, 0].set_ylabel("q_m")
-        axes[0, 0].legend(fontsize=7)
-        axes[0, 0].set_title(f"Fig. {nq}: online adapted q of the API-Observer ({config.case}, {mode})")
-        axes[1, 0].plot(t, d, "k-", lw=1.0)
-        axes[1, 0].set_ylabel("true d [m/s²]")
-        axes[1, 0].set_xlabel("t [s]")
-        for ax in axes[:, 0]:
-            ax.grid(True, alpha=0.3)
+        # one panel per API-Observer: a chattering variant cannot hide the others
+        nrow = len(q_logs) + 1
+        fig, axes = new_figure(nrow, 1, figsize=(11.0, 1.5 * nrow + 1.2), sharex=True)
+        qmin = min(float(np.min(q)) for q in q_logs.values())
+        qmax = max(float(np.max(q)) for q in q_logs.values())
+        for i, (lab, q) in enumerate(q_logs.items()):
+            ax = axes[i, 0]
+            _shade_contacts(ax, t, pulses)
+            ax.semilogy(t, q, lw=1.0, color=f"C{i}", label=lab)
+            ax.set_ylim(qmin / 10, qmax * 10)
+            ax.set_ylabel("q_m")
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+        axes[0, 0].set_title(f"Fig. {nq}: online adapted q of the API-Observers ({config.case}, {mode}); "
+                             f"contacts shaded; q in design units (y in mm, d in m/s²)", fontsize=10)
+        axes[-1, 0].plot(t, d, "k-", lw=1.0, label="true d")
+        _shade_contacts(axes[-1, 0], t, pulses)
+        axes[-1, 0].set_ylabel("true d [m/s²]")
+        axes[-1, 0].set_xlabel("t [s]")
+        axes[-1, 0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+        for a in axes[:, 0]:
+            a.grid(True, alpha=0.3)
+        fig.tight_layout()
         figs.append(save_figure(fig, out_dir, _stem(nq, "q")))
         data += save_arrays(out_dir, _stem(nq, "q"), t=t, d_true=d,
                             **{f"q_{_safe(l)}": v for l, v in q_logs.items()})
@@ -258,6 +370,9 @@ def claims(result: ScenarioResult) -> list[dict]:
     if not fixed or not apis:
         return []
     best = min(fixed, key=lambda r: r["d_rms_contact"])
+    # The baseline is the best of the listed q only; a half-decade sweep's best is stronger
+    # (docs/decisions/predicted_mse.md), so the verdict names the set it was judged against.
+    among = f" (best of the listed q only: {', '.join(r['observer'][6:] for r in fixed)})"
     out = []
     for a in apis:
         rms = a["d_rms_contact"]
@@ -268,14 +383,14 @@ def claims(result: ScenarioResult) -> list[dict]:
                         "reference": "Figs. 2.10-2.15, §2.5.1" if case == "noisy" else "Fig. 2.17, §2.5.2",
                         "figure": None,
                         "measured": f"{a['observer']} {rms:.4g} m/s² vs best fixed {best['observer']} "
-                                    f"{best['d_rms_contact']:.4g}",
+                                    f"{best['d_rms_contact']:.4g}{among}",
                         "verdict": "reproduced" if ok else "not reproduced"})
         elif case == "noise_free":
             ok = rms <= 1.2 * best["d_rms_contact"]
             out.append({"claim": f"noise-free case: {a['observer']} contact-force RMS error within 20 % of the best fixed q",
                         "reference": "Figs. 2.7-2.9, §2.5.1", "figure": None,
                         "measured": f"{a['observer']} {rms:.4g} m/s² vs best fixed {best['observer']} "
-                                    f"{best['d_rms_contact']:.4g} (ratio {rms / best['d_rms_contact']:.3g})",
+                                    f"{best['d_rms_contact']:.4g} (ratio {rms / best['d_rms_contact']:.3g}){among}",
                         "verdict": "reproduced" if ok else "not reproduced"})
         rise = a["log10q_contact"] - a["log10q_free"]
         verdict = ("reproduced" if rise >= 1.0 else "partly reproduced (less than a decade)"

@@ -292,7 +292,7 @@ def advanced_pi_observer_from_system(system, context, *, mu, q_initial=1.0, alph
     system, context, input_port, disturbance_port, output_port, C, V, Q_x, R, time_period
         As :func:`~drake_pio.systems.from_system.pi_observer_from_system`.
     mu, q_initial, alpha, beta, adaptation_period, q_range, criterion, log_weight
-        As :class:`~drake_pio.systems.api_observer.AdvancedPIObserver` (checked by
+        As :class:`~drake_pio.systems.advanced_observer.AdvancedPIObserver` (checked by
         :func:`~drake_pio.design.validate_api_parameters`); ``criterion`` is ``"thesis"`` or
         ``"log"``.
     name : str, optional
