@@ -67,7 +67,7 @@ class _Inline(cf.Executor):
     then writes no ``"started"`` markers (the reference for their cost)."""
 
     def __init__(self):
-        from .sweep.executors import SerialExecutor
+        from ..sweep.executors import SerialExecutor
 
         self._serial = SerialExecutor()
 
