@@ -1,7 +1,7 @@
 """The exception family of drake_pio.
 
-Every error names the object at fault, what was expected and what came (see
-``shared/RELIABILITY.md``).  The classes derive from the built-in exception a caller
+Every error names the object at fault, what was expected and what came
+(docs/decisions/reliability.md).  The classes derive from the built-in exception a caller
 would already catch, so ``except ValueError`` keeps working.
 """
 

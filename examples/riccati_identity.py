@@ -1,4 +1,4 @@
-"""Print the verification of the Riccati design over q = 1, 1e2, ..., 1e30 (issue 2).
+"""Print the verification of the Riccati design over q = 1, 1e2, ..., 1e30.
 
 For the integrator chains of Chapters 3-4 and the 20-state spring chain with one and two
 unknown inputs: the largest relative error of identity (2.31) ||L2||_F = sqrt(r q), the

@@ -1,4 +1,4 @@
-"""The design math against the thesis's identities and the bad inputs of RELIABILITY.md."""
+"""The design math against the thesis's identities and its bad inputs."""
 
 import numpy as np
 import pytest
@@ -38,7 +38,7 @@ def test_identity_2_31_on_20_state_spring_chain(unknown_inputs):
 
 @pytest.mark.parametrize("q", [1e6, 1e12, 1e18, 1e24, 1e30])
 def test_double_integrator_closed_form(q):
-    # SPEC §2: for y'' = d, y measured, L -> [2w, 2w^2, w^3] with w = q^(1/6) as q grows.
+    # docs/decisions/thesis.md §2: for y'' = d, y measured, L -> [2w, 2w^2, w^3] with w = q^(1/6) as q grows.
     # L2 = w^3 is exact ((2.31)); L1 carries the state weight Q_x = I as a relative
     # correction of order 1/w^2 (measured: 1/(6 w^2) and 1/(12 w^2)).
     A, _, C, N = integrator_chain(2)
@@ -57,7 +57,7 @@ def test_theorem_1_ii_holds_on_integrator_chains(order):
 
 
 def test_theorem_1_ii_counterexample_on_spring_chain():
-    # Theorem 1 (ii) is not true in general (SPEC §2): on the lightly damped chain delta falls.
+    # Theorem 1 (ii) is not true in general (docs/decisions/thesis.md §2): on the lightly damped chain delta falls.
     A, _, C, N = spring_chain_observer(1)
     # Measured: delta = 1.9, 19, 165, 378, 210, 30, 10.8 at q = 1, 1e2, ..., 1e12.
     d6 = dp.pi_observer_gain(A, C, N, 1e6).delta
@@ -139,7 +139,7 @@ def test_luenberger_gains():
     assert np.linalg.eigvals(A - L2 @ C).real.max() < 0
 
 
-# ---------------------------------------------------------------- bad inputs (RELIABILITY.md)
+# ---------------------------------------------------------------- bad inputs
 A2, B2, C2, N2 = integrator_chain(2)
 
 

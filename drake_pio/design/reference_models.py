@@ -1,6 +1,6 @@
 """Linear reference plants used by tests, benchmarks and examples (numpy only).
 
-One place for the 20-state spring chain on which PYDRAKE_NOTES §9 measured the high-q
+One place for the 20-state spring chain on which docs/decisions/pydrake.md §1 measured the high-q
 Riccati failure of plain solvers, so every benchmark and test means the same plant.
 """
 

@@ -6,7 +6,7 @@ The observer Riccati equation (2.21)
 
 with ``Q = diag(Q_x, q I_r)`` (2.22) spans up to 30 decades.  A plain
 ``scipy.linalg.solve_continuous_are`` call loses accuracy on 20-state systems from
-q ≈ 1e16 and fails at 1e30 (``shared/PYDRAKE_NOTES.md`` §9).  Here every solve is made on
+q ≈ 1e16 and fails at 1e30 (docs/decisions/pydrake.md §1).  Here every solve is made on
 a diagonally scaled problem
 
 .. math::  z = S\tilde z,\quad \tilde A = S^{-1} A_e S,\quad \tilde C = C_e S,\quad

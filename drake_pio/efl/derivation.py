@@ -556,7 +556,7 @@ def _multibody_dynamics(plant, input_port, x):
 def symbolic_dynamics(system, *, input_port=0, x=None):
     """Extract ``f(x)``, ``g(x)`` of an input-affine Drake system by symbolic scalar conversion.
 
-    Recipe of PYDRAKE_NOTES §3: ``system.ToSymbolic()``, the continuous state set to symbolic
+    Recipe of docs/decisions/pydrake.md §2: ``system.ToSymbolic()``, the continuous state set to symbolic
     variables, the chosen input port fixed to symbolic ``u``, every other vector input port
     fixed to zero (abstract ports are left alone); ``g = ∂ẋ/∂u`` with zero quotients
     dropped, ``f = ẋ|_{u=0}``; affinity in ``u`` is checked structurally or, for rational

@@ -1,6 +1,6 @@
 """Helpers for plants that must run on every Drake scalar type (float, AutoDiffXd, Expression).
 
-PYDRAKE_NOTES §3: never write a Python ``if`` on a value that may be symbolic; piecewise
+docs/decisions/pydrake.md §2: never write a Python ``if`` on a value that may be symbolic; piecewise
 laws (contacts, valve branches, dead zones) go through :func:`ite`.
 """
 
