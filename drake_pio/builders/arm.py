@@ -209,7 +209,7 @@ def add_arm_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, 
         raise DimensionError(f"controller_poles must hold 4 poles, got {controller_poles!r}")
     A, b, C, N, N_design = arm_observer_model(params, design=observer_design)
     maps = builder.AddSystem(ArmCoordinateMaps(params, name=f"{name}_coordinate_maps"))
-    builder.Connect(measured_angles, maps.GetInputPort("measured_angles"))
+    builder.Connect(measured_angles, maps.get_measured_angles_input_port())
     if observer == "pio":
         if observer_poles is not None:
             mod = extended_model(A, b, C, N_design)
@@ -219,7 +219,7 @@ def add_arm_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, 
         else:
             raise ValueError("observer='pio' needs observer_q or observer_poles")
         obs = builder.AddSystem(PIObserver(A, b, C, N, L, name=f"{name}_observer"))
-        d_port = obs.GetOutputPort("estimated_disturbance")
+        d_port = obs.get_estimated_disturbance_output_port()
     else:
         if observer_poles is None:
             raise ValueError("observer='luenberger' needs observer_poles (4 poles)")
@@ -232,8 +232,8 @@ def add_arm_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, 
                                         ConstantVectorSource(np.zeros(1))).get_output_port(0)
     else:
         d_used = d_port
-    builder.Connect(maps.GetOutputPort("measured_z"), obs.GetInputPort("observed_system_output"))
-    z_port = obs.GetOutputPort("estimated_state")
+    builder.Connect(maps.get_measured_z_output_port(), obs.get_observed_system_output_input_port())
+    z_port = obs.get_estimated_state_output_port()
     # ṽ = -K (ẑ - z_ref) - K_3 d̂
     mux = builder.AddNamedSystem(f"{name}_feedback_inputs", Multiplexer([4, 4, 1]))
     gain = builder.AddNamedSystem(f"{name}_state_feedback",
@@ -243,18 +243,18 @@ def add_arm_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, 
     builder.Connect(d_used, mux.get_input_port(2))
     builder.Connect(mux.get_output_port(0), gain.get_input_port())
     vt_port = gain.get_output_port()
-    builder.Connect(z_port, maps.GetInputPort("estimated_z"))
-    builder.Connect(d_used, maps.GetInputPort("estimated_disturbance"))
-    builder.Connect(vt_port, maps.GetInputPort("shifted_input"))
-    v_port = maps.GetOutputPort("linearized_input")
-    builder.Connect(vt_port, obs.GetInputPort("observed_system_input"))
+    builder.Connect(z_port, maps.get_estimated_z_input_port())
+    builder.Connect(d_used, maps.get_estimated_disturbance_input_port())
+    builder.Connect(vt_port, maps.get_shifted_input_input_port())
+    v_port = maps.get_linearized_input_output_port()
+    builder.Connect(vt_port, obs.get_observed_system_input_input_port())
     fb = builder.AddSystem(ExactLinearizingFeedback(efl, name=f"{name}_linearizing_feedback"))
-    builder.Connect(maps.GetOutputPort("state_estimate"), fb.get_plant_state_input_port())
+    builder.Connect(maps.get_state_estimate_output_port(), fb.get_plant_state_input_port())
     builder.Connect(v_port, fb.get_linearized_input_input_port())
     return ArmEflController(control=fb.get_control_output_port(), shifted_input=vt_port,
                             linearized_input=v_port, estimated_z=z_port,
                             disturbance_estimate=d_port,
-                            state_estimate=maps.GetOutputPort("state_estimate"), observer=obs,
+                            state_estimate=maps.get_state_estimate_output_port(), observer=obs,
                             maps=maps, feedback=fb, K=K, L=L)
 
 

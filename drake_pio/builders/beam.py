@@ -210,7 +210,7 @@ def make_beam_comparison_diagram(config: BeamComparisonConfig) -> BeamComparison
     b = DiagramBuilder()
     f_exc = c.excitation_frequency or float(nominal.natural_frequencies[0] / (2 * np.pi))
     u = add_sine(b, c.excitation_amplitude, f_exc, name="excitation_b")
-    plant = b.AddSystem(ElasticBeam(real, c.contact))
+    plant = b.AddSystem(ElasticBeam(real, c.contact, name="beam"))
     b.Connect(u, plant.get_excitation_input_port())
 
     y = plant.get_measured_output_port()

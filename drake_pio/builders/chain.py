@@ -206,12 +206,12 @@ def make_chain_diagram(config: ChainLoopConfig, *, disturbed: bool = True,
     name = "efl_pio" if controller == "pio" else "efl_lue"
 
     b = DiagramBuilder()
-    plant = b.AddSystem(SpringChain(parameters=params, disturbances=dist))
+    plant = b.AddSystem(SpringChain(parameters=params, disturbances=dist, name="spring_chain"))
     efl = exact_feedback_linearization(*spring_chain_symbolic(params))
     r = efl.relative_degrees
     ref = add_chain_reference(b, r, config.references, 0.0, name="reference")
     maps = b.AddSystem(SpringChainEstimateMaps(params, name=f"{name}_estimate_maps"))
-    b.Connect(plant.get_measured_output_port(), maps.GetInputPort("measured_output"))
+    b.Connect(plant.get_measured_output_port(), maps.get_measured_output_input_port())
 
     # Observer 3 (3.29): x2 measured, known input v3, unknown input η3 = d2/m.
     A, B, C, N = integrator_chain(2)
@@ -223,16 +223,16 @@ def make_chain_diagram(config: ChainLoopConfig, *, disturbed: bool = True,
             A, B, C, chain_observer_gain(_matched_poles(config, 2, qs[2])),
             name=f"{name}_observer_2"))
     b.Connect(maps.get_third_observer_input_output_port(),
-              third.GetInputPort("observed_system_input"))
+              third.get_observed_system_input_input_port())
     pick_x2 = b.AddNamedSystem(f"{name}_pick_x2", MatrixGain(np.array([[0.0, 1.0, 0.0]])))
     b.Connect(plant.get_measured_output_port(), pick_x2.get_input_port())
-    b.Connect(pick_x2.get_output_port(), third.GetInputPort("observed_system_output"))
+    b.Connect(pick_x2.get_output_port(), third.get_observed_system_output_input_port())
 
     def state_estimate(builder, *, chain_estimate, disturbance_estimate, measured_output,
                        linearized_input):
-        builder.Connect(chain_estimate, maps.GetInputPort("chain_estimate"))
-        builder.Connect(third.GetOutputPort("estimated_state"),
-                        maps.GetInputPort("second_mass_estimate"))
+        builder.Connect(chain_estimate, maps.get_chain_estimate_input_port())
+        builder.Connect(third.get_estimated_state_output_port(),
+                        maps.get_second_mass_estimate_input_port())
         return maps.get_state_estimate_output_port()
 
     kw = dict(observer_q=qs[:2]) if controller == "pio" else \
@@ -242,7 +242,7 @@ def make_chain_diagram(config: ChainLoopConfig, *, disturbed: bool = True,
                               reference=ref, controller_poles=_ragged(scaled_controller_poles(pole_scale)),
                               observer=controller, state_estimate=state_estimate, name=name, **kw)
     b.Connect(ctrl.control, plant.get_control_input_port())
-    b.Connect(ctrl.control, maps.GetInputPort("control"))
+    b.Connect(ctrl.control, maps.get_control_input_port())
 
     P = config.log_period
     logs = {"x": add_logger(b, plant.get_state_output_port(), "log_state", P),
@@ -254,7 +254,7 @@ def make_chain_diagram(config: ChainLoopConfig, *, disturbed: bool = True,
             "d": add_logger(b, plant.get_disturbance_output_port(), "log_disturbance", P)}
     if controller == "pio":
         logs["eta_hat"] = add_logger(b, ctrl.disturbance_estimate, "log_eta_hat", P)
-        logs["eta3_hat"] = add_logger(b, third.GetOutputPort("estimated_disturbance"),
+        logs["eta3_hat"] = add_logger(b, third.get_estimated_disturbance_output_port(),
                                       "log_eta3_hat", P)
     diagram = b.Build()
     diagram.set_name(f"chain_{name}_{'disturbed' if disturbed else 'nominal'}")

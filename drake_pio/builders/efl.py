@@ -189,7 +189,7 @@ def add_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, *,
             else:
                 L = pi_observer_gain(A, C, N, qs[i]).L
             obs = builder.AddSystem(PIObserver(A, B, C, N, L, name=f"{name}_observer_{i}"))
-            builder.Connect(obs.GetOutputPort("estimated_disturbance"), d_mux.get_input_port(i))
+            builder.Connect(obs.get_estimated_disturbance_output_port(), d_mux.get_input_port(i))
         else:
             if len(np.atleast_1d(ops[i])) != r[i]:
                 raise DimensionError(f"observer_poles[{i}] must hold r_{i} = {r[i]} poles "
@@ -197,9 +197,9 @@ def add_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, *,
             L = chain_observer_gain(ops[i])
             obs = builder.AddSystem(LuenbergerObserver(A, B, C, L,
                                                                name=f"{name}_observer_{i}"))
-        builder.Connect(v_split.get_output_port(i), obs.GetInputPort("observed_system_input"))
-        builder.Connect(y_split.get_output_port(i), obs.GetInputPort("observed_system_output"))
-        builder.Connect(obs.GetOutputPort("estimated_state"), chain_mux.get_input_port(i))
+        builder.Connect(v_split.get_output_port(i), obs.get_observed_system_input_input_port())
+        builder.Connect(y_split.get_output_port(i), obs.get_observed_system_output_input_port())
+        builder.Connect(obs.get_estimated_state_output_port(), chain_mux.get_input_port(i))
         observers.append(obs)
         gains.append(L)
 

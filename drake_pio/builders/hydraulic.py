@@ -238,9 +238,9 @@ def add_hydraulic_efl_controller(builder: DiagramBuilder, measured_output, refer
                                                    name=f"{name}_observer"))
     pick_y = builder.AddNamedSystem(f"{name}_measured_position", MatrixGain(np.array([[1.0, 0.0, 0.0]])))
     builder.Connect(measured_output, pick_y.get_input_port())
-    builder.Connect(pick_y.get_output_port(), obs.GetInputPort("observed_system_output"))
-    zeta = obs.GetOutputPort("estimated_state")
-    d_hat = obs.GetOutputPort("estimated_disturbance") if observer == "pio" else None
+    builder.Connect(pick_y.get_output_port(), obs.get_observed_system_output_input_port())
+    zeta = obs.get_estimated_state_output_port()
+    d_hat = obs.get_estimated_disturbance_output_port() if observer == "pio" else None
 
     # (4.7): v = -K (ζ̂ - [r, 0, 0]) - d̂
     sizes = [3, 1] + ([1] if d_hat is not None else [])
@@ -268,7 +268,7 @@ def add_hydraulic_efl_controller(builder: DiagramBuilder, measured_output, refer
         name=f"{name}_linearizing_feedback"))
     builder.Connect(x_hat.get_output_port(), fb.get_plant_state_input_port())
     builder.Connect(v, fb.get_linearized_input_input_port())
-    builder.Connect(fb.get_applied_linearized_input_output_port(), obs.GetInputPort("observed_system_input"))
+    builder.Connect(fb.get_applied_linearized_input_output_port(), obs.get_observed_system_input_input_port())
     u = fb.get_control_output_port()
     return HydraulicControllerParts(
         control=u, valve_voltage=_valve_inverse(builder, u, p, name), linearized_input=v,

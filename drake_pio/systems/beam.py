@@ -46,6 +46,8 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from .._validation import as_matrix, as_real
 from ..errors import NonFiniteError
+from .conventions import ALL_SCALAR_TYPES, document_template_constructor
+from .naming import apply_name, system_label
 from .scalar import ite
 
 #: mm/s² per m/s²: the plant's contact acceleration (mm/s²) over the observer's d (m/s²).
@@ -334,6 +336,9 @@ def ElasticBeam_(T):
             From :func:`beam_model` (its ``A`` carries the plant's, i.e. the *real*, ξ).
         contact : ContactParameters, optional
             Default: (2.46).
+        name : str, optional
+            System name; ``None`` (default) leaves Drake's unique default
+            (docs/decisions/drake-conventions.md).
 
         Raises
         ------
@@ -343,14 +348,18 @@ def ElasticBeam_(T):
             (float scalar) when the state or derivative becomes NaN/inf, naming t and x.
         """
 
-        def _construct(self, model=None, contact=None, converter=None):
+        #: Scalar types this system converts to and from (docs/decisions/drake-conventions.md).
+        scalar_types = ALL_SCALAR_TYPES
+
+        def _construct(self, model=None, contact=None, *, name=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
+            label = apply_name(self, name, "ElasticBeam")
             if not isinstance(model, BeamModel):
-                raise TypeError(f"ElasticBeam: model must be a BeamModel (from beam_model), "
+                raise TypeError(f"{label}: model must be a BeamModel (from beam_model), "
                                 f"got {type(model).__name__}")
             contact = ContactParameters() if contact is None else contact
             if not isinstance(contact, ContactParameters):
-                raise TypeError(f"ElasticBeam: contact must be a ContactParameters, "
+                raise TypeError(f"{label}: contact must be a ContactParameters, "
                                 f"got {type(contact).__name__}")
             self.model = model
             self.contact = replace(contact).validate()
@@ -372,7 +381,6 @@ def ElasticBeam_(T):
             self._d_port = self.DeclareVectorOutputPort(
                 "contact_disturbance", BasicVector_[T](1), self._calc_d,
                 prerequisites_of_calc={self.xc_ticket()})
-            self.set_name("beam")
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.model, other.contact, converter=converter)
@@ -385,6 +393,10 @@ def ElasticBeam_(T):
             return self._x_port
 
         def get_measured_output_port(self):
+            return self._y_port
+
+        def get_measured_output_output_port(self):
+            """Output ``measured_output`` (Drake's ``get_<port>_output_port`` spelling)."""
             return self._y_port
 
         def get_contact_disturbance_output_port(self):
@@ -402,7 +414,7 @@ def ElasticBeam_(T):
             xdot = self._A @ x + self._B @ u
             xdot[self._tip_vel] = xdot[self._tip_vel] + self._contact(x)
             if xdot.dtype == float and not np.all(np.isfinite(xdot)):
-                raise NonFiniteError(f"{self.get_name()}: non-finite derivative at t = "
+                raise NonFiniteError(f"{system_label(self)}: non-finite derivative at t = "
                                      f"{context.get_time():.6g} s; x = {x}, u = {u}")
             derivatives.get_mutable_vector().SetFromVector(xdot)
 
@@ -426,7 +438,8 @@ def ElasticBeam_(T):
 
 
 ElasticBeam = ElasticBeam_[None]
-"""Float instantiation of :class:`ElasticBeam_` (``ElasticBeam(model, contact)``)."""
+"""Float instantiation of :class:`ElasticBeam_` (``ElasticBeam(model, contact, name=None)``)."""
+document_template_constructor(ElasticBeam_)
 
 __all__ = ["BeamParameters", "ContactParameters", "BeamModel", "beam_model", "contact_acceleration",
            "cantilever_natural_frequencies", "ElasticBeam", "ElasticBeam_", "DISTURBANCE_SCALE"]

@@ -1,15 +1,27 @@
-"""The linearizing feedback (3.3) as a Drake system, evaluated from compiled expressions."""
+"""The linearizing feedback (3.3) as a Drake system, evaluated from compiled expressions.
+
+Scalar conversion (docs/decisions/drake-conventions.md): for ``m <= 2`` channels the law has a
+symbolic form (:meth:`FeedbackLinearization.control_law`), so the system converts to
+AutoDiffXd (value from the float law with all its checks, derivative from the law's Jacobian)
+and to Expression (the law with the inputs substituted).  For ``m > 2`` it is float only.
+"""
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.symbolic import Expression, Jacobian, MakeVectorContinuousVariable
+from pydrake.systems.framework import BasicVector, BasicVector_, LeafSystem, LeafSystem_
+from pydrake.systems.framework import SystemScalarConverter
 
 from .._validation import as_real, as_vector, reject_unknown
 from ..efl.derivation import FeedbackLinearization
 from ..errors import NonFiniteError, SingularDecouplingError
+from .conventions import ALL_SCALAR_TYPES, FLOAT_ONLY
+from .naming import apply_name, system_label
 
 __all__ = ["ExactLinearizingFeedback"]
 
@@ -37,7 +49,10 @@ class ExactLinearizingFeedback(LeafSystem):
         - control
 
     The output has direct feedthrough from both inputs (feed it from an observer, whose
-    estimate has none, to avoid an algebraic loop).
+    estimate has none, to avoid an algebraic loop).  Scalar types: float, AutoDiffXd and
+    Expression for ``m <= 2`` (the symbolic ``Γ^-1`` of
+    :meth:`~drake_pio.efl.derivation.FeedbackLinearization.control_law`), float only for
+    ``m > 2`` (``ToAutoDiffXd()`` then raises ``RuntimeError``); see :attr:`scalar_types`.
 
     Parameters
     ----------
@@ -49,7 +64,9 @@ class ExactLinearizingFeedback(LeafSystem):
     nominal_state : (n,) array, optional
         Where the default tolerance is taken (default: zeros).
     evaluation : {"compiled", "symbolic"}
-    name : str
+    name : str, optional
+        System name; ``None`` (default) leaves Drake's unique default
+        (docs/decisions/drake-conventions.md).
 
     Raises
     ------
@@ -62,13 +79,18 @@ class ExactLinearizingFeedback(LeafSystem):
     """
 
     def __init__(self, efl: FeedbackLinearization, *, singular_tolerance: float | None = None,
-                 nominal_state=None, evaluation: str = "compiled",
-                 name: str = "exact_linearizing_feedback", **kwargs):
-        super().__init__()
+                 nominal_state=None, evaluation: str = "compiled", name: str | None = None,
+                 **kwargs):
+        """Constructor of ExactLinearizingFeedback; its parameters are listed in
+        help(ExactLinearizingFeedback)."""
         reject_unknown("ExactLinearizingFeedback", kwargs)
         if not isinstance(efl, FeedbackLinearization):
             raise TypeError("efl must be a drake_pio.efl.FeedbackLinearization, got "
                             f"{type(efl).__name__}")
+        symbolic = efl.num_channels <= 2
+        super().__init__(_scalar_converter() if symbolic else SystemScalarConverter())
+        self.scalar_types = ALL_SCALAR_TYPES if symbolic else FLOAT_ONLY
+        name = apply_name(self, name, "ExactLinearizingFeedback")
         if evaluation not in ("compiled", "symbolic"):
             raise ValueError(f"evaluation must be 'compiled' or 'symbolic', got {evaluation!r}")
         self.efl = efl
@@ -90,10 +112,29 @@ class ExactLinearizingFeedback(LeafSystem):
             singular_tolerance = 1e-6 * s0
         self.singular_tolerance = as_real("singular_tolerance", singular_tolerance, low=0.0,
                                           low_open=True)
-        self.set_name(name)
         self._x_port = self.DeclareVectorInputPort("plant_state", self.n)
         self._v_port = self.DeclareVectorInputPort("linearized_input", self.m)
         self._u_port = self.DeclareVectorOutputPort("control", BasicVector(self.m), self._calc)
+
+    def ToAutoDiffXd(self):
+        """This law on AutoDiffXd (``m <= 2``; ``RuntimeError`` otherwise)."""
+        return self._to_scalar(AutoDiffXd)
+
+    def ToSymbolic(self):
+        """This law on Expression (``m <= 2``; ``RuntimeError`` otherwise)."""
+        return self._to_scalar(Expression)
+
+    def _to_scalar(self, T):
+        # pydrake's own ToAutoDiffXd would wrap the Python result in a shim diagram whose
+        # ports are renamed; build the converted system directly, as TemplateSystem does.
+        if T.__name__ not in self.scalar_types:
+            raise RuntimeError(f"System {system_label(self)} of type ExactLinearizingFeedback does "
+                               f"not support scalar conversion to type {T.__name__}: m = {self.m} "
+                               "channels > 2 have no symbolic Γ^-1 (3.3)")
+        result = _converted_feedback(T)(self)
+        result.set_name(self.get_name())
+        result._HandlePostConstructionScalarConversion[float](self)
+        return result
 
     def get_plant_state_input_port(self):
         """Input ``plant_state`` (n): the state (estimate) the law is evaluated at."""
@@ -135,7 +176,7 @@ class ExactLinearizingFeedback(LeafSystem):
             smin = self._sigma_min(G) if np.all(np.isfinite(G)) else float("nan")
         if smin < self.singular_tolerance:
             raise SingularDecouplingError(
-                f"{self.get_name()}: decoupling matrix Γ(x) near-singular at t = {t:.6g}, "
+                f"{system_label(self)}: decoupling matrix Γ(x) near-singular at t = {t:.6g}, "
                 f"x = {x.tolist()}: σ_min = {smin:.3g} < tolerance {self.singular_tolerance:.3g}")
         u = (v - b) / g if self.m == 1 else np.linalg.solve(G, v - b)
         # One cheap test on the hot path (NaN/inf propagate through the sum); diagnose after.
@@ -145,15 +186,78 @@ class ExactLinearizingFeedback(LeafSystem):
 
     def _raise_non_finite(self, x, v, G, b, t):
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
-            raise NonFiniteError(f"{self.get_name()}: non-finite input at t = {t}: "
+            raise NonFiniteError(f"{system_label(self)}: non-finite input at t = {t}: "
                                  f"x = {x.tolist()}, v = {v.tolist()}")
         if not (np.all(np.isfinite(G)) and np.all(np.isfinite(b))):
-            raise NonFiniteError(f"{self.get_name()}: Γ(x) or L_f^r h(x) non-finite at t = {t}, "
+            raise NonFiniteError(f"{system_label(self)}: Γ(x) or L_f^r h(x) non-finite at t = {t}, "
                                  f"x = {x.tolist()}")
-        raise NonFiniteError(f"{self.get_name()}: non-finite control at t = {t}, "
+        raise NonFiniteError(f"{system_label(self)}: non-finite control at t = {t}, "
                              f"x = {x.tolist()}")
 
     def _calc(self, context, output):
         u = self.control_at(self._x_port.Eval(context), self._v_port.Eval(context),
                             context.get_time())
         output.SetFromVector(u)
+
+
+@functools.lru_cache(maxsize=None)
+def _converted_feedback(T):
+    """The law (3.3) on scalar ``T`` (AutoDiffXd or Expression), made from a float instance."""
+
+    class ConvertedLinearizingFeedback(LeafSystem_[T]):
+        scalar_types = ALL_SCALAR_TYPES
+
+        def __init__(self, source: ExactLinearizingFeedback):
+            LeafSystem_[T].__init__(self)
+            self._source = source
+            n, m = source.n, source.m
+            self.efl, self.n, self.m = source.efl, n, m
+            v = MakeVectorContinuousVariable(m, "v")
+            self._law = source.efl.control_law(v)
+            self._vars = np.concatenate([source.efl.x, v])
+            if T == AutoDiffXd:
+                self._jacobian = Jacobian(self._law, self._vars)
+            self._x_port = self.DeclareVectorInputPort("plant_state", n)
+            self._v_port = self.DeclareVectorInputPort("linearized_input", m)
+            self._u_port = self.DeclareVectorOutputPort("control", BasicVector_[T](m), self._calc)
+
+        def get_plant_state_input_port(self):
+            return self._x_port
+
+        def get_linearized_input_input_port(self):
+            return self._v_port
+
+        def get_control_output_port(self):
+            return self._u_port
+
+        def _calc(self, context, output):
+            inputs = np.concatenate([self._x_port.Eval(context), self._v_port.Eval(context)])
+            if T == Expression:
+                env = dict(zip(self._vars, inputs))
+                output.SetFromVector(np.array([e.Substitute(env) for e in self._law]))
+                return
+            values = np.array([a.value() for a in inputs])
+            u = self._source.control_at(values[:self.n], values[self.n:], context.get_time())
+            env = dict(zip(self._vars, values))
+            J = np.array([[e.Evaluate(env) for e in row] for row in self._jacobian])
+            derivs = [a.derivatives() for a in inputs]
+            k = max(d.size for d in derivs)
+            D = np.array([d if d.size else np.zeros(k) for d in derivs]).reshape(len(derivs), k)
+            du = J @ D
+            output.SetFromVector(np.array([AutoDiffXd(u[i], du[i]) for i in range(self.m)]))
+
+    return ConvertedLinearizingFeedback
+
+
+def _scalar_converter() -> SystemScalarConverter:
+    """Conversions float -> AutoDiffXd and float -> Expression of the law (3.3)."""
+    converter = SystemScalarConverter()
+    for T in (AutoDiffXd, Expression):
+        cls = _converted_feedback(T)
+
+        def make(source, cls=cls):
+            result = cls(source)
+            result.set_name(source.get_name())
+            return result
+        converter._AddConstructor[T, float](make)
+    return converter

@@ -36,6 +36,8 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from .._validation import as_real
 from ..errors import NonFiniteError
+from .conventions import ALL_SCALAR_TYPES, FLOAT_ONLY, document_template_constructor
+from .naming import apply_name, system_label
 
 __all__ = ["FlexibleJointArmParameters", "FlexibleJointArm_", "FlexibleJointArm",
            "arm_derivatives", "arm_symbolic", "thesis_transformation", "thesis_drift",
@@ -103,31 +105,47 @@ def arm_derivatives(p: FlexibleJointArmParameters, x, u, external_torque=0.0) ->
 
 @TemplateSystem.define("FlexibleJointArm_")
 def FlexibleJointArm_(T):
-    """The arm as a Drake system templated on the scalar type.
-
-    .. pydrake_system::
-
-        name: FlexibleJointArm
-        input_ports:
-        - control
-        - external_torque
-        output_ports:
-        - state
-        - measured_output
-
-    ``control``: motor torque ``u`` (N·m); ``external_torque``: ``M_ex`` on the link (N·m;
-    fix it to 0 when unused); ``state``: ``[q1, q1', q2, q2']``; ``measured_output``:
-    ``[q1, q2]`` (rad).  Outputs depend on the state only.
-
-    Parameters
-    ----------
-    params : FlexibleJointArmParameters
-        (the truth of §3.4.1: ``params.with_link_inertia_factor(0.75)``).
-    name : str
-    """
+    """Template over float, AutoDiffXd and Expression; use :data:`FlexibleJointArm` for float."""
 
     class Impl(LeafSystem_[T]):
-        def _construct(self, params=None, name="flexible_joint_arm", converter=None):
+        """The flexible-joint arm (§3.4.1) as a Drake system templated on the scalar type.
+
+        .. pydrake_system::
+
+            name: FlexibleJointArm
+            input_ports:
+            - control
+            - external_torque (optional)
+            output_ports:
+            - state
+            - measured_output
+
+        ``control``: motor torque ``u`` (N·m); ``external_torque``: ``M_ex`` on the link (N·m;
+        an unconnected port reads 0); ``state``: ``[q1, q1', q2, q2']``; ``measured_output``:
+        ``[q1, q2]`` (rad).  Outputs depend on the state only.  Converts to AutoDiffXd and
+        Expression.
+
+        Parameters
+        ----------
+        params : FlexibleJointArmParameters, optional
+            Default: the nominal parameters (the truth of §3.4.1 is
+            ``params.with_link_inertia_factor(0.75)``).
+        name : str, optional
+            System name; ``None`` (default) leaves Drake's unique default
+            (docs/decisions/drake-conventions.md).
+
+        Raises
+        ------
+        TypeError
+            ``params`` is not a FlexibleJointArmParameters.
+        NonFiniteError
+            (float scalar) when the derivative becomes NaN/inf, naming t, x and u.
+        """
+
+        #: Scalar types this system converts to and from (docs/decisions/drake-conventions.md).
+        scalar_types = ALL_SCALAR_TYPES
+
+        def _construct(self, params=None, name=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
             params = FlexibleJointArmParameters() if params is None else params
             if not isinstance(params, FlexibleJointArmParameters):
@@ -135,7 +153,7 @@ def FlexibleJointArm_(T):
                                 f"{type(params).__name__}")
             self.params = params.validate()
             self._name = name
-            self.set_name(name)
+            apply_name(self, name, "FlexibleJointArm")
             self._u = self.DeclareVectorInputPort("control", 1)
             self._m = self.DeclareVectorInputPort("external_torque", 1)
             self.DeclareContinuousState(NUM_STATES)
@@ -160,13 +178,17 @@ def FlexibleJointArm_(T):
         def get_measured_output_port(self):
             return self._y_out
 
+        def get_measured_output_output_port(self):
+            """Output ``measured_output`` (Drake's ``get_<port>_output_port`` spelling)."""
+            return self._y_out
+
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = context.get_continuous_state_vector().CopyToVector()
             u = self._u.Eval(context)[0]
-            m_ex = self._m.Eval(context)[0]
+            m_ex = self._m.Eval(context)[0] if self._m.HasValue(context) else 0.0
             xdot = arm_derivatives(self.params, x, u, m_ex)
             if T == float and not np.all(np.isfinite(xdot)):
-                raise NonFiniteError(f"{self.get_name()}: non-finite derivative at t = "
+                raise NonFiniteError(f"{system_label(self)}: non-finite derivative at t = "
                                      f"{context.get_time()}, x = {x.tolist()}, u = {u}")
             derivatives.get_mutable_vector().SetFromVector(xdot)
 
@@ -181,6 +203,8 @@ def FlexibleJointArm_(T):
 
 
 FlexibleJointArm = FlexibleJointArm_[None]
+"""Float instantiation of :class:`FlexibleJointArm_` (``FlexibleJointArm(params, name=None)``)."""
+document_template_constructor(FlexibleJointArm_)
 
 
 def arm_symbolic(p: FlexibleJointArmParameters | None = None):
@@ -267,28 +291,79 @@ class ArmCoordinateMaps(LeafSystem):
     * ``state_estimate = x̂ = T^-1(ẑ)``;
     * ``linearized_input = v = ṽ + c(x̂1) d̂`` (inverse of ``ṽ = v - c(x) d``, (3.21)),
       so ``u = (I J/k)[ṽ - a(x̂) + c(x̂1) d̂]`` once (3.3) is applied to ``v``.
-    All with the nominal parameters.
+    All with the nominal parameters.  Every output has direct feedthrough from the inputs it
+    names.  Float only (no scalar conversion: ``ToAutoDiffXd()`` raises ``RuntimeError``).
+
+    Parameters
+    ----------
+    params : FlexibleJointArmParameters
+        The nominal parameters (Table 3.1).
+    name : str, optional
+        System name; ``None`` (default) leaves Drake's unique default
+        (docs/decisions/drake-conventions.md).
+
+    Raises
+    ------
+    TypeError
+        ``params`` is not a FlexibleJointArmParameters.
+    NonFiniteError
+        When an output would be NaN/inf, naming t and the offending signal.
     """
 
-    def __init__(self, params, name: str = "arm_coordinate_maps"):
+    #: Scalar types this system supports (docs/decisions/drake-conventions.md).
+    scalar_types = FLOAT_ONLY
+
+    def __init__(self, params, name: str | None = None):
+        """Constructor of ArmCoordinateMaps; its parameters are listed in help(ArmCoordinateMaps)."""
         super().__init__()
+        label = apply_name(self, name, "ArmCoordinateMaps")
+        if not isinstance(params, FlexibleJointArmParameters):
+            raise TypeError(f"{label}: params must be FlexibleJointArmParameters, got "
+                            f"{type(params).__name__}")
         self.params = params
-        self.set_name(name)
         self._y = self.DeclareVectorInputPort("measured_angles", 2)
         self._z = self.DeclareVectorInputPort("estimated_z", 4)
         self._d = self.DeclareVectorInputPort("estimated_disturbance", 1)
         self._vt = self.DeclareVectorInputPort("shifted_input", 1)
-        self.DeclareVectorOutputPort("measured_z", 2, self._calc_zm,
-                                     prerequisites_of_calc={self._y.ticket()})
-        self.DeclareVectorOutputPort("state_estimate", 4, self._calc_x,
-                                     prerequisites_of_calc={self._z.ticket()})
-        self.DeclareVectorOutputPort("linearized_input", 1, self._calc_v,
-                                     prerequisites_of_calc={self._z.ticket(), self._d.ticket(),
-                                                            self._vt.ticket()})
+        self._zm_out = self.DeclareVectorOutputPort("measured_z", 2, self._calc_zm,
+                                                    prerequisites_of_calc={self._y.ticket()})
+        self._x_out = self.DeclareVectorOutputPort("state_estimate", 4, self._calc_x,
+                                                   prerequisites_of_calc={self._z.ticket()})
+        self._v_out = self.DeclareVectorOutputPort(
+            "linearized_input", 1, self._calc_v,
+            prerequisites_of_calc={self._z.ticket(), self._d.ticket(), self._vt.ticket()})
+
+    def get_measured_angles_input_port(self):
+        """Input ``measured_angles`` (2): ``[x1, x3]`` (rad)."""
+        return self._y
+
+    def get_estimated_z_input_port(self):
+        """Input ``estimated_z`` (4): the observer's ``ẑ``."""
+        return self._z
+
+    def get_estimated_disturbance_input_port(self):
+        """Input ``estimated_disturbance`` (1): ``d̂``."""
+        return self._d
+
+    def get_shifted_input_input_port(self):
+        """Input ``shifted_input`` (1): ``ṽ``."""
+        return self._vt
+
+    def get_measured_z_output_port(self):
+        """Output ``measured_z`` (2): ``[z1, z3]``."""
+        return self._zm_out
+
+    def get_state_estimate_output_port(self):
+        """Output ``state_estimate`` (4): ``x̂ = T^-1(ẑ)``."""
+        return self._x_out
+
+    def get_linearized_input_output_port(self):
+        """Output ``linearized_input`` (1): ``v = ṽ + c(x̂1) d̂``."""
+        return self._v_out
 
     def _check(self, context, what, val):
         if not np.all(np.isfinite(val)):
-            raise NonFiniteError(f"{self.get_name()}: non-finite {what} at t = "
+            raise NonFiniteError(f"{system_label(self)}: non-finite {what} at t = "
                                  f"{context.get_time()}: {np.asarray(val).tolist()}")
         return val
 

@@ -44,6 +44,8 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from .._validation import as_matrix, as_real, as_vector
 from ..errors import NonFiniteError
+from .conventions import ALL_SCALAR_TYPES, FLOAT_ONLY, document_template_constructor
+from .naming import apply_name, system_label
 
 NUM_MASSES = 3
 NUM_STATES = 6
@@ -158,6 +160,9 @@ def SpringChain_(T):
             ``m, k, k_p`` (defaults: the thesis's values).
         disturbances : SpringChainDisturbances, optional
             The truth disturbance forces (default: none, the nominal plant).
+        name : str, optional
+            System name; ``None`` (default) leaves Drake's unique default
+            (docs/decisions/drake-conventions.md).
 
         Raises
         ------
@@ -165,8 +170,12 @@ def SpringChain_(T):
             (float instantiation) when the state or the input is NaN/inf, naming t and x.
         """
 
-        def _construct(self, parameters=None, disturbances=None, converter=None):
+        #: Scalar types this system converts to and from (docs/decisions/drake-conventions.md).
+        scalar_types = ALL_SCALAR_TYPES
+
+        def _construct(self, parameters=None, disturbances=None, *, name=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
+            apply_name(self, name, "SpringChain")
             self._parameters = (parameters or SpringChainParameters()).validate()
             self._disturbances = (disturbances or SpringChainDisturbances.none()).validate()
             self._control = self.DeclareVectorInputPort("control", NUM_INPUTS)
@@ -181,7 +190,6 @@ def SpringChain_(T):
             self._disturbance = self.DeclareVectorOutputPort(
                 "disturbance", NUM_MASSES, self._calc_disturbance,
                 prerequisites_of_calc={self.time_ticket()})
-            self.set_name("spring_chain")
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._parameters, other._disturbances, converter=converter)
@@ -203,7 +211,15 @@ def SpringChain_(T):
         def get_measured_output_port(self):
             return self._measured
 
+        def get_measured_output_output_port(self):
+            """Output ``measured_output`` (Drake's ``get_<port>_output_port`` spelling)."""
+            return self._measured
+
         def get_controlled_output_port(self):
+            return self._controlled
+
+        def get_controlled_output_output_port(self):
+            """Output ``controlled_output`` (Drake's ``get_<port>_output_port`` spelling)."""
             return self._controlled
 
         def get_disturbance_output_port(self):
@@ -214,7 +230,7 @@ def SpringChain_(T):
             u = self._control.Eval(context)
             t = context.get_time()
             if T is float and not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
-                raise NonFiniteError(f"{self.get_name()}: non-finite state or control at t = {t:.6g} s: "
+                raise NonFiniteError(f"{system_label(self)}: non-finite state or control at t = {t:.6g} s: "
                                      f"x = {x}, u = {u}")
             a = spring_chain_accelerations(x, u, self._disturbances.value(t), self._parameters)
             derivatives.get_mutable_vector().SetFromVector(np.array([x[3], x[4], x[5], *a]))
@@ -236,6 +252,7 @@ def SpringChain_(T):
 
 
 SpringChain = SpringChain_[None]
+document_template_constructor(SpringChain_)
 """The float instantiation of :func:`SpringChain_`."""
 
 
@@ -408,17 +425,32 @@ class SpringChainEstimateMaps(LeafSystem):
     * ``third_observer_input`` ``v3 = (1/m)[k(x1 - 2x2 + x3) + k_p((x3-x2)^3 - (x2-x1)^3) + u2]``
       (:func:`third_observer_input`), from the measured positions and the applied ``u``.
 
+    Both outputs have direct feedthrough from the inputs they use.  Float only (no scalar
+    conversion: ``ToAutoDiffXd()`` raises ``RuntimeError``).
+
+    Parameters
+    ----------
+    parameters : SpringChainParameters, optional
+        The nominal ``m, k, k_p`` (default: the thesis's values).
+    name : str, optional
+        System name; ``None`` (default) leaves Drake's unique default
+        (docs/decisions/drake-conventions.md).
+
     Raises
     ------
     NonFiniteError
         When an output would be NaN/inf, naming t and the offending signal.
     """
 
-    def __init__(self, parameters: SpringChainParameters | None = None,
-                 name: str = "spring_chain_estimate_maps"):
+    #: Scalar types this system supports (docs/decisions/drake-conventions.md).
+    scalar_types = FLOAT_ONLY
+
+    def __init__(self, parameters: SpringChainParameters | None = None, name: str | None = None):
+        """Constructor of SpringChainEstimateMaps; its parameters are listed in
+        help(SpringChainEstimateMaps)."""
         super().__init__()
         self._parameters = (parameters or SpringChainParameters()).validate()
-        self.set_name(name)
+        apply_name(self, name, "SpringChainEstimateMaps")
         self._y = self.DeclareVectorInputPort("measured_output", NUM_MASSES)
         self._xi = self.DeclareVectorInputPort("chain_estimate", 6)
         self._c = self.DeclareVectorInputPort("second_mass_estimate", 2)
@@ -432,7 +464,7 @@ class SpringChainEstimateMaps(LeafSystem):
 
     def _checked(self, context, what, value):
         if not np.all(np.isfinite(value)):
-            raise NonFiniteError(f"{self.get_name()}: non-finite {what} at t = "
+            raise NonFiniteError(f"{system_label(self)}: non-finite {what} at t = "
                                  f"{context.get_time():.6g} s: {np.asarray(value).tolist()}")
         return value
 
@@ -446,7 +478,24 @@ class SpringChainEstimateMaps(LeafSystem):
         v3 = spring_chain_accelerations(y, u, (0.0, 0.0, 0.0), self._parameters)[1]
         output.SetFromVector(self._checked(context, "third observer input v3", np.array([v3])))
 
+    def get_measured_output_input_port(self):
+        """Input ``measured_output`` (3): ``[x1, x2, x3]`` (m)."""
+        return self._y
+
+    def get_chain_estimate_input_port(self):
+        """Input ``chain_estimate`` (6): the first and second observers' estimate (3.27)–(3.28)."""
+        return self._xi
+
+    def get_second_mass_estimate_input_port(self):
+        """Input ``second_mass_estimate`` (2): the third observer's ``[x̂2, x̂2']`` (3.29)."""
+        return self._c
+
+    def get_control_input_port(self):
+        """Input ``control`` (2): the applied ``u`` (N)."""
+        return self._u
+
     def get_state_estimate_output_port(self):
+        """Output ``state_estimate`` (6): ``x̂``."""
         return self._x_hat
 
     def get_third_observer_input_output_port(self):

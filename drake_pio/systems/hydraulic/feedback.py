@@ -16,6 +16,8 @@ from pydrake.systems.framework import LeafSystem_
 
 from ..._validation import as_real
 from ...errors import NonFiniteError, SingularDecouplingError
+from ..conventions import FLOAT_ONLY
+from ..naming import apply_name, system_label
 from .model import NUM_STATES, HydraulicCylinderParameters, hydraulic_symbolic, rest_state
 
 def cylinder_feedback_linearizations(p: HydraulicCylinderParameters | None = None):
@@ -62,7 +64,10 @@ class HydraulicLinearizingFeedback(LeafSystem_[float]):
         - control
         - applied_linearized_input
 
-    Both outputs have direct feedthrough from both inputs.
+    Both outputs have direct feedthrough from both inputs.  Float only: the law runs on
+    compiled float expressions with a branch on ``sgn w`` and a memo of the last state, so it
+    has no scalar converter (``ToAutoDiffXd()`` raises ``RuntimeError``); linearize the plant
+    with its symbolic model (:func:`hydraulic_symbolic`) instead.
 
     Parameters
     ----------
@@ -73,6 +78,9 @@ class HydraulicLinearizingFeedback(LeafSystem_[float]):
     singular_tolerance : float, optional
         ``L_g L_f^2 h`` below this refuses the control (default ``1e-6`` of its value at rest
         at mid-stroke).
+    name : str, optional
+        System name; ``None`` (default) leaves Drake's unique default
+        (docs/decisions/drake-conventions.md).
 
     Raises
     ------
@@ -82,9 +90,15 @@ class HydraulicLinearizingFeedback(LeafSystem_[float]):
         Non-finite ``x̂``, ``v`` or results (system name, t, x̂).
     """
 
+    #: Scalar types this system supports (docs/decisions/drake-conventions.md).
+    scalar_types = FLOAT_ONLY
+
     def __init__(self, parameters: HydraulicCylinderParameters | None = None, efl_branches=None, *,
-                 singular_tolerance: float | None = None, name: str = "hydraulic_linearizing_feedback"):
+                 singular_tolerance: float | None = None, name: str | None = None):
+        """Constructor of HydraulicLinearizingFeedback; its parameters are listed in
+        help(HydraulicLinearizingFeedback)."""
         super().__init__()
+        name = apply_name(self, name, "HydraulicLinearizingFeedback")
         self._p = (parameters or HydraulicCylinderParameters()).validate()
         branches = efl_branches if efl_branches is not None else cylinder_feedback_linearizations(self._p)
         if len(branches) != 2 or any(b.relative_degrees != (3,) for b in branches):
@@ -103,7 +117,6 @@ class HydraulicLinearizingFeedback(LeafSystem_[float]):
         self._v = self.DeclareVectorInputPort("linearized_input", 1)
         self._u = self.DeclareVectorOutputPort("control", 1, self._calc_u)
         self._va = self.DeclareVectorOutputPort("applied_linearized_input", 1, self._calc_va)
-        self.set_name(name)
 
     def get_plant_state_input_port(self):
         return self._x
@@ -125,7 +138,7 @@ class HydraulicLinearizingFeedback(LeafSystem_[float]):
         if key == self._memo_key:          # both outputs of one evaluation ask for the same numbers
             return self._memo
         if not (all(map(math.isfinite, x)) and math.isfinite(v)):
-            raise NonFiniteError(f"{self.get_name()}: non-finite input at t = {t:.6g} s: x̂ = {x}, v = {v}")
+            raise NonFiniteError(f"{system_label(self)}: non-finite input at t = {t:.6g} s: x̂ = {x}, v = {v}")
         lo, hi = self._p_lo, self._p_hi
         xc = np.array([min(max(x[0], 0.0), self._p.stroke), x[1],
                        min(max(x[2], lo), hi), min(max(x[3], lo), hi)])
@@ -134,11 +147,11 @@ class HydraulicLinearizingFeedback(LeafSystem_[float]):
         w = v - lf3
         gamma = float(gamma_pos[0, 0]) if w >= 0 else float(self._compiled[1].decoupling_and_drift(xc)[0][0, 0])
         if not (math.isfinite(gamma) and math.isfinite(lf3)):
-            raise NonFiniteError(f"{self.get_name()}: non-finite L_f^3 h = {lf3} or L_g L_f^2 h = "
+            raise NonFiniteError(f"{system_label(self)}: non-finite L_f^3 h = {lf3} or L_g L_f^2 h = "
                                  f"{gamma} at t = {t:.6g} s, x̂ = {x}")
         if gamma <= self._tol:
             raise SingularDecouplingError(
-                f"{self.get_name()}: L_g L_f^2 h(x̂) = {gamma:.3g} <= {self._tol:.3g} (singular decoupling) "
+                f"{system_label(self)}: L_g L_f^2 h(x̂) = {gamma:.3g} <= {self._tol:.3g} (singular decoupling) "
                 f"at t = {t:.6g} s, x̂ = {x}: the valve cannot move the piston from there")
         u = min(max(w / gamma, -1.0), 1.0)
         self._memo_key, self._memo = key, (u, lf3 + gamma * u, lf3, gamma)

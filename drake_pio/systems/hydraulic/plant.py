@@ -16,6 +16,8 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from ..._validation import as_real
 from ...errors import NonFiniteError
+from ..conventions import ALL_SCALAR_TYPES, document_template_constructor
+from ..naming import apply_name, system_label
 from .model import (NUM_STATES, PRESSURE_STATE_SCALE, _STATE_SCALE, EndStopParameters,
                     HydraulicCylinderParameters, _max0, bulk_modulus,
                     chamber_volumes, cylinder_vector_fields, disturbance_force, moving_mass,
@@ -58,6 +60,9 @@ def HydraulicCylinder_(T):
             End stops (default: ``EndStopParameters()``; ``None`` removes them, for the derivation).
         added_mass : float
             Mass uncertainty ``Δm`` carried by the real cart, kg (Table 4.2: 0 or 150).
+        name : str, optional
+            System name; ``None`` (default) leaves Drake's unique default
+            (docs/decisions/drake-conventions.md).
 
         Raises
         ------
@@ -68,9 +73,13 @@ def HydraulicCylinder_(T):
             (float) when the state or the input is NaN/inf during a simulation, naming t and x.
         """
 
+        #: Scalar types this system converts to and from (docs/decisions/drake-conventions.md).
+        scalar_types = ALL_SCALAR_TYPES
+
         def _construct(self, parameters=None, friction=None, passive_cylinder=None,
-                       end_stops=EndStopParameters(), added_mass=0.0, converter=None):
+                       end_stops=EndStopParameters(), added_mass=0.0, *, name=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
+            apply_name(self, name, "HydraulicCylinder")
             self._p = (parameters if parameters is not None else HydraulicCylinderParameters()).validate()
             self._friction = friction.validate() if friction is not None else None
             self._passive = passive_cylinder.validate() if passive_cylinder is not None else None
@@ -87,7 +96,6 @@ def HydraulicCylinder_(T):
             self._flows = self.DeclareVectorOutputPort("valve_flows", 2, self._calc_flows)
             self._force = self.DeclareVectorOutputPort("disturbance_force", 1, self._calc_force,
                                                        prerequisites_of_calc=xc)
-            self.set_name("hydraulic_cylinder")
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._p, other._friction, other._passive, other._stops,
@@ -123,6 +131,10 @@ def HydraulicCylinder_(T):
         def get_measured_output_port(self):
             return self._measured
 
+        def get_measured_output_output_port(self):
+            """Output ``measured_output`` (Drake's ``get_<port>_output_port`` spelling)."""
+            return self._measured
+
         def get_valve_flows_output_port(self):
             return self._flows
 
@@ -132,7 +144,7 @@ def HydraulicCylinder_(T):
         def set_initial_state(self, context, x0):
             """Set ``x(0)`` (SI units) in this plant's or the root context after checking it
             (:func:`validate_cylinder_state`)."""
-            x0 = validate_cylinder_state(x0, self._p, f"{self.get_name()} initial state")
+            x0 = validate_cylinder_state(x0, self._p, f"{system_label(self)} initial state")
             self.GetMyMutableContextFromRoot(context).SetContinuousState(x0 / _STATE_SCALE)
 
         def get_state(self, context) -> np.ndarray:
@@ -171,11 +183,11 @@ def HydraulicCylinder_(T):
             if T is float:
                 x, u = x.tolist(), float(u)        # python floats: the fast path of the model functions
                 if not (all(map(math.isfinite, x)) and math.isfinite(u)):
-                    raise NonFiniteError(f"{self.get_name()}: non-finite state or input at t = "
+                    raise NonFiniteError(f"{system_label(self)}: non-finite state or input at t = "
                                          f"{context.get_time():.6g} s: x = {x}, u = {u}")
             xdot = self._xdot(x, u)
             if T is float and not all(map(math.isfinite, xdot)):
-                raise NonFiniteError(f"{self.get_name()}: non-finite derivative at t = "
+                raise NonFiniteError(f"{system_label(self)}: non-finite derivative at t = "
                                      f"{context.get_time():.6g} s: x = {x}, u = {u}, xdot = {xdot}")
             derivatives.get_mutable_vector().SetFromVector(
                 np.array([xdot[0], xdot[1], xdot[2] / PRESSURE_STATE_SCALE, xdot[3] / PRESSURE_STATE_SCALE]))
@@ -202,6 +214,7 @@ def HydraulicCylinder_(T):
 
 
 HydraulicCylinder = HydraulicCylinder_[None]
+document_template_constructor(HydraulicCylinder_)
 """The float instantiation of :func:`HydraulicCylinder_`."""
 
 
@@ -222,14 +235,25 @@ def ProportionalValve_(T):
 
         ``valve_opening = valve_opening(valve_voltage)`` (:func:`valve_opening`), direct
         feedthrough, no state (perfect electrodynamics, as the thesis assumes).
+
+        Parameters
+        ----------
+        parameters : HydraulicCylinderParameters, optional
+            Table 4.1 (default): the valve's dead zone, voltage range and ``x_v,max``.
+        name : str, optional
+            System name; ``None`` (default) leaves Drake's unique default
+            (docs/decisions/drake-conventions.md).
         """
 
-        def _construct(self, parameters=None, converter=None):
+        #: Scalar types this system converts to and from (docs/decisions/drake-conventions.md).
+        scalar_types = ALL_SCALAR_TYPES
+
+        def _construct(self, parameters=None, *, name=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
+            apply_name(self, name, "ProportionalValve")
             self._p = (parameters if parameters is not None else HydraulicCylinderParameters()).validate()
             self._uv = self.DeclareVectorInputPort("valve_voltage", 1)
             self._out = self.DeclareVectorOutputPort("valve_opening", 1, self._calc)
-            self.set_name("proportional_valve")
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._p, converter=converter)
@@ -247,6 +271,7 @@ def ProportionalValve_(T):
 
 
 ProportionalValve = ProportionalValve_[None]
+document_template_constructor(ProportionalValve_)
 
 
 @TemplateSystem.define("ValveInverse_")
@@ -266,14 +291,30 @@ def ValveInverse_(T):
 
         ``valve_voltage = valve_voltage_for_opening(u)`` (:func:`valve_voltage_for_opening`),
         direct feedthrough; ``ProportionalValve ∘ ValveInverse = clip(u, -1, 1)``.
+
+        Parameters
+        ----------
+        parameters : HydraulicCylinderParameters, optional
+            Table 4.1 (default): the valve's dead zone, voltage range and ``x_v,max``.
+        name : str, optional
+            System name; ``None`` (default) leaves Drake's unique default
+            (docs/decisions/drake-conventions.md).
+
+        Raises
+        ------
+        NonFiniteError
+            (float) when the command is NaN/inf, naming t.
         """
 
-        def _construct(self, parameters=None, converter=None):
+        #: Scalar types this system converts to and from (docs/decisions/drake-conventions.md).
+        scalar_types = ALL_SCALAR_TYPES
+
+        def _construct(self, parameters=None, *, name=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
+            apply_name(self, name, "ValveInverse")
             self._p = (parameters if parameters is not None else HydraulicCylinderParameters()).validate()
             self._u = self.DeclareVectorInputPort("valve_opening_command", 1)
             self._out = self.DeclareVectorOutputPort("valve_voltage", 1, self._calc)
-            self.set_name("valve_inverse")
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._p, converter=converter)
@@ -287,7 +328,7 @@ def ValveInverse_(T):
         def _calc(self, context, output):
             u = self._u.Eval(context)[0]
             if T is float and not np.isfinite(u):
-                raise NonFiniteError(f"{self.get_name()}: non-finite opening command u = {u} at t = "
+                raise NonFiniteError(f"{system_label(self)}: non-finite opening command u = {u} at t = "
                                      f"{context.get_time():.6g} s")
             output.SetFromVector(np.array([valve_voltage_for_opening(u, self._p)]))
 
@@ -295,3 +336,4 @@ def ValveInverse_(T):
 
 
 ValveInverse = ValveInverse_[None]
+document_template_constructor(ValveInverse_)

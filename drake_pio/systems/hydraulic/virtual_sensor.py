@@ -16,6 +16,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from ..._validation import as_real, as_vector
 from ...errors import DimensionError, NonFiniteError
+from ..conventions import FLOAT_ONLY
+from ..naming import apply_name, system_label
 from .model import HydraulicCylinderParameters, _p, valve_flows, valve_opening
 from .simplified import VirtualSensorObserver, design_virtual_sensor
 
@@ -183,6 +185,9 @@ class VirtualPositionSensor(LeafSystem):
     ``rejected_samples`` grows.  A non-finite state after an update (it cannot come from finite
     inputs) raises :class:`~drake_pio.errors.NonFiniteError` naming the system, ``t`` and the state.
 
+    Float only: the reset rules of §4.2.2 and the sample rejection branch on values, so the
+    sensor has no scalar converter (``ToAutoDiffXd()`` raises ``RuntimeError``).
+
     Parameters
     ----------
     observer : VirtualSensorObserver, optional
@@ -193,7 +198,9 @@ class VirtualPositionSensor(LeafSystem):
         ``z_0(0)`` (m), default 0 (the near attachment point).
     initial_force : float
         ``f̂_d(0)`` (N), default 0.
-    name : str
+    name : str, optional
+        System name; ``None`` (default) leaves Drake's unique default
+        (docs/decisions/drake-conventions.md).
 
     Raises
     ------
@@ -201,9 +208,15 @@ class VirtualPositionSensor(LeafSystem):
         Bad observer, rules or initial values (named).
     """
 
+    #: Scalar types this system supports (docs/decisions/drake-conventions.md).
+    scalar_types = FLOAT_ONLY
+
     def __init__(self, observer: VirtualSensorObserver | None = None, rules: ResetRules | None = None,
-                 initial_position: float = 0.0, initial_force: float = 0.0, name: str = "virtual_sensor"):
+                 initial_position: float = 0.0, initial_force: float = 0.0, name: str | None = None):
+        """Constructor of VirtualPositionSensor; its parameters are listed in
+        help(VirtualPositionSensor)."""
         super().__init__()
+        apply_name(self, name, "VirtualPositionSensor")
         if observer is None:
             observer = design_virtual_sensor()
         if not isinstance(observer, VirtualSensorObserver):
@@ -238,7 +251,6 @@ class VirtualPositionSensor(LeafSystem):
                                                    prerequisites_of_calc=xd)
         self._flag_out = self.DeclareStateOutputPort("reset_flags", self._flag_idx)
         self._count_out = self.DeclareStateOutputPort("rejected_samples", self._count_idx)
-        self.set_name(name)
 
     # read-only views ------------------------------------------------------------------------
     @property
@@ -289,7 +301,7 @@ class VirtualPositionSensor(LeafSystem):
         try:
             return self.GetMyMutableContextFromRoot(context)
         except RuntimeError as e:
-            raise ValueError(f"{self.get_name()}: context must be this sensor's context or the root "
+            raise ValueError(f"{system_label(self)}: context must be this sensor's context or the root "
                              f"context of a diagram that contains it ({e})") from e
 
     def set_initial_estimate(self, context, position: float, state=None, force: float | None = None):
@@ -298,15 +310,15 @@ class VirtualPositionSensor(LeafSystem):
         ``context`` is this sensor's context or the root context of a diagram that contains it;
         only this sensor's state is written.
         """
-        pos = as_real(f"{self.get_name()} initial position", position)
+        pos = as_real(f"{system_label(self)} initial position", position)
         context = self._own_context(context)
         context.get_mutable_discrete_state(self._pos_idx).SetFromVector([pos])
         z = context.get_discrete_state(self._z_idx).CopyToVector()
         if state is not None:
-            x = as_vector(f"{self.get_name()} initial state", state, 3, meaning="[v, p_A, p_B]")
+            x = as_vector(f"{system_label(self)} initial state", state, 3, meaning="[v, p_A, p_B]")
             z[:3] = [x[0], x[1] / self._k, x[2] / self._k]
         if force is not None:
-            z[3] = as_real(f"{self.get_name()} initial force", force)
+            z[3] = as_real(f"{system_label(self)} initial force", force)
         context.get_mutable_discrete_state(self._z_idx).SetFromVector(z)
 
     def observer_state(self, context) -> np.ndarray:
@@ -365,7 +377,7 @@ class VirtualPositionSensor(LeafSystem):
                                                           self._q_in.Eval(context), self._u_in.Eval(context),
                                                           streaks)
         if not (np.isfinite(pos_n) and np.all(np.isfinite(zn))):
-            raise NonFiniteError(f"{self.get_name()}: non-finite estimate at t = {context.get_time():.6g} s: "
+            raise NonFiniteError(f"{system_label(self)}: non-finite estimate at t = {context.get_time():.6g} s: "
                                  f"position = {pos_n}, z = {zn} (previous position {pos}, z = {z})")
         discrete_state.get_mutable_vector(self._pos_idx).SetAtIndex(0, pos_n)
         discrete_state.get_mutable_vector(self._z_idx).SetFromVector(zn)
@@ -399,21 +411,28 @@ class ValveFlowModel(LeafSystem):
     evaluated at the *measured* pressures.  This stands in for the valve's lookup tables of the
     thesis (Figs. 4.5–4.6), which are not available.  Direct feedthrough, no state.  Non-finite
     inputs give non-finite flows, which :class:`VirtualPositionSensor` rejects (its policy).
+    Float only (that NaN policy is a float branch; ``ToAutoDiffXd()`` raises ``RuntimeError``).
 
     Parameters
     ----------
     cylinder : HydraulicCylinderParameters, optional
         Table 4.1 (default).
-    name : str
+    name : str, optional
+        System name; ``None`` (default) leaves Drake's unique default
+        (docs/decisions/drake-conventions.md).
     """
 
-    def __init__(self, cylinder: HydraulicCylinderParameters | None = None, name: str = "valve_flow_model"):
+    #: Scalar types this system supports (docs/decisions/drake-conventions.md).
+    scalar_types = FLOAT_ONLY
+
+    def __init__(self, cylinder: HydraulicCylinderParameters | None = None, name: str | None = None):
+        """Constructor of ValveFlowModel; its parameters are listed in help(ValveFlowModel)."""
         super().__init__()
+        apply_name(self, name, "ValveFlowModel")
         self._p = (cylinder if cylinder is not None else HydraulicCylinderParameters()).validate()
         self._p_in = self.DeclareVectorInputPort("measured_pressures", 2)
         self._uv_in = self.DeclareVectorInputPort("valve_voltage", 1)
         self._out = self.DeclareVectorOutputPort("valve_flows", 2, self._calc)
-        self.set_name(name)
 
     def get_measured_pressures_input_port(self):
         return self._p_in
@@ -428,7 +447,7 @@ class ValveFlowModel(LeafSystem):
         """``[Q_A, Q_B]`` (m³/s) for plain numbers (non-finite in, non-finite out)."""
         p = np.asarray(pressures, dtype=float).reshape(-1)
         if p.size != 2:
-            raise DimensionError(f"{self.get_name()}: pressures must have 2 entries [p_A, p_B], got {p.size}")
+            raise DimensionError(f"{system_label(self)}: pressures must have 2 entries [p_A, p_B], got {p.size}")
         uv = float(np.asarray(valve_voltage, dtype=float).reshape(-1)[0])
         if not (np.all(np.isfinite(p)) and np.isfinite(uv)):
             return np.full(2, np.nan)
