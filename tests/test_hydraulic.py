@@ -219,7 +219,7 @@ def test_dead_zone_inverse_round_trip():
     valve.get_input_port(0).FixValue(cv, inv.get_output_port(0).Eval(ci))
     assert valve.get_output_port(0).Eval(cv)[0] == pytest.approx(-0.3, abs=1e-14)
     inv.get_input_port(0).FixValue(ci, [float("nan")])
-    with pytest.raises(NonFiniteError, match="valve_inverse"):
+    with pytest.raises(NonFiniteError, match="ValveInverse"):
         inv.get_output_port(0).Eval(ci)
 
 
@@ -244,7 +244,7 @@ def test_non_finite_input_raises_with_name_and_time():
     ctx = plant.CreateDefaultContext()
     plant.set_initial_state(ctx, rest_state(0.2, 0.0, P))
     plant.get_valve_opening_input_port().FixValue(ctx, [float("nan")])
-    with pytest.raises(NonFiniteError, match=r"hydraulic_cylinder.*t = 0"):
+    with pytest.raises(NonFiniteError, match=r"HydraulicCylinder.*t = 0"):
         plant.EvalTimeDerivatives(ctx)
 
 

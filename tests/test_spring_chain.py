@@ -81,7 +81,7 @@ def test_non_finite_state_raises_with_time_and_state():
     ctx.SetTime(1.5)
     ctx.SetContinuousState([np.nan, 0, 0, 0, 0, 0])
     plant.get_control_input_port().FixValue(ctx, [0.0, 0.0])
-    with pytest.raises(NonFiniteError, match=r"spring_chain: non-finite state or control at t = 1.5 s"):
+    with pytest.raises(NonFiniteError, match=r"SpringChain: non-finite state or control at t = 1.5 s"):
         plant.EvalTimeDerivatives(ctx)
 
 

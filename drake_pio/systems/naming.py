@@ -47,5 +47,6 @@ def apply_name(system, name: str | None, kind: str) -> str:
 
 
 def system_label(system) -> str:
-    """``system``'s name, or its class name while it has none (for error messages)."""
-    return system.get_name() or type(system).__name__
+    """``system``'s name, or its class name while it has none (for error messages; a
+    template instantiation such as ``SpringChain_[float]`` is labelled ``SpringChain``)."""
+    return system.get_name() or type(system).__name__.split("_𝓣")[0]
