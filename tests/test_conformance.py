@@ -408,3 +408,23 @@ def test_five_unnamed_observers_of_mixed_kinds_on_one_plant():
     d_hat = [obs.get_estimated_disturbance_output_port().Eval(obs.GetMyContextFromRoot(root))[0]
              for obs in (observers[0], observers[1], observers[3])]
     assert np.allclose(d_hat, load, atol=5e-2), d_hat
+
+
+def test_efl_loop_linearizes_to_an_integrator_chain():
+    """Arm + linearizing feedback (3.3) as one diagram: Drake's Linearize (AutoDiffXd through the
+    diagram's converter) at the rest state gives x' = A x + B v with A nilpotent (A^4 = 0: the
+    chain of four integrators (3.2) in the coordinates z = T(x))."""
+    from pydrake.systems.primitives import Linearize
+    builder = DiagramBuilder()
+    arm = builder.AddSystem(_arm())
+    fb = builder.AddSystem(_efl_feedback())
+    builder.Connect(arm.get_state_output_port(), fb.get_plant_state_input_port())
+    builder.Connect(fb.get_control_output_port(), arm.get_control_input_port())
+    builder.ExportInput(fb.get_linearized_input_input_port(), "v")
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    diagram.get_input_port().FixValue(context, [0.0])
+    linear = Linearize(diagram, context)
+    A = linear.A()
+    assert np.abs(np.linalg.matrix_power(A, 4)).max() < 1e-6 * max(1.0, np.abs(A).max()) ** 4
+    assert np.linalg.matrix_rank(np.linalg.matrix_power(A, 3), tol=1e-6) == 1

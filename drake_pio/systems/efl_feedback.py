@@ -29,7 +29,23 @@ __all__ = ["ExactLinearizingFeedback"]
 RCOND_TOLERANCE = 1e-12
 
 
-class ExactLinearizingFeedback(LeafSystem):
+class _FeedbackPorts:
+    """The port accessors of (3.3), shared by the float system and its conversions."""
+
+    def get_plant_state_input_port(self):
+        """Input ``plant_state`` (n): the state (estimate) the law is evaluated at."""
+        return self._x_port
+
+    def get_linearized_input_input_port(self):
+        """Input ``linearized_input`` (m): ``v`` of (3.2)."""
+        return self._v_port
+
+    def get_control_output_port(self):
+        """Output ``control`` (m): ``u`` of (3.3)."""
+        return self._u_port
+
+
+class ExactLinearizingFeedback(_FeedbackPorts, LeafSystem):
     r"""Exact linearizing feedback (3.3): ``u = Γ^-1(x) (-[L_f^{r_i} h_i(x)] + v)``.
 
     ``x`` is the plant state (in EFL-PIO/-Lue: its estimate), ``v`` the new input of the
@@ -136,18 +152,6 @@ class ExactLinearizingFeedback(LeafSystem):
         result._HandlePostConstructionScalarConversion[float](self)
         return result
 
-    def get_plant_state_input_port(self):
-        """Input ``plant_state`` (n): the state (estimate) the law is evaluated at."""
-        return self._x_port
-
-    def get_linearized_input_input_port(self):
-        """Input ``linearized_input`` (m): ``v`` of (3.2)."""
-        return self._v_port
-
-    def get_control_output_port(self):
-        """Output ``control`` (m): ``u`` of (3.3)."""
-        return self._u_port
-
     def _sigma_min(self, G):
         if self.m == 1:
             return abs(float(G[0, 0]))
@@ -204,7 +208,7 @@ class ExactLinearizingFeedback(LeafSystem):
 def _converted_feedback(T):
     """The law (3.3) on scalar ``T`` (AutoDiffXd or Expression), made from a float instance."""
 
-    class ConvertedLinearizingFeedback(LeafSystem_[T]):
+    class ConvertedLinearizingFeedback(_FeedbackPorts, LeafSystem_[T]):
         scalar_types = ALL_SCALAR_TYPES
 
         def __init__(self, source: ExactLinearizingFeedback):
@@ -220,15 +224,6 @@ def _converted_feedback(T):
             self._x_port = self.DeclareVectorInputPort("plant_state", n)
             self._v_port = self.DeclareVectorInputPort("linearized_input", m)
             self._u_port = self.DeclareVectorOutputPort("control", BasicVector_[T](m), self._calc)
-
-        def get_plant_state_input_port(self):
-            return self._x_port
-
-        def get_linearized_input_input_port(self):
-            return self._v_port
-
-        def get_control_output_port(self):
-            return self._u_port
 
         def _calc(self, context, output):
             inputs = np.concatenate([self._x_port.Eval(context), self._v_port.Eval(context)])
