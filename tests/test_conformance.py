@@ -272,17 +272,25 @@ def _accessor_per_port(system):
                 f"{accessor}() returned port {got.get_name()!r}"
 
 
-def _scalar_conversion_as_declared(system):
+def _scalar_conversion_as_declared(system, recipe):
+    """Each declared scalar type converts, keeps the ports and evaluates every output at the
+    recipe's inputs; each undeclared one raises RuntimeError."""
     declared = declared_scalar_types(system)
     assert "float" in declared
-    for scalar, convert in (("AutoDiffXd", system.ToAutoDiffXd), ("Expression", system.ToSymbolic)):
+    for scalar, convert, T in (("AutoDiffXd", system.ToAutoDiffXd, AutoDiffXd),
+                               ("Expression", system.ToSymbolic, Expression)):
         if scalar in declared:
             converted = convert()
             assert [p.get_name() for p in _ports(converted, "input")] == \
                 [p.get_name() for p in _ports(system, "input")]
             assert [p.get_name() for p in _ports(converted, "output")] == \
                 [p.get_name() for p in _ports(system, "output")]
-            converted.CreateDefaultContext()
+            context = converted.CreateDefaultContext()
+            for port in _ports(converted, "input"):
+                value = recipe.inputs.get(port.get_name(), np.zeros(port.size()))
+                port.FixValue(context, np.array([T(float(v)) for v in np.ravel(value)]))
+            for port in _ports(converted, "output"):
+                assert port.Eval(context).shape == (port.size(),), f"{scalar} {port.get_name()}"
         else:
             with pytest.raises(RuntimeError, match="does not support scalar conversion"):
                 convert()
@@ -308,7 +316,7 @@ def test_public_system_conforms_to_drake_conventions(public_name):
     _ports_match_block(system)
     _accessor_per_port(system)
     _estimates_have_no_feedthrough(system)
-    _scalar_conversion_as_declared(system)
+    _scalar_conversion_as_declared(system, recipe)
     _two_unnamed_in_one_builder(recipe)
 
 

@@ -31,18 +31,18 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pydrake.math as dm
 from pydrake.symbolic import Expression, MakeVectorContinuousVariable
-from pydrake.systems.framework import LeafSystem, LeafSystem_
+from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from .._validation import as_real
 from ..errors import NonFiniteError
-from .conventions import ALL_SCALAR_TYPES, FLOAT_ONLY, document_template_constructor
+from .conventions import ALL_SCALAR_TYPES, document_template_constructor
 from .naming import apply_name, system_label
 
 __all__ = ["FlexibleJointArmParameters", "FlexibleJointArm_", "FlexibleJointArm",
            "arm_derivatives", "arm_symbolic", "thesis_transformation", "thesis_drift",
            "thesis_decoupling", "disturbance_gain", "inverse_transformation",
-           "lumped_disturbance", "ArmCoordinateMaps"]
+           "lumped_disturbance", "ArmCoordinateMaps_", "ArmCoordinateMaps"]
 
 NUM_STATES = 4
 
@@ -271,114 +271,128 @@ def lumped_disturbance(nominal: FlexibleJointArmParameters, true: FlexibleJointA
     return d if np.ndim(x) > 1 else d[0]
 
 
-class ArmCoordinateMaps(LeafSystem):
-    """The nonlinear maps around the arm's observer (§3.4.1), one system.
+@TemplateSystem.define("ArmCoordinateMaps_")
+def ArmCoordinateMaps_(T):
+    """Template over float, AutoDiffXd and Expression; use :data:`ArmCoordinateMaps` for float."""
 
-    .. pydrake_system::
+    class Impl(LeafSystem_[T]):
+        """The nonlinear maps around the arm's observer (§3.4.1), one system.
 
-        name: ArmCoordinateMaps
-        input_ports:
-        - measured_angles
-        - estimated_z
-        - estimated_disturbance
-        - shifted_input
-        output_ports:
-        - measured_z
-        - state_estimate
-        - linearized_input
+        .. pydrake_system::
 
-    * ``measured_z = [z1, z3](x1, x3)`` — ``z1 = x1``, ``z3 = -MgL/I sin x1 - k/I (x1 - x3)``;
-    * ``state_estimate = x̂ = T^-1(ẑ)``;
-    * ``linearized_input = v = ṽ + c(x̂1) d̂`` (inverse of ``ṽ = v - c(x) d``, (3.21)),
-      so ``u = (I J/k)[ṽ - a(x̂) + c(x̂1) d̂]`` once (3.3) is applied to ``v``.
-    All with the nominal parameters.  Every output has direct feedthrough from the inputs it
-    names.  Float only (no scalar conversion: ``ToAutoDiffXd()`` raises ``RuntimeError``).
+            name: ArmCoordinateMaps
+            input_ports:
+            - measured_angles
+            - estimated_z
+            - estimated_disturbance
+            - shifted_input
+            output_ports:
+            - measured_z
+            - state_estimate
+            - linearized_input
 
-    Parameters
-    ----------
-    params : FlexibleJointArmParameters
-        The nominal parameters (Table 3.1).
-    name : str, optional
-        System name; ``None`` (default) leaves Drake's unique default
-        (docs/decisions/drake-conventions.md).
+        * ``measured_z = [z1, z3](x1, x3)`` — ``z1 = x1``, ``z3 = -MgL/I sin x1 - k/I (x1 - x3)``;
+        * ``state_estimate = x̂ = T^-1(ẑ)``;
+        * ``linearized_input = v = ṽ + c(x̂1) d̂`` (inverse of ``ṽ = v - c(x) d``, (3.21)),
+          so ``u = (I J/k)[ṽ - a(x̂) + c(x̂1) d̂]`` once (3.3) is applied to ``v``.
+        All with the nominal parameters.  Every output has direct feedthrough from the inputs it
+        names.  Converts to AutoDiffXd and Expression (the maps are smooth; the non-finite check
+        runs on float only).
 
-    Raises
-    ------
-    TypeError
-        ``params`` is not a FlexibleJointArmParameters.
-    NonFiniteError
-        When an output would be NaN/inf, naming t and the offending signal.
-    """
+        Parameters
+        ----------
+        params : FlexibleJointArmParameters
+            The nominal parameters (Table 3.1).
+        name : str, optional
+            System name; ``None`` (default) leaves Drake's unique default
+            (docs/decisions/drake-conventions.md).
 
-    #: Scalar types this system supports (docs/decisions/drake-conventions.md).
-    scalar_types = FLOAT_ONLY
+        Raises
+        ------
+        TypeError
+            ``params`` is not a FlexibleJointArmParameters.
+        NonFiniteError
+            When an output would be NaN/inf, naming t and the offending signal.
+        """
 
-    def __init__(self, params, name: str | None = None):
-        """Constructor of ArmCoordinateMaps; its parameters are listed in help(ArmCoordinateMaps)."""
-        super().__init__()
-        label = apply_name(self, name, "ArmCoordinateMaps")
-        if not isinstance(params, FlexibleJointArmParameters):
-            raise TypeError(f"{label}: params must be FlexibleJointArmParameters, got "
-                            f"{type(params).__name__}")
-        self.params = params
-        self._y = self.DeclareVectorInputPort("measured_angles", 2)
-        self._z = self.DeclareVectorInputPort("estimated_z", 4)
-        self._d = self.DeclareVectorInputPort("estimated_disturbance", 1)
-        self._vt = self.DeclareVectorInputPort("shifted_input", 1)
-        self._zm_out = self.DeclareVectorOutputPort("measured_z", 2, self._calc_zm,
-                                                    prerequisites_of_calc={self._y.ticket()})
-        self._x_out = self.DeclareVectorOutputPort("state_estimate", 4, self._calc_x,
-                                                   prerequisites_of_calc={self._z.ticket()})
-        self._v_out = self.DeclareVectorOutputPort(
-            "linearized_input", 1, self._calc_v,
-            prerequisites_of_calc={self._z.ticket(), self._d.ticket(), self._vt.ticket()})
+        #: Scalar types this system converts to and from (docs/decisions/drake-conventions.md).
+        scalar_types = ALL_SCALAR_TYPES
 
-    def get_measured_angles_input_port(self):
-        """Input ``measured_angles`` (2): ``[x1, x3]`` (rad)."""
-        return self._y
+        def _construct(self, params, name=None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            label = apply_name(self, name, "ArmCoordinateMaps")
+            if not isinstance(params, FlexibleJointArmParameters):
+                raise TypeError(f"{label}: params must be FlexibleJointArmParameters, got "
+                                f"{type(params).__name__}")
+            self.params = params
+            self._y = self.DeclareVectorInputPort("measured_angles", 2)
+            self._z = self.DeclareVectorInputPort("estimated_z", 4)
+            self._d = self.DeclareVectorInputPort("estimated_disturbance", 1)
+            self._vt = self.DeclareVectorInputPort("shifted_input", 1)
+            self._zm_out = self.DeclareVectorOutputPort("measured_z", 2, self._calc_zm,
+                                                        prerequisites_of_calc={self._y.ticket()})
+            self._x_out = self.DeclareVectorOutputPort("state_estimate", 4, self._calc_x,
+                                                       prerequisites_of_calc={self._z.ticket()})
+            self._v_out = self.DeclareVectorOutputPort(
+                "linearized_input", 1, self._calc_v,
+                prerequisites_of_calc={self._z.ticket(), self._d.ticket(), self._vt.ticket()})
 
-    def get_estimated_z_input_port(self):
-        """Input ``estimated_z`` (4): the observer's ``ẑ``."""
-        return self._z
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.params, converter=converter)
 
-    def get_estimated_disturbance_input_port(self):
-        """Input ``estimated_disturbance`` (1): ``d̂``."""
-        return self._d
+        def get_measured_angles_input_port(self):
+            """Input ``measured_angles`` (2): ``[x1, x3]`` (rad)."""
+            return self._y
 
-    def get_shifted_input_input_port(self):
-        """Input ``shifted_input`` (1): ``ṽ``."""
-        return self._vt
+        def get_estimated_z_input_port(self):
+            """Input ``estimated_z`` (4): the observer's ``ẑ``."""
+            return self._z
 
-    def get_measured_z_output_port(self):
-        """Output ``measured_z`` (2): ``[z1, z3]``."""
-        return self._zm_out
+        def get_estimated_disturbance_input_port(self):
+            """Input ``estimated_disturbance`` (1): ``d̂``."""
+            return self._d
 
-    def get_state_estimate_output_port(self):
-        """Output ``state_estimate`` (4): ``x̂ = T^-1(ẑ)``."""
-        return self._x_out
+        def get_shifted_input_input_port(self):
+            """Input ``shifted_input`` (1): ``ṽ``."""
+            return self._vt
 
-    def get_linearized_input_output_port(self):
-        """Output ``linearized_input`` (1): ``v = ṽ + c(x̂1) d̂``."""
-        return self._v_out
+        def get_measured_z_output_port(self):
+            """Output ``measured_z`` (2): ``[z1, z3]``."""
+            return self._zm_out
 
-    def _check(self, context, what, val):
-        if not np.all(np.isfinite(val)):
-            raise NonFiniteError(f"{system_label(self)}: non-finite {what} at t = "
-                                 f"{context.get_time()}: {np.asarray(val).tolist()}")
-        return val
+        def get_state_estimate_output_port(self):
+            """Output ``state_estimate`` (4): ``x̂ = T^-1(ẑ)``."""
+            return self._x_out
 
-    def _calc_zm(self, context, output):
-        x1, x3 = self._y.Eval(context)
-        z = thesis_transformation(self.params, [x1, 0.0, x3, 0.0])
-        output.SetFromVector(self._check(context, "measured z", np.array([z[0], z[2]])))
+        def get_linearized_input_output_port(self):
+            """Output ``linearized_input`` (1): ``v = ṽ + c(x̂1) d̂``."""
+            return self._v_out
 
-    def _calc_x(self, context, output):
-        output.SetFromVector(self._check(context, "state estimate",
-                                         inverse_transformation(self.params,
-                                                                          self._z.Eval(context))))
+        def _check(self, context, what, val):
+            if T == float and not np.all(np.isfinite(val)):
+                raise NonFiniteError(f"{system_label(self)}: non-finite {what} at t = "
+                                     f"{context.get_time()}: {np.asarray(val).tolist()}")
+            return val
 
-    def _calc_v(self, context, output):
-        z1 = self._z.Eval(context)[0]
-        v = self._vt.Eval(context)[0] + disturbance_gain(self.params, z1) * \
-            self._d.Eval(context)[0]
-        output.SetFromVector(self._check(context, "linearized input", np.array([v])))
+        def _calc_zm(self, context, output):
+            x1, x3 = self._y.Eval(context)
+            z = thesis_transformation(self.params, [x1, 0.0, x3, 0.0])
+            output.SetFromVector(self._check(context, "measured z", np.array([z[0], z[2]])))
+
+        def _calc_x(self, context, output):
+            output.SetFromVector(self._check(context, "state estimate",
+                                             inverse_transformation(self.params,
+                                                                              self._z.Eval(context))))
+
+        def _calc_v(self, context, output):
+            z1 = self._z.Eval(context)[0]
+            v = self._vt.Eval(context)[0] + disturbance_gain(self.params, z1) * \
+                self._d.Eval(context)[0]
+            output.SetFromVector(self._check(context, "linearized input", np.array([v])))
+
+    return Impl
+
+
+ArmCoordinateMaps = ArmCoordinateMaps_[None]
+"""Float instantiation of :class:`ArmCoordinateMaps_` (``ArmCoordinateMaps(params, name=None)``)."""
+document_template_constructor(ArmCoordinateMaps_)
