@@ -39,12 +39,12 @@ from dataclasses import dataclass
 import numpy as np
 import pydrake.math as dm
 from pydrake.symbolic import Expression, Jacobian, MakeVectorContinuousVariable
-from pydrake.systems.framework import LeafSystem, LeafSystem_
+from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from .._validation import as_matrix, as_real, as_vector
 from ..errors import NonFiniteError
-from .conventions import ALL_SCALAR_TYPES, FLOAT_ONLY, document_template_constructor
+from .conventions import ALL_SCALAR_TYPES, document_template_constructor
 from .naming import apply_name, system_label
 
 NUM_MASSES = 3
@@ -402,101 +402,113 @@ def true_transformed_disturbances(t, x, u, v, parameters: SpringChainParameters 
     return eta, eta2_printed
 
 
-class SpringChainEstimateMaps(LeafSystem):
-    r"""The chain's state reconstruction and the third observer's input (§3.4.2, (3.29)).
+@TemplateSystem.define("SpringChainEstimateMaps_")
+def SpringChainEstimateMaps_(T):
+    """Template over float, AutoDiffXd and Expression; use :data:`SpringChainEstimateMaps`."""
 
-    .. pydrake_system::
+    class Impl(LeafSystem_[T]):
+        r"""The chain's state reconstruction and the third observer's input (§3.4.2, (3.29)).
 
-        name: SpringChainEstimateMaps
-        input_ports:
-        - measured_output
-        - chain_estimate
-        - second_mass_estimate
-        - control
-        output_ports:
-        - state_estimate
-        - third_observer_input
+        .. pydrake_system::
 
-    * ``state_estimate`` ``x̂ = [x1, x2, x3, ŷ1', x̂2', ŷ2']`` — the measured positions, the
-      velocity estimates of the first and second observers (3.27)–(3.28) (``chain_estimate``
-      is ``[ŷ1, ŷ1', ŷ2, ŷ2', ŷ2'', ŷ2''']``, ``y = [x1, x3]``) and of the third (3.29)
-      (``second_mass_estimate`` is ``[x̂2, x̂2']``).  This is what the linearizing laws
-      (3.25)–(3.26) are evaluated at.
-    * ``third_observer_input`` ``v3 = (1/m)[k(x1 - 2x2 + x3) + k_p((x3-x2)^3 - (x2-x1)^3) + u2]``
-      (:func:`third_observer_input`), from the measured positions and the applied ``u``.
+            name: SpringChainEstimateMaps
+            input_ports:
+            - measured_output
+            - chain_estimate
+            - second_mass_estimate
+            - control
+            output_ports:
+            - state_estimate
+            - third_observer_input
 
-    Both outputs have direct feedthrough from the inputs they use.  Float only (no scalar
-    conversion: ``ToAutoDiffXd()`` raises ``RuntimeError``).
+        * ``state_estimate`` ``x̂ = [x1, x2, x3, ŷ1', x̂2', ŷ2']`` — the measured positions, the
+          velocity estimates of the first and second observers (3.27)–(3.28) (``chain_estimate``
+          is ``[ŷ1, ŷ1', ŷ2, ŷ2', ŷ2'', ŷ2''']``, ``y = [x1, x3]``) and of the third (3.29)
+          (``second_mass_estimate`` is ``[x̂2, x̂2']``).  This is what the linearizing laws
+          (3.25)–(3.26) are evaluated at.
+        * ``third_observer_input`` ``v3 = (1/m)[k(x1 - 2x2 + x3) + k_p((x3-x2)^3 - (x2-x1)^3) + u2]``
+          (:func:`third_observer_input`), from the measured positions and the applied ``u``.
 
-    Parameters
-    ----------
-    parameters : SpringChainParameters, optional
-        The nominal ``m, k, k_p`` (default: the thesis's values).
-    name : str, optional
-        System name; ``None`` (default) leaves Drake's unique default
-        (docs/decisions/drake-conventions.md).
+        Both outputs have direct feedthrough from the inputs they use.  Converts to AutoDiffXd and
+        Expression (the non-finite check runs on float only).
 
-    Raises
-    ------
-    NonFiniteError
-        When an output would be NaN/inf, naming t and the offending signal.
-    """
+        Parameters
+        ----------
+        parameters : SpringChainParameters, optional
+            The nominal ``m, k, k_p`` (default: the thesis's values).
+        name : str, optional
+            System name; ``None`` (default) leaves Drake's unique default
+            (docs/decisions/drake-conventions.md).
 
-    #: Scalar types this system supports (docs/decisions/drake-conventions.md).
-    scalar_types = FLOAT_ONLY
+        Raises
+        ------
+        NonFiniteError
+            When an output would be NaN/inf, naming t and the offending signal.
+        """
 
-    def __init__(self, parameters: SpringChainParameters | None = None, name: str | None = None):
-        """Constructor of SpringChainEstimateMaps; its parameters are listed in
-        help(SpringChainEstimateMaps)."""
-        super().__init__()
-        self._parameters = (parameters or SpringChainParameters()).validate()
-        apply_name(self, name, "SpringChainEstimateMaps")
-        self._y = self.DeclareVectorInputPort("measured_output", NUM_MASSES)
-        self._xi = self.DeclareVectorInputPort("chain_estimate", 6)
-        self._c = self.DeclareVectorInputPort("second_mass_estimate", 2)
-        self._u = self.DeclareVectorInputPort("control", NUM_INPUTS)
-        self._x_hat = self.DeclareVectorOutputPort(
-            "state_estimate", NUM_STATES, self._calc_state_estimate,
-            prerequisites_of_calc={self._y.ticket(), self._xi.ticket(), self._c.ticket()})
-        self._v3 = self.DeclareVectorOutputPort(
-            "third_observer_input", 1, self._calc_v3,
-            prerequisites_of_calc={self._y.ticket(), self._u.ticket()})
+        #: Scalar types this system converts to and from (docs/decisions/drake-conventions.md).
+        scalar_types = ALL_SCALAR_TYPES
 
-    def _checked(self, context, what, value):
-        if not np.all(np.isfinite(value)):
-            raise NonFiniteError(f"{system_label(self)}: non-finite {what} at t = "
-                                 f"{context.get_time():.6g} s: {np.asarray(value).tolist()}")
-        return value
+        def _construct(self, parameters=None, name=None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._parameters = (parameters or SpringChainParameters()).validate()
+            apply_name(self, name, "SpringChainEstimateMaps")
+            self._y = self.DeclareVectorInputPort("measured_output", NUM_MASSES)
+            self._xi = self.DeclareVectorInputPort("chain_estimate", 6)
+            self._c = self.DeclareVectorInputPort("second_mass_estimate", 2)
+            self._u = self.DeclareVectorInputPort("control", NUM_INPUTS)
+            self._x_hat = self.DeclareVectorOutputPort(
+                "state_estimate", NUM_STATES, self._calc_state_estimate,
+                prerequisites_of_calc={self._y.ticket(), self._xi.ticket(), self._c.ticket()})
+            self._v3 = self.DeclareVectorOutputPort(
+                "third_observer_input", 1, self._calc_v3,
+                prerequisites_of_calc={self._y.ticket(), self._u.ticket()})
 
-    def _calc_state_estimate(self, context, output):
-        y, xi, c = self._y.Eval(context), self._xi.Eval(context), self._c.Eval(context)
-        output.SetFromVector(self._checked(context, "state estimate",
-                                           np.array([y[0], y[1], y[2], xi[1], c[1], xi[3]])))
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._parameters, converter=converter)
 
-    def _calc_v3(self, context, output):
-        y, u = self._y.Eval(context), self._u.Eval(context)
-        v3 = spring_chain_accelerations(y, u, (0.0, 0.0, 0.0), self._parameters)[1]
-        output.SetFromVector(self._checked(context, "third observer input v3", np.array([v3])))
+        def _checked(self, context, what, value):
+            if T == float and not np.all(np.isfinite(value)):
+                raise NonFiniteError(f"{system_label(self)}: non-finite {what} at t = "
+                                     f"{context.get_time():.6g} s: {np.asarray(value).tolist()}")
+            return value
 
-    def get_measured_output_input_port(self):
-        """Input ``measured_output`` (3): ``[x1, x2, x3]`` (m)."""
-        return self._y
+        def _calc_state_estimate(self, context, output):
+            y, xi, c = self._y.Eval(context), self._xi.Eval(context), self._c.Eval(context)
+            output.SetFromVector(self._checked(context, "state estimate",
+                                               np.array([y[0], y[1], y[2], xi[1], c[1], xi[3]])))
 
-    def get_chain_estimate_input_port(self):
-        """Input ``chain_estimate`` (6): the first and second observers' estimate (3.27)–(3.28)."""
-        return self._xi
+        def _calc_v3(self, context, output):
+            y, u = self._y.Eval(context), self._u.Eval(context)
+            v3 = spring_chain_accelerations(y, u, (0.0, 0.0, 0.0), self._parameters)[1]
+            output.SetFromVector(self._checked(context, "third observer input v3", np.array([v3])))
 
-    def get_second_mass_estimate_input_port(self):
-        """Input ``second_mass_estimate`` (2): the third observer's ``[x̂2, x̂2']`` (3.29)."""
-        return self._c
+        def get_measured_output_input_port(self):
+            """Input ``measured_output`` (3): ``[x1, x2, x3]`` (m)."""
+            return self._y
 
-    def get_control_input_port(self):
-        """Input ``control`` (2): the applied ``u`` (N)."""
-        return self._u
+        def get_chain_estimate_input_port(self):
+            """Input ``chain_estimate`` (6): the first and second observers' estimate (3.27)–(3.28)."""
+            return self._xi
 
-    def get_state_estimate_output_port(self):
-        """Output ``state_estimate`` (6): ``x̂``."""
-        return self._x_hat
+        def get_second_mass_estimate_input_port(self):
+            """Input ``second_mass_estimate`` (2): the third observer's ``[x̂2, x̂2']`` (3.29)."""
+            return self._c
 
-    def get_third_observer_input_output_port(self):
-        return self._v3
+        def get_control_input_port(self):
+            """Input ``control`` (2): the applied ``u`` (N)."""
+            return self._u
+
+        def get_state_estimate_output_port(self):
+            """Output ``state_estimate`` (6): ``x̂``."""
+            return self._x_hat
+
+        def get_third_observer_input_output_port(self):
+            return self._v3
+
+    return Impl
+
+
+SpringChainEstimateMaps = SpringChainEstimateMaps_[None]
+"""Float instantiation of :class:`SpringChainEstimateMaps_`."""
+document_template_constructor(SpringChainEstimateMaps_)
