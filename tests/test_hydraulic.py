@@ -2,13 +2,13 @@
 
 import dataclasses
 import math
-import re
 
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
+from conftest import port_block
 from drake_pio.errors import NonFiniteError, SingularDecouplingError
 from drake_pio.systems.hydraulic import (
     EndStopParameters, FrictionParameters, HydraulicCylinder, HydraulicCylinderParameters,
@@ -25,11 +25,8 @@ def branches():
 
 
 def _port_block(doc):
-    block = doc.split(".. pydrake_system::")[1]
-    ins = re.findall(r"input_ports:\n((?:\s+- \w+\n)+)", block)
-    outs = re.findall(r"output_ports:\n((?:\s+- \w+\n?)+)", block)
-    names = lambda s: re.findall(r"- (\w+)", s[0]) if s else []
-    return names(ins), names(outs)
+    block = port_block(doc)
+    return block["input_ports"], block["output_ports"]
 
 
 # --- parameters: Table 4.1 in SI ------------------------------------------------------------

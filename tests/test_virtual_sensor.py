@@ -1,11 +1,10 @@
 """The PI-Observer virtual position sensor of thesis §4.2: model (4.8), design (4.9)-(4.10), resets, loop."""
 
-import re
-
 import numpy as np
 import pytest
 import scipy.signal
 
+from conftest import port_block
 from drake_pio.errors import DimensionError
 from drake_pio.systems.hydraulic import (HydraulicCylinderParameters, bulk_modulus, chamber_volumes,
                                          moving_mass, valve_flows, valve_opening)
@@ -128,10 +127,8 @@ def test_printed_4_10_implies_other_areas_than_table_4_1(observer):
 # ------------------------------------------------------------------------------ the system: ports
 
 def test_ports_match_the_docstring_block(sensor):
-    doc = VirtualPositionSensor.__doc__
-    block = doc.split(".. pydrake_system::")[1]
-    ins = re.findall(r"- (\w+)", block.split("input_ports:")[1].split("output_ports:")[0])
-    outs = re.findall(r"- (\w+)", block.split("output_ports:")[1].split("\n\n    ")[0])
+    block = port_block(VirtualPositionSensor)
+    ins, outs = block["input_ports"], block["output_ports"]
     assert ins == [sensor.get_input_port(i).get_name() for i in range(sensor.num_input_ports())]
     assert outs == [sensor.get_output_port(i).get_name() for i in range(sensor.num_output_ports())]
     sizes = {sensor.get_output_port(i).get_name(): sensor.get_output_port(i).size()
