@@ -436,3 +436,22 @@ def test_efl_loop_linearizes_to_an_integrator_chain():
     A = linear.A()
     assert np.abs(np.linalg.matrix_power(A, 4)).max() < 1e-6 * max(1.0, np.abs(A).max()) ** 4
     assert np.linalg.matrix_rank(np.linalg.matrix_power(A, 3), tol=1e-6) == 1
+
+
+@pytest.mark.parametrize("loop", ["arm", "chain", "hydraulic", "virtual_sensor", "demo"])
+def test_the_library_builders_name_every_subsystem(loop):
+    """The library's own diagrams keep readable names: no subsystem carries Drake's
+    ``Class@address`` default (the builders pass names)."""
+    module = importlib.import_module(f"drake_pio.builders.{loop}")
+    config = {"arm": "ArmLoopConfig", "chain": "ChainLoopConfig", "hydraulic": "HydraulicLoopConfig",
+              "virtual_sensor": "VirtualSensorLoopConfig", "demo": "PIObserverDemo"}[loop]
+    built = getattr(module, f"make_{loop}_diagram")(getattr(module, config)())
+    diagram = getattr(built, "diagram", built)
+
+    def names(system):
+        yield system.get_name()
+        if hasattr(system, "GetSystems"):
+            for sub in system.GetSystems():
+                yield from names(sub)
+    unnamed = [n for n in names(diagram) if "@" in n or not n]
+    assert not unnamed, f"{loop}: subsystems with Drake's default name: {unnamed}"
