@@ -8,8 +8,9 @@ function whose return annotation is a ``System``.  Each needs a construction rec
 docs/decisions/drake-conventions.md):
 
 * two unnamed instances in one builder build (Drake's unique default names) and simulate a step;
-* the docstring's ``.. pydrake_system::`` block equals the declared ports, in order
-  (``(optional)`` markers allowed), and ``help()`` shows it with the constructor's parameters;
+* the docstring's ``.. pydrake_system::`` block equals the declared ports, in order (a port
+  marked ``(optional)`` may be absent), and ``help()`` shows it with the constructor's
+  parameters;
 * no direct feedthrough from any input to an ``estimated_*`` output;
 * an accessor ``get_<port>_input_port()`` / ``get_<port>_output_port()`` per port, returning it;
 * scalar conversion as the system's ``scalar_types`` declares: each declared type converts,
@@ -247,10 +248,13 @@ def _class_docstring(system):
 
 
 def _ports_match_block(system):
+    """The declared ports equal the port block in order; a port marked ``(optional)`` may be
+    absent from an instance (e.g. a known input of zero columns), no other port may."""
     block = port_block(_class_docstring(system))
     for kind in ("input", "output"):
         declared = [p.get_name() for p in _ports(system, kind)]
-        documented = block[f"{kind}_ports"]
+        documented = [name for name in block[f"{kind}_ports"]
+                      if name in declared or name not in block["optional"]]
         assert declared == documented, f"{kind} ports {declared} != port block {documented}"
 
 
