@@ -2,13 +2,13 @@
 
 import dataclasses
 import math
-import re
 
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
+from conftest import port_block
 from drake_pio.errors import NonFiniteError, SingularDecouplingError
 from drake_pio.systems.hydraulic import (
     EndStopParameters, FrictionParameters, HydraulicCylinder, HydraulicCylinderParameters,
@@ -25,11 +25,8 @@ def branches():
 
 
 def _port_block(doc):
-    block = doc.split(".. pydrake_system::")[1]
-    ins = re.findall(r"input_ports:\n((?:\s+- \w+\n)+)", block)
-    outs = re.findall(r"output_ports:\n((?:\s+- \w+\n?)+)", block)
-    names = lambda s: re.findall(r"- (\w+)", s[0]) if s else []
-    return names(ins), names(outs)
+    block = port_block(doc)
+    return block["input_ports"], block["output_ports"]
 
 
 # --- parameters: Table 4.1 in SI ------------------------------------------------------------
@@ -219,7 +216,7 @@ def test_dead_zone_inverse_round_trip():
     valve.get_input_port(0).FixValue(cv, inv.get_output_port(0).Eval(ci))
     assert valve.get_output_port(0).Eval(cv)[0] == pytest.approx(-0.3, abs=1e-14)
     inv.get_input_port(0).FixValue(ci, [float("nan")])
-    with pytest.raises(NonFiniteError, match="valve_inverse"):
+    with pytest.raises(NonFiniteError, match="ValveInverse"):
         inv.get_output_port(0).Eval(ci)
 
 
@@ -244,7 +241,7 @@ def test_non_finite_input_raises_with_name_and_time():
     ctx = plant.CreateDefaultContext()
     plant.set_initial_state(ctx, rest_state(0.2, 0.0, P))
     plant.get_valve_opening_input_port().FixValue(ctx, [float("nan")])
-    with pytest.raises(NonFiniteError, match=r"hydraulic_cylinder.*t = 0"):
+    with pytest.raises(NonFiniteError, match=r"HydraulicCylinder.*t = 0"):
         plant.EvalTimeDerivatives(ctx)
 
 

@@ -39,11 +39,13 @@ from dataclasses import dataclass
 import numpy as np
 import pydrake.math as dm
 from pydrake.symbolic import Expression, Jacobian, MakeVectorContinuousVariable
-from pydrake.systems.framework import LeafSystem, LeafSystem_
+from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from .._validation import as_matrix, as_real, as_vector
 from ..errors import NonFiniteError
+from .conventions import ALL_SCALAR_TYPES, document_template_constructor
+from .naming import apply_name, system_label
 
 NUM_MASSES = 3
 NUM_STATES = 6
@@ -158,6 +160,9 @@ def SpringChain_(T):
             ``m, k, k_p`` (defaults: the thesis's values).
         disturbances : SpringChainDisturbances, optional
             The truth disturbance forces (default: none, the nominal plant).
+        name : str, optional
+            System name; ``None`` (default) leaves Drake's unique default
+            (docs/decisions/drake-conventions.md).
 
         Raises
         ------
@@ -165,8 +170,12 @@ def SpringChain_(T):
             (float instantiation) when the state or the input is NaN/inf, naming t and x.
         """
 
-        def _construct(self, parameters=None, disturbances=None, converter=None):
+        #: Scalar types this system converts to and from (docs/decisions/drake-conventions.md).
+        scalar_types = ALL_SCALAR_TYPES
+
+        def _construct(self, parameters=None, disturbances=None, *, name=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
+            apply_name(self, name, "SpringChain")
             self._parameters = (parameters or SpringChainParameters()).validate()
             self._disturbances = (disturbances or SpringChainDisturbances.none()).validate()
             self._control = self.DeclareVectorInputPort("control", NUM_INPUTS)
@@ -181,7 +190,6 @@ def SpringChain_(T):
             self._disturbance = self.DeclareVectorOutputPort(
                 "disturbance", NUM_MASSES, self._calc_disturbance,
                 prerequisites_of_calc={self.time_ticket()})
-            self.set_name("spring_chain")
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._parameters, other._disturbances, converter=converter)
@@ -203,7 +211,15 @@ def SpringChain_(T):
         def get_measured_output_port(self):
             return self._measured
 
+        def get_measured_output_output_port(self):
+            """Output ``measured_output`` (Drake's ``get_<port>_output_port`` spelling)."""
+            return self._measured
+
         def get_controlled_output_port(self):
+            return self._controlled
+
+        def get_controlled_output_output_port(self):
+            """Output ``controlled_output`` (Drake's ``get_<port>_output_port`` spelling)."""
             return self._controlled
 
         def get_disturbance_output_port(self):
@@ -214,7 +230,7 @@ def SpringChain_(T):
             u = self._control.Eval(context)
             t = context.get_time()
             if T is float and not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
-                raise NonFiniteError(f"{self.get_name()}: non-finite state or control at t = {t:.6g} s: "
+                raise NonFiniteError(f"{system_label(self)}: non-finite state or control at t = {t:.6g} s: "
                                      f"x = {x}, u = {u}")
             a = spring_chain_accelerations(x, u, self._disturbances.value(t), self._parameters)
             derivatives.get_mutable_vector().SetFromVector(np.array([x[3], x[4], x[5], *a]))
@@ -236,6 +252,7 @@ def SpringChain_(T):
 
 
 SpringChain = SpringChain_[None]
+document_template_constructor(SpringChain_)
 """The float instantiation of :func:`SpringChain_`."""
 
 
@@ -385,69 +402,113 @@ def true_transformed_disturbances(t, x, u, v, parameters: SpringChainParameters 
     return eta, eta2_printed
 
 
-class SpringChainEstimateMaps(LeafSystem):
-    r"""The chain's state reconstruction and the third observer's input (§3.4.2, (3.29)).
+@TemplateSystem.define("SpringChainEstimateMaps_")
+def SpringChainEstimateMaps_(T):
+    """Template over float, AutoDiffXd and Expression; use :data:`SpringChainEstimateMaps`."""
 
-    .. pydrake_system::
+    class Impl(LeafSystem_[T]):
+        r"""The chain's state reconstruction and the third observer's input (§3.4.2, (3.29)).
 
-        name: SpringChainEstimateMaps
-        input_ports:
-        - measured_output
-        - chain_estimate
-        - second_mass_estimate
-        - control
-        output_ports:
-        - state_estimate
-        - third_observer_input
+        .. pydrake_system::
 
-    * ``state_estimate`` ``x̂ = [x1, x2, x3, ŷ1', x̂2', ŷ2']`` — the measured positions, the
-      velocity estimates of the first and second observers (3.27)–(3.28) (``chain_estimate``
-      is ``[ŷ1, ŷ1', ŷ2, ŷ2', ŷ2'', ŷ2''']``, ``y = [x1, x3]``) and of the third (3.29)
-      (``second_mass_estimate`` is ``[x̂2, x̂2']``).  This is what the linearizing laws
-      (3.25)–(3.26) are evaluated at.
-    * ``third_observer_input`` ``v3 = (1/m)[k(x1 - 2x2 + x3) + k_p((x3-x2)^3 - (x2-x1)^3) + u2]``
-      (:func:`third_observer_input`), from the measured positions and the applied ``u``.
+            name: SpringChainEstimateMaps
+            input_ports:
+            - measured_output
+            - chain_estimate
+            - second_mass_estimate
+            - control
+            output_ports:
+            - state_estimate
+            - third_observer_input
 
-    Raises
-    ------
-    NonFiniteError
-        When an output would be NaN/inf, naming t and the offending signal.
-    """
+        * ``state_estimate`` ``x̂ = [x1, x2, x3, ŷ1', x̂2', ŷ2']`` — the measured positions, the
+          velocity estimates of the first and second observers (3.27)–(3.28) (``chain_estimate``
+          is ``[ŷ1, ŷ1', ŷ2, ŷ2', ŷ2'', ŷ2''']``, ``y = [x1, x3]``) and of the third (3.29)
+          (``second_mass_estimate`` is ``[x̂2, x̂2']``).  This is what the linearizing laws
+          (3.25)–(3.26) are evaluated at.
+        * ``third_observer_input`` ``v3 = (1/m)[k(x1 - 2x2 + x3) + k_p((x3-x2)^3 - (x2-x1)^3) + u2]``
+          (:func:`third_observer_input`), from the measured positions and the applied ``u``.
 
-    def __init__(self, parameters: SpringChainParameters | None = None,
-                 name: str = "spring_chain_estimate_maps"):
-        super().__init__()
-        self._parameters = (parameters or SpringChainParameters()).validate()
-        self.set_name(name)
-        self._y = self.DeclareVectorInputPort("measured_output", NUM_MASSES)
-        self._xi = self.DeclareVectorInputPort("chain_estimate", 6)
-        self._c = self.DeclareVectorInputPort("second_mass_estimate", 2)
-        self._u = self.DeclareVectorInputPort("control", NUM_INPUTS)
-        self._x_hat = self.DeclareVectorOutputPort(
-            "state_estimate", NUM_STATES, self._calc_state_estimate,
-            prerequisites_of_calc={self._y.ticket(), self._xi.ticket(), self._c.ticket()})
-        self._v3 = self.DeclareVectorOutputPort(
-            "third_observer_input", 1, self._calc_v3,
-            prerequisites_of_calc={self._y.ticket(), self._u.ticket()})
+        Both outputs have direct feedthrough from the inputs they use.  Converts to AutoDiffXd and
+        Expression (the non-finite check runs on float only).
 
-    def _checked(self, context, what, value):
-        if not np.all(np.isfinite(value)):
-            raise NonFiniteError(f"{self.get_name()}: non-finite {what} at t = "
-                                 f"{context.get_time():.6g} s: {np.asarray(value).tolist()}")
-        return value
+        Parameters
+        ----------
+        parameters : SpringChainParameters, optional
+            The nominal ``m, k, k_p`` (default: the thesis's values).
+        name : str, optional
+            System name; ``None`` (default) leaves Drake's unique default
+            (docs/decisions/drake-conventions.md).
 
-    def _calc_state_estimate(self, context, output):
-        y, xi, c = self._y.Eval(context), self._xi.Eval(context), self._c.Eval(context)
-        output.SetFromVector(self._checked(context, "state estimate",
-                                           np.array([y[0], y[1], y[2], xi[1], c[1], xi[3]])))
+        Raises
+        ------
+        NonFiniteError
+            When an output would be NaN/inf, naming t and the offending signal.
+        """
 
-    def _calc_v3(self, context, output):
-        y, u = self._y.Eval(context), self._u.Eval(context)
-        v3 = spring_chain_accelerations(y, u, (0.0, 0.0, 0.0), self._parameters)[1]
-        output.SetFromVector(self._checked(context, "third observer input v3", np.array([v3])))
+        #: Scalar types this system converts to and from (docs/decisions/drake-conventions.md).
+        scalar_types = ALL_SCALAR_TYPES
 
-    def get_state_estimate_output_port(self):
-        return self._x_hat
+        def _construct(self, parameters=None, name=None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._parameters = (parameters or SpringChainParameters()).validate()
+            apply_name(self, name, "SpringChainEstimateMaps")
+            self._y = self.DeclareVectorInputPort("measured_output", NUM_MASSES)
+            self._xi = self.DeclareVectorInputPort("chain_estimate", 6)
+            self._c = self.DeclareVectorInputPort("second_mass_estimate", 2)
+            self._u = self.DeclareVectorInputPort("control", NUM_INPUTS)
+            self._x_hat = self.DeclareVectorOutputPort(
+                "state_estimate", NUM_STATES, self._calc_state_estimate,
+                prerequisites_of_calc={self._y.ticket(), self._xi.ticket(), self._c.ticket()})
+            self._v3 = self.DeclareVectorOutputPort(
+                "third_observer_input", 1, self._calc_v3,
+                prerequisites_of_calc={self._y.ticket(), self._u.ticket()})
 
-    def get_third_observer_input_output_port(self):
-        return self._v3
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._parameters, converter=converter)
+
+        def _checked(self, context, what, value):
+            if T == float and not np.all(np.isfinite(value)):
+                raise NonFiniteError(f"{system_label(self)}: non-finite {what} at t = "
+                                     f"{context.get_time():.6g} s: {np.asarray(value).tolist()}")
+            return value
+
+        def _calc_state_estimate(self, context, output):
+            y, xi, c = self._y.Eval(context), self._xi.Eval(context), self._c.Eval(context)
+            output.SetFromVector(self._checked(context, "state estimate",
+                                               np.array([y[0], y[1], y[2], xi[1], c[1], xi[3]])))
+
+        def _calc_v3(self, context, output):
+            y, u = self._y.Eval(context), self._u.Eval(context)
+            v3 = spring_chain_accelerations(y, u, (0.0, 0.0, 0.0), self._parameters)[1]
+            output.SetFromVector(self._checked(context, "third observer input v3", np.array([v3])))
+
+        def get_measured_output_input_port(self):
+            """Input ``measured_output`` (3): ``[x1, x2, x3]`` (m)."""
+            return self._y
+
+        def get_chain_estimate_input_port(self):
+            """Input ``chain_estimate`` (6): the first and second observers' estimate (3.27)–(3.28)."""
+            return self._xi
+
+        def get_second_mass_estimate_input_port(self):
+            """Input ``second_mass_estimate`` (2): the third observer's ``[x̂2, x̂2']`` (3.29)."""
+            return self._c
+
+        def get_control_input_port(self):
+            """Input ``control`` (2): the applied ``u`` (N)."""
+            return self._u
+
+        def get_state_estimate_output_port(self):
+            """Output ``state_estimate`` (6): ``x̂``."""
+            return self._x_hat
+
+        def get_third_observer_input_output_port(self):
+            return self._v3
+
+    return Impl
+
+
+SpringChainEstimateMaps = SpringChainEstimateMaps_[None]
+"""Float instantiation of :class:`SpringChainEstimateMaps_`."""
+document_template_constructor(SpringChainEstimateMaps_)
