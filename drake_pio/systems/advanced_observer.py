@@ -25,6 +25,7 @@ from ..design.discrete import discretize_observer
 from ..design.extended import extended_model
 from ..design.riccati import Q_MAX, Q_MIN, ObserverGainGrid
 from ..errors import NonFiniteError
+from .conventions import FLOAT_ONLY
 from .naming import apply_name, system_label
 
 
@@ -173,6 +174,9 @@ class AdvancedPIObserverBase(LeafSystem):
     DimensionError, ObservabilityError, RiccatiError
         From the model and the gain design.
     """
+
+    #: Float only: the switching of q branches on values (docs/decisions/drake-conventions.md).
+    scalar_types = FLOAT_ONLY
 
     def __init__(self, A, B, C, N, *, q_initial=1.0, alpha=0.1, beta=10.0, mu=None,
                  time_period=0.0, adaptation_period=None, q_range=(Q_MIN, Q_MAX),
@@ -337,6 +341,20 @@ class DiscreteAdvancedPIObserver(AdvancedPIObserverBase):
     :class:`~drake_pio.design.advanced_bank.InnovationBank` for ``criterion="innovation"``).
     The discrete state is the bank's flat state; its slices are ``bank.layout``.  Parameters,
     ports and errors: :class:`AdvancedPIObserverBase` (``time_period`` > 0 required).
+
+    .. pydrake_system::
+
+        name: DiscreteAdvancedPIObserver
+        input_ports:
+        - observed_system_input
+        - observed_system_output
+        output_ports:
+        - estimated_state
+        - estimated_disturbance
+        - estimated_output
+        - design_parameter
+        - costs
+        - rejected_measurements
     """
 
     def __init__(self, A, B, C, N, *, time_period, **kwargs):
@@ -398,6 +416,16 @@ class DiscreteAdvancedPIObserver(AdvancedPIObserverBase):
             getattr(self._bank.layout, name).start]
 
 
+def _inherit_parameters_section(cls) -> None:
+    """Append the base class's ``Parameters``/``Raises`` sections to ``cls.__doc__``, so that
+    ``help()`` of each realisation lists its constructor parameters."""
+    base = AdvancedPIObserverBase.__doc__
+    cls.__doc__ = cls.__doc__.rstrip() + "\n\n" + base[base.index("    Parameters\n    ----------"):]
+
+
+_inherit_parameters_section(DiscreteAdvancedPIObserver)
+
+
 class AdaptationLayout(NamedTuple):
     """Slices of the continuous realisation's discrete state: ``k`` (main lattice index),
     ``costs`` (J_l, J_m, J_r of the last adaptation), ``rejected`` (events with a non-finite
@@ -424,6 +452,20 @@ class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
     It is the only realisation that overrides ``DoCalcTimeDerivatives``: Drake calls a Python
     override on every derivative evaluation of the diagram, even for a system without
     continuous state, so the discrete realisation does not pay that call.
+
+    .. pydrake_system::
+
+        name: ContinuousAdvancedPIObserver
+        input_ports:
+        - observed_system_input
+        - observed_system_output
+        output_ports:
+        - estimated_state
+        - estimated_disturbance
+        - estimated_output
+        - design_parameter
+        - costs
+        - rejected_measurements
     """
 
     layout = consecutive_layout(AdaptationLayout, dict(k=1, costs=3, rejected=1, switches=1))
@@ -554,6 +596,9 @@ class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
         state.get_mutable_continuous_state().get_mutable_vector().SetFromVector(
             self._initial_continuous(z_acc))
         state.get_mutable_discrete_state(self._disc_index).SetFromVector(d)
+
+
+_inherit_parameters_section(ContinuousAdvancedPIObserver)
 
 
 def AdvancedPIObserver(A, B, C, N, *, time_period=0.0, **kwargs) -> AdvancedPIObserverBase:

@@ -59,6 +59,7 @@ from ..design.discrete import DiscreteObserver, discretize_observer
 from ..design.extended import ExtendedModel, extended_model
 from ..design.riccati import pi_observer_gain
 from ..errors import NonFiniteError
+from .conventions import ALL_SCALAR_TYPES, FLOAT_ONLY, document_template_constructor
 from .naming import apply_name, system_label
 
 MEASUREMENT_POLICIES = ("hold", "trust")
@@ -106,6 +107,9 @@ def MeasurementGuard_(T):
         name : str, optional
             System name; none gives Drake's unique default.
         """
+
+        #: Scalar types this system converts to and from (docs/decisions/drake-conventions.md).
+        scalar_types = ALL_SCALAR_TYPES
 
         def _construct(self, size, input_size=0, name=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
@@ -173,6 +177,7 @@ def MeasurementGuard_(T):
     return Impl
 
 
+document_template_constructor(MeasurementGuard_)
 MeasurementGuard = MeasurementGuard_[None]
 
 
@@ -229,6 +234,9 @@ class _LinearObserverDiagram(Diagram):
         if implementation not in IMPLEMENTATIONS:
             raise ValueError(f"{name}: implementation must be one of {IMPLEMENTATIONS}, "
                              f"got {implementation!r}")
+        #: The C++ core converts (the guard passes y through for AutoDiffXd/Expression); the
+        #: Python core is float only (docs/decisions/drake-conventions.md).
+        self.scalar_types = ALL_SCALAR_TYPES if implementation == "drake" else FLOAT_ONLY
         nz, m = n + r, C_e.shape[0]
         z0 = np.zeros(nz) if initial_estimate is None else as_vector(
             f"{name} initial_estimate", initial_estimate, nz, meaning="[x_hat0; d_hat0]")
