@@ -49,7 +49,8 @@ from .base import BuiltDiagram
 
 __all__ = ["HydraulicPlantParts", "HydraulicControllerParts", "CONTROLLERS", "add_hydraulic_plant",
            "measurement_noise_std", "add_p_controller", "add_hydraulic_efl_controller",
-           "chain_observer_design", "TABLE_4_2", "HydraulicLoopConfig", "make_hydraulic_diagram"]
+           "chain_observer_design", "TABLE_4_2", "HydraulicLoopConfig", "add_hydraulic_metrics",
+           "make_hydraulic_diagram"]
 
 CONTROLLERS = ("p", "efl_lue", "efl_pio")
 EXTRA_CONTROLLERS = ("p_voltage",)
@@ -196,6 +197,7 @@ def add_hydraulic_efl_controller(builder: DiagramBuilder, measured_output, refer
                                  parameters: HydraulicCylinderParameters | None = None, *,
                                  controller_pole: float, observer: str = "pio", observer_q: float = 1e14,
                                  initial_position: float = 0.0, efl_branches=None,
+                                 disturbance_rejection: bool = True,
                                  name: str | None = None, **kwargs) -> HydraulicControllerParts:
     """EFL-PIO (``observer="pio"``) or EFL-Lue (``"luenberger"``) position control, (4.5)–(4.7).
 
@@ -214,6 +216,9 @@ def add_hydraulic_efl_controller(builder: DiagramBuilder, measured_output, refer
         Initial estimate ``ζ̂(0) = [x1(0), 0, 0]`` (``d̂(0) = 0``).
     efl_branches : optional
         Pre-computed :func:`~drake_pio.systems.hydraulic.cylinder_feedback_linearizations`.
+    disturbance_rejection : bool
+        EFL-PIO: keep the ``-d̂`` term of (4.7) (True).  False removes only that term; the
+        PI-Observer, its ``d̂`` output and ``K`` are unchanged.  Ignored by EFL-Lue (no ``d̂``).
     """
     reject_unknown("add_hydraulic_efl_controller", kwargs)
     p = (parameters or HydraulicCylinderParameters()).validate()
@@ -240,13 +245,14 @@ def add_hydraulic_efl_controller(builder: DiagramBuilder, measured_output, refer
     zeta = obs.GetOutputPort("estimated_state")
     d_hat = obs.GetOutputPort("estimated_disturbance") if observer == "pio" else None
 
-    # (4.7): v = -K (ζ̂ - [r, 0, 0]) - d̂
-    sizes = [3, 1] + ([1] if d_hat is not None else [])
+    # (4.7): v = -K (ζ̂ - [r, 0, 0]) - d̂   (without disturbance rejection: v = -K (ζ̂ - [r, 0, 0]))
+    reject = d_hat is not None and bool(disturbance_rejection)
+    sizes = [3, 1] + ([1] if reject else [])
     v_in = builder.AddNamedSystem(f"{name}_feedback_inputs", Multiplexer(sizes))
     builder.Connect(zeta, v_in.get_input_port(0))
     builder.Connect(reference, v_in.get_input_port(1))
-    row = [-K[0, 0], -K[0, 1], -K[0, 2], K[0, 0]] + ([-1.0] if d_hat is not None else [])
-    if d_hat is not None:
+    row = [-K[0, 0], -K[0, 1], -K[0, 2], K[0, 0]] + ([-1.0] if reject else [])
+    if reject:
         builder.Connect(d_hat, v_in.get_input_port(2))
     law = builder.AddNamedSystem(f"{name}_state_feedback", MatrixGain(np.array([row])))
     builder.Connect(v_in.get_output_port(0), law.get_input_port())
@@ -293,6 +299,14 @@ class HydraulicLoopConfig:
     ``controller`` and ``gain`` select the loop (``K_p`` in 1/m for ``"p"``, V/m for
     ``"p_voltage"``, the triple pole ``λ`` in 1/s for ``"efl_lue"`` / ``"efl_pio"``); a case
     that runs gain families replaces them per loop (docs/decisions/hydraulic-loops.md).
+
+    ``plant_parameter_factors`` maps fields of :class:`HydraulicCylinderParameters` (Table 4.1)
+    to factors applied to the *plant's* copy only, the controllers keeping ``parameters``:
+    ``{"flow_coefficient": 1.1}`` is a real valve 10 % stronger than the model of (4.3).
+    ``disturbance_rejection = False`` removes only the ``-d̂`` of (4.7) from EFL-PIO (the observer
+    and its ``d̂`` stay).  ``cavitation_pressure`` (Pa, absolute) is the floor below which a run
+    is reported invalid, with the time it was first crossed (docs/decisions/hydraulic-loops.md,
+    "Cavitation").
     """
 
     case: int = 1                              # Table 4.2 row (1..8), for labels
@@ -304,6 +318,9 @@ class HydraulicLoopConfig:
     controller: str = "efl_pio"                # one of CONTROLLERS + EXTRA_CONTROLLERS
     gain: float = 4.0                          # K_p (1/m; p_voltage: V/m) or λ (1/s)
     observer_q: float = 1e10                   # PI-Observer q (2.21): poles ≈ 17.8 rad/s; Lue the same
+    disturbance_rejection: bool = True         # EFL-PIO: keep the -d̂ term of (4.7) (False: only it goes)
+    plant_parameter_factors: dict[str, float] = field(default_factory=dict)  # plant-only errors, see below
+    cavitation_pressure: float = 0.0           # Pa absolute; a chamber below it marks the loop invalid
     initial_position: float = 0.1              # m, at rest
     reference_times: list[float] = field(default_factory=lambda: [0.0, 0.5, 4.0])   # s
     reference_values: list[float] = field(default_factory=lambda: [0.1, 0.2, 0.15])  # m
@@ -336,11 +353,28 @@ class HydraulicLoopConfig:
             if not 0.0 <= r <= self.parameters.stroke:
                 raise ValueError(f"{name}.reference_values: {r!r} m is outside the stroke "
                                  f"[0, {self.parameters.stroke:g}] m")
+        known = {f.name for f in dataclasses.fields(HydraulicCylinderParameters)}
+        for key, factor in self.plant_parameter_factors.items():
+            if key not in known:
+                raise ValueError(f"{name}.plant_parameter_factors: {key!r} is not a field of "
+                                 f"HydraulicCylinderParameters (one of {sorted(known)})")
+            as_real(f"{name}.plant_parameter_factors[{key!r}]", factor, low=0.0, low_open=True)
+        as_real(f"{name}.cavitation_pressure", self.cavitation_pressure)
+        if not isinstance(self.disturbance_rejection, bool):
+            raise TypeError(f"{name}.disturbance_rejection must be a bool, got "
+                            f"{type(self.disturbance_rejection).__name__}")
         if len(self.noise_weights) != 3 or any(not (w >= 0.0) for w in self.noise_weights):
             raise ValueError(f"{name}.noise_weights must be 3 factors >= 0 ([x1, p_A, p_B]), "
                              f"got {self.noise_weights!r}")
         self.parameters.validate()
+        self.plant_parameters().validate()
         return self
+
+    def plant_parameters(self) -> HydraulicCylinderParameters:
+        """The plant's Table 4.1 parameters: ``parameters`` with ``plant_parameter_factors`` applied."""
+        p = self.parameters
+        return dataclasses.replace(p, **{k: getattr(p, k) * float(f)
+                                         for k, f in self.plant_parameter_factors.items()})
 
 
 def _to_plain(config: HydraulicLoopConfig) -> dict:
@@ -358,6 +392,24 @@ def _from_plain(d: dict, cls: type = HydraulicLoopConfig):
     return cls(**d)
 
 
+def add_hydraulic_metrics(builder: DiagramBuilder, plant: HydraulicPlantParts, reference) -> dict:
+    r"""The criterion (3.32) and the pressure extrema of one loop as parts of its diagram.
+
+    ``"int_u2"``: ``∫u² dt`` of the valve opening (s); ``"int_e2"``: ``∫(r - x_1)² dt`` with the
+    true position (m²·s) (:func:`~drake_pio.builders.metrics.add_square_integral`);
+    ``"pressure_extrema"``: ``[p_A, p_B]`` after every integrator step
+    (:func:`~drake_pio.builders.metrics.add_step_extrema`).
+    """
+    from .metrics import add_square_integral, add_step_extrema
+    int_u2 = add_square_integral(builder, plant.valve_opening, "int_u2")
+    int_e2 = add_square_integral(builder, [reference, plant.state], "int_e2",
+                                 matrix=[[1.0, -1.0, 0.0, 0.0, 0.0]])
+    pick = builder.AddNamedSystem("chamber_pressures", MatrixGain(np.eye(4)[2:]))
+    builder.Connect(plant.state, pick.get_input_port())
+    return {"int_u2": int_u2, "int_e2": int_e2,
+            "pressure_extrema": add_step_extrema(builder, pick.get_output_port(), "pressure_steps")}
+
+
 def make_hydraulic_diagram(config: HydraulicLoopConfig, *, efl_branches=None) -> BuiltDiagram:
     """One closed loop of ``config``: its ``controller`` at its ``gain`` on the case's plant.
 
@@ -371,9 +423,11 @@ def make_hydraulic_diagram(config: HydraulicLoopConfig, *, efl_branches=None) ->
     Returns
     -------
     BuiltDiagram
-        ``loggers``: ``"state"``, ``"u"`` (valve opening), ``"reference"``, ``"measured"`` and,
-        with EFL-PIO, ``"d_hat"``; ``parts``: ``"plant"``, ``"valve"`` and, with an EFL
-        controller, ``"observer"`` and ``"feedback"``.
+        ``loggers``: ``"state"``, ``"u"`` (valve opening), ``"reference"``, ``"measured"``,
+        ``"int_u2"``, ``"int_e2"`` (the integrals' outputs) and,
+        with EFL-PIO, ``"d_hat"``; ``parts``: ``"plant"``, ``"valve"``, the exact metrics of
+        :func:`add_hydraulic_metrics` (``"int_u2"``, ``"int_e2"``, ``"pressure_extrema"``) and,
+        with an EFL controller, ``"observer"`` and ``"feedback"``.
 
     Raises
     ------
@@ -388,7 +442,7 @@ def make_hydraulic_diagram(config: HydraulicLoopConfig, *, efl_branches=None) ->
     p = c.parameters
     b = DiagramBuilder()
     parts = add_hydraulic_plant(
-        b, p, friction=c.friction, passive_cylinder=c.passive_cylinder if c.passive_cylinder_acting else None,
+        b, c.plant_parameters(), friction=c.friction, passive_cylinder=c.passive_cylinder if c.passive_cylinder_acting else None,
         end_stops=c.end_stops, added_mass=c.added_mass,
         noise_std=measurement_noise_std(c.noise_level, p) * np.asarray(c.noise_weights, dtype=float),
         noise_period=c.noise_period)
@@ -400,17 +454,21 @@ def make_hydraulic_diagram(config: HydraulicLoopConfig, *, efl_branches=None) ->
         ctrl = add_hydraulic_efl_controller(
             b, parts.measured_output, ref, p, controller_pole=gain,
             observer="pio" if controller == "efl_pio" else "luenberger", observer_q=c.observer_q,
-            initial_position=c.initial_position, efl_branches=efl_branches, name=controller)
+            initial_position=c.initial_position, efl_branches=efl_branches,
+            disturbance_rejection=c.disturbance_rejection, name=controller)
     b.Connect(ctrl.valve_voltage, parts.valve_voltage)
+    metrics = add_hydraulic_metrics(b, parts, ref)
     period = c.log_period
     loggers = {"state": add_logger(b, parts.state, "log_state", period),
                "u": add_logger(b, parts.valve_opening, "log_u", period),
                "reference": add_logger(b, ref, "log_reference", period),
-               "measured": add_logger(b, parts.measured_output, "log_measured", period)}
+               "measured": add_logger(b, parts.measured_output, "log_measured", period),
+               "int_u2": add_logger(b, metrics["int_u2"].output_port, "log_int_u2", period),
+               "int_e2": add_logger(b, metrics["int_e2"].output_port, "log_int_e2", period)}
     if ctrl.disturbance_estimate is not None:
         loggers["d_hat"] = add_logger(b, ctrl.disturbance_estimate, "log_d_hat", period)
     diagram = b.Build()
     diagram.set_name(f"hydraulic_case_{c.case}_{controller}")
-    systems = {"plant": parts.plant, "valve": parts.valve}
+    systems = {"plant": parts.plant, "valve": parts.valve, **metrics}
     systems.update({k: v for k, v in (("observer", ctrl.observer), ("feedback", ctrl.feedback)) if v is not None})
     return BuiltDiagram(diagram=diagram, config=c, loggers=loggers, parts=systems)

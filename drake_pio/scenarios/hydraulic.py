@@ -92,12 +92,20 @@ class HydraulicCase(HydraulicLoopConfig):
 
 
 def simulate_hydraulic_loop(config: HydraulicCase, controller: str, gain: float, efl_branches=None):
-    """Simulate one loop; returns a dict of arrays ``t, x, u, r, y_m`` (and ``d_hat``) and the P_K point."""
+    """Simulate one loop; returns a dict of arrays ``t, x, u, r, y_m`` (and ``d_hat``) and its numbers.
+
+    ``input_energy`` / ``error_energy`` are the P_K point (3.32) from the diagram's integrator
+    states (:func:`~drake_pio.builders.hydraulic.add_hydraulic_metrics`), read at ``T = window``;
+    ``input_energy_log`` / ``error_energy_log`` are the same from the trapezoid over the
+    ``log_period`` samples (the former way, kept for comparison).  ``min_pressure`` /
+    ``max_pressure`` are over every integrator step; ``cavitation_time`` is the first step end
+    with a chamber below ``cavitation_pressure`` (``nan`` if none) and ``valid`` its negation.
+    """
     c = config.validate()
     built = make_hydraulic_diagram(dataclasses.replace(c, controller=controller, gain=gain),
                                    efl_branches=efl_branches)
     diagram, plant, loggers = built.diagram, built.parts["plant"], built.loggers
-    p = c.parameters
+    p = c.plant_parameters()
     f0 = 0.0
     if c.passive_cylinder_acting:
         f0 = float(disturbance_force([c.initial_position, 0.0], p, None, c.passive_cylinder, None))
@@ -113,24 +121,52 @@ def simulate_hydraulic_loop(config: HydraulicCase, controller: str, gain: float,
         out["d_hat"] = log_arrays(loggers["d_hat"], ctx)[1][:, 0]
     e = out["r"] - X[:, 0]
     point = performance_criterion(t, out["u"], e, T=c.window)
-    out["input_energy"], out["error_energy"] = point.input_energy, point.error_energy
+    out["input_energy_log"], out["error_energy_log"] = point.input_energy, point.error_energy
+    out["input_energy"], out["error_energy"] = (_integral_at(built.parts[k], loggers[k], ctx, c.window)
+                                                for k in ("int_u2", "int_e2"))
+    extrema = built.parts["pressure_extrema"]
+    out["min_pressure"] = float(extrema.minimum(ctx).min())
+    out["max_pressure"] = float(extrema.maximum(ctx).max())
+    out["cavitation_time"] = extrema.first_time_below(ctx, c.cavitation_pressure)
+    out["valid"] = not np.isfinite(out["cavitation_time"])
     return out
+
+
+def _integral_at(integral, sink, ctx, T: float) -> float:
+    """``s(T)`` of a :class:`~drake_pio.builders.metrics.SquareIntegral`: its state at the end, or its
+    log at ``T`` (exact when ``T`` is a log sample; ``s`` is monotone, linear in between)."""
+    if abs(ctx.get_time() - T) <= 1e-9 * max(1.0, T):
+        return integral.value(ctx)
+    ts, S = log_arrays(sink, ctx)
+    return float(np.interp(T, ts, S[:, 0]))
 
 
 def hydraulic_loop_job(config: dict, controller: str, gain: float) -> dict:
     """A sweep job (module-level, plain parameters): one loop's ``P_K`` point and summary numbers.
 
-    ``config`` is ``dataclasses.asdict(HydraulicCase)``.  Returns plain floats: ``input_energy``
-    (∫u², s), ``error_energy`` (∫e², m²·s), ``final_error`` (m), ``max_abs_error_after_settle`` (m).
+    ``config`` is ``dataclasses.asdict(HydraulicCase)``.  Returns plain values: ``input_energy``
+    (∫u², s) and ``error_energy`` (∫e², m²·s) from the integrator states, the log-trapezoid
+    ``input_energy_log`` / ``error_energy_log``, ``final_error`` (m), ``rms_error_last_second``
+    (m), ``min_pressure`` / ``max_pressure`` over every step (Pa), ``cavitation_time`` (s or
+    ``None``), ``valid`` and ``hit_end_stop`` (:data:`END_STOP_MARGIN`).
     """
     c = _from_plain(config, HydraulicCase)
     out = simulate_hydraulic_loop(c, controller, float(gain))
     t, e = out["t"], out["r"] - out["x"][:, 0]
     late = t >= c.window - 1.0
+    cav = out["cavitation_time"]
     return {"case": int(c.case), "controller": controller, "gain": float(gain),
             "input_energy": float(out["input_energy"]), "error_energy": float(out["error_energy"]),
+            "input_energy_log": float(out["input_energy_log"]), "error_energy_log": float(out["error_energy_log"]),
             "final_error": float(e[-1]), "rms_error_last_second": rms(e[late]),
-            "min_pressure": float(out["x"][:, 2:].min()), "max_pressure": float(out["x"][:, 2:].max())}
+            "min_pressure": out["min_pressure"], "max_pressure": out["max_pressure"],
+            "cavitation_time": None if not np.isfinite(cav) else float(cav), "valid": bool(out["valid"]),
+            "hit_end_stop": bool(out["x"][:, 0].min() <= END_STOP_MARGIN
+                                 or out["x"][:, 0].max() >= c.parameters.stroke - END_STOP_MARGIN)}
+
+
+END_STOP_MARGIN = 1e-3
+"""m: a loop whose logged position comes this close to ``0`` or ``H`` has run into an end stop."""
 
 
 def gains_of(config: HydraulicCase, controller: str) -> list[float]:
@@ -314,3 +350,238 @@ def claims_table(rows) -> list[dict]:
                     "error_range": ", ".join(f"{LABELS[k]} {v:.3g}" for k, v in fs_mean.items()),
                     "verdict": "holds" if best == "efl_pio" else f"does not hold (least: {LABELS[best]})"})
     return out
+
+
+# --------------------------------------------------------------------------------------------
+# Sensitivity to the plant's valve and oil parameters (not in the thesis's case set)
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class PlantVariation:
+    """One plant that differs from the controllers' model (Table 4.1): a row of the sensitivity study.
+
+    Attributes
+    ----------
+    label : str
+    plant_parameter_factors : dict[str, float]
+        Factors on the plant's :class:`~drake_pio.systems.hydraulic.HydraulicCylinderParameters`
+        (``{"flow_coefficient": 1.1}``: the real valve passes 10 % more than (4.3) assumes).
+    added_mass : float
+        ``Δm`` of the plant, kg (the controllers keep ``m_basic``).
+    observer_q : float
+        ``q`` of the chain observers for this row (0: the study's ``observer_q``).
+    loops : list of [controller, gain]
+        The loops of this row (empty: the study's ``loops``).
+    """
+
+    label: str = "nominal"
+    plant_parameter_factors: dict[str, float] = field(default_factory=dict)
+    added_mass: float = 0.0
+    observer_q: float = 0.0
+    loops: list[list[str]] = field(default_factory=list)
+
+
+@dataclass
+class HydraulicSensitivity(HydraulicCase):
+    """Each loop of ``loops`` on each plant of ``variations``, run with :func:`drake_pio.sweep.sweep`.
+
+    ``loops`` are ``[controller, gain]`` pairs (the gain as text or number); the plant of each
+    row is the case's plant with the row's factors and ``Δm``.  ``tolerance`` (m) is the final
+    error under which a loop "keeps the reference".
+    """
+
+    kind: str = "hydraulic_sensitivity"
+    loops: list[list[str]] = field(default_factory=lambda: [["p", "8"], ["efl_lue", "2"], ["efl_lue", "6"],
+                                                            ["efl_pio", "1"], ["efl_pio", "2"], ["efl_pio", "6"]])
+    variations: list[PlantVariation] = field(default_factory=lambda: [PlantVariation()])
+    tolerance: float = 2e-3
+    workers: int = 1
+
+    def validate(self) -> "HydraulicSensitivity":
+        super().validate()
+        if not self.variations:
+            raise ValueError("HydraulicSensitivity.variations: expected at least one plant, got none")
+        labels = [v.label for v in self.variations]
+        if len(set(labels)) != len(labels):
+            raise ValueError(f"HydraulicSensitivity.variations: labels must be unique, got {labels}")
+        for v in self.variations:
+            for ctl, gain in self._loops_of(v):
+                if ctl not in CONTROLLERS + EXTRA_CONTROLLERS:
+                    raise ValueError(f"HydraulicSensitivity {v.label!r}: unknown controller {ctl!r}; "
+                                     f"expected one of {CONTROLLERS + EXTRA_CONTROLLERS}")
+                if not gain > 0.0:
+                    raise ValueError(f"HydraulicSensitivity {v.label!r}: gain of {ctl} must be > 0, got {gain}")
+            self._case_of(v).validate()
+        if not (isinstance(self.workers, int) and self.workers >= 1):
+            raise ValueError(f"HydraulicSensitivity.workers must be an integer >= 1, got {self.workers!r}")
+        return self
+
+    def _loops_of(self, v: PlantVariation) -> list[tuple[str, float]]:
+        loops = v.loops or self.loops
+        for pair in loops:
+            if len(pair) != 2:
+                raise ValueError(f"HydraulicSensitivity {v.label!r}: a loop is [controller, gain], got {pair!r}")
+        return [(str(c), float(g)) for c, g in loops]
+
+    def _case_of(self, v: PlantVariation) -> HydraulicCase:
+        base = {f.name: getattr(self, f.name) for f in dataclasses.fields(HydraulicCase)}
+        base.update(kind="hydraulic_case", plant_parameter_factors=dict(v.plant_parameter_factors),
+                    added_mass=float(v.added_mass), observer_q=float(v.observer_q or self.observer_q))
+        return HydraulicCase(**base)
+
+    def sweep_cases(self) -> list[dict]:
+        """The plain-data cases of :func:`drake_pio.sweep.sweep` for :func:`hydraulic_loop_job`."""
+        out = []
+        for v in self.variations:
+            plain = _to_plain(self._case_of(v))
+            for ctl, g in self._loops_of(v):
+                out.append({"id": f"{v.label}/{ctl}_{g:g}", "config": plain, "controller": ctl, "gain": g})
+        return out
+
+
+def _plant_key(v: PlantVariation) -> str:
+    """The plant of a row as text (rows that differ only in the observer share it)."""
+    factors = ", ".join(f"{k}×{f:g}" for k, f in sorted(v.plant_parameter_factors.items()))
+    return f"{factors or 'nominal'}; Δm={v.added_mass:g}"
+
+
+def _loop_label(ctl: str, gain: float, q: float, base_q: float) -> str:
+    label = f"{LABELS[ctl]} {'K_p' if ctl.startswith('p') else 'λ'}={gain:g}"
+    return label + (f" q={q:.0e}" if ctl != "p" and q != base_q else "")
+
+
+def plot_sensitivity(rows: list[dict], config: HydraulicSensitivity, out_dir: Path, stem: str) -> Path:
+    """Final position error of every loop on every plant: flow-coefficient scan and the other rows."""
+    fig, axes = new_figure(1, 2, figsize=(15, 5.5), gridspec_kw={"width_ratios": [1, 1.3]})
+    ax = axes[0, 0]
+    scan = {}
+    for r in rows:
+        f = r["factors"]
+        if set(f) <= {"flow_coefficient"} and not r["added_mass"]:
+            scan.setdefault(r["loop"], []).append((f.get("flow_coefficient", 1.0), abs(r["final_error"])))
+    for loop, pts in sorted(scan.items()):
+        pts.sort()
+        ax.semilogy([100 * (k - 1) for k, _ in pts], [max(1e-3 * e, 1e-6) * 1e3 for _, e in pts], "o-", label=loop)
+    ax.axhline(config.tolerance * 1e3, color="k", ls="--", lw=0.8, label=f"tolerance {config.tolerance * 1e3:g} mm")
+    ax.set_xlabel("plant flow coefficient B_v against the model (%)")
+    ax.set_ylabel("|final position error| (mm)")
+    ax.set_title("valve-model error: which loops keep the reference")
+    ax.legend(fontsize=7)
+    ax = axes[0, 1]
+    labels = [v.label for v in config.variations]
+    loops = sorted({r["loop"] for r in rows})
+    grid = np.full((len(loops), len(labels)), np.nan)
+    for r in rows:
+        grid[loops.index(r["loop"]), labels.index(r["variation"])] = abs(r["final_error"]) * 1e3
+    im = ax.imshow(np.log10(np.maximum(grid, 1e-3)), cmap="RdYlGn_r", vmin=-2, vmax=2.5, aspect="auto")
+    for i in range(len(loops)):
+        for j in range(len(labels)):
+            if np.isfinite(grid[i, j]):
+                ax.text(j, i, f"{grid[i, j]:.3g}", ha="center", va="center", fontsize=6)
+    ax.set_xticks(range(len(labels)), labels, rotation=60, ha="right", fontsize=7)
+    ax.set_yticks(range(len(loops)), loops, fontsize=7)
+    ax.set_title("|final error| (mm) per plant (columns) and loop (rows)")
+    fig.colorbar(im, ax=ax, label="log10 |final error| / mm")
+    return save_figure(fig, out_dir, stem)
+
+
+def _sensitivity_rows(result: ScenarioResult) -> dict:
+    return {(m["variation"], m["loop"]): m for m in result.metrics}
+
+
+def _sensitivity_claims(result: ScenarioResult) -> list[dict]:
+    """The claims about valve-model errors (not in the thesis; they qualify the §4.1.5 verdict)."""
+    rows = _sensitivity_rows(result)
+    tol = next(iter(rows.values()))["tolerance_m"] if rows else 0.0
+
+    def get(var, loop):
+        return rows.get((var, loop))
+
+    out = []
+    strong = [m for (v, _), m in rows.items() if v == "B_v +10%" and m["controller"] != "p" and m["gain"] <= 2
+              and m["q"] == m["base_q"]]
+    if strong:
+        stops = [m for m in strong if m["hit_end_stop"] or abs(m["final_error_m"]) > 0.05]
+        out.append({"claim": "a plant valve 10 % stronger than modelled drives EFL-Lue and EFL-PIO at λ <= 2 "
+                             "into the end stop",
+                    "measured": "; ".join(f"{m['loop']}: final error {m['final_error_m'] * 1e3:.1f} mm, "
+                                          f"end stop {'hit' if m['hit_end_stop'] else 'not hit'}" for m in strong),
+                    "verdict": "holds" if len(stops) == len(strong) else
+                    f"partly: {len(stops)} of {len(strong)} loops", "reference": "(4.3), §4.1.5"})
+    weak = get("B_v -10%", "EFL-PIO λ=1")
+    nom = get("nominal", "EFL-PIO λ=1")
+    if weak and nom:
+        extra = abs(weak["final_error_m"]) - abs(nom["final_error_m"])
+        out.append({"claim": "a plant valve 10 % weaker than modelled makes EFL-PIO at λ = 1 stall short of the "
+                             "reference (38 mm)",
+                    "measured": f"final error {weak['final_error_m'] * 1e3:.1f} mm against "
+                                f"{nom['final_error_m'] * 1e3:.1f} mm with the exact valve",
+                    "verdict": "holds" if extra > 0.01 else "does not hold", "reference": "(4.3), §4.1.5"})
+    p_rows = [m for (v, _), m in rows.items() if m["controller"] == "p"]
+    if p_rows:
+        worst = max(p_rows, key=lambda m: abs(m["final_error_m"]))
+        nominal = {m["loop"]: m for m in rows.values() if m["plant"] == "nominal; Δm=0"}
+        du = max(abs(m["int_u2"] / nominal[m["loop"]]["int_u2"] - 1) for m in p_rows if m["loop"] in nominal) \
+            if nominal else float("nan")
+        out.append({"claim": "P keeps the reference on every plant of the study",
+                    "measured": f"largest |final error| {abs(worst['final_error_m']) * 1e3:.2f} mm "
+                                f"({worst['variation']}); ∫u² within {100 * du:.1f} % of nominal",
+                    "verdict": "holds" if abs(worst["final_error_m"]) < tol else "does not hold",
+                    "reference": "§4.1.5"})
+    fast = [m for m in rows.values() if m["controller"] == "efl_pio" and m["q"] > m["base_q"]]
+    if fast:
+        txt, worse = [], 0
+        for m in fast:
+            slow = next((o for o in rows.values() if o["plant"] == m["plant"] and o["controller"] == "efl_pio"
+                         and o["gain"] == m["gain"] and o["q"] == o["base_q"]), None)
+            if slow:
+                txt.append(f"{m['variation']} λ={m['gain']:g}: {m['final_error_m'] * 1e3:.1f} mm at q={m['q']:.0e} "
+                           f"against {slow['final_error_m'] * 1e3:.1f} mm at q={m['base_q']:.0e}")
+                worse += abs(m["final_error_m"]) > abs(slow["final_error_m"])
+        out.append({"claim": "under a valve-model error a faster PI-Observer does not help (it is worse)",
+                    "measured": "; ".join(txt), "verdict": f"holds in {worse} of {len(txt)} comparisons",
+                    "reference": "(4.6)"})
+    dm = [m for (v, _), m in rows.items() if v == "Δm +150 kg" and m["controller"] != "p"]
+    if dm:
+        out.append({"claim": "Δm = 150 kg leaves the EFL loops at the reference (it cancels in L_f^3h / L_gL_f^2h)",
+                    "measured": "; ".join(f"{m['loop']}: {m['final_error_m'] * 1e3:.2f} mm" for m in dm),
+                    "verdict": "holds" if all(abs(m["final_error_m"]) < tol for m in dm) else "does not hold",
+                    "reference": "(4.3), Table 4.2"})
+    return out
+
+
+@register_scenario("hydraulic_sensitivity", HydraulicSensitivity, claims=_sensitivity_claims)
+def run_hydraulic_sensitivity(config: HydraulicSensitivity, out_dir: Path) -> ScenarioResult:
+    """Plant parameter errors (B_v, E, V, p_0, Δm) against P, EFL-Lue and EFL-PIO, on the sweep engine."""
+    from ..sweep import SerialExecutor, local_process_pool, sweep
+    c = config.validate()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cases = c.sweep_cases()
+    executor = SerialExecutor() if c.workers == 1 else local_process_pool(c.workers)
+    with executor:
+        result = sweep(hydraulic_loop_job, cases, executor=executor, results=out_dir / "sensitivity.jsonl",
+                       progress=False, description="hydraulic sensitivity")
+    by_id = {r["id"]: r for r in result.records}
+    metrics, rows, notes = [], [], [f"sweep of {len(cases)} loops: {result.wall_time:.0f} s wall"]
+    for v in c.variations:
+        q = float(v.observer_q or c.observer_q)
+        for ctl, g in c._loops_of(v):
+            cid = f"{v.label}/{ctl}_{g:g}"
+            rec = by_id.get(cid)
+            if rec is None or rec.get("status") != "ok":
+                notes.append(f"{cid}: failed ({(rec or {}).get('error_type')}: {str((rec or {}).get('error'))[:160]})")
+                continue
+            r = rec["value"]
+            loop = _loop_label(ctl, g, q, c.observer_q)
+            rows.append({**r, "variation": v.label, "loop": loop, "factors": dict(v.plant_parameter_factors),
+                         "added_mass": v.added_mass})
+            metrics.append({"loop": f"{v.label} | {loop}", "variation": v.label, "controller": ctl, "gain": g,
+                            "q": q, "base_q": c.observer_q, "plant": _plant_key(v), "int_u2": r["input_energy"], "int_e2": r["error_energy"],
+                            "final_error_m": r["final_error"], "hit_end_stop": r["hit_end_stop"],
+                            "min_pressure_MPa": r["min_pressure"] / 1e6, "valid": r["valid"],
+                            "keeps_reference": abs(r["final_error"]) < c.tolerance, "tolerance_m": c.tolerance})
+    fig = plot_sensitivity(rows, c, out_dir, "hydraulic_sensitivity")
+    result_obj = ScenarioResult(name="hydraulic_sensitivity", metrics=metrics, figures=[fig], notes=notes)
+    notes += [f"{k['claim']}: {k['measured']} -> {k['verdict']}" for k in _sensitivity_claims(result_obj)]
+    return result_obj
