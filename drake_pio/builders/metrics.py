@@ -26,7 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.symbolic import Variable
+from pydrake.symbolic import Expression, Variable
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer, SymbolicVectorSystem
 
@@ -111,8 +111,9 @@ def add_square_integral(builder: DiagramBuilder, ports, name: str, *, matrix=Non
         raise ValueError(f"{where}: matrix must be finite, got {M}")
     w = [Variable(f"{name}_w{i}") for i in range(n)]
     s = Variable(f"{name}_s")
-    Mw = M @ np.array(w, dtype=object)
-    rate = sum(ri * ri for ri in Mw)
+    rows = [sum((float(M[i, j]) * w[j] for j in range(n) if M[i, j] != 0.0), Expression(0.0))
+            for i in range(M.shape[0])]
+    rate = sum((r * r for r in rows), Expression(0.0))
     system = builder.AddNamedSystem(name, SymbolicVectorSystem(state=[s], input=w, dynamics=[rate],
                                                                output=[s]))
     if len(ports) == 1:

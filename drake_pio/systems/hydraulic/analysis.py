@@ -24,8 +24,8 @@ and valve saturation, are above it (1.69 median in case III).
 
 **Δm cancels.**  ``L_f^2 h = A_A (x_3 - x_4/φ) / m(x_1)``, so ``L_f^3 h`` and ``L_g L_f^2 h`` both
 carry the factor ``1/m``; their ratio — what the linearizing law (4.2) divides — depends on the
-mass only through ``m'(x_1) = ρ_fl (A_A - A_B)`` (the oil in the chambers), a relative effect of
-order 1e-7 (:func:`lie_derivatives_with_mass`).  A wrong mass only scales ``v`` by
+mass only through ``m'(x_1) = ρ_fl (A_A - A_B)`` (the oil in the chambers), a relative effect of at
+most 2.3e-6 for ``Δm = 150 kg`` over the working range (:func:`lie_derivatives_with_mass`).  A wrong mass only scales ``v`` by
 ``m_nom / m_true``: "the mass uncertainty has small influence" (§4.1.5) is structural, not a
 robustness property of the observer.
 """
