@@ -41,7 +41,12 @@ LOOPS = ("measured", "virtual")
 
 @dataclass
 class VirtualSensorLoopConfig:
-    """P position control on the virtual position beside the same loop on the measured position (§4.2.3)."""
+    """P position control on the virtual position beside the same loop on the measured position (§4.2.3).
+
+    ``sensor_flow_scale = [s_+, s_-]``: the sensor's valve model passes ``s_±`` times the plant's
+    flow while extending / retracting (:class:`~drake_pio.systems.hydraulic.ValveFlowModel`);
+    ``[1, 1]`` (default) is the plant's own law, which the thesis's lookup tables only approximate.
+    """
 
     design: VirtualSensorDesign = field(default_factory=VirtualSensorDesign)
     reference_times: list[float] = field(default_factory=lambda: [0.0, 4.0, 8.0, 12.0, 16.0, 20.0])
@@ -56,6 +61,8 @@ class VirtualSensorLoopConfig:
     resets_enabled: bool = True            # the reset rules of §4.2.2
     reset_persistence_samples: int = 1     # rule 1 after this many samples in a row (thesis: 1)
     log_period: float = 0.01               # s
+    sensor_flow_scale: list[float] = field(default_factory=lambda: [1.0, 1.0])  # sensor's valve model / plant's,
+    #                                        [extending, retracting] (ValveFlowModel flow_scale)
     simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
         duration=24.0, integrator="radau3", accuracy=1e-5, max_step=1e-2))
 
@@ -72,6 +79,9 @@ class VirtualSensorLoopConfig:
         as_real("position_noise_std", self.position_noise_std, low=0.0)
         as_real("added_mass", self.added_mass, low=0.0)
         as_real("log_period", self.log_period, low=0.0, low_open=True)
+        scale = as_vector("sensor_flow_scale", self.sensor_flow_scale, 2, meaning="[extending, retracting]")
+        if not np.all(scale > 0.0):
+            raise ValueError(f"sensor_flow_scale must be > 0 in both directions, got {scale.tolist()}")
         return self
 
 
@@ -125,7 +135,8 @@ def _add_loop(b, c: VirtualSensorLoopConfig, cylinder, observer, reference, labe
     b.Connect(measured, pick_p.get_input_port())
     b.Connect(measured, pick_x.get_input_port())
 
-    flows = b.AddSystem(ValveFlowModel(cylinder, name=f"{label}_valve_flow_model"))
+    flows = b.AddSystem(ValveFlowModel(cylinder, name=f"{label}_valve_flow_model",
+                                       flow_scale=c.sensor_flow_scale))
     sensor = b.AddSystem(VirtualPositionSensor(
         observer, ResetRules.for_cylinder(cylinder, enabled=c.resets_enabled,
                                           persistence_samples=c.reset_persistence_samples),

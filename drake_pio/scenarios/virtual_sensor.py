@@ -20,7 +20,8 @@ Run: ``drake-pio run diagrams/virtual_sensor.yaml`` (and ``virtual_sensor_noisy.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -242,3 +243,99 @@ def run_virtual_sensor(config: VirtualSensorScenario, out_dir: Path) -> Scenario
              "Figs. 4.5-4.6 not available)"]
     notes += [f"(4.10) {r['quantity']}: printed {r['printed']:.4g}, ours {r['ours']:.4g}" for r in comparison]
     return ScenarioResult(name="", metrics=rows, figures=figures, data=files, notes=notes)
+
+
+# --------------------------------------------------------------------------------------------
+# Error budget: a sensor whose valve model differs from the valve
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class VirtualSensorErrorBudget(VirtualSensorScenario):
+    """The virtual sensor with a mismatched valve model: one run per ``[s_+, s_-]`` of ``flow_scales``.
+
+    Each entry scales the sensor's modelled flows against the plant's while extending / retracting
+    (``sensor_flow_scale``); ``[1, 1]`` is the exact model of ``virtual_sensor.yaml``.
+    """
+
+    kind: str = "virtual_sensor_error_budget"
+    flow_scales: list[list[float]] = field(default_factory=lambda: [[1.0, 1.0], [1.02, 1.02], [0.98, 0.98],
+                                                                    [1.05, 1.05], [0.95, 0.95], [1.05, 0.95]])
+
+    def validate(self):
+        super().validate()
+        if not self.flow_scales:
+            raise ValueError("VirtualSensorErrorBudget.flow_scales: expected at least one [s_+, s_-], got none")
+        for s in self.flow_scales:
+            VirtualSensorScenario.validate(dataclasses.replace(self, sensor_flow_scale=list(s)))
+        return self
+
+
+def _scale_label(s) -> str:
+    a, b = (100 * (float(v) - 1) for v in s)
+    if abs(a) < 1e-9 and abs(b) < 1e-9:
+        return "exact"
+    return f"{a:+g} %" if abs(a - b) < 1e-9 else f"{a:+g} % ext / {b:+g} % retr"
+
+
+def _budget_claims(result: ScenarioResult) -> list[dict]:
+    """What the valve model's accuracy does to the virtual sensor (qualifies the §4.2.3 verdict)."""
+    rows = {(m["model"], m["loop"]): m for m in result.metrics}
+    out = []
+    exact = rows.get(("exact", "P on measured position"))
+    five = rows.get(("+5 %", "P on measured position"))
+    five_v = rows.get(("+5 %", "P on virtual position"))
+    split = rows.get(("+5 % ext / -5 % retr", "P on measured position"))
+    if exact and five:
+        out.append({"claim": "the virtual position is only as accurate as the sensor's valve model: a 5 % flow "
+                             "error gives about 12.5 mm RMS / 25 mm max (exact model: about 1 mm RMS)",
+                    "measured": f"exact {exact['virtual pos. RMS err [mm]']:.3g} / "
+                                f"{exact['virtual pos. max err [mm]']:.3g} mm; +5 % "
+                                f"{five['virtual pos. RMS err [mm]']:.3g} / {five['virtual pos. max err [mm]']:.3g} mm "
+                                f"(RMS / max, P loop on the measured position)",
+                    "verdict": "holds" if five["virtual pos. RMS err [mm]"] > 5 * exact["virtual pos. RMS err [mm]"]
+                    else "does not hold", "reference": "§4.2, Figs. 4.7-4.8"})
+    if split:
+        out.append({"claim": "a valve-model error that differs by direction (+5 % extending, -5 % retracting) "
+                             "drifts further between resets (about 43 mm max)",
+                    "measured": f"{split['virtual pos. RMS err [mm]']:.3g} mm RMS / "
+                                f"{split['virtual pos. max err [mm]']:.3g} mm max",
+                    "verdict": "holds" if five and split["virtual pos. max err [mm]"] > five["virtual pos. max err [mm]"]
+                    else "does not hold", "reference": "§4.2.2"})
+    if five_v:
+        ex_v = rows.get(("exact", "P on virtual position"))
+        out.append({"claim": "with a 5 % valve-model error the loop closed on the virtual position settles "
+                             "about 9 mm off (against under 1 mm with the exact model)",
+                    "measured": f"settled control error {five_v.get('settled control err [mm]', float('nan')):.3g} mm"
+                                + (f" (exact model {ex_v.get('settled control err [mm]', float('nan')):.3g} mm)"
+                                   if ex_v else ""),
+                    "verdict": "holds" if five_v.get("settled control err [mm]", 0.0) > ACCEPTABLE_POSITION_ERROR * 1e3
+                    else "does not hold", "reference": "Figs. 4.9-4.10"})
+    return out
+
+
+@register_scenario("virtual_sensor_error_budget", VirtualSensorErrorBudget, claims=_budget_claims)
+def run_virtual_sensor_error_budget(config: VirtualSensorErrorBudget, out_dir: Path) -> ScenarioResult:
+    """Virtual sensor with a mismatched valve model (±2 %, ±5 %, by direction): position error and control."""
+    c = config.validate()
+    cylinder = HydraulicCylinderParameters()
+    out = Path(out_dir)
+    fig, ax = new_figure(2, 1, sharex=True, figsize=(9.0, 7.0))
+    metrics = []
+    for s in c.flow_scales:
+        run = dataclasses.replace(c, sensor_flow_scale=[float(v) for v in s])
+        t, data, _ = simulate_virtual_sensor(run)
+        label = _scale_label(s)
+        for row in virtual_sensor_metrics(t, data, cylinder.stroke, c.reference_times, c.design.period):
+            metrics.append({"loop": row["loop"], "model": label, "flow_scale": [float(v) for v in s], **{
+                k: v for k, v in row.items() if k != "loop"}})
+        for i, loop in enumerate(LOOPS):
+            ax[i, 0].plot(t, 1e3 * (data[loop]["x_virtual"][:, 0] - data[loop]["x"][:, 0]), lw=0.8, label=label)
+    for i, loop in enumerate(LOOPS):
+        ax[i, 0].set_ylabel("virtual - true [mm]")
+        ax[i, 0].set_title(f"P loop on the {loop} position: sensor valve model against the valve")
+        ax[i, 0].legend(fontsize=7, ncol=3)
+    ax[1, 0].set_xlabel("t [s]")
+    figure = save_figure(fig, out, "virtual_sensor_error_budget")
+    result = ScenarioResult(name="", metrics=metrics, figures=[figure])
+    result.notes = [f"{k['claim']}: {k['measured']} -> {k['verdict']}" for k in _budget_claims(result)]
+    return result

@@ -400,16 +400,28 @@ class ValveFlowModel(LeafSystem):
     thesis (Figs. 4.5–4.6), which are not available.  Direct feedthrough, no state.  Non-finite
     inputs give non-finite flows, which :class:`VirtualPositionSensor` rejects (its policy).
 
+    A mismatched valve model (the sensor's error budget, docs/decisions/hydraulic-loops.md) is
+    ``flow_scale = (s_+, s_-)``: the modelled flows are multiplied by ``s_+`` while the valve
+    extends (``u > 0``) and by ``s_-`` while it retracts (``u < 0``); ``(1.05, 1.05)`` is a
+    model 5 % stronger than the valve, ``(1.05, 0.95)`` an error that differs by direction.
+
     Parameters
     ----------
     cylinder : HydraulicCylinderParameters, optional
         Table 4.1 (default).
+    flow_scale : (float, float)
+        ``(s_+, s_-)`` > 0, dimensionless (default ``(1, 1)``: the plant's own law).
     name : str
     """
 
-    def __init__(self, cylinder: HydraulicCylinderParameters | None = None, name: str = "valve_flow_model"):
+    def __init__(self, cylinder: HydraulicCylinderParameters | None = None, name: str = "valve_flow_model",
+                 flow_scale=(1.0, 1.0)):
         super().__init__()
         self._p = (cylinder if cylinder is not None else HydraulicCylinderParameters()).validate()
+        scale = as_vector(f"{name} flow_scale", flow_scale, 2, meaning="[extending u > 0, retracting u < 0]")
+        if not np.all(scale > 0.0):
+            raise ValueError(f"{name}: flow_scale must be > 0 in both directions, got {scale.tolist()}")
+        self._scale = (float(scale[0]), float(scale[1]))
         self._p_in = self.DeclareVectorInputPort("measured_pressures", 2)
         self._uv_in = self.DeclareVectorInputPort("valve_voltage", 1)
         self._out = self.DeclareVectorOutputPort("valve_flows", 2, self._calc)
@@ -434,7 +446,8 @@ class ValveFlowModel(LeafSystem):
             return np.full(2, np.nan)
         u = float(valve_opening(uv, self._p))
         qa, qb = valve_flows(float(p[0]), float(p[1]), u, self._p)
-        return np.array([float(qa), float(qb)])
+        k = self._scale[0] if u > 0.0 else self._scale[1]
+        return k * np.array([float(qa), float(qb)])
 
     def _calc(self, context, output):
         output.SetFromVector(self.flows(self._p_in.Eval(context), self._uv_in.Eval(context)))
