@@ -26,7 +26,8 @@ import numpy as np
 from drake_pio.plotting import new_figure, save_figure
 from drake_pio.scenarios.base import format_table, load_scenario, save_arrays
 from drake_pio.scenarios.hydraulic import (CONTROLLERS, LABELS, ROMAN, case_jobs, claims_table,
-                                           hydraulic_loop_job, simulate_hydraulic_loop)
+                                           hydraulic_loop_job, lq_bound_claims, plot_all_cases,
+                                           plot_responses, simulate_hydraulic_loop)
 from drake_pio.sweep import SerialExecutor, local_process_pool, sweep
 
 
@@ -63,21 +64,7 @@ def main(argv=None):
         ax.legend(fontsize=7)
     save_figure(fig, out, "fig_4_2_criterion")
     # Fig. 4.3: everything in one figure
-    fig, axes = new_figure(figsize=(8, 6))
-    ax = axes[0, 0]
-    colors = {"p": "tab:blue", "efl_lue": "tab:orange", "efl_pio": "tab:green"}
-    for k in args.cases:
-        for ctl in CONTROLLERS:
-            pts = sorted((r for r in rows if r["case"] == k and r["controller"] == ctl), key=lambda r: r["gain"])
-            if pts:
-                ax.plot([r["input_energy"] for r in pts], [r["error_energy"] for r in pts], ".-",
-                        color=colors[ctl], alpha=0.35 + 0.08 * k, label=LABELS[ctl] if k == args.cases[0] else None)
-    ax.set_xlabel("∫u² dt (s)")
-    ax.set_ylabel("∫e² dt (m² s)")
-    ax.set_yscale("log")
-    ax.legend()
-    ax.set_title("Fig. 4.3: all cases (darker = later case)")
-    save_figure(fig, out, "fig_4_3_all_cases")
+    plot_all_cases(rows, list(args.cases), out)
     save_arrays(out, "hydraulic_criterion", case=np.array([r["case"] for r in rows]),
                 controller=np.array([r["controller"] for r in rows]), gain=np.array([r["gain"] for r in rows]),
                 input_energy=np.array([r["input_energy"] for r in rows]),
@@ -90,28 +77,18 @@ def main(argv=None):
     print(format_table(table))
     print()
     print(format_table(claims_table(rows)))
+    print()
+    print(format_table(lq_bound_claims(rows)))
 
     # Fig. 4.4: responses in cases I and VIII at the middle gains
     if not args.no_responses and {1, 8} <= set(args.cases):
-        fig, axes = new_figure(3, 2, figsize=(12, 9))
-        for col, k in enumerate((1, 8)):
+        responses = {}
+        for k in (1, 8):
             c = configs[k]
             for ctl in CONTROLLERS:
                 g = c.p_gains[2] if ctl == "p" else c.efl_poles[3]
-                o = simulate_hydraulic_loop(c, ctl, g)
-                axes[0, col].plot(o["t"], o["x"][:, 0], label=f"{LABELS[ctl]} ({g:g})")
-                axes[1, col].plot(o["t"], o["u"], label=LABELS[ctl], lw=0.6)
-                if "d_hat" in o:
-                    axes[2, col].plot(o["t"], o["d_hat"], label="EFL-PIO d̂", lw=0.6)
-            axes[0, col].plot(o["t"], o["r"], "k--", label="reference")
-            axes[0, col].set_title(f"case {ROMAN[k]}")
-            axes[0, col].set_ylabel("x_cyl (m)")
-            axes[1, col].set_ylabel("u (valve opening)")
-            axes[2, col].set_ylabel("d̃ estimate (m/s³)")
-            axes[2, col].set_xlabel("t (s)")
-            for a in axes[:, col]:
-                a.legend(fontsize=7)
-        save_figure(fig, out, "fig_4_4_responses")
+                responses.setdefault(k, {})[(ctl, g)] = simulate_hydraulic_loop(c, ctl, g)
+        plot_responses(responses, out)
     print(f"wrote figures and data to {out}")
 
 

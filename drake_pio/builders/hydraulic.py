@@ -42,8 +42,8 @@ from ..efl.derivation import chain_feedback_gain, chain_observer_gain, integrato
 from ..signals import add_piecewise_constant
 from ..simulation import SimulatorSettings, add_logger, add_measurement_noise
 from ..systems.hydraulic import (EndStopParameters, FrictionParameters, HydraulicCylinder,
-                                 HydraulicCylinderParameters, HydraulicLinearizingFeedback,
-                                 PassiveCylinderParameters, ProportionalValve, ValveInverse,
+                                 HydraulicCylinderParameters, HydraulicLinearizingFeedback, PassiveCylinder,
+                                 PassiveCylinderDynamics, PassiveCylinderParameters, ProportionalValve, ValveInverse,
                                  cylinder_feedback_linearizations)
 from .base import BuiltDiagram
 
@@ -122,12 +122,26 @@ def measurement_noise_std(level: float, parameters: HydraulicCylinderParameters)
 def add_hydraulic_plant(builder: DiagramBuilder, parameters: HydraulicCylinderParameters | None = None, *,
                         friction=None, passive_cylinder=None, end_stops=EndStopParameters(),
                         added_mass: float = 0.0, noise_std=(0.0, 0.0, 0.0), noise_period: float = 1e-3,
+                        passive_dynamics: PassiveCylinderDynamics | None = None,
                         name: str = "cylinder", **kwargs) -> HydraulicPlantParts:
-    """Add valve + cylinder (+ measurement noise); see :class:`HydraulicPlantParts`."""
+    """Add valve + cylinder (+ measurement noise); see :class:`HydraulicPlantParts`.
+
+    ``passive_cylinder`` is the algebraic ``f_syn`` inside the plant; ``passive_dynamics`` adds a
+    :class:`~drake_pio.systems.hydraulic.PassiveCylinder` with its own states on the plant's
+    ``external_force`` input instead (give at most one of them).
+    """
     reject_unknown("add_hydraulic_plant", kwargs)
     p = (parameters or HydraulicCylinderParameters()).validate()
-    plant = builder.AddSystem(HydraulicCylinder(p, friction, passive_cylinder, end_stops, added_mass))
+    if passive_cylinder is not None and passive_dynamics is not None:
+        raise ValueError(f"{name}: give passive_cylinder (algebraic f_syn) or passive_dynamics, not both")
+    plant = builder.AddSystem(HydraulicCylinder(p, friction, passive_cylinder, end_stops, added_mass,
+                                                passive_dynamics is not None))
     plant.set_name(name)
+    if passive_dynamics is not None:
+        passive = builder.AddSystem(PassiveCylinder(passive_dynamics))
+        passive.set_name(f"{name}_passive_cylinder")
+        builder.Connect(plant.get_state_output_port(), passive.get_cart_state_input_port())
+        builder.Connect(passive.get_force_output_port(), plant.get_external_force_input_port())
     valve = builder.AddSystem(ProportionalValve(p))
     valve.set_name(f"{name}_valve")
     builder.Connect(valve.get_valve_opening_output_port(), plant.get_valve_opening_input_port())
@@ -284,6 +298,8 @@ def add_hydraulic_efl_controller(builder: DiagramBuilder, measured_output, refer
 # One closed loop of Table 4.2 as a diagram
 # --------------------------------------------------------------------------------------------
 
+PASSIVE_CYLINDER_MODELS = ("algebraic", "dynamic")
+
 TABLE_4_2 = {  # case: (Δm kg, f_syn acting, measurement error level)
     1: (0.0, False, 0.0), 2: (150.0, False, 0.0),
     3: (0.0, True, 0.0), 4: (150.0, True, 0.0),
@@ -303,6 +319,8 @@ class HydraulicLoopConfig:
     ``plant_parameter_factors`` maps fields of :class:`HydraulicCylinderParameters` (Table 4.1)
     to factors applied to the *plant's* copy only, the controllers keeping ``parameters``:
     ``{"flow_coefficient": 1.1}`` is a real valve 10 % stronger than the model of (4.3).
+    ``passive_cylinder_model = "dynamic"`` makes ``f_syn`` (when acting) a passive cylinder with its
+    own states (``passive_cylinder_dynamics``) instead of the algebraic ``passive_cylinder`` law.
     ``disturbance_rejection = False`` removes only the ``-d̂`` of (4.7) from EFL-PIO (the observer
     and its ``d̂`` stay).  ``cavitation_pressure`` (Pa, absolute) is the floor below which a run
     is reported invalid, with the time it was first crossed (docs/decisions/hydraulic-loops.md,
@@ -328,6 +346,8 @@ class HydraulicLoopConfig:
     parameters: HydraulicCylinderParameters = field(default_factory=HydraulicCylinderParameters)
     friction: FrictionParameters = field(default_factory=FrictionParameters)
     passive_cylinder: PassiveCylinderParameters = field(default_factory=PassiveCylinderParameters)
+    passive_cylinder_model: str = "algebraic"  # f_syn: "algebraic" (passive_cylinder) or "dynamic"
+    passive_cylinder_dynamics: PassiveCylinderDynamics = field(default_factory=PassiveCylinderDynamics)
     end_stops: EndStopParameters = field(default_factory=EndStopParameters)
     simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
         duration=8.0, integrator="runge_kutta3", accuracy=1e-5, max_step=1e-3, fixed_step=True, seed=1,
@@ -360,6 +380,10 @@ class HydraulicLoopConfig:
                                  f"HydraulicCylinderParameters (one of {sorted(known)})")
             as_real(f"{name}.plant_parameter_factors[{key!r}]", factor, low=0.0, low_open=True)
         as_real(f"{name}.cavitation_pressure", self.cavitation_pressure)
+        if self.passive_cylinder_model not in PASSIVE_CYLINDER_MODELS:
+            raise ValueError(f"{name}.passive_cylinder_model must be one of {PASSIVE_CYLINDER_MODELS}, "
+                             f"got {self.passive_cylinder_model!r}")
+        self.passive_cylinder_dynamics.validate()
         if not isinstance(self.disturbance_rejection, bool):
             raise TypeError(f"{name}.disturbance_rejection must be a bool, got "
                             f"{type(self.disturbance_rejection).__name__}")
@@ -387,6 +411,7 @@ def _from_plain(d: dict, cls: type = HydraulicLoopConfig):
     d["parameters"] = HydraulicCylinderParameters(**d["parameters"])
     d["friction"] = FrictionParameters(**d["friction"])
     d["passive_cylinder"] = PassiveCylinderParameters(**d["passive_cylinder"])
+    d["passive_cylinder_dynamics"] = PassiveCylinderDynamics(**d["passive_cylinder_dynamics"])
     d["end_stops"] = EndStopParameters(**d["end_stops"])
     d["simulator"] = SimulatorSettings(**d["simulator"])
     return cls(**d)
@@ -442,7 +467,11 @@ def make_hydraulic_diagram(config: HydraulicLoopConfig, *, efl_branches=None) ->
     p = c.parameters
     b = DiagramBuilder()
     parts = add_hydraulic_plant(
-        b, c.plant_parameters(), friction=c.friction, passive_cylinder=c.passive_cylinder if c.passive_cylinder_acting else None,
+        b, c.plant_parameters(), friction=c.friction,
+        passive_cylinder=c.passive_cylinder if c.passive_cylinder_acting and c.passive_cylinder_model == "algebraic"
+        else None,
+        passive_dynamics=c.passive_cylinder_dynamics if c.passive_cylinder_acting and c.passive_cylinder_model == "dynamic"
+        else None,
         end_stops=c.end_stops, added_mass=c.added_mass,
         noise_std=measurement_noise_std(c.noise_level, p) * np.asarray(c.noise_weights, dtype=float),
         noise_period=c.noise_period)

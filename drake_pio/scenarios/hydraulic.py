@@ -107,7 +107,9 @@ def simulate_hydraulic_loop(config: HydraulicCase, controller: str, gain: float,
     diagram, plant, loggers = built.diagram, built.parts["plant"], built.loggers
     p = c.plant_parameters()
     f0 = 0.0
-    if c.passive_cylinder_acting:
+    if c.passive_cylinder_acting and c.passive_cylinder_model == "dynamic":
+        f0 = -c.passive_cylinder_dynamics.preload_force          # both chambers at the precharge
+    elif c.passive_cylinder_acting:
         f0 = float(disturbance_force([c.initial_position, 0.0], p, None, c.passive_cylinder, None))
     x0 = rest_state(c.initial_position, f0, p)
     sim = run_simulation(diagram, c.simulator, set_initial_conditions=lambda ctx: plant.set_initial_state(ctx, x0))
@@ -217,6 +219,37 @@ def _case_claims(result: ScenarioResult) -> list[dict]:
                         f"over ∫e² in {r['error_range'] or '(no overlap)'}")
         out.append({"claim": f"case {r['case']}: {r['claim']}", "measured": measured,
                     "verdict": r["verdict"], "reference": "§4.1.5, Fig. 4.2"})
+    out += lq_bound_claims(rows)
+    return out
+
+
+def lq_bound_claims(rows) -> list[dict]:
+    """Per case: P is the LQ optimum of (3.32) on the integrating cylinder, an ideal ``(s+λ)³`` loop
+    costs ``99/64`` times P's ``∫u²`` at equal ``∫e²`` (:mod:`drake_pio.systems.hydraulic.analysis`)."""
+    from ..systems.hydraulic.analysis import ideal_chain_energy_ratio
+    bound = ideal_chain_energy_ratio(3)
+    out = []
+    for case in sorted({r["case"] for r in rows}):
+        parts, lows = [], []
+        for ctl in ("efl_lue", "efl_pio"):
+            med, mx, ov, ratios = energy_ratio_at_equal_error(rows, case, ctl, "p", full=True)
+            if ov is None:
+                parts.append(f"{LABELS[ctl]}/P: no common error range")
+                continue
+            lows.append(float(ratios.min()))
+            parts.append(f"{LABELS[ctl]}/P min {ratios.min():.3g}, median {med:.3g}, max {mx:.3g}")
+        if not lows:
+            verdict = "not testable (no common error range with P)"
+        elif min(lows) >= bound * 0.98:
+            verdict = "holds (every EFL loop at or above the ideal bound)"
+        elif min(lows) > 1.0:
+            verdict = "holds for the front (every EFL loop above P), below the ideal bound in places"
+        else:
+            verdict = "does not hold (an EFL loop is below P's front)"
+        out.append({"claim": f"case {ROMAN.get(case, case)}: with u = valve opening and step references P is "
+                             f"the LQ optimum of (3.32); an ideal (s+λ)³ loop needs {bound:.4g}× P's ∫u² at equal ∫e²",
+                    "measured": "; ".join(parts) + " (energy ratios at equal ∫e²)", "verdict": verdict,
+                    "reference": "(3.32), (4.7)"})
     return out
 
 
@@ -258,20 +291,21 @@ def _trajectory(rows, case, controller):
     return np.array([r["input_energy"] for r in pts]), np.array([r["error_energy"] for r in pts])
 
 
-def energy_ratio_at_equal_error(rows, case, controller, other, samples: int = 20):
+def energy_ratio_at_equal_error(rows, case, controller, other, samples: int = 20, full: bool = False):
     """``∫u²(controller) / ∫u²(other)`` at equal ``∫e²``, over the overlap of their ``∫e²`` ranges.
 
     Each trajectory is interpolated as ``log ∫u²`` against ``log ∫e²`` (points sorted by ``∫e²``).
     Returns ``(median ratio, max ratio, overlap (lo, hi))``, or ``(nan, nan, None)`` when the
-    ranges do not overlap.
+    ranges do not overlap; ``full=True`` appends the ratios on the grid (an empty array then).
     """
     ua, ea = _trajectory(rows, case, controller)
     ub, eb = _trajectory(rows, case, other)
+    none = (float("nan"), float("nan"), None) + ((np.array([]),) if full else ())
     if ua.size < 2 or ub.size < 2:
-        return float("nan"), float("nan"), None
+        return none
     lo, hi = max(ea.min(), eb.min()), min(ea.max(), eb.max())
     if not lo < hi:
-        return float("nan"), float("nan"), None
+        return none
     grid = np.exp(np.linspace(np.log(lo), np.log(hi), samples))
 
     def interp(u, e):
@@ -279,7 +313,8 @@ def energy_ratio_at_equal_error(rows, case, controller, other, samples: int = 20
         return np.exp(np.interp(np.log(grid), np.log(e[o]), np.log(u[o])))
 
     ratio = interp(ua, ea) / interp(ub, eb)
-    return float(np.median(ratio)), float(ratio.max()), (float(lo), float(hi))
+    out = float(np.median(ratio)), float(ratio.max()), (float(lo), float(hi))
+    return out + (ratio,) if full else out
 
 
 def trajectory_change(rows, case, controller, reference_case: int = 1):
@@ -585,3 +620,132 @@ def run_hydraulic_sensitivity(config: HydraulicSensitivity, out_dir: Path) -> Sc
     result_obj = ScenarioResult(name="hydraulic_sensitivity", metrics=metrics, figures=[fig], notes=notes)
     notes += [f"{k['claim']}: {k['measured']} -> {k['verdict']}" for k in _sensitivity_claims(result_obj)]
     return result_obj
+
+
+# --------------------------------------------------------------------------------------------
+# All eight cases together: Figs. 4.3 and 4.4 and the cross-case claims of §4.1.5
+# --------------------------------------------------------------------------------------------
+
+COLORS = {"p": "tab:blue", "efl_lue": "tab:orange", "efl_pio": "tab:green", "p_voltage": "tab:gray"}
+
+
+def plot_all_cases(rows: list[dict], cases: list[int], out_dir: Path, stem: str = "fig_4_3_all_cases") -> Path:
+    """Fig. 4.3: every case's P_K trajectories in one figure (darker = later case)."""
+    fig, axes = new_figure(figsize=(8, 6))
+    ax = axes[0, 0]
+    for k in cases:
+        for ctl in CONTROLLERS:
+            pts = sorted((r for r in rows if r["case"] == k and r["controller"] == ctl), key=lambda r: r["gain"])
+            if pts:
+                ax.plot([r["input_energy"] for r in pts], [r["error_energy"] for r in pts], ".-",
+                        color=COLORS[ctl], alpha=0.3 + 0.7 * (k - min(cases) + 1) / len(cases),
+                        label=LABELS[ctl] if k == cases[0] else None)
+    ax.set_xlabel("input energy ∫u² dt (s)")
+    ax.set_ylabel("control error energy ∫e² dt (m² s)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.legend()
+    ax.set_title(f"Fig. 4.3: cases {ROMAN[cases[0]]}–{ROMAN[cases[-1]]} (darker = later case)")
+    return save_figure(fig, out_dir, stem)
+
+
+def plot_responses(responses: dict, out_dir: Path, stem: str = "fig_4_4_responses") -> Path:
+    """Fig. 4.4: position, valve opening and d̂ per case; ``responses[case][(controller, gain)] = loop output``."""
+    cases = sorted(responses)
+    fig, axes = new_figure(3, len(cases), figsize=(6 * len(cases), 9), sharex=True)
+    for col, k in enumerate(cases):
+        o = None
+        for (ctl, g), o in sorted(responses[k].items()):
+            axes[0, col].plot(o["t"], o["x"][:, 0], color=COLORS[ctl], label=f"{LABELS[ctl]} ({g:g})")
+            axes[1, col].plot(o["t"], o["u"], color=COLORS[ctl], lw=0.6, label=LABELS[ctl])
+            if "d_hat" in o:
+                axes[2, col].plot(o["t"], o["d_hat"], color=COLORS[ctl], lw=0.6, label="EFL-PIO d̃ estimate")
+        if o is not None:
+            axes[0, col].plot(o["t"], o["r"], "k--", label="reference")
+        axes[0, col].set_title(f"Fig. 4.4: case {ROMAN[k]}")
+        axes[0, col].set_ylabel("x_cyl (m)")
+        axes[1, col].set_ylabel("u (valve opening)")
+        axes[2, col].set_ylabel("d̃ estimate (m/s³)")
+        axes[2, col].set_xlabel("t (s)")
+        for a in axes[:, col]:
+            a.legend(fontsize=7)
+    return save_figure(fig, out_dir, stem)
+
+
+@dataclass
+class HydraulicAllCases:
+    """The eight case files of Table 4.2 at a reduced gain family, for Figs. 4.3, 4.4 and the cross-case claims.
+
+    Each case is ``diagrams/hydraulic_case_<k>.yaml`` with ``p_gains`` / ``efl_poles`` replaced;
+    Fig. 4.4 shows the loops at ``response_p_gain`` / ``response_efl_pole`` in ``response_cases``.
+    """
+
+    kind: str = "hydraulic_all_cases"
+    description: str = ""
+    cases: list[int] = field(default_factory=lambda: list(range(1, 9)))
+    p_gains: list[float] = field(default_factory=lambda: [4.0, 16.0])
+    efl_poles: list[float] = field(default_factory=lambda: [2.0, 6.0])
+    response_cases: list[int] = field(default_factory=lambda: [1, 8])
+    response_p_gain: float = 16.0
+    response_efl_pole: float = 6.0
+
+    def validate(self) -> "HydraulicAllCases":
+        bad = [k for k in self.cases if k not in TABLE_4_2]
+        if bad or not self.cases:
+            raise ValueError(f"HydraulicAllCases.cases must be Table 4.2 rows 1..8, got {self.cases!r}")
+        if not set(self.response_cases) <= set(self.cases):
+            raise ValueError(f"HydraulicAllCases.response_cases {self.response_cases} must be among cases {self.cases}")
+        if self.response_p_gain not in self.p_gains or self.response_efl_pole not in self.efl_poles:
+            raise ValueError("HydraulicAllCases: response_p_gain / response_efl_pole must be in p_gains / efl_poles, "
+                             f"got {self.response_p_gain} / {self.response_efl_pole}")
+        return self
+
+    def case_configs(self) -> dict[int, HydraulicCase]:
+        from .base import load_scenario
+        return {k: dataclasses.replace(load_scenario(f"hydraulic_case_{k}")[1], p_gains=list(self.p_gains),
+                                       efl_poles=list(self.efl_poles), controllers=list(CONTROLLERS))
+                for k in self.cases}
+
+
+def _all_cases_claims(result: ScenarioResult) -> list[dict]:
+    """The cross-case claims of §4.1.5 (Figs. 4.2–4.3) on the aggregate's rows."""
+    rows = [{"case": m["case"], "controller": m["controller"], "gain": m["gain"],
+             "input_energy": m["int_u2"], "error_energy": m["int_e2"]} for m in result.metrics]
+    out = []
+    for r in claims_table(rows):
+        if r["case"] not in ("III-VIII vs I", "III vs I, IV vs II", "II vs I"):
+            continue
+        out.append({"claim": f"{r['case']}: {r['claim']}", "measured": f"mean log-distance of P_K: {r['error_range']}",
+                    "verdict": r["verdict"], "reference": "§4.1.5, Fig. 4.3", "figure": "fig_4_3_all_cases"})
+    return out
+
+
+@register_scenario("hydraulic_all_cases", HydraulicAllCases, claims=_all_cases_claims)
+def run_hydraulic_all_cases(config: HydraulicAllCases, out_dir: Path) -> ScenarioResult:
+    """All eight Table 4.2 cases (reduced gains): Fig. 4.3, Fig. 4.4 and the cross-case claims."""
+    c = config.validate()
+    out_dir = Path(out_dir)
+    configs = c.case_configs()
+    rows, responses = [], {}
+    for k, cfg in configs.items():
+        for job in case_jobs(cfg):
+            ctl, g = job["controller"], job["gain"]
+            keep = k in c.response_cases and g == (c.response_p_gain if ctl == "p" else c.response_efl_pole)
+            o = simulate_hydraulic_loop(cfg, ctl, g)
+            rows.append({"case": k, "controller": ctl, "gain": g, "input_energy": o["input_energy"],
+                         "error_energy": o["error_energy"], "final_error": float(o["r"][-1] - o["x"][-1, 0]),
+                         "min_pressure": o["min_pressure"], "valid": o["valid"]})
+            if keep:
+                responses.setdefault(k, {})[(ctl, g)] = o
+    figures = [plot_all_cases(rows, list(configs), out_dir), plot_responses(responses, out_dir)]
+    metrics = [{"loop": f"{ROMAN[r['case']]} {LABELS[r['controller']]} {r['gain']:g}", "case": r["case"],
+                "controller": r["controller"], "gain": r["gain"], "int_u2": r["input_energy"],
+                "int_e2": r["error_energy"], "final_error_m": r["final_error"],
+                "min_pressure_MPa": r["min_pressure"] / 1e6, "valid": r["valid"]} for r in rows]
+    data = save_arrays(out_dir, "hydraulic_all_cases", case=np.array([r["case"] for r in rows]),
+                       controller=np.array([r["controller"] for r in rows]), gain=np.array([r["gain"] for r in rows]),
+                       input_energy=np.array([r["input_energy"] for r in rows]),
+                       error_energy=np.array([r["error_energy"] for r in rows]))
+    result = ScenarioResult(name="hydraulic_all_cases", metrics=metrics, figures=figures, data=data)
+    result.notes = [f"{k['claim']}: {k['measured']} -> {k['verdict']}" for k in _all_cases_claims(result)]
+    return result

@@ -14,12 +14,13 @@ Every public name of the five modules is importable from here.
 
 from .feedback import PRESSURE_MARGIN, HydraulicLinearizingFeedback, cylinder_feedback_linearizations
 from .model import (LAMINAR_PRESSURE, LN10, NUM_STATES, PRESSURE_STATE_SCALE, ROOTS, EndStopParameters,
-                    FrictionParameters, HydraulicCylinderParameters, PassiveCylinderParameters, bulk_modulus,
+                    FrictionParameters, HydraulicCylinderParameters, PassiveCylinderDynamics,
+                    PassiveCylinderParameters, bulk_modulus, passive_cylinder_rates,
                     chamber_volumes, cylinder_vector_fields, disturbance_force, hydraulic_symbolic, moving_mass,
                     rest_state, steady_motion, thesis_lie_derivatives, validate_cylinder_state, valve_flow_gains,
                     valve_flows, valve_opening, valve_voltage_for_opening)
-from .plant import (HydraulicCylinder, HydraulicCylinder_, ProportionalValve, ProportionalValve_, ValveInverse,
-                    ValveInverse_)
+from .plant import (HydraulicCylinder, HydraulicCylinder_, PassiveCylinder, PassiveCylinder_, ProportionalValve,
+                    ProportionalValve_, ValveInverse, ValveInverse_)
 from .simplified import (NUM_OBSERVER_STATES, PASCAL_PER_BAR, PRINTED_4_10, SimplifiedCylinderParameters,
                          VirtualSensorDesign, VirtualSensorObserver, compare_with_printed,
                          deadbeat_flow_map_areas, design_virtual_sensor, simplified_cylinder_model,
@@ -29,12 +30,12 @@ from .virtual_sensor import ResetRules, ValveFlowModel, VirtualPositionSensor
 __all__ = [
     # model
     "NUM_STATES", "LN10", "PRESSURE_STATE_SCALE", "HydraulicCylinderParameters", "FrictionParameters",
-    "PassiveCylinderParameters", "EndStopParameters", "chamber_volumes", "moving_mass", "bulk_modulus",
+    "PassiveCylinderParameters", "PassiveCylinderDynamics", "passive_cylinder_rates", "EndStopParameters", "chamber_volumes", "moving_mass", "bulk_modulus",
     "LAMINAR_PRESSURE", "ROOTS", "valve_flow_gains", "valve_flows", "cylinder_vector_fields",
     "disturbance_force", "valve_opening", "valve_voltage_for_opening", "steady_motion",
     "thesis_lie_derivatives", "hydraulic_symbolic", "validate_cylinder_state", "rest_state",
     # plant
-    "HydraulicCylinder_", "HydraulicCylinder", "ProportionalValve_", "ProportionalValve", "ValveInverse_",
+    "HydraulicCylinder_", "HydraulicCylinder", "PassiveCylinder_", "PassiveCylinder", "ProportionalValve_", "ProportionalValve", "ValveInverse_",
     "ValveInverse",
     # feedback
     "cylinder_feedback_linearizations", "PRESSURE_MARGIN", "HydraulicLinearizingFeedback",

@@ -227,6 +227,62 @@ class PassiveCylinderParameters:
 
 
 @dataclass
+class PassiveCylinderDynamics:
+    r"""A passive double-rod cylinder with its own dynamics as ``f_syn`` (the option of Table 4.2's "2nd
+    hydraulic cylinder with passive dynamics acting oppositely"; assumed values).
+
+    Its rod is coupled to the cart; its chambers 1, 2 (constant volumes ``V_s`` with the hoses,
+    bulk modulus ``E_s``) exchange oil through a throttle:
+
+    .. math::
+
+        \dot p_1 = rac{E_s}{V_s}(-A_s x_2 - Q_t),\quad \dot p_2 = rac{E_s}{V_s}(A_s x_2 + Q_t),\quad
+        Q_t = k_t\,s(p_1 - p_2),\quad f_{syn} = -ig(F_0 + A_s (p_2 - p_1)ig)
+
+    (``s`` the orifice root of (4.1)'s flow law with its laminar patch), so the force is a state:
+    a throttle damper at low frequency (≈ ``(A_s v / k_t)² A_s`` N) and an oil spring
+    ``2 A_s² E_s / V_s`` at high frequency.  Default: 4 kN of throttle force at 0.2 m/s.
+
+    Attributes
+    ----------
+    preload_force : float
+        ``F_0``, N (2000, as :class:`PassiveCylinderParameters`).
+    area : float
+        ``A_s``, m² (1e-3).
+    throttle_coefficient : float
+        ``k_t``, m³/s per √Pa (1e-7).
+    chamber_volume : float
+        ``V_s``, m³ (5e-4).
+    bulk_modulus : float
+        ``E_s``, Pa (1.4e9).
+    precharge_pressure : float
+        Both chambers at rest, Pa (5e6).
+    """
+
+    preload_force: float = _p(2000.0, "N", "assumed")
+    area: float = _p(1e-3, "m^2", "assumed")
+    throttle_coefficient: float = _p(1e-7, "m^3/s per sqrt(Pa)", "assumed (4 kN at 0.2 m/s)")
+    chamber_volume: float = _p(5e-4, "m^3", "assumed")
+    bulk_modulus: float = _p(1.4e9, "Pa", "assumed")
+    precharge_pressure: float = _p(5e6, "Pa", "assumed")
+
+    def validate(self) -> "PassiveCylinderDynamics":
+        as_real("PassiveCylinderDynamics.preload_force", self.preload_force)
+        for name in ("area", "throttle_coefficient", "chamber_volume", "bulk_modulus", "precharge_pressure"):
+            as_real(f"PassiveCylinderDynamics.{name}", getattr(self, name), low=0.0, low_open=True)
+        return self
+
+
+def passive_cylinder_rates(pressures, velocity, p: PassiveCylinderDynamics):
+    """``(ṗ_1, ṗ_2, f_syn)`` of :class:`PassiveCylinderDynamics` (any scalar type)."""
+    p1, p2 = pressures[0], pressures[1]
+    qt = p.throttle_coefficient * _signed_root(p1 - p2)
+    k = p.bulk_modulus / p.chamber_volume
+    return (k * (p.area * velocity - qt), k * (-p.area * velocity + qt),
+            -(p.preload_force + p.area * (p1 - p2)))
+
+
+@dataclass
 class EndStopParameters:
     """End stops at ``x1 = 0`` and ``x1 = H``: a one-sided spring-damper that only pushes.
 

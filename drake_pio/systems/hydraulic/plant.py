@@ -11,13 +11,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from ..._validation import as_real
 from ...errors import NonFiniteError
 from .model import (NUM_STATES, PRESSURE_STATE_SCALE, _STATE_SCALE, EndStopParameters,
-                    HydraulicCylinderParameters, _max0, bulk_modulus,
+                    HydraulicCylinderParameters, PassiveCylinderDynamics, _max0, bulk_modulus,
+                    passive_cylinder_rates,
                     chamber_volumes, cylinder_vector_fields, disturbance_force, moving_mass,
                     validate_cylinder_state, valve_flows, valve_opening, valve_voltage_for_opening)
 
@@ -33,6 +34,7 @@ def HydraulicCylinder_(T):
             name: HydraulicCylinder
             input_ports:
             - valve_opening
+            - external_force (optional)
             output_ports:
             - state
             - measured_output
@@ -58,6 +60,9 @@ def HydraulicCylinder_(T):
             End stops (default: ``EndStopParameters()``; ``None`` removes them, for the derivation).
         added_mass : float
             Mass uncertainty ``Δm`` carried by the real cart, kg (Table 4.2: 0 or 150).
+        external_force_input : bool
+            Declare an ``external_force`` input port (N, added to ``f_d``), e.g. for a
+            :class:`PassiveCylinder_` with its own dynamics as ``f_syn`` (default False).
 
         Raises
         ------
@@ -69,7 +74,8 @@ def HydraulicCylinder_(T):
         """
 
         def _construct(self, parameters=None, friction=None, passive_cylinder=None,
-                       end_stops=EndStopParameters(), added_mass=0.0, converter=None):
+                       end_stops=EndStopParameters(), added_mass=0.0, external_force_input=False,
+                       converter=None):
             LeafSystem_[T].__init__(self, converter)
             self._p = (parameters if parameters is not None else HydraulicCylinderParameters()).validate()
             self._friction = friction.validate() if friction is not None else None
@@ -78,6 +84,8 @@ def HydraulicCylinder_(T):
             self._added_mass = as_real("HydraulicCylinder added_mass", added_mass, low=-self._p.basic_mass,
                                        low_open=True)
             self._u = self.DeclareVectorInputPort("valve_opening", 1)
+            self._external = bool(external_force_input)
+            self._f_ext = self.DeclareVectorInputPort("external_force", 1) if self._external else None
             self.DeclareContinuousState(1, 1, 2)          # q = x1, v = x2, z = [p_A, p_B]
             xc = {self.xc_ticket()}
             self._state = self.DeclareVectorOutputPort("state", NUM_STATES, self._calc_state,
@@ -91,7 +99,7 @@ def HydraulicCylinder_(T):
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._p, other._friction, other._passive, other._stops,
-                            other._added_mass, converter=converter)
+                            other._added_mass, other._external, converter=converter)
 
         # read-only views ------------------------------------------------------------------
         @property
@@ -116,6 +124,13 @@ def HydraulicCylinder_(T):
 
         def get_valve_opening_input_port(self):
             return self._u
+
+        def get_external_force_input_port(self):
+            """The ``external_force`` input (N, added to ``f_d``); only with ``external_force_input=True``."""
+            if self._f_ext is None:
+                raise ValueError(f"{self.get_name()}: built without external_force_input=True, so it has "
+                                 f"no external_force port")
+            return self._f_ext
 
         def get_state_output_port(self):
             return self._state
@@ -168,12 +183,15 @@ def HydraulicCylinder_(T):
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = self._x(context)
             u = self._u.Eval(context)[0]
+            f_ext = self._f_ext.Eval(context)[0] if self._f_ext is not None else None
             if T is float:
                 x, u = x.tolist(), float(u)        # python floats: the fast path of the model functions
                 if not (all(map(math.isfinite, x)) and math.isfinite(u)):
                     raise NonFiniteError(f"{self.get_name()}: non-finite state or input at t = "
                                          f"{context.get_time():.6g} s: x = {x}, u = {u}")
             xdot = self._xdot(x, u)
+            if f_ext is not None:
+                xdot[1] = xdot[1] + f_ext / moving_mass(x[0], self._p, self._added_mass)
             if T is float and not all(map(math.isfinite, xdot)):
                 raise NonFiniteError(f"{self.get_name()}: non-finite derivative at t = "
                                      f"{context.get_time():.6g} s: x = {x}, u = {u}, xdot = {xdot}")
@@ -203,6 +221,73 @@ def HydraulicCylinder_(T):
 
 HydraulicCylinder = HydraulicCylinder_[None]
 """The float instantiation of :func:`HydraulicCylinder_`."""
+
+
+@TemplateSystem.define("PassiveCylinder_")
+def PassiveCylinder_(T):
+    """Template of the passive cylinder with dynamics; use :data:`PassiveCylinder` for float."""
+
+    class Impl(LeafSystem_[T]):
+        r"""The opposing passive cylinder ``f_syn`` with its own states (:class:`PassiveCylinderDynamics`).
+
+        .. pydrake_system::
+
+            name: PassiveCylinder
+            input_ports:
+            - cart_state
+            output_ports:
+            - force
+
+        ``cart_state`` is the driven cylinder's ``state`` ``[x1, x2, p_A, p_B]`` (only ``x2`` is
+        used); the continuous state is ``[p_1, p_2]`` in MPa (:data:`PRESSURE_STATE_SCALE`), starting
+        at the precharge; ``force`` is ``f_syn`` (N), a function of the state only (no feedthrough).
+        """
+
+        def _construct(self, parameters=None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._p = (parameters if parameters is not None else PassiveCylinderDynamics()).validate()
+            self._x = self.DeclareVectorInputPort("cart_state", NUM_STATES)
+            p0 = self._p.precharge_pressure / PRESSURE_STATE_SCALE
+            self.DeclareContinuousState(BasicVector_[T]([p0, p0]))
+            self._force = self.DeclareVectorOutputPort("force", 1, self._calc_force,
+                                                       prerequisites_of_calc={self.xc_ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._p, converter=converter)
+
+        @property
+        def parameters(self) -> PassiveCylinderDynamics:
+            return self._p
+
+        def get_cart_state_input_port(self):
+            return self._x
+
+        def get_force_output_port(self):
+            return self._force
+
+        def _pressures(self, context):
+            z = context.get_continuous_state_vector().CopyToVector()
+            return [z[0] * PRESSURE_STATE_SCALE, z[1] * PRESSURE_STATE_SCALE]
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            pr = self._pressures(context)
+            if T is float:
+                pr = [float(v) for v in pr]
+            d1, d2, _ = passive_cylinder_rates(pr, self._x.Eval(context)[1], self._p)
+            derivatives.get_mutable_vector().SetFromVector(
+                np.array([d1 / PRESSURE_STATE_SCALE, d2 / PRESSURE_STATE_SCALE]))
+
+        def _calc_force(self, context, output):
+            pr = self._pressures(context)
+            if T is float:
+                pr = [float(v) for v in pr]
+            output.SetFromVector(np.array([passive_cylinder_rates(pr, 0.0 * pr[0], self._p)[2]]))
+
+    return Impl
+
+
+PassiveCylinder = PassiveCylinder_[None]
+"""The float instantiation of :func:`PassiveCylinder_`."""
 
 
 @TemplateSystem.define("ProportionalValve_")
