@@ -172,3 +172,76 @@ def test_sensor_valve_model_scale_by_direction():
         np.testing.assert_allclose(scaled.flows([pa, pb], uv), k * exact.flows([pa, pb], uv), rtol=1e-12)
     with pytest.raises(ValueError, match="flow_scale"):
         ValveFlowModel(flow_scale=(1.0, 0.0))
+
+
+# --- dynamic f_syn, study configs -----------------------------------------------------------------
+
+def test_passive_cylinder_dynamics_settles_to_the_throttle_law():
+    from pydrake.systems.framework import DiagramBuilder as Builder
+    from drake_pio.systems.hydraulic import PassiveCylinder, PassiveCylinderDynamics, passive_cylinder_rates
+    p = PassiveCylinderDynamics()
+    b = Builder()
+    passive = b.AddSystem(PassiveCylinder(p))
+    v = 0.2
+    b.ExportInput(passive.get_cart_state_input_port(), "x")
+    d = b.Build()
+    sim = Simulator(d)
+    d.get_input_port(0).FixValue(sim.get_mutable_context(), [0.2, v, 0.0, 0.0])
+    sim.get_mutable_context().SetAccuracy(1e-8)
+    sim.AdvanceTo(0.5)
+    force = passive.get_force_output_port().Eval(passive.GetMyContextFromRoot(sim.get_context()))[0]
+    dp = (p.area * v / p.throttle_coefficient) ** 2                 # Q_t = A_s v at steady state
+    assert force == pytest.approx(-(p.preload_force + p.area * dp), rel=1e-3)    # -6 kN (4 kN + F_0)
+    assert passive_cylinder_rates([p.precharge_pressure] * 2, 0.0, p)[2] == -p.preload_force
+    with pytest.raises(ValueError, match="throttle_coefficient"):
+        PassiveCylinderDynamics(throttle_coefficient=0.0).validate()
+
+
+def test_dynamic_f_syn_loop_builds_and_converts_to_autodiff():
+    built = make_hydraulic_diagram(HydraulicLoopConfig(passive_cylinder_acting=True, passive_cylinder_model="dynamic",
+                                                       controller="p", gain=8.0))
+    assert built.diagram.HasSubsystemNamed("cylinder_passive_cylinder")
+    built.diagram.ToAutoDiffXd()                                         # template systems and C++ primitives only
+    with pytest.raises(ValueError, match="passive_cylinder_model"):
+        HydraulicLoopConfig(passive_cylinder_model="spring").validate()
+
+
+def test_sensitivity_and_all_cases_configs_reject_bad_input():
+    from drake_pio.scenarios.hydraulic import HydraulicAllCases, HydraulicSensitivity, PlantVariation
+    ok = HydraulicSensitivity(variations=[PlantVariation(), PlantVariation(label="B_v +10%",
+                                                                          plant_parameter_factors={"flow_coefficient": 1.1})])
+    cases = ok.validate().sweep_cases()
+    assert len(cases) == 2 * len(ok.loops) and cases[-1]["config"]["plant_parameter_factors"] == {"flow_coefficient": 1.1}
+    with pytest.raises(ValueError, match="unique"):
+        HydraulicSensitivity(variations=[PlantVariation(), PlantVariation()]).validate()
+    with pytest.raises(ValueError, match="unknown controller"):
+        HydraulicSensitivity(loops=[["pid", "1"]]).validate()
+    with pytest.raises(ValueError, match="not a field"):
+        HydraulicSensitivity(variations=[PlantVariation(plant_parameter_factors={"gain": 2.0})]).validate()
+    with pytest.raises(ValueError, match="rows 1..8"):
+        HydraulicAllCases(cases=[9]).validate()
+    with pytest.raises(ValueError, match="response_p_gain"):
+        HydraulicAllCases(response_p_gain=3.0).validate()
+
+
+def test_virtual_sensor_flow_scale_is_validated():
+    from drake_pio.builders.virtual_sensor import VirtualSensorLoopConfig
+    with pytest.raises(ValueError, match="sensor_flow_scale"):
+        VirtualSensorLoopConfig(sensor_flow_scale=[1.0, -1.0]).validate()
+    from drake_pio.scenarios.virtual_sensor import VirtualSensorErrorBudget
+    with pytest.raises(ValueError, match="sensor_flow_scale"):
+        VirtualSensorErrorBudget(flow_scales=[[1.0, 1.0], [0.0, 1.0]]).validate()
+
+
+def test_lq_bound_claims_read_the_trajectories():
+    from drake_pio.scenarios.hydraulic import lq_bound_claims
+    # P on the front e = 1/(2a), u = a/2 (k_v = 1); EFL-PIO at exactly the ideal bound above it
+    p_rows = [{"case": 1, "controller": "p", "gain": a, "input_energy": a / 2, "error_energy": 1 / (2 * a)}
+              for a in (1.0, 2.0, 4.0, 8.0)]
+    efl = [{"case": 1, "controller": "efl_pio", "gain": a, "input_energy": 1.6 * a / 2, "error_energy": 1 / (2 * a)}
+           for a in (1.5, 3.0, 6.0)]
+    (claim,) = lq_bound_claims(p_rows + efl)
+    assert claim["verdict"].startswith("holds (every EFL loop at or above")
+    below = [dict(r, input_energy=0.9 * r["input_energy"] / 1.6) for r in efl]
+    (claim,) = lq_bound_claims(p_rows + below)
+    assert claim["verdict"].startswith("does not hold")
