@@ -327,7 +327,9 @@ def test_job_returns_plain_data_and_the_scenarios_load():
     jobs = case_jobs(_short_case(controllers=["p"], p_gains=[8.0]))
     assert [j["id"] for j in jobs] == ["case1_p_8"]
     row = hydraulic_loop_job(jobs[0]["config"], "p", 8.0)
-    assert all(isinstance(v, (int, float, str)) for v in row.values())
+    # plain JSON values; cavitation_time is None when no chamber fell below the floor
+    assert all(isinstance(v, (int, float, str)) for k, v in row.items() if k != "cavitation_time")
+    assert row["cavitation_time"] is None or isinstance(row["cavitation_time"], float)
     assert row["input_energy"] > 0
 
 
@@ -338,12 +340,13 @@ def test_make_hydraulic_diagram_builds_the_configured_loop(branches):
     built = make_hydraulic_diagram(HydraulicLoopConfig.of_table(5, controller="efl_pio", gain=2.0),
                                    efl_branches=branches)
     assert isinstance(built, BuiltDiagram) and built.diagram.get_name() == "hydraulic_case_5_efl_pio"
-    assert set(built.loggers) == {"state", "u", "reference", "measured", "d_hat"}
-    assert set(built.parts) == {"plant", "valve", "observer", "feedback"}
+    metrics = {"int_u2", "int_e2", "pressure_extrema"}
+    assert set(built.loggers) == {"state", "u", "reference", "measured", "d_hat", "int_u2", "int_e2"}
+    assert set(built.parts) == {"plant", "valve", "observer", "feedback"} | metrics
     assert built.config.noise_level == 0.02
     p_loop = make_hydraulic_diagram(HydraulicCase.of_table(2, controller="p", gain=8.0))
-    assert set(p_loop.loggers) == {"state", "u", "reference", "measured"}
-    assert set(p_loop.parts) == {"plant", "valve"} and p_loop.parts["plant"].added_mass == 150.0
+    assert set(p_loop.loggers) == {"state", "u", "reference", "measured", "int_u2", "int_e2"}
+    assert set(p_loop.parts) == {"plant", "valve"} | metrics and p_loop.parts["plant"].added_mass == 150.0
     with pytest.raises(TypeError, match="config must be a HydraulicLoopConfig, got dict"):
         make_hydraulic_diagram({"controller": "p"})
     with pytest.raises(ValueError, match="controller must be one of"):
