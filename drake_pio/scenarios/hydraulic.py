@@ -19,7 +19,21 @@ as fast as the controller; higher ``q`` amplifies the 2 % / 5 % noise until the 
 (measured: at ``q = 1e12`` case VII's EFL loops leave a 0.15 m RMS error).  Integration: fixed-step
 RK3 at 1 ms, the noise's hold period (error-controlled RK3 at 1e-5 gives the same ``P_K`` to 5e-4).
 
-Measured (``examples/hydraulic_cases.py``, all 8 cases, 120 loops, ~9 min on 2 busy cores):
+``P_K`` is read from integrator states of the diagram
+(:func:`~drake_pio.builders.hydraulic.add_hydraulic_metrics`, docs/decisions/hydraulic-loops.md),
+not from the logs; chamber-pressure extrema are taken after every integrator step and a loop
+with a chamber below ``cavitation_pressure`` is reported invalid, with the time.
+
+Why P wins (:mod:`drake_pio.systems.hydraulic.analysis`): with ``u`` = valve opening and step
+references the cylinder is an integrator (``ẋ ≈ k_v u``, ``k_v = 0.245 m/s``), so a P controller is
+the LQ optimum of (3.32) itself, and an ideal ``(s + λ)³`` loop needs ``99/64 = 1.547`` times P's
+``∫u²`` at equal ``∫e²`` (:func:`lq_bound_claims` measures it per case).  ``Δm`` cancels in
+``L_f³h / L_g L_f²h`` (up to the oil mass, ≤ 2.3e-6), so "the mass uncertainty has small influence"
+is structural.  What the case set does not vary, and what decides the EFL loops in practice, is
+the valve model: ``diagrams/hydraulic_sensitivity.yaml`` (:func:`run_hydraulic_sensitivity`).
+
+Measured with the former 5 ms log trapezoid (which biased P's ``∫e²`` by up to +1.7 %, no verdict
+changes; ``examples/hydraulic_cases.py``, all 8 cases, 120 loops, ~9 min on 2 busy cores):
 
 * Cases I–IV (no noise): EFL-PIO and EFL-Lue coincide to ~1 % (the transformed disturbance of
   (4.2) is ``d~ = ḋ``: a constant force drops out of the chain, so the Luenberger loop rejects
