@@ -16,6 +16,14 @@ the thesis's use of the "attachment points" intends.  Control errors are taken a
 reference clipped to the stroke.
 
 Run: ``drake-pio run diagrams/virtual_sensor.yaml`` (and ``virtual_sensor_noisy.yaml``).
+
+The sensor's flows come from the plant's own valve law, which no real sensor has; the error budget
+``diagrams/virtual_sensor_error_budget.yaml`` (:func:`run_virtual_sensor_error_budget`) scales the
+sensor's flows against the valve's.  Measured (24 s, both loops; RMS / max of virtual − true on
+the loop closed on the measured position, and the settled error of the loop closed on the virtual
+position): exact 1.18 / 4.74 mm, settled 0.79 mm; ±2 % 5.2 / 11.2 and 4.6 / 11.2 mm, settled
+4.2 / 2.9 mm; ±5 % 12.0 / 23.5 and 11.7 / 25.5 mm, settled 9.1 / 8.5 mm; +5 % extending / −5 %
+retracting 18.2 / 44.8 mm, settled 11.9 mm.  The virtual sensor's accuracy is the valve model's.
 """
 
 from __future__ import annotations
