@@ -510,10 +510,10 @@ def plot_sensitivity(rows: list[dict], config: HydraulicSensitivity, out_dir: Pa
             scan.setdefault(r["loop"], []).append((f.get("flow_coefficient", 1.0), abs(r["final_error"])))
     for loop, pts in sorted(scan.items()):
         pts.sort()
-        ax.semilogy([100 * (k - 1) for k, _ in pts], [max(1e-3 * e, 1e-6) * 1e3 for _, e in pts], "o-", label=loop)
+        ax.semilogy([100 * (k - 1) for k, _ in pts], [max(1e3 * e, 1e-3) for _, e in pts], "o-", label=loop)
     ax.axhline(config.tolerance * 1e3, color="k", ls="--", lw=0.8, label=f"tolerance {config.tolerance * 1e3:g} mm")
     ax.set_xlabel("plant flow coefficient B_v against the model (%)")
-    ax.set_ylabel("|final position error| (mm)")
+    ax.set_ylabel("|final position error| (mm, floor 1e-3)")
     ax.set_title("valve-model error: which loops keep the reference")
     ax.legend(fontsize=7)
     ax = axes[0, 1]
