@@ -535,7 +535,8 @@ def plot_sensitivity(rows: list[dict], config: HydraulicSensitivity, out_dir: Pa
 
 
 def _sensitivity_rows(result: ScenarioResult) -> dict:
-    return {(m["variation"], m["loop"]): m for m in result.metrics}
+    """``{(variation, loop label): metrics row}``."""
+    return {(m["variation"], m["loop_label"]): m for m in result.metrics}
 
 
 def _sensitivity_claims(result: ScenarioResult) -> list[dict]:
@@ -553,7 +554,7 @@ def _sensitivity_claims(result: ScenarioResult) -> list[dict]:
         stops = [m for m in strong if m["hit_end_stop"] or abs(m["final_error_m"]) > 0.05]
         out.append({"claim": "a plant valve 10 % stronger than modelled drives EFL-Lue and EFL-PIO at λ <= 2 "
                              "into the end stop",
-                    "measured": "; ".join(f"{m['loop']}: final error {m['final_error_m'] * 1e3:.1f} mm, "
+                    "measured": "; ".join(f"{m['loop_label']}: final error {m['final_error_m'] * 1e3:.1f} mm, "
                                           f"end stop {'hit' if m['hit_end_stop'] else 'not hit'}" for m in strong),
                     "verdict": "holds" if len(stops) == len(strong) else
                     f"partly: {len(stops)} of {len(strong)} loops", "reference": "(4.3), §4.1.5"})
@@ -569,9 +570,9 @@ def _sensitivity_claims(result: ScenarioResult) -> list[dict]:
     p_rows = [m for (v, _), m in rows.items() if m["controller"] == "p"]
     if p_rows:
         worst = max(p_rows, key=lambda m: abs(m["final_error_m"]))
-        nominal = {m["loop"]: m for m in rows.values() if m["plant"] == "nominal; Δm=0"}
-        du = max(abs(m["int_u2"] / nominal[m["loop"]]["int_u2"] - 1) for m in p_rows if m["loop"] in nominal) \
-            if nominal else float("nan")
+        nominal = {m["loop_label"]: m for m in rows.values() if m["plant"] == "nominal; Δm=0"}
+        du = max(abs(m["int_u2"] / nominal[m["loop_label"]]["int_u2"] - 1) for m in p_rows
+                 if m["loop_label"] in nominal) if nominal else float("nan")
         out.append({"claim": "P keeps the reference on every plant of the study",
                     "measured": f"largest |final error| {abs(worst['final_error_m']) * 1e3:.2f} mm "
                                 f"({worst['variation']}); ∫u² within {100 * du:.1f} % of nominal",
@@ -590,12 +591,16 @@ def _sensitivity_claims(result: ScenarioResult) -> list[dict]:
         out.append({"claim": "under a valve-model error a faster PI-Observer does not help (it is worse)",
                     "measured": "; ".join(txt), "verdict": f"holds in {worse} of {len(txt)} comparisons",
                     "reference": "(4.6)"})
-    dm = [m for (v, _), m in rows.items() if v == "Δm +150 kg" and m["controller"] != "p"]
+    dm = [(m, get("nominal", k)) for (v, k), m in rows.items() if v == "Δm +150 kg" and m["controller"] != "p"]
+    dm = [(m, n) for m, n in dm if n is not None]
     if dm:
-        out.append({"claim": "Δm = 150 kg leaves the EFL loops at the reference (it cancels in L_f^3h / L_gL_f^2h)",
-                    "measured": "; ".join(f"{m['loop']}: {m['final_error_m'] * 1e3:.2f} mm" for m in dm),
-                    "verdict": "holds" if all(abs(m["final_error_m"]) < tol for m in dm) else "does not hold",
-                    "reference": "(4.3), Table 4.2"})
+        out.append({"claim": "Δm = 150 kg does not move the EFL loops (it cancels in L_f^3h / L_gL_f^2h)",
+                    "measured": "; ".join(f"{m['loop_label']}: final error {m['final_error_m'] * 1e3:.2f} mm "
+                                          f"(nominal {n['final_error_m'] * 1e3:.2f}), ∫e² {m['int_e2'] / n['int_e2']:.4f}× "
+                                          f"nominal" for m, n in dm),
+                    "verdict": "holds" if all(abs(m["final_error_m"] - n["final_error_m"]) < tol
+                                              and abs(m["int_e2"] / n["int_e2"] - 1) < 0.02 for m, n in dm)
+                    else "does not hold", "reference": "(4.3), Table 4.2"})
     return out
 
 
@@ -625,7 +630,8 @@ def run_hydraulic_sensitivity(config: HydraulicSensitivity, out_dir: Path) -> Sc
             loop = _loop_label(ctl, g, q, c.observer_q)
             rows.append({**r, "variation": v.label, "loop": loop, "factors": dict(v.plant_parameter_factors),
                          "added_mass": v.added_mass})
-            metrics.append({"loop": f"{v.label} | {loop}", "variation": v.label, "controller": ctl, "gain": g,
+            metrics.append({"loop": f"{v.label} | {loop}", "variation": v.label, "loop_label": loop,
+                            "controller": ctl, "gain": g,
                             "q": q, "base_q": c.observer_q, "plant": _plant_key(v), "int_u2": r["input_energy"], "int_e2": r["error_energy"],
                             "final_error_m": r["final_error"], "hit_end_stop": r["hit_end_stop"],
                             "min_pressure_MPa": r["min_pressure"] / 1e6, "valid": r["valid"],
