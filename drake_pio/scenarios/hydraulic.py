@@ -30,7 +30,18 @@ the LQ optimum of (3.32) itself, and an ideal ``(s + λ)³`` loop needs ``99/64 
 ``∫u²`` at equal ``∫e²`` (:func:`lq_bound_claims` measures it per case).  ``Δm`` cancels in
 ``L_f³h / L_g L_f²h`` (up to the oil mass, ≤ 2.3e-6), so "the mass uncertainty has small influence"
 is structural.  What the case set does not vary, and what decides the EFL loops in practice, is
-the valve model: ``diagrams/hydraulic_sensitivity.yaml`` (:func:`run_hydraulic_sensitivity`).
+the valve model: ``diagrams/hydraulic_sensitivity.yaml`` (:func:`run_hydraulic_sensitivity`;
+case III plant, 78 loops, 4.7 min CPU).  Measured final errors: with the plant's ``B_v`` 5 % or
+10 % above the model, or ``p_0`` 10 % above it, EFL-Lue and EFL-PIO at ``λ <= 2`` run into the end
+stop (−349 mm; EFL-Lue λ = 2 at +5 %: −104 mm); at ``B_v`` −10 % EFL-PIO λ = 1 stalls 37.9 mm short
+(−14.4 mm with the exact valve, a loop that has not settled by 8 s); ``λ = 6`` stays within 1.5 mm;
+P (``K_p = 8``) within 0.28 mm on every plant; a faster PI-Observer (``q = 1e14``) is worse in 5 of 6
+comparisons (λ = 6 at ``B_v`` +10 %: 23.2 mm against 1.5 mm).  ``E`` ±20 %, ``V_c`` ×0.5 / ×2 and
+``Δm`` leave every loop as it was (``Δm``: ``∫e²`` within 0.02 %).  Across Table 4.2
+(``diagrams/hydraulic_all_cases.yaml``, 48 loops, 3.1 min CPU) the noisy EFL loops of cases VII–VIII
+drive a chamber to −1.3 … −1.8 MPa absolute and are reported invalid; with a passive cylinder
+with its own dynamics as ``f_syn`` (``diagrams/hydraulic_case_3_dynamic_fsyn.yaml``) EFL-PIO needs
+1.01× (max 1.03×) EFL-Lue's and 1.72× (min 1.61, max 2.41) P's energy at equal error.
 
 Measured with the former 5 ms log trapezoid (which biased P's ``∫e²`` by up to +1.7 %, no verdict
 changes; ``examples/hydraulic_cases.py``, all 8 cases, 120 loops, ~9 min on 2 busy cores):
