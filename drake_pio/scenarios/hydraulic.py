@@ -31,7 +31,7 @@ the LQ optimum of (3.32) itself, and an ideal ``(s + λ)³`` loop needs ``99/64 
 ``L_f³h / L_g L_f²h`` (up to the oil mass, ≤ 2.3e-6), so "the mass uncertainty has small influence"
 is structural.  What the case set does not vary, and what decides the EFL loops in practice, is
 the valve model: ``diagrams/hydraulic_sensitivity.yaml`` (:func:`run_hydraulic_sensitivity`;
-case III plant, 78 loops, 4.7 min CPU).  Measured final errors: with the plant's ``B_v`` 5 % or
+case III plant, 78 loops, 5.0 min CPU).  Measured final errors: with the plant's ``B_v`` 5 % or
 10 % above the model, or ``p_0`` 10 % above it, EFL-Lue and EFL-PIO at ``λ <= 2`` run into the end
 stop (−349 mm; EFL-Lue λ = 2 at +5 %: −104 mm); at ``B_v`` −10 % EFL-PIO λ = 1 stalls 37.9 mm short
 (−14.4 mm with the exact valve, a loop that has not settled by 8 s); ``λ = 6`` stays within 1.5 mm;
