@@ -1,7 +1,8 @@
 """The hydraulic differential cylinder of thesis Chapter 4 and its PI-Observer virtual position sensor.
 
 * :mod:`.model` — parameters (Table 4.1), the model (4.1) on every scalar type, the valve law;
-* :mod:`.plant` — :class:`HydraulicCylinder`, :class:`ProportionalValve`, :class:`ValveInverse`;
+* :mod:`.plant` — :class:`HydraulicCylinder`, :class:`PassiveCylinder`, :class:`ProportionalValve`,
+  :class:`ValveInverse`;
 * :mod:`.feedback` — the linearizing feedback (4.2)–(4.3): :class:`HydraulicLinearizingFeedback`,
   :func:`cylinder_feedback_linearizations`;
 * :mod:`.simplified` — the simplified model (4.8), the observer design (4.9)–(4.10), the printed
@@ -9,7 +10,9 @@
 * :mod:`.virtual_sensor` — the reset rules of §4.2.2, :class:`VirtualPositionSensor`,
   :class:`ValveFlowModel`.
 
-Every public name of the five modules is importable from here.
+Every public name of the five modules is importable from here.  :mod:`.analysis` (numpy/scipy
+design math: the LQ argument, the ``99/64`` bound, ``Δm`` in ``L_f³h / L_g L_f²h``) is imported by
+its module path.
 """
 
 from .feedback import PRESSURE_MARGIN, HydraulicLinearizingFeedback, cylinder_feedback_linearizations
