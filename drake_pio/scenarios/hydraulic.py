@@ -19,7 +19,32 @@ as fast as the controller; higher ``q`` amplifies the 2 % / 5 % noise until the 
 (measured: at ``q = 1e12`` case VII's EFL loops leave a 0.15 m RMS error).  Integration: fixed-step
 RK3 at 1 ms, the noise's hold period (error-controlled RK3 at 1e-5 gives the same ``P_K`` to 5e-4).
 
-Measured (``examples/hydraulic_cases.py``, all 8 cases, 120 loops, ~9 min on 2 busy cores):
+``P_K`` is read from integrator states of the diagram
+(:func:`~drake_pio.builders.hydraulic.add_hydraulic_metrics`, docs/decisions/hydraulic-loops.md),
+not from the logs; chamber-pressure extrema are taken after every integrator step and a loop
+with a chamber below ``cavitation_pressure`` is reported invalid, with the time.
+
+Why P wins (:mod:`drake_pio.systems.hydraulic.analysis`): with ``u`` = valve opening and step
+references the cylinder is an integrator (``ẋ ≈ k_v u``, ``k_v = 0.245 m/s``), so a P controller is
+the LQ optimum of (3.32) itself, and an ideal ``(s + λ)³`` loop needs ``99/64 = 1.547`` times P's
+``∫u²`` at equal ``∫e²`` (:func:`lq_bound_claims` measures it per case).  ``Δm`` cancels in
+``L_f³h / L_g L_f²h`` (up to the oil mass, ≤ 2.3e-6), so "the mass uncertainty has small influence"
+is structural.  What the case set does not vary, and what decides the EFL loops in practice, is
+the valve model: ``diagrams/hydraulic_sensitivity.yaml`` (:func:`run_hydraulic_sensitivity`;
+case III plant, 78 loops, 5.0 min CPU).  Measured final errors: with the plant's ``B_v`` 5 % or
+10 % above the model, or ``p_0`` 10 % above it, EFL-Lue and EFL-PIO at ``λ <= 2`` run into the end
+stop (−349 mm; EFL-Lue λ = 2 at +5 %: −104 mm); at ``B_v`` −10 % EFL-PIO λ = 1 stalls 37.9 mm short
+(−14.4 mm with the exact valve, a loop that has not settled by 8 s); ``λ = 6`` stays within 1.5 mm;
+P (``K_p = 8``) within 0.28 mm on every plant; a faster PI-Observer (``q = 1e14``) is worse in 5 of 6
+comparisons (λ = 6 at ``B_v`` +10 %: 23.2 mm against 1.5 mm).  ``E`` ±20 %, ``V_c`` ×0.5 / ×2 and
+``Δm`` leave every loop as it was (``Δm``: ``∫e²`` within 0.02 %).  Across Table 4.2
+(``diagrams/hydraulic_all_cases.yaml``, 48 loops, 3.1 min CPU) the noisy EFL loops of cases VII–VIII
+drive a chamber to −1.3 … −1.8 MPa absolute and are reported invalid; with a passive cylinder
+with its own dynamics as ``f_syn`` (``diagrams/hydraulic_case_3_dynamic_fsyn.yaml``) EFL-PIO needs
+1.01× (max 1.03×) EFL-Lue's and 1.72× (min 1.61, max 2.41) P's energy at equal error.
+
+Measured with the former 5 ms log trapezoid (which biased P's ``∫e²`` by up to +1.7 %, no verdict
+changes; ``examples/hydraulic_cases.py``, all 8 cases, 120 loops, ~9 min on 2 busy cores):
 
 * Cases I–IV (no noise): EFL-PIO and EFL-Lue coincide to ~1 % (the transformed disturbance of
   (4.2) is ``d~ = ḋ``: a constant force drops out of the chain, so the Luenberger loop rejects
@@ -92,14 +117,24 @@ class HydraulicCase(HydraulicLoopConfig):
 
 
 def simulate_hydraulic_loop(config: HydraulicCase, controller: str, gain: float, efl_branches=None):
-    """Simulate one loop; returns a dict of arrays ``t, x, u, r, y_m`` (and ``d_hat``) and the P_K point."""
+    """Simulate one loop; returns a dict of arrays ``t, x, u, r, y_m`` (and ``d_hat``) and its numbers.
+
+    ``input_energy`` / ``error_energy`` are the P_K point (3.32) from the diagram's integrator
+    states (:func:`~drake_pio.builders.hydraulic.add_hydraulic_metrics`), read at ``T = window``;
+    ``input_energy_log`` / ``error_energy_log`` are the same from the trapezoid over the
+    ``log_period`` samples (the former way, kept for comparison).  ``min_pressure`` /
+    ``max_pressure`` are over every integrator step; ``cavitation_time`` is the first step end
+    with a chamber below ``cavitation_pressure`` (``nan`` if none) and ``valid`` its negation.
+    """
     c = config.validate()
     built = make_hydraulic_diagram(dataclasses.replace(c, controller=controller, gain=gain),
                                    efl_branches=efl_branches)
     diagram, plant, loggers = built.diagram, built.parts["plant"], built.loggers
-    p = c.parameters
+    p = c.plant_parameters()
     f0 = 0.0
-    if c.passive_cylinder_acting:
+    if c.passive_cylinder_acting and c.passive_cylinder_model == "dynamic":
+        f0 = -c.passive_cylinder_dynamics.preload_force          # both chambers at the precharge
+    elif c.passive_cylinder_acting:
         f0 = float(disturbance_force([c.initial_position, 0.0], p, None, c.passive_cylinder, None))
     x0 = rest_state(c.initial_position, f0, p)
     sim = run_simulation(diagram, c.simulator, set_initial_conditions=lambda ctx: plant.set_initial_state(ctx, x0))
@@ -113,24 +148,52 @@ def simulate_hydraulic_loop(config: HydraulicCase, controller: str, gain: float,
         out["d_hat"] = log_arrays(loggers["d_hat"], ctx)[1][:, 0]
     e = out["r"] - X[:, 0]
     point = performance_criterion(t, out["u"], e, T=c.window)
-    out["input_energy"], out["error_energy"] = point.input_energy, point.error_energy
+    out["input_energy_log"], out["error_energy_log"] = point.input_energy, point.error_energy
+    out["input_energy"], out["error_energy"] = (_integral_at(built.parts[k], loggers[k], ctx, c.window)
+                                                for k in ("int_u2", "int_e2"))
+    extrema = built.parts["pressure_extrema"]
+    out["min_pressure"] = float(extrema.minimum(ctx).min())
+    out["max_pressure"] = float(extrema.maximum(ctx).max())
+    out["cavitation_time"] = extrema.first_time_below(ctx, c.cavitation_pressure)
+    out["valid"] = not np.isfinite(out["cavitation_time"])
     return out
+
+
+def _integral_at(integral, sink, ctx, T: float) -> float:
+    """``s(T)`` of a :class:`~drake_pio.builders.metrics.SquareIntegral`: its state at the end, or its
+    log at ``T`` (exact when ``T`` is a log sample; ``s`` is monotone, linear in between)."""
+    if abs(ctx.get_time() - T) <= 1e-9 * max(1.0, T):
+        return integral.value(ctx)
+    ts, S = log_arrays(sink, ctx)
+    return float(np.interp(T, ts, S[:, 0]))
 
 
 def hydraulic_loop_job(config: dict, controller: str, gain: float) -> dict:
     """A sweep job (module-level, plain parameters): one loop's ``P_K`` point and summary numbers.
 
-    ``config`` is ``dataclasses.asdict(HydraulicCase)``.  Returns plain floats: ``input_energy``
-    (∫u², s), ``error_energy`` (∫e², m²·s), ``final_error`` (m), ``max_abs_error_after_settle`` (m).
+    ``config`` is ``dataclasses.asdict(HydraulicCase)``.  Returns plain values: ``input_energy``
+    (∫u², s) and ``error_energy`` (∫e², m²·s) from the integrator states, the log-trapezoid
+    ``input_energy_log`` / ``error_energy_log``, ``final_error`` (m), ``rms_error_last_second``
+    (m), ``min_pressure`` / ``max_pressure`` over every step (Pa), ``cavitation_time`` (s or
+    ``None``), ``valid`` and ``hit_end_stop`` (:data:`END_STOP_MARGIN`).
     """
     c = _from_plain(config, HydraulicCase)
     out = simulate_hydraulic_loop(c, controller, float(gain))
     t, e = out["t"], out["r"] - out["x"][:, 0]
     late = t >= c.window - 1.0
+    cav = out["cavitation_time"]
     return {"case": int(c.case), "controller": controller, "gain": float(gain),
             "input_energy": float(out["input_energy"]), "error_energy": float(out["error_energy"]),
+            "input_energy_log": float(out["input_energy_log"]), "error_energy_log": float(out["error_energy_log"]),
             "final_error": float(e[-1]), "rms_error_last_second": rms(e[late]),
-            "min_pressure": float(out["x"][:, 2:].min()), "max_pressure": float(out["x"][:, 2:].max())}
+            "min_pressure": out["min_pressure"], "max_pressure": out["max_pressure"],
+            "cavitation_time": None if not np.isfinite(cav) else float(cav), "valid": bool(out["valid"]),
+            "hit_end_stop": bool(out["x"][:, 0].min() <= END_STOP_MARGIN
+                                 or out["x"][:, 0].max() >= c.parameters.stroke - END_STOP_MARGIN)}
+
+
+END_STOP_MARGIN = 1e-3
+"""m: a loop whose logged position comes this close to ``0`` or ``H`` has run into an end stop."""
 
 
 def gains_of(config: HydraulicCase, controller: str) -> list[float]:
@@ -181,6 +244,37 @@ def _case_claims(result: ScenarioResult) -> list[dict]:
                         f"over ∫e² in {r['error_range'] or '(no overlap)'}")
         out.append({"claim": f"case {r['case']}: {r['claim']}", "measured": measured,
                     "verdict": r["verdict"], "reference": "§4.1.5, Fig. 4.2"})
+    out += lq_bound_claims(rows)
+    return out
+
+
+def lq_bound_claims(rows) -> list[dict]:
+    """Per case: P is the LQ optimum of (3.32) on the integrating cylinder, an ideal ``(s+λ)³`` loop
+    costs ``99/64`` times P's ``∫u²`` at equal ``∫e²`` (:mod:`drake_pio.systems.hydraulic.analysis`)."""
+    from ..systems.hydraulic.analysis import ideal_chain_energy_ratio
+    bound = ideal_chain_energy_ratio(3)
+    out = []
+    for case in sorted({r["case"] for r in rows}):
+        parts, lows = [], []
+        for ctl in ("efl_lue", "efl_pio"):
+            med, mx, ov, ratios = energy_ratio_at_equal_error(rows, case, ctl, "p", full=True)
+            if ov is None:
+                parts.append(f"{LABELS[ctl]}/P: no common error range")
+                continue
+            lows.append(float(ratios.min()))
+            parts.append(f"{LABELS[ctl]}/P min {ratios.min():.3g}, median {med:.3g}, max {mx:.3g}")
+        if not lows:
+            verdict = "not testable (no common error range with P)"
+        elif min(lows) >= bound * 0.98:
+            verdict = "holds (every EFL loop at or above the ideal bound)"
+        elif min(lows) > 1.0:
+            verdict = "holds for the front (every EFL loop above P), below the ideal bound in places"
+        else:
+            verdict = "does not hold (an EFL loop is below P's front)"
+        out.append({"claim": f"case {ROMAN.get(case, case)}: with u = valve opening and step references P is "
+                             f"the LQ optimum of (3.32); an ideal (s+λ)³ loop needs {bound:.4g}× P's ∫u² at equal ∫e²",
+                    "measured": "; ".join(parts) + " (energy ratios at equal ∫e²)", "verdict": verdict,
+                    "reference": "(3.32), (4.7)"})
     return out
 
 
@@ -222,20 +316,21 @@ def _trajectory(rows, case, controller):
     return np.array([r["input_energy"] for r in pts]), np.array([r["error_energy"] for r in pts])
 
 
-def energy_ratio_at_equal_error(rows, case, controller, other, samples: int = 20):
+def energy_ratio_at_equal_error(rows, case, controller, other, samples: int = 20, full: bool = False):
     """``∫u²(controller) / ∫u²(other)`` at equal ``∫e²``, over the overlap of their ``∫e²`` ranges.
 
     Each trajectory is interpolated as ``log ∫u²`` against ``log ∫e²`` (points sorted by ``∫e²``).
     Returns ``(median ratio, max ratio, overlap (lo, hi))``, or ``(nan, nan, None)`` when the
-    ranges do not overlap.
+    ranges do not overlap; ``full=True`` appends the ratios on the grid (an empty array then).
     """
     ua, ea = _trajectory(rows, case, controller)
     ub, eb = _trajectory(rows, case, other)
+    none = (float("nan"), float("nan"), None) + ((np.array([]),) if full else ())
     if ua.size < 2 or ub.size < 2:
-        return float("nan"), float("nan"), None
+        return none
     lo, hi = max(ea.min(), eb.min()), min(ea.max(), eb.max())
     if not lo < hi:
-        return float("nan"), float("nan"), None
+        return none
     grid = np.exp(np.linspace(np.log(lo), np.log(hi), samples))
 
     def interp(u, e):
@@ -243,7 +338,8 @@ def energy_ratio_at_equal_error(rows, case, controller, other, samples: int = 20
         return np.exp(np.interp(np.log(grid), np.log(e[o]), np.log(u[o])))
 
     ratio = interp(ua, ea) / interp(ub, eb)
-    return float(np.median(ratio)), float(ratio.max()), (float(lo), float(hi))
+    out = float(np.median(ratio)), float(ratio.max()), (float(lo), float(hi))
+    return out + (ratio,) if full else out
 
 
 def trajectory_change(rows, case, controller, reference_case: int = 1):
@@ -314,3 +410,373 @@ def claims_table(rows) -> list[dict]:
                     "error_range": ", ".join(f"{LABELS[k]} {v:.3g}" for k, v in fs_mean.items()),
                     "verdict": "holds" if best == "efl_pio" else f"does not hold (least: {LABELS[best]})"})
     return out
+
+
+# --------------------------------------------------------------------------------------------
+# Sensitivity to the plant's valve and oil parameters (not in the thesis's case set)
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class PlantVariation:
+    """One plant that differs from the controllers' model (Table 4.1): a row of the sensitivity study.
+
+    Attributes
+    ----------
+    label : str
+    plant_parameter_factors : dict[str, float]
+        Factors on the plant's :class:`~drake_pio.systems.hydraulic.HydraulicCylinderParameters`
+        (``{"flow_coefficient": 1.1}``: the real valve passes 10 % more than (4.3) assumes).
+    added_mass : float
+        ``Δm`` of the plant, kg (the controllers keep ``m_basic``).
+    observer_q : float
+        ``q`` of the chain observers for this row (0: the study's ``observer_q``).
+    loops : list of [controller, gain]
+        The loops of this row (empty: the study's ``loops``).
+    """
+
+    label: str = "nominal"
+    plant_parameter_factors: dict[str, float] = field(default_factory=dict)
+    added_mass: float = 0.0
+    observer_q: float = 0.0
+    loops: list[list[str]] = field(default_factory=list)
+
+
+@dataclass
+class HydraulicSensitivity(HydraulicCase):
+    """Each loop of ``loops`` on each plant of ``variations``, run with :func:`drake_pio.sweep.sweep`.
+
+    ``loops`` are ``[controller, gain]`` pairs (the gain as text or number); the plant of each
+    row is the case's plant with the row's factors and ``Δm``.  ``tolerance`` (m) is the final
+    error under which a loop "keeps the reference".
+    """
+
+    kind: str = "hydraulic_sensitivity"
+    loops: list[list[str]] = field(default_factory=lambda: [["p", "8"], ["efl_lue", "2"], ["efl_lue", "6"],
+                                                            ["efl_pio", "1"], ["efl_pio", "2"], ["efl_pio", "6"]])
+    variations: list[PlantVariation] = field(default_factory=lambda: [PlantVariation()])
+    tolerance: float = 2e-3
+    workers: int = 1
+
+    def validate(self) -> "HydraulicSensitivity":
+        super().validate()
+        if not self.variations:
+            raise ValueError("HydraulicSensitivity.variations: expected at least one plant, got none")
+        labels = [v.label for v in self.variations]
+        if len(set(labels)) != len(labels):
+            raise ValueError(f"HydraulicSensitivity.variations: labels must be unique, got {labels}")
+        for v in self.variations:
+            for ctl, gain in self._loops_of(v):
+                if ctl not in CONTROLLERS + EXTRA_CONTROLLERS:
+                    raise ValueError(f"HydraulicSensitivity {v.label!r}: unknown controller {ctl!r}; "
+                                     f"expected one of {CONTROLLERS + EXTRA_CONTROLLERS}")
+                if not gain > 0.0:
+                    raise ValueError(f"HydraulicSensitivity {v.label!r}: gain of {ctl} must be > 0, got {gain}")
+            self._case_of(v).validate()
+        if not (isinstance(self.workers, int) and self.workers >= 1):
+            raise ValueError(f"HydraulicSensitivity.workers must be an integer >= 1, got {self.workers!r}")
+        return self
+
+    def _loops_of(self, v: PlantVariation) -> list[tuple[str, float]]:
+        loops = v.loops or self.loops
+        for pair in loops:
+            if len(pair) != 2:
+                raise ValueError(f"HydraulicSensitivity {v.label!r}: a loop is [controller, gain], got {pair!r}")
+        return [(str(c), float(g)) for c, g in loops]
+
+    def _case_of(self, v: PlantVariation) -> HydraulicCase:
+        base = {f.name: getattr(self, f.name) for f in dataclasses.fields(HydraulicCase)}
+        base.update(kind="hydraulic_case", plant_parameter_factors=dict(v.plant_parameter_factors),
+                    added_mass=float(v.added_mass), observer_q=float(v.observer_q or self.observer_q))
+        return HydraulicCase(**base)
+
+    def sweep_cases(self) -> list[dict]:
+        """The plain-data cases of :func:`drake_pio.sweep.sweep` for :func:`hydraulic_loop_job`."""
+        out = []
+        for v in self.variations:
+            plain = _to_plain(self._case_of(v))
+            for ctl, g in self._loops_of(v):
+                out.append({"id": f"{v.label}/{ctl}_{g:g}", "config": plain, "controller": ctl, "gain": g})
+        return out
+
+
+def _plant_key(v: PlantVariation) -> str:
+    """The plant of a row as text (rows that differ only in the observer share it)."""
+    factors = ", ".join(f"{k}×{f:g}" for k, f in sorted(v.plant_parameter_factors.items()))
+    return f"{factors or 'nominal'}; Δm={v.added_mass:g}"
+
+
+def _loop_label(ctl: str, gain: float, q: float, base_q: float) -> str:
+    label = f"{LABELS[ctl]} {'K_p' if ctl.startswith('p') else 'λ'}={gain:g}"
+    return label + (f" q={q:.0e}" if ctl != "p" and q != base_q else "")
+
+
+def plot_sensitivity(rows: list[dict], config: HydraulicSensitivity, out_dir: Path, stem: str) -> Path:
+    """Final position error of every loop on every plant: flow-coefficient scan and the other rows."""
+    fig, axes = new_figure(1, 2, figsize=(15, 5.5), gridspec_kw={"width_ratios": [1, 1.3]})
+    ax = axes[0, 0]
+    scan = {}
+    for r in rows:
+        f = r["factors"]
+        if set(f) <= {"flow_coefficient"} and not r["added_mass"]:
+            scan.setdefault(r["loop"], []).append((f.get("flow_coefficient", 1.0), abs(r["final_error"])))
+    for loop, pts in sorted(scan.items()):
+        pts.sort()
+        ax.semilogy([100 * (k - 1) for k, _ in pts], [max(1e3 * e, 1e-3) for _, e in pts], "o-", label=loop)
+    ax.axhline(config.tolerance * 1e3, color="k", ls="--", lw=0.8, label=f"tolerance {config.tolerance * 1e3:g} mm")
+    ax.set_xlabel("plant flow coefficient B_v against the model (%)")
+    ax.set_ylabel("|final position error| (mm, floor 1e-3)")
+    ax.set_title("valve-model error: which loops keep the reference")
+    ax.legend(fontsize=7)
+    ax = axes[0, 1]
+    labels = [v.label for v in config.variations]
+    loops = sorted({r["loop"] for r in rows})
+    grid = np.full((len(loops), len(labels)), np.nan)
+    for r in rows:
+        grid[loops.index(r["loop"]), labels.index(r["variation"])] = abs(r["final_error"]) * 1e3
+    im = ax.imshow(np.log10(np.maximum(grid, 1e-3)), cmap="RdYlGn_r", vmin=-2, vmax=2.5, aspect="auto")
+    for i in range(len(loops)):
+        for j in range(len(labels)):
+            if np.isfinite(grid[i, j]):
+                ax.text(j, i, f"{grid[i, j]:.3g}", ha="center", va="center", fontsize=6)
+    ax.set_xticks(range(len(labels)), labels, rotation=60, ha="right", fontsize=7)
+    ax.set_yticks(range(len(loops)), loops, fontsize=7)
+    ax.set_title("|final error| (mm) per plant (columns) and loop (rows)")
+    fig.colorbar(im, ax=ax, label="log10 |final error| / mm")
+    return save_figure(fig, out_dir, stem)
+
+
+def _sensitivity_rows(result: ScenarioResult) -> dict:
+    """``{(variation, loop label): metrics row}``."""
+    return {(m["variation"], m["loop_label"]): m for m in result.metrics}
+
+
+def _sensitivity_claims(result: ScenarioResult) -> list[dict]:
+    """The claims about valve-model errors (not in the thesis; they qualify the §4.1.5 verdict)."""
+    rows = _sensitivity_rows(result)
+    tol = next(iter(rows.values()))["tolerance_m"] if rows else 0.0
+
+    def get(var, loop):
+        return rows.get((var, loop))
+
+    out = []
+    strong = [m for (v, _), m in rows.items() if v == "B_v +10%" and m["controller"] != "p" and m["gain"] <= 2
+              and m["q"] == m["base_q"]]
+    if strong:
+        stops = [m for m in strong if m["hit_end_stop"] or abs(m["final_error_m"]) > 0.05]
+        out.append({"claim": "a plant valve 10 % stronger than modelled drives EFL-Lue and EFL-PIO at λ <= 2 "
+                             "into the end stop",
+                    "measured": "; ".join(f"{m['loop_label']}: final error {m['final_error_m'] * 1e3:.1f} mm, "
+                                          f"end stop {'hit' if m['hit_end_stop'] else 'not hit'}" for m in strong),
+                    "verdict": "holds" if len(stops) == len(strong) else
+                    f"partly: {len(stops)} of {len(strong)} loops", "reference": "(4.3), §4.1.5"})
+    weak = get("B_v -10%", "EFL-PIO λ=1")
+    nom = get("nominal", "EFL-PIO λ=1")
+    if weak and nom:
+        extra = abs(weak["final_error_m"]) - abs(nom["final_error_m"])
+        out.append({"claim": "a plant valve 10 % weaker than modelled makes EFL-PIO at λ = 1 stall short of the "
+                             "reference (38 mm)",
+                    "measured": f"final error {weak['final_error_m'] * 1e3:.1f} mm against "
+                                f"{nom['final_error_m'] * 1e3:.1f} mm with the exact valve",
+                    "verdict": "holds" if extra > 0.01 else "does not hold", "reference": "(4.3), §4.1.5"})
+    p_rows = [m for (v, _), m in rows.items() if m["controller"] == "p"]
+    if p_rows:
+        worst = max(p_rows, key=lambda m: abs(m["final_error_m"]))
+        nominal = {m["loop_label"]: m for m in rows.values() if m["plant"] == "nominal; Δm=0"}
+        du = max(abs(m["int_u2"] / nominal[m["loop_label"]]["int_u2"] - 1) for m in p_rows
+                 if m["loop_label"] in nominal) if nominal else float("nan")
+        out.append({"claim": "P keeps the reference on every plant of the study",
+                    "measured": f"largest |final error| {abs(worst['final_error_m']) * 1e3:.2f} mm "
+                                f"({worst['variation']}); ∫u² within {100 * du:.1f} % of nominal",
+                    "verdict": "holds" if abs(worst["final_error_m"]) < tol else "does not hold",
+                    "reference": "§4.1.5"})
+    fast = [m for m in rows.values() if m["controller"] == "efl_pio" and m["q"] > m["base_q"]]
+    if fast:
+        txt, worse = [], 0
+        for m in fast:
+            slow = next((o for o in rows.values() if o["plant"] == m["plant"] and o["controller"] == "efl_pio"
+                         and o["gain"] == m["gain"] and o["q"] == o["base_q"]), None)
+            if slow:
+                txt.append(f"{m['variation']} λ={m['gain']:g}: {m['final_error_m'] * 1e3:.1f} mm at q={m['q']:.0e} "
+                           f"against {slow['final_error_m'] * 1e3:.1f} mm at q={m['base_q']:.0e}")
+                worse += abs(m["final_error_m"]) > abs(slow["final_error_m"])
+        out.append({"claim": "under a valve-model error a faster PI-Observer does not help (it is worse)",
+                    "measured": "; ".join(txt), "verdict": f"holds in {worse} of {len(txt)} comparisons",
+                    "reference": "(4.6)"})
+    dm = [(m, get("nominal", k)) for (v, k), m in rows.items() if v == "Δm +150 kg" and m["controller"] != "p"]
+    dm = [(m, n) for m, n in dm if n is not None]
+    if dm:
+        out.append({"claim": "Δm = 150 kg does not move the EFL loops (it cancels in L_f^3h / L_gL_f^2h)",
+                    "measured": "; ".join(f"{m['loop_label']}: final error {m['final_error_m'] * 1e3:.2f} mm "
+                                          f"(nominal {n['final_error_m'] * 1e3:.2f}), ∫e² {m['int_e2'] / n['int_e2']:.4f}× "
+                                          f"nominal" for m, n in dm),
+                    "verdict": "holds" if all(abs(m["final_error_m"] - n["final_error_m"]) < tol
+                                              and abs(m["int_e2"] / n["int_e2"] - 1) < 0.02 for m, n in dm)
+                    else "does not hold", "reference": "(4.3), Table 4.2"})
+    return out
+
+
+@register_scenario("hydraulic_sensitivity", HydraulicSensitivity, claims=_sensitivity_claims)
+def run_hydraulic_sensitivity(config: HydraulicSensitivity, out_dir: Path) -> ScenarioResult:
+    """Plant parameter errors (B_v, E, V, p_0, Δm) against P, EFL-Lue and EFL-PIO, on the sweep engine."""
+    from ..sweep import SerialExecutor, local_process_pool, sweep
+    c = config.validate()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cases = c.sweep_cases()
+    executor = SerialExecutor() if c.workers == 1 else local_process_pool(c.workers)
+    with executor:
+        result = sweep(hydraulic_loop_job, cases, executor=executor, results=out_dir / "sensitivity.jsonl",
+                       progress=False, description="hydraulic sensitivity")
+    by_id = {r["id"]: r for r in result.records}
+    metrics, rows, notes = [], [], [f"sweep of {len(cases)} loops: {result.wall_time:.0f} s wall"]
+    for v in c.variations:
+        q = float(v.observer_q or c.observer_q)
+        for ctl, g in c._loops_of(v):
+            cid = f"{v.label}/{ctl}_{g:g}"
+            rec = by_id.get(cid)
+            if rec is None or rec.get("status") != "ok":
+                notes.append(f"{cid}: failed ({(rec or {}).get('error_type')}: {str((rec or {}).get('error'))[:160]})")
+                continue
+            r = rec["value"]
+            loop = _loop_label(ctl, g, q, c.observer_q)
+            rows.append({**r, "variation": v.label, "loop": loop, "factors": dict(v.plant_parameter_factors),
+                         "added_mass": v.added_mass})
+            metrics.append({"loop": f"{v.label} | {loop}", "variation": v.label, "loop_label": loop,
+                            "controller": ctl, "gain": g,
+                            "q": q, "base_q": c.observer_q, "plant": _plant_key(v), "int_u2": r["input_energy"], "int_e2": r["error_energy"],
+                            "final_error_m": r["final_error"], "hit_end_stop": r["hit_end_stop"],
+                            "min_pressure_MPa": r["min_pressure"] / 1e6, "valid": r["valid"],
+                            "keeps_reference": abs(r["final_error"]) < c.tolerance, "tolerance_m": c.tolerance})
+    fig = plot_sensitivity(rows, c, out_dir, "hydraulic_sensitivity")
+    result_obj = ScenarioResult(name="hydraulic_sensitivity", metrics=metrics, figures=[fig], notes=notes)
+    notes += [f"{k['claim']}: {k['measured']} -> {k['verdict']}" for k in _sensitivity_claims(result_obj)]
+    return result_obj
+
+
+# --------------------------------------------------------------------------------------------
+# All eight cases together: Figs. 4.3 and 4.4 and the cross-case claims of §4.1.5
+# --------------------------------------------------------------------------------------------
+
+COLORS = {"p": "tab:blue", "efl_lue": "tab:orange", "efl_pio": "tab:green", "p_voltage": "tab:gray"}
+
+
+def plot_all_cases(rows: list[dict], cases: list[int], out_dir: Path, stem: str = "fig_4_3_all_cases") -> Path:
+    """Fig. 4.3: every case's P_K trajectories in one figure (darker = later case)."""
+    fig, axes = new_figure(figsize=(8, 6))
+    ax = axes[0, 0]
+    for k in cases:
+        for ctl in CONTROLLERS:
+            pts = sorted((r for r in rows if r["case"] == k and r["controller"] == ctl), key=lambda r: r["gain"])
+            if pts:
+                ax.plot([r["input_energy"] for r in pts], [r["error_energy"] for r in pts], ".-",
+                        color=COLORS[ctl], alpha=0.3 + 0.7 * (k - min(cases) + 1) / len(cases),
+                        label=LABELS[ctl] if k == cases[0] else None)
+    ax.set_xlabel("input energy ∫u² dt (s)")
+    ax.set_ylabel("control error energy ∫e² dt (m² s)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.legend()
+    ax.set_title(f"Fig. 4.3: cases {ROMAN[cases[0]]}–{ROMAN[cases[-1]]} (darker = later case)")
+    return save_figure(fig, out_dir, stem)
+
+
+def plot_responses(responses: dict, out_dir: Path, stem: str = "fig_4_4_responses") -> Path:
+    """Fig. 4.4: position, valve opening and d̂ per case; ``responses[case][(controller, gain)] = loop output``."""
+    cases = sorted(responses)
+    fig, axes = new_figure(3, len(cases), figsize=(6 * len(cases), 9), sharex=True)
+    for col, k in enumerate(cases):
+        o = None
+        for (ctl, g), o in sorted(responses[k].items()):
+            axes[0, col].plot(o["t"], o["x"][:, 0], color=COLORS[ctl], label=f"{LABELS[ctl]} ({g:g})")
+            axes[1, col].plot(o["t"], o["u"], color=COLORS[ctl], lw=0.6, label=LABELS[ctl])
+            if "d_hat" in o:
+                axes[2, col].plot(o["t"], o["d_hat"], color=COLORS[ctl], lw=0.6, label="EFL-PIO d̃ estimate")
+        if o is not None:
+            axes[0, col].plot(o["t"], o["r"], "k--", label="reference")
+        axes[0, col].set_title(f"Fig. 4.4: case {ROMAN[k]}")
+        axes[0, col].set_ylabel("x_cyl (m)")
+        axes[1, col].set_ylabel("u (valve opening)")
+        axes[2, col].set_ylabel("d̃ estimate (m/s³)")
+        axes[2, col].set_xlabel("t (s)")
+        for a in axes[:, col]:
+            a.legend(fontsize=7)
+    return save_figure(fig, out_dir, stem)
+
+
+@dataclass
+class HydraulicAllCases:
+    """The eight case files of Table 4.2 at a reduced gain family, for Figs. 4.3, 4.4 and the cross-case claims.
+
+    Each case is ``diagrams/hydraulic_case_<k>.yaml`` with ``p_gains`` / ``efl_poles`` replaced;
+    Fig. 4.4 shows the loops at ``response_p_gain`` / ``response_efl_pole`` in ``response_cases``.
+    """
+
+    kind: str = "hydraulic_all_cases"
+    description: str = ""
+    cases: list[int] = field(default_factory=lambda: list(range(1, 9)))
+    p_gains: list[float] = field(default_factory=lambda: [4.0, 16.0])
+    efl_poles: list[float] = field(default_factory=lambda: [2.0, 6.0])
+    response_cases: list[int] = field(default_factory=lambda: [1, 8])
+    response_p_gain: float = 16.0
+    response_efl_pole: float = 6.0
+
+    def validate(self) -> "HydraulicAllCases":
+        bad = [k for k in self.cases if k not in TABLE_4_2]
+        if bad or not self.cases:
+            raise ValueError(f"HydraulicAllCases.cases must be Table 4.2 rows 1..8, got {self.cases!r}")
+        if not set(self.response_cases) <= set(self.cases):
+            raise ValueError(f"HydraulicAllCases.response_cases {self.response_cases} must be among cases {self.cases}")
+        if self.response_p_gain not in self.p_gains or self.response_efl_pole not in self.efl_poles:
+            raise ValueError("HydraulicAllCases: response_p_gain / response_efl_pole must be in p_gains / efl_poles, "
+                             f"got {self.response_p_gain} / {self.response_efl_pole}")
+        return self
+
+    def case_configs(self) -> dict[int, HydraulicCase]:
+        from .base import load_scenario
+        return {k: dataclasses.replace(load_scenario(f"hydraulic_case_{k}")[1], p_gains=list(self.p_gains),
+                                       efl_poles=list(self.efl_poles), controllers=list(CONTROLLERS))
+                for k in self.cases}
+
+
+def _all_cases_claims(result: ScenarioResult) -> list[dict]:
+    """The cross-case claims of §4.1.5 (Figs. 4.2–4.3) on the aggregate's rows."""
+    rows = [{"case": m["case"], "controller": m["controller"], "gain": m["gain"],
+             "input_energy": m["int_u2"], "error_energy": m["int_e2"]} for m in result.metrics]
+    out = []
+    for r in claims_table(rows):
+        if r["case"] not in ("III-VIII vs I", "III vs I, IV vs II", "II vs I"):
+            continue
+        out.append({"claim": f"{r['case']}: {r['claim']}", "measured": f"mean log-distance of P_K: {r['error_range']}",
+                    "verdict": r["verdict"], "reference": "§4.1.5, Fig. 4.3", "figure": "fig_4_3_all_cases"})
+    return out
+
+
+@register_scenario("hydraulic_all_cases", HydraulicAllCases, claims=_all_cases_claims)
+def run_hydraulic_all_cases(config: HydraulicAllCases, out_dir: Path) -> ScenarioResult:
+    """All eight Table 4.2 cases (reduced gains): Fig. 4.3, Fig. 4.4 and the cross-case claims."""
+    c = config.validate()
+    out_dir = Path(out_dir)
+    configs = c.case_configs()
+    rows, responses = [], {}
+    for k, cfg in configs.items():
+        for job in case_jobs(cfg):
+            ctl, g = job["controller"], job["gain"]
+            keep = k in c.response_cases and g == (c.response_p_gain if ctl == "p" else c.response_efl_pole)
+            o = simulate_hydraulic_loop(cfg, ctl, g)
+            rows.append({"case": k, "controller": ctl, "gain": g, "input_energy": o["input_energy"],
+                         "error_energy": o["error_energy"], "final_error": float(o["r"][-1] - o["x"][-1, 0]),
+                         "min_pressure": o["min_pressure"], "valid": o["valid"]})
+            if keep:
+                responses.setdefault(k, {})[(ctl, g)] = o
+    figures = [plot_all_cases(rows, list(configs), out_dir), plot_responses(responses, out_dir)]
+    metrics = [{"loop": f"{ROMAN[r['case']]} {LABELS[r['controller']]} {r['gain']:g}", "case": r["case"],
+                "controller": r["controller"], "gain": r["gain"], "int_u2": r["input_energy"],
+                "int_e2": r["error_energy"], "final_error_m": r["final_error"],
+                "min_pressure_MPa": r["min_pressure"] / 1e6, "valid": r["valid"]} for r in rows]
+    data = save_arrays(out_dir, "hydraulic_all_cases", case=np.array([r["case"] for r in rows]),
+                       controller=np.array([r["controller"] for r in rows]), gain=np.array([r["gain"] for r in rows]),
+                       input_energy=np.array([r["input_energy"] for r in rows]),
+                       error_energy=np.array([r["error_energy"] for r in rows]))
+    result = ScenarioResult(name="hydraulic_all_cases", metrics=metrics, figures=figures, data=data)
+    result.notes = [f"{k['claim']}: {k['measured']} -> {k['verdict']}" for k in _all_cases_claims(result)]
+    return result
