@@ -190,6 +190,7 @@ RECIPES: dict[str, Recipe] = {
     "HydraulicCylinder": Recipe(_hydraulic("HydraulicCylinder"), prepare=_cylinder_rest),
     "ProportionalValve": Recipe(_hydraulic("ProportionalValve")),
     "ValveInverse": Recipe(_hydraulic("ValveInverse")),
+    "PassiveCylinder": Recipe(_hydraulic("PassiveCylinder")),
     # maps, feedbacks and the virtual sensor
     "ArmCoordinateMaps": Recipe(_arm_maps),
     "SpringChainEstimateMaps": Recipe(_chain_maps),

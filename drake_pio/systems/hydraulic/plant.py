@@ -254,10 +254,23 @@ def PassiveCylinder_(T):
         ``cart_state`` is the driven cylinder's ``state`` ``[x1, x2, p_A, p_B]`` (only ``x2`` is
         used); the continuous state is ``[p_1, p_2]`` in MPa (:data:`PRESSURE_STATE_SCALE`), starting
         at the precharge; ``force`` is ``f_syn`` (N), a function of the state only (no feedthrough).
+
+        Parameters
+        ----------
+        parameters : PassiveCylinderDynamics, optional
+            The passive cylinder's accumulator, throttle and oil-spring data (default
+            :class:`PassiveCylinderDynamics`).
+        name : str, optional
+            System name; ``None`` (default) leaves Drake's unique default
+            (docs/decisions/drake-conventions.md).
         """
 
-        def _construct(self, parameters=None, converter=None):
+        #: Scalar types this system converts to and from (docs/decisions/drake-conventions.md).
+        scalar_types = ALL_SCALAR_TYPES
+
+        def _construct(self, parameters=None, *, name=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
+            apply_name(self, name, "PassiveCylinder")
             self._p = (parameters if parameters is not None else PassiveCylinderDynamics()).validate()
             self._x = self.DeclareVectorInputPort("cart_state", NUM_STATES)
             p0 = self._p.precharge_pressure / PRESSURE_STATE_SCALE
@@ -299,6 +312,7 @@ def PassiveCylinder_(T):
     return Impl
 
 
+document_template_constructor(PassiveCylinder_)
 PassiveCylinder = PassiveCylinder_[None]
 """The float instantiation of :func:`PassiveCylinder_`."""
 
