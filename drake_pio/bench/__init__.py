@@ -86,6 +86,10 @@ def status(row: dict) -> str:
     return "" if met is None else ("pass" if met else "miss")
 
 
+#: The keys of a row; a group may leave out those it has no value for.
+_ROW_DEFAULTS = dict(unit="", reference=None, ratio=None, target=None)
+
+
 def _call(spec: str, quick: bool) -> list[dict]:
     module, _, name = spec.partition(":")
     fn = getattr(importlib.import_module(module), name)
@@ -110,6 +114,7 @@ def collect(quick: bool = False, only: str | None = None) -> list[dict]:
             got = [dict(name=f"{group}: FAILED", value=None, unit="", reference=None,
                         ratio=None, target=f"{type(e).__name__}: {e}")]
         for r in got:
+            r = {**_ROW_DEFAULTS, **r}
             rows.append({"group": group, **r, "status": status(r)})
     return rows
 
