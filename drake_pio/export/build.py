@@ -1,0 +1,148 @@
+"""Compile exported C with the system compiler and drive it from Python through ``ctypes``.
+
+Used by the tests, the export benchmark and the example to run the generated code next to
+the Drake system it came from.  Not needed on the target: the generated files are
+self-contained.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+#: The warning flags the generated C must pass (docs/decisions/export.md).
+STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic")
+
+
+_BUILDS = 0
+
+
+def find_compiler() -> str | None:
+    """``$CC``, else ``cc``, ``gcc`` or ``clang`` on the PATH; None when there is none."""
+    for cand in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if cand and shutil.which(cand):
+            return shutil.which(cand)
+    return None
+
+
+def _size_shim(prefix: str) -> str:
+    return (f'#include <stddef.h>\n#include "{prefix}.h"\n'
+            f"size_t {prefix}_state_size(void) {{ return sizeof({prefix}_state); }}\n")
+
+
+class CompiledObserver:
+    """The exported observer loaded from a shared library (one state instance)."""
+
+    def __init__(self, library: Path, prefix: str, real: str, nu: int, ny: int, nz: int):
+        self._lib = lib = ctypes.CDLL(str(library))
+        self.prefix, self.nu, self.ny, self.nz = prefix, nu, ny, nz
+        self._ct = ctypes.c_double if real == "double" else ctypes.c_float
+        self._np = np.float64 if real == "double" else np.float32
+        size = getattr(lib, f"{prefix}_state_size")
+        size.restype = ctypes.c_size_t
+        self._state = ctypes.create_string_buffer(int(size()))
+        ptr = ctypes.POINTER(self._ct)
+        self._init = getattr(lib, f"{prefix}_init")
+        self._init.argtypes = [ctypes.c_void_p]
+        self._step = getattr(lib, f"{prefix}_step")
+        self._step.argtypes = [ctypes.c_void_p, ptr, ptr]
+        self._est = getattr(lib, f"{prefix}_estimate")
+        self._est.argtypes = [ctypes.c_void_p]
+        self._est.restype = ptr
+        self._q = getattr(lib, f"{prefix}_design_parameter")
+        self._q.argtypes = [ctypes.c_void_p]
+        self._q.restype = ctypes.c_double
+        self._u = np.zeros(max(nu, 1), dtype=self._np)
+        self._y = np.zeros(ny, dtype=self._np)
+        self._uptr = self._u.ctypes.data_as(ptr)
+        self._yptr = self._y.ctypes.data_as(ptr)
+        self.init()
+
+    def init(self) -> None:
+        self._init(self._state)
+
+    def step(self, u, y) -> None:
+        self._u[:self.nu] = u
+        self._y[:] = y
+        self._step(self._state, self._uptr, self._yptr)
+
+    def estimate(self) -> np.ndarray:
+        p = self._est(self._state)
+        return np.array([p[i] for i in range(self.nz)], dtype=float)
+
+    def design_parameter(self) -> float:
+        return float(self._q(self._state))
+
+    def run(self, U: np.ndarray, Y: np.ndarray):
+        """Step through the rows of ``U`` (samples × nu) and ``Y``: estimates and q after each."""
+        Z = np.empty((len(Y), self.nz))
+        q = np.empty(len(Y))
+        for k in range(len(Y)):
+            self.step(U[k] if self.nu else (), Y[k])
+            Z[k] = self.estimate()
+            q[k] = self.design_parameter()
+        return Z, q
+
+
+def compile_observer(files: dict, workdir, *, prefix: str = "pio", real: str = "double",
+                     nu: int, ny: int, nz: int, cc: str | None = None,
+                     optimize: str = "-O2") -> CompiledObserver:
+    """Write ``files``, compile them with :data:`STRICT_FLAGS` into a shared library, load it.
+
+    Raises
+    ------
+    RuntimeError
+        No C compiler, or the compiler rejected the code (its messages are included).
+    """
+    cc = cc or find_compiler()
+    if cc is None:
+        raise RuntimeError("no C compiler found (set CC or install cc/gcc/clang)")
+    work = Path(workdir)
+    work.mkdir(parents=True, exist_ok=True)
+    for name, text in files.items():
+        (work / name).write_text(text)
+    (work / f"{prefix}_size.c").write_text(_size_shim(prefix))
+    # A fresh file name per build: dlopen returns an already loaded library for a known path.
+    global _BUILDS
+    _BUILDS += 1
+    lib = work / f"lib{prefix}_{os.getpid()}_{_BUILDS}.so"
+    cmd = [cc, *STRICT_FLAGS, optimize, "-fPIC", "-shared", "-o", str(lib),
+           str(work / f"{prefix}.c"), str(work / f"{prefix}_size.c"), "-lm"]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed:\n{res.stderr}")
+    return CompiledObserver(lib, prefix, real, nu, ny, nz)
+
+
+def drive_drake(observer, U: np.ndarray, Y: np.ndarray):
+    """Run the Drake system's own periodic discrete update once per row of ``U``, ``Y``.
+
+    Returns the estimate ``[x_hat; d_hat]`` (from the ``estimated_state`` and
+    ``estimated_disturbance`` ports) and ``q`` (the ``design_parameter`` port, or NaN)
+    after each update — the values the exported step must reproduce.
+    """
+    ctx = observer.CreateDefaultContext()
+    u_port = observer.get_observed_system_input_input_port() if U.shape[1] else None
+    y_port = observer.get_observed_system_output_input_port()
+    x_port = observer.get_estimated_state_output_port()
+    d_port = observer.get_estimated_disturbance_output_port()
+    q_port = observer.GetOutputPort("design_parameter") \
+        if observer.HasOutputPort("design_parameter") else None
+    nz = x_port.size() + d_port.size()
+    Z = np.empty((len(Y), nz))
+    q = np.full(len(Y), np.nan)
+    for k in range(len(Y)):
+        if u_port is not None:
+            u_port.FixValue(ctx, U[k])
+        y_port.FixValue(ctx, Y[k])
+        ctx.SetDiscreteState(observer.EvalUniquePeriodicDiscreteUpdate(ctx).Clone())
+        Z[k, :x_port.size()] = x_port.Eval(ctx)
+        Z[k, x_port.size():] = d_port.Eval(ctx)
+        if q_port is not None:
+            q[k] = q_port.Eval(ctx)[0]
+    return Z, q
