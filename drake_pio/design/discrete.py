@@ -1,19 +1,36 @@
-r"""Discrete-time PI-Observers — thesis §2.4.4 and (4.10).
+r"""Discrete-time PI-Observers — thesis §2.4.4 and (4.10); docs/decisions/export.md.
 
-The continuous closed-loop observer ``z' = (A_e - L C_e) z + [B_e, L] [u; y]`` discretised
-exactly with a zero-order hold of period ``T``:
+Two designs, exact for different things:
+
+``"zoh"`` — (4.10), :func:`discretize_observer`.  The continuous closed-loop observer
+``z' = (A_e - L C_e) z + [B_e, L] [u; y]`` discretised with a zero-order hold of period ``T``:
 
 .. math::  z(k+1) = A_d z(k) + B_d u(k) + L_d y(k),\qquad
            \begin{bmatrix}A_d & [B_d\ L_d]\\ 0 & I\end{bmatrix} =
            \exp\!\left(\begin{bmatrix}A_e - L C_e & [B_e\ L]\\ 0 & 0\end{bmatrix} T\right).
 
+It is exact only when ``u`` **and** ``y`` are constant over each sample.  ``u`` is (it is held
+by the controller) but the measured ``y`` is not, and the observer's fast modes react within
+the sample to the held value: the error grows with ``ρ T``, ``ρ = max|λ(A_e - L C_e)|``.  On a
+mass on a spring with a constant load at 1 ms the ``d̂`` error grows as ``√q`` (a factor 100
+per factor 1e4 in q; tests/test_discrete_accuracy.py prints the table).
 Since ``A_e - L C_e`` is Hurwitz, ``|eig(A_d)| < 1`` for every gain and period; at high q
 ``A_d ≈ 0`` (a near-deadbeat observer, as (4.10) shows).
+
+``"riccati"`` — :func:`discrete_pi_observer`.  The predictor designed on the exact ZOH of the
+extended *plant* (held ``u``, sampled ``y``): exact for a plant whose input is held and whose
+unknown input is constant over the sample, whatever the sampled ``y`` does in between.
+
+Diagnostic: :attr:`DiscreteObserver.zoh_sampling_index` ``= ρ T`` of a (4.10) design;
+above :data:`ZOH_SAMPLING_INDEX_LIMIT` a discrete ``PIObserver`` built on it warns with
+:class:`ZOHAccuracyWarning`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+import warnings
 
 import numpy as np
 import scipy.linalg as sla
@@ -24,15 +41,48 @@ from .extended import ExtendedModel, check_pi_observability, extended_model
 from .riccati import _checked_q, _checked_weights, _continuation_path, _extended_weight, _scaling_from
 
 
+#: ``ρ T`` above which the (4.10) design is reported as inaccurate (docs/decisions/export.md):
+#: on the mass on a spring at 1 ms the constant-load error of d̂ is 0.083 % of d at ρT = 0.0215
+#: (q = 1e8) and 8.3 % at ρT = 0.1 (q = 1e12), growing as (ρT)³ on that plant; 0.05 marks
+#: about 1 % there.
+ZOH_SAMPLING_INDEX_LIMIT = 0.05
+
+
+class ZOHAccuracyWarning(UserWarning):
+    """A discrete observer uses the (4.10) ZOH design with ``ρ T`` above
+    :data:`ZOH_SAMPLING_INDEX_LIMIT`: its fastest mode reacts within a sample to the held
+    measurement, so its estimate departs from the continuous observer's.  Use
+    ``discrete_design="riccati"`` (:func:`discrete_pi_observer`), a lower q, or a shorter
+    period.  Silence it with ``warnings.simplefilter("ignore", ZOHAccuracyWarning)``.
+    """
+
+
 @dataclass(frozen=True)
 class DiscreteObserver:
-    """``z(k+1) = A_d z(k) + B_d u(k) + L_d y(k)``, ``y_hat(k) = C_e z(k)``; period ``T`` (s)."""
+    """``z(k+1) = A_d z(k) + B_d u(k) + L_d y(k)``, ``y_hat(k) = C_e z(k)``; period ``T`` (s).
+
+    Attributes
+    ----------
+    method : str
+        ``"zoh"`` ((4.10), :func:`discretize_observer`), ``"riccati"``
+        (:func:`discrete_pi_observer`) or ``"given"`` (built by hand).
+    zoh_sampling_index : float or None
+        ``ρ T = max|λ(A_e - L C_e)| T`` of the continuous design a ``"zoh"`` design
+        discretised (dimensionless; radians of the fastest mode per sample); None otherwise.
+    """
 
     A_d: np.ndarray
     B_d: np.ndarray
     L_d: np.ndarray
     C_e: np.ndarray
     period: float
+    method: str = "given"
+    zoh_sampling_index: float | None = None
+
+    @property
+    def zoh_accurate(self) -> bool:
+        """False for a ``"zoh"`` design with ``ρ T >`` :data:`ZOH_SAMPLING_INDEX_LIMIT`."""
+        return self.zoh_sampling_index is None or self.zoh_sampling_index <= ZOH_SAMPLING_INDEX_LIMIT
 
     @property
     def spectral_radius(self) -> float:
@@ -40,7 +90,7 @@ class DiscreteObserver:
 
 
 def zoh(F: np.ndarray, G: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold discretisation of ``x' = F x + G w``: returns ``(F_d, G_d)``."""
+    """Zero-order-hold discretisation of ``x' = F x + G w`` (exact for ``w`` constant over ``period``): ``(F_d, G_d)``."""
     nx, nw = F.shape[0], G.shape[1]
     M = np.zeros((nx + nw, nx + nw))
     M[:nx, :nx] = F
@@ -53,8 +103,28 @@ def _checked_period(period) -> float:
     return as_real("period", period, low=0.0, low_open=True)
 
 
+def zoh_sampling_index(F: np.ndarray, period: float) -> float:
+    """``ρ T = max|λ(F)| T`` of a continuous observer matrix ``F = A_e - L C_e``."""
+    return float(np.abs(np.linalg.eigvals(F)).max() * period)
+
+
+def warn_if_zoh_inaccurate(disc: DiscreteObserver, name: str, *, stacklevel: int = 3) -> None:
+    """Warn with :class:`ZOHAccuracyWarning` when ``disc`` is an inaccurate (4.10) design."""
+    if not disc.zoh_accurate:
+        warnings.warn(f"{name}: the ZOH design (4.10) has rho*T = {disc.zoh_sampling_index:.3g} "
+                      f"> {ZOH_SAMPLING_INDEX_LIMIT:g} (rho = max|eig(A_e - L C_e)| = "
+                      f"{disc.zoh_sampling_index / disc.period:.4g} 1/s, T = {disc.period:g} s): it "
+                      f"holds y over the sample and its estimate departs from the continuous "
+                      f"observer's; use discrete_design='riccati', a lower q or a shorter period",
+                      ZOHAccuracyWarning, stacklevel=stacklevel)
+
+
 def discretize_observer(model: ExtendedModel, L, period) -> DiscreteObserver:
-    """Exact ZOH discretisation of the continuous PI-Observer (4.10).
+    """ZOH discretisation (4.10) of the continuous PI-Observer, exact for held ``u`` and ``y``.
+
+    Exact when ``u`` and ``y`` are constant over each sample; for a sampled ``y`` that varies
+    within the sample the error grows with ``ρ T`` (module docstring), reported as
+    :attr:`DiscreteObserver.zoh_sampling_index`.
 
     Parameters
     ----------
@@ -77,7 +147,8 @@ def discretize_observer(model: ExtendedModel, L, period) -> DiscreteObserver:
     F = model.A_e - L @ model.C_e
     Fd, Gd = zoh(F, np.hstack([model.B_e, L]), T)
     p = model.B_e.shape[1]
-    return DiscreteObserver(A_d=Fd, B_d=Gd[:, :p], L_d=Gd[:, p:], C_e=model.C_e, period=T)
+    return DiscreteObserver(A_d=Fd, B_d=Gd[:, :p], L_d=Gd[:, p:], C_e=model.C_e, period=T,
+                            method="zoh", zoh_sampling_index=zoh_sampling_index(F, T))
 
 
 def discrete_pi_observer(A, B, C, N, q, period, V=None, Q_x=None, R=None) -> tuple[DiscreteObserver, np.ndarray]:
@@ -89,7 +160,8 @@ def discrete_pi_observer(A, B, C, N, q, period, V=None, Q_x=None, R=None) -> tup
     .. math::  P = Φ P Φ^T + Q - Φ P C_e^T (C_e P C_e^T + R)^{-1} C_e P Φ^T,\quad
                K = Φ P C_e^T (C_e P C_e^T + R)^{-1},
 
-    giving ``z(k+1) = (Φ - K C_e) z(k) + Γ u(k) + K y(k)``.  ``Q = diag(Q_x, q I_r)`` as in
+    giving ``z(k+1) = (Φ - K C_e) z(k) + Γ u(k) + K y(k)``: exact for the sampled plant with
+    held ``u`` and ``d`` constant over the sample (no assumption on ``y`` between samples).  ``Q = diag(Q_x, q I_r)`` as in
     (2.22).  Solved on a diagonally scaled problem with a continuation in q, and verified
     (residual, Schur stability).
 
@@ -126,4 +198,5 @@ def discrete_pi_observer(A, B, C, N, q, period, V=None, Q_x=None, R=None) -> tup
                                f"residual {rel:.3g}, spectral radius {rho:.6g}")
         P = Ps * np.outer(s, s)
         K = Ks * s[:, None]
-    return DiscreteObserver(A_d=Phi - K @ Ce, B_d=Gam, L_d=K, C_e=Ce, period=T), K
+    return DiscreteObserver(A_d=Phi - K @ Ce, B_d=Gam, L_d=K, C_e=Ce, period=T,
+                            method="riccati"), K

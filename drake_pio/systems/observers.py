@@ -4,9 +4,10 @@ Continuous PI-Observer (2.9)–(2.10), with ``z = [x_hat; d_hat]``:
 
 .. math::  \dot z = A_e z + B_e u + L (y - C_e z),\qquad \hat y = C_e z .
 
-Discrete PI-Observer (``time_period = T > 0``): the exact zero-order hold of the
-closed-loop observer (4.10), ``z(k+1) = A_d z(k) + B_d u(k) + L_d y(k)`` (see
-:func:`drake_pio.design.discretize_observer`).
+Discrete PI-Observer (``time_period = T > 0``): ``z(k+1) = A_d z(k) + B_d u(k) + L_d y(k)``,
+by default the zero-order hold of the closed-loop observer (4.10) — exact for ``u`` and ``y``
+held over the sample (see :func:`drake_pio.design.discretize_observer`) — or the discrete
+Riccati design (``discrete_design="riccati"``).
 
 Implementation
 --------------
@@ -45,7 +46,8 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Leaf
 from pydrake.systems.primitives import Demultiplexer, LinearSystem, Multiplexer
 
 from .._validation import as_matrix, as_real, as_vector, reject_unknown
-from ..design.discrete import DiscreteObserver, discretize_observer
+from ..design.discrete import (DiscreteObserver, discrete_pi_observer, discretize_observer,
+                               warn_if_zoh_inaccurate)
 from ..design.extended import ExtendedModel, extended_model
 from ..design.riccati import pi_observer_gain
 
@@ -248,8 +250,8 @@ class PIObserver(_LinearObserverDiagram):
     .. math::  \dot z = A_e z + B_e u + L (y - C_e z),\quad z = [\hat x; \hat d],\quad
                \hat y = C_e z
 
-    With ``time_period = T > 0``: ``z(k+1) = A_d z(k) + B_d u(k) + L_d y(k)`` — the exact
-    ZOH of the closed-loop observer.
+    With ``time_period = T > 0``: ``z(k+1) = A_d z(k) + B_d u(k) + L_d y(k)`` from the
+    ``discrete_design`` (below).
 
     .. pydrake_system::
 
@@ -288,10 +290,20 @@ class PIObserver(_LinearObserverDiagram):
         What to do with non-finite measurement samples (module docstring).
     implementation : {"drake", "python"}
         C++ ``LinearSystem`` core (default) or the Python ``LeafSystem`` realisation.
-    discrete_design : DiscreteObserver, optional
-        With ``time_period > 0``: use these matrices instead of the ZOH of ``L`` — e.g. the
-        discrete-Riccati design of :func:`~drake_pio.design.discrete_pi_observer` (pass its
-        predictor gain as ``L``); its period must equal ``time_period``.
+    discrete_design : {"zoh", "riccati"} or DiscreteObserver
+        With ``time_period > 0`` (docs/decisions/export.md):
+        ``"zoh"`` (default; None means the same) — (4.10), the ZOH of the closed loop with
+        ``L``, exact when ``u`` and ``y`` are constant over the sample; warns with
+        :class:`~drake_pio.design.discrete.ZOHAccuracyWarning` when ``ρ T`` exceeds
+        :data:`~drake_pio.design.discrete.ZOH_SAMPLING_INDEX_LIMIT`.
+        ``"riccati"`` — :func:`~drake_pio.design.discrete_pi_observer` at ``q`` on the ZOH
+        of the extended plant, exact for a held ``u`` and a ``d`` constant over the sample
+        (``L`` is then kept only as :attr:`L`).
+        A :class:`~drake_pio.design.DiscreteObserver` — these matrices; its period must
+        equal ``time_period``.
+    q : float, optional
+        The design parameter for ``discrete_design="riccati"`` (required there), with the
+        default weights ``Q_x``, ``R`` (:func:`make_pi_observer_from_q` passes its own).
     name : str
         System name (shown in Graphviz).
 
@@ -302,8 +314,8 @@ class PIObserver(_LinearObserverDiagram):
     """
 
     def __init__(self, A, B, C, N, L, V=None, time_period=0.0, *, initial_estimate=None,
-                 measurement_policy="hold", implementation="drake", discrete_design=None,
-                 name="pi_observer", **kwargs):
+                 measurement_policy="hold", implementation="drake", discrete_design="zoh",
+                 q=None, name="pi_observer", **kwargs):
         super().__init__()
         reject_unknown("PIObserver", kwargs)
         T = _check_period(name, time_period)
@@ -313,10 +325,20 @@ class PIObserver(_LinearObserverDiagram):
                       cols_meaning="measurements m")
         self._model, self._L = model, L
         self._discrete = None
-        if discrete_design is not None:
+        if isinstance(discrete_design, str) and discrete_design == "riccati" and T > 0:
+            if q is None:
+                raise ValueError(f"{name}: discrete_design='riccati' needs the design parameter q")
+            self._discrete = discrete_pi_observer(A, B, C, N, q, T, V=V)[0]
+        elif isinstance(discrete_design, str) and discrete_design in ("zoh", "riccati") \
+                or discrete_design is None:
+            if T > 0:
+                self._discrete = discretize_observer(model, L, T)
+                warn_if_zoh_inaccurate(self._discrete, name)
+        else:
+            if isinstance(discrete_design, str):
+                raise ValueError(f"{name}: discrete_design must be 'zoh', 'riccati' or a "
+                                 f"DiscreteObserver, got {discrete_design!r}")
             self._discrete = _checked_discrete_design(discrete_design, model, T, name)
-        elif T > 0:
-            self._discrete = discretize_observer(model, L, T)
         if T > 0:
             F, G = self._discrete.A_d, np.hstack([self._discrete.B_d, self._discrete.L_d])
         else:
@@ -394,6 +416,10 @@ def make_pi_observer_from_q(A, B, C, N, q, time_period=0.0, *, V=None, Q_x=None,
     The gain is kept as ``observer.gain`` (a :class:`~drake_pio.design.PIObserverGain`).
     """
     gain = pi_observer_gain(A, C, N, q, V=V, Q_x=Q_x, R=R)
+    if observer_kwargs.get("discrete_design") == "riccati" and _check_period("make_pi_observer_from_q",
+                                                                            time_period) > 0:
+        observer_kwargs["discrete_design"] = discrete_pi_observer(A, B, C, N, q, time_period,
+                                                                  V=V, Q_x=Q_x, R=R)[0]
     obs = PIObserver(A, B, C, N, gain.L, V=V, time_period=time_period, **observer_kwargs)
     obs.gain = gain
     return obs

@@ -1,0 +1,117 @@
+"""Accuracy of the discrete PI-Observer designs at high q, and the (4.10) diagnostic.
+
+The accuracy table (docs/decisions/export.md): a mass on a spring (m = 1 kg, k = 1 N/m,
+``x'' = -x + u + d``) under a constant load ``d = 0.5`` m/s², started at rest at x = 0 so that it
+oscillates about x = 0.5 m; position measured; ``u = 0``.  Drake simulates the continuous plant
+and, in one diagram, the (4.10) ZOH observer and the discrete Riccati observer at T = 1 ms and the
+continuous observer.  Reported: max |d̂ - d| over 5 s ≤ t ≤ 10 s.
+"""
+
+import warnings
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, LogVectorOutput
+
+import drake_pio as dp
+from drake_pio.design.discrete import ZOH_SAMPLING_INDEX_LIMIT, ZOHAccuracyWarning
+
+A = np.array([[0.0, 1.0], [-1.0, 0.0]])
+B = np.array([[0.0], [1.0]])
+C = np.array([[1.0, 0.0]])
+N = np.array([[0.0], [1.0]])
+LOAD, T = 0.5, 1e-3
+
+
+def constant_load_errors(q: float) -> dict:
+    """max |d̂ - d| over the last 5 s of 10 s for the three observers."""
+    b = DiagramBuilder()
+    plant = b.AddNamedSystem("plant", LinearSystem(A, np.hstack([B, N]), C, np.zeros((1, 2))))
+    src = b.AddNamedSystem("u_and_d", ConstantVectorSource([0.0, LOAD]))
+    b.Connect(src.get_output_port(), plant.get_input_port())
+    zero = b.AddNamedSystem("u", ConstantVectorSource([0.0]))
+    observers = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZOHAccuracyWarning)
+        observers["zoh (4.10)"] = dp.make_pi_observer_from_q(A, B, C, N, q, time_period=T, name="zoh")
+    observers["riccati"] = dp.make_pi_observer_from_q(A, B, C, N, q, time_period=T,
+                                                      discrete_design="riccati", name="riccati")
+    observers["continuous"] = dp.make_pi_observer_from_q(A, B, C, N, q, name="continuous")
+    logs = {}
+    for label, obs in observers.items():
+        b.AddSystem(obs)
+        b.Connect(plant.get_output_port(), obs.get_observed_system_output_input_port())
+        b.Connect(zero.get_output_port(), obs.get_observed_system_input_input_port())
+        logs[label] = LogVectorOutput(obs.get_estimated_disturbance_output_port(), b, T)
+    sim = Simulator(b.Build())
+    sim.get_mutable_integrator().set_target_accuracy(1e-12)
+    sim.AdvanceTo(10.0)
+    out = {}
+    for label, log in logs.items():
+        lg = log.FindLog(sim.get_context())
+        late = lg.sample_times() >= 5.0
+        out[label] = float(np.abs(lg.data()[0, late] - LOAD).max())
+    return out
+
+
+@pytest.fixture(scope="module")
+def table():
+    rows = {q: constant_load_errors(q) for q in (1e8, 1e12, 1e14)}
+    print("\nd_hat error, mass on a spring, d = 0.5, T = 1 ms (max over 5-10 s):")
+    print(f"{'q':>8} {'zoh (4.10)':>12} {'riccati':>12} {'continuous':>12} {'rho*T':>8}")
+    for q, r in rows.items():
+        idx = dp.discretize_observer(dp.extended_model(A, B, C, N),
+                                     dp.pi_observer_gain(A, C, N, q).L, T).zoh_sampling_index
+        print(f"{q:8.0e} {r['zoh (4.10)']:12.3g} {r['riccati']:12.3g} {r['continuous']:12.3g} "
+              f"{idx:8.3g}")
+    return rows
+
+
+def test_zoh_error_grows_as_sqrt_q_while_riccati_and_continuous_stay_accurate(table):
+    zoh = np.array([table[q]["zoh (4.10)"] for q in (1e8, 1e12, 1e14)])
+    # (4.10): 0.08 % of the load at 1e8, then x100 per x1e4 in q and x10 per x100 (sqrt q)
+    assert 3e-4 < zoh[0] < 6e-4
+    np.testing.assert_allclose(zoh[1] / zoh[0], 100.0, rtol=0.1)
+    np.testing.assert_allclose(zoh[2] / zoh[1], 10.0, rtol=0.1)
+    for q in (1e8, 1e12, 1e14):
+        assert table[q]["riccati"] < 1e-6 * LOAD, (q, table[q])
+        assert table[q]["continuous"] < 1e-6 * LOAD, (q, table[q])
+
+
+def test_diagnostic_is_quiet_at_low_q_and_fires_where_zoh_degrades(table):
+    model = dp.extended_model(A, B, C, N)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ZOHAccuracyWarning)
+        low = dp.make_pi_observer_from_q(A, B, C, N, 1e8, time_period=T)      # no warning
+        dp.make_pi_observer_from_q(A, B, C, N, 1e14, time_period=T, discrete_design="riccati")
+        dp.make_pi_observer_from_q(A, B, C, N, 1e14)                          # continuous
+    assert low.discrete.method == "zoh" and low.discrete.zoh_sampling_index < ZOH_SAMPLING_INDEX_LIMIT
+    assert table[1e8]["zoh (4.10)"] < 1e-3 * LOAD
+    for q in (1e12, 1e14):
+        with pytest.warns(ZOHAccuracyWarning, match=r"rho\*T = 0\.[12]\d* > 0\.05"):
+            obs = dp.PIObserver(A, B, C, N, dp.pi_observer_gain(A, C, N, q).L, time_period=T)
+        assert not obs.discrete.zoh_accurate
+        assert table[q]["zoh (4.10)"] > 1e-2 * LOAD
+    disc = dp.discretize_observer(model, dp.pi_observer_gain(A, C, N, 1e12).L, T)
+    F = model.A_e - dp.pi_observer_gain(A, C, N, 1e12).L @ model.C_e
+    assert disc.zoh_sampling_index == pytest.approx(np.abs(np.linalg.eigvals(F)).max() * T)
+
+
+def test_discrete_design_options():
+    q = 1e10
+    ric = dp.PIObserver(A, B, C, N, dp.pi_observer_gain(A, C, N, q).L, time_period=T,
+                        discrete_design="riccati", q=q)
+    ref, _ = dp.discrete_pi_observer(A, B, C, N, q, T)
+    np.testing.assert_allclose(ric.discrete.A_d, ref.A_d, rtol=0, atol=0)
+    assert ric.discrete.method == "riccati" and ric.discrete.zoh_sampling_index is None
+    zoh = dp.PIObserver(A, B, C, N, dp.pi_observer_gain(A, C, N, q).L, time_period=T,
+                        discrete_design="zoh")
+    assert zoh.discrete.method == "zoh"
+    L = dp.pi_observer_gain(A, C, N, q).L
+    with pytest.raises(ValueError, match="discrete_design='riccati' needs the design parameter q"):
+        dp.PIObserver(A, B, C, N, L, time_period=T, discrete_design="riccati")
+    with pytest.raises(ValueError, match=r"discrete_design must be 'zoh', 'riccati' or a "
+                                         r"DiscreteObserver, got 'tustin'"):
+        dp.PIObserver(A, B, C, N, L, time_period=T, discrete_design="tustin")
