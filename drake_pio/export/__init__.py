@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from .c import generate_c
 from .ir import Program
-from .programs import advanced_observer_program, pi_observer_program
+from .programs import advanced_observer_program, default_estimate, pi_observer_program
 from .structured_text import generate_structured_text
 
 __all__ = ["describe", "export_c", "export_structured_text", "Program"]
@@ -80,7 +80,7 @@ def describe(observer, *, design_parameter: float | None = None) -> Program:
     if design_parameter is None:
         gain = getattr(observer, "gain", None)
         design_parameter = float(gain.q) if gain is not None else 0.0
-    z0 = observer.get_estimate(observer.CreateDefaultContext())
+    z0 = default_estimate(observer)
     kind = getattr(discrete, "method", None) or "given matrices"
     return pi_observer_program(discrete, model.n, model.r, initial_estimate=z0,
                                measurement_policy=_measurement_policy(observer),

@@ -31,8 +31,13 @@ def find_compiler() -> str | None:
 
 
 def _size_shim(prefix: str) -> str:
+    """Helpers for the host only: the state's size, and a loop of steps on fixed samples (to
+    time the step without the cost of a ctypes call per sample)."""
     return (f'#include <stddef.h>\n#include "{prefix}.h"\n'
-            f"size_t {prefix}_state_size(void) {{ return sizeof({prefix}_state); }}\n")
+            f"size_t {prefix}_state_size(void) {{ return sizeof({prefix}_state); }}\n"
+            f"void {prefix}_step_many({prefix}_state *s, long count, const {prefix}_real *u,\n"
+            f"                        const {prefix}_real *y)\n"
+            f"{{\n    long k;\n    for (k = 0; k < count; ++k)\n        {prefix}_step(s, u, y);\n}}\n")
 
 
 class CompiledObserver:
@@ -57,6 +62,8 @@ class CompiledObserver:
         self._q = getattr(lib, f"{prefix}_design_parameter")
         self._q.argtypes = [ctypes.c_void_p]
         self._q.restype = ctypes.c_double
+        self._many = getattr(lib, f"{prefix}_step_many")
+        self._many.argtypes = [ctypes.c_void_p, ctypes.c_long, ptr, ptr]
         self._u = np.zeros(max(nu, 1), dtype=self._np)
         self._y = np.zeros(ny, dtype=self._np)
         self._uptr = self._u.ctypes.data_as(ptr)
@@ -70,6 +77,12 @@ class CompiledObserver:
         self._u[:self.nu] = u
         self._y[:] = y
         self._step(self._state, self._uptr, self._yptr)
+
+    def step_many(self, u, y, count: int) -> None:
+        """``count`` steps with the same ``u``, ``y``, looped in C."""
+        self._u[:self.nu] = u
+        self._y[:] = y
+        self._many(self._state, int(count), self._uptr, self._yptr)
 
     def estimate(self) -> np.ndarray:
         p = self._est(self._state)

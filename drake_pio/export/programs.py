@@ -121,7 +121,7 @@ def advanced_observer_program(observer) -> Program:
     qv = lattice.values
     a, b = lattice.steps_down, lattice.steps_up
     budget = K if params.max_evaluations is None else int(params.max_evaluations)
-    z0 = _default_estimate(observer)
+    z0 = default_estimate(observer)
     k0 = lattice.initial_index
     tri0 = lattice.triple_of(k0)
     R = Ref
@@ -313,7 +313,7 @@ def advanced_observer_program(observer) -> Program:
         design_parameter=R("q_values")[R("km")])
 
 
-def _default_estimate(observer) -> np.ndarray:
+def default_estimate(observer) -> np.ndarray:
     """``[x_hat; d_hat]`` of a default context, read from the public output ports."""
     ctx = observer.CreateDefaultContext()
     return np.concatenate([observer.get_estimated_state_output_port().Eval(ctx),
