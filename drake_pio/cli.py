@@ -7,6 +7,7 @@
     drake-pio bench [--quick]              the performance table
     drake-pio sweep SCENARIO --axis NAME=VALUES ...   a parameter sweep
     drake-pio reproduce [--out DIR]        every thesis figure and table, with a report page
+    drake-pio export SCENARIO --observer LABEL --lang c|st --out DIR   C / Structured Text of an observer
 """
 
 from __future__ import annotations
@@ -69,6 +70,18 @@ def _cmd_bench(args) -> int:
     return bench_main(quick=args.quick, only=args.only)
 
 
+def _cmd_export(args) -> int:
+    from .export.scenario import export_scenario_observer, scenario_observers
+    if args.list or args.observer is None:
+        labels = sorted(scenario_observers(args.scenario))
+        print("\n".join(labels) if labels else "no exportable (discrete) observers")
+        return 0 if args.list else 2
+    for path in export_scenario_observer(args.scenario, args.observer, args.lang, args.out,
+                                         real=args.real):
+        print(f"wrote {path}")
+    return 0
+
+
 def _optional(module: str):
     try:
         return importlib.import_module(module)
@@ -97,6 +110,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="fewer repetitions")
     p.add_argument("--only", default=None, help="run only rows whose group name contains this")
     p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser("export", help="C99 or IEC 61131-3 Structured Text of a scenario's discrete observer")
+    p.add_argument("scenario", help="a scenario YAML path or a name in diagrams/")
+    p.add_argument("--observer", default=None, help="the observer's label (see --list)")
+    p.add_argument("--lang", choices=("c", "st"), default="c", help="c (default) or st")
+    p.add_argument("--out", default="out/export", help="output folder (default: ./out/export)")
+    p.add_argument("--real", choices=("double", "float"), default="double", help="C arithmetic type")
+    p.add_argument("--list", action="store_true", help="list the exportable observers and exit")
+    p.set_defaults(func=_cmd_export)
 
     for name, module in (("sweep", "drake_pio.sweep.cli"), ("reproduce", "drake_pio.reproduce")):
         mod = _optional(module)

@@ -96,7 +96,24 @@ def test_diagnostic_is_quiet_at_low_q_and_fires_where_zoh_degrades(table):
         assert table[q]["zoh (4.10)"] > 1e-2 * LOAD
     disc = dp.discretize_observer(model, dp.pi_observer_gain(A, C, N, 1e12).L, T)
     F = model.A_e - dp.pi_observer_gain(A, C, N, 1e12).L @ model.C_e
+    # every pole of the spring's observer is moved by L: rho is the fastest one
     assert disc.zoh_sampling_index == pytest.approx(np.abs(np.linalg.eigvals(F)).max() * T)
+
+
+def test_diagnostic_ignores_stiff_plant_modes_the_correction_does_not_move():
+    from drake_pio.systems.beam import beam_model
+    beam = beam_model()
+    model = dp.extended_model(beam.A, beam.B, beam.C, beam.N)
+    T_beam = 1e-4
+    index = {}
+    for q in (1e6, 1e10, 1e16):
+        L = dp.pi_observer_gain(beam.A, beam.C, beam.N, q).L
+        F = model.A_e - L @ model.C_e
+        # the FEM beam's stiffest mode (about 2e5 rad/s) is an observer pole at every q ...
+        assert np.abs(np.linalg.eigvals(F)).max() * T_beam > 20
+        index[q] = dp.discretize_observer(model, L, T_beam).zoh_sampling_index
+    # ... but the index follows the poles the correction adds, which speed up with q
+    assert index[1e6] < ZOH_SAMPLING_INDEX_LIMIT < index[1e10] < index[1e16] < 1.0
 
 
 def test_discrete_design_options():

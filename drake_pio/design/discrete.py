@@ -11,7 +11,8 @@ Two designs, exact for different things:
 
 It is exact only when ``u`` **and** ``y`` are constant over each sample.  ``u`` is (it is held
 by the controller) but the measured ``y`` is not, and the observer's fast modes react within
-the sample to the held value: the error grows with ``ρ T``, ``ρ = max|λ(A_e - L C_e)|``.  On a
+the sample to the held value: the error grows with ``ρ T``, ``ρ`` the fastest pole of
+``A_e - L C_e`` that the correction moved (:func:`zoh_sampling_index`).  On a
 mass on a spring with a constant load at 1 ms the ``d̂`` error grows as ``√q`` (a factor 100
 per factor 1e4 in q; tests/test_discrete_accuracy.py prints the table).
 Since ``A_e - L C_e`` is Hurwitz, ``|eig(A_d)| < 1`` for every gain and period; at high q
@@ -67,8 +68,9 @@ class DiscreteObserver:
         ``"zoh"`` ((4.10), :func:`discretize_observer`), ``"riccati"``
         (:func:`discrete_pi_observer`) or ``"given"`` (built by hand).
     zoh_sampling_index : float or None
-        ``ρ T = max|λ(A_e - L C_e)| T`` of the continuous design a ``"zoh"`` design
-        discretised (dimensionless; radians of the fastest mode per sample); None otherwise.
+        ``ρ T`` of the continuous design a ``"zoh"`` design discretised, ``ρ`` the fastest
+        observer pole moved by the correction (:func:`zoh_sampling_index`; dimensionless,
+        radians of that mode per sample); None for the other designs.
     """
 
     A_d: np.ndarray
@@ -103,16 +105,33 @@ def _checked_period(period) -> float:
     return as_real("period", period, low=0.0, low_open=True)
 
 
-def zoh_sampling_index(F: np.ndarray, period: float) -> float:
-    """``ρ T = max|λ(F)| T`` of a continuous observer matrix ``F = A_e - L C_e``."""
-    return float(np.abs(np.linalg.eigvals(F)).max() * period)
+#: A pole of ``A_e - L C_e`` counts as moved by the correction when its distance to the
+#: nearest pole of ``A_e`` exceeds this fraction of its magnitude.
+MOVED_POLE_TOLERANCE = 1e-2
+
+
+def zoh_sampling_index(A_e: np.ndarray, F: np.ndarray, period: float) -> float:
+    """``ρ T``: the fastest pole of ``F = A_e - L C_e`` moved by the correction, times ``T``.
+
+    Both discrete designs contain the exact ZOH of the plant's own modes; only the dynamics
+    that the correction ``L (y - C_e z)`` adds react within a sample to the held ``y``.  So
+    ``ρ`` is the largest ``|λ|`` among the poles of ``F`` farther than
+    :data:`MOVED_POLE_TOLERANCE` ``|λ|`` from every pole of ``A_e`` (0 when none moved):
+    a stiff, uncorrected plant mode — the 2e5 rad/s mode of the FEM beam — does not count
+    (docs/decisions/export.md).
+    """
+    open_loop = np.linalg.eigvals(A_e)
+    poles = np.linalg.eigvals(F)
+    dist = np.abs(poles[:, None] - open_loop[None, :]).min(axis=1)
+    moved = dist > MOVED_POLE_TOLERANCE * np.abs(poles)
+    return float(np.abs(poles[moved]).max() * period) if moved.any() else 0.0
 
 
 def warn_if_zoh_inaccurate(disc: DiscreteObserver, name: str, *, stacklevel: int = 3) -> None:
     """Warn with :class:`ZOHAccuracyWarning` when ``disc`` is an inaccurate (4.10) design."""
     if not disc.zoh_accurate:
         warnings.warn(f"{name}: the ZOH design (4.10) has rho*T = {disc.zoh_sampling_index:.3g} "
-                      f"> {ZOH_SAMPLING_INDEX_LIMIT:g} (rho = max|eig(A_e - L C_e)| = "
+                      f"> {ZOH_SAMPLING_INDEX_LIMIT:g} (rho = fastest observer pole moved by L: "
                       f"{disc.zoh_sampling_index / disc.period:.4g} 1/s, T = {disc.period:g} s): it "
                       f"holds y over the sample and its estimate departs from the continuous "
                       f"observer's; use discrete_design='riccati', a lower q or a shorter period",
@@ -148,7 +167,7 @@ def discretize_observer(model: ExtendedModel, L, period) -> DiscreteObserver:
     Fd, Gd = zoh(F, np.hstack([model.B_e, L]), T)
     p = model.B_e.shape[1]
     return DiscreteObserver(A_d=Fd, B_d=Gd[:, :p], L_d=Gd[:, p:], C_e=model.C_e, period=T,
-                            method="zoh", zoh_sampling_index=zoh_sampling_index(F, T))
+                            method="zoh", zoh_sampling_index=zoh_sampling_index(model.A_e, F, T))
 
 
 def discrete_pi_observer(A, B, C, N, q, period, V=None, Q_x=None, R=None) -> tuple[DiscreteObserver, np.ndarray]:
