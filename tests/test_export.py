@@ -9,7 +9,6 @@ run divided by max |Drake|; the worst component is reported.
 
 import re
 import subprocess
-import sys
 import warnings
 
 import numpy as np
@@ -18,7 +17,7 @@ import pytest
 import drake_pio as dp
 from drake_pio.design.discrete import ZOHAccuracyWarning
 from drake_pio.export import describe, export_c, export_structured_text
-from drake_pio.export.build import compile_observer, drive_drake, find_compiler
+from drake_pio.export.build import STRICT_FLAGS, compile_observer, drive_drake, find_compiler
 
 needs_cc = pytest.mark.skipif(find_compiler() is None,
                               reason="no C compiler (cc, gcc or clang) on the PATH and no $CC")
@@ -224,15 +223,28 @@ def test_structured_text_without_known_input_has_no_u():
 @needs_cc
 def test_cli_export_writes_c_and_st_for_a_scenario_observer(tmp_path):
     from drake_pio.cli import main
-    assert main(["export", "demo_pi_observer", "--list"]) == 0
+    assert main(["export", "demo_pi_observer_discrete", "--list"]) == 0
     for lang, files in (("c", {"pi_observer.h", "pi_observer.c"}), ("st", {"pi_observer.st"})):
         out = tmp_path / lang
-        assert main(["export", "demo_pi_observer", "--observer", "pi_observer", "--lang", lang,
-                     "--out", str(out)]) == 0
+        assert main(["export", "demo_pi_observer_discrete", "--observer", "pi_observer",
+                     "--lang", lang, "--out", str(out)]) == 0
         assert {p.name for p in out.iterdir()} == files
-    res = subprocess.run(["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-c",
+    res = subprocess.run([find_compiler(), *STRICT_FLAGS, "-c",
                           str(tmp_path / "c" / "pi_observer.c"), "-o", str(tmp_path / "o.o")],
                          capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
-    assert main(["export", "demo_pi_observer", "--observer", "nope", "--lang", "c",
+    assert main(["export", "demo_pi_observer_discrete", "--observer", "nope", "--lang", "c",
                  "--out", str(tmp_path)]) == 2
+    # the continuous demo has nothing to export
+    assert main(["export", "demo_pi_observer", "--observer", "pi_observer", "--lang", "c",
+                 "--out", str(tmp_path)]) == 2
+
+
+@needs_cc
+def test_export_example_replays_a_logged_run(tmp_path):
+    import runpy
+    from pathlib import Path
+    ns = runpy.run_path(str(Path(__file__).parents[1] / "examples" / "export_pi_observer.py"))
+    diff = ns["main"](["--out", str(tmp_path), "--duration", "2"])
+    assert diff <= 1e-12
+    assert (tmp_path / "export_pi_observer.png").is_file()
