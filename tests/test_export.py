@@ -82,7 +82,8 @@ def test_c_pi_observer_matches_drake(label, tmp_path):
         c = _compiled(obs, tmp_path, real=real)
         Zc, qc = c.run(U, Y)
         errors[real] = _relative_error(Zc, Zd)
-        assert np.all(qc == case["q"]), "pio_design_parameter is the observer's q"
+        q_stored = float(np.float32(case["q"])) if real == "float" else case["q"]
+        assert np.all(qc == q_stored), "pio_design_parameter is the observer's q (in pio_real)"
     print(f"\n{label}: {SAMPLES} samples, max relative error C double {errors['double']:.3g}, "
           f"float {errors['float']:.3g}")
     assert errors["double"] <= 1e-12
