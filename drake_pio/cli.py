@@ -7,6 +7,7 @@
     drake-pio bench [--quick] [--json F]   the performance table (F = "-": JSON to stdout)
     drake-pio sweep SCENARIO --axis NAME=VALUES ...   a parameter sweep
     drake-pio reproduce [--out DIR]        every thesis figure and table, with a report page
+    drake-pio export SCENARIO --observer LABEL --lang c|st --out DIR   C / Structured Text of an observer
 
 A failure ends with one line on stderr, ``drake-pio COMMAND: error: Type: message``, and exit
 status 2 for bad input (a wrong file, field, value or argument; a missing optional
@@ -79,6 +80,18 @@ def _cmd_bench(args) -> int:
     return bench_main(quick=args.quick, only=args.only, json_path=args.json)
 
 
+def _cmd_export(args) -> int:
+    from .export.scenario import export_scenario_observer, scenario_observers
+    if args.list or args.observer is None:
+        labels = sorted(scenario_observers(args.scenario))
+        print("\n".join(labels) if labels else "no exportable (discrete) observers")
+        return 0 if args.list else 2
+    for path in export_scenario_observer(args.scenario, args.observer, args.lang, args.out,
+                                         real=args.real):
+        print(f"wrote {path}")
+    return 0
+
+
 def _optional(module: str):
     try:
         return importlib.import_module(module)
@@ -116,6 +129,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", default=None, metavar="FILE",
                    help="also write the rows as JSON to FILE ('-': JSON to stdout, no table)")
     p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser("export", help="C99 or IEC 61131-3 Structured Text of a scenario's discrete observer")
+    p.add_argument("scenario", help="a scenario YAML path or a name in diagrams/")
+    p.add_argument("--observer", default=None, help="the observer's label (see --list)")
+    p.add_argument("--lang", choices=("c", "st"), default="c", help="c (default) or st")
+    p.add_argument("--out", default="out/export", help="output folder (default: ./out/export)")
+    p.add_argument("--real", choices=("double", "float"), default="double", help="C arithmetic type")
+    p.add_argument("--list", action="store_true", help="list the exportable observers and exit")
+    p.set_defaults(func=_cmd_export)
 
     for name, module in (("sweep", "drake_pio.sweep.cli"), ("reproduce", "drake_pio.reproduce")):
         mod = _optional(module)

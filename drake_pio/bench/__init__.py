@@ -37,6 +37,7 @@ ROWS: list[tuple[str, str]] = [
     ("cli run", "drake_pio.bench.beam:default_run_rows"),
     ("own plant", "drake_pio.bench.own_plant:bench_rows"),
     ("reliability", "drake_pio.bench.reliability:bench_rows"),
+    ("export", "drake_pio.bench.export:bench_rows"),
 ]
 
 
