@@ -1,7 +1,5 @@
 """PI-Observers built from a Drake System: the nonlinear model, ports, design, the four plants."""
 
-import re
-
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
@@ -14,6 +12,8 @@ from drake_pio.builders.own_plant import (CASES, cart_pole_plant, make_observer_
 from drake_pio.systems.from_system import ExtendedPlant, NonlinearPIObserver
 from drake_pio.systems.observers import PIObserver
 
+from conftest import port_block
+
 
 def _pendulum():
     return CASES["pendulum"].make_plant()
@@ -25,11 +25,9 @@ def _kwargs(case):
 
 
 def _port_block(cls):
-    doc = cls.__doc__
-    block = doc[doc.index(".. pydrake_system::"):]
-    ins = re.findall(r"input_ports:\n((?:\s+- \w+\n)+)", block)[0]
-    outs = re.findall(r"output_ports:\n((?:\s+- \w+\n?)+)", block)[0]
-    return re.findall(r"- (\w+)", ins), re.findall(r"- (\w+)", outs)
+    """(input ports, output ports) of ``cls``'s port block, ``(optional)`` markers dropped."""
+    block = port_block(cls)
+    return block["input_ports"], block["output_ports"]
 
 
 @pytest.mark.parametrize("time_period", [0.0, 1e-3])

@@ -34,20 +34,21 @@ Python ``LeafSystem`` that evaluates the same extended diagram through its conte
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.analysis import DiscreteTimeApproximation
 from pydrake.systems.estimators import LuenbergerObserver as _DrakeLuenbergerObserver
 from pydrake.systems.framework import (Diagram, DiagramBuilder, InputPortIndex,
                                        LeafSystem, OutputPortIndex, PortDataType)
 from pydrake.systems.primitives import (Adder, AffineSystem, ConstantVectorSource, Demultiplexer,
                                         FirstOrderTaylorApproximation, LinearSystem, MatrixGain)
+from pydrake.symbolic import Expression
 
 from .._validation import as_matrix, as_real, as_vector, reject_unknown
 from ..design.discrete import discrete_pi_observer
 from ..design.extended import ExtendedModel, extended_model
 from ..design.riccati import PIObserverGain, pi_observer_gain
+from .naming import apply_name, system_label
 from .observers import MEASUREMENT_POLICIES, MeasurementGuard
 
 IMPLEMENTATIONS = ("drake", "python")
@@ -57,8 +58,6 @@ IMPLEMENTATIONS = ("drake", "python")
 #: model; reproduced with a discrete ``LinearSystem``), so discrete observers use the Python core
 #: (docs/decisions/own_plant.md).
 _DISCRETE_IMPLEMENTATION = "python"
-
-_instance_counter = itertools.count(1)
 
 
 def _port(system, which, kind: str, *, default_only: bool):
@@ -109,6 +108,15 @@ def _own_context(system, context):
     except (RuntimeError, ValueError, TypeError) as e:
         raise ValueError(f"context is neither a context of {system.get_name()!r} nor a root "
                          f"context of a diagram that contains it") from e
+
+
+def _convertible_scalar_types(system) -> tuple[str, ...]:
+    """The scalar types ``system`` converts to, read from its ``SystemScalarConverter`` (a
+    diagram keeps only the conversions every subsystem supports)."""
+    converter = system.get_system_scalar_converter()
+    return ("float",) + tuple(label for label, T in (("AutoDiffXd", AutoDiffXd),
+                                                     ("Expression", Expression))
+                              if converter.IsConvertible[T, float]())
 
 
 class ExtendedPlant:
@@ -343,25 +351,55 @@ class NonlinearPIObserver(Diagram):
 
         name: NonlinearPIObserver
         input_ports:
-        - observed_system_input
+        - observed_system_input (optional)
         - observed_system_output
         output_ports:
         - estimated_state
         - estimated_disturbance
         - estimated_output
-        - measurement_valid
+        - measurement_valid (optional)
 
     ``observed_system_input`` exists when the plant has a known input; ``measurement_valid``
-    with ``measurement_policy="hold"``.  The estimates have no direct feedthrough.  The
-    default initial estimate is zero (Drake's ``LuenbergerObserver``); set another with
-    :meth:`set_initial_estimate`.
+    with ``measurement_policy="hold"``.  ``estimated_state`` and ``estimated_disturbance`` have
+    no direct feedthrough; ``estimated_output`` has none unless the plant's own output depends
+    directly on its input (then ``ŷ = C h(x̂, u)`` reads ``u``).  The default initial estimate
+    is zero (Drake's ``LuenbergerObserver``); set another with :meth:`set_initial_estimate`.
+
+    Scalar types (:attr:`scalar_types`, per instance): the C++ core with an affine output model
+    converts to what the extended model converts to — AutoDiffXd and Expression for a plant that
+    supports them; the Python core (discrete time, ``implementation="python"``) and the Python
+    output model of a non-affine ``h`` are float only, and ``ToAutoDiffXd()`` then raises
+    ``RuntimeError`` (docs/decisions/drake-conventions.md).
+
+    Parameters
+    ----------
+    extended : ExtendedPlant
+        The extended model ``[f(x, u, d); V d]``, ``y = C h(x, u)`` built from the plant.
+    L : array_like, shape (n+r, m)
+        The observer gain: continuous ``L`` (2.21)–(2.24), or the discrete predictor gain ``K``
+        of :func:`~drake_pio.design.discrete_pi_observer` when ``time_period > 0``.
+    time_period : float
+        0 (continuous) or the sampling period in s.
+    gain : PIObserverGain, optional
+        The continuous Riccati design ``L`` came from (kept for :attr:`gain`).
+    model : ExtendedModel, optional
+        The linearisation ``L`` was designed on; default ``extended.linearization()``.
+    measurement_policy : {"hold", "trust"}
+        Non-finite measurement samples, as :class:`~drake_pio.systems.observers.PIObserver`.
+    implementation : {None, "drake", "python"}
+        Drake's C++ ``LuenbergerObserver`` core (None's choice in continuous time) or the
+        Python model copy (None's choice in discrete time; docs/decisions/own_plant.md).
+    name : str, optional
+        System name; None (default) leaves Drake's unique default, so any number of unnamed
+        observers go into one builder (:func:`~drake_pio.systems.naming.apply_name`).
     """
 
     def __init__(self, extended: ExtendedPlant, L, time_period: float, *, gain=None,
                  model=None, measurement_policy="hold", implementation=None, name=None):
-        """Wire the observer; use :func:`pi_observer_from_system` to build one."""
+        """Constructor of NonlinearPIObserver; its parameters are listed in
+        help(NonlinearPIObserver) (the class docstring)."""
         super().__init__()
-        name = f"nonlinear_pi_observer_{next(_instance_counter)}" if name is None else str(name)
+        name = apply_name(self, name, "NonlinearPIObserver")
         if measurement_policy not in MEASUREMENT_POLICIES:
             raise ValueError(f"{name}: measurement_policy must be one of {MEASUREMENT_POLICIES}, "
                              f"got {measurement_policy!r}")
@@ -432,12 +470,12 @@ class NonlinearPIObserver(Diagram):
         if measurement_policy == "hold":
             b.ExportOutput(guard.get_output_port(1), "measurement_valid")
         b.BuildInto(self)
-        self.set_name(name)
+        self.scalar_types = _convertible_scalar_types(self)
 
     # --- ports (Drake's LuenbergerObserver names) ---
     def get_observed_system_input_input_port(self):
         if not self._p:
-            raise RuntimeError(f"{self.get_name()}: the plant has no known input, so this "
+            raise RuntimeError(f"{system_label(self)}: the plant has no known input, so this "
                                f"observer has no observed_system_input port")
         return self.GetInputPort("observed_system_input")
 
@@ -452,6 +490,13 @@ class NonlinearPIObserver(Diagram):
 
     def get_estimated_output_output_port(self):
         return self.GetOutputPort("estimated_output")
+
+    def get_measurement_valid_output_port(self):
+        """1 while the last measurement sample was finite (``measurement_policy="hold"``)."""
+        if not self.HasOutputPort("measurement_valid"):
+            raise RuntimeError(f"{system_label(self)}: measurement_policy='trust' has no "
+                               f"measurement_valid port")
+        return self.GetOutputPort("measurement_valid")
 
     @property
     def L(self) -> np.ndarray:
@@ -482,7 +527,7 @@ class NonlinearPIObserver(Diagram):
 
     def set_initial_estimate(self, root_context, z0) -> None:
         """Set the estimate ``z0 = [x̂0; d̂0]`` in ``root_context``."""
-        z0 = as_vector(f"{self.get_name()} initial estimate", z0, self._n + self._r,
+        z0 = as_vector(f"{system_label(self)} initial estimate", z0, self._n + self._r,
                        meaning="[x_hat0; d_hat0]")
         ctx = self._core.GetMyMutableContextFromRoot(root_context)
         if self._time_period > 0:
@@ -535,7 +580,8 @@ def pi_observer_from_system(system, context, *, q, input_port=None, disturbance_
     time_period : float
         0 (continuous) or the sampling period in s (discrete-Riccati predictor gain).
     name : str, optional
-        System name; default a unique ``nonlinear_pi_observer_<k>``.
+        System name; None (default) leaves Drake's unique default (``Class@address`` once added
+        to a builder).
     measurement_policy : {"hold", "trust"}
         Non-finite measurement samples, as :class:`~drake_pio.systems.observers.PIObserver`.
     implementation : {None, "drake", "python"}
