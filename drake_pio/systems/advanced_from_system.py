@@ -21,8 +21,6 @@ linear discrete bank's redo needs the linear ZOH matrices; docs/decisions/own_pl
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 from pydrake.systems.analysis import DiscreteTimeApproximation
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -32,9 +30,9 @@ from ..design import (ObserverGainGrid, api_cost, discrete_pi_observer, q_lattic
                       select_design_parameter, validate_api_parameters)
 from ..design.riccati import Q_MAX, Q_MIN
 from ..errors import NonFiniteError
+from .conventions import FLOAT_ONLY
 from .from_system import ExtendedPlant
-
-_instance_counter = itertools.count(1)
+from .naming import apply_name, system_label
 
 #: Layout of the bookkeeping vector: main lattice index, (J_l, J_m, J_r), rejected, switches.
 _K, _J, _REJ, _SW = 0, slice(1, 4), 4, 5
@@ -52,7 +50,7 @@ class NonlinearAdvancedPIObserver(LeafSystem):
 
         name: NonlinearAdvancedPIObserver
         input_ports:
-        - observed_system_input
+        - observed_system_input (optional)
         - observed_system_output
         output_ports:
         - estimated_state
@@ -66,12 +64,57 @@ class NonlinearAdvancedPIObserver(LeafSystem):
     main member's; no output has direct feedthrough except ``estimated_output`` when the
     plant's own output has.  A non-finite ``y`` skips the correction (the members follow the
     model) and, at an adaptation instant, keeps q and counts in ``rejected_measurements``.
+
+    Float only (:attr:`scalar_types`): the selection of q branches on the costs' values, and
+    the members evaluate the model through a float context; ``ToAutoDiffXd()`` and
+    ``ToSymbolic()`` raise ``RuntimeError`` (docs/decisions/drake-conventions.md).
+
+    This class is the discrete realisation (``time_period > 0``); the continuous one, built by
+    :func:`advanced_pi_observer_from_system` for ``time_period = 0``, is a subclass that alone
+    overrides ``DoCalcTimeDerivatives`` (as
+    :class:`~drake_pio.systems.advanced_observer.ContinuousAdvancedPIObserver`).
+
+    Parameters
+    ----------
+    extended : ExtendedPlant
+        The extended model ``[f(x, u, d); V d]``, ``y = C h(x, u)`` built from the plant.
+    params : APIParameters
+        The checked parameters of :func:`~drake_pio.design.validate_api_parameters`
+        (``mu``, ``alpha``, ``beta``, ``q_range``, ``time_period``, ``adaptation_period``, …).
+    lattice : QLattice
+        The reachable q values, :func:`~drake_pio.design.q_lattice` of ``params``.
+    gains : sequence of ndarray, shape (n+r, m) each
+        One gain per lattice point: ``L(q)`` of (2.21)–(2.24), or the discrete predictor gain
+        ``K(q)`` of :func:`~drake_pio.design.discrete_pi_observer` when ``time_period > 0``.
+    name : str, optional
+        System name; None (default) leaves Drake's unique default
+        (:func:`~drake_pio.systems.naming.apply_name`).
+
+    Raises
+    ------
+    ValueError
+        ``params.time_period = 0`` on this class (the continuous realisation is built by
+        :func:`advanced_pi_observer_from_system`), or not one gain per lattice point.
     """
 
-    def __init__(self, extended: ExtendedPlant, params, lattice, gains, *, name):
-        """Wire the bank; use :func:`advanced_pi_observer_from_system` to build one."""
+    #: Float only (docs/decisions/drake-conventions.md).
+    scalar_types = FLOAT_ONLY
+    #: Whether this realisation integrates the bank (overrides ``DoCalcTimeDerivatives``).
+    _continuous = False
+
+    def __init__(self, extended: ExtendedPlant, params, lattice, gains, *, name=None):
+        """Constructor of NonlinearAdvancedPIObserver; its parameters are listed in
+        help(NonlinearAdvancedPIObserver) (the class docstring)."""
         super().__init__()
-        self.set_name(name)
+        label = apply_name(self, name, "NonlinearAdvancedPIObserver")
+        if (params.time_period == 0) != self._continuous:
+            raise ValueError(
+                f"{label}: time_period = {params.time_period:g} s needs the "
+                f"{'continuous' if params.time_period == 0 else 'discrete'} realisation; "
+                f"build the observer with advanced_pi_observer_from_system")
+        if len(gains) != len(lattice):
+            raise ValueError(f"{label}: one gain per lattice point expected "
+                             f"({len(lattice)}), got {len(gains)}")
         self._ext, self._params, self._lattice = extended, params, lattice
         self._gains = gains                       # one (n+r, m) gain per lattice point
         n, r, m, p = extended.n, extended.r, extended.m, extended.p
@@ -164,7 +207,7 @@ class NonlinearAdvancedPIObserver(LeafSystem):
             else:
                 out[i * nz:(i + 1) * nz] = flow
         if not np.all(np.isfinite(out)):
-            raise NonFiniteError(f"{self.get_name()}: non-finite model evaluation at z = {bank}")
+            raise NonFiniteError(f"{system_label(self)}: non-finite model evaluation at z = {bank}")
         return out, errs
 
     def _q_terms(self, k):
@@ -229,7 +272,7 @@ class NonlinearAdvancedPIObserver(LeafSystem):
     # ------------------------------------------------------------------ accessors
     def get_observed_system_input_input_port(self):
         if not self._p:
-            raise RuntimeError(f"{self.get_name()}: the plant has no known input, so this "
+            raise RuntimeError(f"{system_label(self)}: the plant has no known input, so this "
                                f"observer has no observed_system_input port")
         return self._u_port
 
@@ -248,9 +291,24 @@ class NonlinearAdvancedPIObserver(LeafSystem):
     def get_design_parameter_output_port(self):
         return self.GetOutputPort("design_parameter")
 
+    def get_costs_output_port(self):
+        return self.GetOutputPort("costs")
+
+    def get_rejected_measurements_output_port(self):
+        return self.GetOutputPort("rejected_measurements")
+
     @property
     def lattice(self):
         return self._lattice
+
+    @property
+    def gains(self) -> list:
+        """The gain of each lattice point (copies)."""
+        return [g.copy() for g in self._gains]
+
+    @property
+    def extended_plant(self) -> ExtendedPlant:
+        return self._ext
 
     @property
     def parameters(self):
@@ -258,7 +316,7 @@ class NonlinearAdvancedPIObserver(LeafSystem):
 
     def set_initial_estimate(self, root_context, z0) -> None:
         """Set every member's estimate to ``z0 = [x̂0; d̂0]`` in ``root_context``."""
-        z0 = as_vector(f"{self.get_name()} initial estimate", z0, self._nz,
+        z0 = as_vector(f"{system_label(self)} initial estimate", z0, self._nz,
                        meaning="[x_hat0; d_hat0]")
         ctx = self.GetMyMutableContextFromRoot(root_context)
         bank = np.concatenate([np.tile(z0, 3), np.zeros(3)])
@@ -270,6 +328,8 @@ class NonlinearAdvancedPIObserver(LeafSystem):
 
 class _ContinuousNonlinearAdvancedPIObserver(NonlinearAdvancedPIObserver):
     """The continuous realisation: only it overrides ``DoCalcTimeDerivatives``."""
+
+    _continuous = True
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         nz = self._nz
@@ -296,7 +356,7 @@ def advanced_pi_observer_from_system(system, context, *, mu, q_initial=1.0, alph
         :func:`~drake_pio.design.validate_api_parameters`); ``criterion`` is ``"thesis"`` or
         ``"log"``.
     name : str, optional
-        Default a unique ``nonlinear_api_observer_<k>``.
+        System name; None (default) leaves Drake's unique default.
 
     Returns
     -------
@@ -328,10 +388,15 @@ def advanced_pi_observer_from_system(system, context, *, mu, q_initial=1.0, alph
     else:
         grid = ObserverGainGrid(lin.A, lin.C, lin.N, lattice.values, V=lin.V, Q_x=Q_x, R=R)
         gains = [g.L for g in grid.gains]
-    name = f"nonlinear_api_observer_{next(_instance_counter)}" if name is None else str(name)
     cls = NonlinearAdvancedPIObserver if params.is_discrete else \
         _ContinuousNonlinearAdvancedPIObserver
     return cls(extended, params, lattice, gains, name=name)
 
+
+# help() of the continuous realisation shows the public class's ports and parameters.
+_ContinuousNonlinearAdvancedPIObserver.__doc__ = (
+    "The continuous realisation (``time_period = 0``) of NonlinearAdvancedPIObserver: only it\n"
+    "    overrides ``DoCalcTimeDerivatives``.  The public class's docstring follows.\n\n    "
+    + NonlinearAdvancedPIObserver.__doc__)
 
 __all__ = ["NonlinearAdvancedPIObserver", "advanced_pi_observer_from_system"]
