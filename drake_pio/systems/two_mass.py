@@ -22,6 +22,8 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from .._validation import as_real, as_vector
+from .conventions import FLOAT_ONLY
+from .naming import apply_name
 
 __all__ = ["TwoMassParameters", "TwoMassModel", "two_mass_model", "half_sine_bursts", "HalfSineBursts"]
 
@@ -92,21 +94,34 @@ class HalfSineBursts(LeafSystem):
         output_ports:
         - burst_force
 
+    Float only (:attr:`scalar_types`): the burst windows are chosen by comparing the time with
+    their bounds in numpy; ``ToAutoDiffXd()`` raises ``RuntimeError``
+    (docs/decisions/drake-conventions.md).
+
     Parameters
     ----------
     starts, durations, amplitudes : sequence of float
         Burst start times (s, increasing, not overlapping), lengths (s, > 0), peaks (N).
+    name : str, optional
+        System name; None (default) leaves Drake's unique default
+        (:func:`~drake_pio.systems.naming.apply_name`).
     """
 
-    def __init__(self, starts, durations, amplitudes):
+    #: Float only (docs/decisions/drake-conventions.md).
+    scalar_types = FLOAT_ONLY
+
+    def __init__(self, starts, durations, amplitudes, *, name=None):
+        """Constructor of HalfSineBursts; its parameters are listed in help(HalfSineBursts)
+        (the class docstring)."""
         super().__init__()
-        s = as_vector("HalfSineBursts starts", starts)
-        tau = as_vector("HalfSineBursts durations", durations, s.size, meaning="one per burst")
-        a = as_vector("HalfSineBursts amplitudes", amplitudes, s.size, meaning="one per burst")
+        label = apply_name(self, name, "HalfSineBursts")
+        s = as_vector(f"{label} starts", starts)
+        tau = as_vector(f"{label} durations", durations, s.size, meaning="one per burst")
+        a = as_vector(f"{label} amplitudes", amplitudes, s.size, meaning="one per burst")
         if np.any(tau <= 0):
-            raise ValueError(f"HalfSineBursts: durations must be > 0 s, got {tau.tolist()}")
+            raise ValueError(f"{label}: durations must be > 0 s, got {tau.tolist()}")
         if s.size > 1 and np.any(s[1:] < s[:-1] + tau[:-1]):
-            raise ValueError(f"HalfSineBursts: bursts must be in order and not overlap, got starts "
+            raise ValueError(f"{label}: bursts must be in order and not overlap, got starts "
                              f"{s.tolist()} with durations {tau.tolist()}")
         self.starts, self.durations, self.amplitudes = s, tau, a
         self._port = self.DeclareVectorOutputPort("burst_force", BasicVector(1), self._calc)
