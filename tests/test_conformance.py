@@ -171,6 +171,34 @@ def _hydraulic(cls_name):
 
 _P_MID = np.array([5e6, 5e6])        # mid-range chamber pressures (Pa, Table 4.1 supply 10 MPa)
 
+
+def _pendulum_at_rest():
+    """The observed system of the own-plant observers: Drake's pendulum (input ``tau``, output
+    ``state`` = [θ, θ']), its default context (at rest)."""
+    from pydrake.examples import PendulumPlant
+    plant = PendulumPlant()
+    return plant, plant.CreateDefaultContext()
+
+
+def _own_plant_pio(**kwargs):
+    """``pi_observer_from_system`` on the pendulum, θ measured; continuous by default (Drake's
+    C++ ``LuenbergerObserver`` core)."""
+    plant, context = _pendulum_at_rest()
+    return drake_pio.pi_observer_from_system(plant, context, q=1e4, C=[[1.0, 0.0]], **kwargs)
+
+
+def _own_plant_api(**kwargs):
+    """``advanced_pi_observer_from_system`` on the pendulum, θ measured, q adapted every 10 ms."""
+    plant, context = _pendulum_at_rest()
+    return drake_pio.advanced_pi_observer_from_system(
+        plant, context, mu=1e6, C=[[1.0, 0.0]], adaptation_period=1e-2, q_initial=1e4,
+        q_range=(1e2, 1e6), **kwargs)
+
+
+def _half_sine_bursts():
+    from drake_pio.systems.two_mass import HalfSineBursts
+    return HalfSineBursts([0.0, 0.5], [0.2, 0.1], [1.0, -2.0])
+
 RECIPES: dict[str, Recipe] = {
     # observers (their Drake-native fixes come from the observers branch)
     "PIObserver": Recipe(_pio),
@@ -200,6 +228,12 @@ RECIPES: dict[str, Recipe] = {
     "VirtualPositionSensor": Recipe(_hydraulic("VirtualPositionSensor"),
                                     inputs={"measured_pressures": _P_MID}, step=2e-2),
     "ValveFlowModel": Recipe(_hydraulic("ValveFlowModel"), inputs={"measured_pressures": _P_MID}),
+    # observers that run a Drake System's own model, and the second test plant's source
+    "pi_observer_from_system": Recipe(_own_plant_pio),
+    "NonlinearPIObserver": Recipe(lambda: _own_plant_pio(time_period=1e-3)),
+    "advanced_pi_observer_from_system": Recipe(_own_plant_api, step=2e-2),
+    "NonlinearAdvancedPIObserver": Recipe(lambda: _own_plant_api(time_period=1e-3), step=2e-2),
+    "HalfSineBursts": Recipe(_half_sine_bursts),
 }
 
 # --- the checks --------------------------------------------------------------------------------
@@ -322,6 +356,79 @@ def test_public_system_conforms_to_drake_conventions(public_name):
     _estimates_have_no_feedthrough(system)
     _scalar_conversion_as_declared(system, recipe)
     _two_unnamed_in_one_builder(recipe)
+
+
+def _duffing_measured_through_a_sine():
+    """A plant whose output is not affine in the state, ``y = sin x1`` (ẍ = −x − x³ + u): the
+    observer's ŷ = C h(x̂, u) is then the Python output model."""
+    from pydrake.symbolic import Variable, sin
+    from pydrake.systems.primitives import SymbolicVectorSystem
+    x1, x2, u = Variable("x1"), Variable("x2"), Variable("u")
+    plant = SymbolicVectorSystem(state=[x1, x2], input=[u], dynamics=[x2, -x1 - x1 ** 3 + u],
+                                 output=[sin(x1)])
+    return plant, plant.CreateDefaultContext()
+
+
+OWN_PLANT_VARIANTS = {
+    # continuous, the Python model copy as core (float only)
+    "pio_python_core": lambda: _own_plant_pio(implementation="python"),
+    # measurement_policy="trust": no measurement_valid port
+    "pio_trust": lambda: _own_plant_pio(measurement_policy="trust"),
+    # the unknown input on the only input port: no known input, no observed_system_input
+    "pio_no_known_input": lambda: _own_plant_pio(disturbance_port="tau"),
+    "pio_non_affine_output": lambda: drake_pio.pi_observer_from_system(
+        *_duffing_measured_through_a_sine(), q=1e4),
+    "api_no_known_input": lambda: _own_plant_api(disturbance_port="tau"),
+}
+
+
+@pytest.mark.parametrize("variant", sorted(OWN_PLANT_VARIANTS))
+def test_own_plant_observer_variants_conform(variant):
+    """The own-plant observers' other realisations and port sets pass the same checks (the
+    ``(optional)`` ports of their block may be absent, no other one)."""
+    recipe = Recipe(OWN_PLANT_VARIANTS[variant], step=2e-2)
+    system = recipe.make()
+    assert system.get_name() == ""
+    _ports_match_block(system)
+    _accessor_per_port(system)
+    _estimates_have_no_feedthrough(system)
+    _scalar_conversion_as_declared(system, recipe)
+    _two_unnamed_in_one_builder(recipe)
+
+
+def test_own_plant_observers_declare_their_scalar_types():
+    """The C++ core with an affine output model converts as the pendulum does (all three); the
+    Python core, the Python output model and the Advanced PI-Observer are float only."""
+    assert _own_plant_pio().scalar_types == ("float", "AutoDiffXd", "Expression")
+    assert _own_plant_pio(time_period=1e-3).scalar_types == ("float",)
+    assert _own_plant_pio(implementation="python").scalar_types == ("float",)
+    assert drake_pio.pi_observer_from_system(*_duffing_measured_through_a_sine(),
+                                             q=1e4).scalar_types == ("float",)
+    assert _own_plant_api().scalar_types == ("float",)
+
+
+def test_own_plant_observers_keep_a_given_name_and_refuse_a_bad_one():
+    assert _own_plant_pio(name="pendulum_observer").get_name() == "pendulum_observer"
+    assert _own_plant_api(name="pendulum_api").get_name() == "pendulum_api"
+    for make in (_own_plant_pio, _own_plant_api):
+        with pytest.raises(ValueError, match="non-empty"):
+            make(name="")
+        with pytest.raises(TypeError, match="must be a str or None"):
+            make(name=3)
+
+
+def test_nonlinear_advanced_observer_class_refuses_the_other_realisation():
+    """The public class is the discrete realisation; continuous parameters on it would leave
+    its continuous state without derivatives, so it refuses them and names the factory."""
+    from drake_pio.systems.advanced_from_system import NonlinearAdvancedPIObserver
+    discrete = _own_plant_api(time_period=1e-3)
+    continuous = _own_plant_api()
+    with pytest.raises(ValueError, match="continuous realisation.*advanced_pi_observer_from_system"):
+        NonlinearAdvancedPIObserver(continuous.extended_plant, continuous.parameters,
+                                    continuous.lattice, continuous.gains)
+    with pytest.raises(ValueError, match="one gain per lattice point"):
+        NonlinearAdvancedPIObserver(discrete.extended_plant, discrete.parameters,
+                                    discrete.lattice, discrete.gains[:1])
 
 
 def test_every_recipe_names_a_discovered_public_system():
