@@ -2,10 +2,17 @@
 
 All helpers raise before any work is done and name the object, the expected and the
 actual value (docs/decisions/reliability.md, "Validation where users write").
+
+Parameter dataclasses declare each field once with :func:`param` — default, unit, source
+(thesis table or equation) and range side by side — and :func:`check_fields` derives their
+validation from the declaration; :func:`parameter_table` renders the declaration
+(docs/decisions/parameters.md).
 """
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
 import numbers
 
@@ -79,12 +86,20 @@ def require_finite(name: str, M: np.ndarray) -> None:
         raise ValueError(f"{name} must be finite; entry {idx if len(idx) > 1 else idx[0]} is {M[idx]}")
 
 
+def _interval(low, high, low_open: bool, high_open: bool) -> str:
+    lo_b = "(" if low_open else "["
+    hi_b = ")" if high_open else "]"
+    return f"{lo_b}{'-inf' if low is None else f'{low:g}'}, {'inf' if high is None else f'{high:g}'}{hi_b}"
+
+
 def as_real(name: str, value, *, low: float | None = None, high: float | None = None,
-            low_open: bool = False, high_open: bool = False) -> float:
+            low_open: bool = False, high_open: bool = False, unit: str = "") -> float:
     """Return ``value`` as a float in the interval given by ``low``/``high``.
 
-    Raises ``TypeError`` for a non-number (including bool and complex) and ``ValueError``
-    with the range for NaN, infinity, an out-of-range value or an int too large for a float.
+    ``unit``, when given, follows the interval in the message (``"mass must be in (0, inf]
+    kg, got -1.0"``).  Raises ``TypeError`` for a non-number (including bool and complex) and
+    ``ValueError`` with the range for NaN, infinity, an out-of-range value or an int too large
+    for a float.
     """
     if isinstance(value, bool) or not isinstance(value, (numbers.Real, np.floating, np.integer)):
         raise TypeError(f"{name} must be a real number, got {type(value).__name__} {value!r}")
@@ -92,9 +107,7 @@ def as_real(name: str, value, *, low: float | None = None, high: float | None = 
         x = float(value)
     except OverflowError:
         x = math.inf if value > 0 else -math.inf
-    lo_b = "(" if low_open else "["
-    hi_b = ")" if high_open else "]"
-    interval = f"{lo_b}{'-inf' if low is None else f'{low:g}'}, {'inf' if high is None else f'{high:g}'}{hi_b}"
+    interval = _interval(low, high, low_open, high_open) + (f" {unit}" if unit else "")
     ok = np.isfinite(x)
     if ok and low is not None:
         ok = x > low if low_open else x >= low
@@ -151,3 +164,187 @@ def reject_unknown(name: str, kwargs: dict) -> None:
     """Raise ``TypeError`` for unexpected keyword arguments (python-control's habit)."""
     if kwargs:
         raise TypeError(f"{name}() got unexpected keyword argument(s): {', '.join(sorted(kwargs))}")
+
+
+def as_integer(name: str, value, *, low: int | None = None, high: int | None = None,
+               unit: str = "") -> int:
+    """Return ``value`` as an int in ``[low, high]``.
+
+    Raises ``TypeError`` for a non-integer (including bool and a float such as ``2.0``) and
+    ``ValueError`` outside the range.
+    """
+    if isinstance(value, bool) or not isinstance(value, (numbers.Integral, np.integer)):
+        raise TypeError(f"{name} must be an integer, got {type(value).__name__} {value!r}")
+    v = int(value)
+    if (low is not None and v < low) or (high is not None and v > high):
+        want = (f">= {low}" if high is None else f"<= {high}" if low is None
+                else f"in [{low}, {high}]")
+        raise ValueError(f"{name} must be an integer {want}{f' {unit}' if unit else ''}, got {v}")
+    return v
+
+
+def as_bool(name: str, value) -> bool:
+    """Return ``value`` as a bool; anything but ``bool`` / ``numpy.bool_`` is a ``TypeError``."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} must be a bool, got {type(value).__name__} {value!r}")
+    return bool(value)
+
+
+def as_choice(name: str, value, choices) -> str:
+    """Return ``value`` when it is one of the strings ``choices``; ``TypeError``/``ValueError`` otherwise."""
+    if not isinstance(value, str):
+        raise TypeError(f"{name} must be a str (one of {tuple(choices)}), got "
+                        f"{type(value).__name__} {value!r}")
+    if choices is not None and value not in choices:
+        raise ValueError(f"{name} must be one of {tuple(choices)}, got {value!r}")
+    return value
+
+
+# --------------------------------------------------------------------------------------------
+# Declared parameter fields (docs/decisions/parameters.md)
+# --------------------------------------------------------------------------------------------
+
+#: The ``kind`` of a declared field that holds a vector of reals (a YAML list).
+VECTOR = "vector"
+
+_KINDS = (float, int, bool, str, VECTOR)
+
+
+def param(default=dataclasses.MISSING, unit: str = "", source: str = "", *,
+          low=None, high=None, low_open: bool = False, high_open: bool = False,
+          kind=float, choices=None, size: int | None = None, doc: str | None = None):
+    """A dataclass field declared once: default, unit, source and admissible range.
+
+    Parameters
+    ----------
+    default
+        The default value; ``dataclasses.MISSING`` for a required field, ``None`` for a field
+        that may be absent (``Optional[...]``; YAML ``null``).  A list default becomes a
+        ``default_factory`` (each instance gets its own copy).
+    unit : str
+        SI (or the model's) unit, ``"-"`` for a pure number.
+    source : str
+        Where the value comes from: the thesis table or equation, or ``"assumed"``.
+    low, high, low_open, high_open
+        The admissible interval; open ends exclude the bound.  For ``kind=VECTOR`` the
+        interval applies to every entry.
+    kind
+        ``float`` (:func:`as_real`), ``int`` (:func:`as_integer`), ``bool`` (:func:`as_bool`),
+        ``str`` (:func:`as_choice`, with ``choices``) or :data:`VECTOR` (:func:`as_vector`,
+        with ``size`` entries when given).
+    doc : str, optional
+        A one-line meaning, shown by :func:`parameter_table`.
+
+    Returns
+    -------
+    dataclasses.Field
+        Its ``metadata`` holds ``unit``, ``source``, ``doc`` and the ``check``
+        (:func:`check_fields` reads it).
+    """
+    if kind not in _KINDS:
+        raise ValueError(f"param: kind must be one of float, int, bool, str, VECTOR, got {kind!r}")
+    check = dict(kind=kind, low=low, high=high, low_open=low_open, high_open=high_open,
+                 choices=None if choices is None else tuple(choices), size=size,
+                 optional=default is None)
+    metadata = {"unit": unit, "source": source, "doc": doc, "check": check}
+    if isinstance(default, (list, dict, np.ndarray)):
+        return dataclasses.field(default_factory=lambda: copy.deepcopy(default), metadata=metadata)
+    return dataclasses.field(default=default, metadata=metadata)
+
+
+def _check_value(name: str, value, unit: str, check: dict):
+    kind = check["kind"]
+    rng = {k: check[k] for k in ("low", "high")}
+    if kind is float:
+        as_real(name, value, low_open=check["low_open"], high_open=check["high_open"], unit=unit, **rng)
+    elif kind is int:
+        as_integer(name, value, unit=unit, **rng)
+    elif kind is bool:
+        as_bool(name, value)
+    elif kind is str:
+        as_choice(name, value, check["choices"])
+    else:
+        v = as_vector(name, value, check["size"])
+        if rng["low"] is not None or rng["high"] is not None:
+            for i, x in enumerate(v):
+                as_real(f"{name}[{i}]", x, low_open=check["low_open"], high_open=check["high_open"],
+                        unit=unit, **rng)
+
+
+def check_fields(obj, prefix: str = ""):
+    """Check every :func:`param`-declared field of the dataclass ``obj``; return ``obj``.
+
+    Each declared field is checked against its declared kind and range, the message naming
+    ``prefix + field``, the range and the unit (``"mass must be in (0, inf] kg, got -1.0"``).
+    A ``None`` in a field declared with default ``None`` is accepted (the field is absent).
+    A field holding a dataclass is walked too (prefix ``"simulator."``), and its own
+    ``validate()`` runs after, for its cross-field checks.  Nothing is converted or changed.
+
+    Raises
+    ------
+    TypeError
+        ``obj`` is not a dataclass instance, or a field has the wrong type.
+    ValueError
+        A field outside its range (or not finite).
+    """
+    if not dataclasses.is_dataclass(obj) or isinstance(obj, type):
+        raise TypeError(f"check_fields: expected a dataclass instance, got {type(obj).__name__}")
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        name = f"{prefix}{f.name}"
+        check = f.metadata.get("check")
+        if check is not None:
+            if value is None and check["optional"]:
+                continue
+            _check_value(name, value, f.metadata["unit"], check)
+        elif dataclasses.is_dataclass(value) and not isinstance(value, type):
+            check_fields(value, f"{name}.")
+            if callable(getattr(value, "validate", None)):
+                value.validate()
+    return obj
+
+
+def _range_text(check: dict) -> str:
+    kind = check["kind"]
+    if kind is bool:
+        return "bool"
+    if kind is str:
+        return "one of " + ", ".join(check["choices"]) if check["choices"] else "str"
+    low, high = check["low"], check["high"]
+    if low is None and high is None:
+        text = "any"
+    elif kind is int:
+        text = _interval(low, high, False, False)
+    else:
+        text = _interval(low, high, check["low_open"], check["high_open"])
+    if kind is int:
+        text = f"integer {text}" if text != "any" else "integer"
+    elif kind == VECTOR:
+        text = f"{check['size'] or 'n'} entries, each {text}"
+    return text
+
+
+def parameter_table(cls) -> list[tuple[str, str, str, str, str, str]]:
+    """The declaration of a parameter dataclass as rows ``(field, default, unit, range, source, doc)``.
+
+    Only :func:`param`-declared fields are listed, in declaration order; a required field
+    shows default ``"required"``, a field that may be absent ``"None"``.  docs/decisions/
+    parameters.md shows the table of
+    :class:`~drake_pio.systems.flexible_joint_arm.FlexibleJointArmParameters`.
+    """
+    if not dataclasses.is_dataclass(cls):
+        raise TypeError(f"parameter_table: expected a dataclass, got {cls!r}")
+    rows = []
+    for f in dataclasses.fields(cls):
+        check = f.metadata.get("check")
+        if check is None:
+            continue
+        if f.default is not dataclasses.MISSING:
+            default = f"{f.default!r}" if not isinstance(f.default, float) else f"{f.default:g}"
+        elif f.default_factory is not dataclasses.MISSING:
+            default = repr(f.default_factory())
+        else:
+            default = "required"
+        rows.append((f.name, default, f.metadata["unit"], _range_text(check), f.metadata["source"],
+                     f.metadata["doc"] or ""))
+    return rows

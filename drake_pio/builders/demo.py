@@ -14,8 +14,10 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, LinearSystem, Multiplexer
 
+from .._validation import check_fields, param
 from ..design import pi_observer_gain
 from ..design.placement import LUENBERGER_SHAPES, luenberger_gain_place, matched_luenberger_poles
+from ..design.riccati import Q_MAX, Q_MIN
 from ..signals import add_piecewise_constant, add_sine, add_sum
 from ..simulation import SimulatorSettings, add_logger, add_measurement_noise
 from ..systems.observers import LuenbergerObserver, PIObserver
@@ -28,28 +30,38 @@ __all__ = ["DemoDiagram", "PIObserverDemo", "make_demo_diagram"]
 class PIObserverDemo:
     """A mass-spring-damper with an unknown step + sine load: PI-Observer against Luenberger.
 
-    Units: kg, N, m, s.  ``luenberger_shape`` is the ``shape`` of
+    Units: kg, N, m, s; each field declares its unit and range (:meth:`validate`).
+    ``luenberger_shape`` is the ``shape`` of
     :func:`~drake_pio.design.placement.matched_luenberger_poles` (default ``"fastest"``: the
     PI-Observer's ``n`` fastest poles; docs/decisions/luenberger-baseline.md).
     """
 
     kind: str = "pi_observer_demo"
     description: str = ""
-    mass: float = 1.0                  # kg
-    stiffness: float = 40.0            # N/m
-    damping: float = 0.8               # N s/m
-    input_amplitude: float = 1.0       # N, known excitation u = a sin(2π f t)
-    input_frequency: float = 0.3       # Hz
-    load_step: float = 2.0             # N, unknown load step ...
-    load_step_time: float = 2.0        # s  ... applied at this time
-    load_sine_amplitude: float = 1.0   # N, unknown sinusoidal load
-    load_sine_frequency: float = 0.5   # Hz
-    q: float = 1.0e8                   # PI-Observer design parameter (2.22)
-    luenberger_shape: str = "fastest"  # matched_luenberger_poles shape of the Luenberger baseline
-    noise_std: float = 1.0e-5          # m, position measurement noise
-    noise_period: float = 1.0e-3       # s, noise sample hold
-    time_period: float = 0.0           # s, 0: continuous observers; > 0: discrete (4.10)
+    mass: float = param(1.0, "kg", "assumed (demonstration plant)", low=0.0, low_open=True)
+    stiffness: float = param(40.0, "N/m", "assumed (demonstration plant)", low=0.0)
+    damping: float = param(0.8, "N*s/m", "assumed (demonstration plant)", low=0.0)
+    input_amplitude: float = param(1.0, "N", "assumed", doc="known excitation u = a sin(2π f t)")
+    input_frequency: float = param(0.3, "Hz", "assumed", low=0.0)
+    load_step: float = param(2.0, "N", "assumed", doc="unknown load step ...")
+    load_step_time: float = param(2.0, "s", "assumed", low=0.0, doc="... applied at this time")
+    load_sine_amplitude: float = param(1.0, "N", "assumed", doc="unknown sinusoidal load")
+    load_sine_frequency: float = param(0.5, "Hz", "assumed", low=0.0)
+    q: float = param(1.0e8, "-", "design parameter q of (2.22)", low=Q_MIN, high=Q_MAX)
+    luenberger_shape: str = param("fastest", "", "docs/decisions/luenberger-baseline.md", kind=str,
+                                  choices=LUENBERGER_SHAPES,
+                                  doc="matched_luenberger_poles shape of the Luenberger baseline")
+    noise_std: float = param(1.0e-5, "m", "assumed", low=0.0, doc="position measurement noise")
+    noise_period: float = param(1.0e-3, "s", "assumed", low=0.0, low_open=True,
+                                doc="noise sample hold")
+    time_period: float = param(0.0, "s", "T of (4.10)", low=0.0,
+                               doc="0: continuous observers; > 0: discrete (4.10)")
     simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(duration=10.0))
+
+    def validate(self) -> "PIObserverDemo":
+        """Check every field against its declaration (:func:`~drake_pio._validation.check_fields`,
+        docs/decisions/parameters.md) and the simulator settings; return ``self``."""
+        return check_fields(self)
 
 
 def _plant_matrices(c: PIObserverDemo):
@@ -78,9 +90,7 @@ def make_demo_diagram(c: PIObserverDemo) -> DemoDiagram:
         ``"x_lue"``; ``parts``: ``"plant"``, ``"pi_observer"``, ``"luenberger_observer"``;
         ``gain``: the PI-Observer's design.
     """
-    if c.luenberger_shape not in LUENBERGER_SHAPES:
-        raise ValueError(f"{type(c).__name__}.luenberger_shape must be one of "
-                         f"{LUENBERGER_SHAPES}, got {c.luenberger_shape!r}")
+    c.validate()
     A, B, C, N = _plant_matrices(c)
     gain = pi_observer_gain(A, C, N, c.q)
     # The Luenberger baseline is as fast as the PI-Observer, so only the load model differs.
