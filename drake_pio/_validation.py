@@ -92,6 +92,11 @@ def _interval(low, high, low_open: bool, high_open: bool) -> str:
     return f"{lo_b}{'-inf' if low is None else f'{low:g}'}, {'inf' if high is None else f'{high:g}'}{hi_b}"
 
 
+def _unit_text(unit: str) -> str:
+    """`` kg`` after a range in a message; nothing for a pure number (``"-"``) or no unit."""
+    return f" {unit}" if unit and unit != "-" else ""
+
+
 def as_real(name: str, value, *, low: float | None = None, high: float | None = None,
             low_open: bool = False, high_open: bool = False, unit: str = "") -> float:
     """Return ``value`` as a float in the interval given by ``low``/``high``.
@@ -107,7 +112,7 @@ def as_real(name: str, value, *, low: float | None = None, high: float | None = 
         x = float(value)
     except OverflowError:
         x = math.inf if value > 0 else -math.inf
-    interval = _interval(low, high, low_open, high_open) + (f" {unit}" if unit else "")
+    interval = _interval(low, high, low_open, high_open) + _unit_text(unit)
     ok = np.isfinite(x)
     if ok and low is not None:
         ok = x > low if low_open else x >= low
@@ -179,7 +184,7 @@ def as_integer(name: str, value, *, low: int | None = None, high: int | None = N
     if (low is not None and v < low) or (high is not None and v > high):
         want = (f">= {low}" if high is None else f"<= {high}" if low is None
                 else f"in [{low}, {high}]")
-        raise ValueError(f"{name} must be an integer {want}{f' {unit}' if unit else ''}, got {v}")
+        raise ValueError(f"{name} must be an integer {want}{_unit_text(unit)}, got {v}")
     return v
 
 
@@ -265,10 +270,18 @@ def _check_value(name: str, value, unit: str, check: dict):
         as_choice(name, value, check["choices"])
     else:
         v = as_vector(name, value, check["size"])
-        if rng["low"] is not None or rng["high"] is not None:
-            for i, x in enumerate(v):
-                as_real(f"{name}[{i}]", x, low_open=check["low_open"], high_open=check["high_open"],
-                        unit=unit, **rng)
+        low, high = rng["low"], rng["high"]
+        bad = np.zeros(v.shape, bool)
+        if low is not None:
+            bad |= v <= low if check["low_open"] else v < low
+        if high is not None:
+            bad |= v >= high if check["high_open"] else v > high
+        if bad.any():
+            lo_op, hi_op = (">" if check["low_open"] else ">="), ("<" if check["high_open"] else "<=")
+            want = (f"{lo_op} {low:g}" if high is None else f"{hi_op} {high:g}" if low is None
+                    else f"in {_interval(low, high, check['low_open'], check['high_open'])}")
+            raise ValueError(f"{name} must be {want} in every entry{_unit_text(unit)}, "
+                             f"got {v.tolist()} (entry {int(np.flatnonzero(bad)[0])})")
 
 
 def check_fields(obj, prefix: str = ""):

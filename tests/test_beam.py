@@ -90,7 +90,7 @@ def test_bad_model_arguments(kwargs, match):
     ("youngs_modulus", 0.0, "youngs_modulus must be in"),
     ("damping_xi", -1e-4, "damping_xi must be in"),
     ("density", float("nan"), "density must be in"),
-    ("n_elements", 0, "n_elements must be a positive integer"),
+    ("n_elements", 0, "n_elements must be an integer >= 1"),
 ])
 def test_bad_beam_parameters(field, value, match):
     with pytest.raises(ValueError, match=match):

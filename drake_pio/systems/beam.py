@@ -44,7 +44,7 @@ import scipy.linalg as sla
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from .._validation import as_matrix, as_real
+from .._validation import as_matrix, check_fields, param
 from ..errors import NonFiniteError
 from .scalar import ite
 
@@ -77,22 +77,19 @@ class BeamParameters:
         s; Rayleigh stiffness-proportional damping ``D = ξ K``.
     """
 
-    n_elements: int = 5
-    element_length: float = 98.0
-    width: float = 25.0
-    thickness: float = 5.0
-    youngs_modulus: float = 210e3
-    density: float = 7.85e-9
-    damping_xi: float = 1e-4
+    n_elements: int = param(5, "-", "§2.5.1 (five elements)", kind=int, low=1)
+    element_length: float = param(98.0, "mm", "§2.5.1 (98 mm)", low=0.0, low_open=True)
+    width: float = param(25.0, "mm", "assumed (25 x 5 mm: the 125 mm^2 of §2.5.1)", low=0.0,
+                         low_open=True)
+    thickness: float = param(5.0, "mm", "assumed (25 x 5 mm: the 125 mm^2 of §2.5.1)", low=0.0,
+                             low_open=True)
+    youngs_modulus: float = param(210e3, "N/mm^2", "assumed (steel)", low=0.0, low_open=True)
+    density: float = param(7.85e-9, "t/mm^3", "assumed (steel)", low=0.0, low_open=True)
+    damping_xi: float = param(1e-4, "s", "assumed (Rayleigh D = xi K)", low=0.0)
 
     def validate(self) -> "BeamParameters":
-        if isinstance(self.n_elements, bool) or not isinstance(self.n_elements, (int, np.integer)) \
-                or self.n_elements < 1:
-            raise ValueError(f"BeamParameters.n_elements must be a positive integer, got {self.n_elements!r}")
-        for name in ("element_length", "width", "thickness", "youngs_modulus", "density"):
-            as_real(f"BeamParameters.{name}", getattr(self, name), low=0.0, low_open=True)
-        as_real("BeamParameters.damping_xi", self.damping_xi, low=0.0)
-        return self
+        """Check every field against its declaration (docs/decisions/parameters.md); return ``self``."""
+        return check_fields(self, "BeamParameters.")
 
     @property
     def area(self) -> float:
@@ -136,17 +133,14 @@ class ContactParameters:
         s/mm, the Hunt–Crossley coefficient ``c`` (0: the thesis's elastic law).
     """
 
-    gap: float = 1.0
-    stiffness: float = 3.8e6
-    offset: float = 5e-4
-    hysteresis: float = 0.0
+    gap: float = param(1.0, "mm", "g of (2.46)")
+    stiffness: float = param(3.8e6, "1/(mm s^2)", "k of (2.46)", low=0.0)
+    offset: float = param(5e-4, "mm", "o of (2.46)", low=0.0)
+    hysteresis: float = param(0.0, "s/mm", "assumed (0: the elastic law (2.46))", low=0.0)
 
     def validate(self) -> "ContactParameters":
-        as_real("ContactParameters.gap", self.gap)
-        as_real("ContactParameters.stiffness", self.stiffness, low=0.0)
-        as_real("ContactParameters.offset", self.offset, low=0.0)
-        as_real("ContactParameters.hysteresis", self.hysteresis, low=0.0)
-        return self
+        """Check every field against its declaration (docs/decisions/parameters.md); return ``self``."""
+        return check_fields(self, "ContactParameters.")
 
 
 def contact_acceleration(x9, v9, contact: ContactParameters):

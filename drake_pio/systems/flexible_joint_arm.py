@@ -34,7 +34,7 @@ from pydrake.symbolic import Expression, MakeVectorContinuousVariable
 from pydrake.systems.framework import LeafSystem, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from .._validation import as_real
+from .._validation import as_real, check_fields, param
 from ..errors import NonFiniteError
 
 __all__ = ["FlexibleJointArmParameters", "FlexibleJointArm_", "FlexibleJointArm",
@@ -65,19 +65,16 @@ class FlexibleJointArmParameters:
         ``k``, joint stiffness, N·m/rad (7.47).
     """
 
-    link_mass: float = 0.2
-    gravity: float = 9.81
-    center_of_mass: float = 0.02
-    link_inertia: float = 1.35e-4
-    rotor_inertia: float = 2.16e-3
-    stiffness: float = 7.47
+    link_mass: float = param(0.2, "kg", "Table 3.1 M", low=0.0, low_open=True)
+    gravity: float = param(9.81, "m/s^2", "Table 3.1 g", low=0.0)
+    center_of_mass: float = param(0.02, "m", "Table 3.1 L", low=0.0, low_open=True)
+    link_inertia: float = param(1.35e-4, "kg*m^2", "Table 3.1 I", low=0.0, low_open=True)
+    rotor_inertia: float = param(2.16e-3, "kg*m^2", "Table 3.1 J", low=0.0, low_open=True)
+    stiffness: float = param(7.47, "N*m/rad", "Table 3.1 k", low=0.0, low_open=True)
 
     def validate(self) -> "FlexibleJointArmParameters":
-        for name in ("link_mass", "gravity", "center_of_mass", "link_inertia", "rotor_inertia",
-                     "stiffness"):
-            as_real(f"FlexibleJointArmParameters.{name}", getattr(self, name), low=0.0,
-                    low_open=name != "gravity")
-        return self
+        """Check every field against its declaration (docs/decisions/parameters.md); return ``self``."""
+        return check_fields(self, "FlexibleJointArmParameters.")
 
     @property
     def MgL(self) -> float:

@@ -42,7 +42,7 @@ from pydrake.symbolic import Expression, Jacobian, MakeVectorContinuousVariable
 from pydrake.systems.framework import LeafSystem, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from .._validation import as_matrix, as_real, as_vector
+from .._validation import as_matrix, as_vector, check_fields, param
 from ..errors import NonFiniteError
 
 NUM_MASSES = 3
@@ -64,15 +64,13 @@ class SpringChainParameters:
         Cubic spring coefficient ``k_p``, N/m³ (63.5).
     """
 
-    mass: float = 0.5
-    stiffness: float = 217.0
-    cubic_stiffness: float = 63.5
+    mass: float = param(0.5, "kg", "§3.4.2 m, below (3.22)", low=0.0, low_open=True)
+    stiffness: float = param(217.0, "N/m", "§3.4.2 k, below (3.22)", low=0.0, low_open=True)
+    cubic_stiffness: float = param(63.5, "N/m^3", "§3.4.2 k_p, below (3.22)", low=0.0)
 
     def validate(self) -> "SpringChainParameters":
-        as_real("SpringChainParameters.mass", self.mass, low=0.0, low_open=True)
-        as_real("SpringChainParameters.stiffness", self.stiffness, low=0.0, low_open=True)
-        as_real("SpringChainParameters.cubic_stiffness", self.cubic_stiffness, low=0.0)
-        return self
+        """Check every field against its declaration (docs/decisions/parameters.md); return ``self``."""
+        return check_fields(self, "SpringChainParameters.")
 
 
 @dataclass
@@ -84,11 +82,11 @@ class SpringChainDisturbances:
     controller; :meth:`none` is the nominal case (Fig. 3.6).
     """
 
-    d1_offset: float = 5.0
-    d2_amplitude: float = 10.0
-    d2_frequency: float = 5.0
-    d3_amplitude: float = 20.0
-    d3_frequency: float = 10.0
+    d1_offset: float = param(5.0, "N", "§3.4.2 d1 = 5")
+    d2_amplitude: float = param(10.0, "N", "§3.4.2 d2 = 10 sin(5t)")
+    d2_frequency: float = param(5.0, "rad/s", "§3.4.2 d2 = 10 sin(5t)")
+    d3_amplitude: float = param(20.0, "N", "§3.4.2 d3 = 20 sin(10t)")
+    d3_frequency: float = param(10.0, "rad/s", "§3.4.2 d3 = 20 sin(10t)")
 
     @staticmethod
     def none() -> "SpringChainDisturbances":
@@ -96,9 +94,8 @@ class SpringChainDisturbances:
         return SpringChainDisturbances(0.0, 0.0, 0.0, 0.0, 0.0)
 
     def validate(self) -> "SpringChainDisturbances":
-        for name in ("d1_offset", "d2_amplitude", "d2_frequency", "d3_amplitude", "d3_frequency"):
-            as_real(f"SpringChainDisturbances.{name}", getattr(self, name))
-        return self
+        """Check every field is a finite number (docs/decisions/parameters.md); return ``self``."""
+        return check_fields(self, "SpringChainDisturbances.")
 
     def value(self, t):
         """``[d1, d2, d3]`` at time ``t`` (float, array of times, AutoDiffXd or Expression)."""

@@ -68,13 +68,14 @@ the Drake plant (:mod:`drake_pio.systems.hydraulic.plant`) and by the symbolic `
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass
 
 import numpy as np
 import pydrake.math as dm
 from pydrake.symbolic import Expression, MakeVectorContinuousVariable
 
-from ..._validation import as_real, as_vector
+from ..._validation import as_real, as_vector, check_fields
+from ..._validation import param as _p
 from ..scalar import ite
 
 NUM_STATES = 4
@@ -90,8 +91,8 @@ _STATE_SCALE = np.array([1.0, 1.0, PRESSURE_STATE_SCALE, PRESSURE_STATE_SCALE])
 # Parameters
 # --------------------------------------------------------------------------------------------
 
-def _p(default, unit, source):
-    return field(default=default, metadata={"unit": unit, "source": source})
+_POSITIVE = dict(low=0.0, low_open=True)
+"""The range of a physical quantity that must be > 0 (masses, areas, pressures, volumes)."""
 
 
 @dataclass
@@ -128,21 +129,23 @@ class HydraulicCylinderParameters:
         ``x_v,deadzone±`` (±0.15), compared with the valve voltage ``u_v`` in V.
     """
 
-    basic_mass: float = _p(279.6, "kg", "Table 4.1 m_basic")
-    oil_density: float = _p(870.0, "kg/m^3", "Table 4.1 rho_fl (print: kg/mm^3, erratum SPEC 4)")
-    supply_pressure: float = _p(8e6, "Pa", "Table 4.1 p_0")
-    tank_pressure: float = _p(5e5, "Pa", "Table 4.1 p_t")
-    piston_area: float = _p(3117.2e-6, "m^2", "Table 4.1 A_A = 3117.2 mm^2")
-    ring_area: float = _p(1526.8e-6, "m^2", "Table 4.1 A_B = 1526.8 mm^2")
-    flow_coefficient: float = _p(2.9e-7, "m^3/s per sqrt(Pa) at u = 1", "Table 4.1 B_v")
-    max_bulk_modulus: float = _p(2e9, "Pa", "Table 4.1 E_oil,max")
-    max_pressure: float = _p(3.15e7, "Pa", "Table 4.1 p_max")
-    dead_volume_a: float = _p(198.6e-6, "m^3", "Table 4.1 V_cA = 198.6 cm^3")
-    dead_volume_b: float = _p(297.8e-6, "m^3", "Table 4.1 V_cB = 297.8 cm^3")
-    stroke: float = _p(0.5, "m", "Table 4.1 H")
-    valve_max_opening: float = _p(2.0, "mm", "Table 4.1 x_v,max")
-    valve_dead_zone_positive: float = _p(0.15, "V", "Table 4.1 x_v,deadzone+ (read in volts)")
-    valve_dead_zone_negative: float = _p(-0.15, "V", "Table 4.1 x_v,deadzone- (read in volts)")
+    basic_mass: float = _p(279.6, "kg", "Table 4.1 m_basic", **_POSITIVE)
+    oil_density: float = _p(870.0, "kg/m^3", "Table 4.1 rho_fl (the printed kg/mm^3 is a typo)",
+                            **_POSITIVE)
+    supply_pressure: float = _p(8e6, "Pa", "Table 4.1 p_0", **_POSITIVE)
+    tank_pressure: float = _p(5e5, "Pa", "Table 4.1 p_t", **_POSITIVE)
+    piston_area: float = _p(3117.2e-6, "m^2", "Table 4.1 A_A = 3117.2 mm^2", **_POSITIVE)
+    ring_area: float = _p(1526.8e-6, "m^2", "Table 4.1 A_B = 1526.8 mm^2", **_POSITIVE)
+    flow_coefficient: float = _p(2.9e-7, "m^3/s per sqrt(Pa) at u = 1", "Table 4.1 B_v",
+                                 **_POSITIVE)
+    max_bulk_modulus: float = _p(2e9, "Pa", "Table 4.1 E_oil,max", **_POSITIVE)
+    max_pressure: float = _p(3.15e7, "Pa", "Table 4.1 p_max", **_POSITIVE)
+    dead_volume_a: float = _p(198.6e-6, "m^3", "Table 4.1 V_cA = 198.6 cm^3", **_POSITIVE)
+    dead_volume_b: float = _p(297.8e-6, "m^3", "Table 4.1 V_cB = 297.8 cm^3", **_POSITIVE)
+    stroke: float = _p(0.5, "m", "Table 4.1 H", **_POSITIVE)
+    valve_max_opening: float = _p(2.0, "mm", "Table 4.1 x_v,max", **_POSITIVE)
+    valve_dead_zone_positive: float = _p(0.15, "V", "Table 4.1 x_v,deadzone+ (read in volts)", low=0.0)
+    valve_dead_zone_negative: float = _p(-0.15, "V", "Table 4.1 x_v,deadzone- (read in volts)", high=0.0)
 
     @property
     def area_ratio(self) -> float:
@@ -150,15 +153,10 @@ class HydraulicCylinderParameters:
         return self.piston_area / self.ring_area
 
     def validate(self) -> "HydraulicCylinderParameters":
-        """Check every field is a finite number in its physical range; return ``self``."""
+        """Check every field against its declaration (docs/decisions/parameters.md) and
+        ``p_t < p_0 <= p_max``; return ``self``."""
         name = "HydraulicCylinderParameters"
-        for f in fields(self):
-            if f.name in ("valve_dead_zone_negative",):
-                as_real(f"{name}.{f.name}", getattr(self, f.name), high=0.0)
-            elif f.name == "valve_dead_zone_positive":
-                as_real(f"{name}.{f.name}", getattr(self, f.name), low=0.0)
-            else:
-                as_real(f"{name}.{f.name}", getattr(self, f.name), low=0.0, low_open=True)
+        check_fields(self, f"{name}.")
         if not self.tank_pressure < self.supply_pressure:
             raise ValueError(f"{name}: tank_pressure must be below supply_pressure, got "
                              f"p_t = {self.tank_pressure!r} Pa >= p_0 = {self.supply_pressure!r} Pa")
@@ -185,15 +183,13 @@ class FrictionParameters:
         ``v_s`` of the ``tanh`` smoothing of the Coulomb term, m/s (5e-3).
     """
 
-    coulomb_force: float = _p(400.0, "N", "assumed")
-    viscous_coefficient: float = _p(1000.0, "N*s/m", "assumed")
-    smoothing_velocity: float = _p(5e-3, "m/s", "assumed (tanh smoothing)")
+    coulomb_force: float = _p(400.0, "N", "assumed", low=0.0)
+    viscous_coefficient: float = _p(1000.0, "N*s/m", "assumed", low=0.0)
+    smoothing_velocity: float = _p(5e-3, "m/s", "assumed (tanh smoothing)", **_POSITIVE)
 
     def validate(self) -> "FrictionParameters":
-        as_real("FrictionParameters.coulomb_force", self.coulomb_force, low=0.0)
-        as_real("FrictionParameters.viscous_coefficient", self.viscous_coefficient, low=0.0)
-        as_real("FrictionParameters.smoothing_velocity", self.smoothing_velocity, low=0.0, low_open=True)
-        return self
+        """Check every field against its declaration (docs/decisions/parameters.md); return ``self``."""
+        return check_fields(self, "FrictionParameters.")
 
 
 @dataclass
@@ -216,14 +212,12 @@ class PassiveCylinderParameters:
     """
 
     preload_force: float = _p(2000.0, "N", "assumed")
-    stiffness: float = _p(4000.0, "N/m", "assumed")
-    damping: float = _p(3000.0, "N*s/m", "assumed")
+    stiffness: float = _p(4000.0, "N/m", "assumed", low=0.0)
+    damping: float = _p(3000.0, "N*s/m", "assumed", low=0.0)
 
     def validate(self) -> "PassiveCylinderParameters":
-        as_real("PassiveCylinderParameters.preload_force", self.preload_force)
-        as_real("PassiveCylinderParameters.stiffness", self.stiffness, low=0.0)
-        as_real("PassiveCylinderParameters.damping", self.damping, low=0.0)
-        return self
+        """Check every field against its declaration (docs/decisions/parameters.md); return ``self``."""
+        return check_fields(self, "PassiveCylinderParameters.")
 
 
 @dataclass
@@ -240,13 +234,12 @@ class EndStopParameters:
         ``c``, N·s/m (3e5, about critical for 280 kg).
     """
 
-    stiffness: float = _p(1e8, "N/m", "assumed")
-    damping: float = _p(3e5, "N*s/m", "assumed")
+    stiffness: float = _p(1e8, "N/m", "assumed", **_POSITIVE)
+    damping: float = _p(3e5, "N*s/m", "assumed", low=0.0)
 
     def validate(self) -> "EndStopParameters":
-        as_real("EndStopParameters.stiffness", self.stiffness, low=0.0, low_open=True)
-        as_real("EndStopParameters.damping", self.damping, low=0.0)
-        return self
+        """Check every field against its declaration (docs/decisions/parameters.md); return ``self``."""
+        return check_fields(self, "EndStopParameters.")
 
 
 # --------------------------------------------------------------------------------------------

@@ -55,14 +55,16 @@ system are in :mod:`drake_pio.systems.hydraulic.virtual_sensor`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..._validation import as_real, as_vector
+from ..._validation import VECTOR, as_real, as_vector, check_fields
 from ...design import (DiscreteObserver, ExtendedModel, PIObserverGain, discretize_observer,
                       extended_model, pi_observer_gain, zoh)
-from .model import HydraulicCylinderParameters, _p, bulk_modulus, chamber_volumes, moving_mass
+from ...design.riccati import Q_MAX, Q_MIN
+from .model import (_POSITIVE, HydraulicCylinderParameters, _p, bulk_modulus, chamber_volumes,
+                    moving_mass)
 
 NUM_OBSERVER_STATES = 4
 """``z = [v̂, p̂_A, p̂_B, f̂_d]`` (m/s, bar, bar, N)."""
@@ -91,19 +93,17 @@ class SimplifiedCylinderParameters:
         the printed ``L_d`` has unit pressure rows, which needs ``c_coef = 1``).
     """
 
-    piston_area: float = field(metadata={"unit": "m^2", "source": "Table 4.1 A_A"})
-    ring_area: float = field(metadata={"unit": "m^2", "source": "Table 4.1 A_B"})
-    mass: float = field(metadata={"unit": "kg", "source": "m(x1) of (4.1) at a chosen x1"})
-    bulk_modulus: float = field(metadata={"unit": "Pa", "source": "E(p) of (4.1) at a chosen p"})
-    volume: float = field(metadata={"unit": "m^3", "source": "(V_A + V_B)/2 of (4.1) at a chosen x1"})
-    pressure_unit: float = _p(PASCAL_PER_BAR, "Pa/bar", "k_b2p of (4.9)")
-    sensor_gain: float = _p(1.0, "-", "c_coef of (4.8)")
+    piston_area: float = _p(unit="m^2", source="Table 4.1 A_A", **_POSITIVE)
+    ring_area: float = _p(unit="m^2", source="Table 4.1 A_B", **_POSITIVE)
+    mass: float = _p(unit="kg", source="m(x1) of (4.1) at a chosen x1", **_POSITIVE)
+    bulk_modulus: float = _p(unit="Pa", source="E(p) of (4.1) at a chosen p", **_POSITIVE)
+    volume: float = _p(unit="m^3", source="(V_A + V_B)/2 of (4.1) at a chosen x1", **_POSITIVE)
+    pressure_unit: float = _p(PASCAL_PER_BAR, "Pa/bar", "k_b2p of (4.9)", **_POSITIVE)
+    sensor_gain: float = _p(1.0, "-", "c_coef of (4.8)", **_POSITIVE)
 
     def validate(self) -> "SimplifiedCylinderParameters":
-        for f in fields(self):
-            as_real(f"SimplifiedCylinderParameters.{f.name}", getattr(self, f.name), low=0.0,
-                    low_open=True)
-        return self
+        """Check every field against its declaration (docs/decisions/parameters.md); return ``self``."""
+        return check_fields(self, "SimplifiedCylinderParameters.")
 
 
 def simplified_parameters(cylinder: HydraulicCylinderParameters | None = None, *,
@@ -184,23 +184,18 @@ class VirtualSensorDesign:
     ``ρ(A_d) = 0.37``) gave 2.65 mm RMS (2.69 mm with sensor noise against 1.21 mm).
     """
 
-    q: float = 1e18
-    state_weights: list[float] = field(default_factory=lambda: [1.0, 1e8, 1e8])
-    f_design: float = -1.0
-    period: float = 0.01
-    model_position: float = 0.25
-    model_pressure: float = 4.25e6
+    q: float = _p(1e18, "-", "q of Q = diag(Q_x, q) (2.22)", low=Q_MIN, high=Q_MAX)
+    state_weights: list[float] = _p([1.0, 1e8, 1e8], "(m/s)^2, bar^2, bar^2", "diag(Q_x) of (2.22)",
+                                    kind=VECTOR, size=3, low=0.0, doc="[v, p_A, p_B]")
+    f_design: float = _p(-1.0, "1/s", "f_design of the extended model (4.9) (value not printed)")
+    period: float = _p(0.01, "s", "§4.2 T = 10 ms", **_POSITIVE)
+    model_position: float = _p(0.25, "m", "x1 of (4.8)'s average m and V (mid-stroke)", low=0.0)
+    model_pressure: float = _p(4.25e6, "Pa", "p of (4.8)'s average E_oil ((p_0 + p_t)/2)",
+                               **_POSITIVE)
 
     def validate(self) -> "VirtualSensorDesign":
-        as_real("VirtualSensorDesign.q", self.q, low=1.0, high=1e30)
-        w = as_vector("VirtualSensorDesign.state_weights", self.state_weights, 3, meaning="[v, p_A, p_B]")
-        if np.any(w < 0):
-            raise ValueError(f"VirtualSensorDesign.state_weights must be >= 0, got {w.tolist()}")
-        as_real("VirtualSensorDesign.f_design", self.f_design)
-        as_real("VirtualSensorDesign.period", self.period, low=0.0, low_open=True)
-        as_real("VirtualSensorDesign.model_position", self.model_position, low=0.0)
-        as_real("VirtualSensorDesign.model_pressure", self.model_pressure, low=0.0, low_open=True)
-        return self
+        """Check every field against its declaration (docs/decisions/parameters.md); return ``self``."""
+        return check_fields(self, "VirtualSensorDesign.")
 
 
 @dataclass(frozen=True)

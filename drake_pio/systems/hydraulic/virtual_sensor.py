@@ -9,14 +9,14 @@ into the chambers.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ..._validation import as_real, as_vector
+from ..._validation import as_real, as_vector, check_fields
 from ...errors import DimensionError, NonFiniteError
-from .model import HydraulicCylinderParameters, _p, valve_flows, valve_opening
+from .model import _POSITIVE, HydraulicCylinderParameters, _p, valve_flows, valve_opening
 from .simplified import VirtualSensorObserver, design_virtual_sensor
 
 @dataclass
@@ -59,20 +59,21 @@ class ResetRules:
         the printed condition in mid-stroke for a single sample.
     """
 
-    supply_pressure: float = _p(8e6, "Pa", "Table 4.1 p_0")
-    tank_pressure: float = _p(5e5, "Pa", "Table 4.1 p_t")
+    supply_pressure: float = _p(8e6, "Pa", "Table 4.1 p_0", **_POSITIVE)
+    tank_pressure: float = _p(5e5, "Pa", "Table 4.1 p_t", **_POSITIVE)
     far_position: float = _p(0.5, "m", "§4.2.2 far attachment point (= H)")
     near_position: float = _p(0.0, "m", "§4.2.2 near attachment point")
-    high_pressure_fraction: float = _p(0.7, "-", "§4.2.2 70 % p_0")
-    low_pressure_factor: float = _p(1.5, "-", "§4.2.2 150 % p_T")
+    high_pressure_fraction: float = _p(0.7, "-", "§4.2.2 70 % p_0", **_POSITIVE)
+    low_pressure_factor: float = _p(1.5, "-", "§4.2.2 150 % p_T", **_POSITIVE)
     velocity_far_threshold: float = _p(0.495, "m", "§4.2.2")
     velocity_near_threshold: float = _p(0.0, "m", "§4.2.2")
     force_value: float = _p(-1250.0, "N", "§4.2.2")
     force_far_threshold: float = _p(0.495, "m", "§4.2.2")
     force_near_threshold: float = _p(0.05, "m", "§4.2.2")
-    enabled: bool = True
-    clamp_position: bool = False
-    persistence_samples: int = 1
+    enabled: bool = _p(True, "", "§4.2.2 (False: pure integration)", kind=bool)
+    clamp_position: bool = _p(False, "", "not in the thesis", kind=bool)
+    persistence_samples: int = _p(1, "samples", "not in the thesis (1: the printed rule)", kind=int,
+                                  low=1)
 
     @classmethod
     def for_cylinder(cls, cylinder: HydraulicCylinderParameters | None = None, **overrides) -> "ResetRules":
@@ -83,18 +84,9 @@ class ResetRules:
         return cls(**kw).validate()
 
     def validate(self) -> "ResetRules":
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name in ("enabled", "clamp_position"):
-                if not isinstance(v, (bool, np.bool_)):
-                    raise TypeError(f"ResetRules.{f.name} must be a bool, got {type(v).__name__} {v!r}")
-            elif f.name == "persistence_samples":
-                if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                    raise ValueError(f"ResetRules.persistence_samples must be an integer >= 1, got {v!r}")
-            elif f.name in ("supply_pressure", "tank_pressure", "high_pressure_fraction", "low_pressure_factor"):
-                as_real(f"ResetRules.{f.name}", v, low=0.0, low_open=True)
-            else:
-                as_real(f"ResetRules.{f.name}", v)
+        """Check every field against its declaration (docs/decisions/parameters.md), then
+        ``p_T < p_0`` and ``near_position < far_position``; return ``self``."""
+        check_fields(self, "ResetRules.")
         if not self.tank_pressure < self.supply_pressure:
             raise ValueError(f"ResetRules: tank_pressure must be below supply_pressure, got "
                              f"{self.tank_pressure!r} >= {self.supply_pressure!r} Pa")
