@@ -112,13 +112,13 @@ def as_real(name: str, value, *, low: float | None = None, high: float | None = 
         x = float(value)
     except OverflowError:
         x = math.inf if value > 0 else -math.inf
-    interval = _interval(low, high, low_open, high_open) + _unit_text(unit)
-    ok = np.isfinite(x)
+    ok = math.isfinite(x)
     if ok and low is not None:
         ok = x > low if low_open else x >= low
     if ok and high is not None:
         ok = x < high if high_open else x <= high
     if not ok:
+        interval = _interval(low, high, low_open, high_open) + _unit_text(unit)
         shown = (f"an integer of {len(str(abs(int(value))))} digits" if math.isinf(x)
                  and isinstance(value, numbers.Integral) else repr(value))
         raise ValueError(f"{name} must be in {interval}, got {shown}")
@@ -258,19 +258,18 @@ def param(default=dataclasses.MISSING, unit: str = "", source: str = "", *,
 
 
 def _check_value(name: str, value, unit: str, check: dict):
-    kind = check["kind"]
-    rng = {k: check[k] for k in ("low", "high")}
+    kind, low, high = check["kind"], check["low"], check["high"]
     if kind is float:
-        as_real(name, value, low_open=check["low_open"], high_open=check["high_open"], unit=unit, **rng)
+        as_real(name, value, low=low, high=high, low_open=check["low_open"],
+                high_open=check["high_open"], unit=unit)
     elif kind is int:
-        as_integer(name, value, unit=unit, **rng)
+        as_integer(name, value, low=low, high=high, unit=unit)
     elif kind is bool:
         as_bool(name, value)
     elif kind is str:
         as_choice(name, value, check["choices"])
     else:
         v = as_vector(name, value, check["size"])
-        low, high = rng["low"], rng["high"]
         bad = np.zeros(v.shape, bool)
         if low is not None:
             bad |= v <= low if check["low_open"] else v < low
