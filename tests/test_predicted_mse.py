@@ -126,7 +126,7 @@ def test_bad_input_is_named(bank):
     with pytest.raises(DimensionError, match="estimates must have 4"):
         crit.update(np.zeros((4, 1)), np.zeros(3))
     crit.update(np.full((4, 1), np.nan), np.zeros(4))     # a rejected sample changes nothing
-    assert crit._last is None
+    assert crit.state[crit.noise_window] == 0.0 and not crit.state.any()
 
 
 def test_replay_matches_the_drake_discrete_observer():

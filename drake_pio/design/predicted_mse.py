@@ -49,6 +49,7 @@ Without noise ``σ̂ → 0`` and the criterion takes the highest q of the bank (
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -279,6 +280,14 @@ class PredictedMSECriterion:
     gives ``J`` (units of d²) and :meth:`selected` its argmin (fail-safe: member 0 until
     the noise window is full).
 
+    The online statistics live in one flat float vector (:meth:`initial_state`, ``W + 5``
+    entries: the ring buffer of ``Δs²`` (W), the number of finite samples fed, the last
+    projected innovation, the EWMA of ``d̂_ref²``, ``σ̂`` and ``Â²``; every entry finite).
+    The object keeps its own vector for :meth:`update` / :meth:`predicted_errors` /
+    :meth:`selected`; the ``*_of`` methods and :meth:`feed` work on a vector passed in, so
+    that the Drake Advanced PI-Observer keeps it in its discrete state
+    (docs/decisions/predicted_mse.md).
+
     Parameters
     ----------
     design : PredictedMSEDesign
@@ -302,21 +311,90 @@ class PredictedMSECriterion:
             power_time_constant = 5 * design.period
         tau = as_real("power_time_constant", power_time_constant, low=design.period)
         self.design = design
-        self.noise_window = int(noise_window)
+        self.noise_window = W = int(noise_window)
         self.power_time_constant = tau
         self._a = design.period / tau
         self._s2 = design.noise_gains ** 2
         self._b2 = design.tracking_losses ** 2
+        self._sigma_scale = CHI2_1_MEDIAN * design.difference_gain
+        self._s_ref2 = float(design.noise_gains[design.power_member]) ** 2
+        # indices of the flat state after the ring buffer
+        self._seen, self._last, self._mean, self._sig, self._pow = W, W + 1, W + 2, W + 3, W + 4
         self.reset()
 
+    # -- the flat state --------------------------------------------------------------------
+    @property
+    def state_size(self) -> int:
+        """``W + 5``: the length of :meth:`initial_state`."""
+        return self.noise_window + 5
+
+    def initial_state(self) -> np.ndarray:
+        """The online statistics of a run's start (all zero: nothing seen yet)."""
+        return np.zeros(self.state_size)
+
+    def known_of(self, st) -> bool:
+        """Whether ``σ̂`` is known (the noise window is full) in the state ``st``."""
+        return st[self._seen] > self.noise_window
+
+    def feed(self, st: np.ndarray, projected_innovation: float, power_estimate: float) -> None:
+        """Advance the state ``st`` in place by one sample.
+
+        Parameters
+        ----------
+        st : (W + 5,) ndarray
+        projected_innovation : float
+            ``s(k) = wᵀ e_noise(k)``: the noise member's innovation projected on ``C_h``.
+        power_estimate : float
+            ``d̂_ref(k)`` of the power member.
+        """
+        if not (math.isfinite(projected_innovation) and math.isfinite(power_estimate)):
+            return                            # a rejected sample: no evidence
+        W, seen = self.noise_window, int(st[self._seen])
+        if seen > 0:
+            st[(seen - 1) % W] = (projected_innovation - st[self._last]) ** 2
+            if seen >= W:
+                st[self._sig] = math.sqrt(float(np.median(st[:W])) / self._sigma_scale)
+        st[self._seen] = seen + 1
+        st[self._last] = projected_innovation
+        st[self._mean] += self._a * (power_estimate ** 2 - st[self._mean])
+        if seen >= W:
+            noise = self._s_ref2 * st[self._sig] ** 2
+            st[self._pow] = max(0.0, st[self._mean] - noise) / self.design.power_transfer
+
+    def sigma_of(self, st) -> float:
+        """``σ̂`` in the state ``st`` (NaN while the noise window is not full)."""
+        return float(st[self._sig]) if self.known_of(st) else math.nan
+
+    def power_of(self, st) -> float:
+        """``Â²`` in the state ``st`` (0 while ``σ̂`` is unknown)."""
+        return float(st[self._pow])
+
+    def predicted_errors_of(self, st) -> np.ndarray:
+        """``J_j = (s_j σ̂)² + b_j² Â²`` for every member (inf while ``σ̂`` is unknown)."""
+        if not self.known_of(st):
+            return np.full(self.design.size, np.inf)
+        return self._s2 * st[self._sig] ** 2 + self._b2 * st[self._pow]
+
+    def selected_of(self, st) -> int:
+        """Index of the member with the least predicted error (0, the lowest q, until ``σ̂`` is known)."""
+        if not self.known_of(st):
+            return 0
+        return int(np.argmin(self.predicted_errors_of(st)))
+
+    # -- the object's own state ------------------------------------------------------------
     def reset(self) -> None:
         """Forget every online statistic (start of a run)."""
-        self._buf = np.zeros(self.noise_window)
-        self._count = 0
-        self._last = None
-        self._power_mean = 0.0
-        self.sigma = np.nan
-        self.power = 0.0
+        self.state = self.initial_state()
+
+    @property
+    def sigma(self) -> float:
+        """``σ̂`` (NaN while the noise window is not full)."""
+        return self.sigma_of(self.state)
+
+    @property
+    def power(self) -> float:
+        """``Â²``, units of d² (0 while ``σ̂`` is unknown)."""
+        return self.power_of(self.state)
 
     def update(self, innovations, estimates) -> None:
         """Feed sample ``k``.
@@ -337,31 +415,15 @@ class PredictedMSECriterion:
         if dh.size != d.size:
             raise DimensionError(f"PredictedMSECriterion.update: estimates must have {d.size} "
                                  f"entries, got {dh.size}")
-        s = float(d.projection @ e[d.noise_member])
-        if not np.isfinite(s) or not np.isfinite(dh[d.power_member]):
-            return                            # a rejected sample: no evidence
-        if self._last is not None:
-            self._buf[self._count % self.noise_window] = (s - self._last) ** 2
-            self._count += 1
-            if self._count >= self.noise_window:
-                self.sigma = float(np.sqrt(np.median(self._buf) / (CHI2_1_MEDIAN * d.difference_gain)))
-        self._last = s
-        self._power_mean += self._a * (dh[d.power_member] ** 2 - self._power_mean)
-        if np.isfinite(self.sigma):
-            noise = (d.noise_gains[d.power_member] * self.sigma) ** 2
-            self.power = max(0.0, self._power_mean - noise) / d.power_transfer
+        self.feed(self.state, float(d.projection @ e[d.noise_member]), float(dh[d.power_member]))
 
     def predicted_errors(self) -> np.ndarray:
         """``J_j = (s_j σ̂)² + b_j² Â²`` for every member (inf while ``σ̂`` is unknown)."""
-        if not np.isfinite(self.sigma):
-            return np.full(self.design.size, np.inf)
-        return self._s2 * self.sigma ** 2 + self._b2 * self.power
+        return self.predicted_errors_of(self.state)
 
     def selected(self) -> int:
         """Index of the member with the least predicted error (0, the lowest q, until ``σ̂`` is known)."""
-        if not np.isfinite(self.sigma):
-            return 0
-        return int(np.argmin(self.predicted_errors()))
+        return self.selected_of(self.state)
 
 
 def replay_bank(A_d, B_d, L_d, C_e, u, y, z0=None):

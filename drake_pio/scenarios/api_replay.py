@@ -142,9 +142,8 @@ def _thesis_run(bank_signals: dict, u, y, settings: dict):
     grid = ObserverGainGrid(s["A"], s["C"], s["N"], lattice.values)
     bank = DiscreteAPIBank(model, [discretize_observer(model, g.L, T) for g in grid.gains], lattice, p)
     st = bank.initial_state()
-    L = bank.layout()
-    main_d = L["bank"].start + (model.n + model.r) + model.n   # the main member's d̂
-    kx = L["k"].start
+    main_d = bank.main_estimate.start + model.n          # the main member's d̂
+    kx = bank.layout.k.start
     N = y.shape[0]
     out, q = np.empty(N), np.empty(N)
     for k in range(N):
