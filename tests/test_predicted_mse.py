@@ -224,3 +224,158 @@ def test_two_mass_scenario_runs(tmp_path):
     assert all(p.exists() for p in res.figures + res.data)
     with pytest.raises(TypeError, match="TwoMassBurstsScenario"):
         run(object(), tmp_path)
+
+
+# ---------------------------------------------------------------------------------------------
+# The criterion inside the Drake Advanced PI-Observer (criterion="predicted_mse")
+# ---------------------------------------------------------------------------------------------
+
+def _zoh_record(model, period, u, d):
+    """Samples ``y(k) = C x(k)`` of ``x(k+1) = Φ x(k) + Γ [u(k); d(k)]`` (ZOH-exact)."""
+    from drake_pio.design.discrete import zoh
+    Phi, Gam = zoh(model.A, np.hstack([model.B, model.N]), period)
+    x = np.zeros(model.A.shape[0])
+    y = np.empty((len(u), model.C.shape[0]))
+    for k in range(len(u)):
+        y[k] = model.C @ x
+        x = Phi @ x + Gam @ np.array([u[k], d[k]])
+    return y
+
+
+def _pmse_observer(model, period, settings, noise_gains, **kw):
+    from drake_pio.systems.advanced_observer import AdvancedPIObserver
+    s = settings
+    return AdvancedPIObserver(model.A, model.B, model.C, model.N, time_period=period,
+                              criterion="predicted_mse", q_initial=s["q_min"],
+                              alpha=10 ** -0.5, beta=10 ** 0.5, q_range=(s["q_min"], s["q_max"]),
+                              noise_gains=noise_gains, bandwidth=s["bandwidth"],
+                              noise_member_q=s["noise_member_q"],
+                              power_member_q=s["power_member_q"],
+                              noise_window=s["noise_window"],
+                              power_time_constant=s["power_time_constant"], **kw)
+
+
+def _drake_samples(api, u, y, start=0, simulator=None):
+    """Drive ``api`` sample by sample (inputs fixed per sample): d̂ and q after each update."""
+    from pydrake.systems.analysis import Simulator
+    T = api.parameters.time_period
+    sim = simulator or Simulator(api)
+    ctx = sim.get_mutable_context()
+    dh, q = [], []
+    for k in range(start, len(y)):
+        api.get_observed_system_input_input_port().FixValue(ctx, np.atleast_1d(u[k]))
+        api.get_observed_system_output_input_port().FixValue(ctx, np.atleast_1d(y[k]))
+        sim.AdvanceTo((k + 0.5) * T)
+        dh.append(api.get_estimated_disturbance_output_port().Eval(ctx)[0])
+        q.append(api.get_design_parameter_output_port().Eval(ctx)[0])
+    return np.array(dh), np.array(q), sim
+
+
+def _replay(model, period, u, y, settings, noise_gains):
+    """The numpy replay of scenarios/api_replay.py on the same samples: (d̂ at k = 1…N, q)."""
+    from drake_pio.scenarios.api_replay import ReplayBank, _predicted_mse_run
+    s = dict(A=model.A, B=model.B, C=model.C, N=model.N, period=period,
+             noise_gains=np.asarray(noise_gains, float))
+    lo, hi = np.log10(settings["q_min"]), np.log10(settings["q_max"])
+    bank = ReplayBank(s, half_decade_grid(lo, hi))
+    Z, E = bank.run(np.asarray(u).reshape(len(u), -1), y)
+    dh, q = _predicted_mse_run(bank, Z[:-1], E, s, settings)
+    return dh[1:], q[1:]
+
+
+BEAM_PMSE = dict(q_min=1e13, q_max=1e17, bandwidth=500.0, noise_member_q=1e16,
+                 power_member_q=10 ** 14.5, noise_window=501, power_time_constant=5e-4)
+TWO_MASS_PMSE = dict(q_min=1e8, q_max=10 ** 11.5, bandwidth=157.0, noise_member_q=10 ** 11.5,
+                     power_member_q=10 ** 9.5, noise_window=101, power_time_constant=2e-3)
+
+
+def _beam_record(n=1500, seed=11):
+    """The nominal beam observer model (§2.5.1), its tip excitation at 17.4 Hz, contact-like
+    half-sine pulses of −80 m/s² (7 ms every 57 ms) and the scenario's noise C_h h(k)."""
+    from drake_pio.builders.beam import BeamComparisonConfig, observer_models
+    _, m = observer_models(BeamComparisonConfig())
+    Tb = 1e-4
+    t = np.arange(n) * Tb
+    u = 0.1 * np.sin(2 * np.pi * 17.4 * t)
+    d = half_sine_bursts(t, [0.02, 0.077, 0.134], [0.007] * 3, [-80.0] * 3)
+    c = np.array([0.3, 1.0])
+    y = _zoh_record(m, Tb, u, d) + 4.5e-3 * np.random.default_rng(seed).standard_normal(n)[:, None] * c
+    return m, Tb, u, y, c
+
+
+@pytest.mark.parametrize("plant", ["beam", "two_mass"])
+def test_drake_predicted_mse_reproduces_the_replay(plant):
+    """Sample by sample, the Drake system's d̂ and q equal the numpy replay's (same samples,
+    same noise): estimates to 1e-9 of their range, identical selections; the selection moves."""
+    if plant == "beam":
+        m, Tp, u, y, c = _beam_record()
+        settings = BEAM_PMSE
+    else:
+        m, Tp = two_mass_model(), T
+        t = np.arange(0.0, 0.7, Tp)
+        u = 5.0 * np.sin(2 * np.pi * 3.0 * t)
+        d = half_sine_bursts(t, [0.3, 0.5], [0.02, 0.03], [20.0, -15.0])
+        c = np.array([1.0])
+        y = _zoh_record(m, Tp, u, d) + 0.1 * np.random.default_rng(3).standard_normal(t.size)[:, None]
+        settings = TWO_MASS_PMSE
+    api = _pmse_observer(m, Tp, settings, c)
+    dh, q, _ = _drake_samples(api, u, y)
+    dh_ref, q_ref = _replay(m, Tp, u, y, settings, c)
+    n = len(dh_ref)
+    assert np.abs(dh[:n] - dh_ref).max() <= 1e-9 * np.abs(dh_ref).max()
+    assert np.array_equal(np.log10(q[:n]).round(6), np.log10(q_ref).round(6))
+    assert len(set(q_ref.round(-3).tolist())) >= 3, "the criterion switched between members"
+    assert api.switch_count(api.CreateDefaultContext()) == 0
+
+
+def test_drake_predicted_mse_state_is_the_whole_memory():
+    """A cloned context resumes the run exactly (no hidden Python state); the costs port has
+    one predicted error per member, inf until the noise window is full."""
+    from pydrake.systems.analysis import Simulator
+    m = two_mass_model()
+    t = np.arange(0.0, 0.4, T)
+    u = 5.0 * np.sin(2 * np.pi * 3.0 * t)
+    y = _zoh_record(m, T, u, half_sine_bursts(t, [0.25], [0.02], [20.0])) \
+        + 0.1 * np.random.default_rng(5).standard_normal(t.size)[:, None]
+    api = _pmse_observer(m, T, TWO_MASS_PMSE, [1.0])
+    K = len(api.q_values)
+    sim = Simulator(api)
+    ctx = sim.get_mutable_context()
+    assert api.get_costs_output_port().size() == K
+    assert np.all(np.isinf(api.get_costs_output_port().Eval(ctx)))
+    half = 150
+    _drake_samples(api, u[:half], y[:half], simulator=sim)
+    J = api.get_costs_output_port().Eval(ctx)
+    assert J.shape == (K,) and np.all(np.isfinite(J)) and np.all(J >= 0)
+    saved = ctx.Clone()
+    dh1, q1, _ = _drake_samples(api, u, y, start=half, simulator=sim)
+    sim2 = Simulator(api, saved)
+    dh2, q2, _ = _drake_samples(api, u, y, start=half, simulator=sim2)
+    assert np.array_equal(dh1, dh2) and np.array_equal(q1, q2)
+    assert api.switch_count(sim.get_context()) > 0 and api.redo_count(sim.get_context()) == 0
+
+
+def test_predicted_mse_parameters_are_checked():
+    from drake_pio.systems.advanced_observer import AdvancedPIObserver
+    m = two_mass_model()
+    base = dict(time_period=T, criterion="predicted_mse", q_initial=1e8, alpha=10 ** -0.5,
+                beta=10 ** 0.5, q_range=(1e8, 10 ** 11.5), bandwidth=157.0,
+                power_member_q=10 ** 9.5)
+    api = AdvancedPIObserver(m.A, m.B, m.C, m.N, **base)     # mu not needed, C_h defaults to ones
+    assert api.parameters.noise_member_q is None and api.bank.criterion.design.noise_member == 7
+    with pytest.raises(ValueError, match="discrete realisation only"):
+        AdvancedPIObserver(m.A, m.B, m.C, m.N, **{**base, "time_period": 0.0,
+                                                  "adaptation_period": T})
+    with pytest.raises(ValueError, match="needs bandwidth"):
+        AdvancedPIObserver(m.A, m.B, m.C, m.N, **{**base, "bandwidth": None})
+    with pytest.raises(ValueError, match="not a member of the bank"):
+        AdvancedPIObserver(m.A, m.B, m.C, m.N, **{**base, "power_member_q": 2e9})
+    with pytest.raises(ValueError, match="one entry per measurement"):
+        AdvancedPIObserver(m.A, m.B, m.C, m.N, **{**base, "noise_gains": [1.0, 2.0]})
+    with pytest.raises(ValueError, match="noise_window"):
+        AdvancedPIObserver(m.A, m.B, m.C, m.N, **{**base, "noise_window": 1})
+    with pytest.raises(ValueError, match="apply to criterion 'predicted_mse' only"):
+        AdvancedPIObserver(m.A, m.B, m.C, m.N, time_period=T, criterion="log", mu=1.0,
+                           bandwidth=157.0)
+    with pytest.raises(TypeError, match="mu"):
+        AdvancedPIObserver(m.A, m.B, m.C, m.N, time_period=T, criterion="log")

@@ -108,6 +108,7 @@ class Criterion:
       :class:`~drake_pio.design.advanced_bank.InnovationBank`; else
       :class:`~drake_pio.design.advanced_bank.DiscreteAPIBank`);
     * ``continuous``: available in the continuous realisation;
+    * ``uses_mu``: the cost uses ``μ`` (else ``mu`` may be omitted);
     * ``summary``: one line for error messages.
 
     Parameters
@@ -121,6 +122,8 @@ class Criterion:
     name: str = ""
     free_running: bool = False
     continuous: bool = True
+    #: whether the cost uses ``μ`` (the observers then require it)
+    uses_mu: bool = True
     summary: str = ""
 
     def __init__(self, log_weight: float = 1.0, q_min: float = Q_MIN):
@@ -174,6 +177,34 @@ class InnovationCriterion(LogCriterion):
     summary = "a free-running bank of every lattice point"
 
 
+@register_criterion
+class PredictedMSESelection(Criterion):
+    r"""This library's third option: the predicted mean-square error of ``d̂`` (Fig. 2.2's compromise).
+
+    Every lattice point runs free (never re-seeded); per sample the member with the least
+    ``J_j = (s_j σ̂)² + b_j² Â²`` is selected — the noise gain ``s_j``, the tracking loss
+    ``b_j`` at the disturbance bandwidth ``ω_p``, the noise level ``σ̂`` and the disturbance
+    power ``Â²`` measured online (:mod:`drake_pio.design.predicted_mse`,
+    docs/decisions/predicted_mse.md).  No ``μ`` and no q penalty: ``penalty`` is 0.  Discrete
+    realisation only: ``s_j`` and ``σ̂`` are defined per sample of white measurement noise
+    (the ZOH members (4.10) and the differenced innovation); a continuous Drake system has no
+    samples to take the running median over.
+    """
+
+    name = "predicted_mse"
+    free_running = True
+    continuous = False
+    uses_mu = False
+    summary = "the predicted mean-square error of d_hat on a free-running bank"
+
+    def penalty(self, q):
+        return np.zeros_like(np.asarray(q, dtype=float))
+
+    def cost(self, mean_square, q, mu):
+        raise TypeError("criterion 'predicted_mse' has no cost (2.41): its costs are the "
+                        "predicted errors of drake_pio.design.predicted_mse.PredictedMSECriterion")
+
+
 def criterion_of(name, *, log_weight: float = 1.0, q_min: float = Q_MIN) -> Criterion:
     """The :class:`Criterion` registered as ``name``; ``ValueError`` naming the known ones."""
     cls = CRITERIA.get(name) if isinstance(name, str) else None
@@ -214,6 +245,22 @@ class APIParameters:
     max_redos : int or None
         Redos allowed per step: None = until the main one is the smallest (the thesis);
         0 = accept the best of the triple and move one triple step (no redo).
+    reseed : str
+        Re-seeded criteria (``"thesis"``, ``"log"``): ``"accepted"`` (Fig. 2.3 as written:
+        every member from the accepted estimate) or ``"own"`` (after a move down by more
+        than one triple step, the bank restarts from the new q's own free-running estimate;
+        docs/decisions/advanced-observer.md).
+    noise_gains : tuple of float or None
+        ``"predicted_mse"``: ``C_h`` of (2.44), one entry per measurement (None: all ones).
+    bandwidth : float or None
+        ``"predicted_mse"``: ``ω_p``, rad/s.
+    noise_member_q, power_member_q : float or None
+        ``"predicted_mse"``: q of the noise member (None: the highest of the bank) and of
+        the power member.
+    noise_window : int
+        ``"predicted_mse"``: ``W``, samples of the running median.
+    power_time_constant : float or None
+        ``"predicted_mse"``: ``τ``, s (None: 5 sampling periods).
     """
 
     q_initial: float
@@ -227,6 +274,13 @@ class APIParameters:
     criterion: str
     log_weight: float
     max_redos: int | None = None
+    reseed: str = "accepted"
+    noise_gains: tuple | None = None
+    bandwidth: float | None = None
+    noise_member_q: float | None = None
+    power_member_q: float | None = None
+    noise_window: int = 501
+    power_time_constant: float | None = None
 
     @property
     def max_evaluations(self) -> int | None:
@@ -258,8 +312,10 @@ def _triple_factors(pre: str, alpha, beta, q_range) -> tuple[float, float, tuple
 
 def validate_api_parameters(*, q_initial=1.0, alpha=0.1, beta=10.0, mu, time_period=0.0,
                             adaptation_period=None, q_range=(Q_MIN, Q_MAX), criterion="thesis",
-                            log_weight=1.0, max_redos=None, name="AdvancedPIObserver",
-                            **kwargs) -> APIParameters:
+                            log_weight=1.0, max_redos=None, reseed="accepted",
+                            noise_gains=None, bandwidth=None, noise_member_q=None,
+                            power_member_q=None, noise_window=501, power_time_constant=None,
+                            name="AdvancedPIObserver", **kwargs) -> APIParameters:
     """Check every API-Observer parameter before any work; raise naming the parameter and its range.
 
     Raises
@@ -308,9 +364,63 @@ def validate_api_parameters(*, q_initial=1.0, alpha=0.1, beta=10.0, mu, time_per
             raise ValueError(f"{pre}max_redos must be None or 0 in the continuous realisation (it "
                              f"cannot redo a step: q moves one triple step per event), got "
                              f"{max_redos}")
+    if reseed not in RESEED_MODES:
+        raise ValueError(f"{pre}reseed must be one of {RESEED_MODES}, got {reseed!r}")
+    if reseed != "accepted" and cls.free_running:
+        raise ValueError(f"{pre}reseed={reseed!r} applies to re-seeded criteria only; "
+                         f"criterion {criterion!r} never re-seeds its members")
+    pm = _predicted_mse_options(pre, cls, T, q_range=(lo, hi), noise_gains=noise_gains,
+                                bandwidth=bandwidth, noise_member_q=noise_member_q,
+                                power_member_q=power_member_q, noise_window=noise_window,
+                                power_time_constant=power_time_constant)
     return APIParameters(q_initial=q0, alpha=alpha, beta=beta, mu=mu, q_range=(lo, hi),
                          time_period=T, adaptation_period=h, samples_per_step=M,
-                         criterion=criterion, log_weight=w, max_redos=max_redos)
+                         criterion=criterion, log_weight=w, max_redos=max_redos,
+                         reseed=reseed, **pm)
+
+
+#: ``reseed`` modes of the re-seeded criteria (docs/decisions/advanced-observer.md).
+RESEED_MODES = ("accepted", "own")
+
+
+def _predicted_mse_options(pre, cls, T, *, q_range, noise_gains, bandwidth, noise_member_q,
+                           power_member_q, noise_window, power_time_constant) -> dict:
+    """Checked options of ``criterion="predicted_mse"`` (refused, when given, for the others)."""
+    given = {k: v for k, v in dict(noise_gains=noise_gains, bandwidth=bandwidth,
+                                     noise_member_q=noise_member_q, power_member_q=power_member_q,
+                                     power_time_constant=power_time_constant).items()
+             if v is not None}
+    if cls.name != "predicted_mse":
+        if given or noise_window != 501:
+            names = sorted(given) + ([] if noise_window == 501 else ["noise_window"])
+            raise ValueError(f"{pre}{', '.join(names)} apply to criterion 'predicted_mse' only, "
+                             f"not to {cls.name!r}")
+        return {}
+    if bandwidth is None or power_member_q is None:
+        raise ValueError(f"{pre}criterion 'predicted_mse' needs bandwidth (omega_p, rad/s, > 0) "
+                         f"and power_member_q (q of the power member, in q_range); got "
+                         f"bandwidth={bandwidth!r}, power_member_q={power_member_q!r}")
+    out = dict(bandwidth=as_real(pre + "bandwidth", bandwidth, low=0.0, low_open=True),
+               power_member_q=as_real(pre + "power_member_q", power_member_q, low=q_range[0],
+                                      high=q_range[1]))
+    if noise_member_q is not None:
+        out["noise_member_q"] = as_real(pre + "noise_member_q", noise_member_q, low=q_range[0],
+                                        high=q_range[1])
+    if noise_gains is not None:
+        c = np.asarray(noise_gains, dtype=float).reshape(-1) if not isinstance(
+            noise_gains, (str, bytes)) else None
+        if c is None or c.size == 0 or not np.all(np.isfinite(c)) or not np.any(c != 0):
+            raise ValueError(f"{pre}noise_gains (C_h, one entry per measurement) must be finite "
+                             f"and not all zero, got {noise_gains!r}")
+        out["noise_gains"] = tuple(float(v) for v in c)
+    if isinstance(noise_window, bool) or not isinstance(noise_window, (int, np.integer)) \
+            or noise_window < 3:
+        raise ValueError(f"{pre}noise_window must be an int >= 3 samples, got {noise_window!r}")
+    out["noise_window"] = int(noise_window)
+    if power_time_constant is not None:
+        out["power_time_constant"] = as_real(pre + "power_time_constant", power_time_constant,
+                                             low=T)
+    return out
 
 
 # ---------------------------------------------------------------------------------------------

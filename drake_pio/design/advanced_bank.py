@@ -48,7 +48,9 @@ class BankLayout(NamedTuple):
     outputs), ``sq`` (3: Σ e^T e in the step), ``j`` (samples into the step), ``valid``
     (finite cost samples in the step), ``k`` (main lattice index), ``costs`` (3: J of the
     last adaptation), ``rejected`` (non-finite y samples), ``redos``, ``switches`` (see the
-    module), ``v_buf`` (M: 1 when the buffered y was finite); ``size`` the total.
+    module), ``v_buf`` (M: 1 when the buffered y was finite), ``members`` (K n_z) and
+    ``predictions`` (K m): every lattice point's own free-running estimate and predicted
+    output, kept only for ``reseed="own"`` (empty otherwise); ``size`` the total.
     ``z_start, u_buf, y_buf`` are adjacent (for M = 1 the operand ``[z; u; y]`` of one
     matmul), and so are ``bank, yhat`` (its result).
     """
@@ -67,6 +69,8 @@ class BankLayout(NamedTuple):
     redos: slice
     switches: slice
     v_buf: slice
+    members: slice
+    predictions: slice
     size: int
 
 
@@ -91,6 +95,30 @@ class InnovationLayout(NamedTuple):
     members: slice
     predictions: slice
     innovation_means: slice
+    size: int
+
+
+class PredictedMSELayout(NamedTuple):
+    """Slices of the flat state of a :class:`PredictedMSEBank`, in this order.
+
+    ``bank``, ``yhat``, ``j``, ``k``, ``rejected``, ``redos`` (always 0), ``switches``,
+    ``members``, ``predictions`` as in :class:`InnovationLayout`; ``costs`` (K: the predicted
+    errors ``J_j`` of every member, 0 until ``σ̂`` is known), ``criterion`` (``W + 5``: the
+    online statistics of :class:`~drake_pio.design.predicted_mse.PredictedMSECriterion`);
+    ``size`` the total.
+    """
+
+    bank: slice
+    yhat: slice
+    j: slice
+    k: slice
+    costs: slice
+    rejected: slice
+    redos: slice
+    switches: slice
+    members: slice
+    predictions: slice
+    criterion: slice
     size: int
 
 
@@ -132,6 +160,10 @@ class _Bank:
     def size(self) -> int:
         return self.layout.size
 
+    def costs(self, s: np.ndarray) -> np.ndarray:
+        """The ``costs`` output of the state ``s``: ``(J_l, J_m, J_r)`` of the last adaptation."""
+        return s[self.layout.costs]
+
     @property
     def main_estimate(self) -> slice:
         """Slice of the main member's estimate ``z_m = [x_hat; d_hat]``."""
@@ -149,10 +181,36 @@ class _Bank:
         s, L = np.zeros(self.size), self.layout
         z0 = np.zeros(self.nz) if z0 is None else np.asarray(z0, dtype=float)
         self.seed(s, z0)
-        k = self.lattice.initial_index
-        s[L.k] = k
-        s[L.costs] = self.penalties[list(self.lattice.triple_of(k))]
+        self._initial_selection(s)
         return s
+
+    def _initial_selection(self, s: np.ndarray) -> None:
+        """Main index at ``q_initial``; costs the q terms of its triple."""
+        k = self.lattice.initial_index
+        s[self.layout.k] = k
+        s[self.layout.costs] = self.penalties[list(self.lattice.triple_of(k))]
+
+    def _free_matrices(self):
+        """``(G_z, G_uy)``: every lattice point's step split into its ``z`` and ``[u; y]`` columns."""
+        if not hasattr(self, "_Gz"):
+            nz, K = self.nz, len(self.lattice)
+            self._Gz = np.ascontiguousarray(self.G[:, :, :nz])
+            self._Guy = np.ascontiguousarray(self.G[:, :, nz:]).reshape(
+                K * (nz + self.m), self.p + self.m)
+        return self._Gz, self._Guy
+
+    def _advance_free(self, Z: np.ndarray, Yh: np.ndarray, u: np.ndarray, y: np.ndarray,
+                      ok: bool) -> None:
+        """Advance every lattice point's member ``Z`` (K, n_z) and its prediction ``Yh`` (K, m)
+        in place by one sample (4.10): one batched matmul; open loop when ``y`` was rejected."""
+        if ok:
+            Gz, Guy = self._free_matrices()
+            out = np.matmul(Gz, Z[:, :, None])[:, :, 0]
+            out += (Guy @ np.concatenate((u, y))).reshape(Z.shape[0], self.nz + self.m)
+        else:
+            out = self._open_loop(Z, u)
+        Z[:] = out[:, :self.nz]
+        Yh[:] = out[:, self.nz:]
 
     def _open_loop(self, Z: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Rows ``[z(j+1); C_e z(j+1)]`` of the open-loop ZOH prediction of every row of ``Z``."""
@@ -179,10 +237,11 @@ class DiscreteAPIBank(_Bank):
     """
 
     def __init__(self, model, observers, lattice, params):
+        self._own = params.reseed == "own"
         super().__init__(model, observers, lattice, params)
         if self.rule.free_running:
             raise ValueError(f"DiscreteAPIBank: criterion {params.criterion!r} runs free "
-                             f"members; use InnovationBank (make_bank chooses)")
+                             f"members; use make_bank (it chooses the bank of the criterion)")
         nz, m, K = self.nz, self.m, self.G.shape[2]
         self._triples: dict[tuple, np.ndarray] = {}
         # M = 1: per lattice point the flat step matrix whose rows are
@@ -194,13 +253,50 @@ class DiscreteAPIBank(_Bank):
         self._pen3 = [tuple(float(v) for v in self.penalties[list(t)]) for t in self._tri]
         p = params
         self._c1 = p.mu * p.time_period / p.adaptation_period      # μ T / h
-        self.step = self._fast_step() if self.M == 1 else self._step
+        step = self._fast_step() if self.M == 1 else self._step
+        self.step = self._with_own_members(step) if self._own else step
+
+    def initial_state(self, z0=None) -> np.ndarray:
+        """As :meth:`_Bank.initial_state`; with ``reseed="own"`` every lattice point's own member at ``z0`` too."""
+        s = super().initial_state(z0)
+        if self._own:
+            z = s[self.layout.z_start]
+            s[self.layout.members].reshape(-1, self.nz)[:] = z
+            s[self.layout.predictions].reshape(-1, self.m)[:] = self.model.C_e @ z
+        return s
+
+    def _with_own_members(self, step):
+        """``reseed="own"``: the rule's step, then every lattice point's own member advances."""
+        L, nz, m, K = self.layout, self.nz, self.m, len(self.lattice)
+        advance = self._advance_free
+
+        def own_step(s, u, y):
+            step(s, u, y)
+            advance(s[L.members].reshape(K, nz), s[L.predictions].reshape(K, m), u, y,
+                    math.isfinite(y.sum()))
+
+        return own_step
+
+    def _accepted(self, s: np.ndarray, k_old: int, k_new: int, z: np.ndarray) -> np.ndarray:
+        """The estimate the bank restarts from after a step that moved ``q_m`` from ``k_old`` to ``k_new``.
+
+        ``reseed="accepted"`` (Fig. 2.3 as written): ``z``, the accepted member's.  ``"own"``:
+        after a move down by more than one triple step, the new lattice point's own
+        free-running estimate — a low-q member that inherits the estimate of a high-q phase
+        keeps it almost for ever (its ``d̂`` pole is slow), whereas its own estimate is the
+        fixed-q observer's at that q (docs/decisions/advanced-observer.md).
+        """
+        if self._own and k_new < self._tri[k_old][0]:
+            return s[self.layout.members][k_new * self.nz:(k_new + 1) * self.nz].copy()
+        return z
 
     def _layout(self) -> BankLayout:
         nz, p, m, M = self.nz, self.p, self.m, self.M
         return consecutive_layout(BankLayout, dict(
             z_start=nz, u_buf=M * p, y_buf=M * m, bank=3 * nz, yhat=3 * m, sq=3, j=1, valid=1,
-            k=1, costs=3, rejected=1, redos=1, switches=1, v_buf=M))
+            k=1, costs=3, rejected=1, redos=1, switches=1, v_buf=M,
+            members=len(self.lattice) * nz if self._own else 0,
+            predictions=len(self.lattice) * m if self._own else 0))
 
     def seed(self, s: np.ndarray, z: np.ndarray) -> None:
         """Re-seed the bank of ``s`` from ``z``: every member, the predicted outputs, the sums."""
@@ -296,7 +392,7 @@ class DiscreteAPIBank(_Bank):
 
         sel = select_design_parameter(k, cost_of, self.lattice.triple_of, len(self.lattice),
                                       max_evaluations=self.params.max_evaluations)
-        s[L.z_start] = finals[sel.index]
+        s[L.z_start] = self._accepted(s, k, sel.index, finals[sel.index])
         s[L.costs] = sel.costs
         s[L.redos] += sel.evaluations - 1
         if sel.index != k:
@@ -395,7 +491,7 @@ class DiscreteAPIBank(_Bank):
             s[L.switches] += 1.0
         s[L.k] = sel.index
         s[L.costs] = sel.costs
-        self.seed(s, finals[sel.index])
+        self.seed(s, self._accepted(s, k, sel.index, finals[sel.index]))
 
 
 class InnovationBank(_Bank):
@@ -420,13 +516,12 @@ class InnovationBank(_Bank):
         super().__init__(model, observers, lattice, params)
         if not self.rule.free_running:
             raise ValueError(f"InnovationBank: criterion {params.criterion!r} re-seeds its "
-                             f"members; use DiscreteAPIBank (make_bank chooses)")
+                             f"members; use make_bank (it chooses the bank of the criterion)")
         nz, p, m, K = self.nz, self.p, self.m, len(lattice)
         self._ewma = params.time_period / params.adaptation_period
         self._ewma_ones = np.full(m, self._ewma)
         self._tri_idx = [np.array(lattice.triple_of(k)) for k in range(K)]
-        self._Gz = np.ascontiguousarray(self.G[:, :, :nz])
-        self._Guy = np.ascontiguousarray(self.G[:, :, nz:]).reshape(K * (nz + m), p + m)
+        self._free_matrices()
 
     def _layout(self) -> InnovationLayout:
         nz, m, K = self.nz, self.m, len(self.lattice)
@@ -471,22 +566,121 @@ class InnovationBank(_Bank):
                 s[L.k] = k
                 Jt = J[self._tri_idx[k]]
             s[L.costs] = Jt
-        if ok:
-            out = np.matmul(self._Gz, Z[:, :, None])[:, :, 0]
-            out += (self._Guy @ np.concatenate((u, y))).reshape(K, nz + m)
-        else:
-            out = self._open_loop(Z, u)
-        Z[:] = out[:, :nz]
-        Yh[:] = out[:, nz:]
+        self._advance_free(Z, Yh, u, y, ok)
         t = self._tri_idx[k]
         s[L.bank] = Z[t].reshape(-1)
         s[L.yhat] = Yh[t].reshape(-1)
         s[L.j] = 1.0
 
 
+class PredictedMSEBank(_Bank):
+    r"""``criterion="predicted_mse"``: every lattice point free-running, the member of least predicted error selected.
+
+    Per sample ``k`` (docs/decisions/predicted_mse.md): the innovations
+    ``e_j = y(k) − C_e ẑ_j(k)`` and estimates ``d̂_j(k)`` feed the criterion
+    (:meth:`~drake_pio.design.predicted_mse.PredictedMSECriterion.feed`: the noise member's
+    projected innovation and the power member's ``d̂``); the member ``j(k)`` of least
+    ``J_j = (s_j σ̂)² + b_j² Â²`` (the lowest q until the noise window is full) is selected;
+    then every member advances with one batched matmul (4.10) and the outputs are member
+    ``j(k)``'s ``ẑ_j(k+1)``.  The criterion's online statistics are the state slice
+    ``criterion``, so a copy of the state reproduces a run.  The state slices are
+    :attr:`layout` (:class:`PredictedMSELayout`).
+
+    Parameters
+    ----------
+    model, observers, lattice, params
+        As the other banks (``params.criterion == "predicted_mse"``).
+    gains : sequence of (n_z, m) arrays
+        The continuous gains ``L_j`` of the lattice points (for ``F_j = A_e − L_j C_e``).
+    """
+
+    def __init__(self, model, observers, lattice, params, gains):
+        from .predicted_mse import PredictedMSECriterion, predicted_mse_design
+        if params.criterion != "predicted_mse":
+            raise ValueError(f"PredictedMSEBank: criterion must be 'predicted_mse', got "
+                             f"{params.criterion!r} (make_bank chooses the bank)")
+        q = lattice.values
+        Lc = np.asarray(gains, dtype=float)
+        c = np.ones(model.m) if params.noise_gains is None else np.asarray(params.noise_gains)
+        if c.size != model.m:
+            raise ValueError(f"PredictedMSEBank: noise_gains (C_h) must have one entry per "
+                             f"measurement ({model.m}), got {c.size}")
+        design = predicted_mse_design(
+            q, np.array([model.A_e - L @ model.C_e for L in Lc]), Lc, model.C_e,
+            params.time_period, disturbance_index=model.n, noise_gains=c,
+            bandwidth=params.bandwidth,
+            noise_member_q=q[-1] if params.noise_member_q is None else params.noise_member_q,
+            power_member_q=params.power_member_q)
+        self.criterion = PredictedMSECriterion(design, noise_window=params.noise_window,
+                                               power_time_constant=params.power_time_constant)
+        super().__init__(model, observers, lattice, params)
+        self._tri_idx = [np.array(lattice.triple_of(k)) for k in range(len(lattice))]
+        self._free_matrices()
+
+    def _layout(self) -> PredictedMSELayout:
+        nz, m, K = self.nz, self.m, len(self.lattice)
+        return consecutive_layout(PredictedMSELayout, dict(
+            bank=3 * nz, yhat=3 * m, j=1, k=1, costs=K, rejected=1, redos=1, switches=1,
+            members=K * nz, predictions=K * m, criterion=self.criterion.state_size))
+
+    def seed(self, s: np.ndarray, z: np.ndarray) -> None:
+        """Every member at ``z``, the criterion's statistics at their start."""
+        L = self.layout
+        y = self.model.C_e @ z
+        s[L.bank].reshape(3, self.nz)[:] = z
+        s[L.yhat].reshape(3, self.m)[:] = y
+        s[L.members].reshape(-1, self.nz)[:] = z
+        s[L.predictions].reshape(-1, self.m)[:] = y
+        s[L.criterion] = self.criterion.initial_state()
+        s[L.costs] = 0.0
+
+    def _initial_selection(self, s: np.ndarray) -> None:
+        """Selected at the start: the lowest q (the fail-safe until ``σ̂`` is known)."""
+        s[self.layout.k] = 0.0
+        s[self.layout.costs] = 0.0
+
+    def costs(self, s: np.ndarray) -> np.ndarray:
+        """The ``costs`` output: ``J_j`` of every member, inf while ``σ̂`` is unknown."""
+        if not self.criterion.known_of(s[self.layout.criterion]):
+            return np.full(len(self.lattice), np.inf)
+        return s[self.layout.costs]
+
+    def step(self, s: np.ndarray, u: np.ndarray, y: np.ndarray) -> None:
+        """Process the sample ``(u(k), y(k))`` in place (``u`` finite; ``y`` may not be)."""
+        L, nz, m, K = self.layout, self.nz, self.m, len(self.lattice)
+        crit = self.criterion
+        d = crit.design
+        Z = s[L.members].reshape(K, nz)
+        Yh = s[L.predictions].reshape(K, m)
+        ok = math.isfinite(y.sum())
+        if ok:
+            st = s[L.criterion]
+            crit.feed(st, float(d.projection @ (y - Yh[d.noise_member])),
+                      float(Z[d.power_member, self.model.n]))
+            if crit.known_of(st):
+                s[L.costs] = crit.predicted_errors_of(st)
+                j = int(np.argmin(s[L.costs]))
+                if j != int(s[L.k.start]):
+                    s[L.switches] += 1.0
+                    s[L.k] = j
+        else:
+            s[L.rejected] += 1.0
+        self._advance_free(Z, Yh, u, y, ok)
+        t = self._tri_idx[int(s[L.k.start])]
+        s[L.bank] = Z[t].reshape(-1)
+        s[L.yhat] = Yh[t].reshape(-1)
+        s[L.j] = 1.0
+
+
 def make_bank(model: ExtendedModel, observers: list[DiscreteObserver], lattice: QLattice,
-              params: APIParameters) -> _Bank:
-    """The bank of ``params.criterion``: :class:`InnovationBank` for a free-running criterion
-    (``Criterion.free_running``), else :class:`DiscreteAPIBank`."""
+              params: APIParameters, gains=None) -> _Bank:
+    """The bank of ``params.criterion``: :class:`PredictedMSEBank` for ``"predicted_mse"``
+    (it needs the continuous ``gains`` ``L_j`` of the lattice points), :class:`InnovationBank`
+    for another free-running criterion (``Criterion.free_running``), else :class:`DiscreteAPIBank`."""
+    if params.criterion == "predicted_mse":
+        if gains is None:
+            raise ValueError("make_bank: criterion 'predicted_mse' needs the continuous gains "
+                             "L_j of the lattice points (gains=...)")
+        return PredictedMSEBank(model, observers, lattice, params, gains)
     cls = InnovationBank if params.rule.free_running else DiscreteAPIBank
     return cls(model, observers, lattice, params)

@@ -19,7 +19,8 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from .._validation import as_real, as_vector
-from ..design.advanced import q_lattice, select_design_parameter, validate_api_parameters
+from ..design.advanced import (CRITERIA, q_lattice, select_design_parameter,
+                               validate_api_parameters)
 from ..design.advanced_bank import consecutive_layout, make_bank
 from ..design.discrete import discretize_observer
 from ..design.extended import extended_model
@@ -178,9 +179,12 @@ class AdvancedPIObserverBase(LeafSystem):
                  time_period=0.0, adaptation_period=None, q_range=(Q_MIN, Q_MAX),
                  criterion="thesis", log_weight=1.0, V=None, Q_x=None, R=None,
                  max_redos=None, initial_estimate=None, name=None, **kwargs):
+        rule = CRITERIA.get(criterion) if isinstance(criterion, str) else None
         if mu is None:
-            raise TypeError(f"{type(self).__name__}: mu (the normalisation of the cost (2.41), "
-                            f"> 0) must be given")
+            if rule is None or rule.uses_mu:
+                raise TypeError(f"{type(self).__name__}: mu (the normalisation of the cost "
+                                f"(2.41), > 0) must be given")
+            mu = 1.0               # not used by this criterion (Criterion.uses_mu is False)
         params = validate_api_parameters(q_initial=q_initial, alpha=alpha, beta=beta, mu=mu,
                                          time_period=time_period,
                                          adaptation_period=adaptation_period, q_range=q_range,
@@ -268,9 +272,10 @@ class AdvancedPIObserverBase(LeafSystem):
                              f"t = {context.get_time():g}: {u}")
 
     def _declare_outputs(self, estimate_ticket, adaptation_ticket, estimate, output, k_of,
-                         costs_of, rejected_of):
+                         costs_of, rejected_of, costs_size=3):
         """Declare the six outputs from functions of the context: the estimates depend on
-        ``estimate_ticket``, q, the costs and the count on ``adaptation_ticket``."""
+        ``estimate_ticket``, q, the costs and the count on ``adaptation_ticket``; the
+        ``costs`` port has ``costs_size`` entries."""
         n, nz, m, r = self._n, self._nz, self._model.m, self._model.r
         q = self._lattice.values
         pre, ada = {estimate_ticket}, {adaptation_ticket}
@@ -287,7 +292,8 @@ class AdvancedPIObserverBase(LeafSystem):
             "design_parameter", 1, lambda c, o: o.SetAtIndex(0, q[k_of(c)]),
             prerequisites_of_calc=ada)
         self._J_port = self.DeclareVectorOutputPort(
-            "costs", 3, lambda c, o: o.SetFromVector(costs_of(c)), prerequisites_of_calc=ada)
+            "costs", costs_size, lambda c, o: o.SetFromVector(costs_of(c)),
+            prerequisites_of_calc=ada)
         self._rej_port = self.DeclareVectorOutputPort(
             "rejected_measurements", 1, lambda c, o: o.SetAtIndex(0, rejected_of(c)),
             prerequisites_of_calc=ada)
@@ -352,16 +358,18 @@ class DiscreteAdvancedPIObserver(AdvancedPIObserverBase):
     def _declare_state_and_outputs(self):
         T, model = self._params.time_period, self._model
         observers = [discretize_observer(model, g.L, T) for g in self._grid.gains]
-        self._bank = bank = make_bank(model, observers, self._lattice, self._params)
+        self._bank = bank = make_bank(model, observers, self._lattice, self._params,
+                                      gains=[g.L for g in self._grid.gains])
         self._state_index = idx = self.DeclareDiscreteState(
             BasicVector(bank.initial_state(self._z0)))
         L, est, out = bank.layout, bank.main_estimate, bank.main_output
-        ks, cs, rj = L.k.start, L.costs, L.rejected.start
+        ks, rj, costs = L.k.start, L.rejected.start, bank.costs
         get = lambda c: c.get_discrete_state(idx).get_value()  # noqa: E731
         ticket = self.discrete_state_ticket(idx)
         self._declare_outputs(ticket, ticket, lambda c: get(c)[est],
                               lambda c: get(c)[out], lambda c: int(get(c)[ks]),
-                              lambda c: get(c)[cs], lambda c: get(c)[rj])
+                              lambda c: costs(get(c)), lambda c: get(c)[rj],
+                              costs_size=L.costs.stop - L.costs.start)
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=T, offset_sec=0.0,
                                                 update=self._update_function())
 
