@@ -150,7 +150,7 @@ _GOOD = dict(q_initial=1.0, alpha=0.1, beta=10.0, mu=1.0, time_period=1e-3)
     (dict(adaptation_period=0.0), ValueError, r"adaptation_period must be in \(0, inf\]"),
     (dict(adaptation_period=2.5e-3), ValueError, "integer multiple of time_period"),
     (dict(time_period=0.0), ValueError, "adaptation_period must be given"),
-    (dict(criterion="best"), ValueError, r"criterion must be one of \('thesis', 'log', 'innovation'\)"),
+    (dict(criterion="best"), ValueError, r"criterion must be one of \('thesis', 'log', 'innovation', 'predicted_mse'\)"),
     (dict(log_weight=-1.0), ValueError, r"log_weight must be in \(0, inf\]"),
     (dict(max_redos=-1), ValueError, r"max_redos must be None or an integer >= 0, got -1"),
     (dict(max_redos=1.5), ValueError, "max_redos must be None or an integer"),
@@ -658,10 +658,12 @@ def test_selection_rule_rejects_nan_costs_and_foreign_indices():
 
 def test_criteria_are_a_registry_of_small_classes():
     from drake_pio.design.advanced import (CRITERIA, Criterion, InnovationCriterion,
-                                           LogCriterion, ThesisCriterion, criterion_of,
-                                           register_criterion)
+                                           LogCriterion, PredictedMSESelection, ThesisCriterion,
+                                           criterion_of, register_criterion)
     assert CRITERIA == {"thesis": ThesisCriterion, "log": LogCriterion,
-                        "innovation": InnovationCriterion}
+                        "innovation": InnovationCriterion, "predicted_mse": PredictedMSESelection}
+    assert PredictedMSESelection.free_running and not PredictedMSESelection.continuous
+    assert not PredictedMSESelection.uses_mu and ThesisCriterion.uses_mu
     assert criterion_of("log", log_weight=2.0, q_min=10.0).penalty(1e3) == pytest.approx(4.0)
     assert criterion_of("thesis").penalty(7.0) == 7.0
 

@@ -241,7 +241,7 @@ class DiscreteAPIBank(_Bank):
         super().__init__(model, observers, lattice, params)
         if self.rule.free_running:
             raise ValueError(f"DiscreteAPIBank: criterion {params.criterion!r} runs free "
-                             f"members; use make_bank (it chooses the bank of the criterion)")
+                             f"members; use InnovationBank (make_bank chooses)")
         nz, m, K = self.nz, self.m, self.G.shape[2]
         self._triples: dict[tuple, np.ndarray] = {}
         # M = 1: per lattice point the flat step matrix whose rows are
@@ -516,7 +516,10 @@ class InnovationBank(_Bank):
         super().__init__(model, observers, lattice, params)
         if not self.rule.free_running:
             raise ValueError(f"InnovationBank: criterion {params.criterion!r} re-seeds its "
-                             f"members; use make_bank (it chooses the bank of the criterion)")
+                             f"members; use DiscreteAPIBank (make_bank chooses)")
+        if params.criterion == "predicted_mse":
+            raise ValueError("InnovationBank: criterion 'predicted_mse' selects by predicted "
+                             "error; use PredictedMSEBank (make_bank chooses)")
         nz, p, m, K = self.nz, self.p, self.m, len(lattice)
         self._ewma = params.time_period / params.adaptation_period
         self._ewma_ones = np.full(m, self._ewma)
