@@ -2,10 +2,11 @@
 # natural frequency hits the one-sided contact (2.46) at x9 >= 1 mm about every 57 ms.
 # White noise C_h h(t), C_h = [0.3, 1], std 4.5e-3 mm = 0.5 % of the x7 amplitude (0.91 mm), and
 # the real damping xi 10 % above the observers'. 
-# PI-Observers at q = 1e10, 1e14, 1e16 and four API-Observers
+# PI-Observers at q = 1e10, 1e14, 1e16 and five API-Observers
 # (the literal cost (2.41) with mu = 1/(1 um)^2; the log-q criterion with mu = 1/sigma^2,
 # sigma = 0.5 % of the x7 amplitude, over q in [1, 1e30] and over [1e10, 1e16]; the library's innovation criterion over [1e10, 1e16],
-# one setting for every case) side by side, discrete time, T = 1e-4 s (ZOH (4.10); see builders/beam.py).
+# one setting for every case; the library's predicted-MSE criterion with the settings of
+# docs/decisions/predicted_mse.md) side by side, discrete time, T = 1e-4 s (ZOH (4.10); see builders/beam.py).
 kind: beam_comparison
 description: "Beam + tip contact, noise 0.5 %, real xi +10 %: PIO q=1e10/1e14/1e16 vs API (discrete, T = 1e-4 s)"
 case: noisy
@@ -50,6 +51,19 @@ api:
     q_min: 1.0e+10
     q_max: 1.0e+16
     mu: 4.9e+4
+  - label: "API predicted-MSE"                # the library's predicted-MSE criterion (docs/decisions/predicted_mse.md):
+    criterion: predicted_mse                  # free-running half-decade bank 1e13-1e17, settings chosen on tuning
+    q_initial: 1.0e+13                        # seeds 1-5 + the noise-free run, not retuned here
+    alpha: 0.31622776601683794                # 10^-0.5: half-decade members
+    beta: 3.1622776601683795
+    q_min: 1.0e+13
+    q_max: 1.0e+17
+    noise_gains: [0.3, 1.0]                   # C_h
+    bandwidth: 500.0                          # omega_p, rad/s
+    noise_member_q: 1.0e+16
+    power_member_q: 3.1622776601683795e+14    # 1e14.5
+    noise_window: 501                         # samples (50 ms)
+    power_time_constant: 5.0e-4               # s
 log_period: 2.0e-4
 zoom_start: 0.412               # s: the largest pulse (0.419-0.426 s, 85 m/s^2)
 zoom_end: 0.434

@@ -98,6 +98,21 @@ class ApiObserverSettings:
     max_redos : int
         Redos per step; -1: until the main member is the smallest (the thesis), 0: at most one
         triple step per step.
+    reseed : str
+        ``"thesis"`` / ``"log"``: ``"accepted"`` (Fig. 2.3 as written) or ``"own"`` (after a
+        move down by more than one triple step, restart from the new q's own free-running
+        estimate; docs/decisions/advanced-observer.md).
+    noise_gains : list of float
+        ``"predicted_mse"``: ``C_h`` of (2.44) (empty: all ones).
+    bandwidth : float
+        ``"predicted_mse"``: ``ω_p``, rad/s.
+    noise_member_q, power_member_q : float
+        ``"predicted_mse"``: q of the noise member (0: the bank's highest) and of the power member.
+    noise_window : int
+        ``"predicted_mse"``: ``W``, samples.
+    power_time_constant : float
+        ``"predicted_mse"``: ``τ``, s (0: 5 sampling periods).
+        Settings of both plants: docs/decisions/predicted_mse.md.
     """
 
     label: str = "API"
@@ -111,6 +126,25 @@ class ApiObserverSettings:
     criterion: str = "thesis"
     log_weight: float = 1.0
     max_redos: int = -1
+    reseed: str = "accepted"
+    noise_gains: list = field(default_factory=list)
+    bandwidth: float = 0.0
+    noise_member_q: float = 0.0
+    power_member_q: float = 0.0
+    noise_window: int = 501
+    power_time_constant: float = 0.0
+
+    def observer_options(self) -> dict:
+        """The keywords of :func:`~drake_pio.systems.advanced_observer.AdvancedPIObserver`
+        specific to the criterion (the predicted-MSE parameters, the re-seeding mode)."""
+        if self.criterion != "predicted_mse":
+            return {"reseed": self.reseed}
+        return dict(noise_gains=list(self.noise_gains) or None,
+                    bandwidth=self.bandwidth or None,
+                    noise_member_q=self.noise_member_q or None,
+                    power_member_q=self.power_member_q or None,
+                    noise_window=int(self.noise_window),
+                    power_time_constant=self.power_time_constant or None)
 
 
 @dataclass
@@ -305,7 +339,7 @@ def add_compared_observers(builder, model, u, y, q_values, api, *, time_period: 
             time_period=T, adaptation_period=s.adaptation_period or adaptation_period,
             q_range=(s.q_min, s.q_max), criterion=s.criterion, log_weight=s.log_weight,
             max_redos=None if s.max_redos == -1 else s.max_redos,
-            name=s.label.replace(" ", "_")))
+            name=s.label.replace(" ", "_"), **s.observer_options()))
         observers[s.label] = obs
         labels.append(s.label)
         loggers[f"{s.label}/q"] = add_logger(b, obs.get_design_parameter_output_port(),

@@ -300,7 +300,8 @@ def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
     rows.append({"observer": "reference: d_hat = 0",
                  **contact_force_metrics(t, d, np.zeros_like(d), x9, np.zeros_like(x9))})
     y_amp = np.abs(X[:, np.asarray(config.outputs) - 1]).max(axis=0)
-    notes = [f"case: {config.case}",
+    notes = [f"case: {config.case}"] + [f"predicted_mse: {a.label}" for a in config.api
+                                          if a.criterion == "predicted_mse"] + [
              f"simulated {config.simulator.duration:g} s in {wall:.1f} s wall "
              f"({config.simulator.duration / wall:.3g} simulated s per wall s; build {t_build:.1f} s; "
              f"integrator {config.simulator.integrator}, "
@@ -401,9 +402,30 @@ def claims(result: ScenarioResult) -> list[dict]:
                     "measured": f"mean log10 q {a['log10q_contact']:.3g} in contact vs {a['log10q_free']:.3g} "
                                 f"between (max {a['log10q_max']:.3g})",
                     "verdict": verdict})
+    pmse = [n.split(":", 1)[1].strip() for n in result.notes if n.startswith("predicted_mse:")]
+    for label in pmse:
+        study = PREDICTED_MSE_STUDY.get(case)
+        if study is not None:
+            out.append({"claim": f"{label}: contact-force error against the best fixed q of a "
+                                 f"half-decade sweep (replay study, fresh seeds 101-115)",
+                        "reference": "Fig. 2.2, §2.4; docs/decisions/predicted_mse.md",
+                        "figure": None, "measured": study[0], "verdict": study[1]})
     for c in out:
         c.pop("figure")
     return out
+
+
+#: The replay study's measured comparison of the predicted-MSE criterion (settings of
+#: docs/decisions/predicted_mse.md) with the best fixed q of a half-decade sweep, chosen in
+#: hindsight on the same seeds; printed by examples/predicted_mse_study.py.  It is a
+#: recorded measurement (numpy noise draws), not this run's: this run's row is in the table.
+PREDICTED_MSE_STUDY = {
+    "noisy": ("rel_event 0.986x the best fixed q (1e14.5) on average (range 0.970-1.017), below "
+              "it in 14 of 15 seeds, quiet RMS 3.76 against 10.2 m/s^2; without noise 1.128x "
+              "the best fixed q (1e17)", "reproduced in the replay study (14/15 seeds)"),
+    "noise_free": ("rel_event 1.128x the best fixed q (1e17), quiet RMS 4.99 against 15.7 m/s^2",
+                   "within 1.15x in the replay study"),
+}
 
 
 register_scenario("beam_comparison", BeamScenario, claims=claims)(run)
