@@ -793,3 +793,71 @@ def test_unnamed_instances_get_unique_default_names():
     diagram = builder.Build()
     names = [s.get_name() for s in diagram.GetSystems()]
     assert len(set(names)) == 5 and named.get_name() == "mine"
+
+
+def test_reseed_own_lifts_the_frozen_estimate_of_the_test_rig():
+    """The re-seeding hazard, reproduced on the simulated test rig (diagrams/beam_test_rig.yaml,
+    the ``API log`` entry over q in [1, 1e30]): with Fig. 2.3's re-seeding (``reseed="accepted"``,
+    the default) q ends at 1 and d̂ stays frozen near −30 m/s² while the true force between
+    contacts is 0; with ``reseed="own"`` the drop to q = 1 restarts from that q's own
+    free-running estimate and the late error is at least 2× smaller."""
+    import dataclasses
+    from drake_pio.builders.beam import make_beam_comparison_diagram
+    from drake_pio.scenarios.base import load_scenario
+    from drake_pio.simulation import log_arrays, run_simulation
+    _, cfg = load_scenario("beam_test_rig")
+    log = next(a for a in cfg.api if a.label == "API log")
+    assert log.reseed == "accepted"
+    cfg.api = [log, dataclasses.replace(log, label="API log own", reseed="own")]
+    cfg.q_values = []
+    built = make_beam_comparison_diagram(cfg)
+    ctx = run_simulation(built.diagram, cfg.simulator).get_context()
+    t, D = log_arrays(built.loggers["contact"], ctx)
+    late = t > 0.8
+    out = {}
+    for label in ("API log", "API log own"):
+        _, Dh = log_arrays(built.loggers[f"{label}/disturbance"], ctx)
+        _, Q = log_arrays(built.loggers[f"{label}/q"], ctx)
+        assert np.all(Q[late, 0] == 1.0), label
+        out[label] = (Dh[late, 0], np.sqrt(np.mean((Dh[late, 0] - D[late, 0]) ** 2)))
+    frozen, err_frozen = out["API log"]
+    assert frozen.mean() < -25.0 and frozen.std() < 1.0, "the hazard: d̂ frozen near −30 m/s²"
+    own, err_own = out["API log own"]
+    assert err_own < 0.5 * err_frozen and abs(own[-1]) < 5.0
+
+
+def test_reseed_own_restarts_from_the_member_own_estimate():
+    """``reseed="own"``: every lattice point also runs free; after a move down by more than one
+    triple step the bank restarts from the new q's own estimate (so from then on, while q stays,
+    the main member is that free-running observer).  ``"accepted"`` keeps the state and the
+    fast path of Fig. 2.3 unchanged; free-running criteria refuse the option."""
+    T = 1e-2
+    us, ys = _signals(3000, T)
+    acc, _, lat, p = _bank(mu=1e6, criterion="log", T=T)
+    assert acc.layout.members == slice(acc.layout.size, acc.layout.size)
+    from drake_pio.design.extended import extended_model
+    pown = validate_api_parameters(q_initial=1.0, mu=1e6, time_period=T, q_range=(1.0, 1e12),
+                                   criterion="log", reseed="own")
+    model = extended_model(A2, B2, C2, N2)
+    grid = ObserverGainGrid(A2, C2, N2, lat.values)
+    own = make_bank(model, [discretize_observer(model, g.L, T) for g in grid.gains], lat, pown)
+    assert own.layout.size == acc.layout.size + len(lat) * (3 + 1)
+    s = own.initial_state()
+    K, nz, kx = len(lat), own.nz, own.layout.k.start
+    jumps = 0
+    for k in range(len(ys)):
+        k_before = int(s[kx])
+        z_own_before = s[own.layout.members].reshape(K, nz).copy()
+        own.step(s, us[k], ys[k])
+        k_after = int(s[kx])
+        if k_after < lat.triple_of(k_before)[0]:
+            jumps += 1
+            # the step restarted from the own estimate of k_after, then advanced with (u, y)
+            o = discretize_observer(model, grid.gains[k_after].L, T)
+            expect = o.A_d @ z_own_before[k_after] + o.B_d @ us[k] + o.L_d @ ys[k]
+            np.testing.assert_allclose(s[own.main_estimate], expect, rtol=1e-9, atol=1e-12)
+    assert jumps > 0, "the signals make q drop by more than one triple step"
+    with pytest.raises(ValueError, match="reseed"):
+        validate_api_parameters(mu=1.0, time_period=T, criterion="innovation", reseed="own")
+    with pytest.raises(ValueError, match="reseed must be one of"):
+        validate_api_parameters(mu=1.0, time_period=T, criterion="log", reseed="mine")

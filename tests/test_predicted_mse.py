@@ -216,11 +216,13 @@ def test_two_mass_scenario_runs(tmp_path):
     cfg.simulator = dataclasses.replace(cfg.simulator, duration=0.6)
     res = run(cfg, tmp_path)
     labels = [r["observer"] for r in res.metrics]
-    assert labels[-2:] == ["API thesis", "reference: d_hat = 0"] and len(labels) == 5
+    assert labels[-3:] == ["API thesis", "API predicted-MSE", "reference: d_hat = 0"]
+    assert len(labels) == 6
     assert res.metrics[-1]["rel_event"] == 1.0
     best = min(r["rel_event"] for r in res.metrics if r["observer"].startswith("PIO"))
     assert best < 0.95, "a fixed q follows the burst"
-    assert res.metrics[-2]["rel_event"] > best, "the literal cost (2.41) does not"
+    assert res.metrics[-3]["rel_event"] > best, "the literal cost (2.41) does not"
+    assert res.metrics[-2]["rel_event"] < 0.95, "the predicted-MSE criterion follows the burst"
     assert all(p.exists() for p in res.figures + res.data)
     with pytest.raises(TypeError, match="TwoMassBurstsScenario"):
         run(object(), tmp_path)

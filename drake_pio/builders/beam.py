@@ -127,7 +127,7 @@ class ApiObserverSettings:
     log_weight: float = 1.0
     max_redos: int = -1
     reseed: str = "accepted"
-    noise_gains: list = field(default_factory=list)
+    noise_gains: list[float] = field(default_factory=list)
     bandwidth: float = 0.0
     noise_member_q: float = 0.0
     power_member_q: float = 0.0
