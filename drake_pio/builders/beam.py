@@ -73,7 +73,8 @@ class ApiObserverSettings:
     ever (its ``d̂`` pole is slow).  On the simulated test rig the ``log`` variant over
     ``[1, 1e30]`` swings up to q = 1e27 and drops to q = 1; its ``d̂`` then stays frozen at
     −30 m/s² from 0.635 s to the end of the run.  Bound ``q_min`` (as the ``1e8-1e12``
-    variants do) when the estimate must recover.
+    variants do) or set ``reseed: own`` (restart from the new q's own free-running estimate
+    after a drop of more than one triple step) when the estimate must recover.
 
     Attributes
     ----------
@@ -90,8 +91,9 @@ class ApiObserverSettings:
     q_min, q_max : float
         ``q_range``.
     criterion : str
-        ``"thesis"`` (literal (2.41)), ``"log"`` (log-q penalty) or ``"innovation"`` (log-q
-        penalty on free-running members' innovations, discrete only); see
+        ``"thesis"`` (literal (2.41)), ``"log"`` (log-q penalty), ``"innovation"`` (log-q
+        penalty on free-running members' innovations, discrete only) or
+        ``"predicted_mse"`` (predicted mean-square error of ``d̂``, discrete only); see
         :mod:`drake_pio.design.advanced`.
     log_weight : float
         ``w`` of the log / innovation criterion.

@@ -31,6 +31,10 @@ small :class:`Criterion` class in the registry :data:`CRITERIA`, chosen by name
   (:class:`~drake_pio.design.advanced_bank.InnovationBank`) and its error term is the
   exponentially weighted mean of its own one-step output errors (innovations), time constant
   ``h``.
+* ``"predicted_mse"`` (:class:`PredictedMSESelection`, this library's third option, discrete
+  only) is not of the form ``μ ē + penalty``: every lattice point runs free and the member
+  of least predicted mean-square error of ``d̂`` is selected
+  (:mod:`drake_pio.design.predicted_mse`, docs/decisions/predicted_mse.md).
 
 The triple (Fig. 2.3): ``q_l = α q_m``, ``q_m``, ``q_r = β q_m`` with ``0 < α < 1 < β``,
 clamped to ``q_range``.
@@ -239,7 +243,8 @@ class APIParameters:
     samples_per_step : int
         ``M`` (discrete); 0 for the continuous realisation.
     criterion : str
-        A name in :data:`CRITERIA`: ``"thesis"``, ``"log"`` or ``"innovation"``.
+        A name in :data:`CRITERIA`: ``"thesis"``, ``"log"``, ``"innovation"`` or
+        ``"predicted_mse"``.
     log_weight : float
         ``w`` of the log criteria (ignored by ``"thesis"``).
     max_redos : int or None

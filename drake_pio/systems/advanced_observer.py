@@ -83,6 +83,18 @@ class AdvancedPIObserverBase(LeafSystem):
     * *``criterion="innovation"``* (discrete only): every lattice point runs as a free
       PI-Observer; redoing the step with a new q_m is a look-up of the member that already
       ran it, so the rule walks to the local minimum of the costs at every sample.
+    * *``criterion="predicted_mse"``* (discrete only): every lattice point runs as a free
+      PI-Observer (4.10); per sample the member of least predicted mean-square error of
+      ``d̂``, ``J_j = (s_j σ̂)² + b_j² Â²`` (Fig. 2.2's compromise: noise gain ``s_j`` and
+      tracking loss ``b_j`` at ``ω_p`` from the design, noise level ``σ̂`` and disturbance
+      power ``Â²`` measured online), is selected and its ``ẑ_j(k+1)`` is output
+      (:mod:`drake_pio.design.predicted_mse`, docs/decisions/predicted_mse.md).  There is
+      no triple search, no ``μ`` and no q penalty; the lattice (``q_initial``, ``α``, ``β``,
+      ``q_range``) is the bank.  The online statistics (running median window, last
+      innovation, EWMA, ``σ̂``, ``Â²``) are discrete state, so a cloned context reproduces a
+      run.  The continuous realisation refuses it: ``s_j`` and ``σ̂`` are defined per
+      sample of white measurement noise (the ZOH members and the differenced innovation of
+      a sampled run); a continuous-time system has no such samples.
 
     **Non-finite measurements.**  A sample of ``y`` with a NaN or infinite entry is rejected:
     the correction ``L (y - C_e z)`` is skipped (the members follow the model's prediction),
@@ -110,8 +122,10 @@ class AdvancedPIObserverBase(LeafSystem):
 
     ``observed_system_input`` exists only when ``B`` has columns (as for
     :class:`~drake_pio.systems.observers.PIObserver`).  ``design_parameter`` is ``q_m`` (1),
-    ``costs`` is ``(J_l, J_m, J_r)`` of the last adaptation (before the first one, the q terms
-    only), ``rejected_measurements`` the count above.  No output depends directly on an input
+    ``costs`` is ``(J_l, J_m, J_r)`` of the last adaptation (size 3; before the first one,
+    the q terms only) — for ``criterion="predicted_mse"`` the predicted errors ``J_j`` of
+    every lattice point (size ``len(q_values)``, units of ``d²``; inf until the noise window
+    is full) — and ``rejected_measurements`` the count above.  No output depends directly on an input
     (no algebraic loop with a controller).  After the discrete update at ``t_k`` the estimate
     outputs are the main member's prediction ``z_m(k+1)``, made with the ``q_m`` chosen at
     ``t_k`` (the information pattern of the fixed-q :class:`~drake_pio.systems.observers.PIObserver`).
@@ -150,9 +164,10 @@ class AdvancedPIObserverBase(LeafSystem):
         For ``criterion="innovation"``: the time constant of the innovations' mean.
     q_range : (float, float)
         Bounds of q within ``[1, 1e30]`` (default the whole range).
-    criterion : {"thesis", "log", "innovation"}
-        The literal cost (2.41), the log-q penalty with re-seeded members, or the log-q
-        penalty on free-running members' innovation means (see above).
+    criterion : {"thesis", "log", "innovation", "predicted_mse"}
+        The literal cost (2.41), the log-q penalty with re-seeded members, the log-q
+        penalty on free-running members' innovation means, or the predicted mean-square
+        error of ``d̂`` on free-running members (see above).
     log_weight : float
         Price ``w`` of one decade of q for ``"log"`` and ``"innovation"`` (default 1).
     V, Q_x, R : array_like, optional
@@ -161,6 +176,30 @@ class AdvancedPIObserverBase(LeafSystem):
         Discrete: redos allowed per step — None (default) redoes until the main member is
         the smallest (the thesis); 0 accepts the best of the triple and moves one triple
         step per step (no redo; what the continuous realisation always does).
+    reseed : {"accepted", "own"}
+        Discrete ``"thesis"`` / ``"log"``: ``"accepted"`` (default; Fig. 2.3 as written, every
+        member restarts from the accepted estimate) or ``"own"``: every lattice point also
+        runs free, and after a move of ``q_m`` down by more than one triple step the bank
+        restarts from the new q's own estimate — a low-q member that inherits an estimate
+        keeps it almost for ever (docs/decisions/advanced-observer.md).
+    noise_gains : array_like, shape (m,), optional
+        ``"predicted_mse"``: ``C_h`` of (2.44), how the one noise signal enters the
+        measurements (default all ones).
+    bandwidth : float
+        ``"predicted_mse"`` (required): ``ω_p``, rad/s, the frequency at which the tracking
+        loss is taken (about π over the expected pulse length).
+    noise_member_q : float, optional
+        ``"predicted_mse"``: q of the member whose innovation measures ``σ̂`` (a lattice
+        point; default the highest).
+    power_member_q : float
+        ``"predicted_mse"`` (required): q of the member whose ``d̂`` measures ``Â²`` (a
+        lattice point of moderate q).
+    noise_window : int
+        ``"predicted_mse"``: ``W``, samples of the running median (default 501).
+    power_time_constant : float, optional
+        ``"predicted_mse"``: ``τ`` of the EWMA of ``d̂_ref²``, s (default 5 sampling periods).
+        ``mu`` is not used (and may be omitted).  Settings chosen for the beam and the
+        two-mass plant: docs/decisions/predicted_mse.md.
     initial_estimate : array_like, shape (n+r,), optional
         Default estimate ``[x_hat0; d_hat0]`` of every member (zero when omitted).
     name : str, optional
