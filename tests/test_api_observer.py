@@ -795,6 +795,7 @@ def test_unnamed_instances_get_unique_default_names():
     assert len(set(names)) == 5 and named.get_name() == "mine"
 
 
+@pytest.mark.slow
 def test_reseed_own_lifts_the_frozen_estimate_of_the_test_rig():
     """The re-seeding hazard, reproduced on the simulated test rig (diagrams/beam_test_rig.yaml,
     the ``API log`` entry over q in [1, 1e30]): with Fig. 2.3's re-seeding (``reseed="accepted"``,

@@ -392,7 +392,8 @@ class DiscreteAPIBank(_Bank):
 
         sel = select_design_parameter(k, cost_of, self.lattice.triple_of, len(self.lattice),
                                       max_evaluations=self.params.max_evaluations)
-        s[L.z_start] = self._accepted(s, k, sel.index, finals[sel.index])
+        s[L.z_start] = self._accepted(s, k, sel.index, finals[sel.index]) if self._own \
+            else finals[sel.index]
         s[L.costs] = sel.costs
         s[L.redos] += sel.evaluations - 1
         if sel.index != k:

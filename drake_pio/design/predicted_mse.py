@@ -272,6 +272,15 @@ def predicted_mse_design(q_values, closed_loops, gains, C_e, period, *, disturba
                               projection=c / (c @ c), bandwidth=w_p, period=T)
 
 
+def _median(x: np.ndarray) -> float:
+    """``numpy.median`` of a 1-D finite array, by one partial sort (the same value, less overhead)."""
+    h = x.size // 2
+    if x.size % 2:
+        return float(np.partition(x, h)[h])
+    p = np.partition(x, (h - 1, h))
+    return float((p[h - 1] + p[h]) / 2)
+
+
 class PredictedMSECriterion:
     r"""Online part of the criterion: ``σ̂``, ``Â²`` and ``J_j = (s_j σ̂)² + b_j² Â²``.
 
@@ -353,7 +362,7 @@ class PredictedMSECriterion:
         if seen > 0:
             st[(seen - 1) % W] = (projected_innovation - st[self._last]) ** 2
             if seen >= W:
-                st[self._sig] = math.sqrt(float(np.median(st[:W])) / self._sigma_scale)
+                st[self._sig] = math.sqrt(_median(st[:W]) / self._sigma_scale)
         st[self._seen] = seen + 1
         st[self._last] = projected_innovation
         st[self._mean] += self._a * (power_estimate ** 2 - st[self._mean])
