@@ -69,6 +69,13 @@ late, q = 1e10 never reaches half a pulse, and q = 1e16's "detections" are its n
 fixed q of a half-decade sweep (1e14.5 with noise, 1e17 without) and the predicted-MSE
 criterion that beats it are in ``docs/decisions/predicted_mse.md``.
 
+The default scenario (noisy, discrete) also runs that criterion in the Drake system
+(``criterion="predicted_mse"``, the study's settings, ``API predicted-MSE``): contact-force
+RMS error 20.75 m/s² against 21.76 for the best listed fixed q (1e14), 3.69 m/s² between
+contacts against 6.02, 11 of 13 pulses detected (seed 1, one Drake noise draw).  Its claim
+rows quote the replay study's comparison with the best fixed q of a half-decade sweep
+(:data:`PREDICTED_MSE_STUDY`).
+
 Discrete output convention of the API rows: the estimate at ``t_{k+1}`` is the main member's
 prediction with the q chosen a sample earlier, at ``t_k`` (see
 :class:`~drake_pio.builders.beam.ApiObserverSettings`; it also documents the re-seeding hazard
