@@ -381,3 +381,24 @@ def test_predicted_mse_parameters_are_checked():
                            bandwidth=157.0)
     with pytest.raises(TypeError, match="mu"):
         AdvancedPIObserver(m.A, m.B, m.C, m.N, time_period=T, criterion="log")
+
+
+def test_beam_claims_quote_the_study_for_the_predicted_mse_row():
+    """The default scenario's claims: the predicted-MSE row is judged like every API row on
+    this run, and its comparison with the best fixed q of a half-decade sweep is the replay
+    study's recorded measurement (noisy: 0.986×, 14/15 seeds)."""
+    from drake_pio.scenarios.base import ScenarioResult
+    from drake_pio.scenarios.beam import PREDICTED_MSE_STUDY, claims
+    rows = [{"observer": "PIO q=1e14", "d_rms_contact": 21.76},
+            {"observer": "API predicted-MSE", "d_rms_contact": 20.75, "log10q_contact": 13.66,
+             "log10q_free": 13.17, "log10q_max": 15.5}]
+    res = ScenarioResult(name="beam", metrics=rows, figures=[], data=[],
+                         notes=["case: noisy", "predicted_mse: API predicted-MSE"])
+    out = claims(res)
+    study = [c for c in out if "half-decade sweep" in c["claim"]]
+    assert len(study) == 1 and "0.986x" in study[0]["measured"] and "14 of 15" in study[0]["measured"]
+    assert study[0]["measured"] == PREDICTED_MSE_STUDY["noisy"][0]
+    below = [c for c in out if "below every fixed-q" in c["claim"]]
+    assert below and below[0]["verdict"] == "reproduced"
+    res.notes = ["case: test_rig", "predicted_mse: API predicted-MSE"]
+    assert not [c for c in claims(res) if "half-decade sweep" in c["claim"]]
