@@ -860,5 +860,7 @@ def test_reseed_own_restarts_from_the_member_own_estimate():
     assert jumps > 0, "the signals make q drop by more than one triple step"
     with pytest.raises(ValueError, match="reseed"):
         validate_api_parameters(mu=1.0, time_period=T, criterion="innovation", reseed="own")
+    with pytest.raises(ValueError, match="discrete realisation only"):
+        validate_api_parameters(mu=1.0, adaptation_period=T, criterion="log", reseed="own")
     with pytest.raises(ValueError, match="reseed must be one of"):
         validate_api_parameters(mu=1.0, time_period=T, criterion="log", reseed="mine")

@@ -374,6 +374,10 @@ def validate_api_parameters(*, q_initial=1.0, alpha=0.1, beta=10.0, mu, time_per
     if reseed != "accepted" and cls.free_running:
         raise ValueError(f"{pre}reseed={reseed!r} applies to re-seeded criteria only; "
                          f"criterion {criterion!r} never re-seeds its members")
+    if reseed != "accepted" and T == 0.0:
+        raise ValueError(f"{pre}reseed={reseed!r} is available in the discrete realisation only "
+                         f"(the continuous members keep no free-running copies): give "
+                         f"time_period > 0")
     pm = _predicted_mse_options(pre, cls, T, q_range=(lo, hi), noise_gains=noise_gains,
                                 bandwidth=bandwidth, noise_member_q=noise_member_q,
                                 power_member_q=power_member_q, noise_window=noise_window,
