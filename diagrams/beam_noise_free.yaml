@@ -41,8 +41,9 @@ zoom_start: 0.6
 zoom_end: 0.75
 simulator:
   duration: 1.0
-  integrator: radau3
-  accuracy: 1.0e-3
-  max_step: 1.0e-4
-  fixed_step: true
   seed: 1
+  config:
+    integration_scheme: radau3
+    accuracy: 1.0e-3
+    max_step_size: 1.0e-4
+    use_error_control: false

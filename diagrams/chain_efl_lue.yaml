@@ -12,4 +12,4 @@ pk_window: 10.0
 steady_state_window: 1.0
 rms_start: 0.5
 log_period: 0.002
-simulator: {duration: 10.0, integrator: runge_kutta3, accuracy: 1.0e-3, max_step: 0.002, fixed_step: true, wall_clock_limit: 600.0}
+simulator: {duration: 10.0, wall_clock_limit: 600.0, config: {integration_scheme: runge_kutta3, accuracy: 1.0e-3, max_step_size: 0.002, use_error_control: false}}

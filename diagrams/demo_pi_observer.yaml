@@ -7,7 +7,8 @@ noise_std: 1.0e-5
 time_period: 0.0
 simulator:
   duration: 10.0
-  integrator: radau3
-  accuracy: 1.0e-6
-  max_step: 1.0e-3
   seed: 1
+  config:
+    integration_scheme: radau3
+    accuracy: 1.0e-6
+    max_step_size: 1.0e-3

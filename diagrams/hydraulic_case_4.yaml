@@ -18,9 +18,10 @@ window: 8.0
 log_period: 0.005
 simulator:
   duration: 8.0
-  integrator: runge_kutta3
-  accuracy: 1.0e-05
-  max_step: 0.001
-  fixed_step: true
   seed: 4
   wall_clock_limit: 180.0
+  config:
+    integration_scheme: runge_kutta3
+    accuracy: 1.0e-05
+    max_step_size: 0.001
+    use_error_control: false

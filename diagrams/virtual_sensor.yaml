@@ -23,7 +23,8 @@ resets_enabled: true
 reset_persistence_samples: 1   # the printed rule: immediate
 simulator:
   duration: 24.0
-  integrator: radau3
-  accuracy: 1.0e-5
-  max_step: 1.0e-2
   seed: 0
+  config:
+    integration_scheme: radau3
+    accuracy: 1.0e-5
+    max_step_size: 1.0e-2

@@ -24,7 +24,8 @@ resets_enabled: true
 reset_persistence_samples: 1   # the printed rule: immediate
 simulator:
   duration: 24.0
-  integrator: runge_kutta3   # same metrics as radau3 (1e-5) to 4 digits, faster under the valve dither
-  accuracy: 1.0e-4
-  max_step: 1.0e-2
   seed: 1
+  config:
+    integration_scheme: runge_kutta3   # same metrics as radau3 (1e-5) to 4 digits, faster under the valve dither
+    accuracy: 1.0e-4
+    max_step_size: 1.0e-2

@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import sys
@@ -36,12 +37,44 @@ def _default_scenario() -> Path:
     raise FileNotFoundError(f"none of the default scenarios {DEFAULT_SCENARIOS} is in {folder}")
 
 
+class _SimulatedTimeBar:
+    """A tqdm bar of simulated time on stderr, one per simulation of the run (``drake-pio run``).
+
+    Shown only when stderr is a terminal and ``--quiet`` is not given; tqdm itself appears
+    after 2 s of wall time, so short runs print nothing.
+    """
+
+    def __init__(self, enabled: bool):
+        self.enabled, self.bar, self.name = enabled, None, None
+
+    def __call__(self, name: str, t: float, t_end: float) -> None:
+        if self.bar is None or name != self.name or t < self.bar.n - 1e-12:
+            self.close()
+            from tqdm.auto import tqdm
+            self.name = name
+            self.bar = tqdm(total=t_end, desc=name, unit="sim-s", file=sys.stderr, delay=2.0,
+                            dynamic_ncols=True, bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} "
+                            "sim-s [{elapsed}<{remaining}]")
+        self.bar.update(max(0.0, min(t, t_end) - self.bar.n))
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
 def _cmd_run(args) -> int:
     from .scenarios.base import format_table, run_scenario
+    from .simulation import simulation_progress
     path = Path(args.scenario) if args.scenario else _default_scenario()
     out = Path(args.out)
     start = time.perf_counter()
-    result = run_scenario(path, out / (Path(path).stem if not args.flat else ""))
+    bar = _SimulatedTimeBar(enabled=not args.quiet and sys.stderr.isatty())
+    try:
+        with simulation_progress(bar) if bar.enabled else contextlib.nullcontext():
+            result = run_scenario(path, out / (Path(path).stem if not args.flat else ""))
+    finally:
+        bar.close()
     wall = time.perf_counter() - start
     print(f"scenario: {path}")
     print(format_table(result.metrics))
@@ -87,6 +120,8 @@ def build_parser() -> argparse.ArgumentParser:
                    f"(default: the first of {', '.join(DEFAULT_SCENARIOS)})")
     p.add_argument("--out", default="out", help="output folder (default: ./out/<scenario>)")
     p.add_argument("--flat", action="store_true", help="write into --out directly, no sub-folder")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress bar (it is shown on stderr only when that is a terminal)")
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("list", help="the scenarios in diagrams/, one line each")

@@ -1,14 +1,18 @@
 """What every scenario shares: simulator settings, seeded noise, logging, and a fault guard.
 
-One place for the integrator choice, the seeding rule (seed first, then set initial
+One place for the integrator choice (Drake's ``SimulatorConfig``,
+docs/decisions/scenario-files.md), the seeding rule (seed first, then set initial
 conditions; state set on a given simulator's context is kept) and the finiteness checks:
 the per-step monitor, the derivative check after ``Initialize()`` and the probe after an
 integrator failure (docs/decisions/observers.md).
 """
 
 
+import contextlib
+import contextvars
+import copyreg
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common import RandomDistribution, RandomGenerator
@@ -21,51 +25,99 @@ from ._validation import as_real, as_vector
 from .errors import NonFiniteError
 
 
-@dataclass
+def default_simulator_config() -> SimulatorConfig:
+    """Drake's ``SimulatorConfig`` with the library's defaults: error-controlled
+    ``runge_kutta3`` at accuracy 1e-6 and steps of at most 1 ms.
+
+    ``runge_kutta3`` is also Drake's default scheme: measured faster than ``radau3`` on the stiff
+    beam loop and on the pendulum at q = 1e12 and 1e20, and it does not stall at the thesis's
+    highest q = 1e30, where ``radau3``'s step collapses (docs/decisions/observers.md).  The
+    accuracy and step are tighter than Drake's (1e-4, 0.1 s) because the observers' poles reach
+    thousands of rad/s.  Scenario files name their scheme explicitly
+    (docs/decisions/scenario-files.md).
+    """
+    return SimulatorConfig(integration_scheme="runge_kutta3", max_step_size=1e-3, accuracy=1e-6,
+                           use_error_control=True, target_realtime_rate=0.0,
+                           publish_every_time_step=False)
+
+
+def simulator_config_fields(config: SimulatorConfig) -> dict:
+    """The fields of a ``SimulatorConfig`` as a plain dict (its YAML form)."""
+    return {f.name: getattr(config, f.name) for f in SimulatorConfig.__fields__}
+
+
+def _simulator_config_from_fields(fields: dict) -> SimulatorConfig:
+    return SimulatorConfig(**fields)
+
+
+# pydrake's SimulatorConfig does not pickle; scenario configs cross process pools (sweeps,
+# families of runs), so it is pickled field by field (docs/decisions/scenario-files.md).
+copyreg.pickle(SimulatorConfig,
+               lambda config: (_simulator_config_from_fields, (simulator_config_fields(config),)))
+
+
+@dataclass(eq=False)
 class SimulatorSettings:
-    """Simulator settings of a scenario (a nested field of every scenario dataclass).
+    """Simulator settings of a scenario (the ``simulator:`` block of every scenario file).
+
+    Drake's own ``SimulatorConfig`` (applied with ``ApplySimulatorConfig``) under ``config``,
+    and beside it what a run needs that Drake's struct does not hold
+    (docs/decisions/scenario-files.md)::
+
+        simulator:
+          duration: 2.0
+          seed: 0
+          wall_clock_limit: 600.0
+          config: {integration_scheme: radau3, accuracy: 1.0e-3, max_step_size: 1.0e-3,
+                   use_error_control: true}
 
     Attributes
     ----------
     duration : float
-        Simulated time, s.
-    integrator : str
-        A Drake scheme name (``GetIntegrationSchemes()``).  Default ``runge_kutta3``, Drake's
-        own default: measured faster than ``radau3`` on the stiff beam loop and on the pendulum
-        at q = 1e12 and 1e20, and it does not stall at the thesis's highest q = 1e30, where
-        ``radau3``'s step collapses (docs/decisions/observers.md).  Scenario files name their
-        scheme explicitly.
-    accuracy : float
-        Target accuracy of error-controlled integration (set on the context, as Drake needs).
-    max_step : float
-        Largest step, s (and the step of fixed-step integration).
-    fixed_step : bool
-        Fixed-step integration when True.
+        Simulated time, s, from ``config.start_time``.
     seed : int
         Seed of every random source in the diagram.
     wall_clock_limit : float
         Wall-clock budget, s; exceeded -> ``TimeoutError``.
+    config : pydrake.systems.analysis.SimulatorConfig
+        Drake's integrator settings with Drake's field names: ``integration_scheme``
+        (``GetIntegrationSchemes()``), ``max_step_size`` (s; the step itself when
+        ``use_error_control`` is false), ``accuracy`` (also set on the context, as Drake's
+        error control needs), ``use_error_control``, ``start_time`` (s),
+        ``target_realtime_rate`` and ``publish_every_time_step``.  Fields a file leaves out
+        keep :func:`default_simulator_config`'s values.
     """
 
     duration: float = 1.0
-    integrator: str = "runge_kutta3"
-    accuracy: float = 1e-6
-    max_step: float = 1e-3
-    fixed_step: bool = False
     seed: int = 0
     wall_clock_limit: float = 600.0
+    config: SimulatorConfig = field(default_factory=default_simulator_config)
+
+    def __eq__(self, other):
+        if not isinstance(other, SimulatorSettings):
+            return NotImplemented
+        return ((self.duration, self.seed, self.wall_clock_limit,
+                 simulator_config_fields(self.config))
+                == (other.duration, other.seed, other.wall_clock_limit,
+                    simulator_config_fields(other.config)))
 
     def validate(self) -> "SimulatorSettings":
         as_real("simulator.duration", self.duration, low=0.0, low_open=True)
-        as_real("simulator.accuracy", self.accuracy, low=0.0, low_open=True)
-        as_real("simulator.max_step", self.max_step, low=0.0, low_open=True)
         as_real("simulator.wall_clock_limit", self.wall_clock_limit, low=0.0, low_open=True)
-        schemes = GetIntegrationSchemes()
-        if self.integrator not in schemes:
-            raise ValueError(f"simulator.integrator must be one of {sorted(schemes)}, "
-                             f"got {self.integrator!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise ValueError(f"simulator.seed must be a non-negative integer, got {self.seed!r}")
+        if not isinstance(self.config, SimulatorConfig):
+            raise TypeError(f"simulator.config must be a pydrake SimulatorConfig, got "
+                            f"{type(self.config).__name__}")
+        c = self.config
+        as_real("simulator.config.accuracy", c.accuracy, low=0.0, low_open=True)
+        as_real("simulator.config.max_step_size", c.max_step_size, low=0.0, low_open=True)
+        as_real("simulator.config.start_time", c.start_time)
+        as_real("simulator.config.target_realtime_rate", c.target_realtime_rate, low=0.0)
+        schemes = GetIntegrationSchemes()
+        if c.integration_scheme not in schemes:
+            raise ValueError(f"simulator.config.integration_scheme must be one of "
+                             f"{sorted(schemes)}, got {c.integration_scheme!r}")
         return self
 
 
@@ -231,31 +283,49 @@ def seed_keeping_user_state(diagram, context, seed: int) -> None:
         _set_numeric_values(context, [np.where(c, u, s) for c, u, s in zip(changed, user, seeded)])
 
 
-def _as_settings(settings, duration, seed, wall_clock_limit):
-    """``(SimulatorConfig, duration, seed, wall_clock_limit)`` from either settings type."""
+def _as_settings(settings, duration, seed, wall_clock_limit) -> SimulatorSettings:
+    """A validated :class:`SimulatorSettings` from either settings type."""
     if isinstance(settings, SimulatorSettings):
         extra = {k: v for k, v in dict(duration=duration, seed=seed,
                                        wall_clock_limit=wall_clock_limit).items() if v is not None}
         if extra:
             raise TypeError(f"run_simulation: {sorted(extra)} are fields of SimulatorSettings; "
                             f"set them there (keywords are for a SimulatorConfig)")
-        settings.validate()
-        config = SimulatorConfig(integration_scheme=settings.integrator,
-                                 max_step_size=settings.max_step, accuracy=settings.accuracy,
-                                 use_error_control=not settings.fixed_step,
-                                 target_realtime_rate=0.0, publish_every_time_step=False)
-        return config, settings.duration, settings.seed, settings.wall_clock_limit
+        return settings.validate()
     if isinstance(settings, SimulatorConfig):
         if duration is None:
             raise TypeError("run_simulation: with a SimulatorConfig, pass duration= (s)")
-        checked = SimulatorSettings(duration=duration, integrator=settings.integration_scheme,
-                                    accuracy=settings.accuracy, max_step=settings.max_step_size,
-                                    seed=0 if seed is None else seed,
-                                    wall_clock_limit=600.0 if wall_clock_limit is None
-                                    else wall_clock_limit).validate()
-        return settings, checked.duration, checked.seed, checked.wall_clock_limit
+        return SimulatorSettings(duration=duration, seed=0 if seed is None else seed,
+                                 wall_clock_limit=600.0 if wall_clock_limit is None
+                                 else wall_clock_limit, config=settings).validate()
     raise TypeError(f"run_simulation: settings must be a SimulatorSettings or a pydrake "
                     f"SimulatorConfig, got {type(settings).__name__}")
+
+
+_PROGRESS: contextvars.ContextVar = contextvars.ContextVar("drake_pio_simulation_progress",
+                                                          default=None)
+_PROGRESS_PERIOD = 0.25   # s of wall time between two progress reports of one run
+
+
+@contextlib.contextmanager
+def simulation_progress(report):
+    """Within the ``with`` block, every :func:`run_simulation` reports its progress.
+
+    ``report(name, t, t_end)`` is called with the diagram's name and the simulated time (s)
+    after ``Initialize()``, at most every 0.25 s of wall time from the per-step monitor, and
+    once at the end.  ``drake-pio run`` shows it as a progress bar.  Runs in other processes
+    (a scenario's family of runs on a process pool) do not report.
+    """
+    token = _PROGRESS.set(report)
+    try:
+        yield
+    finally:
+        _PROGRESS.reset(token)
+
+
+def simulation_progress_active() -> bool:
+    """True inside a :func:`simulation_progress` block."""
+    return _PROGRESS.get() is not None
 
 
 def run_simulation(diagram, settings, *, set_initial_conditions=None,
@@ -267,10 +337,11 @@ def run_simulation(diagram, settings, *, set_initial_conditions=None,
     ----------
     diagram : Diagram
     settings : SimulatorSettings or pydrake.systems.analysis.SimulatorConfig
-        A ``SimulatorConfig`` is applied as given with ``ApplySimulatorConfig`` (its
-        ``accuracy`` is also set on the context, which Drake's error control needs); then
-        ``duration`` (s) is required and ``seed`` (default 0) and ``wall_clock_limit``
-        (s, default 600) are keywords.
+        The ``SimulatorConfig`` (``settings.config``, or ``settings`` itself) is applied as
+        given with ``ApplySimulatorConfig`` (its ``accuracy`` is also set on the context,
+        which Drake's error control needs); the run goes from ``config.start_time`` for
+        ``duration`` s.  With a bare ``SimulatorConfig``, ``duration`` (s) is required and
+        ``seed`` (default 0) and ``wall_clock_limit`` (s, default 600) are keywords.
     set_initial_conditions : callable(root_context), optional
         Runs after seeding, before ``Initialize()``.
     simulator : Simulator, optional
@@ -287,7 +358,8 @@ def run_simulation(diagram, settings, *, set_initial_conditions=None,
     subsystem's derivative is checked, so that no NaN/inf reaches Drake's implicit
     integrators (they crash on one at the first step); when Drake's integrator gives up, or the
     budget runs out, the derivatives just after the last accepted step are probed, so a NaN
-    derivative is reported as such (docs/decisions/observers.md).
+    derivative is reported as such (docs/decisions/observers.md).  Inside a
+    :func:`simulation_progress` block the monitor also reports the simulated time.
 
     Raises
     ------
@@ -301,7 +373,9 @@ def run_simulation(diagram, settings, *, set_initial_conditions=None,
     TypeError
         ``settings`` of another type, or keywords that belong in ``SimulatorSettings``.
     """
-    config, end_time, seed, limit = _as_settings(settings, duration, seed, wall_clock_limit)
+    checked = _as_settings(settings, duration, seed, wall_clock_limit)
+    config, seed, limit = checked.config, checked.seed, checked.wall_clock_limit
+    end_time = config.start_time + checked.duration
     sim = simulator or Simulator(diagram)
     ctx = sim.get_mutable_context()
     name = diagram.get_name() or "diagram"
@@ -316,6 +390,8 @@ def run_simulation(diagram, settings, *, set_initial_conditions=None,
     failure: dict = {}
     start = time.perf_counter()
     progress = {"t": -np.inf, "stuck": 0}
+    on_progress = _PROGRESS.get()
+    reported = {"wall": start}
 
     def monitor(context):
         t = context.get_time()
@@ -323,10 +399,10 @@ def run_simulation(diagram, settings, *, set_initial_conditions=None,
             progress["stuck"] += 1      # RK3 on a NaN derivative: steps that do not advance
             if progress["stuck"] >= _STUCK_STEPS:
                 progress["stuck"] = 0
-                report = _probe_after(diagram, context)
-                if report is not None:
+                bad = _probe_after(diagram, context)
+                if bad is not None:
                     failure["error"] = NonFiniteError(
-                        f"{name}: {report} (the integrator's steps stopped advancing at t = {t:.6g} s)")
+                        f"{name}: {bad} (the integrator's steps stopped advancing at t = {t:.6g} s)")
                     return EventStatus.Failed(None, str(failure["error"]))
         else:
             progress["t"], progress["stuck"] = t, 0
@@ -335,7 +411,11 @@ def run_simulation(diagram, settings, *, set_initial_conditions=None,
                 f"{name}: state became non-finite at t = "
                 f"{context.get_time():.6g} s in {_first_non_finite_subsystem(diagram, context)}")
             return EventStatus.Failed(None, str(failure["error"]))
-        if time.perf_counter() - start > limit:
+        now = time.perf_counter()
+        if on_progress is not None and now - reported["wall"] > _PROGRESS_PERIOD:
+            reported["wall"] = now
+            on_progress(name, t, end_time)
+        if now - start > limit:
             failure["error"] = TimeoutError(
                 f"{name}: wall-clock budget of {limit:g} s exceeded at "
                 f"t = {context.get_time():.6g} s of {end_time:g} s")
@@ -345,16 +425,20 @@ def run_simulation(diagram, settings, *, set_initial_conditions=None,
     sim.set_monitor(monitor)
     try:
         sim.Initialize()
-        report = non_finite_derivative_report(diagram, ctx)
-        if report is not None:
-            raise NonFiniteError(f"{name}: {report}")
+        bad = non_finite_derivative_report(diagram, ctx)
+        if bad is not None:
+            raise NonFiniteError(f"{name}: {bad}")
+        if on_progress is not None:
+            on_progress(name, ctx.get_time(), end_time)
         sim.AdvanceTo(end_time)
+        if on_progress is not None:
+            on_progress(name, ctx.get_time(), end_time)
     except RuntimeError as e:
         error = failure.get("error")
         if not isinstance(error, NonFiniteError):
-            report = _probe_after(diagram, ctx)
-            if report is not None:
-                raise NonFiniteError(f"{name}: {report} (Drake's integrator stopped at t = "
+            bad = _probe_after(diagram, ctx)
+            if bad is not None:
+                raise NonFiniteError(f"{name}: {bad} (Drake's integrator stopped at t = "
                                      f"{ctx.get_time():.6g} s: {str(error or e)[:200]})") from e
         if error is not None:
             raise error from e

@@ -25,8 +25,9 @@ import numpy as np
 
 from drake_pio.plotting import new_figure, save_figure
 from drake_pio.scenarios.base import format_table, load_scenario, save_arrays
-from drake_pio.scenarios.hydraulic import (CONTROLLERS, LABELS, ROMAN, case_jobs, claims_table,
-                                           hydraulic_loop_job, simulate_hydraulic_loop)
+from drake_pio.scenarios.hydraulic import (CONTROLLERS, CRITERION_UNITS, LABELS, ROMAN, case_jobs,
+                                           claims_table, hydraulic_loop_job,
+                                           simulate_hydraulic_loop)
 from drake_pio.sweep import SerialExecutor, local_process_pool, sweep
 
 
@@ -81,7 +82,7 @@ def main(argv=None):
     save_arrays(out, "hydraulic_criterion", case=np.array([r["case"] for r in rows]),
                 controller=np.array([r["controller"] for r in rows]), gain=np.array([r["gain"] for r in rows]),
                 input_energy=np.array([r["input_energy"] for r in rows]),
-                error_energy=np.array([r["error_energy"] for r in rows]))
+                error_energy=np.array([r["error_energy"] for r in rows]), units=CRITERION_UNITS)
 
     table = [{"loop": f"{ROMAN[r['case']]} {LABELS[r['controller']]} {r['gain']:g}",
               "int_u2": r["input_energy"], "int_e2": r["error_energy"], "final_e_m": r["final_error"],

@@ -323,6 +323,7 @@ def test_bank_rejects_non_finite_samples(M):
 
 
 # ============================================================================ the Drake system
+from pydrake.systems.analysis import SimulatorConfig  # noqa: E402
 from pydrake.systems.framework import DiagramBuilder, LeafSystem  # noqa: E402
 from pydrake.systems.primitives import (ConstantVectorSource, LinearSystem,  # noqa: E402
                                         LogVectorOutput, Multiplexer, TrajectorySource)
@@ -356,8 +357,8 @@ def _loop(api, *, d_step=1.0, t_step=1.0, duration=2.5, y_override=None, u_value
             for name in ("design_parameter", "estimated_disturbance", "costs",
                          "rejected_measurements", "estimated_state")}
     dg = b.Build()
-    sim = run_simulation(dg, SimulatorSettings(duration=duration, integrator=integrator,
-                                               accuracy=1e-7, max_step=1e-3))
+    sim = run_simulation(dg, SimulatorSettings(duration=duration, config=SimulatorConfig(
+                                                   integration_scheme=integrator, accuracy=1e-7, max_step_size=1e-3)))
     ctx = sim.get_context()
     return {k: (v.FindLog(ctx).sample_times(), v.FindLog(ctx).data()) for k, v in logs.items()}, sim
 
@@ -411,7 +412,8 @@ def test_fixed_q_is_the_discrete_pi_observer():
         b.Connect(y.get_output_port(), o.get_observed_system_output_input_port())
     la = LogVectorOutput(api.get_estimated_disturbance_output_port(), b, T)
     lr = LogVectorOutput(ref.get_estimated_disturbance_output_port(), b, T)
-    sim = run_simulation(b.Build(), SimulatorSettings(duration=1.5, integrator="runge_kutta3"))
+    sim = run_simulation(b.Build(), SimulatorSettings(duration=1.5, config=SimulatorConfig(
+                                                          integration_scheme="runge_kutta3", accuracy=1e-6, max_step_size=1e-3)))
     da, dr = la.FindLog(sim.get_context()).data(), lr.FindLog(sim.get_context()).data()
     assert np.abs(dr).max() > 0.1
     np.testing.assert_allclose(da, dr, rtol=1e-9, atol=1e-9)

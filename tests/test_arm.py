@@ -4,6 +4,7 @@ the EFL-PIO / EFL-Lue closed loops."""
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.primitives import Linearize
 
 from drake_pio.builders.arm import arm_observer_model
@@ -119,8 +120,8 @@ def test_arm_observer_model_is_observable(design):
 def _short(controller, **kw):
     base = dict(controller=controller, reference_step_time=0.0, external_torque_time=0.6,
                 steady_state_window=0.2, log_period=0.01,
-                simulator=SimulatorSettings(duration=2.4, integrator="runge_kutta3",
-                                            accuracy=1e-4, max_step=1e-2, wall_clock_limit=120.0))
+                simulator=SimulatorSettings(duration=2.4, wall_clock_limit=120.0, config=SimulatorConfig(
+                                                integration_scheme="runge_kutta3", accuracy=1e-4, max_step_size=1e-2)))
     if controller == "luenberger":
         base["observer_poles"] = [-40.0, -41.0, -42.0, -43.0]
     base.update(kw)

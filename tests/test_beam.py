@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import SimulatorConfig
 from pydrake.symbolic import Expression, Variable
 from pydrake.systems.primitives import Linearize
 from pydrake.autodiffutils import AutoDiffXd
@@ -231,8 +232,8 @@ def test_contact_pulses_and_metrics():
 
 def _short_config(**kw):
     c = BeamComparisonConfig(q_values=[1e16], log_period=1e-4,
-                             simulator=SimulatorSettings(duration=0.45, integrator="radau3",
-                                                         accuracy=1e-3, max_step=1e-3))
+                             simulator=SimulatorSettings(duration=0.45, config=SimulatorConfig(
+                                                             integration_scheme="radau3", accuracy=1e-3, max_step_size=1e-3)))
     return dataclasses.replace(c, **kw)
 
 
@@ -297,8 +298,8 @@ def test_noise_is_one_signal_through_C_h_and_api_is_wired():
     cfg = _short_config(noise_std=4.5e-3, time_period=1e-4, q_values=[1e10],
                         api=[ApiObserverSettings(label="API", q_initial=1e10, q_min=1e10, q_max=1e12,
                                                  criterion="log", mu=4.9e4)],
-                        simulator=SimulatorSettings(duration=0.01, integrator="radau3",
-                                                    accuracy=1e-3, max_step=1e-3, seed=3))
+                        simulator=SimulatorSettings(duration=0.01, seed=3, config=SimulatorConfig(
+                                                        integration_scheme="radau3", accuracy=1e-3, max_step_size=1e-3)))
     built = make_beam_comparison_diagram(cfg)
     assert built.observer_labels == ["PIO q=1e10", "API"]
     sim = run_simulation(built.diagram, cfg.simulator)

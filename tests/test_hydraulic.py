@@ -6,7 +6,7 @@ import re
 
 import numpy as np
 import pytest
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_pio.errors import NonFiniteError, SingularDecouplingError
@@ -288,8 +288,8 @@ def _short_case(**kw):
     from drake_pio.scenarios.hydraulic import HydraulicCase
     from drake_pio.simulation import SimulatorSettings
     base = dict(reference_times=[0.0, 0.2], reference_values=[0.1, 0.11], window=1.5,
-                simulator=SimulatorSettings(duration=1.5, integrator="runge_kutta3", accuracy=1e-6,
-                                            max_step=1e-3, fixed_step=True, seed=1))
+                simulator=SimulatorSettings(duration=1.5, seed=1, config=SimulatorConfig(
+                                                integration_scheme="runge_kutta3", accuracy=1e-6, max_step_size=1e-3, use_error_control=False)))
     base.update(kw)
     return HydraulicCase.of_table(base.pop("case", 1), **base)
 

@@ -4,6 +4,7 @@ import re
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LinearSystem, MatrixGain, Multiplexer
 
@@ -109,7 +110,8 @@ def _observer_loop(disturbance, *, q=1e12, time_period=0.0, implementation="drak
     if policy == "hold":
         logs["valid"] = add_logger(b, obs.GetOutputPort("measurement_valid"), "valid", 1e-3)
     diagram = b.Build()
-    sim = run_simulation(diagram, SimulatorSettings(duration=duration, accuracy=1e-8, max_step=1e-3))
+    sim = run_simulation(diagram, SimulatorSettings(duration=duration, config=SimulatorConfig(
+                                                        integration_scheme="runge_kutta3", accuracy=1e-8, max_step_size=1e-3)))
     return {k: log_arrays(v, sim.get_context()) for k, v in logs.items()}
 
 

@@ -4,7 +4,7 @@ import re
 
 import numpy as np
 import pytest
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import Simulator, SimulatorConfig
 from pydrake.systems.estimators import SteadyStateKalmanFilter
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
@@ -324,8 +324,8 @@ def test_harmonic_disturbance_is_designed_and_estimated_to_1e_6():
     # leaves a 1.7e-6 floor on d̂; RK5 does not.
     assert -1.01 < gain.observer_poles.real.max() < -0.99
     from drake_pio.simulation import SimulatorSettings, run_simulation
-    sim = run_simulation(diagram, SimulatorSettings(duration=20.0, integrator="runge_kutta5",
-                                                    accuracy=1e-10, max_step=1e-2))
+    sim = run_simulation(diagram, SimulatorSettings(duration=20.0, config=SimulatorConfig(
+                                                        integration_scheme="runge_kutta5", accuracy=1e-10, max_step_size=1e-2)))
     log = log_d.FindLog(sim.get_context())
     t, dhat = log.sample_times(), log.data()[0]
     keep = t >= 15.0

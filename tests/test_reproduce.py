@@ -19,7 +19,7 @@ def _write(folder: Path, name: str, text: str) -> Path:
     return p
 
 
-TOY = "kind: sweep_toy\npole: {pole}\ndisturbance: {d}\nsimulator:\n  duration: {T}\n  integrator: runge_kutta3\n"
+TOY = "kind: sweep_toy\npole: {pole}\ndisturbance: {d}\nsimulator:\n  duration: {T}\n  config: {{integration_scheme: runge_kutta3}}\n"
 
 
 @pytest.fixture(scope="module")

@@ -12,6 +12,7 @@ import sys
 import textwrap
 
 import pytest
+from pydrake.systems.analysis import SimulatorConfig
 
 PRELUDE = textwrap.dedent('''
     import numpy as np
@@ -62,8 +63,8 @@ PRELUDE = textwrap.dedent('''
 
     def run(d, integrator, duration=1.0, limit=60.0):
         try:
-            run_simulation(d, SimulatorSettings(duration=duration, integrator=integrator,
-                                                wall_clock_limit=limit))
+            run_simulation(d, SimulatorSettings(duration=duration, wall_clock_limit=limit, config=SimulatorConfig(
+                                                    integration_scheme=integrator, accuracy=1e-6, max_step_size=1e-3)))
             print("RESULT: no error")
         except dp.NonFiniteError as e:
             print("RESULT: NonFiniteError:", e)

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LinearSystem
 
@@ -24,7 +25,23 @@ def test_load_typed_scenario(tmp_path):
     kind, cfg = load_scenario(f)
     assert kind == "pi_observer_demo" and cfg.q == 1e6
     assert cfg.simulator.duration == 3.0 and cfg.simulator.seed == 4
-    assert cfg.simulator.integrator == "runge_kutta3", "unspecified fields keep their defaults"
+    config = cfg.simulator.config
+    assert isinstance(config, SimulatorConfig), "the simulator block holds Drake's SimulatorConfig"
+    assert (config.integration_scheme, config.accuracy, config.max_step_size,
+            config.use_error_control) == ("runge_kutta3", 1e-6, 1e-3, True), \
+        "unspecified fields keep their defaults"
+
+
+def test_simulator_config_block_uses_drakes_field_names(tmp_path):
+    f = tmp_path / "demo.yaml"
+    f.write_text(DEMO + "  config: {integration_scheme: radau3, max_step_size: 2.0e-3,\n"
+                        "           use_error_control: false}\n")
+    _, cfg = load_scenario(f)
+    config = cfg.simulator.config
+    assert (config.integration_scheme, config.max_step_size, config.use_error_control) == \
+        ("radau3", 2e-3, False)
+    assert config.accuracy == 1e-6, "a field the block leaves out keeps the scenario's default"
+    assert cfg.simulator.seed == 4 and cfg.simulator.duration == 3.0
 
 
 @pytest.mark.parametrize("text, match", [
@@ -33,6 +50,9 @@ def test_load_typed_scenario(tmp_path):
     ("q: 1.0\n", r"demo.yaml: must be a mapping with a 'kind' field"),
     ("kind: no_such_scenario\n", r"demo.yaml: unknown kind 'no_such_scenario'"),
     (DEMO.replace("q: 1.0e+6", "q: [1, 2]"), r"demo.yaml: "),
+    (DEMO + "  config: {integrator: radau3}\n", r"demo.yaml: .*\['integrator'\] were unknown"),
+    (DEMO + "  integrator: radau3\n", r"demo.yaml: .*\['integrator'\] were unknown"),
+    (DEMO + "  config: {max_step: 1.0e-3}\n", r"demo.yaml: .*\['max_step'\] were unknown"),
 ])
 def test_loader_errors_name_the_file_and_key(tmp_path, text, match):
     f = tmp_path / "demo.yaml"
@@ -100,14 +120,52 @@ def test_monitor_enforces_wall_clock_budget():
 
 
 @pytest.mark.parametrize("field, value, match", [
-    ("integrator", "rk4", r"simulator.integrator must be one of"),
     ("duration", -1.0, r"simulator.duration must be in \(0, inf\]"),
-    ("accuracy", 0.0, r"simulator.accuracy must be in"),
     ("seed", -1, r"simulator.seed must be a non-negative integer"),
+    ("wall_clock_limit", 0.0, r"simulator.wall_clock_limit must be in \(0, inf\]"),
 ])
 def test_bad_simulator_settings(field, value, match):
     with pytest.raises(ValueError, match=match):
         SimulatorSettings(**{field: value}).validate()
+
+
+@pytest.mark.parametrize("field, value, match", [
+    ("integration_scheme", "rk4", r"simulator.config.integration_scheme must be one of"),
+    ("accuracy", 0.0, r"simulator.config.accuracy must be in \(0, inf\], got 0.0"),
+    ("max_step_size", -1e-3, r"simulator.config.max_step_size must be in \(0, inf\]"),
+    ("target_realtime_rate", -1.0, r"simulator.config.target_realtime_rate must be in \[0, inf\]"),
+])
+def test_bad_simulator_config(field, value, match):
+    with pytest.raises(ValueError, match=match):
+        SimulatorSettings(config=SimulatorConfig(**{field: value})).validate()
+    with pytest.raises(ValueError, match=match):
+        run_simulation(_nan_after_one_second(), SimulatorConfig(**{field: value}), duration=1.0)
+
+
+def test_simulator_config_must_be_drakes():
+    with pytest.raises(TypeError, match="simulator.config must be a pydrake SimulatorConfig, got dict"):
+        SimulatorSettings(config={"integration_scheme": "radau3"}).validate()
+
+
+def test_simulator_settings_pickle_and_compare_by_value():
+    import pickle
+    a = SimulatorSettings(duration=2.0, config=SimulatorConfig(integration_scheme="radau3",
+                                                               max_step_size=1e-2))
+    b = pickle.loads(pickle.dumps(a))
+    assert b == a and b.config is not a.config, "pickled field by field: process pools take it"
+    assert b.config.integration_scheme == "radau3" and b.config.max_step_size == 1e-2
+    b.config.max_step_size = 1e-3
+    assert b != a
+
+
+def test_start_time_shifts_the_run():
+    b = DiagramBuilder()
+    sys = b.AddSystem(LinearSystem([[0.0]], [[1.0]], [[1.0]], [[0.0]]))
+    b.Connect(b.AddSystem(ConstantVectorSource([1.0])).get_output_port(), sys.get_input_port())
+    sim = run_simulation(b.Build(), SimulatorSettings(duration=0.5, config=SimulatorConfig(
+        start_time=2.0, accuracy=1e-6, max_step_size=1e-2)))
+    assert sim.get_context().get_time() == pytest.approx(2.5), "duration counts from start_time"
+    np.testing.assert_allclose(sim.get_context().get_continuous_state_vector().CopyToVector(), [0.5])
 
 
 def test_noise_is_seeded_and_reproducible():
@@ -126,7 +184,8 @@ def test_noise_is_seeded_and_reproducible():
 
 
 def test_save_arrays_and_table(tmp_path):
-    paths = save_arrays(tmp_path, "x", t=np.arange(3.0), X=np.ones((3, 2)))
+    paths = save_arrays(tmp_path, "x", t=np.arange(3.0), X=np.ones((3, 2)),
+                        units={"t": "s", "X": ["m", "m/s"]})
     assert [p.suffix for p in paths] == [".npz", ".csv"]
     assert (tmp_path / "x.csv").read_text().splitlines()[0] == "t,X[0],X[1]"
     table = format_table([{"a": "row", "b": 1.23456}])

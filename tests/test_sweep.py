@@ -312,8 +312,18 @@ def test_apply_overrides_nested_and_errors():
     assert new.simulator.duration == 1.0 and cfg.simulator.seed == 0, "the original is untouched"
     with pytest.raises(ValueError, match=r"SimulatorSettings has no field 'sed' \(fields: duration"):
         apply_overrides(cfg, {"simulator.sed": 1})
-    with pytest.raises(TypeError, match=r"override simulator.fixed_step: the field is a bool, got int"):
-        apply_overrides(cfg, {"simulator.fixed_step": 1})
+    with pytest.raises(TypeError, match=r"override simulator.config.use_error_control: the field is a "
+                                        r"bool, got int"):
+        apply_overrides(cfg, {"simulator.config.use_error_control": 1})
+    stepped = apply_overrides(cfg, {"simulator.config.max_step_size": 1e-4,
+                                    "simulator.config.integration_scheme": "radau3"})
+    assert (stepped.simulator.config.max_step_size, stepped.simulator.config.integration_scheme) \
+        == (1e-4, "radau3"), "Drake's SimulatorConfig fields are sweep axes"
+    assert (cfg.simulator.config.max_step_size, cfg.simulator.config.integration_scheme) == \
+        (1e-3, "runge_kutta3"), "the original's SimulatorConfig is untouched"
+    with pytest.raises(ValueError, match=r"SimulatorConfig has no field 'max_step' \(fields: "
+                                         r"integration_scheme, max_step_size"):
+        apply_overrides(cfg, {"simulator.config.max_step": 1e-4})
     with pytest.raises(TypeError, match=r"override pole.x: float is not a dataclass"):
         apply_overrides(cfg, {"pole.x": 1})
     with pytest.raises(ValueError, match="kind cannot be swept"):
@@ -324,7 +334,7 @@ def _toy_yaml(folder: Path, name="toy.yaml", duration=0.3) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     p = folder / name
     p.write_text(f"kind: sweep_toy\npole: 2.0\nsimulator:\n  duration: {duration}\n"
-                 f"  integrator: runge_kutta3\n")
+                 f"  config: {{integration_scheme: runge_kutta3}}\n")
     return p
 
 

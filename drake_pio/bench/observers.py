@@ -11,7 +11,7 @@
 """
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, MatrixGain, Multiplexer
 
@@ -88,8 +88,8 @@ _VARIANTS = {"PIObserver": (("drake/hold", 1.2), ("drake/trust", None), ("python
 def closed_loop_rows(quick: bool = False) -> list[dict]:
     repeats = 2 if quick else 5
     rows = []
-    settings = SimulatorSettings(duration=0.2 if quick else 1.0, integrator="radau3",
-                                 accuracy=1e-6, max_step=1e-3)
+    settings = SimulatorSettings(duration=0.2 if quick else 1.0, config=SimulatorConfig(
+        integration_scheme="radau3", accuracy=1e-6, max_step_size=1e-3))
     for period in (0.0, 1e-3):
         label = "continuous" if period == 0 else "discrete 1 ms"
         for observer, variants in _VARIANTS.items():

@@ -23,6 +23,7 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, MatrixGain, Multiplexer, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
+from pydrake.systems.analysis import SimulatorConfig
 
 from .._validation import as_real, reject_unknown
 from ..design import extended_model, luenberger_gain_place, pi_observer_gain
@@ -85,7 +86,8 @@ class ArmLoopConfig:
     external_torque_time: float = 3.0
     log_period: float = 0.005
     simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
-        duration=6.0, integrator="radau3", accuracy=1e-4, max_step=1e-2, wall_clock_limit=300.0))
+        duration=6.0, wall_clock_limit=300.0,
+        config=SimulatorConfig(integration_scheme="radau3", accuracy=1e-4, max_step_size=1e-2)))
 
     def validate(self):
         name = type(self).__name__

@@ -47,6 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
+from pydrake.systems.analysis import SimulatorConfig
 
 from .._validation import as_real, as_vector
 from ..signals import add_sine, add_sum
@@ -126,7 +127,8 @@ class BeamComparisonConfig:
     api: list[ApiObserverSettings] = field(default_factory=list)
     log_period: float = 2e-4              # s
     simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
-        duration=2.0, integrator="radau3", accuracy=1e-3, max_step=1e-3))
+        duration=2.0,
+        config=SimulatorConfig(integration_scheme="radau3", accuracy=1e-3, max_step_size=1e-3)))
 
     def validate(self) -> "BeamComparisonConfig":
         as_real("plant_xi_factor", self.plant_xi_factor, low=0.0)

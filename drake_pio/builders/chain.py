@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import MatrixGain
+from pydrake.systems.analysis import SimulatorConfig
 
 from .._validation import as_real, as_vector
 from ..design import pi_observer_gain
@@ -87,26 +88,28 @@ def default_simulator(duration: float = 10.0, step: float = DEFAULT_STEP) -> Sim
     finite-difference Jacobians of the Python systems ~300 s for 10 s).
     """
     return SimulatorSettings(duration=as_real("duration", duration, low=0.0, low_open=True),
-                             integrator="runge_kutta3", accuracy=1e-3,
-                             max_step=as_real("step", step, low=0.0, low_open=True),
-                             fixed_step=True, wall_clock_limit=600.0)
+                             wall_clock_limit=600.0, config=SimulatorConfig(
+                                 integration_scheme="runge_kutta3", accuracy=1e-3,
+                                 max_step_size=as_real("step", step, low=0.0, low_open=True),
+                                 use_error_control=False))
 
 
 def check_explicit_step(settings: SimulatorSettings, observer_q) -> None:
     """Refuse an explicit fixed step that the fastest observer would make unstable.
 
-    Raises ``ValueError`` when ``max_step · ρ > 1.5`` (``ρ``: the largest observer pole
+    Raises ``ValueError`` when ``max_step_size · ρ > 1.5`` (``ρ``: the largest observer pole
     magnitude, ``q^(1/6)`` for the 2-chains, ``q^(1/10)`` for the 4-chain), naming the fix.
     """
-    if not settings.fixed_step or settings.integrator not in (
+    config = settings.config
+    if config.use_error_control or config.integration_scheme not in (
             "runge_kutta2", "runge_kutta3", "runge_kutta5", "explicit_euler", "semi_explicit_euler",
             "bogacki_shampine3"):
         return
     qs = as_vector("observer_q", observer_q, 3)
     rho = max(qs[0] ** (1 / 6), qs[1] ** (1 / 10), qs[2] ** (1 / 6))
-    if settings.max_step * rho > _RK3_STABLE:
+    if config.max_step_size * rho > _RK3_STABLE:
         raise ValueError(
-            f"simulator: fixed step {settings.max_step:g} s with {settings.integrator} is unstable "
+            f"simulator: fixed step {config.max_step_size:g} s with {config.integration_scheme} is unstable "
             f"for observers of spectral radius {rho:.4g} rad/s (q = {list(qs)}): need step <= "
             f"{_RK3_STABLE / rho:.3g} s, or an implicit / error-controlled integrator")
 

@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import MatrixGain, Multiplexer, Saturation
+from pydrake.systems.analysis import SimulatorConfig
 
 from .._validation import as_real, as_vector, reject_unknown
 from ..design import pi_observer_gain
@@ -315,8 +316,9 @@ class HydraulicLoopConfig:
     passive_cylinder: PassiveCylinderParameters = field(default_factory=PassiveCylinderParameters)
     end_stops: EndStopParameters = field(default_factory=EndStopParameters)
     simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
-        duration=8.0, integrator="runge_kutta3", accuracy=1e-5, max_step=1e-3, fixed_step=True, seed=1,
-        wall_clock_limit=180.0))
+        duration=8.0, seed=1, wall_clock_limit=180.0,
+        config=SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-5, max_step_size=1e-3,
+                               use_error_control=False)))
 
     @classmethod
     def of_table(cls, case: int, **overrides):

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import MatrixGain, Multiplexer, Saturation, ZeroOrderHold
+from pydrake.systems.analysis import SimulatorConfig
 
 from .._validation import as_real, as_vector
 from ..signals import add_piecewise_constant
@@ -57,7 +58,8 @@ class VirtualSensorLoopConfig:
     reset_persistence_samples: int = 1     # rule 1 after this many samples in a row (thesis: 1)
     log_period: float = 0.01               # s
     simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
-        duration=24.0, integrator="radau3", accuracy=1e-5, max_step=1e-2))
+        duration=24.0,
+        config=SimulatorConfig(integration_scheme="radau3", accuracy=1e-5, max_step_size=1e-2)))
 
     def validate(self):
         self.design.validate()

@@ -220,7 +220,10 @@ def run(config: ArmEflScenario, out_dir: Path) -> ScenarioResult:
     for r in runs:
         data += save_arrays(out_dir, f"{name}_{r['case']}", t=r["t"], x=r["x"], u=r["u"],
                             reference=r["ref"], d_hat=r["d_hat"], d_true=r["d_true"],
-                            z_hat=r["z_hat"])
+                            z_hat=r["z_hat"],
+                            units={"t": "s", "x": ["rad", "rad/s", "rad", "rad/s"], "u": "N m",
+                                   "reference": "rad", "d_hat": "rad/s^2", "d_true": "rad/s^2",
+                                   "z_hat": ["rad", "rad/s", "rad/s^2", "rad/s^3"]})
     notes = [f"K = {np.array2string(runs[0]['K'].ravel(), precision=4)}; "
              f"L = {np.array2string(runs[0]['L'].ravel(), precision=4)}"]
     return ScenarioResult(name=name, metrics=metrics, figures=_figures(config, name, runs, out_dir),

@@ -4,8 +4,11 @@ A scenario file is a YAML mapping whose fields are exactly those of the scenario
 dataclass, including ``kind`` (the registered name)::
 
     kind: pi_observer_demo
-    simulator: {duration: 10.0, integrator: radau3}
+    simulator: {duration: 10.0, seed: 1, config: {integration_scheme: radau3}}
     q: 1.0e6
+
+(the ``simulator`` block: :class:`~drake_pio.simulation.SimulatorSettings`, Drake's
+``SimulatorConfig`` under ``config``; docs/decisions/scenario-files.md)
 
 It is read with :func:`pydrake.common.yaml.yaml_load_typed`, which rejects unknown keys;
 errors are re-raised naming the file.
@@ -13,12 +16,19 @@ errors are re-raised naming the file.
 
 from __future__ import annotations
 
+import contextvars
 import csv
 import dataclasses
+import datetime
+import functools
 import importlib
-import typing
+import json
 import os
 import pkgutil
+import shlex
+import subprocess
+import sys
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -207,7 +217,11 @@ def run_scenario(path, out_dir, *, configure: Callable | None = None) -> Scenari
         config = configure(config)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    result = _REGISTRY[kind].run(config, out)
+    token = _CURRENT_SCENARIO.set({"scenario": path.stem, "scenario_file": str(path.resolve())})
+    try:
+        result = _REGISTRY[kind].run(config, out)
+    finally:
+        _CURRENT_SCENARIO.reset(token)
     if not result.name:
         result.name = path.stem
     result.kind = kind
@@ -232,15 +246,124 @@ def list_scenarios(folder=None) -> list[tuple[Path, str, str]]:
     return rows
 
 
-def save_arrays(out_dir, stem: str, **arrays) -> list[Path]:
-    """Write ``arrays`` to ``stem.npz`` and, for 1-D/2-D arrays of one length, ``stem.csv``."""
+#: The scenario being run (set by :func:`run_scenario`), for the provenance of its data files.
+_CURRENT_SCENARIO: contextvars.ContextVar = contextvars.ContextVar("drake_pio_scenario",
+                                                                 default=None)
+
+
+@functools.lru_cache(maxsize=1)
+def _git_commit() -> str:
+    """The commit of the checkout this package runs from (``+modified`` when the tracked files
+    differ from it), or ``unknown`` outside a git checkout or without git."""
+    where = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "-C", str(where), "rev-parse", "HEAD"], capture_output=True,
+                              text=True, timeout=10)
+        if head.returncode != 0:
+            return "unknown"
+        dirty = subprocess.run(["git", "-C", str(where), "status", "--porcelain",
+                                "--untracked-files=no"], capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return head.stdout.strip() + ("+modified" if dirty.stdout.strip() else "")
+
+
+def provenance(**extra) -> dict[str, str]:
+    """Where a data file comes from: scenario and its file, versions, commit, date, command line.
+
+    Keys ``scenario``, ``scenario_file`` (inside :func:`run_scenario`; else ``none``),
+    ``drake_pio``, ``drake`` (package versions), ``git_commit``, ``date`` (UTC, ISO 8601),
+    ``command`` (this process's command line); ``extra`` adds or replaces entries.
+    """
+    from importlib.metadata import PackageNotFoundError, version
+    from .. import __version__
+
+    try:
+        drake_version = version("drake")
+    except PackageNotFoundError:
+        drake_version = "unknown"
+    current = _CURRENT_SCENARIO.get() or {}
+    info = {"scenario": current.get("scenario", "none"),
+            "scenario_file": current.get("scenario_file", "none"),
+            "drake_pio": __version__, "drake": drake_version, "git_commit": _git_commit(),
+            "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            "command": shlex.join(sys.argv)}
+    info.update({k: str(v) for k, v in extra.items()})
+    return info
+
+
+def _column_units(stem: str, name: str, array: np.ndarray, unit) -> list[str]:
+    """One unit per CSV column of ``array`` (a string for all columns, or one per column)."""
+    columns = array.shape[1] if array.ndim == 2 else 1
+    if isinstance(unit, str):
+        return [unit] * columns
+    if not isinstance(unit, (list, tuple)) or not all(isinstance(u, str) for u in unit):
+        raise TypeError(f"save_arrays({stem!r}): the unit of {name!r} must be a string or a list "
+                        f"of strings (one per column), got {unit!r}")
+    if array.ndim != 2 or len(unit) != columns:
+        raise ValueError(f"save_arrays({stem!r}): {name!r} has shape {array.shape}, so a list of "
+                         f"units needs {columns if array.ndim == 2 else 'a 2-D array and one per'} "
+                         f"column(s); got {len(unit)} units {list(unit)}")
+    return list(unit)
+
+
+def save_arrays(out_dir, stem: str, *, units: dict | None = None, provenance_extra: dict | None = None,
+                **arrays) -> list[Path]:
+    """Write ``arrays`` to ``stem.npz`` and, for 1-D/2-D arrays of one length, ``stem.csv``,
+    each with the arrays' units and the run's :func:`provenance`.
+
+    Parameters
+    ----------
+    out_dir : path
+    stem : str
+        File name without suffix.
+    units : dict
+        Required: for every array, its unit (``"s"``, ``"m/s^2"``; ``"1"`` dimensionless, ``"-"``
+        a label or flag), or for a 2-D array one unit per column.
+    provenance_extra : dict, optional
+        Entries added to :func:`provenance`.
+    **arrays : array_like
+        The data, by name.
+
+    The ``.npz`` holds the arrays and two strings, ``__units__`` and ``__provenance__`` (JSON
+    of ``{name: unit or [units]}`` and of the provenance dict):
+    ``json.loads(np.load(f)["__units__"].item())``.  The CSV's first line is the header of
+    columns (``x[0], x[1], ...`` for a 2-D ``x``), then ``#`` lines: ``# units: `` the
+    column units in column order (comma-separated as the header) and ``# key: value``
+    provenance, then the rows; ``pandas.read_csv(f, comment="#")``,
+    ``numpy.genfromtxt(f, delimiter=",", names=True)`` and ``numpy.loadtxt(f, delimiter=",",
+    skiprows=1)`` read it as it is (docs/decisions/scenario-files.md).
+
+    Raises
+    ------
+    ValueError
+        ``units`` missing, or without an entry for an array, or with one for no array, or a
+        list of units that does not match the columns.
+    TypeError
+        A unit that is not a string or a list of strings.
+    """
+    if units is None:
+        raise ValueError(f"save_arrays({stem!r}): units= is required, a unit for every array "
+                         f"({sorted(arrays)})")
+    missing = [k for k in arrays if k not in units]
+    unused = [k for k in units if k not in arrays]
+    if missing or unused:
+        raise ValueError(f"save_arrays({stem!r}): units must name exactly the arrays; "
+                         f"missing for {missing}, given for no array {unused}")
+    reserved = [k for k in arrays if k in ("__units__", "__provenance__")]
+    if reserved:
+        raise ValueError(f"save_arrays({stem!r}): array names {reserved} are reserved")
+    arrs = {k: np.asarray(v) for k, v in arrays.items()}
+    column_units = {k: _column_units(stem, k, a, units[k]) for k, a in arrs.items()}
+    info = provenance(**(provenance_extra or {}))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    arrs = {k: np.asarray(v) for k, v in arrays.items()}
     npz = out / f"{stem}.npz"
-    np.savez_compressed(npz, **arrs)
+    np.savez_compressed(npz, **arrs, __units__=np.array(json.dumps(
+        {k: (units[k] if isinstance(units[k], str) else list(units[k])) for k in arrs})),
+        __provenance__=np.array(json.dumps(info)))
     paths = [npz]
-    cols, header = [], []
+    cols, header, header_units = [], [], []
     lengths = {a.shape[0] for a in arrs.values() if a.ndim in (1, 2) and a.size}
     if len(lengths) == 1:
         for k, a in arrs.items():
@@ -248,10 +371,16 @@ def save_arrays(out_dir, stem: str, **arrays) -> list[Path]:
                 cols.append(a[:, None]); header.append(k)
             elif a.ndim == 2:
                 cols.append(a); header += [f"{k}[{j}]" for j in range(a.shape[1])]
+            else:
+                continue
+            header_units += column_units[k]
         csv_path = out / f"{stem}.csv"
         with open(csv_path, "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(header)
+            f.write("# units: " + ",".join(header_units) + "\n")
+            for key, value in info.items():
+                f.write(f"# {key}: {' '.join(value.splitlines())}\n")
             w.writerows(np.hstack(cols).tolist())
         paths.append(csv_path)
     return paths
@@ -265,7 +394,9 @@ def run_family(job: Callable, cases: list[dict], *, workers: int | None = None,
     :func:`drake_pio.sweep.sweep`: serially when there is one case or when this process is
     already a sweep worker (:func:`drake_pio.sweep.executors.in_sweep_worker`; pools do not
     nest), otherwise on a :func:`~drake_pio.sweep.local_process_pool` of ``workers``
-    processes (default: the number of cores, at most one per case).  Non-finite numbers in a
+    processes (default: the number of cores, at most one per case), with a progress bar of
+    cases inside a :func:`~drake_pio.simulation.simulation_progress` block (``drake-pio run``
+    on a terminal).  Non-finite numbers in a
     value are kept (a diverged run reports NaN energies).
 
     Raises
@@ -273,6 +404,7 @@ def run_family(job: Callable, cases: list[dict], *, workers: int | None = None,
     RuntimeError
         A case whose job raised (the first one, with its error type and message).
     """
+    from ..simulation import simulation_progress_active
     from ..sweep import SerialExecutor, local_process_pool, sweep
     from ..sweep.executors import in_sweep_worker
     cases = [dict(c) for c in cases]
@@ -283,7 +415,8 @@ def run_family(job: Callable, cases: list[dict], *, workers: int | None = None,
         local_process_pool(min(workers or os.cpu_count() or 1, len(cases)))
     try:
         result = sweep(job, [dict(c, id=str(i)) for i, c in enumerate(cases)], executor=executor,
-                       progress=False, description=description, non_finite="flag")
+                       progress=simulation_progress_active(), description=description,
+                       non_finite="flag")
     finally:
         executor.shutdown(wait=True)
     if result.failed:

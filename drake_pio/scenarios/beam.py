@@ -204,11 +204,12 @@ def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
     rows.append({"observer": "reference: d_hat = 0",
                  **contact_force_metrics(t, d, np.zeros_like(d), x9, np.zeros_like(x9))})
     y_amp = np.abs(X[:, np.asarray(config.outputs) - 1]).max(axis=0)
+    sim_config = config.simulator.config
     notes = [f"case: {config.case}",
              f"simulated {config.simulator.duration:g} s in {wall:.1f} s wall "
              f"({config.simulator.duration / wall:.3g} simulated s per wall s; build {t_build:.1f} s; "
-             f"integrator {config.simulator.integrator}, "
-             f"{'fixed step ' + format(config.simulator.max_step, 'g') if config.simulator.fixed_step else 'accuracy ' + format(config.simulator.accuracy, 'g')})",
+             f"integrator {sim_config.integration_scheme}, "
+             f"{'accuracy ' + format(sim_config.accuracy, 'g') if sim_config.use_error_control else 'fixed step ' + format(sim_config.max_step_size, 'g')})",
              f"observers {'discrete, T = ' + format(config.time_period, 'g') + ' s' if config.time_period > 0 else 'continuous'}; "
              f"excitation {config.excitation_amplitude:g} at {built.excitation_frequency:.4g} Hz; "
              f"real xi / observer xi = {config.plant_xi_factor:g}",
@@ -226,12 +227,15 @@ def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
                       f"Fig. {nf}: contact force (as tip acceleration), true vs estimated ({config.case}, {mode})",
                       zoom, "true d", ylim=(1.6 * min(d.min(), -1e-9), 0.6 * max(-d.min(), 1e-9))))
     data += save_arrays(out_dir, _stem(nf, "contact_force"), t=t, d_true=d,
-                        **{f"d_hat_{_safe(l)}": v for l, v in zip(labels, d_hats)})
+                        **{f"d_hat_{_safe(l)}": v for l, v in zip(labels, d_hats)},
+                        units={"t": "s", "d_true": "m/s^2",
+                               **{f"d_hat_{_safe(l)}": "m/s^2" for l in labels}})
     figs.append(_plot(out_dir, _stem(nx, "x9"), t, x9, x9_hats, labels, "x9 [mm]",
                       f"Fig. {nx}: tip displacement x9, true vs estimated ({config.case}, {mode})",
                       zoom, "true x9", ylim=(x9.min() - 0.3 * np.ptp(x9), x9.max() + 0.3 * np.ptp(x9))))
     data += save_arrays(out_dir, _stem(nx, "x9"), t=t, x9=x9,
-                        **{f"x9_hat_{_safe(l)}": v for l, v in zip(labels, x9_hats)})
+                        **{f"x9_hat_{_safe(l)}": v for l, v in zip(labels, x9_hats)},
+                        units={"t": "s", "x9": "mm", **{f"x9_hat_{_safe(l)}": "mm" for l in labels}})
     if q_logs:
         fig, axes = new_figure(2, 1, figsize=(9.0, 5.4), sharex=True)
         for lab, q in q_logs.items():
@@ -246,7 +250,8 @@ def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
             ax.grid(True, alpha=0.3)
         figs.append(save_figure(fig, out_dir, _stem(nq, "q")))
         data += save_arrays(out_dir, _stem(nq, "q"), t=t, d_true=d,
-                            **{f"q_{_safe(l)}": v for l, v in q_logs.items()})
+                            **{f"q_{_safe(l)}": v for l, v in q_logs.items()},
+                            units={"t": "s", "d_true": "m/s^2", **{f"q_{_safe(l)}": "1" for l in q_logs}})
     return ScenarioResult(name="", metrics=rows, figures=figs, data=data, notes=notes)
 
 

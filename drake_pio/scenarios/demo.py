@@ -52,7 +52,9 @@ def run_demo(config: PIObserverDemoScenario, out_dir: Path) -> ScenarioResult:
         })
     stem = "demo_pi_observer" + ("_discrete" if config.time_period > 0 else "")
     data = save_arrays(out_dir, stem, t=t, x=x, d=d, x_pio=arrays["x_pio"],
-                       d_pio=arrays["d_pio"][:, 0], x_lue=arrays["x_lue"])
+                       d_pio=arrays["d_pio"][:, 0], x_lue=arrays["x_lue"],
+                       units={"t": "s", "x": ["m", "m/s"], "d": "N", "x_pio": ["m", "m/s"],
+                              "d_pio": "N", "x_lue": ["m", "m/s"]})
     fig, ax = new_figure(3, 1, sharex=True)
     ax[0, 0].plot(t, d, "k", lw=2, label="true load d")
     ax[0, 0].plot(t, arrays["d_pio"][:, 0], "C0--", label="PI-Observer d̂")

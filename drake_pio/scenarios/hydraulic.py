@@ -184,6 +184,12 @@ def _case_claims(result: ScenarioResult) -> list[dict]:
     return out
 
 
+#: Units of the criterion table (3.32) per loop: ``gain`` is K_p in 1/m (``p``), V/m
+#: (``p_voltage``) or λ in 1/s (EFL); ``u`` is the normalized valve opening (V for ``p_voltage``).
+CRITERION_UNITS = {"case": "-", "controller": "-", "gain": "1/m (p) | V/m (p_voltage) | 1/s (EFL)",
+                   "input_energy": "s (V^2 s for p_voltage)", "error_energy": "m^2 s"}
+
+
 @register_scenario("hydraulic_case", HydraulicCase, claims=_case_claims)
 def run_hydraulic_case(config: HydraulicCase, out_dir: Path) -> ScenarioResult:
     """Table 4.2 case: P, EFL-Lue, EFL-PIO on the full cylinder; P_K (3.32) over each gain family."""
@@ -201,7 +207,8 @@ def run_hydraulic_case(config: HydraulicCase, out_dir: Path) -> ScenarioResult:
                         controller=np.array([r["controller"] for r in rows]),
                         gain=np.array([r["gain"] for r in rows]),
                         input_energy=np.array([r["input_energy"] for r in rows]),
-                        error_energy=np.array([r["error_energy"] for r in rows]))
+                        error_energy=np.array([r["error_energy"] for r in rows]),
+                        units=CRITERION_UNITS)
     fig = plot_criterion(rows, out_dir, f"{name}_criterion",
                          f"Case {ROMAN.get(c.case, c.case)}: Δm = {c.added_mass:g} kg, "
                          f"f_syn {'on' if c.passive_cylinder_acting else 'off'}, noise ±{100 * c.noise_level:g} %")

@@ -326,6 +326,13 @@ def _ratio_notes(runs) -> list[str]:
     return notes
 
 
+#: Units of a run's data file: state (3.22) ``[x1, x2, x3, x1', x2', x3']``, inputs ``u`` (N),
+#: new inputs ``[v1, v2]``, output errors ``[x1, x3] - reference`` and ``η = [η1, η2, η3]``.
+_RUN_UNITS = {"t": "s", "x": ["m", "m", "m", "m/s", "m/s", "m/s"], "u": "N",
+              "v": ["m/s^2", "m/s^4"], "e": "m", "eta": ["m/s^2", "m/s^4", "m/s^2"],
+              "eta_hat": ["m/s^2", "m/s^4", "m/s^2"], "eta2_printed": "m/s^4"}
+
+
 @register_scenario("chain_efl", ChainEflScenario)
 def run(config: ChainEflScenario, out_dir: Path) -> ScenarioResult:
     """Mass-spring chain, §3.4.2: EFL-PIO vs EFL-Lue, nominal and disturbed, P_K (Figs. 3.6-3.9)."""
@@ -342,7 +349,8 @@ def run(config: ChainEflScenario, out_dir: Path) -> ScenarioResult:
     for r in runs:
         stem = f"{name}_{r['controller']}_{'disturbed' if r['disturbed'] else 'nominal'}"
         data += save_arrays(out_dir, stem, t=r["t"], x=r["x"], u=r["u"], v=r["v"], e=r["e"],
-                            eta=r["eta"], eta_hat=r["eta_hat"], eta2_printed=r["eta2_printed"])
+                            eta=r["eta"], eta_hat=r["eta_hat"], eta2_printed=r["eta2_printed"],
+                            units=_RUN_UNITS)
     figs.append(_response_figure(runs, "nominal", out_dir, f"fig3_6_{name}",
                                  "Fig. 3.6: no disturbance (d1 = d2 = d3 = 0)"))
     figs.append(_response_figure(runs, "disturbed", out_dir, f"fig3_7_{name}",
@@ -356,7 +364,9 @@ def run(config: ChainEflScenario, out_dir: Path) -> ScenarioResult:
         cols = {k: np.array([r[k] for r in rows]) for k in ("pole_scale", "input_energy",
                                                             "error_energy")}
         data += save_arrays(out_dir, f"{name}_pk", controller=np.array([r["controller"] for r in rows]),
-                            disturbed=np.array([r["disturbed"] for r in rows]), **cols)
+                            disturbed=np.array([r["disturbed"] for r in rows]), **cols,
+                            units={"controller": "-", "disturbed": "-", "pole_scale": "1",
+                                   "input_energy": "N^2 s", "error_energy": "m^2 s"})
         for r in rows:
             metrics.append({"case": f"P_K {LABELS[r['controller']]}, "
                                     f"{'disturbed' if r['disturbed'] else 'nominal'}, "

@@ -213,6 +213,13 @@ def virtual_sensor_claims(result: ScenarioResult) -> list[dict]:
     return claims
 
 
+#: Units of a loop's logged signals: cylinder state ``[x1, x2, p_A, p_B]``, disturbance force,
+#: normalized valve opening command, virtual position, observer state ``[v̂, p̂_A, p̂_B]``, f̂_d,
+#: reset flags ``[position, velocity, force]`` (1.0 where a rule fired).
+_SIGNAL_UNITS = {"x": ["m", "m/s", "Pa", "Pa"], "f_d": "N", "u": "1", "x_virtual": "m",
+                 "xhat": ["m/s", "Pa", "Pa"], "fhat": "N", "resets": "1"}
+
+
 @register_scenario("virtual_sensor", VirtualSensorScenario, claims=virtual_sensor_claims)
 def run_virtual_sensor(config: VirtualSensorScenario, out_dir: Path) -> ScenarioResult:
     """Hydraulic cylinder: P position control on the PI-Observer virtual position vs the measured one."""
@@ -225,14 +232,20 @@ def run_virtual_sensor(config: VirtualSensorScenario, out_dir: Path) -> Scenario
     out = Path(out_dir)
     figures = _figures(t, data, out, stem)
     arrays = {"t": t, "reference": data["r"]}
+    units = {"t": "s", "reference": "m"}
     for label in ("measured", "virtual"):
         for k, v in data[label].items():
             arrays[f"{label}_{k}"] = v
-    files = save_arrays(out, f"{stem}_signals", **arrays)
+            if k in _SIGNAL_UNITS:
+                units[f"{label}_{k}"] = _SIGNAL_UNITS[k]
+    files = save_arrays(out, f"{stem}_signals", **arrays, units=units)
     comparison = compare_with_printed(observer)
     files += save_arrays(out, f"{stem}_printed_4_10_comparison",
+                         quantity=np.array([r["quantity"] for r in comparison]),
                          printed=np.array([r["printed"] for r in comparison]),
-                         ours=np.array([r["ours"] for r in comparison]))
+                         ours=np.array([r["ours"] for r in comparison]),
+                         units={"quantity": "-", "printed": "that of the row's quantity",
+                                "ours": "that of the row's quantity"})
     notes = [f"observer: q = {config.design.q:g}, Q_x = diag{tuple(config.design.state_weights)}, "
              f"f_design = {config.design.f_design:g} 1/s, T = {config.design.period:g} s; "
              f"spectral radius of A_d = {observer.discrete.spectral_radius:.3g} (near-deadbeat as (4.10))",

@@ -19,6 +19,7 @@ A sweep YAML (``diagrams/sweeps/*.yaml``) holds the same in a typed file (see
 :class:`SweepConfig`).
 """
 
+import copy
 import dataclasses
 import itertools
 import math
@@ -170,9 +171,12 @@ def apply_overrides(config, overrides: dict):
 
 
 def _replace_path(obj, parts, value, dotted):
-    if not dataclasses.is_dataclass(obj):
+    drake_struct = not dataclasses.is_dataclass(obj) and hasattr(type(obj), "__fields__")
+    if not dataclasses.is_dataclass(obj) and not drake_struct:
         raise TypeError(f"override {dotted}: {type(obj).__name__} is not a dataclass")
-    names = [f.name for f in dataclasses.fields(obj)]
+    # A pydrake struct with __fields__ (Drake's SimulatorConfig, docs/decisions/scenario-files.md)
+    # is overridden on a copy, field by field, as a dataclass is.
+    names = [f.name for f in (type(obj).__fields__ if drake_struct else dataclasses.fields(obj))]
     head = parts[0]
     if head not in names:
         raise ValueError(f"override {dotted}: {type(obj).__name__} has no field {head!r} "
@@ -182,6 +186,10 @@ def _replace_path(obj, parts, value, dotted):
         new = _coerce(dotted, current, value)
     else:
         new = _replace_path(current, parts[1:], value, dotted)
+    if drake_struct:
+        copied = copy.copy(obj)
+        setattr(copied, head, new)
+        return copied
     return dataclasses.replace(obj, **{head: new})
 
 

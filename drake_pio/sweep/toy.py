@@ -97,10 +97,12 @@ def toy_closed_loop(pole: float = 2.0, disturbance: float = 0.0, noise_std: floa
     ``noise_std`` (m, m/s) held for 1 ms and seeded from ``seed``; a step force of
     ``disturbance`` N from t = 1 s. Returns ``{"int_u2", "int_e2", "final_error", "steps"}``.
     """
+    from pydrake.systems.analysis import SimulatorConfig
+
     from ..simulation import SimulatorSettings
 
-    settings = SimulatorSettings(duration=float(duration), integrator=integrator, accuracy=1e-6,
-                                 max_step=float(max_step), seed=int(seed))
+    settings = SimulatorSettings(duration=float(duration), seed=int(seed), config=SimulatorConfig(
+        integration_scheme=integrator, accuracy=1e-6, max_step_size=float(max_step)))
     x, steps, _ = _simulate_toy(pole, disturbance, noise_std, settings)
     return {"int_u2": float(x[2]), "int_e2": float(x[3]), "final_error": float(x[0] - 1.0),
             "steps": steps}
@@ -129,8 +131,7 @@ class ToyLoopConfig:
     pole: float = 2.0
     disturbance: float = 0.0
     noise_std: float = 1e-3
-    simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
-        duration=4.0, integrator="runge_kutta3"))
+    simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(duration=4.0))
 
 
 def toy_claims(result) -> list[dict]:
@@ -160,7 +161,7 @@ def run_toy_scenario(config: ToyLoopConfig, out_dir: Path) -> ScenarioResult:
     axes[0, 0].set_ylabel("x [m]")
     axes[0, 0].legend()
     figure = save_figure(fig, out_dir, "toy_response")
-    data = save_arrays(out_dir, "toy_response", t=t, x=X)
+    data = save_arrays(out_dir, "toy_response", t=t, x=X, units={"t": "s", "x": ["m", "m/s"]})
     row = {"case": f"pole={config.pole:g}, d={config.disturbance:g}", "pole": config.pole,
            "disturbance": config.disturbance, "k1": k1, "int_u2": float(x[2]),
            "int_e2": float(x[3]), "final_error": float(x[0] - 1.0), "steps": steps}
