@@ -41,7 +41,7 @@ class _SimulatedTimeBar:
     """A tqdm bar of simulated time on stderr, one per simulation of the run (``drake-pio run``).
 
     Shown only when stderr is a terminal and ``--quiet`` is not given; tqdm itself appears
-    after 2 s of wall time, so short runs print nothing.
+    after 2 s of wall time, so short runs print nothing (docs/decisions/scenario-files.md).
     """
 
     def __init__(self, enabled: bool):
