@@ -93,7 +93,10 @@ class SimulatorSettings:
     wall_clock_limit: float = 600.0
     config: SimulatorConfig = field(default_factory=default_simulator_config)
 
+    __hash__ = None   # mutable, compared by value (as a dataclass with eq=True would be)
+
     def __eq__(self, other):
+        """Equal fields, the ``SimulatorConfig`` compared field by field (pydrake's has no ``==``)."""
         if not isinstance(other, SimulatorSettings):
             return NotImplemented
         return ((self.duration, self.seed, self.wall_clock_limit,
