@@ -3,6 +3,7 @@ shows progress only on a terminal (docs/decisions/scenario-files.md)."""
 
 import csv
 import json
+import shlex
 import subprocess
 import sys
 
@@ -94,7 +95,7 @@ def test_scenario_run_records_its_file_and_every_data_file_has_units(tmp_path):
     assert comments["scenario"] == "demo_short" and comments["scenario_file"] == str(f.resolve())
     units = next(csv.reader([comments["units"]]))
     assert len(units) == len(header.split(",")) and units[:3] == ["s", "m", "m/s"]
-    assert "run" in comments["command"] or "pytest" in comments["command"]
+    assert comments["command"] == " ".join(shlex.quote(a) for a in sys.argv), "this process's command"
     assert comments["git_commit"] == "unknown" or len(comments["git_commit"].split("+")[0]) == 40
 
 
