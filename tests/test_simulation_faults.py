@@ -12,11 +12,10 @@ import sys
 import textwrap
 
 import pytest
-from pydrake.systems.analysis import SimulatorConfig
 
 PRELUDE = textwrap.dedent('''
     import numpy as np
-    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.analysis import Simulator, SimulatorConfig
     from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
     from pydrake.systems.primitives import ConstantVectorSource, LinearSystem
     import drake_pio as dp
@@ -63,8 +62,9 @@ PRELUDE = textwrap.dedent('''
 
     def run(d, integrator, duration=1.0, limit=60.0):
         try:
-            run_simulation(d, SimulatorSettings(duration=duration, wall_clock_limit=limit, config=SimulatorConfig(
-                                                    integration_scheme=integrator, accuracy=1e-6, max_step_size=1e-3)))
+            run_simulation(d, SimulatorSettings(duration=duration, wall_clock_limit=limit,
+                                                config=SimulatorConfig(integration_scheme=integrator,
+                                                                       accuracy=1e-6, max_step_size=1e-3)))
             print("RESULT: no error")
         except dp.NonFiniteError as e:
             print("RESULT: NonFiniteError:", e)
