@@ -82,7 +82,8 @@ def main(argv=None):
     save_arrays(out, "hydraulic_criterion", case=np.array([r["case"] for r in rows]),
                 controller=np.array([r["controller"] for r in rows]), gain=np.array([r["gain"] for r in rows]),
                 input_energy=np.array([r["input_energy"] for r in rows]),
-                error_energy=np.array([r["error_energy"] for r in rows]), units=CRITERION_UNITS)
+                error_energy=np.array([r["error_energy"] for r in rows]),
+                units={"case": "-", **CRITERION_UNITS})
 
     table = [{"loop": f"{ROMAN[r['case']]} {LABELS[r['controller']]} {r['gain']:g}",
               "int_u2": r["input_energy"], "int_e2": r["error_energy"], "final_e_m": r["final_error"],

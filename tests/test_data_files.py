@@ -142,3 +142,21 @@ def test_cli_run_without_a_terminal_prints_no_progress(tmp_path):
     assert done.returncode == 0, done.stderr
     assert "PI-Observer q=1e+06" in done.stdout and "wall time" in done.stdout
     assert "sim-s" not in done.stderr and "\r" not in done.stderr, done.stderr
+
+
+def test_hydraulic_case_data_file_has_units_for_every_column(tmp_path, monkeypatch):
+    """The scenario's save_arrays wiring, without its 160 s of simulation: stand-in loop rows."""
+    from drake_pio.scenarios import hydraulic
+    from drake_pio.scenarios.base import load_scenario
+
+    def fake_job(config, controller, gain):
+        return {"controller": controller, "gain": gain, "input_energy": 0.1 * gain,
+                "error_energy": 0.01 / gain, "final_error": 0.0, "min_pressure": 1e6,
+                "case": config["case"]}
+    monkeypatch.setattr(hydraulic, "hydraulic_loop_job", fake_job)
+    _, config = load_scenario("hydraulic_case_1")
+    result = hydraulic.run_hydraulic_case(config, tmp_path)
+    csv_path = next(p for p in result.data if p.suffix == ".csv")
+    header, comments = _comment_lines(csv_path)
+    assert header == "controller,gain,input_energy,error_energy"
+    assert next(csv.reader([comments["units"]]))[3] == "m^2 s"

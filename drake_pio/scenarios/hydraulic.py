@@ -186,7 +186,7 @@ def _case_claims(result: ScenarioResult) -> list[dict]:
 
 #: Units of the criterion table (3.32) per loop: ``gain`` is K_p in 1/m (``p``), V/m
 #: (``p_voltage``) or λ in 1/s (EFL); ``u`` is the normalized valve opening (V for ``p_voltage``).
-CRITERION_UNITS = {"case": "-", "controller": "-", "gain": "1/m (p) | V/m (p_voltage) | 1/s (EFL)",
+CRITERION_UNITS = {"controller": "-", "gain": "1/m (p) | V/m (p_voltage) | 1/s (EFL)",
                    "input_energy": "s (V^2 s for p_voltage)", "error_energy": "m^2 s"}
 
 
