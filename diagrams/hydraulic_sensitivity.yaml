@@ -56,9 +56,10 @@ variations:
     loops: [[efl_pio, "2"], [efl_pio, "6"]]
 simulator:
   duration: 8.0
-  integrator: runge_kutta3
-  accuracy: 1.0e-05
-  max_step: 0.001
-  fixed_step: true
   seed: 3
   wall_clock_limit: 180.0
+  config:
+    integration_scheme: runge_kutta3
+    accuracy: 1.0e-05
+    max_step_size: 0.001
+    use_error_control: false

@@ -41,8 +41,9 @@ api:
 log_period: 1.0e-3
 simulator:
   duration: 2.5
-  integrator: runge_kutta3
-  accuracy: 1.0e-6
-  max_step: 1.0e-3
-  fixed_step: false
   seed: 1
+  config:
+    integration_scheme: runge_kutta3
+    accuracy: 1.0e-6
+    max_step_size: 1.0e-3
+    use_error_control: true

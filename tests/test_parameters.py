@@ -139,8 +139,8 @@ def test_nested_dataclass_is_walked_and_its_validate_runs():
     with pytest.raises(ValueError, match=re.escape("simulator.duration must be in (0, inf]")):
         c.validate()
     c = PIObserverDemo()
-    c.simulator.integrator = "no_such_scheme"       # a check of SimulatorSettings.validate()
-    with pytest.raises(ValueError, match="simulator.integrator must be one of"):
+    c.simulator.config.integration_scheme = "no_such_scheme"   # SimulatorSettings.validate()
+    with pytest.raises(ValueError, match="simulator.config.integration_scheme must be one of"):
         c.validate()
 
 

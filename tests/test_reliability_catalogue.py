@@ -306,7 +306,7 @@ CATALOGUE = [
         "wall-clock budget of 1 s exceeded", rc=1),
     Row("cli/diverging fixed-step RK2", lambda: _cli("run", _demo_yaml(_tmp(), """\
         q: 1.0e+30
-        simulator: {duration: 2.0, integrator: runge_kutta2, fixed_step: true, max_step: 1.0e-3}
+        simulator: {duration: 2.0, config: {integration_scheme: runge_kutta2, use_error_control: false, max_step_size: 1.0e-3}}
         """)), "cli", "NonFiniteError", "state became non-finite", rc=1),
     Row("cli/settle_time", lambda: _cli("run", _demo_yaml(_tmp(), "simulator: {duration: 0.5}\n")),
         "cli", "ValueError", "settle_time (1 s) must be shorter than simulator.duration", rc=2),

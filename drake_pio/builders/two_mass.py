@@ -47,8 +47,7 @@ class TwoMassBurstsConfig:
     time_period: float = 1e-3                  # s, discrete observers (4.10); 0: continuous
     api: list[ApiObserverSettings] = field(default_factory=list)
     log_period: float = 1e-3                   # s
-    simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
-        duration=2.5, integrator="runge_kutta3", accuracy=1e-6, max_step=1e-3))
+    simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(duration=2.5))
 
     def validate(self) -> "TwoMassBurstsConfig":
         as_real("excitation_amplitude", self.excitation_amplitude)

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import MatrixGain, Multiplexer, Saturation, ZeroOrderHold
+from pydrake.systems.analysis import SimulatorConfig
 
 from .._validation import as_real, as_vector
 from ..signals import add_piecewise_constant
@@ -64,7 +65,8 @@ class VirtualSensorLoopConfig:
     sensor_flow_scale: list[float] = field(default_factory=lambda: [1.0, 1.0])  # sensor's valve model / plant's,
     #                                        [extending, retracting] (ValveFlowModel flow_scale)
     simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
-        duration=24.0, integrator="radau3", accuracy=1e-5, max_step=1e-2))
+        duration=24.0,
+        config=SimulatorConfig(integration_scheme="radau3", accuracy=1e-5, max_step_size=1e-2)))
 
     def validate(self):
         self.design.validate()

@@ -99,9 +99,9 @@ def run(config: TwoMassBurstsScenario, out_dir: Path) -> ScenarioResult:
         axes[-1, 0].set_xlabel("t [s]")
         fig.tight_layout()
         figs.append(save_figure(fig, out_dir, "two_mass_bursts_q"))
-    data = save_arrays(out_dir, "two_mass_bursts", t=t, d_true=d,
-                       **{f"d_hat_{''.join(ch if ch.isalnum() else '_' for ch in k)}": v
-                          for k, v in est.items()})
+    d_hats = {f"d_hat_{''.join(ch if ch.isalnum() else '_' for ch in k)}": v for k, v in est.items()}
+    data = save_arrays(out_dir, "two_mass_bursts", t=t, d_true=d, **d_hats,
+                       units={"t": "s", "d_true": "N", **{k: "N" for k in d_hats}})
     notes = [f"simulated {config.simulator.duration:g} s in {wall:.1f} s wall (build included)",
              f"{len(config.burst_starts)} bursts; peak |d| = {np.abs(d).max():.4g} N; noise std "
              f"{config.noise_std:g} mm; observers {'discrete, T = ' + format(config.time_period, 'g') + ' s' if config.time_period > 0 else 'continuous'}"]
