@@ -9,7 +9,7 @@ r"""The elastic-beam observer comparison of thesis §2.5 as one Drake diagram.
 
 Every observer gets the known input ``b(t)`` and the noisy measurement ``y_m`` and is
 designed on the *nominal* model (the observer's ξ; the plant's is ``plant_xi_factor`` times
-it: case (b) of §2.5.1 uses 1.1).  The observers use the SPEC's unit convention
+it: case (b) of §2.5.1 uses 1.1).  The observers use the unit convention of docs/decisions/thesis.md §5
 ``N = 1000 e_19`` (``d`` in m/s²), see :mod:`drake_pio.systems.beam`.
 
 Measurement noise (2.44) is the thesis's ``C_h h(t)``: **one** white noise signal ``h``

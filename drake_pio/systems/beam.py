@@ -14,14 +14,14 @@ and the plant (2.43)–(2.44) is
 contact law (2.46) is read as the thesis prints it, in mm: ``x9`` (the tip displacement z5)
 in mm, ``d`` in mm/s², added to the velocity row of z5 (state 19, 1-based).
 
-**The observer's unit convention (SPEC §2).** The observer's design model (see
+**The observer's unit convention (docs/decisions/thesis.md §5).** The observer's design model (see
 :func:`beam_model`) keeps displacements and ``y`` in mm but measures ``d`` in **m/s²**, i.e.
 ``N = 1000 e_19``. q weights ``d²`` against ``y²``, so this choice sets what a value of q
 means; only under it do the thesis's q (1e10, 1e14, 1e16) behave as the thesis describes.
 The plant's ``contact_disturbance`` output is therefore given in m/s² too, the quantity that
 ``d_hat`` estimates.
 
-Material and section are not given in the thesis (SPEC §2 decision): steel, E = 210 GPa,
+Material and section are not given in the thesis (docs/decisions/thesis.md §5): steel, E = 210 GPa,
 ρ = 7850 kg/m³, a 25 mm × 5 mm strip bending about its weak axis (I = 260.4 mm⁴). The
 damping ``D = ξK`` (Rayleigh, stiffness-proportional) uses ξ = 1e-4 s by default: light
 damping, ζ_i = ξ ω_i / 2 = 0.55 % in the first mode (17.4 Hz) and 3.4 % in the second;
@@ -60,7 +60,7 @@ CANTILEVER_BETA_L = (1.8751040687119611, 4.6940911329741746, 7.8547574382376126,
 
 @dataclass
 class BeamParameters:
-    """FEM beam parameters (thesis §2.5.1; material and section: SPEC §2 decision).
+    """FEM beam parameters (thesis §2.5.1; material and section: docs/decisions/thesis.md §5).
 
     Attributes
     ----------
@@ -119,7 +119,7 @@ class ContactParameters:
     With ``c = 0`` this is the thesis's (2.46): ``k = 3.8e6``, ``g = 1 mm``, ``o = 5e-4 mm``.
     With ``c > 0`` it is a Hunt–Crossley law: the force is larger while the tip moves into
     the contact than on the way out, so force against penetration is a hysteresis loop and
-    each impact dissipates energy. No rig data are available (SPEC §2); this stands in for
+    each impact dissipates energy. No rig data are available (docs/decisions/thesis.md §5); this stands in for
     the rig's elastic-plastic contact (§2.5.2: contact at ``x9 ≥ 2.15``). It has no plastic
     memory (no permanent set), which keeps the plant free of resets.
 
@@ -199,7 +199,7 @@ class BeamModel:
     C : ndarray, (m, 4n_e)
         Measured states (``outputs``, 1-based).
     N : ndarray, (4n_e, 1)
-        The observer's unknown-input column, ``1000 e_{19}``: ``d`` in m/s² (SPEC §2).
+        The observer's unknown-input column, ``1000 e_{19}``: ``d`` in m/s² (docs/decisions/thesis.md §5).
     N_plant : ndarray, (4n_e, 1)
         ``e_{19}``: the plant's contact acceleration in mm/s².
     natural_frequencies : ndarray

@@ -14,7 +14,7 @@ with ``m(x1) = m_basic + Δm + ρ_fl (V_A + V_B)``, ``V_A = V_cA + x1 A_A``,
 ``E(p) = ½ E_max log10(90 p / p_max + 3)``.  Measured ``y_m = [x1, x3, x4]``, controlled
 ``y = x1``.  Parameters: Table 4.1 in SI units (:class:`HydraulicCylinderParameters`).
 
-Decisions (SPEC §4; the thesis is silent or garbled):
+Decisions (docs/decisions/thesis.md §8; the thesis is silent or garbled):
 
 * **Units.** ``ρ_fl = 870 kg/m³`` (the table's kg/mm³ is a typo); areas are mm² and dead volumes
   cm³ in the table and are stored in m² / m³ here.
@@ -104,7 +104,7 @@ class HydraulicCylinderParameters:
     basic_mass : float
         ``m_basic``, basic mass of the cart, kg (279.6).
     oil_density : float
-        ``ρ_fl``, kg/m³ (870; the table's "kg/mm³" is a typo, SPEC §4).
+        ``ρ_fl``, kg/m³ (870; the table's "kg/mm³" is a typo, docs/decisions/thesis.md §8).
     supply_pressure : float
         ``p_0``, Pa (8e6).
     tank_pressure : float
@@ -545,7 +545,7 @@ def thesis_lie_derivatives(x, p: HydraulicCylinderParameters | None = None, bran
                    - x_4 φ V_A V_B) - A_A φ^2 m V_B E(x_3) - A_A m V_A E(x_4)\big], \\
         L_g L_f^2 h &= \frac{A_A}{φ m V_A V_B}\big[φ V_B E(x_3) Q_A(x_3) - V_A E(x_4) Q_B(x_4)\big]
 
-    with the erratum of SPEC §4 (the print's last ``Q_A(x_4)`` is ``Q_B(x_4)``).  Transcribed as
+    with the erratum of docs/decisions/thesis.md §8 (the print's last ``Q_A(x_4)`` is ``Q_B(x_4)``).  Transcribed as
     printed (nominal mass), the independent reference for the automatic derivation; arrays
     of states ``(N, 4)`` are accepted.
     """
