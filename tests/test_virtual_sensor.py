@@ -407,6 +407,8 @@ def test_scenario_files_load():
 
 
 def test_claims_read_the_metrics():
+    import dataclasses
+
     from drake_pio.scenarios.base import ScenarioResult
     from drake_pio.scenarios.virtual_sensor import virtual_sensor_claims
 
@@ -417,11 +419,18 @@ def test_claims_read_the_metrics():
 
     good = ScenarioResult("x", metrics=[row("P on measured position", 2.0, 0.1),
                                         row("P on virtual position", 2.0, 0.8)],
-                          notes=["(4.10) spectral radius of A_d: printed 1e-15, ours 5e-13",
-                                 "(4.10) max |L_d[p rows] - I| (pressure rows = identity): printed 1e-16, ours 3e-07",
-                                 "(4.10) A_A/A_B implied by B_d[v]: printed 0.7933, ours 2.042"])
+                          notes=["display text only: the claims never parse it"],
+                          values={"4.10/spectral radius of A_d/printed": 1e-15,
+                                  "4.10/spectral radius of A_d/ours": 5e-13,
+                                  "4.10/max |L_d[p rows] - I| (pressure rows = identity)/printed": 1e-16,
+                                  "4.10/max |L_d[p rows] - I| (pressure rows = identity)/ours": 3e-07,
+                                  "4.10/A_A/A_B implied by B_d[v]/printed": 0.7933,
+                                  "4.10/A_A/A_B implied by B_d[v]/ours": 2.042})
     verdicts = [c["verdict"] for c in virtual_sensor_claims(good)]
     assert verdicts == ["reproduced", "reproduced", "partly reproduced"]
+    reworded = dataclasses.replace(good, notes=["(4.10) spectral radius of A_d: printed 9, ours 9"])
+    assert [c["verdict"] for c in virtual_sensor_claims(reworded)] == verdicts, \
+        "a reworded note cannot change a verdict"
     bad = ScenarioResult("x", metrics=[row("P on measured position", 300.0, 1.0),
                                        row("P on virtual position", 2.0, 0.7)])
     verdicts = [c["verdict"] for c in virtual_sensor_claims(bad)]

@@ -55,9 +55,13 @@ class ScenarioResult:
     figures, data : list of Path
         Files written (PNG; ``.npz`` / ``.csv``).
     notes : list of str
-        Findings worth printing below the table.
+        Findings worth printing below the table (display text: never parsed).
     kind : str
         The registered scenario kind (set by :func:`run_scenario`).
+    values : dict[str, float]
+        Measured values under machine keys (``"4.10/spectral_radius_A_d/ours"``) for the
+        scenario's claims to read, so that renaming a table column or rewording a note cannot
+        change a verdict.
     """
 
     name: str
@@ -66,6 +70,7 @@ class ScenarioResult:
     data: list = field(default_factory=list)
     notes: list = field(default_factory=list)
     kind: str = ""
+    values: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

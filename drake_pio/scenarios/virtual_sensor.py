@@ -152,13 +152,13 @@ def _figures(t, data, out: Path, stem: str) -> list[Path]:
     return figs
 
 
-def _printed_comparison_from_notes(result: ScenarioResult) -> dict:
+def _printed_comparison(result: ScenarioResult) -> dict:
+    """``{quantity: (printed, ours)}`` of the (4.10) comparison, from ``result.values``."""
     out = {}
-    for n in result.notes:
-        if n.startswith("(4.10) "):
-            q, rest = n[len("(4.10) "):].rsplit(": printed ", 1)
-            printed, ours = rest.split(", ours ")
-            out[q] = (float(printed), float(ours))
+    for key, value in result.values.items():
+        if key.startswith("4.10/") and key.endswith("/printed"):
+            quantity = key[len("4.10/"):-len("/printed")]
+            out[quantity] = (value, result.values[f"4.10/{quantity}/ours"])
     return out
 
 
@@ -205,7 +205,7 @@ def virtual_sensor_claims(result: ScenarioResult) -> list[dict]:
                     "(its measurement noise enters the P loop directly)" if settled_ok else
                     "not reproduced"),
     })
-    cmp = _printed_comparison_from_notes(result)
+    cmp = _printed_comparison(result)
     if cmp:
         rho = cmp.get("spectral radius of A_d", (np.nan, np.nan))[1]
         eye = cmp.get("max |L_d[p rows] - I| (pressure rows = identity)", (np.nan, np.nan))[1]
@@ -263,7 +263,10 @@ def run_virtual_sensor(config: VirtualSensorScenario, out_dir: Path) -> Scenario
              "flows from the full model's valve law at the measured pressures (lookup tables of "
              "Figs. 4.5-4.6 not available)"]
     notes += [f"(4.10) {r['quantity']}: printed {r['printed']:.4g}, ours {r['ours']:.4g}" for r in comparison]
-    return ScenarioResult(name="", metrics=rows, figures=figures, data=files, notes=notes)
+    values = {f"4.10/{r['quantity']}/{which}": float(r[which]) for r in comparison
+              for which in ("printed", "ours")}
+    return ScenarioResult(name="", metrics=rows, figures=figures, data=files, notes=notes,
+                          values=values)
 
 
 # --------------------------------------------------------------------------------------------
