@@ -20,9 +20,9 @@ from pydrake.systems.primitives import ConstantVectorSource
 from . import timed
 from ..design.discrete import ZOHAccuracyWarning
 from ..export import describe, export_c
-from .export.build import compile_observer, find_compiler
-from .systems.beam import beam_model
-from .systems.observers import make_pi_observer_from_q
+from ..export.build import compile_observer, find_compiler
+from ..systems.beam import beam_model
+from ..systems.observers import make_pi_observer_from_q
 
 Q, PERIOD = 1e14, 1e-4
 
