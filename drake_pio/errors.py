@@ -26,3 +26,7 @@ class SingularDecouplingError(RuntimeError):
 
 class NonFiniteError(FloatingPointError):
     """A simulated signal (state, derivative, output) became NaN or infinite."""
+
+
+class DivergenceError(RuntimeError):
+    """A simulated state left the bound its loop declares (a diverging closed loop, ended at once)."""

@@ -196,5 +196,91 @@ def test_arm_builder_returns_a_built_diagram_and_checks_the_case():
     assert isinstance(built, BuiltDiagram) and built.diagram.get_name() == "arm_pio_disturbed"
     assert built.parts["truth"].link_inertia == pytest.approx(0.75 * P.link_inertia)
     assert set(built.loggers) == {"x", "u", "d_hat", "z_hat", "ref", "m_ex"}
+    assert "integrals" in built.parts
     with pytest.raises(ValueError, match="case must be one of"):
         make_arm_diagram(ArmLoopConfig(), "windy")
+
+
+def test_without_k3_rejection_the_offset_appears_and_the_loop_stays_stable():
+    """disturbance_rejection=False removes only K_3·d̂ (c(x̂)·d̂ stays): the loop rests at
+    x1* = r + K_3 M_ex / (I K_1) = r + 1.333 rad for (s+10)^4, and that rest point is stable."""
+    cfg = _short("pio", disturbance_rejection=False, external_torque_time=0.0,
+                 cases=["disturbed"])
+    cfg.simulator.duration = 0.3
+    x_star, z_star = disturbed_equilibrium(cfg)
+    assert x_star[0] - 1.0 == pytest.approx(600.0 * 3e-3 / (P.link_inertia * 1e4), rel=1e-12)
+    r = simulate_case(cfg, "disturbed", initial_state=(x_star, z_star))
+    assert r["status"] == "ok", r["status"]
+    np.testing.assert_allclose(r["x"][:, 0], x_star[0], atol=1e-6)
+    np.testing.assert_allclose(r["d_hat"], r["d_true"], rtol=1e-3), "d̂ still estimates d"
+    ev = linearized_spectrum(cfg, "disturbed", at=(x_star, z_star), time=0.1)
+    assert ev[0].real < 0, ev[:3]
+    # with K_3·d̂ in the loop the same state is no rest point: the link moves back to r
+    on = _short("pio", external_torque_time=0.0, cases=["disturbed"])
+    on.simulator.duration = 0.3
+    r_on = simulate_case(on, "disturbed", initial_state=(x_star, z_star))
+    assert r_on["x"][-1, 0] < x_star[0] - 0.05, r_on["x"][-1, 0]
+
+
+def test_a_diverging_run_ends_at_the_angle_bound_not_at_the_wall_clock_budget():
+    """EFL-Lue with Luenberger poles -60 … -75 diverges (x1 ≈ 3 rad at 0.84 s): the angle
+    bound ends it with DivergenceError, long before the 120 s budget."""
+    import time
+    cfg = _short("luenberger", cases=["disturbed"], observer_poles=[-60.0, -65.0, -70.0, -75.0],
+                 reference_step_time=0.5)
+    cfg.simulator.integrator = "radau3"
+    t0 = time.perf_counter()
+    r = simulate_case(cfg, "disturbed")
+    wall = time.perf_counter() - t0
+    assert r["status"].startswith("DivergenceError at t = 0.8"), r["status"]
+    assert "|x" in r["status"] and "exceeds the bound 3" in r["status"]
+    assert wall < 0.5 * cfg.simulator.wall_clock_limit, wall
+    assert np.isfinite(r["int_e2"]) and r["t_end"] < 1.0
+
+
+def test_state_bound_monitor_rejects_bad_arguments_and_stops_a_simulation():
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource, Integrator
+    from drake_pio.errors import DivergenceError
+    from drake_pio.systems.efl_feedback import StateBoundMonitor
+    with pytest.raises(ValueError, match=r"StateBoundMonitor.bound must be in \(0"):
+        StateBoundMonitor(2, 0.0)
+    with pytest.raises(ValueError, match="2 labels expected, got 1"):
+        StateBoundMonitor(2, 1.0, labels=["a"])
+    b = DiagramBuilder()
+    src = b.AddSystem(ConstantVectorSource([1.0]))
+    integ = b.AddSystem(Integrator(1))
+    mon = b.AddSystem(StateBoundMonitor(1, 0.5, labels=["s"], name="bound"))
+    b.Connect(src.get_output_port(), integ.get_input_port())
+    b.Connect(integ.get_output_port(), mon.get_input_port(0))
+    sim = Simulator(b.Build())
+    with pytest.raises(DivergenceError, match=r"bound: diverged at t = 0\.5\d* s: \|s\| = 0\.5\d* "
+                                              r"exceeds the bound 0\.5"):
+        sim.AdvanceTo(2.0)
+    assert sim.get_context().get_time() < 0.6
+
+
+def test_arm_integrals_are_diagram_states():
+    from drake_pio.builders.arm import ArmLoopConfig, make_arm_diagram
+    built = make_arm_diagram(ArmLoopConfig(), "nominal")
+    assert set(built.parts["integrals"]) == {"int_e2", "int_u2"}
+    n_with = built.diagram.CreateDefaultContext().num_continuous_states()
+    n_without = make_arm_diagram(ArmLoopConfig(), "nominal", metrics=False).diagram \
+        .CreateDefaultContext().num_continuous_states()
+    assert n_with == n_without + 2
+
+
+def test_q_map_point_and_bands():
+    from drake_pio.scenarios.arm import ArmQMapScenario, arm_q_point, stable_bands
+    hi, mid = arm_q_point("thesis", 1e16), arm_q_point("thesis", 1e10)
+    # measured: -9.98 / -4.36 at 1e16 and +0.655 / +0.514 at 1e10
+    assert hi["max_re_nominal"] < -5 and hi["max_re_disturbed"] < -3, hi
+    assert mid["max_re_nominal"] > 0.3 and mid["max_re_disturbed"] > 0.3, mid
+    assert hi["status"] == "not simulated" and np.isnan(hi["steady_state_error"])
+    rows = [dict(q=q, max_re_nominal=v, max_re_disturbed=v) for q, v in
+            ((1.0, -1.0), (1e9, 1.0), (1e14, -1.0), (1e15, -2.0))]
+    rows[2]["max_re_disturbed"] = 0.5
+    assert stable_bands(rows) == [(1.0, 1.0, True), (1e9, 1e14, False), (1e15, 1e15, True)]
+    with pytest.raises(ValueError, match="simulate_thesis must be q of q_values"):
+        ArmQMapScenario(q_values=[1.0], simulate_thesis=[2.0]).validate()

@@ -31,13 +31,14 @@ from ..efl import exact_feedback_linearization
 from ..efl.derivation import FeedbackLinearization
 from ..errors import DimensionError
 from ..simulation import SimulatorSettings, add_logger
-from ..systems.efl_feedback import ExactLinearizingFeedback
+from ..systems.efl_feedback import ExactLinearizingFeedback, StateBoundMonitor
 from ..systems.flexible_joint_arm import (ArmCoordinateMaps, FlexibleJointArm,
                                           FlexibleJointArmParameters, arm_symbolic,
                                           disturbance_gain)
 from ..systems.observers import LuenbergerObserver, PIObserver
 from .base import BuiltDiagram
 from .efl import OBSERVER_KINDS, add_chain_reference
+from .metrics import add_square_integral
 
 __all__ = ["ArmEflController", "ArmLoopConfig", "CASES", "add_arm_efl_controller",
            "arm_observer_model", "make_arm_diagram", "set_loop_state"]
@@ -60,8 +61,13 @@ class ArmLoopConfig:
     controller_poles : 4 poles of ``A - b K`` (1/s), the same for both controllers.
     observer_q : PI-Observer weight ``q`` of (2.21); 0 means: place ``observer_poles``.
     observer_poles : 5 (PIO) or 4 (Luenberger) observer poles (1/s).
-    disturbance_rejection : keep the ``-K_3 d̂`` and ``c(x̂) d̂`` terms (True); False shows the
-        steady offset they remove.
+    disturbance_rejection : keep the ``-K_3 d̂`` term of ``ṽ`` (True).  False removes only it:
+        ``c(x̂) d̂`` (the inverse of ``ṽ = v - c(x) d``, (3.21)) stays, so the estimate still
+        cancels the disturbance's entry through ``z4`` and the loop rests with the steady
+        offset ``z3* = -d`` that ``K_3 d̂`` removes (docs/decisions/arm-loop.md).
+    angle_bound : bound on the link and rotor angles ``|x1|, |x3|`` (rad; default 3, three
+        times the unit step, below half a turn); a run that leaves it ends at once with
+        :class:`~drake_pio.errors.DivergenceError` (0: no bound; docs/decisions/arm-loop.md).
     reference_step, reference_step_time : the unit step of the link angle (rad, s).
     inertia_factor : ``I_real / I`` in the disturbed case (0.75).
     external_torque, external_torque_time : ``M_ex`` (N·m; 3 N·mm = 3e-3) and its onset (s).
@@ -84,6 +90,7 @@ class ArmLoopConfig:
     external_torque: float = 3e-3
     external_torque_time: float = 3.0
     log_period: float = 0.005
+    angle_bound: float = 3.0
     simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
         duration=6.0, integrator="radau3", accuracy=1e-4, max_step=1e-2, wall_clock_limit=300.0))
 
@@ -98,6 +105,7 @@ class ArmLoopConfig:
         as_real(f"{name}.observer_q", self.observer_q, low=0.0, high=1e30)
         as_real(f"{name}.inertia_factor", self.inertia_factor, low=0.0, low_open=True)
         as_real(f"{name}.log_period", self.log_period, low=0.0, low_open=True)
+        as_real(f"{name}.angle_bound", self.angle_bound, low=0.0)
         self.simulator.validate()
         return self
 
@@ -127,16 +135,21 @@ def arm_observer_model(params, *, design: str = "thesis"):
     Measured (Jacobian of the whole loop at the origin, controller poles ``(s+10)^4``; the
     scenarios ``diagrams/arm_efl_pio*.yaml``):
 
-    * thesis design, Riccati ``q``: stable for ``q <= 1e8`` but with a lightly damped joint
-      mode (``Re = -0.92 … -0.05`` at 243–278 rad/s), unstable from ``q = 1e9``
-      (``Re = +0.11 … +4.5`` up to 1e12); at ``q = 1e10`` the disturbed arm's joint
-      oscillation grows to ``|d| ≈ 1.9e3`` by 15 s.
+    * thesis design, Riccati ``q`` — three regimes (the q map of ``diagrams/arm_q_map.yaml``,
+      largest real part at the origin / at the rest point under ``0.75 I`` and ``M_ex``):
+      ``q <= 1e8`` stable but slow, with a lightly damped joint mode (``Re = -0.92 … -0.05``
+      at 243–278 rad/s); ``1e9 <= q <= 1e14`` unstable (``+0.14`` at 1e9, ``+4.5`` at 1e12;
+      at 1e14 only under the torque, ``+1.7``); ``1e15 <= q <= 1e26`` stable and accurate
+      again (``-9.98 / -4.36`` at 1e16, steady error ``~1e-12`` rad at 10 s): a fast enough
+      PI-Observer tolerates the column mismatch.  Above 1e26 the finite-difference Jacobian
+      (``‖J‖ ~ √q``) no longer resolves the spectrum; the map's runs decide there.
     * loop design, 5 placed poles at ``-w``: stable for every ``w >= 300`` tried; with the
       0.75 I error the dominant pair tends to the roots of
       ``s^4 + K4 s^3 + 4/3 (K3 s^2 + K2 s + K1)`` (-4.6 ± 2.5j) as ``w`` grows
       (-0.32 at w = 300, -2.39 at 1000, -5.0 at 3000); unstable at w = 100.
-      (The Riccati gain on this column leaves two poles at -0.98 ± 0.68j for every q: the
-      unit weights are badly scaled for ``c_0 ≈ 5.6e4``; use pole placement.)
+      (The Riccati gain on this column leaves two poles at -0.98 ± 0.68j for large q — the
+      unit weights are badly scaled for ``c_0 ≈ 5.6e4``; use pole placement — and is
+      unstable at small q, ``+0.20`` at ``q = 1``; the q map.)
     """
     if design not in ("thesis", "loop"):
         raise ValueError(f"observer_design must be 'thesis' or 'loop', got {design!r}")
@@ -193,7 +206,8 @@ def add_arm_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, 
         the PIO, 4 for Luenberger; pole placement).
     observer_design : "thesis" | "loop" — the column the gain is designed for, see
         :func:`arm_observer_model` ("loop" is this library's design, "thesis" the thesis's).
-    disturbance_rejection : bool — include ``-K_3 d̂`` and ``c(x̂) d̂`` (True).
+    disturbance_rejection : bool — include ``-K_3 d̂`` in ``ṽ`` (True).  False removes only
+        that term; ``v = ṽ + c(x̂) d̂`` is kept (docs/decisions/arm-loop.md).
     """
     reject_unknown("add_arm_efl_controller", kwargs)
     if observer not in OBSERVER_KINDS:
@@ -227,11 +241,12 @@ def add_arm_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, 
         obs = builder.AddSystem(LuenbergerObserver(A, b, C, L, name=f"{name}_observer"))
         d_port = builder.AddNamedSystem(f"{name}_no_disturbance_estimate",
                                         ConstantVectorSource(np.zeros(1))).get_output_port(0)
+    # The K_3 d̂ column of ṽ sees d_rejected; c(x̂) d̂ in v always sees d̂.
     if not disturbance_rejection:
-        d_used = builder.AddNamedSystem(f"{name}_disturbance_rejection_off",
-                                        ConstantVectorSource(np.zeros(1))).get_output_port(0)
+        d_rejected = builder.AddNamedSystem(f"{name}_disturbance_rejection_off",
+                                            ConstantVectorSource(np.zeros(1))).get_output_port(0)
     else:
-        d_used = d_port
+        d_rejected = d_port
     builder.Connect(maps.GetOutputPort("measured_z"), obs.GetInputPort("observed_system_output"))
     z_port = obs.GetOutputPort("estimated_state")
     # ṽ = -K (ẑ - z_ref) - K_3 d̂
@@ -240,11 +255,11 @@ def add_arm_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, 
                                   MatrixGain(np.hstack([-K, K, -K[:, 2:3]])))
     builder.Connect(z_port, mux.get_input_port(0))
     builder.Connect(reference, mux.get_input_port(1))
-    builder.Connect(d_used, mux.get_input_port(2))
+    builder.Connect(d_rejected, mux.get_input_port(2))
     builder.Connect(mux.get_output_port(0), gain.get_input_port())
     vt_port = gain.get_output_port()
     builder.Connect(z_port, maps.GetInputPort("estimated_z"))
-    builder.Connect(d_used, maps.GetInputPort("estimated_disturbance"))
+    builder.Connect(d_port, maps.GetInputPort("estimated_disturbance"))
     builder.Connect(vt_port, maps.GetInputPort("shifted_input"))
     v_port = maps.GetOutputPort("linearized_input")
     builder.Connect(vt_port, obs.GetInputPort("observed_system_input"))
@@ -258,7 +273,8 @@ def add_arm_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, 
                             maps=maps, feedback=fb, K=K, L=L)
 
 
-def make_arm_diagram(config: ArmLoopConfig, case: str = "disturbed") -> BuiltDiagram:
+def make_arm_diagram(config: ArmLoopConfig, case: str = "disturbed", *,
+                     metrics: bool = True) -> BuiltDiagram:
     """Build the arm's closed loop for one case.
 
     Parameters
@@ -267,6 +283,9 @@ def make_arm_diagram(config: ArmLoopConfig, case: str = "disturbed") -> BuiltDia
     case : {"nominal", "disturbed"}
         ``"nominal"``: plant = model, no torque; ``"disturbed"``: ``I_real = inertia_factor · I``
         and ``M_ex = external_torque`` from ``external_torque_time``.
+    metrics : bool
+        Add the two integral states of ``parts["integrals"]`` (False: the loop's states only,
+        e.g. for its Jacobian).
 
     Returns
     -------
@@ -274,7 +293,11 @@ def make_arm_diagram(config: ArmLoopConfig, case: str = "disturbed") -> BuiltDia
         ``loggers``: ``"x"`` (plant state), ``"u"``, ``"d_hat"``, ``"z_hat"``, ``"ref"``,
         ``"m_ex"`` (the torque); ``parts``: ``"plant"``, ``"controller"``
         (:class:`ArmEflController`), ``"truth"`` (the plant's
-        :class:`~drake_pio.systems.flexible_joint_arm.FlexibleJointArmParameters`).
+        :class:`~drake_pio.systems.flexible_joint_arm.FlexibleJointArmParameters`),
+        ``"integrals"`` (``"int_e2"``: ``∫(x1 - r)² dt``, ``"int_u2"``: ``∫u² dt``, as
+        :class:`~drake_pio.builders.metrics.SquareIntegral` states).  With
+        ``config.angle_bound > 0`` a :class:`~drake_pio.systems.efl_feedback.StateBoundMonitor`
+        on the measured angles ends a diverging run.
 
     Raises
     ------
@@ -308,6 +331,18 @@ def make_arm_diagram(config: ArmLoopConfig, case: str = "disturbed") -> BuiltDia
         disturbance_rejection=config.disturbance_rejection,
         name="efl_pio" if config.controller == "pio" else "efl_lue")
     b.Connect(ctrl.control, plant.get_control_input_port())
+    # ∫e², ∫u² as diagram states (exact to the integrator's accuracy, independent of the log).
+    # errstate: numpy's object-dtype matmul inside add_square_integral (symbolic M w) reports
+    # a floating-point flag left set by earlier compiled code; nothing is computed in floats.
+    with np.errstate(invalid="ignore"):
+        integrals = {} if not metrics else {
+            "int_e2": add_square_integral(b, [plant.get_state_output_port(), ref], "int_e2",
+                                          matrix=[[1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0]]),
+            "int_u2": add_square_integral(b, ctrl.control, "int_u2")}
+    if config.angle_bound > 0:
+        monitor = b.AddSystem(StateBoundMonitor(2, config.angle_bound, labels=["x1", "x3"],
+                                                name="arm_angle_bound"))
+        b.Connect(plant.get_measured_output_port(), monitor.get_input_port(0))
     P = config.log_period
     logs = {"x": add_logger(b, plant.get_state_output_port(), "log_state", P),
             "u": add_logger(b, ctrl.control, "log_control", P),
@@ -318,7 +353,8 @@ def make_arm_diagram(config: ArmLoopConfig, case: str = "disturbed") -> BuiltDia
     diagram = b.Build()
     diagram.set_name(f"arm_{config.controller}_{case}")
     return BuiltDiagram(diagram=diagram, config=config, loggers=logs,
-                        parts={"plant": plant, "controller": ctrl, "truth": truth})
+                        parts={"plant": plant, "controller": ctrl, "truth": truth,
+                               "integrals": integrals})
 
 
 def set_loop_state(built: BuiltDiagram, root_context, x_plant, z_observer) -> None:

@@ -5,13 +5,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from .._validation import as_real, as_vector, reject_unknown
 from ..efl.derivation import FeedbackLinearization
-from ..errors import NonFiniteError, SingularDecouplingError
+from ..errors import DivergenceError, NonFiniteError, SingularDecouplingError
 
-__all__ = ["ExactLinearizingFeedback"]
+__all__ = ["ExactLinearizingFeedback", "StateBoundMonitor"]
 
 #: A Γ(x) whose σ_min/σ_max falls below this is treated as singular whatever its scale.
 RCOND_TOLERANCE = 1e-12
@@ -157,3 +157,52 @@ class ExactLinearizingFeedback(LeafSystem):
         u = self.control_at(self._x_port.Eval(context), self._v_port.Eval(context),
                             context.get_time())
         output.SetFromVector(u)
+
+
+class StateBoundMonitor(LeafSystem):
+    r"""End a simulation at once when a signal leaves ``|w_i| <= bound`` (a diverging loop).
+
+    A per-step publish event checks the input after every integrator step and raises
+    :class:`~drake_pio.errors.DivergenceError` naming the time, the channel, its value and the
+    bound.  Without it a diverging EFL loop under an implicit integrator crawls in ever
+    smaller steps until the wall-clock budget ends it as a ``TimeoutError``
+    (docs/decisions/arm-loop.md, "State bound").
+
+    .. pydrake_system::
+
+        name: StateBoundMonitor
+        input_ports:
+        - monitored_signal
+
+    Parameters
+    ----------
+    size : int
+        Length of ``w``.
+    bound : float
+        ``> 0``, in the units of ``w``.
+    labels : list of str, optional
+        Channel names for the message (default ``w[0]``, ...).
+    name : str
+    """
+
+    def __init__(self, size: int, bound: float, *, labels=None, name: str = "state_bound"):
+        super().__init__()
+        if not isinstance(size, (int, np.integer)) or size < 1:
+            raise ValueError(f"StateBoundMonitor: size must be a positive int, got {size!r}")
+        self.bound = as_real("StateBoundMonitor.bound", bound, low=0.0, low_open=True)
+        self.labels = list(labels) if labels is not None else [f"w[{i}]" for i in range(size)]
+        if len(self.labels) != size:
+            raise ValueError(f"StateBoundMonitor: {size} labels expected, got {len(self.labels)}")
+        self.set_name(name)
+        self._w = self.DeclareVectorInputPort("monitored_signal", int(size))
+        self.DeclarePerStepPublishEvent(self._check)
+
+    def _check(self, context):
+        w = np.asarray(self._w.Eval(context), dtype=float)
+        bad = np.flatnonzero(~(np.abs(w) <= self.bound))
+        if bad.size:
+            i = int(bad[0])
+            raise DivergenceError(
+                f"{self.get_name()}: diverged at t = {context.get_time():.6g} s: "
+                f"|{self.labels[i]}| = {abs(w[i]):.4g} exceeds the bound {self.bound:g}")
+        return EventStatus.Succeeded()
