@@ -11,5 +11,6 @@ pk_pole_scales: [0.4, 0.6, 0.8, 1.0, 1.25, 1.6, 2.0]
 pk_window: 10.0
 steady_state_window: 1.0
 rms_start: 0.5
+lue_alternatives: [[30.0, 150.0, 30.0]]
 log_period: 0.002
 simulator: {duration: 10.0, integrator: runge_kutta3, accuracy: 1.0e-3, max_step: 0.002, fixed_step: true, wall_clock_limit: 600.0}

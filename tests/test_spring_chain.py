@@ -318,7 +318,7 @@ def test_scenario_run_writes_figures_metrics_and_claims(tmp_path):
     res = sc.run(cfg, tmp_path)
     stems = sorted(p.stem for p in res.figures)
     assert stems == ["fig3_6_chain_efl_pio", "fig3_7_chain_efl_pio", "fig3_8_chain_efl_pio",
-                     "fig3_9_chain_efl_pio"]
+                     "fig3_9_chain_efl_pio", "fig3_9_eta_chain_efl_pio"]
     assert all(p.exists() for p in res.figures + res.data)
     labels = [r["case"] for r in res.metrics]
     assert labels[:4] == ["EFL-PIO, nominal", "EFL-PIO, disturbed", "EFL-Lue, nominal", "EFL-Lue, disturbed"]
@@ -327,7 +327,9 @@ def test_scenario_run_writes_figures_metrics_and_claims(tmp_path):
     found = sc.claims(res)
     assert {c["verdict"] for c in found} <= {"reproduced", "not reproduced", "partly reproduced",
                                              "measured, see the figure"}
-    assert len(found) == 6 and all(c["measured"] for c in found)
+    assert len(found) == 7 and all(c["measured"] for c in found)
+    forces = [c for c in found if c["reference"].startswith("Fig. 3.9,")]
+    assert len(forces) == 1 and "d̂3 through (3.24)" in forces[0]["measured"]
 
 
 @pytest.mark.parametrize("x, u, v, match", [
@@ -357,3 +359,54 @@ def test_chain_builder_uses_the_matched_luenberger_rule_of_its_config(shape):
         want = chain_observer_gain(matched_luenberger_poles(pi_observer_gain(A, C, N, q), r,
                                                             shape=shape))
         np.testing.assert_array_equal(L, want)
+
+
+def test_pk_integrals_do_not_depend_on_the_log_period():
+    """P_K (3.32) is integrated as diagram states: a 5x coarser log leaves it unchanged, while
+    the trapezoid over the logged samples moves (the start-up transient of u at pole scale 2)."""
+    from drake_pio.design.criterion import performance_criterion
+    runs = [sc.simulate_chain_case("pio", False, pole_scale=2.0, duration=0.3, log_period=p)
+            for p in (2e-3, 1e-2)]
+    assert all(r["status"] == "ok" and r["t_end"] == pytest.approx(0.3) for r in runs)
+    a, b = runs
+    assert b["int_u2"] == pytest.approx(a["int_u2"], rel=1e-9)
+    assert b["int_e2"] == pytest.approx(a["int_e2"], rel=1e-9)
+    trap = [performance_criterion(r["t"], r["u"], r["e"]).input_energy for r in runs]
+    assert abs(trap[1] / trap[0] - 1) > 0.5, f"the logged trapezoid moved only {trap}"
+    assert abs(trap[0] / a["int_u2"] - 1) > 0.05, "the 2 ms trapezoid is biased at scale 2"
+
+
+def test_recovered_forces_invert_3_23_3_29_and_carry_the_3_24_erratum():
+    from drake_pio.systems.spring_chain import recovered_disturbance_forces
+    rng = np.random.default_rng(3)
+    x = rng.normal(scale=0.1, size=(50, 6))
+    t = np.linspace(0.0, 1.0, 50)
+    d1, d2, d3 = 5.0 + 0 * t, 10 * np.sin(5 * t), 20 * np.sin(10 * t)
+    c = K / M + 3 * KP / M * (x[:, 1] - x[:, 2]) ** 2
+    dd3 = -100.0 * d3
+    eta = np.stack([d1 / M, c * (d2 - d3) / M + dd3 / M, d2 / M], axis=1)  # the true η
+    d_hat = recovered_disturbance_forces(x, eta, P)
+    np.testing.assert_allclose(d_hat[:, 0], d1, rtol=1e-13)
+    np.testing.assert_allclose(d_hat[:, 1], d2, rtol=1e-13, atol=1e-12)
+    np.testing.assert_allclose(d_hat[:, 2], d3 * (1 + 100.0 / c), rtol=1e-12, atol=1e-12)
+    eta_printed = eta.copy()
+    eta_printed[:, 1] = c * (d2 - d3) / M
+    np.testing.assert_allclose(recovered_disturbance_forces(x, eta_printed, P)[:, 2], d3,
+                               atol=1e-12), "exact when η2 is (3.24) as printed"
+    with pytest.raises(ValueError, match=r"eta_hat must have shape \(N, 3\), got \(50, 2\)"):
+        recovered_disturbance_forces(x, eta[:, :2], P)
+
+
+def test_explicit_luenberger_poles_and_the_closed_form_offset():
+    """EFL-Lue with (s+30)^2, (s+150)^4, (s+30)^2: the gains have those poles and the x1
+    offset follows η1 (1/K0 + 1/l2 + K1 l1/(K0 l2)) = 0.2444 m (0.113 m with the matched rule)."""
+    from drake_pio.design.placement import chain_observer_gain
+    r = sc.simulate_chain_case("luenberger", True, duration=1.5, luenberger_poles=[30, 150, 30])
+    assert r["status"] == "ok", r["status"]
+    np.testing.assert_allclose(r["L"][0], chain_observer_gain([-30.0, -30.0]))
+    np.testing.assert_allclose(r["L"][1], chain_observer_gain([-150.0] * 4))
+    predicted = sc.lue_offset_prediction(r, 5.0 / M)
+    assert predicted == pytest.approx(0.2444, abs=1e-4)
+    assert r["e"][-1, 0] == pytest.approx(predicted, rel=0.01)
+    with pytest.raises(ValueError, match=r"luenberger_poles\[1\] must be in \(0"):
+        bc.ChainLoopConfig(controller="luenberger", luenberger_poles=[30, -1, 30]).validate()

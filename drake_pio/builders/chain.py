@@ -46,6 +46,7 @@ from ..systems.spring_chain import (SpringChain, SpringChainDisturbances, Spring
                                     SpringChainParameters, spring_chain_symbolic)
 from .base import BuiltDiagram
 from .efl import add_chain_reference, add_efl_controller
+from .metrics import add_square_integral
 
 __all__ = ["CASES", "CONTROLLERS", "ChainLoopConfig", "DEFAULT_Q", "DEFAULT_STEP", "THESIS_POLES",
            "check_explicit_step", "default_simulator", "make_chain_diagram",
@@ -81,10 +82,12 @@ def _ragged(per_channel) -> np.ndarray:
 def default_simulator(duration: float = 10.0, step: float = DEFAULT_STEP) -> SimulatorSettings:
     """Fixed-step RK3 at ``step`` (default 2 ms) over ``duration`` s.
 
-    Measured on the disturbed EFL-PIO loop (2 s): against error-controlled RK3 at accuracy 1e-6
-    the fixed step changes ``∫u²`` by 3e-5 and ``∫e²`` by 6e-8 (relative) and is 20× faster
-    (2.8 s against 60 s; error control takes ~1e-4 s steps here, radau3 with its
-    finite-difference Jacobians of the Python systems ~300 s for 10 s).
+    ``P_K`` (3.32) is integrated as states of the diagram (``parts["integrals"]`` of
+    :func:`make_chain_diagram`), so what the step changes is the integration error alone,
+    not a quadrature of the log.  The step's effect on these exact integrals is measured in
+    docs/decisions/arm-loop.md ("Exact P_K").  Error-controlled RK3 takes ~1e-4 s steps here
+    (20× slower), radau3 with its finite-difference Jacobians of the Python systems ~300 s
+    for 10 s.
     """
     return SimulatorSettings(duration=as_real("duration", duration, low=0.0, low_open=True),
                              integrator="runge_kutta3", accuracy=1e-3,
@@ -125,6 +128,11 @@ class ChainLoopConfig:
     luenberger_shape : the ``shape`` of
         :func:`~drake_pio.design.placement.matched_luenberger_poles` for EFL-Lue
         ("butterworth", the default; "real"; "fastest").
+    luenberger_poles : ``[w_a, w_b, w_c]`` (rad/s): EFL-Lue with repeated real poles instead,
+        ``(s + w_a)^2``, ``(s + w_b)^4``, ``(s + w_c)^2`` for observers (3.27), (3.28),
+        (3.29); ``[]`` (default) for the matched rule of ``luenberger_shape``.  The thesis
+        gives no Luenberger gains, and EFL-Lue's remaining error depends on them
+        (docs/decisions/luenberger-baseline.md).
     references : ``[x1_ref, x3_ref]`` (m), thesis 0.25 and 0.3, steps at ``t = 0``.
     parameters : the chain's parameters (§3.4.2), plant and nominal model.
     disturbances : the truth disturbances of the disturbed case (§3.4.2).
@@ -138,6 +146,7 @@ class ChainLoopConfig:
     controller: str = "pio"
     observer_q: list[float] = field(default_factory=lambda: list(DEFAULT_Q))
     luenberger_shape: str = "butterworth"
+    luenberger_poles: list[float] = field(default_factory=list)
     references: list[float] = field(default_factory=lambda: [0.25, 0.3])
     parameters: SpringChainParameters = field(default_factory=SpringChainParameters)
     disturbances: SpringChainDisturbances = field(default_factory=SpringChainDisturbances)
@@ -152,6 +161,11 @@ class ChainLoopConfig:
         if self.luenberger_shape not in LUENBERGER_SHAPES:
             raise ValueError(f"{name}.luenberger_shape must be one of {LUENBERGER_SHAPES}, got "
                              f"{self.luenberger_shape!r}")
+        if self.luenberger_poles:
+            ws = as_vector(f"{name}.luenberger_poles", self.luenberger_poles, 3,
+                           meaning="w_a, w_b, w_c of (s + w)^r for observers (3.27)-(3.29)")
+            for i, w in enumerate(ws):
+                as_real(f"{name}.luenberger_poles[{i}]", float(w), low=0.0, low_open=True)
         qs = as_vector(f"{name}.observer_q", self.observer_q, 3,
                        meaning="one q per observer (3.27), (3.28), (3.29)")
         for i, q in enumerate(qs):
@@ -165,8 +179,11 @@ class ChainLoopConfig:
         return self
 
 
-def _matched_poles(config: ChainLoopConfig, r: int, q: float) -> np.ndarray:
-    """The EFL-Lue poles of an ``r``-chain matched to its PI-Observer at ``q``."""
+def _matched_poles(config: ChainLoopConfig, r: int, q: float, channel: int) -> np.ndarray:
+    """The EFL-Lue poles of an ``r``-chain: ``(s + w)^r`` from ``config.luenberger_poles``, or
+    matched to its PI-Observer at ``q``."""
+    if config.luenberger_poles:
+        return np.full(r, -float(config.luenberger_poles[channel]))
     A, _, C, N = integrator_chain(r)
     return matched_luenberger_poles(pi_observer_gain(A, C, N, q), r, shape=config.luenberger_shape)
 
@@ -191,7 +208,9 @@ def make_chain_diagram(config: ChainLoopConfig, *, disturbed: bool = True,
         disturbances), for EFL-PIO also ``"eta_hat"`` (observers 1–2) and ``"eta3_hat"``
         (observer 3).  ``parts``: ``"plant"``, ``"controller"``
         (:class:`~drake_pio.builders.efl.EflController`), ``"third_observer"``,
-        ``"estimate_maps"``.
+        ``"estimate_maps"``, ``"integrals"`` (``"int_u2"``: ``∫uᵀu dt``, ``"int_e2"``:
+        ``∫eᵀe dt`` with ``e = [x1, x3] - ref`` — the two entries of ``P_K`` (3.32) as
+        :class:`~drake_pio.builders.metrics.SquareIntegral` states of the diagram).
 
     Raises
     ------
@@ -220,7 +239,7 @@ def make_chain_diagram(config: ChainLoopConfig, *, disturbed: bool = True,
                                        name=f"{name}_observer_2"))
     else:
         third = b.AddSystem(LuenbergerObserver(
-            A, B, C, chain_observer_gain(_matched_poles(config, 2, qs[2])),
+            A, B, C, chain_observer_gain(_matched_poles(config, 2, qs[2], 2)),
             name=f"{name}_observer_2"))
     b.Connect(maps.get_third_observer_input_output_port(),
               third.GetInputPort("observed_system_input"))
@@ -236,14 +255,23 @@ def make_chain_diagram(config: ChainLoopConfig, *, disturbed: bool = True,
         return maps.get_state_estimate_output_port()
 
     kw = dict(observer_q=qs[:2]) if controller == "pio" else \
-        dict(observer_poles=_ragged([_matched_poles(config, r[0], qs[0]),
-                                     _matched_poles(config, r[1], qs[1])]))
+        dict(observer_poles=_ragged([_matched_poles(config, r[0], qs[0], 0),
+                                     _matched_poles(config, r[1], qs[1], 1)]))
     ctrl = add_efl_controller(b, efl, measured_output=plant.get_controlled_output_port(),
                               reference=ref, controller_poles=_ragged(scaled_controller_poles(pole_scale)),
                               observer=controller, state_estimate=state_estimate, name=name, **kw)
     b.Connect(ctrl.control, plant.get_control_input_port())
     b.Connect(ctrl.control, maps.GetInputPort("control"))
 
+    # P_K (3.32) as diagram states: exact to the integration, independent of the log period.
+    pick_e = np.zeros((2, 12))
+    pick_e[0, 0], pick_e[0, 6], pick_e[1, 2], pick_e[1, 8] = 1.0, -1.0, 1.0, -1.0
+    # errstate: numpy's object-dtype matmul inside add_square_integral (symbolic M w) reports
+    # a floating-point flag left set by earlier compiled code; nothing is computed in floats.
+    with np.errstate(invalid="ignore"):
+        integrals = {"int_e2": add_square_integral(b, [plant.get_state_output_port(), ref], "int_e2",
+                                                   matrix=pick_e),
+                     "int_u2": add_square_integral(b, ctrl.control, "int_u2")}
     P = config.log_period
     logs = {"x": add_logger(b, plant.get_state_output_port(), "log_state", P),
             "u": add_logger(b, ctrl.control, "log_control", P),
@@ -260,4 +288,4 @@ def make_chain_diagram(config: ChainLoopConfig, *, disturbed: bool = True,
     diagram.set_name(f"chain_{name}_{'disturbed' if disturbed else 'nominal'}")
     return BuiltDiagram(diagram=diagram, config=config, loggers=logs,
                         parts={"plant": plant, "controller": ctrl, "third_observer": third,
-                               "estimate_maps": maps})
+                               "estimate_maps": maps, "integrals": integrals})

@@ -71,12 +71,11 @@ from pydrake.systems.analysis import Simulator
 from .._validation import as_real
 from ..builders.chain import (CASES, CONTROLLERS, DEFAULT_Q, DEFAULT_STEP, ChainLoopConfig,
                               check_explicit_step, default_simulator, make_chain_diagram)
-from ..design.criterion import performance_criterion
 from ..errors import NonFiniteError, SingularDecouplingError
 from ..plotting import new_figure, save_figure
 from ..simulation import SimulatorSettings, log_arrays, run_simulation
 from ..systems.spring_chain import (SpringChainDisturbances, SpringChainParameters,
-                                    true_transformed_disturbances)
+                                    recovered_disturbance_forces, true_transformed_disturbances)
 from .base import ScenarioResult, register_scenario, run_family, save_arrays
 
 LABELS = {"pio": "EFL-PIO", "luenberger": "EFL-Lue"}
@@ -87,7 +86,7 @@ def simulate_chain_case(controller: str, disturbed: bool, *, pole_scale: float =
                         log_period: float = DEFAULT_STEP, simulator: SimulatorSettings | None = None,
                         parameters: SpringChainParameters | None = None,
                         disturbances: SpringChainDisturbances | None = None,
-                        luenberger_shape: str = "butterworth") -> dict:
+                        luenberger_shape: str = "butterworth", luenberger_poles=()) -> dict:
     """Simulate one case and return plain arrays (never raises on divergence: see ``status``).
 
     The loop is :func:`~drake_pio.builders.chain.make_chain_diagram` of a
@@ -96,13 +95,20 @@ def simulate_chain_case(controller: str, disturbed: bool, *, pole_scale: float =
     Returns a dict with ``status`` ("ok" or the error), ``wall`` (s), ``t`` (N,), ``x`` (N, 6),
     ``u`` (N, 2), ``v`` (N, 2), ``e`` (N, 2) = ``[x1, x3] - ref``, ``eta`` (N, 3) the true
     transformed disturbances, ``eta2_printed`` (N,) (3.24) as printed, ``eta_hat`` (N, 3) the
-    estimates (NaN for EFL-Lue), ``K`` and ``L`` (the gains).
+    estimates (NaN for EFL-Lue), ``d`` (N, 3) the true forces and ``d_hat`` (N, 3) the forces
+    recovered from ``eta_hat``
+    (:func:`~drake_pio.systems.spring_chain.recovered_disturbance_forces`, N), ``K`` and
+    ``L`` (the gains), ``int_u2`` and ``int_e2``: the
+    two entries of ``P_K`` (3.32) over ``[0, t_end]``, integrated as states of the diagram
+    (independent of ``log_period``), and ``t_end`` (s, where the run stopped).
     """
     settings = simulator or default_simulator(duration)
     dist = disturbances or SpringChainDisturbances()
     params = parameters or SpringChainParameters()
     loop = ChainLoopConfig(controller=controller, observer_q=list(observer_q),
-                           luenberger_shape=luenberger_shape, references=list(references),
+                           luenberger_shape=luenberger_shape,
+                           luenberger_poles=[float(w) for w in luenberger_poles],
+                           references=list(references),
                            parameters=params, disturbances=dist, log_period=log_period,
                            simulator=settings)
     built = make_chain_diagram(loop, disturbed=disturbed, pole_scale=pole_scale)
@@ -116,6 +122,7 @@ def simulate_chain_case(controller: str, disturbed: bool, *, pole_scale: float =
         status = f"{type(e).__name__} at t = {sim.get_context().get_time():.4g} s: {e}"[:300]
     wall = time.perf_counter() - t0
     ctx = sim.get_context()
+    integrals = {k: v.value(ctx) for k, v in built.parts["integrals"].items()}
     out = {k: log_arrays(s, ctx) for k, s in logs.items()}
     n = min(len(v[0]) for v in out.values())
     t = out["x"][0][:n]
@@ -125,12 +132,14 @@ def simulate_chain_case(controller: str, disturbed: bool, *, pole_scale: float =
         t, a["x"], a["u"], a["v"], params, dist if disturbed else SpringChainDisturbances.none())
     eta_hat = np.hstack([a["eta_hat"], a["eta3_hat"]]) if controller == "pio" \
         else np.full((n, 3), np.nan)
+    d_hat = recovered_disturbance_forces(a["x"], eta_hat, params)
     return dict(controller=controller, disturbed=bool(disturbed), pole_scale=float(pole_scale),
                 status=status, wall=wall, t=t, x=a["x"], u=a["u"], v=a["v"],
                 e=a["x"][:, [0, 2]] - ref, ref=ref, x_hat=a["x_hat"], xi_hat=a["xi_hat"],
-                d=a["d"], eta=eta, eta2_printed=eta2_printed, eta_hat=eta_hat,
+                d=a["d"], eta=eta, eta2_printed=eta2_printed, eta_hat=eta_hat, d_hat=d_hat,
                 K=[k.copy() for k in ctrl.state_feedback_gains],
-                L=[np.asarray(g).copy() for g in ctrl.observer_gains])
+                L=[np.asarray(g).copy() for g in ctrl.observer_gains],
+                t_end=float(ctx.get_time()), **integrals)
 
 
 def chain_pk_case(controller: str, disturbed: bool, pole_scale: float, observer_q=DEFAULT_Q,
@@ -151,8 +160,7 @@ def chain_pk_case(controller: str, disturbed: bool, pole_scale: float, observer_
                observer_q=[float(q) for q in observer_q], status=r["status"], wall=r["wall"],
                input_energy=float("nan"), error_energy=float("nan"))
     if r["status"] == "ok":
-        pk = performance_criterion(r["t"], r["u"], r["e"], T=window)
-        row.update(input_energy=pk.input_energy, error_energy=pk.error_energy)
+        row.update(input_energy=r["int_u2"], error_energy=r["int_e2"])
     return row
 
 
@@ -186,6 +194,10 @@ class ChainEflScenario(ChainLoopConfig):
     pk_window : ``T`` of (3.32), s.
     steady_state_window : s at the end over which the remaining error is measured.
     rms_start : s; the RMS error of the disturbance estimates is taken over ``t >= rms_start``.
+    lue_alternatives : further EFL-Lue gain choices run in the disturbed case, each
+        ``[w_a, w_b, w_c]`` (the ``luenberger_poles`` of
+        :class:`~drake_pio.builders.chain.ChainLoopConfig`): EFL-Lue's remaining error depends
+        on the Luenberger gains, which the thesis does not give.
     """
 
     comparison: str = "luenberger"
@@ -194,6 +206,7 @@ class ChainEflScenario(ChainLoopConfig):
     pk_window: float = 10.0
     steady_state_window: float = 1.0
     rms_start: float = 0.5
+    lue_alternatives: list[list[float]] = field(default_factory=list)
 
     def validate(self) -> "ChainEflScenario":
         super().validate()
@@ -210,19 +223,38 @@ class ChainEflScenario(ChainLoopConfig):
         as_real("ChainEflScenario.steady_state_window", self.steady_state_window, low=0.0,
                 low_open=True)
         as_real("ChainEflScenario.rms_start", self.rms_start, low=0.0)
+        for i, w in enumerate(self.lue_alternatives):
+            ChainLoopConfig(luenberger_poles=list(w)).validate()
         return self
+
+
+_NO_FORCE_METRICS = dict(rms_d1=float("nan"), rms_d2=float("nan"), rms_d3=float("nan"),
+                         gain_d3=float("nan"))
+
+
+def force_recovery_metrics(t, d, d_hat, start: float) -> dict:
+    """RMS errors of the recovered forces over ``t >= start`` (N) and ``gain_d3``, the
+    least-squares factor ``<d̂3, d3> / <d3, d3>`` (1 = unbiased; (3.24) predicts
+    ``1 + m ω² / k``, see :func:`~drake_pio.systems.spring_chain.recovered_disturbance_forces`)."""
+    late = np.asarray(t) >= start
+    d, d_hat = np.asarray(d)[late], np.asarray(d_hat)[late]
+    rms = np.sqrt(np.mean((d_hat - d) ** 2, axis=0))
+    den = float(np.dot(d[:, 2], d[:, 2]))
+    return dict(rms_d1=float(rms[0]), rms_d2=float(rms[1]), rms_d3=float(rms[2]),
+                gain_d3=float(np.dot(d_hat[:, 2], d[:, 2]) / den) if den > 0 else float("nan"))
 
 
 def case_metrics(config: ChainEflScenario, r: dict) -> dict:
     """Metrics of one run: ``∫e²``, ``∫u²`` (3.32), remaining error, disturbance-estimate RMS."""
-    t, e, u = r["t"], r["e"], r["u"]
+    t, e = r["t"], r["e"]
     ok = r["status"] == "ok" and len(t) > 1
     label = f"{LABELS[r['controller']]}, {'disturbed' if r['disturbed'] else 'nominal'}"
+    if r.get("alternative"):
+        label += f", {_gain_label(r)}"
     row = {"case": label, "status": r["status"] if len(r["status"]) < 40 else r["status"][:37] + "..."}
     if ok:
-        pk = performance_criterion(t, u, e)
         tail = t >= t[-1] - config.steady_state_window
-        row.update(int_e2=pk.error_energy, int_u2=pk.input_energy,
+        row.update(int_e2=r["int_e2"], int_u2=r["int_u2"],
                    ss_err_x1=float(np.max(np.abs(e[tail, 0]))),
                    ss_err_x3=float(np.max(np.abs(e[tail, 1]))))
         late = t >= config.rms_start
@@ -232,13 +264,22 @@ def case_metrics(config: ChainEflScenario, r: dict) -> dict:
             scale = np.sqrt(np.mean(r["eta"][late] ** 2, axis=0))
             row.update(rms_eta1=float(rms[0]), rms_eta2=float(rms[1]), rms_eta3=float(rms[2]),
                        rel_rms_eta2=float(rms[1] / scale[1]) if r["disturbed"] else float("nan"))
+            row.update(force_recovery_metrics(r["t"], r["d"], r["d_hat"], config.rms_start)
+                       if r["disturbed"] else _NO_FORCE_METRICS)
+            p = config.parameters
+            row["gain_d3_predicted"] = 1 + p.mass * config.disturbances.d3_frequency ** 2 / p.stiffness
         else:
             row.update(rms_eta1=float("nan"), rms_eta2=float("nan"), rms_eta3=float("nan"),
-                       rel_rms_eta2=float("nan"))
+                       rel_rms_eta2=float("nan"), **_NO_FORCE_METRICS)
     else:
         row.update(int_e2=float("nan"), int_u2=float("nan"), ss_err_x1=float("nan"),
                    ss_err_x3=float("nan"), rms_eta1=float("nan"), rms_eta2=float("nan"),
-                   rms_eta3=float("nan"), rel_rms_eta2=float("nan"))
+                   rms_eta3=float("nan"), rel_rms_eta2=float("nan"), **_NO_FORCE_METRICS)
+    if r["controller"] == "luenberger" and r["disturbed"]:
+        row["lue_gains"] = _gain_label(r)
+        eta1 = config.disturbances.d1_offset / config.parameters.mass
+        row["x1_offset_closed_form"] = lue_offset_prediction(r, eta1)
+        row["x1_offset_floor"] = eta1 / float(np.ravel(r["K"][0])[0])
     row["wall_s"] = r["wall"]
     return row
 
@@ -255,10 +296,32 @@ def _response_figure(runs, case, out_dir, stem, title):
                 a.plot(r["t"], r["ref"][:, ch], "k--", lw=1, label="reference")
                 first = False
             a.plot(r["t"], r["e"][:, ch] + r["ref"][:, ch], label=LABELS[r["controller"]]
+                   + (f", {_gain_label(r)}" if r.get("alternative") else "")
                    + ("" if r["status"] == "ok" else " (failed)"))
         a.set_ylabel(f"{lab} / m")
         a.legend(loc="best", fontsize=8)
     ax[0, 0].set_title(title)
+    ax[-1, 0].set_xlabel("t / s")
+    return save_figure(fig, out_dir, stem)
+
+
+def _force_figure(r, params, omega3, out_dir, stem):
+    """Fig. 3.9: the forces d1, d2, d3 recovered from the estimates, against the truth."""
+    fig, ax = new_figure(3, 1, sharex=True, figsize=(7, 7))
+    m, k = params.mass, params.stiffness
+    for i in range(3):
+        a = ax[i, 0]
+        a.plot(r["t"], r["d"][:, i], "k", lw=1, label=f"true d{i + 1}")
+        a.plot(r["t"], r["d_hat"][:, i], "--", label=f"recovered d̂{i + 1}"
+               + (" via (3.24) (omits d3''/m)" if i == 2 else ""))
+        a.set_ylabel(f"d{i + 1} / N")
+        a.legend(loc="upper right", fontsize=7)
+        late = r["t"] >= 0.5
+        lim = 1.5 * max(np.max(np.abs(r["d"][late, i])), 1.0) if late.any() else None
+        if lim and np.isfinite(lim):
+            a.set_ylim(-lim, lim)
+    ax[0, 0].set_title("Fig. 3.9: disturbance forces recovered from η̂ (EFL-PIO); "
+                       f"(3.24) predicts d̂3/d3 = 1 + mω²/k = {1 + m * omega3 ** 2 / k:.3f}", fontsize=9)
     ax[-1, 0].set_xlabel("t / s")
     return save_figure(fig, out_dir, stem)
 
@@ -277,7 +340,7 @@ def _estimate_figure(r, out_dir, stem):
         lim = 1.5 * np.max(np.abs(r["eta"][r["t"] >= 0.5, i])) if np.any(r["t"] >= 0.5) else None
         if lim and np.isfinite(lim) and lim > 0:
             a.set_ylim(-lim, lim)
-    ax[0, 0].set_title("Fig. 3.9: estimation of the transformed disturbances (EFL-PIO)")
+    ax[0, 0].set_title("Estimates of the transformed disturbances η behind Fig. 3.9 (EFL-PIO)")
     ax[-1, 0].set_xlabel("t / s")
     return save_figure(fig, out_dir, stem)
 
@@ -311,16 +374,39 @@ def _runs(config: ChainEflScenario) -> list[dict]:
               log_period=config.log_period, simulator=config.simulator,
               parameters=config.parameters, disturbances=config.disturbances,
               luenberger_shape=config.luenberger_shape)
-    return [simulate_chain_case(c, case == "disturbed", **kw) for c in ctrls for case in CASES]
+    runs = [simulate_chain_case(c, case == "disturbed", **kw) for c in ctrls for case in CASES]
+    for w in config.lue_alternatives:
+        runs.append(dict(simulate_chain_case("luenberger", True, **dict(kw, luenberger_poles=w)),
+                         alternative=[float(v) for v in w]))
+    return runs
+
+
+def lue_offset_prediction(r: dict, eta1: float) -> float:
+    """EFL-Lue's steady ``x1`` error in closed form, ``η1 (1/K0 + 1/l2 + K1 l1 / (K0 l2))``.
+
+    Channel 1 at rest under a constant ``η1 = d1/m``: the Luenberger observer (no integral
+    action) rests with ``ŷ1 - y1 = -η1/l2`` and ``ŷ1' = -η1 l1/l2``, and (3.12) with ``ŷ1`` in
+    the position term (``K = [K0, K1]``) needs ``K0 (ŷ1 - r) + K1 ŷ1' = η1``.
+    """
+    K0, K1 = (float(k) for k in np.ravel(r["K"][0])[:2])
+    l1, l2 = (float(v) for v in np.ravel(r["L"][0])[:2])
+    return eta1 * (1 / K0 + 1 / l2 + K1 * l1 / (K0 * l2))
+
+
+def _gain_label(r: dict) -> str:
+    w = r.get("alternative")
+    if w:
+        return f"poles (s+{w[0]:g})², (s+{w[1]:g})⁴, (s+{w[2]:g})²"
+    return "matched poles"
 
 
 def _ratio_notes(runs) -> list[str]:
     notes = []
     for c in CONTROLLERS:
-        e = {r["disturbed"]: r for r in runs if r["controller"] == c and r["status"] == "ok"}
+        e = {r["disturbed"]: r for r in runs if r["controller"] == c and r["status"] == "ok"
+             and not r.get("alternative")}
         if len(e) == 2:
-            a = performance_criterion(e[True]["t"], e[True]["u"], e[True]["e"]).error_energy
-            b = performance_criterion(e[False]["t"], e[False]["u"], e[False]["e"]).error_energy
+            a, b = e[True]["int_e2"], e[False]["int_e2"]
             notes.append(f"{LABELS[c]}: ∫e² with disturbances / without = {a / b:.3g} "
                          f"({a:.4g} / {b:.4g} m²s)")
     return notes
@@ -340,16 +426,20 @@ def run(config: ChainEflScenario, out_dir: Path) -> ScenarioResult:
     metrics = [case_metrics(config, r) for r in runs]
     data, figs = [], []
     for r in runs:
-        stem = f"{name}_{r['controller']}_{'disturbed' if r['disturbed'] else 'nominal'}"
+        stem = f"{name}_{r['controller']}_{'disturbed' if r['disturbed'] else 'nominal'}" + (
+            "_poles_" + "_".join(f"{w:g}" for w in r["alternative"]) if r.get("alternative") else "")
         data += save_arrays(out_dir, stem, t=r["t"], x=r["x"], u=r["u"], v=r["v"], e=r["e"],
-                            eta=r["eta"], eta_hat=r["eta_hat"], eta2_printed=r["eta2_printed"])
+                            eta=r["eta"], eta_hat=r["eta_hat"], eta2_printed=r["eta2_printed"],
+                            d=r["d"], d_hat=r["d_hat"])
     figs.append(_response_figure(runs, "nominal", out_dir, f"fig3_6_{name}",
                                  "Fig. 3.6: no disturbance (d1 = d2 = d3 = 0)"))
     figs.append(_response_figure(runs, "disturbed", out_dir, f"fig3_7_{name}",
                                  "Fig. 3.7: d1 = 5, d2 = 10 sin 5t, d3 = 20 sin 10t (N)"))
     pio_dist = [r for r in runs if r["controller"] == "pio" and r["disturbed"] and r["status"] == "ok"]
     if pio_dist:
-        figs.append(_estimate_figure(pio_dist[0], out_dir, f"fig3_9_{name}"))
+        figs.append(_force_figure(pio_dist[0], config.parameters,
+                                  config.disturbances.d3_frequency, out_dir, f"fig3_9_{name}"))
+        figs.append(_estimate_figure(pio_dist[0], out_dir, f"fig3_9_eta_{name}"))
     notes = _ratio_notes(runs)
     if rows:
         figs.append(pk_figure(rows, out_dir, f"fig3_8_{name}"))
@@ -405,20 +495,41 @@ def claims(result: ScenarioResult) -> list[dict]:
                         "verdict": "reproduced" if ok else "not reproduced"})
             if np.isfinite(b.get("rel_rms_eta2", np.nan)):
                 out.append({"claim": "EFL-PIO gives plausible estimates of the disturbances",
-                            "reference": "Fig. 3.9", "figure": "fig3_9",
+                            "reference": "Fig. 3.9", "figure": "fig3_9_eta",
                             "measured": f"RMS error (t >= 0.5 s): η1 {b['rms_eta1']:.3g} m/s², "
                                         f"η2 {b['rms_eta2']:.3g} m/s⁴ ({100 * b['rel_rms_eta2']:.3g} % "
                                         f"of the true η2, which holds the d3''/m that (3.24) omits), "
                                         f"η3 {b['rms_eta3']:.3g} m/s²",
                             "verdict": "reproduced" if b["rel_rms_eta2"] < 0.25 else "partly reproduced"})
         else:
-            ok = ratio > 3.0 and b["ss_err_x1"] > 0.05
+            alts = [r for k, r in rows.items() if k.startswith(f"{lab}, disturbed, ")
+                    and np.isfinite(r.get("ss_err_x1", np.nan))]
+            ok = ratio > 3.0 and all(r["ss_err_x1"] > 0.05 for r in [b] + alts)
+            per_gain = "; ".join(f"{r['lue_gains']}: {r['ss_err_x1']:.3g} m (closed form "
+                                 f"{r['x1_offset_closed_form']:.4g})" for r in [b] + alts)
             out.append({"claim": "EFL-Lue is strongly influenced by the disturbances and shows a "
                                  "large remaining control error",
                         "reference": "Fig. 3.7, §3.4.2", "figure": "fig3_7",
-                        "measured": f"∫e² disturbed / nominal = {ratio:.3g}; remaining |e| x1 "
-                                    f"{b['ss_err_x1']:.3g} m (reference 0.25), x3 {b['ss_err_x3']:.3g} m",
+                        "measured": f"∫e² disturbed / nominal = {ratio:.3g} (matched poles); "
+                                    f"remaining |e| x1 per Luenberger gain "
+                                    f"choice — {per_gain}; x3 {b['ss_err_x3']:.3g} m.  The size "
+                                    f"of the offset depends on the gains (the thesis gives none); "
+                                    f"without integral action it is at least η1/K0 = "
+                                    f"{b['x1_offset_floor']:.2g} m for every observer",
                         "verdict": "reproduced" if ok else "not reproduced"})
+        if c == "pio" and np.isfinite(b.get("gain_d3", np.nan)):
+            out.append({"claim": "the disturbances d1, d2, d3 are calculated from the estimations "
+                                 "η̂1, η̂2, η̂3",
+                        "reference": "Fig. 3.9, §3.4.2", "figure": "fig3_9",
+                        "measured": f"RMS error (t >= 0.5 s): d̂1 {b['rms_d1']:.2g} N, "
+                                    f"d̂2 {b['rms_d2']:.3g} N, d̂3 "
+                                    f"{b['rms_d3']:.3g} N; d̂3 through (3.24) is "
+                                    f"{b['gain_d3']:.3f} × d3 (least squares): (3.24) omits "
+                                    f"d3''/m, which scales d3 by 1 + mω²/k = "
+                                    f"{b['gain_d3_predicted']:.3f}; d1 and d2 are recovered, d3 is "
+                                    f"over-estimated by {100 * (b['gain_d3'] - 1):.0f} % (erratum "
+                                    f"of (3.24))",
+                        "verdict": "partly reproduced" if b["gain_d3"] > 1.05 else "reproduced"})
     pk = [r for r in result.metrics if str(r["case"]).startswith("P_K ")]
     for lab in LABELS.values():
         pts = {}

@@ -385,6 +385,49 @@ def true_transformed_disturbances(t, x, u, v, parameters: SpringChainParameters 
     return eta, eta2_printed
 
 
+def recovered_disturbance_forces(x, eta_hat, parameters: SpringChainParameters | None = None):
+    r"""The forces ``d1, d2, d3`` computed from the estimates ``η̂1, η̂2, η̂3`` (Fig. 3.9).
+
+    The thesis "calculates the disturbances from the estimations" by inverting (3.23), (3.29)
+    and (3.24):
+
+    .. math::
+
+        \hat d_1 = m\hat η_1,\qquad \hat d_2 = m\hat η_3,\qquad
+        \hat d_3 = \hat d_2 - \frac{m^2\,\hat η_2}{k + 3k_p (x_2 - x_3)^2}.
+
+    The last inversion inherits the erratum of (3.24): the true ``η2`` also holds ``d3''/m``
+    (:func:`true_transformed_disturbances`), so for ``d3 = A sin ωt`` the recovered ``d̂3``
+    is ``d3 (1 + m ω² / (k + 3k_p δ²))`` — 1.23 for ``ω = 10 rad/s`` (23 % too large); the
+    measured factor is in :mod:`drake_pio.scenarios.spring_chain`.  ``d̂1`` and ``d̂2`` carry
+    only the estimation error.
+
+    Parameters
+    ----------
+    x : (N, 6) array_like
+        States; only the measured positions ``x2, x3`` are used (m).
+    eta_hat : (N, 3) array_like
+        ``[η̂1, η̂2, η̂3]`` (m/s², m/s⁴, m/s²) from observers (3.27), (3.28), (3.29).
+    parameters : SpringChainParameters, optional
+
+    Returns
+    -------
+    (N, 3) ndarray
+        ``[d̂1, d̂2, d̂3]``, N.
+    """
+    p = (parameters or SpringChainParameters()).validate()
+    E = np.atleast_2d(np.asarray(eta_hat, dtype=float))
+    if E.ndim != 2 or E.shape[1] != 3:
+        raise ValueError(f"recovered_disturbance_forces: eta_hat must have shape (N, 3), got "
+                         f"{np.shape(eta_hat)}")
+    X = as_matrix("x", x, E.shape[0], NUM_STATES, rows_meaning="one per row of eta_hat",
+                  cols_meaning="states [x1, x2, x3, x1', x2', x3']")
+    m = p.mass
+    d1, d2 = m * E[:, 0], m * E[:, 2]
+    d3 = d2 - m * E[:, 1] / _coupling(X.T, p)
+    return np.stack([d1, d2, d3], axis=1)
+
+
 class SpringChainEstimateMaps(LeafSystem):
     r"""The chain's state reconstruction and the third observer's input (§3.4.2, (3.29)).
 
