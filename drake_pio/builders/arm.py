@@ -142,7 +142,8 @@ def arm_observer_model(params, *, design: str = "thesis"):
       at 1e14 only under the torque, ``+1.7``); ``1e15 <= q <= 1e26`` stable and accurate
       again (``-9.98 / -4.36`` at 1e16, steady error ``~1e-12`` rad at 10 s): a fast enough
       PI-Observer tolerates the column mismatch.  Above 1e26 the finite-difference Jacobian
-      (``‖J‖ ~ √q``) no longer resolves the spectrum; the map's runs decide there.
+      (``‖J‖ ~ √q``) no longer resolves the spectrum; the map's runs decide there
+      (docs/decisions/chapter3.md).
     * loop design, 5 placed poles at ``-w``: stable for every ``w >= 300`` tried; with the
       0.75 I error the dominant pair tends to the roots of
       ``s^4 + K4 s^3 + 4/3 (K3 s^2 + K2 s + K1)`` (-4.6 ± 2.5j) as ``w`` grows

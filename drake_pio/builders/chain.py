@@ -84,8 +84,9 @@ def default_simulator(duration: float = 10.0, step: float = DEFAULT_STEP) -> Sim
 
     ``P_K`` (3.32) is integrated as states of the diagram (``parts["integrals"]`` of
     :func:`make_chain_diagram`), so what the step changes is the integration error alone,
-    not a quadrature of the log.  The step's effect on these exact integrals is measured in
-    docs/decisions/arm-loop.md ("Exact P_K").  Error-controlled RK3 takes ~1e-4 s steps here
+    not a quadrature of the log (which was 20 % high at pole scale 2).  The step's effect on
+    these exact integrals is measured in docs/decisions/chapter3.md ("Exact P_K"): 0.23 %
+    between 2 ms and 0.5 ms at pole scale 2.  Error-controlled RK3 takes ~1e-4 s steps here
     (20× slower), radau3 with its finite-difference Jacobians of the Python systems ~300 s
     for 10 s.
     """
@@ -132,7 +133,7 @@ class ChainLoopConfig:
         ``(s + w_a)^2``, ``(s + w_b)^4``, ``(s + w_c)^2`` for observers (3.27), (3.28),
         (3.29); ``[]`` (default) for the matched rule of ``luenberger_shape``.  The thesis
         gives no Luenberger gains, and EFL-Lue's remaining error depends on them
-        (docs/decisions/luenberger-baseline.md).
+        (docs/decisions/chapter3.md).
     references : ``[x1_ref, x3_ref]`` (m), thesis 0.25 and 0.3, steps at ``t = 0``.
     parameters : the chain's parameters (§3.4.2), plant and nominal model.
     disturbances : the truth disturbances of the disturbed case (§3.4.2).

@@ -204,5 +204,5 @@ class StateBoundMonitor(LeafSystem):
             i = int(bad[0])
             raise DivergenceError(
                 f"{self.get_name()}: diverged at t = {context.get_time():.6g} s: "
-                f"|{self.labels[i]}| = {abs(w[i]):.4g} exceeds the bound {self.bound:g}")
+                f"|{self.labels[i]}| = {abs(w[i]):.6g} exceeds the bound {self.bound:g}")
         return EventStatus.Succeeded()

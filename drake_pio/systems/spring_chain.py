@@ -400,7 +400,7 @@ def recovered_disturbance_forces(x, eta_hat, parameters: SpringChainParameters |
     (:func:`true_transformed_disturbances`), so for ``d3 = A sin ωt`` the recovered ``d̂3``
     is ``d3 (1 + m ω² / (k + 3k_p δ²))`` — 1.23 for ``ω = 10 rad/s`` (23 % too large); the
     measured factor is in :mod:`drake_pio.scenarios.spring_chain`.  ``d̂1`` and ``d̂2`` carry
-    only the estimation error.
+    only the estimation error (docs/decisions/chapter3.md, "Fig. 3.9").
 
     Parameters
     ----------
