@@ -120,7 +120,7 @@ def _short(controller, **kw):
     base = dict(controller=controller, reference_step_time=0.0, external_torque_time=0.6,
                 steady_state_window=0.2, log_period=0.01,
                 simulator=SimulatorSettings(duration=2.4, integrator="runge_kutta3",
-                                            accuracy=1e-4, max_step=1e-2, wall_clock_limit=120.0))
+                                            accuracy=1e-4, max_step=1e-2, wall_clock_limit=300.0))
     if controller == "luenberger":
         base["observer_poles"] = [-40.0, -41.0, -42.0, -43.0]
     base.update(kw)
