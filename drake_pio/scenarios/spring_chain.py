@@ -51,6 +51,16 @@ Measured with ``diagrams/chain_efl_pio.yaml`` (10 s, fixed-step RK3 at 2 ms):
 * Fig. 3.9: RMS estimate errors over ``t >= 0.5 s``: ``η1`` 8e-13 (of 10 m/s²), ``η3`` 0.66 (of
   an RMS 14 m/s²), ``η2`` 12 % of the true ``η2``; the printed (3.24) differs from the true
   ``η2`` by 17 % RMS (its missing ``d3''/m``), and the estimate is closer to the true one.
+  The figure itself shows the forces recovered from ``η̂``
+  (:func:`~drake_pio.systems.spring_chain.recovered_disturbance_forces`): RMS errors
+  ``d̂1`` 5e-13 N, ``d̂2`` 0.33 N, ``d̂3`` 3.8 N; ``d̂3`` through (3.24) is 1.220 × ``d3``
+  (least squares; (3.24)'s missing ``d3''/m`` predicts 1.230).
+* ``P_K`` is integrated as states of the diagram (docs/decisions/chapter3.md): ``∫u²`` of
+  EFL-PIO, nominal, 3.237e4 N²s at pole scale 1 and 1.597e6 at scale 2 (the trapezoid over
+  the 2 ms log gave 3.302e4 and 1.923e6).
+* EFL-Lue's x1 offset depends on its gains: 0.113 m with the matched Butterworth poles,
+  0.244 m with ``(s+30)^2``, ``(s+150)^4`` (``lue_alternatives``), each equal to the closed
+  form :func:`lue_offset_prediction`.
 
 The criterion ``P_K`` (3.32) is evaluated over a family of gains: both controller pole sets
 are scaled by a common factor ``s`` (poles ``-10 s, -10 s`` and ``(s_pole + 50 s)^4``), the
