@@ -282,5 +282,7 @@ def test_q_map_point_and_bands():
             ((1.0, -1.0), (1e9, 1.0), (1e14, -1.0), (1e15, -2.0))]
     rows[2]["max_re_disturbed"] = 0.5
     assert stable_bands(rows) == [(1.0, 1.0, True), (1e9, 1e14, False), (1e15, 1e15, True)]
+    rows.append(dict(q=1e24, max_re_nominal=np.nan, max_re_disturbed=np.nan))
+    assert stable_bands(rows)[-1] == (1e24, 1e24, None), "no Riccati gain is its own band"
     with pytest.raises(ValueError, match="simulate_thesis must be q of q_values"):
         ArmQMapScenario(q_values=[1.0], simulate_thesis=[2.0]).validate()

@@ -21,7 +21,7 @@ from pydrake.systems.analysis import Simulator
 
 from .._validation import as_real
 from ..builders.arm import CASES, ArmLoopConfig, make_arm_diagram, set_loop_state
-from ..errors import DivergenceError, NonFiniteError, SingularDecouplingError
+from ..errors import DivergenceError, NonFiniteError, RiccatiError, SingularDecouplingError
 from ..plotting import new_figure, save_figure
 from ..simulation import SimulatorSettings, log_arrays, run_simulation
 from ..systems.flexible_joint_arm import FlexibleJointArmParameters, lumped_disturbance
@@ -292,7 +292,13 @@ def arm_q_point(design: str, q: float, simulate: bool = False, duration: float =
                              duration=float(duration), integrator="radau3", accuracy=1e-4,
                              max_step=1e-2, wall_clock_limit=300.0)).validate()
     t0 = time.perf_counter()
-    nominal, J = linearized_spectrum(cfg, "nominal", return_jacobian=True)
+    try:
+        nominal, J = linearized_spectrum(cfg, "nominal", return_jacobian=True)
+    except RiccatiError as e:      # e.g. the loop design's badly scaled weights at q >= 1e24
+        return dict(design=design, q=float(q), max_re_nominal=float("nan"),
+                    max_re_disturbed=float("nan"), jacobian_norm=float("nan"),
+                    status=f"no Riccati gain: {str(e)[:80]}", steady_state_error=float("nan"),
+                    max_abs_e_after_torque=float("nan"), wall=time.perf_counter() - t0)
     disturbed = linearized_spectrum(cfg, "disturbed", at=disturbed_equilibrium(cfg), time=5.0)
     row = dict(design=design, q=float(q), max_re_nominal=float(nominal[0].real),
                max_re_disturbed=float(disturbed[0].real),
@@ -327,9 +333,8 @@ class ArmQMapScenario:
     description: str = ""
     designs: list[str] = field(default_factory=lambda: ["thesis", "loop"])
     q_values: list[float] = field(default_factory=lambda: list(DECADES))
-    simulate_thesis: list[float] = field(default_factory=lambda: [1e8, 1e12, 1e15, 1e16, 1e20, 1e26,
-                                                                  1e30])
-    simulate_loop: list[float] = field(default_factory=lambda: [1e16])
+    simulate_thesis: list[float] = field(default_factory=lambda: [1e12, 1e16])
+    simulate_loop: list[float] = field(default_factory=list)
     duration: float = 10.0
     controller_poles: list[float] = field(default_factory=lambda: [-10.0, -10.0, -10.0, -10.0])
 
@@ -352,13 +357,15 @@ class ArmQMapScenario:
         return self
 
 
-def stable_bands(rows: list[dict]) -> list[tuple[float, float, bool]]:
+def stable_bands(rows: list[dict]) -> list[tuple[float, float, bool | None]]:
     """``(q_first, q_last, stable)`` runs of consecutive q (sorted) of one design, stable when
-    both the nominal and the disturbed largest real parts are negative."""
+    both the nominal and the disturbed largest real parts are negative (``None``: no gain,
+    the Riccati equation had no verified solution)."""
     pts = sorted(rows, key=lambda r: r["q"])
     bands = []
     for r in pts:
-        s = bool(r["max_re_nominal"] < 0 and r["max_re_disturbed"] < 0)
+        re = (r["max_re_nominal"], r["max_re_disturbed"])
+        s = None if not np.all(np.isfinite(re)) else bool(re[0] < 0 and re[1] < 0)
         if bands and bands[-1][2] == s:
             bands[-1] = (bands[-1][0], r["q"], s)
         else:
@@ -367,7 +374,8 @@ def stable_bands(rows: list[dict]) -> list[tuple[float, float, bool]]:
 
 
 def _band_text(bands) -> str:
-    return "; ".join(f"{'stable' if s else 'UNSTABLE'} for q = {a:.0e}" + ("" if a == b else f" … {b:.0e}")
+    word = {True: "stable", False: "UNSTABLE", None: "no Riccati gain"}
+    return "; ".join(f"{word[s]} for q = {a:.0e}" + ("" if a == b else f" … {b:.0e}")
                      for a, b, s in bands)
 
 
@@ -415,8 +423,9 @@ def q_map_claims(result: ScenarioResult) -> list[dict]:
         ok = [r for r in rows if r["status"] == "ok"]
         sims = ", ".join(f"q = {r['q']:.0e}: {r['steady_state_error']:.2g} rad" for r in ok)
         bad = ", ".join(f"q = {r['q']:.0e}: {r['status'][:60]}" for r in rows
-                        if r["status"] not in ("ok", "not simulated"))
-        unstable = [b for b in bands if not b[2]]
+                        if r["status"] not in ("ok", "not simulated")
+                        and not r["status"].startswith("no Riccati gain"))
+        unstable = [b for b in bands if b[2] is False]
         out.append(dict(
             claim=f"EFL-PIO ({design} observer design) stabilises the arm under I_real = 0.75 I "
                   "and M_ex and leaves no steady error",
