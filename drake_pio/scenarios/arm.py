@@ -217,7 +217,8 @@ def claims(result: ScenarioResult) -> list[dict]:
             out.append(dict(
                 claim="Fig. 3.3(b): with the unknown effects EFL-Lue cannot stabilise the arm",
                 measured=f"status {st}, steady-state error {sse:.3g} rad, max |e| after the "
-                         f"torque {row['max_abs_e_after_torque']:.3g} rad, with {row['gains']} "
+                         f"torque {row['max_abs_e_after_torque']:.3g} rad, with "
+                         f"{row.get('gains', 'the scenario gains')} "
                          "(the thesis gives neither K nor the Luenberger poles; the verdict "
                          "depends on them)",
                 verdict=("holds" if st != "ok" else
@@ -230,7 +231,7 @@ def claims(result: ScenarioResult) -> list[dict]:
                       "K3·M_ex/(I·K1) remains and the loop stays stable",
                 measured=f"status {st}, steady-state error {sse:.4g} rad against "
                          f"K3·M_ex/(I·K1) = {pred:.4g} rad, RMS(d̂ - d) "
-                         f"{row['rms_d_hat_error']:.3g} rad/s², with {row['gains']}",
+                         f"{row['rms_d_hat_error']:.3g} rad/s², with {row.get('gains', 'the scenario gains')}",
                 verdict="holds" if st == "ok" and abs(sse - abs(pred)) < 0.05 * abs(pred)
                 else "does not hold"))
         else:
@@ -239,7 +240,7 @@ def claims(result: ScenarioResult) -> list[dict]:
                       "under the external torque and estimates the unknown effects (Fig. 3.4)",
                 measured=f"status {st}, steady-state error {sse:.3g} rad, RMS(d̂ - d) "
                          f"{row['rms_d_hat_error']:.3g} rad/s², max Re eig {row['max_re_eig_at_origin']:.3g}, "
-                         f"with {row.get('gains', '')}",
+                         f"with {row.get('gains', 'the scenario gains')}",
                 verdict="holds" if st == "ok" and sse < 1e-3 else "does not hold"))
     return out
 
