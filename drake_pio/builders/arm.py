@@ -137,7 +137,7 @@ def arm_observer_model(params, *, design: str = "thesis"):
 
     * thesis design, Riccati ``q`` — three regimes (the q map of ``diagrams/arm_q_map.yaml``,
       largest real part at the origin / at the rest point under ``0.75 I`` and ``M_ex``):
-      ``q <= 1e8`` stable but slow, with a lightly damped joint mode (``Re = -0.92 … -0.05``
+      ``10 <= q <= 1e8`` stable but slow (``q = 1``: ``+0.83`` at the origin), with a lightly damped joint mode (``Re = -0.92 … -0.05``
       at 243–278 rad/s); ``1e9 <= q <= 1e14`` unstable (``+0.14`` at 1e9, ``+4.5`` at 1e12;
       at 1e14 only under the torque, ``+1.7``); ``1e15 <= q <= 1e26`` stable and accurate
       again (``-9.98 / -4.36`` at 1e16, steady error ``~1e-12`` rad at 10 s): a fast enough
@@ -148,9 +148,10 @@ def arm_observer_model(params, *, design: str = "thesis"):
       0.75 I error the dominant pair tends to the roots of
       ``s^4 + K4 s^3 + 4/3 (K3 s^2 + K2 s + K1)`` (-4.6 ± 2.5j) as ``w`` grows
       (-0.32 at w = 300, -2.39 at 1000, -5.0 at 3000); unstable at w = 100.
-      (The Riccati gain on this column leaves two poles at -0.98 ± 0.68j for large q — the
-      unit weights are badly scaled for ``c_0 ≈ 5.6e4``; use pole placement — and is
-      unstable at small q, ``+0.20`` at ``q = 1``; the q map.)
+      (The Riccati gain on this column leaves two poles at -0.98 ± 0.68j for 1e6 … 1e18 —
+      the unit weights are badly scaled for ``c_0 ≈ 5.6e4``; use pole placement — is
+      unstable for q <= 1e3 (``+0.20`` at ``q = 1``) and for 1e19 … 1e23 under the torque,
+      and has no verified Riccati solution from 1e24; the q map.)
     """
     if design not in ("thesis", "loop"):
         raise ValueError(f"observer_design must be 'thesis' or 'loop', got {design!r}")
