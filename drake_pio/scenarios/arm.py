@@ -392,7 +392,8 @@ def _q_map_figure(rows, out_dir, stem):
                       label=f"{design} design, nominal (origin)")
         ax[0, 0].plot(lq, [r["max_re_disturbed"] for r in pts], "s--", color=colors[design],
                       ms=3, label=f"{design} design, 0.75 I and M_ex (rest point)")
-        sim = [r for r in pts if r["status"] != "not simulated"]
+        sim = [r for r in pts if r["status"] != "not simulated"
+               and not r["status"].startswith("no Riccati gain")]
         ok = [r for r in sim if r["status"] == "ok"]
         if ok:
             ax[1, 0].semilogy(np.log10([r["q"] for r in ok]),
