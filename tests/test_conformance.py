@@ -221,6 +221,8 @@ RECIPES: dict[str, Recipe] = {
     "PassiveCylinder": Recipe(_hydraulic("PassiveCylinder")),
     # maps, feedbacks and the virtual sensor
     "ArmCoordinateMaps": Recipe(_arm_maps),
+    "StateBoundMonitor": Recipe(lambda: importlib.import_module(
+        "drake_pio.systems.efl_feedback").StateBoundMonitor(2, 3.0)),
     "SpringChainEstimateMaps": Recipe(_chain_maps),
     "ExactLinearizingFeedback": Recipe(_efl_feedback, inputs={"plant_state": [0.1, 0.0, 0.1, 0.0]}),
     "HydraulicLinearizingFeedback": Recipe(

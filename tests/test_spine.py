@@ -217,6 +217,18 @@ def test_riccati_identity_example_runs(capsys):
     assert "10-mass chain, r = 2" in out and "counterexample" in out
 
 
+def test_readme_own_plant_snippet_runs():
+    """The README's "Your own plant" example: the nonlinear PI-Observer on Drake's pendulum
+    recovers the unknown torque after a 1 rad swing (its own assert checks 1e-6 N·m)."""
+    import re
+    from pathlib import Path
+    text = (Path(__file__).parents[1] / "README.md").read_text()
+    code = re.search(r"## Your own plant\n\n.*?```python\n(.*?)```", text, re.S).group(1)
+    namespace = {}
+    exec(code, namespace)  # noqa: S102 - the README's own example
+    assert abs(namespace["d_hat"] - 0.3) < 1e-6
+
+
 def test_readme_snippet_runs():
     import re
     from pathlib import Path

@@ -14,16 +14,17 @@ import math
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.symbolic import Expression, Jacobian, MakeVectorContinuousVariable
-from pydrake.systems.framework import BasicVector, BasicVector_, LeafSystem, LeafSystem_
+from pydrake.systems.framework import (BasicVector, BasicVector_, EventStatus, LeafSystem,
+                                       LeafSystem_)
 from pydrake.systems.framework import SystemScalarConverter
 
 from .._validation import as_real, as_vector, reject_unknown
 from ..efl.derivation import FeedbackLinearization
-from ..errors import NonFiniteError, SingularDecouplingError
+from ..errors import DivergenceError, NonFiniteError, SingularDecouplingError
 from .conventions import ALL_SCALAR_TYPES, FLOAT_ONLY
 from .naming import apply_name, system_label
 
-__all__ = ["ExactLinearizingFeedback"]
+__all__ = ["ExactLinearizingFeedback", "StateBoundMonitor"]
 
 #: A Γ(x) whose σ_min/σ_max falls below this is treated as singular whatever its scale.
 RCOND_TOLERANCE = 1e-12
@@ -256,3 +257,60 @@ def _scalar_converter() -> SystemScalarConverter:
             return result
         converter._AddConstructor[T, float](make)
     return converter
+
+
+class StateBoundMonitor(LeafSystem):
+    r"""End a simulation at once when a signal leaves ``|w_i| <= bound`` (a diverging loop).
+
+    A per-step publish event checks the input after every integrator step and raises
+    :class:`~drake_pio.errors.DivergenceError` naming the time, the channel, its value and the
+    bound.  Without it a diverging EFL loop under an implicit integrator crawls in ever
+    smaller steps until the wall-clock budget ends it as a ``TimeoutError``
+    (docs/decisions/arm-loop.md, "State bound").
+
+    .. pydrake_system::
+
+        name: StateBoundMonitor
+        input_ports:
+        - monitored_signal
+
+    Parameters
+    ----------
+    size : int
+        Length of ``w``.
+    bound : float
+        ``> 0``, in the units of ``w``.
+    labels : list of str, optional
+        Channel names for the message (default ``w[0]``, ...).
+    name : str, optional
+        System name; ``None`` (default) leaves Drake's unique default
+        (docs/decisions/drake-conventions.md).
+    """
+
+    #: Float only: the check compares values (docs/decisions/drake-conventions.md).
+    scalar_types = FLOAT_ONLY
+
+    def __init__(self, size: int, bound: float, *, labels=None, name: str | None = None):
+        super().__init__()
+        if not isinstance(size, (int, np.integer)) or size < 1:
+            raise ValueError(f"StateBoundMonitor: size must be a positive int, got {size!r}")
+        self.bound = as_real("StateBoundMonitor.bound", bound, low=0.0, low_open=True)
+        self.labels = list(labels) if labels is not None else [f"w[{i}]" for i in range(size)]
+        if len(self.labels) != size:
+            raise ValueError(f"StateBoundMonitor: {size} labels expected, got {len(self.labels)}")
+        apply_name(self, name, "StateBoundMonitor")
+        self._w = self.DeclareVectorInputPort("monitored_signal", int(size))
+        self.DeclarePerStepPublishEvent(self._check)
+
+    def get_monitored_signal_input_port(self):
+        return self._w
+
+    def _check(self, context):
+        w = np.asarray(self._w.Eval(context), dtype=float)
+        bad = np.flatnonzero(~(np.abs(w) <= self.bound))
+        if bad.size:
+            i = int(bad[0])
+            raise DivergenceError(
+                f"{system_label(self)}: diverged at t = {context.get_time():.6g} s: "
+                f"|{self.labels[i]}| = {abs(w[i]):.6g} exceeds the bound {self.bound:g}")
+        return EventStatus.Succeeded()
