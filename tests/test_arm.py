@@ -38,7 +38,7 @@ def test_plant_ports_and_dynamics_against_numpy():
     arm.get_external_torque_input_port().FixValue(ctx, [3e-3])
     I, J, k, MgL = 1.35e-4, 2.16e-3, 7.47, 0.2 * 9.81 * 0.02
     expected = [x[1], (-MgL * np.sin(x[0]) - k * (x[0] - x[2]) + 3e-3) / I, x[3],
-                (k * (x[0] - x[2]) + 0.01) / J]        # corrected rotor sign (SPEC §3)
+                (k * (x[0] - x[2]) + 0.01) / J]        # corrected rotor sign (docs/decisions/thesis.md §6)
     np.testing.assert_allclose(arm.EvalTimeDerivatives(ctx).CopyToVector(), expected, rtol=1e-14)
     np.testing.assert_allclose(arm.get_measured_output_port().Eval(ctx), [0.4, 0.1])
     lin = Linearize(arm, ctx, input_port_index=arm.get_control_input_port().get_index(),

@@ -144,7 +144,7 @@ def test_derivation_equals_the_closed_forms_at_100_random_states(chain_efl):
 
 
 def test_true_eta2_holds_the_d3_second_derivative_that_3_24_omits():
-    """Along any state, with u from the exact law: η2 = (3.24) + d3''/m (SPEC erratum)."""
+    """Along any state, with u from the exact law: η2 = (3.24) + d3''/m (erratum: docs/decisions/thesis.md §7)."""
     dist = SpringChainDisturbances()
     rng = np.random.default_rng(4)
     t = rng.uniform(0, 10, size=20)
@@ -211,7 +211,7 @@ def short_runs():
 
 
 def test_nominal_loops_follow_the_designed_linear_response(short_runs):
-    """Exact model, exact initial estimates: both loops are (s+10)^2 and (s+50)^4 (SPEC §3)."""
+    """Exact model, exact initial estimates: both loops are (s+10)^2 and (s+50)^4 (docs/decisions/thesis.md §7)."""
     for c in ("pio", "luenberger"):
         r = short_runs[(c, False)]
         assert r["status"] == "ok", r["status"]

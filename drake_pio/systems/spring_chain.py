@@ -19,7 +19,7 @@ Exact feedback linearization of the nominal model (``d = 0``) gives the relative
 ``Σ r_i = 6 = n``: there are **no** internal dynamics.  The thesis's "remaining zero dynamics
 ẍ2 = …" are not internal: ``δ = x2 - x3`` follows from ``y2'' = (k δ + k_p δ^3)/m`` (monotone
 in ``δ``) and ``δ'`` from ``y2'''``, so ``ξ = [y1, y1', y2, y2', y2'', y2''']`` is a full
-coordinate change.  Two errata (SPEC §3):
+coordinate change.  Two errata (docs/decisions/thesis.md §7):
 
 * (3.23) reads ``y1' = v1 + d1/m``; it is ``y1'' = v1 + d1/m`` (the print lost a dot).
 * (3.24) gives ``η2 = [k/m + 3k_p/m (x2 - x3)^2] (d2 - d3)/m``; the true transformed disturbance
@@ -334,7 +334,7 @@ def thesis_decoupling_matrix(x, parameters: SpringChainParameters | None = None)
 def third_observer_input(y_meas, u, parameters: SpringChainParameters | None = None):
     r"""The known input ``v3`` of the third PI-Observer (3.29), the nominal acceleration of mass 2.
 
-    ``v3 = (1/m)[k(x1 - 2x2 + x3) + k_p((x3 - x2)^3 - (x2 - x1)^3) + u2]`` (SPEC §3; the print's
+    ``v3 = (1/m)[k(x1 - 2x2 + x3) + k_p((x3 - x2)^3 - (x2 - x1)^3) + u2]`` (docs/decisions/thesis.md §7; the print's
     leading ``k/m`` is a typo), from the measured positions and the applied input; the
     observer's unknown input is then ``η3 = d2/m``.  Rows of samples are accepted.
     """
