@@ -23,7 +23,7 @@ from drake_pio.export import describe, export_c
 from drake_pio.export.build import compile_observer, drive_drake, find_compiler
 from drake_pio.plotting import new_figure, save_figure
 from drake_pio.scenarios.base import load_scenario
-from drake_pio.scenarios.demo import _plant_matrices
+from drake_pio.builders.demo import _plant_matrices
 from drake_pio.signals import add_piecewise_constant, add_sine, add_sum
 from drake_pio.simulation import add_logger, add_measurement_noise, log_arrays, run_simulation
 from drake_pio.systems.observers import make_pi_observer_from_q

@@ -83,8 +83,12 @@ def test_valve_flows_branch_on_the_sign_of_u():
 
 def test_plant_ports_match_the_port_block_and_the_flows_output():
     plant = HydraulicCylinder(P)
-    ins, outs = _port_block(type(plant).__doc__)
-    assert ins == [plant.get_input_port(i).get_name() for i in range(plant.num_input_ports())]
+    block = port_block(type(plant).__doc__)
+    ins, outs = block["input_ports"], block["output_ports"]
+    declared = [plant.get_input_port(i).get_name() for i in range(plant.num_input_ports())]
+    assert [p for p in ins if p in declared or p not in block["optional"]] == declared, \
+        "the declared inputs are the port block's, an (optional) port may be absent"
+    assert "external_force" in block["optional"] and "external_force" not in declared
     assert outs == [plant.get_output_port(i).get_name() for i in range(plant.num_output_ports())]
     ctx = plant.CreateDefaultContext()
     plant.set_initial_state(ctx, [0.2, 0.01, 3e6, 2e6])

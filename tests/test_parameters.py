@@ -1,6 +1,7 @@
 """Parameters declared once (docs/decisions/parameters.md): every declared range is enforced,
 with a message naming the field and its unit, and a scenario file names the file and the key."""
 
+import copy
 import dataclasses
 import math
 import re
@@ -88,9 +89,9 @@ def test_every_migrated_dataclass_declares_ranges():
 def test_defaults_are_valid_and_unchanged_by_validation(label):
     make, _ = INSTANCES[label]
     obj = make()
-    before = dataclasses.asdict(obj)
+    before = copy.deepcopy(obj)     # field-wise equality (SimulatorSettings compares by value)
     assert obj.validate() is obj
-    assert dataclasses.asdict(obj) == before
+    assert obj == before
 
 
 @pytest.mark.parametrize("label, name, bad", RANGE_CASES)

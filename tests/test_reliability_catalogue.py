@@ -79,7 +79,7 @@ def _beam_yaml(folder: Path, q_values: str) -> Path:
 
 def _toy_yaml(folder: Path) -> Path:
     p = folder / "toy.yaml"
-    p.write_text("kind: sweep_toy\npole: 2.0\nsimulator:\n  duration: 0.2\n  integrator: runge_kutta3\n")
+    p.write_text("kind: sweep_toy\npole: 2.0\nsimulator:\n  duration: 0.2\n  config: {integration_scheme: runge_kutta3}\n")
     return p
 
 

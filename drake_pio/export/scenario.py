@@ -13,8 +13,8 @@ from . import describe, export_c, export_structured_text
 
 
 def _demo(config):
-    from ..scenarios.demo import build_demo_diagram
-    return build_demo_diagram(config)[0]
+    from ..builders.demo import make_demo_diagram
+    return make_demo_diagram(config).diagram
 
 
 def _beam(config):
