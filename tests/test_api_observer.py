@@ -393,7 +393,9 @@ def test_ports_by_name_and_docstring_block():
                for c in DiscreteAdvancedPIObserver.__mro__ if c is not LeafSystem), \
         "the discrete realisation must not pay Drake's Python derivative call"
     no_u = AdvancedPIObserver(A2, None, C2, N2, mu=1.0, time_period=1e-2, q_range=(1.0, 1e6))
-    assert no_u.num_input_ports() == 1 and no_u.get_observed_system_input_input_port() is None
+    assert no_u.num_input_ports() == 1
+    with pytest.raises(RuntimeError, match="no observed_system_input input port"):
+        no_u.get_observed_system_input_input_port()    # as every observer here, not None
 
 
 def test_fixed_q_is_the_discrete_pi_observer():

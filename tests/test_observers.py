@@ -1,6 +1,5 @@
 """PIObserver / LuenbergerObserver: ports, dynamics against numpy, closed loops, faults, bad inputs."""
 
-import re
 
 import numpy as np
 import pytest
@@ -12,6 +11,7 @@ import drake_pio as dp
 from drake_pio.signals import add_piecewise_constant, add_sine, add_sum
 from drake_pio.simulation import SimulatorSettings, add_logger, log_arrays, run_simulation
 from drake_pio.systems.observers import LuenbergerObserver, PIObserver, make_pi_observer_from_q
+from conftest import port_block
 from models import integrator_chain
 
 # A lightly damped oscillator with a known input and an unknown force of the same channel.
@@ -22,11 +22,8 @@ N = B.copy()
 
 
 def _port_block(cls):
-    doc = cls.__doc__
-    block = doc[doc.index(".. pydrake_system::"):]
-    ins = re.findall(r"input_ports:\n((?:\s+- \w+\n)+)", block)[0]
-    outs = re.findall(r"output_ports:\n((?:\s+- \w+\n?)+)", block)[0]
-    return re.findall(r"- (\w+)", ins), re.findall(r"- (\w+)", outs)
+    block = port_block(cls)
+    return block["input_ports"], block["output_ports"]
 
 
 @pytest.mark.parametrize("implementation", ["drake", "python"])
@@ -51,7 +48,7 @@ def test_ports_match_the_docstring_port_block(implementation, time_period):
 def test_no_known_input_means_no_input_port():
     obs = PIObserver(A, np.zeros((2, 0)), C, N, dp.pi_observer_gain(A, C, N, 10.0).L)
     assert obs.num_input_ports() == 1
-    with pytest.raises(RuntimeError, match="has no observed_system_input port"):
+    with pytest.raises(RuntimeError, match="no observed_system_input input port"):
         obs.get_observed_system_input_input_port()
 
 

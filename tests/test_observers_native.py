@@ -173,8 +173,7 @@ def test_every_port_has_an_accessor():
     for i in range(guard.num_output_ports()):
         assert getattr(guard, f"get_{guard.get_output_port(i).get_name()}_output_port")().get_index() == i
     trusting = PIObserver(A, B, C, N, gain.L, measurement_policy="trust")
-    with pytest.raises(RuntimeError, match="measurement_policy is 'trust', so this observer has no "
-                                           "measurement_valid port"):
+    with pytest.raises(RuntimeError, match=r"no measurement_valid output port \(measurement_policy='trust'"):
         trusting.get_measurement_valid_output_port()
     with pytest.raises(RuntimeError, match="input_size is 0, so there is no known_input port"):
         MeasurementGuard(1).get_known_input_input_port()

@@ -30,7 +30,7 @@ from ..design import (ObserverGainGrid, api_cost, discrete_pi_observer, q_lattic
                       select_design_parameter, validate_api_parameters)
 from ..design.riccati import Q_MAX, Q_MIN
 from ..errors import NonFiniteError
-from .conventions import FLOAT_ONLY
+from .conventions import FLOAT_ONLY, observer_ports
 from .from_system import ExtendedPlant
 from .naming import apply_name, system_label
 
@@ -38,6 +38,7 @@ from .naming import apply_name, system_label
 _K, _J, _REJ, _SW = 0, slice(1, 4), 4, 5
 
 
+@observer_ports("advanced")
 class NonlinearAdvancedPIObserver(LeafSystem):
     r"""Advanced PI-Observer (§2.4) whose three members run the plant's own model.
 
@@ -46,19 +47,7 @@ class NonlinearAdvancedPIObserver(LeafSystem):
 
     Build it with :func:`advanced_pi_observer_from_system`.
 
-    .. pydrake_system::
-
-        name: NonlinearAdvancedPIObserver
-        input_ports:
-        - observed_system_input (optional)
-        - observed_system_output
-        output_ports:
-        - estimated_state
-        - estimated_disturbance
-        - estimated_output
-        - design_parameter
-        - costs
-        - rejected_measurements
+    .. pydrake_system:: @system_ports
 
     ``observed_system_input`` exists when the plant has a known input.  The estimates are the
     main member's; no output has direct feedthrough except ``estimated_output`` when the
@@ -270,33 +259,6 @@ class NonlinearAdvancedPIObserver(LeafSystem):
         discrete_state.get_mutable_vector(self._sample_count).SetFromVector([count])
 
     # ------------------------------------------------------------------ accessors
-    def get_observed_system_input_input_port(self):
-        if not self._p:
-            raise RuntimeError(f"{system_label(self)}: the plant has no known input, so this "
-                               f"observer has no observed_system_input port")
-        return self._u_port
-
-    def get_observed_system_output_input_port(self):
-        return self._y_port
-
-    def get_estimated_state_output_port(self):
-        return self.GetOutputPort("estimated_state")
-
-    def get_estimated_disturbance_output_port(self):
-        return self.GetOutputPort("estimated_disturbance")
-
-    def get_estimated_output_output_port(self):
-        return self.GetOutputPort("estimated_output")
-
-    def get_design_parameter_output_port(self):
-        return self.GetOutputPort("design_parameter")
-
-    def get_costs_output_port(self):
-        return self.GetOutputPort("costs")
-
-    def get_rejected_measurements_output_port(self):
-        return self.GetOutputPort("rejected_measurements")
-
     @property
     def lattice(self):
         return self._lattice

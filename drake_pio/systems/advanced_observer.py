@@ -26,10 +26,11 @@ from ..design.discrete import discretize_observer
 from ..design.extended import extended_model
 from ..design.riccati import Q_MAX, Q_MIN, ObserverGainGrid
 from ..errors import NonFiniteError
-from .conventions import FLOAT_ONLY
+from .conventions import FLOAT_ONLY, observer_ports
 from .naming import apply_name, system_label
 
 
+@observer_ports("advanced", name="AdvancedPIObserver")
 class AdvancedPIObserverBase(LeafSystem):
     r"""Advanced PI-Observer: a bank of three PI-Observers whose design parameter q adapts online.
 
@@ -107,19 +108,7 @@ class AdvancedPIObserverBase(LeafSystem):
     non-finite at the event.  A non-finite known input ``u`` is a fault:
     :class:`~drake_pio.errors.NonFiniteError`.
 
-    .. pydrake_system::
-
-        name: AdvancedPIObserver
-        input_ports:
-        - observed_system_input
-        - observed_system_output
-        output_ports:
-        - estimated_state
-        - estimated_disturbance
-        - estimated_output
-        - design_parameter
-        - costs
-        - rejected_measurements
+    .. pydrake_system:: @system_ports
 
     ``observed_system_input`` exists only when ``B`` has columns (as for
     :class:`~drake_pio.systems.observers.PIObserver`).  ``design_parameter`` is ``q_m`` (1),
@@ -275,31 +264,6 @@ class AdvancedPIObserverBase(LeafSystem):
     def q_values(self) -> np.ndarray:
         return self._lattice.values.copy()
 
-    def get_observed_system_input_input_port(self):
-        """The known input ``u`` (absent, ``None``, when ``B`` has no columns)."""
-        return self._u_port
-
-    def get_observed_system_output_input_port(self):
-        return self._y_port
-
-    def get_estimated_state_output_port(self):
-        return self._x_port
-
-    def get_estimated_disturbance_output_port(self):
-        return self._d_port
-
-    def get_estimated_output_output_port(self):
-        return self._yhat_port
-
-    def get_design_parameter_output_port(self):
-        return self._q_port
-
-    def get_costs_output_port(self):
-        return self._J_port
-
-    def get_rejected_measurements_output_port(self):
-        return self._rej_port
-
     # ------------------------------------------------------------------ shared helpers
     def _u(self, context):
         """The known input; a non-finite ``u`` is a fault (NaN/inf propagate through the sum)."""
@@ -377,6 +341,7 @@ class AdvancedPIObserverBase(LeafSystem):
             self.GetMyContextFromRoot(context)
 
 
+@observer_ports("advanced")
 class DiscreteAdvancedPIObserver(AdvancedPIObserverBase):
     r"""The discrete realisation (``time_period = T > 0``) of :class:`AdvancedPIObserverBase`.
 
@@ -387,19 +352,8 @@ class DiscreteAdvancedPIObserver(AdvancedPIObserverBase):
     The discrete state is the bank's flat state; its slices are ``bank.layout``.  Parameters,
     ports and errors: :class:`AdvancedPIObserverBase` (``time_period`` > 0 required).
 
-    .. pydrake_system::
+    .. pydrake_system:: @system_ports
 
-        name: DiscreteAdvancedPIObserver
-        input_ports:
-        - observed_system_input
-        - observed_system_output
-        output_ports:
-        - estimated_state
-        - estimated_disturbance
-        - estimated_output
-        - design_parameter
-        - costs
-        - rejected_measurements
     """
 
     def __init__(self, A, B, C, N, *, time_period, **kwargs):
@@ -485,6 +439,7 @@ class AdaptationLayout(NamedTuple):
     size: int
 
 
+@observer_ports("advanced")
 class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
     r"""The continuous realisation (``time_period = 0``) of :class:`AdvancedPIObserverBase`.
 
@@ -500,19 +455,8 @@ class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
     override on every derivative evaluation of the diagram, even for a system without
     continuous state, so the discrete realisation does not pay that call.
 
-    .. pydrake_system::
+    .. pydrake_system:: @system_ports
 
-        name: ContinuousAdvancedPIObserver
-        input_ports:
-        - observed_system_input
-        - observed_system_output
-        output_ports:
-        - estimated_state
-        - estimated_disturbance
-        - estimated_output
-        - design_parameter
-        - costs
-        - rejected_measurements
     """
 
     layout = consecutive_layout(AdaptationLayout, dict(k=1, costs=3, rejected=1, switches=1))

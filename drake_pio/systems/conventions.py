@@ -11,6 +11,11 @@ Record: docs/decisions/drake-conventions.md.
 * :data:`SYSTEM_FACTORIES` — the public functions that return a new system (Drake's habit:
   ``SteadyStateKalmanFilter(...)`` returns a system).  Classes are found by walking the
   package; factories are not types, so they are listed here.
+* :func:`system_ports` — one declaration of a system's ports (names in order, the optional
+  ones marked): it writes the ``.. pydrake_system::`` block into the class docstring and adds
+  Drake's accessors ``get_<port>_input_port()`` / ``get_<port>_output_port()`` the class does
+  not write itself.  A port an instance lacks raises ``RuntimeError`` naming the system, the
+  port and why it is absent.
 * :func:`document_template_constructor` — a ``@TemplateSystem.define`` class gets its
   ``__init__`` from pydrake (``(*args, **kwargs)``, no text); this puts the ``_construct``
   signature and a one-line pointer to the class docstring on it, so ``help()`` shows both.
@@ -20,8 +25,9 @@ from __future__ import annotations
 
 import inspect
 
-__all__ = ["ALL_SCALAR_TYPES", "FLOAT_ONLY", "SYSTEM_FACTORIES", "declared_scalar_types",
-           "document_template_constructor"]
+__all__ = ["ALL_SCALAR_TYPES", "FLOAT_ONLY", "OBSERVER_INPUTS", "OBSERVER_OUTPUTS", "PORTS_MARKER",
+           "SYSTEM_FACTORIES", "observer_ports",
+           "declared_scalar_types", "document_template_constructor", "system_ports"]
 
 #: Every scalar type pydrake supports: float, AutoDiffXd, Expression.
 ALL_SCALAR_TYPES = ("float", "AutoDiffXd", "Expression")
@@ -64,3 +70,98 @@ def document_template_constructor(template) -> None:
         public = template.name.rstrip("_")
         init.__doc__ = (f"Constructor of {public}; its parameters are listed in help({public}) "
                         "(the class docstring).")
+
+
+#: The line of a class docstring that :func:`system_ports` replaces by the port block.
+PORTS_MARKER = ".. pydrake_system:: @system_ports"
+
+
+def _port_block(name: str, inputs, outputs, optional, indent: str) -> str:
+    lines = [".. pydrake_system::", "", f"    name: {name}"]
+    for title, ports in (("input_ports", inputs), ("output_ports", outputs)):
+        if ports:
+            lines.append(f"    {title}:")
+            lines += [f"    - {p}" + (" (optional)" if p in optional else "") for p in ports]
+    return "\n".join(indent + line if line and k else line for k, line in enumerate(lines))
+
+
+def _accessor(port: str, kind: str, reason: str | None):
+    has = "HasInputPort" if kind == "input" else "HasOutputPort"
+    get = "GetInputPort" if kind == "input" else "GetOutputPort"
+
+    def accessor(self):
+        if reason is not None and not getattr(self, has)(port):
+            from .naming import system_label
+            raise RuntimeError(f"{system_label(self)}: no {port} {kind} port ({reason})")
+        return getattr(self, get)(port)
+
+    accessor.__name__ = f"get_{port}_{kind}_port"
+    accessor._generated = True
+    accessor.__doc__ = (f"The ``{port}`` {kind} port"
+                        + (f"; ``RuntimeError`` when absent ({reason})." if reason else "."))
+    return accessor
+
+
+def system_ports(*, inputs=(), outputs=(), optional=None, name=None):
+    """Class decorator: declare a system's ports once, for its docstring and its accessors.
+
+    Parameters
+    ----------
+    inputs, outputs : sequence of str
+        Port names in declaration order.
+    optional : dict of str to str, optional
+        Ports an instance may lack, each with the reason shown when it does (e.g.
+        ``{"observed_system_input": "B has no columns"}``).  They are marked ``(optional)`` in
+        the block, and their accessors raise ``RuntimeError`` with the reason.
+    name : str, optional
+        The block's ``name:`` (default the class name; ``Impl`` of a ``TemplateSystem`` should
+        give the public name).
+
+    The class docstring must hold the line :data:`PORTS_MARKER`; it becomes the
+    ``.. pydrake_system::`` block.  Accessors the class (or a base) defines itself are kept.
+    """
+    optional = dict(optional or {})
+    unknown = set(optional) - set(inputs) - set(outputs)
+    if unknown:
+        raise ValueError(f"system_ports: optional ports {sorted(unknown)} are not declared")
+
+    def decorate(cls):
+        doc = cls.__doc__ or ""
+        at = doc.find(PORTS_MARKER)
+        if at < 0:
+            raise ValueError(f"{cls.__name__}: the docstring has no {PORTS_MARKER!r} line")
+        indent = doc[doc.rfind("\n", 0, at) + 1:at]
+        cls.__doc__ = doc.replace(PORTS_MARKER, _port_block(name or cls.__name__, inputs, outputs,
+                                                            optional, indent), 1)
+        for kind, ports in (("input", inputs), ("output", outputs)):
+            for port in ports:
+                method = f"get_{port}_{kind}_port"
+                existing = getattr(cls, method, None)
+                if existing is None or getattr(existing, "_generated", False):
+                    setattr(cls, method, _accessor(port, kind, optional.get(port)))
+        cls.declared_ports = {"input": tuple(inputs), "output": tuple(outputs)}
+        return cls
+
+    return decorate
+
+
+#: Drake's ``LuenbergerObserver`` input names, used by every observer here.
+OBSERVER_INPUTS = ("observed_system_input", "observed_system_output")
+_NO_KNOWN_INPUT = {"observed_system_input": "the plant has no known input: B has no columns"}
+_NO_GUARD = {"measurement_valid": "measurement_policy='trust' declares none"}
+#: The observers' outputs and optional ports, by family.
+OBSERVER_OUTPUTS = {
+    "luenberger": (("estimated_state", "estimated_output", "measurement_valid"),
+                   {**_NO_KNOWN_INPUT, **_NO_GUARD}),
+    "pi": (("estimated_state", "estimated_disturbance", "estimated_output", "measurement_valid"),
+           {**_NO_KNOWN_INPUT, **_NO_GUARD}),
+    "advanced": (("estimated_state", "estimated_disturbance", "estimated_output",
+                  "design_parameter", "costs", "rejected_measurements"), dict(_NO_KNOWN_INPUT)),
+}
+
+
+def observer_ports(family: str, *, name: str | None = None):
+    """:func:`system_ports` of an observer ``family`` of :data:`OBSERVER_OUTPUTS`
+    (``"luenberger"``, ``"pi"`` or ``"advanced"``)."""
+    outputs, optional = OBSERVER_OUTPUTS[family]
+    return system_ports(inputs=OBSERVER_INPUTS, outputs=outputs, optional=optional, name=name)

@@ -48,6 +48,7 @@ from .._validation import as_matrix, as_real, as_vector, reject_unknown
 from ..design.discrete import discrete_pi_observer
 from ..design.extended import ExtendedModel, extended_model
 from ..design.riccati import PIObserverGain, pi_observer_gain
+from .conventions import observer_ports
 from .naming import apply_name, system_label
 from .observers import MEASUREMENT_POLICIES, MeasurementGuard
 
@@ -338,6 +339,7 @@ class _ModelOutput(LeafSystem):
         output.SetFromVector(self._sys.get_output_port(0).Eval(self._ctx))
 
 
+@observer_ports("pi")
 class NonlinearPIObserver(Diagram):
     r"""PI-Observer running a Drake System's nonlinear model (2.9)–(2.10), continuous or discrete.
 
@@ -347,17 +349,7 @@ class NonlinearPIObserver(Diagram):
     (module docstring; discrete: ``z[k+1] = Φ_T(z[k], u[k]) + K (y[k] − ŷ[k])``).  Build it
     with :func:`pi_observer_from_system`.
 
-    .. pydrake_system::
-
-        name: NonlinearPIObserver
-        input_ports:
-        - observed_system_input (optional)
-        - observed_system_output
-        output_ports:
-        - estimated_state
-        - estimated_disturbance
-        - estimated_output
-        - measurement_valid (optional)
+    .. pydrake_system:: @system_ports
 
     ``observed_system_input`` exists when the plant has a known input; ``measurement_valid``
     with ``measurement_policy="hold"``.  ``estimated_state`` and ``estimated_disturbance`` have
@@ -473,31 +465,6 @@ class NonlinearPIObserver(Diagram):
         self.scalar_types = _convertible_scalar_types(self)
 
     # --- ports (Drake's LuenbergerObserver names) ---
-    def get_observed_system_input_input_port(self):
-        if not self._p:
-            raise RuntimeError(f"{system_label(self)}: the plant has no known input, so this "
-                               f"observer has no observed_system_input port")
-        return self.GetInputPort("observed_system_input")
-
-    def get_observed_system_output_input_port(self):
-        return self.GetInputPort("observed_system_output")
-
-    def get_estimated_state_output_port(self):
-        return self.GetOutputPort("estimated_state")
-
-    def get_estimated_disturbance_output_port(self):
-        return self.GetOutputPort("estimated_disturbance")
-
-    def get_estimated_output_output_port(self):
-        return self.GetOutputPort("estimated_output")
-
-    def get_measurement_valid_output_port(self):
-        """1 while the last measurement sample was finite (``measurement_policy="hold"``)."""
-        if not self.HasOutputPort("measurement_valid"):
-            raise RuntimeError(f"{system_label(self)}: measurement_policy='trust' has no "
-                               f"measurement_valid port")
-        return self.GetOutputPort("measurement_valid")
-
     @property
     def L(self) -> np.ndarray:
         """The observer gain (continuous ``L``, or the discrete predictor gain ``K``); a copy."""

@@ -61,7 +61,7 @@ from ..design.discrete import (DiscreteObserver, discrete_pi_observer, discretiz
 from ..design.extended import ExtendedModel, extended_model
 from ..design.riccati import pi_observer_gain
 from ..errors import NonFiniteError
-from .conventions import ALL_SCALAR_TYPES, FLOAT_ONLY, document_template_constructor
+from .conventions import ALL_SCALAR_TYPES, FLOAT_ONLY, document_template_constructor, observer_ports
 from .naming import apply_name, system_label
 
 MEASUREMENT_POLICIES = ("hold", "trust")
@@ -284,32 +284,6 @@ class _LinearObserverDiagram(Diagram):
         b.BuildInto(self)
 
     # --- ports (Drake's LuenbergerObserver names) ---
-    def get_observed_system_input_input_port(self):
-        """The known input ``u`` (size p); RuntimeError when ``B`` has no columns."""
-        if not self._p:
-            raise RuntimeError(f"{system_label(self)}: B has no columns, so this observer has no "
-                               f"observed_system_input port")
-        return self.GetInputPort("observed_system_input")
-
-    def get_observed_system_output_input_port(self):
-        """The measurement ``y`` (size m)."""
-        return self.GetInputPort("observed_system_output")
-
-    def get_estimated_state_output_port(self):
-        """The state estimate ``x_hat`` (size n)."""
-        return self.GetOutputPort("estimated_state")
-
-    def get_estimated_output_output_port(self):
-        """The output estimate ``y_hat = C_e z`` (size m)."""
-        return self.GetOutputPort("estimated_output")
-
-    def get_measurement_valid_output_port(self):
-        """1.0 / 0.0 per measurement channel used / held; RuntimeError under ``"trust"``."""
-        if self._policy != "hold":
-            raise RuntimeError(f"{system_label(self)}: measurement_policy is {self._policy!r}, so "
-                               f"this observer has no measurement_valid port (only \"hold\" has one)")
-        return self.GetOutputPort("measurement_valid")
-
     @property
     def time_period(self) -> float:
         return self._time_period
@@ -353,6 +327,7 @@ def _checked_discrete_design(disc, model: ExtendedModel, period: float, name: st
     return disc
 
 
+@observer_ports("pi")
 class PIObserver(_LinearObserverDiagram):
     r"""Proportional-Integral-Observer (2.9)–(2.10), continuous or discrete (4.10).
 
@@ -362,17 +337,7 @@ class PIObserver(_LinearObserverDiagram):
     With ``time_period = T > 0``: ``z(k+1) = A_d z(k) + B_d u(k) + L_d y(k)`` from the
     ``discrete_design`` (below).
 
-    .. pydrake_system::
-
-        name: PIObserver
-        input_ports:
-        - observed_system_input
-        - observed_system_output
-        output_ports:
-        - estimated_state
-        - estimated_disturbance
-        - estimated_output
-        - measurement_valid
+    .. pydrake_system:: @system_ports
 
     ``observed_system_input`` exists when ``B`` has columns; ``measurement_valid`` with
     ``measurement_policy="hold"``.  Both inputs must be connected.  No output has direct
@@ -459,9 +424,6 @@ class PIObserver(_LinearObserverDiagram):
                     measurement_policy=measurement_policy, implementation=implementation,
                     initial_estimate=initial_estimate, name=name)
 
-    def get_estimated_disturbance_output_port(self):
-        return self.GetOutputPort("estimated_disturbance")
-
     @property
     def model(self) -> ExtendedModel:
         return self._model
@@ -477,19 +439,11 @@ class PIObserver(_LinearObserverDiagram):
         return self._discrete
 
 
+@observer_ports("luenberger")
 class LuenbergerObserver(_LinearObserverDiagram):
     r"""Luenberger state observer, the "Lue" baseline of Chapter 3: ``x̂' = A x̂ + B u + L (y - C x̂)``.
 
-    .. pydrake_system::
-
-        name: LuenbergerObserver
-        input_ports:
-        - observed_system_input
-        - observed_system_output
-        output_ports:
-        - estimated_state
-        - estimated_output
-        - measurement_valid
+    .. pydrake_system:: @system_ports
 
     ``observed_system_input`` exists when ``B`` has columns; ``measurement_valid`` with
     ``measurement_policy="hold"``.  Both inputs must be connected.  No output has direct
