@@ -46,7 +46,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from .._validation import as_matrix, check_fields, param
 from ..errors import NonFiniteError
-from .conventions import ALL_SCALAR_TYPES, document_template_constructor
+from .conventions import ALL_SCALAR_TYPES, document_template_constructor, system_ports
 from .naming import apply_name, system_label
 from .scalar import ite
 
@@ -304,20 +304,18 @@ def cantilever_natural_frequencies(parameters: BeamParameters | None = None, mod
 
 @TemplateSystem.define("ElasticBeam_")
 def ElasticBeam_(T):
+    @system_ports(
+        inputs=("excitation",),
+        outputs=("state", "measured_output", "contact_disturbance"),
+        name="ElasticBeam",
+        aliases=("measured_output",),
+    )
     class Impl(LeafSystem_[T]):
         r"""The FEM beam plant with its tip contact (2.43)–(2.46), for float, AutoDiffXd, Expression.
 
         .. math::  \dot x = A x + B u + e_{19}\, d(x_9, \dot x_9),\quad y = C x
 
-        .. pydrake_system::
-
-            name: ElasticBeam
-            input_ports:
-            - excitation
-            output_ports:
-            - state
-            - measured_output
-            - contact_disturbance
+        .. pydrake_system:: @system_ports
 
         ``excitation``: the known input ``u`` (N at the tip, or m/s² when ``B = N``);
         ``state``: x (mm, rad, mm/s, rad/s); ``measured_output``: ``C x`` in mm, noise-free;
@@ -378,23 +376,6 @@ def ElasticBeam_(T):
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.model, other.contact, converter=converter)
-
-        # accessors (Drake's habit: keep the handles)
-        def get_excitation_input_port(self):
-            return self._u_port
-
-        def get_state_output_port(self):
-            return self._x_port
-
-        def get_measured_output_port(self):
-            return self._y_port
-
-        def get_measured_output_output_port(self):
-            """Output ``measured_output`` (Drake's ``get_<port>_output_port`` spelling)."""
-            return self._y_port
-
-        def get_contact_disturbance_output_port(self):
-            return self._d_port
 
         def _x(self, context):
             return context.get_continuous_state_vector().CopyToVector()

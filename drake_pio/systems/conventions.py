@@ -102,7 +102,7 @@ def _accessor(port: str, kind: str, reason: str | None):
     return accessor
 
 
-def system_ports(*, inputs=(), outputs=(), optional=None, name=None):
+def system_ports(*, inputs=(), outputs=(), optional=None, name=None, aliases=()):
     """Class decorator: declare a system's ports once, for its docstring and its accessors.
 
     Parameters
@@ -116,12 +116,15 @@ def system_ports(*, inputs=(), outputs=(), optional=None, name=None):
     name : str, optional
         The block's ``name:`` (default the class name; ``Impl`` of a ``TemplateSystem`` should
         give the public name).
+    aliases : sequence of str, optional
+        Output ports that also get the short accessor ``get_<port>_port()`` (kept from this
+        library's first releases, e.g. ``get_measured_output_port``).
 
     The class docstring must hold the line :data:`PORTS_MARKER`; it becomes the
     ``.. pydrake_system::`` block.  Accessors the class (or a base) defines itself are kept.
     """
     optional = dict(optional or {})
-    unknown = set(optional) - set(inputs) - set(outputs)
+    unknown = (set(optional) | set(aliases)) - set(inputs) - set(outputs)
     if unknown:
         raise ValueError(f"system_ports: optional ports {sorted(unknown)} are not declared")
 
@@ -139,6 +142,12 @@ def system_ports(*, inputs=(), outputs=(), optional=None, name=None):
                 existing = getattr(cls, method, None)
                 if existing is None or getattr(existing, "_generated", False):
                     setattr(cls, method, _accessor(port, kind, optional.get(port)))
+        for port in aliases:
+            method = f"get_{port}_port"
+            if method not in cls.__dict__:
+                alias = _accessor(port, "output", optional.get(port))
+                alias.__name__ = method
+                setattr(cls, method, alias)
         cls.declared_ports = {"input": tuple(inputs), "output": tuple(outputs)}
         return cls
 

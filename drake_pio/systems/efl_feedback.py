@@ -21,7 +21,7 @@ from pydrake.systems.framework import SystemScalarConverter
 from .._validation import as_real, as_vector, reject_unknown
 from ..efl.derivation import FeedbackLinearization
 from ..errors import DivergenceError, NonFiniteError, SingularDecouplingError
-from .conventions import ALL_SCALAR_TYPES, FLOAT_ONLY
+from .conventions import ALL_SCALAR_TYPES, FLOAT_ONLY, system_ports
 from .naming import apply_name, system_label
 
 __all__ = ["ExactLinearizingFeedback", "StateBoundMonitor"]
@@ -46,6 +46,7 @@ class _FeedbackPorts:
         return self._u_port
 
 
+@system_ports(inputs=("plant_state", "linearized_input"), outputs=("control",))
 class ExactLinearizingFeedback(_FeedbackPorts, LeafSystem):
     r"""Exact linearizing feedback (3.3): ``u = Γ^-1(x) (-[L_f^{r_i} h_i(x)] + v)``.
 
@@ -56,14 +57,7 @@ class ExactLinearizingFeedback(_FeedbackPorts, LeafSystem):
     ``Expression.Evaluate`` (``evaluation="symbolic"``, the slow reference kept for the
     bench).
 
-    .. pydrake_system::
-
-        name: ExactLinearizingFeedback
-        input_ports:
-        - plant_state
-        - linearized_input
-        output_ports:
-        - control
+    .. pydrake_system:: @system_ports
 
     The output has direct feedthrough from both inputs (feed it from an observer, whose
     estimate has none, to avoid an algebraic loop).  Scalar types: float, AutoDiffXd and
@@ -259,6 +253,7 @@ def _scalar_converter() -> SystemScalarConverter:
     return converter
 
 
+@system_ports(inputs=("monitored_signal",))
 class StateBoundMonitor(LeafSystem):
     r"""End a simulation at once when a signal leaves ``|w_i| <= bound`` (a diverging loop).
 
@@ -268,11 +263,7 @@ class StateBoundMonitor(LeafSystem):
     smaller steps until the wall-clock budget ends it as a ``TimeoutError``
     (docs/decisions/arm-loop.md, "State bound").
 
-    .. pydrake_system::
-
-        name: StateBoundMonitor
-        input_ports:
-        - monitored_signal
+    .. pydrake_system:: @system_ports
 
     Parameters
     ----------
@@ -301,9 +292,6 @@ class StateBoundMonitor(LeafSystem):
         apply_name(self, name, "StateBoundMonitor")
         self._w = self.DeclareVectorInputPort("monitored_signal", int(size))
         self.DeclarePerStepPublishEvent(self._check)
-
-    def get_monitored_signal_input_port(self):
-        return self._w
 
     def _check(self, context):
         w = np.asarray(self._w.Eval(context), dtype=float)

@@ -36,7 +36,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from .._validation import as_real, check_fields, param
 from ..errors import NonFiniteError
-from .conventions import ALL_SCALAR_TYPES, document_template_constructor
+from .conventions import ALL_SCALAR_TYPES, document_template_constructor, system_ports
 from .naming import apply_name, system_label
 
 __all__ = ["FlexibleJointArmParameters", "FlexibleJointArm_", "FlexibleJointArm",
@@ -104,18 +104,17 @@ def arm_derivatives(p: FlexibleJointArmParameters, x, u, external_torque=0.0) ->
 def FlexibleJointArm_(T):
     """Template over float, AutoDiffXd and Expression; use :data:`FlexibleJointArm` for float."""
 
+    @system_ports(
+        inputs=("control", "external_torque"),
+        outputs=("state", "measured_output"),
+        optional={"external_torque": "always declared; it may stay unconnected (0)"},
+        name="FlexibleJointArm",
+        aliases=("measured_output",),
+    )
     class Impl(LeafSystem_[T]):
         """The flexible-joint arm (§3.4.1) as a Drake system templated on the scalar type.
 
-        .. pydrake_system::
-
-            name: FlexibleJointArm
-            input_ports:
-            - control
-            - external_torque (optional)
-            output_ports:
-            - state
-            - measured_output
+        .. pydrake_system:: @system_ports
 
         ``control``: motor torque ``u`` (N·m); ``external_torque``: ``M_ex`` on the link (N·m;
         an unconnected port reads 0); ``state``: ``[q1, q1', q2, q2']``; ``measured_output``:
@@ -162,22 +161,6 @@ def FlexibleJointArm_(T):
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.params, other._name, converter=converter)
-
-        def get_control_input_port(self):
-            return self._u
-
-        def get_external_torque_input_port(self):
-            return self._m
-
-        def get_state_output_port(self):
-            return self._x_out
-
-        def get_measured_output_port(self):
-            return self._y_out
-
-        def get_measured_output_output_port(self):
-            """Output ``measured_output`` (Drake's ``get_<port>_output_port`` spelling)."""
-            return self._y_out
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = context.get_continuous_state_vector().CopyToVector()
@@ -272,21 +255,19 @@ def lumped_disturbance(nominal: FlexibleJointArmParameters, true: FlexibleJointA
 def ArmCoordinateMaps_(T):
     """Template over float, AutoDiffXd and Expression; use :data:`ArmCoordinateMaps` for float."""
 
+    @system_ports(
+        inputs=("measured_angles", "estimated_z", "estimated_disturbance", "shifted_input"),
+        outputs=("measured_z", "state_estimate", "linearized_input"),
+        name="ArmCoordinateMaps",
+    )
     class Impl(LeafSystem_[T]):
         """The nonlinear maps around the arm's observer (§3.4.1), one system.
 
-        .. pydrake_system::
+        .. pydrake_system:: @system_ports
 
-            name: ArmCoordinateMaps
-            input_ports:
-            - measured_angles
-            - estimated_z
-            - estimated_disturbance
-            - shifted_input
-            output_ports:
-            - measured_z
-            - state_estimate
-            - linearized_input
+        Inputs (sizes): ``measured_angles`` (2) ``[x1, x3]`` in rad, ``estimated_z`` (4) the
+        observer's ``ẑ``, ``estimated_disturbance`` (1) ``d̂``, ``shifted_input`` (1) ``ṽ``.
+        Outputs:
 
         * ``measured_z = [z1, z3](x1, x3)`` — ``z1 = x1``, ``z3 = -MgL/I sin x1 - k/I (x1 - x3)``;
         * ``state_estimate = x̂ = T^-1(ẑ)``;
@@ -336,34 +317,6 @@ def ArmCoordinateMaps_(T):
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.params, converter=converter)
-
-        def get_measured_angles_input_port(self):
-            """Input ``measured_angles`` (2): ``[x1, x3]`` (rad)."""
-            return self._y
-
-        def get_estimated_z_input_port(self):
-            """Input ``estimated_z`` (4): the observer's ``ẑ``."""
-            return self._z
-
-        def get_estimated_disturbance_input_port(self):
-            """Input ``estimated_disturbance`` (1): ``d̂``."""
-            return self._d
-
-        def get_shifted_input_input_port(self):
-            """Input ``shifted_input`` (1): ``ṽ``."""
-            return self._vt
-
-        def get_measured_z_output_port(self):
-            """Output ``measured_z`` (2): ``[z1, z3]``."""
-            return self._zm_out
-
-        def get_state_estimate_output_port(self):
-            """Output ``state_estimate`` (4): ``x̂ = T^-1(ẑ)``."""
-            return self._x_out
-
-        def get_linearized_input_output_port(self):
-            """Output ``linearized_input`` (1): ``v = ṽ + c(x̂1) d̂``."""
-            return self._v_out
 
         def _check(self, context, what, val):
             if T == float and not np.all(np.isfinite(val)):

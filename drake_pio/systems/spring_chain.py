@@ -44,7 +44,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from .._validation import as_matrix, as_vector, check_fields, param
 from ..errors import NonFiniteError
-from .conventions import ALL_SCALAR_TYPES, document_template_constructor
+from .conventions import ALL_SCALAR_TYPES, document_template_constructor, system_ports
 from .naming import apply_name, system_label
 
 NUM_MASSES = 3
@@ -132,19 +132,16 @@ def spring_chain_accelerations(x, u, d, parameters: SpringChainParameters):
 def SpringChain_(T):
     """Template over float, AutoDiffXd and Expression; use :data:`SpringChain` for float."""
 
+    @system_ports(
+        inputs=("control",),
+        outputs=("state", "measured_output", "controlled_output", "disturbance"),
+        name="SpringChain",
+        aliases=("measured_output", "controlled_output"),
+    )
     class Impl(LeafSystem_[T]):
         r"""The 3-mass nonlinear spring chain (3.22) with its truth disturbances.
 
-        .. pydrake_system::
-
-            name: SpringChain
-            input_ports:
-            - control
-            output_ports:
-            - state
-            - measured_output
-            - controlled_output
-            - disturbance
+        .. pydrake_system:: @system_ports
 
         ``control`` is ``u = [u1, u2]`` (N); ``state`` is ``[x1, x2, x3, x1', x2', x3']``;
         ``measured_output`` ``[x1, x2, x3]`` (m); ``controlled_output`` ``[x1, x3]`` (m);
@@ -199,29 +196,6 @@ def SpringChain_(T):
         def disturbances(self) -> SpringChainDisturbances:
             return self._disturbances
 
-        def get_control_input_port(self):
-            return self._control
-
-        def get_state_output_port(self):
-            return self._state
-
-        def get_measured_output_port(self):
-            return self._measured
-
-        def get_measured_output_output_port(self):
-            """Output ``measured_output`` (Drake's ``get_<port>_output_port`` spelling)."""
-            return self._measured
-
-        def get_controlled_output_port(self):
-            return self._controlled
-
-        def get_controlled_output_output_port(self):
-            """Output ``controlled_output`` (Drake's ``get_<port>_output_port`` spelling)."""
-            return self._controlled
-
-        def get_disturbance_output_port(self):
-            return self._disturbance
-
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = context.get_continuous_state_vector().CopyToVector()
             u = self._control.Eval(context)
@@ -251,7 +225,6 @@ def SpringChain_(T):
 SpringChain = SpringChain_[None]
 document_template_constructor(SpringChain_)
 """The float instantiation of :func:`SpringChain_`."""
-
 
 def spring_chain_symbolic(parameters: SpringChainParameters | None = None):
     r"""The nominal model (``d = 0``) as symbolic ``f(x), g(x), h(x)`` for exact feedback linearization.
@@ -446,20 +419,18 @@ def recovered_disturbance_forces(x, eta_hat, parameters: SpringChainParameters |
 def SpringChainEstimateMaps_(T):
     """Template over float, AutoDiffXd and Expression; use :data:`SpringChainEstimateMaps`."""
 
+    @system_ports(
+        inputs=("measured_output", "chain_estimate", "second_mass_estimate", "control"),
+        outputs=("state_estimate", "third_observer_input"),
+        name="SpringChainEstimateMaps",
+    )
     class Impl(LeafSystem_[T]):
         r"""The chain's state reconstruction and the third observer's input (§3.4.2, (3.29)).
 
-        .. pydrake_system::
+        .. pydrake_system:: @system_ports
 
-            name: SpringChainEstimateMaps
-            input_ports:
-            - measured_output
-            - chain_estimate
-            - second_mass_estimate
-            - control
-            output_ports:
-            - state_estimate
-            - third_observer_input
+        Inputs (sizes): ``measured_output`` (3) ``[x1, x2, x3]`` in m, ``chain_estimate`` (6),
+        ``second_mass_estimate`` (2), ``control`` (2) the applied ``u`` in N.  Outputs:
 
         * ``state_estimate`` ``x̂ = [x1, x2, x3, ŷ1', x̂2', ŷ2']`` — the measured positions, the
           velocity estimates of the first and second observers (3.27)–(3.28) (``chain_estimate``
@@ -522,29 +493,6 @@ def SpringChainEstimateMaps_(T):
             y, u = self._y.Eval(context), self._u.Eval(context)
             v3 = spring_chain_accelerations(y, u, (0.0, 0.0, 0.0), self._parameters)[1]
             output.SetFromVector(self._checked(context, "third observer input v3", np.array([v3])))
-
-        def get_measured_output_input_port(self):
-            """Input ``measured_output`` (3): ``[x1, x2, x3]`` (m)."""
-            return self._y
-
-        def get_chain_estimate_input_port(self):
-            """Input ``chain_estimate`` (6): the first and second observers' estimate (3.27)–(3.28)."""
-            return self._xi
-
-        def get_second_mass_estimate_input_port(self):
-            """Input ``second_mass_estimate`` (2): the third observer's ``[x̂2, x̂2']`` (3.29)."""
-            return self._c
-
-        def get_control_input_port(self):
-            """Input ``control`` (2): the applied ``u`` (N)."""
-            return self._u
-
-        def get_state_estimate_output_port(self):
-            """Output ``state_estimate`` (6): ``x̂``."""
-            return self._x_hat
-
-        def get_third_observer_input_output_port(self):
-            return self._v3
 
     return Impl
 

@@ -22,7 +22,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from .._validation import as_real, as_vector
-from .conventions import FLOAT_ONLY
+from .conventions import FLOAT_ONLY, system_ports
 from .naming import apply_name
 
 __all__ = ["TwoMassParameters", "TwoMassModel", "two_mass_model", "half_sine_bursts", "HalfSineBursts"]
@@ -85,14 +85,11 @@ def half_sine_bursts(t, starts, durations, amplitudes):
     return d
 
 
+@system_ports(outputs=("burst_force",))
 class HalfSineBursts(LeafSystem):
     """A source of half-sine bursts (:func:`half_sine_bursts`), no state, no input.
 
-    .. pydrake_system::
-
-        name: HalfSineBursts
-        output_ports:
-        - burst_force
+    .. pydrake_system:: @system_ports
 
     Float only (:attr:`scalar_types`): the burst windows are chosen by comparing the time with
     their bounds in numpy; ``ToAutoDiffXd()`` raises ``RuntimeError``
@@ -130,5 +127,3 @@ class HalfSineBursts(LeafSystem):
         output.SetAtIndex(0, float(half_sine_bursts([context.get_time()], self.starts,
                                                     self.durations, self.amplitudes)[0]))
 
-    def get_burst_force_output_port(self):
-        return self._port

@@ -16,7 +16,7 @@ from pydrake.systems.framework import LeafSystem_
 
 from ..._validation import as_real
 from ...errors import NonFiniteError, SingularDecouplingError
-from ..conventions import FLOAT_ONLY
+from ..conventions import FLOAT_ONLY, system_ports
 from ..naming import apply_name, system_label
 from .model import NUM_STATES, HydraulicCylinderParameters, hydraulic_symbolic, rest_state
 
@@ -35,7 +35,10 @@ def cylinder_feedback_linearizations(p: HydraulicCylinderParameters | None = Non
 PRESSURE_MARGIN = 0.01
 """Fraction of ``p_0 - p_t`` kept from both ends when the feedback clips measured pressures."""
 
-
+@system_ports(
+    inputs=("plant_state", "linearized_input"),
+    outputs=("control", "applied_linearized_input"),
+)
 class HydraulicLinearizingFeedback(LeafSystem_[float]):
     r"""The cylinder's linearizing feedback (4.2)–(4.3) with the valve's branch and saturation.
 
@@ -54,15 +57,7 @@ class HydraulicLinearizingFeedback(LeafSystem_[float]):
     side, so both valve edges keep some flow and ``L_g L_f^2 h`` stays positive (at ``p_A = p_t``
     and ``p_B = p_0`` the retracting branch has no flow at all).  Evaluation: B1's compiled expressions (~8 µs per branch).
 
-    .. pydrake_system::
-
-        name: HydraulicLinearizingFeedback
-        input_ports:
-        - plant_state
-        - linearized_input
-        output_ports:
-        - control
-        - applied_linearized_input
+    .. pydrake_system:: @system_ports
 
     Both outputs have direct feedthrough from both inputs.  Float only: the law runs on
     compiled float expressions with a branch on ``sgn w`` and a memo of the last state, so it
@@ -117,18 +112,6 @@ class HydraulicLinearizingFeedback(LeafSystem_[float]):
         self._v = self.DeclareVectorInputPort("linearized_input", 1)
         self._u = self.DeclareVectorOutputPort("control", 1, self._calc_u)
         self._va = self.DeclareVectorOutputPort("applied_linearized_input", 1, self._calc_va)
-
-    def get_plant_state_input_port(self):
-        return self._x
-
-    def get_linearized_input_input_port(self):
-        return self._v
-
-    def get_control_output_port(self):
-        return self._u
-
-    def get_applied_linearized_input_output_port(self):
-        return self._va
 
     def control_at(self, x, v, t: float = float("nan")):
         """``(u, v_applied, L_f^3 h, L_g L_f^2 h)`` at a state estimate ``x`` and new input ``v``."""

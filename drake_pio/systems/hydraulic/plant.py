@@ -16,7 +16,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from ..._validation import as_real
 from ...errors import NonFiniteError
-from ..conventions import ALL_SCALAR_TYPES, document_template_constructor
+from ..conventions import ALL_SCALAR_TYPES, document_template_constructor, system_ports
 from ..naming import apply_name, system_label
 from .model import (NUM_STATES, PRESSURE_STATE_SCALE, _STATE_SCALE, EndStopParameters,
                     HydraulicCylinderParameters, PassiveCylinderDynamics, _max0, bulk_modulus,
@@ -28,20 +28,17 @@ from .model import (NUM_STATES, PRESSURE_STATE_SCALE, _STATE_SCALE, EndStopParam
 def HydraulicCylinder_(T):
     """Template over float, AutoDiffXd and Expression; use :data:`HydraulicCylinder` for float."""
 
+    @system_ports(
+        inputs=("valve_opening", "external_force"),
+        outputs=("state", "measured_output", "valve_flows", "disturbance_force"),
+        optional={"external_force": "built without external_force_input=True"},
+        name="HydraulicCylinder",
+        aliases=("measured_output",),
+    )
     class Impl(LeafSystem_[T]):
         r"""The full nonlinear differential cylinder (4.1) with friction, ``f_syn`` and end stops.
 
-        .. pydrake_system::
-
-            name: HydraulicCylinder
-            input_ports:
-            - valve_opening
-            - external_force (optional)
-            output_ports:
-            - state
-            - measured_output
-            - valve_flows
-            - disturbance_force
+        .. pydrake_system:: @system_ports
 
         The context's continuous state is ``[x1, x2, p_A/1e6, p_B/1e6]`` (pressures in MPa, see
         :data:`PRESSURE_STATE_SCALE`); use :meth:`set_initial_state` / :meth:`get_state` (SI).
@@ -130,31 +127,12 @@ def HydraulicCylinder_(T):
         def added_mass(self) -> float:
             return self._added_mass
 
-        def get_valve_opening_input_port(self):
-            return self._u
-
         def get_external_force_input_port(self):
             """The ``external_force`` input (N, added to ``f_d``); only with ``external_force_input=True``."""
             if self._f_ext is None:
                 raise ValueError(f"{self.get_name()}: built without external_force_input=True, so it has "
                                  f"no external_force port")
             return self._f_ext
-
-        def get_state_output_port(self):
-            return self._state
-
-        def get_measured_output_port(self):
-            return self._measured
-
-        def get_measured_output_output_port(self):
-            """Output ``measured_output`` (Drake's ``get_<port>_output_port`` spelling)."""
-            return self._measured
-
-        def get_valve_flows_output_port(self):
-            return self._flows
-
-        def get_disturbance_force_output_port(self):
-            return self._force
 
         def set_initial_state(self, context, x0):
             """Set ``x(0)`` (SI units) in this plant's or the root context after checking it
@@ -235,21 +213,15 @@ HydraulicCylinder = HydraulicCylinder_[None]
 document_template_constructor(HydraulicCylinder_)
 """The float instantiation of :func:`HydraulicCylinder_`."""
 
-
 @TemplateSystem.define("PassiveCylinder_")
 def PassiveCylinder_(T):
     """Template of the passive cylinder with dynamics; use :data:`PassiveCylinder` for float."""
 
+    @system_ports(inputs=("cart_state",), outputs=("force",), name="PassiveCylinder")
     class Impl(LeafSystem_[T]):
         r"""The opposing passive cylinder ``f_syn`` with its own states (:class:`PassiveCylinderDynamics`).
 
-        .. pydrake_system::
-
-            name: PassiveCylinder
-            input_ports:
-            - cart_state
-            output_ports:
-            - force
+        .. pydrake_system:: @system_ports
 
         ``cart_state`` is the driven cylinder's ``state`` ``[x1, x2, p_A, p_B]`` (only ``x2`` is
         used); the continuous state is ``[p_1, p_2]`` in MPa (:data:`PRESSURE_STATE_SCALE`), starting
@@ -285,12 +257,6 @@ def PassiveCylinder_(T):
         def parameters(self) -> PassiveCylinderDynamics:
             return self._p
 
-        def get_cart_state_input_port(self):
-            return self._x
-
-        def get_force_output_port(self):
-            return self._force
-
         def _pressures(self, context):
             z = context.get_continuous_state_vector().CopyToVector()
             return [z[0] * PRESSURE_STATE_SCALE, z[1] * PRESSURE_STATE_SCALE]
@@ -316,21 +282,15 @@ document_template_constructor(PassiveCylinder_)
 PassiveCylinder = PassiveCylinder_[None]
 """The float instantiation of :func:`PassiveCylinder_`."""
 
-
 @TemplateSystem.define("ProportionalValve_")
 def ProportionalValve_(T):
     """Template of the valve's static map; use :data:`ProportionalValve` for float."""
 
+    @system_ports(inputs=("valve_voltage",), outputs=("valve_opening",), name="ProportionalValve")
     class Impl(LeafSystem_[T]):
         r"""The proportional valve: voltage -> opening, dead zone, square law, saturation (below (4.1)).
 
-        .. pydrake_system::
-
-            name: ProportionalValve
-            input_ports:
-            - valve_voltage
-            output_ports:
-            - valve_opening
+        .. pydrake_system:: @system_ports
 
         ``valve_opening = valve_opening(valve_voltage)`` (:func:`valve_opening`), direct
         feedthrough, no state (perfect electrodynamics, as the thesis assumes).
@@ -357,12 +317,6 @@ def ProportionalValve_(T):
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._p, converter=converter)
 
-        def get_valve_voltage_input_port(self):
-            return self._uv
-
-        def get_valve_opening_output_port(self):
-            return self._out
-
         def _calc(self, context, output):
             output.SetFromVector(np.array([valve_opening(self._uv.Eval(context)[0], self._p)]))
 
@@ -377,16 +331,15 @@ document_template_constructor(ProportionalValve_)
 def ValveInverse_(T):
     """Template of the dead-zone inverse; use :data:`ValveInverse` for float."""
 
+    @system_ports(
+        inputs=("valve_opening_command",),
+        outputs=("valve_voltage",),
+        name="ValveInverse",
+    )
     class Impl(LeafSystem_[T]):
         r"""The dead-zone inverse of the valve: commanded opening ``u`` -> voltage ``u_v``.
 
-        .. pydrake_system::
-
-            name: ValveInverse
-            input_ports:
-            - valve_opening_command
-            output_ports:
-            - valve_voltage
+        .. pydrake_system:: @system_ports
 
         ``valve_voltage = valve_voltage_for_opening(u)`` (:func:`valve_voltage_for_opening`),
         direct feedthrough; ``ProportionalValve ∘ ValveInverse = clip(u, -1, 1)``.
@@ -417,12 +370,6 @@ def ValveInverse_(T):
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._p, converter=converter)
-
-        def get_valve_opening_command_input_port(self):
-            return self._u
-
-        def get_valve_voltage_output_port(self):
-            return self._out
 
         def _calc(self, context, output):
             u = self._u.Eval(context)[0]

@@ -16,7 +16,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from ..._validation import as_real, as_vector, check_fields
 from ...errors import DimensionError, NonFiniteError
-from ..conventions import FLOAT_ONLY
+from ..conventions import FLOAT_ONLY, system_ports
 from ..naming import apply_name, system_label
 from .model import _POSITIVE, HydraulicCylinderParameters, _p, valve_flows, valve_opening
 from .simplified import VirtualSensorObserver, design_virtual_sensor
@@ -125,22 +125,14 @@ class ResetRules:
                     or p_A >= high or p_B >= high)
 
 
+@system_ports(
+    inputs=("measured_pressures", "valve_flows", "valve_command"),
+    outputs=("estimated_position", "estimated_state", "estimated_disturbance", "reset_flags", "rejected_samples"),
+)
 class VirtualPositionSensor(LeafSystem):
     r"""The virtual position sensor: the discrete PI-Observer (4.10) plus the integrated position with resets.
 
-    .. pydrake_system::
-
-        name: VirtualPositionSensor
-        input_ports:
-        - measured_pressures
-        - valve_flows
-        - valve_command
-        output_ports:
-        - estimated_position
-        - estimated_state
-        - estimated_disturbance
-        - reset_flags
-        - rejected_samples
+    .. pydrake_system:: @system_ports
 
     A PLC-style discrete system of period ``T`` (10 ms).  At each sample ``k`` (``t = kT``) it
     reads the measured pressures ``p(k)`` (Pa), the flows into the chambers ``Q(k)`` (m³/s,
@@ -257,30 +249,6 @@ class VirtualPositionSensor(LeafSystem):
     def period(self) -> float:
         return self._T
 
-    def get_measured_pressures_input_port(self):
-        return self._p_in
-
-    def get_valve_flows_input_port(self):
-        return self._q_in
-
-    def get_valve_command_input_port(self):
-        return self._u_in
-
-    def get_estimated_position_output_port(self):
-        return self._pos_out
-
-    def get_estimated_state_output_port(self):
-        return self._x_out
-
-    def get_estimated_disturbance_output_port(self):
-        return self._d_out
-
-    def get_reset_flags_output_port(self):
-        return self._flag_out
-
-    def get_rejected_samples_output_port(self):
-        return self._count_out
-
     # state access -----------------------------------------------------------------------------
     def _own_context(self, context):
         """This sensor's context from ``context``: its own context, or the root context of a
@@ -385,17 +353,11 @@ class VirtualPositionSensor(LeafSystem):
         output.SetFromVector(context.get_discrete_state(self._z_idx).CopyToVector()[3:4])
 
 
+@system_ports(inputs=("measured_pressures", "valve_voltage"), outputs=("valve_flows",))
 class ValveFlowModel(LeafSystem):
     r"""The flows into the chambers from the measured pressures and the valve voltage.
 
-    .. pydrake_system::
-
-        name: ValveFlowModel
-        input_ports:
-        - measured_pressures
-        - valve_voltage
-        output_ports:
-        - valve_flows
+    .. pydrake_system:: @system_ports
 
     ``valve_flows = [Q_A u, Q_B u]`` (m³/s, into the chambers) with
     ``u = valve_opening(u_v)`` and the flow law of (4.1)
@@ -437,15 +399,6 @@ class ValveFlowModel(LeafSystem):
         self._p_in = self.DeclareVectorInputPort("measured_pressures", 2)
         self._uv_in = self.DeclareVectorInputPort("valve_voltage", 1)
         self._out = self.DeclareVectorOutputPort("valve_flows", 2, self._calc)
-
-    def get_measured_pressures_input_port(self):
-        return self._p_in
-
-    def get_valve_voltage_input_port(self):
-        return self._uv_in
-
-    def get_valve_flows_output_port(self):
-        return self._out
 
     def flows(self, pressures, valve_voltage) -> np.ndarray:
         """``[Q_A, Q_B]`` (m³/s) for plain numbers (non-finite in, non-finite out)."""
