@@ -1,8 +1,9 @@
 """drake_pio — the Proportional-Integral-Observer technique (Liu) as Drake systems.
 
-Layers, each importing only those below it:
-``design`` (numpy/scipy) → ``efl`` (pydrake.symbolic) → ``systems`` (Drake systems)
-→ ``builders`` (diagrams) → ``scenarios`` / ``cli`` / ``sweep``.
+Layers, each importing only those below it (docs/decisions/layout.md, checked by
+tests/test_layers.py): ``design`` / ``efl`` (math) → ``systems`` (Drake systems) →
+``builders`` (diagrams) → ``sweep`` (the engine) → ``scenarios`` → ``export`` → the commands
+(``reproduce``, ``bench``, ``sweep_cli``) → ``cli``.
 
 The design math is imported eagerly (numpy only); the Drake systems are loaded on first
 use (``dp.PIObserver``), so ``import drake_pio`` stays light.
@@ -19,7 +20,7 @@ from .design import (Q_MAX, Q_MIN, CriterionPoint, DiscreteObserver, ExtendedMod
 from .errors import (DimensionError, NonFiniteError, ObservabilityError, RiccatiError,  # noqa: F401
                      SingularDecouplingError)
 
-__version__ = "0.1.0"
+from ._version import __version__  # noqa: F401
 
 #: Public names loaded on first access: name -> module.
 _LAZY = {

@@ -30,14 +30,11 @@ import threading
 import time
 from pathlib import Path
 
-#: ``drake-pio run`` with no argument runs the first of these that exists in diagrams/: the
-#: noisy elastic-beam comparison (thesis Figs. 2.13–2.15) in discrete time, ~10x faster than
-#: its continuous twin ``beam_noisy`` with the same observers.
-DEFAULT_SCENARIOS = ("beam_noisy_discrete", "beam_noisy", "demo_pi_observer")
-
+from .errors import error_line
 
 def _default_scenario() -> Path:
-    from .scenarios.base import diagrams_dir, discover
+    """The first of :data:`~drake_pio.scenarios.base.DEFAULT_SCENARIOS` in diagrams/."""
+    from .scenarios.base import DEFAULT_SCENARIOS, diagrams_dir, discover
     from pydrake.common.yaml import yaml_load
     folder = diagrams_dir()
     kinds = discover()
@@ -147,7 +144,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="simulate one scenario; print its metrics, write figures and data")
     p.add_argument("scenario", nargs="?", help="a scenario YAML path or a name in diagrams/ "
-                   f"(default: the first of {', '.join(DEFAULT_SCENARIOS)})")
+                   "(default: the noisy elastic beam in discrete time, beam_noisy_discrete)")
     p.add_argument("--out", default="out", help="output folder (default: ./out/<scenario>)")
     p.add_argument("--flat", action="store_true", help="write into --out directly, no sub-folder")
     p.add_argument("--quiet", action="store_true",
@@ -174,7 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--list", action="store_true", help="list the exportable observers and exit")
     p.set_defaults(func=_cmd_export)
 
-    for name, module in (("sweep", "drake_pio.sweep.cli"), ("reproduce", "drake_pio.reproduce")):
+    for name, module in (("sweep", "drake_pio.sweep_cli"), ("reproduce", "drake_pio.reproduce")):
         mod = _optional(module)
         if mod is not None:
             p = sub.add_parser(name, help=(mod.__doc__ or name).strip().splitlines()[0])
@@ -207,14 +204,6 @@ def exit_status(error: BaseException) -> int:
     if isinstance(error, LinAlgError):      # RiccatiError: the design did not verify
         return 1
     return 2 if isinstance(error, _BAD_INPUT) else 1
-
-
-def error_line(error: BaseException) -> str:
-    """``Type: message`` on one line (a multi-line message is joined)."""
-    text = " ".join(str(error).split()) or repr(error)
-    if isinstance(error, OSError) and error.filename is not None and str(error.filename) not in text:
-        text = f"{text}: {error.filename}"
-    return f"{type(error).__name__}: {text}"
 
 
 class _Terminated(KeyboardInterrupt):

@@ -30,3 +30,11 @@ class NonFiniteError(FloatingPointError):
 
 class DivergenceError(RuntimeError):
     """A simulated state left the bound its loop declares (a diverging closed loop, ended at once)."""
+
+
+def error_line(error: BaseException) -> str:
+    """``Type: message`` on one line (a multi-line message is joined), as the CLI prints it."""
+    text = " ".join(str(error).split()) or repr(error)
+    if isinstance(error, OSError) and error.filename is not None and str(error.filename) not in text:
+        text = f"{text}: {error.filename}"
+    return f"{type(error).__name__}: {text}"

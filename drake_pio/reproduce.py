@@ -160,7 +160,7 @@ def reproduce(out_dir="out/reproduce", *, diagrams=None, only=None, executor=Non
 
 def _reproduce_case(scenario: str, overrides: dict, out_dir: str, scenario_sha: str) -> dict:
     """Sweep job of one scenario (the digest only keys the resume)."""
-    from .sweep.scenario import scenario_case
+    from .scenarios.sweeps import scenario_case
 
     return scenario_case(scenario, overrides, out_dir)
 
@@ -359,7 +359,7 @@ def write_report(records: list[dict], out: Path, *, wall_time: float | None = No
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``reproduce`` arguments to ``parser`` (the lead's ``drake-pio`` sub-command)."""
-    from .sweep.cli import add_executor_arguments
+    from .sweep_cli import add_executor_arguments
     parser.add_argument("--out", default="out/reproduce", metavar="DIR",
                         help="output folder (default out/reproduce)")
     parser.add_argument("--only", action="append", default=None, metavar="NAME",
@@ -375,7 +375,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_from_args(args: argparse.Namespace) -> int:
     """Run ``drake-pio reproduce``; 0 when every scenario ran (whatever the verdicts), else 1."""
-    from .sweep.cli import make_executor
+    from .sweep_cli import make_executor
 
     if args.workers is not None and args.workers < 1:
         print(f"drake-pio reproduce: --workers must be >= 1, got {args.workers}", file=sys.stderr)

@@ -44,7 +44,7 @@ from drake_pio.design import Q_MAX, pi_observer_gain
 from drake_pio.errors import ObservabilityError, RiccatiError
 from drake_pio.simulation import SimulatorSettings
 from drake_pio.sweep import (ResultsFileWarning, SweepError, local_process_pool, run_case, sweep)
-from drake_pio.sweep.scenario import parse_axis, scenario_cases
+from drake_pio.scenarios.sweeps import parse_axis, scenario_cases
 
 REPO = Path(__file__).resolve().parents[1]
 SUPPORT = REPO / "tests" / "support"

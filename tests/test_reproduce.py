@@ -9,7 +9,7 @@ import pytest
 
 from drake_pio import reproduce as rp
 from drake_pio.sweep import SerialExecutor
-from drake_pio.sweep.scenario import scenario_claims
+from drake_pio.scenarios.sweeps import scenario_claims
 
 
 def _write(folder: Path, name: str, text: str) -> Path:

@@ -20,7 +20,7 @@ import faults      # tests/support, on the path by conftest.py
 import toy
 from drake_pio.sweep import (CaseTimeout, ResultsFileWarning, SerialExecutor, SweepError,
                              load_results, local_process_pool, run_case, sweep, validate_cases)
-from drake_pio.sweep.scenario import (apply_overrides, load_sweep_config, parse_axis,
+from drake_pio.scenarios.sweeps import (apply_overrides, load_sweep_config, parse_axis,
                                       scenario_cases)
 
 REPO = Path(__file__).resolve().parents[1]
@@ -359,7 +359,7 @@ def _toy_yaml(folder: Path, name="toy.yaml", duration=0.3) -> Path:
 
 
 def _sweep_args(*argv):
-    from drake_pio.sweep import cli
+    from drake_pio import sweep_cli as cli
 
     parser = argparse.ArgumentParser()
     cli.add_arguments(parser)
@@ -643,7 +643,7 @@ def test_too_many_cases_refused(tmp_path):
 
 
 def test_scenario_sweep_of_a_kind_registered_outside_the_library_on_a_process_pool(tmp_path):
-    from drake_pio.sweep.scenario import scenario_case
+    from drake_pio.scenarios.sweeps import scenario_case
 
     scenario = _toy_yaml(tmp_path / "diagrams")
     cases = scenario_cases(scenario, [parse_axis("pole=2,3")], tmp_path / "out")

@@ -5,7 +5,7 @@ are run over their first seconds and reported in simulated seconds per wall seco
 continuous one over 0.1 s (it integrates with fixed steps at the noise period, so its rate does
 not depend on the contacts), the discrete one over 0.4 s (the beam hits the contact from
 0.31 s on).  The continuous scenario's target is 0.2 simulated s per wall s.  The default
-``drake-pio run`` (the first of ``cli.DEFAULT_SCENARIOS``, figures and data included) has a
+``drake-pio run`` (the first of ``scenarios.base.DEFAULT_SCENARIOS``, figures and data included) has a
 target of 10 s wall.
 """
 
@@ -16,7 +16,7 @@ import tempfile
 import time
 
 from ..builders.beam import make_beam_comparison_diagram
-from ..scenarios.base import load_scenario
+from ..scenarios.base import DEFAULT_SCENARIOS, load_scenario
 from ..simulation import run_simulation
 from . import Target
 
@@ -50,19 +50,21 @@ def bench_rows(quick: bool = False) -> list[dict]:
 
 
 def default_run_rows(quick: bool = False) -> list[dict]:
-    """Wall time of ``drake-pio run`` with no scenario (in this process, output to a temporary
-    folder); not run with ``quick`` (the row is then reported without a value)."""
-    from ..cli import DEFAULT_SCENARIOS, main
+    """Wall time of ``drake-pio run`` with no scenario, as a user starts it: a new Python process
+    (interpreter start and imports included), output to a temporary folder; not run with
+    ``quick`` (the row is then reported without a value)."""
     name = f"drake-pio run (default scenario, {DEFAULT_SCENARIOS[0]}), wall"
     wall = None
     if not quick:
-        import contextlib
-        import io
-        with tempfile.TemporaryDirectory() as out, contextlib.redirect_stdout(io.StringIO()):
+        import subprocess
+        import sys
+        with tempfile.TemporaryDirectory() as out:
             start = time.perf_counter()
-            code = main(["run", "--out", out])
+            done = subprocess.run([sys.executable, "-m", "drake_pio.cli", "run", "--out", out],
+                                  capture_output=True, text=True)
             wall = time.perf_counter() - start
-        if code != 0:
-            raise RuntimeError(f"drake-pio run exited with {code}")
+        if done.returncode != 0:
+            raise RuntimeError(f"drake-pio run exited with {done.returncode}: "
+                               f"{done.stderr.strip().splitlines()[-1:]}")
     return [dict(name=name, value=wall, unit="s", reference=None, ratio=None,
                  target=Target("value", "<=", RUN_TARGET_S))]

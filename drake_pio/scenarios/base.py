@@ -84,6 +84,11 @@ class _Registration:
 
 _REGISTRY: dict[str, _Registration] = {}
 
+#: ``drake-pio run`` with no argument runs the first of these that exists in diagrams/: the
+#: noisy elastic-beam comparison (thesis Figs. 2.13–2.15) in discrete time, ~10x faster than
+#: its continuous twin ``beam_noisy`` with the same observers.
+DEFAULT_SCENARIOS = ("beam_noisy_discrete", "beam_noisy", "demo_pi_observer")
+
 
 def _resolve_annotations(cls, seen=None) -> None:
     """Replace string field types (``from __future__ import annotations``) by real types.
@@ -319,7 +324,7 @@ def provenance(**extra) -> dict[str, str]:
     ``command`` (this process's command line); ``extra`` adds or replaces entries.
     """
     from importlib.metadata import PackageNotFoundError, version
-    from .. import __version__
+    from .._version import __version__
 
     try:
         drake_version = version("drake")

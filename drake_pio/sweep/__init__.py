@@ -2,8 +2,9 @@
 
 See :mod:`drake_pio.sweep.core` for the contract (plain-data cases, module-level jobs, the
 guard, resumable JSON-lines results, broken-pool recovery) and
-:mod:`drake_pio.sweep.executors` for the executors. ``drake-pio sweep`` is
-:mod:`drake_pio.sweep.cli`.
+:mod:`drake_pio.sweep.executors` for the executors.  The engine knows nothing of scenarios:
+sweeps over scenario files are :mod:`drake_pio.scenarios.sweeps`, and ``drake-pio sweep`` is
+:mod:`drake_pio.sweep_cli`.
 
 Examples
 --------

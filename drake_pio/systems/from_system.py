@@ -464,7 +464,6 @@ class NonlinearPIObserver(Diagram):
         b.BuildInto(self)
         self.scalar_types = _convertible_scalar_types(self)
 
-    # --- ports (Drake's LuenbergerObserver names) ---
     @property
     def L(self) -> np.ndarray:
         """The observer gain (continuous ``L``, or the discrete predictor gain ``K``); a copy."""

@@ -283,7 +283,6 @@ class _LinearObserverDiagram(Diagram):
             b.ExportOutput(guard.get_measurement_valid_output_port(), "measurement_valid")
         b.BuildInto(self)
 
-    # --- ports (Drake's LuenbergerObserver names) ---
     @property
     def time_period(self) -> float:
         return self._time_period

@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .core import _to_plain_result
+from ..sweep.core import _to_plain_result
 
 __all__ = ["MAX_AXIS_VALUES", "MAX_CASES", "SweepConfig", "apply_overrides", "case_folder",
            "load_sweep_config", "parse_axis", "scenario_case", "scenario_cases", "scenario_claims"]
@@ -227,7 +227,7 @@ def _replace_path(obj, parts, value, dotted):
 # --------------------------------------------------------------------------------------
 
 def _registration(kind: str):
-    from ..scenarios.base import discover
+    from .base import discover
 
     return discover()[kind]
 
@@ -272,7 +272,7 @@ def scenario_case(scenario: str, overrides: dict, out_dir: str, modules: list | 
     ImportError
         A module of ``modules`` cannot be imported in this worker (names it and the fix).
     """
-    from ..scenarios.base import run_scenario
+    from .base import run_scenario
 
     for module in modules:
         try:
@@ -296,7 +296,7 @@ def scenario_cases(scenario, axes: list[tuple[str, list]], out_dir) -> list[dict
     (:func:`~drake_pio.scenarios.base.validate_config`), so a wrong field name, type or value
     fails before anything is submitted.
     """
-    from ..scenarios.base import load_scenario, resolve_scenario_path, validate_config
+    from .base import load_scenario, resolve_scenario_path, validate_config
 
     path = resolve_scenario_path(scenario).resolve()
     kind, config = load_scenario(path)
@@ -382,7 +382,7 @@ def load_sweep_config(path) -> tuple[SweepConfig, Path]:
     """
     from pydrake.common.yaml import yaml_load_typed
 
-    from ..scenarios.base import resolve_scenario_path
+    from .base import resolve_scenario_path
 
     path = Path(path)
     if not path.is_file():

@@ -23,9 +23,9 @@ import csv
 import sys
 from pathlib import Path
 
-from .core import sweep
-from .executors import SerialExecutor, dask_executor, local_process_pool
-from .scenario import is_sweep_file, load_sweep_config, parse_axis, scenario_case, scenario_cases
+from .sweep.core import sweep
+from .sweep.executors import SerialExecutor, dask_executor, local_process_pool
+from .scenarios.sweeps import is_sweep_file, load_sweep_config, parse_axis, scenario_case, scenario_cases
 
 __all__ = ["SCHEDULER_CONNECT_TIMEOUT", "add_arguments", "add_executor_arguments", "make_executor",
            "run_from_args", "write_summary"]
@@ -94,7 +94,7 @@ def write_summary(records: list[dict], path: Path) -> list[dict]:
         overrides = rec["params"].get("overrides", {})
         for m in rec["value"].get("metrics", []) or [{}]:
             rows.append({"case": rec["id"], **overrides, **m})
-    from ..scenarios.base import table_columns
+    from .scenarios.base import table_columns
     keys = table_columns(rows)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as f:
@@ -106,7 +106,7 @@ def write_summary(records: list[dict], path: Path) -> list[dict]:
 
 def run_from_args(args: argparse.Namespace) -> int:
     """Run ``drake-pio sweep`` from parsed arguments; return the exit status."""
-    from ..scenarios.base import format_table
+    from .scenarios.base import format_table
 
     try:
         axes_specs = list(args.axis)
@@ -137,7 +137,7 @@ def run_from_args(args: argparse.Namespace) -> int:
     except (ValueError, TypeError, FileNotFoundError) as e:
         if getattr(args, "debug", False):
             raise
-        from ..cli import error_line
+        from .errors import error_line
 
         print(f"drake-pio sweep: error: {error_line(e)}", file=sys.stderr)
         return 2
