@@ -101,3 +101,25 @@ def test_rooms_form_no_cycle():
     for room in sorted(edges):
         if room not in state:
             visit(room, [])
+
+
+def test_equation_index():
+    """Each row of the index in docs/decisions/layout.md names an object that exists and whose
+    docstring cites the equation (or figure) of the row."""
+    import importlib
+    import inspect
+    import re
+
+    text = (PACKAGE.parent / "docs" / "decisions" / "layout.md").read_text()
+    rows = re.findall(r"^\| (.+?) \| `([\w.]+):([\w.]+)` \|$", text, flags=re.M)
+    assert len(rows) >= 20, "the equation index has too few rows"
+    for label, module, name in rows:
+        obj = importlib.import_module(module)
+        for part in name.split("."):
+            obj = getattr(obj, part)
+        doc = inspect.getdoc(obj) or ""
+        cited = re.findall(r"\((\d\.\d+)\)|(Fig\. \d\.\d+)", label)
+        first = [a or b for a, b in cited][0]
+        wanted = f"({first})" if not first.startswith("Fig") else first
+        # a range "(2.5)–(2.8)" is cited by its first number or as written
+        assert wanted in doc or first in doc, f"{module}:{name} does not cite {wanted}"
