@@ -21,7 +21,8 @@ from __future__ import annotations
 
 from .c import generate_c
 from .ir import Program
-from .programs import advanced_observer_program, default_estimate, pi_observer_program
+from .programs import (advanced_observer_program, default_estimate, pi_observer_program,
+                       virtual_sensor_program)
 from .structured_text import generate_structured_text
 
 __all__ = ["describe", "export_c", "export_structured_text", "Program"]
@@ -29,6 +30,11 @@ __all__ = ["describe", "export_c", "export_structured_text", "Program"]
 
 def _is_advanced(observer) -> bool:
     return all(hasattr(observer, a) for a in ("parameters", "lattice", "gain_grid", "model"))
+
+
+def _is_virtual_sensor(observer) -> bool:
+    return all(hasattr(observer, a) for a in ("observer", "rules", "period",
+                                               "get_estimated_position_output_port"))
 
 
 def _measurement_policy(observer) -> str:
@@ -60,6 +66,8 @@ def describe(observer, *, design_parameter: float | None = None) -> Program:
         ``"thesis"``.
     """
     name = observer.get_name() if hasattr(observer, "get_name") else type(observer).__name__
+    if _is_virtual_sensor(observer):
+        return virtual_sensor_program(observer)
     if _is_advanced(observer):
         params = observer.parameters
         if not params.time_period > 0:

@@ -43,7 +43,8 @@ def _size_shim(prefix: str) -> str:
 class CompiledObserver:
     """The exported observer loaded from a shared library (one state instance)."""
 
-    def __init__(self, library: Path, prefix: str, real: str, nu: int, ny: int, nz: int):
+    def __init__(self, library: Path, prefix: str, real: str, nu: int, ny: int, nz: int,
+                 outputs=()):
         self._lib = lib = ctypes.CDLL(str(library))
         self.prefix, self.nu, self.ny, self.nz = prefix, nu, ny, nz
         self._ct = ctypes.c_double if real == "double" else ctypes.c_float
@@ -62,6 +63,11 @@ class CompiledObserver:
         self._q = getattr(lib, f"{prefix}_design_parameter")
         self._q.argtypes = [ctypes.c_void_p]
         self._q.restype = ctypes.c_double
+        self._outputs = {}
+        for name in outputs:
+            f = self._outputs[name] = getattr(lib, f"{prefix}_{name}")
+            f.argtypes = [ctypes.c_void_p]
+            f.restype = ctypes.c_double
         self._many = getattr(lib, f"{prefix}_step_many")
         self._many.argtypes = [ctypes.c_void_p, ctypes.c_long, ptr, ptr]
         self._u = np.zeros(max(nu, 1), dtype=self._np)
@@ -91,21 +97,31 @@ class CompiledObserver:
     def design_parameter(self) -> float:
         return float(self._q(self._state))
 
-    def run(self, U: np.ndarray, Y: np.ndarray):
-        """Step through the rows of ``U`` (samples × nu) and ``Y``: estimates and q after each."""
+    def output(self, name: str) -> float:
+        """A further output (:attr:`~drake_pio.export.ir.Program.outputs`), e.g. ``"position"``."""
+        return float(self._outputs[name](self._state))
+
+    def run(self, U: np.ndarray, Y: np.ndarray, *, outputs: bool = False):
+        """Step through the rows of ``U`` (samples × nu) and ``Y``: estimates and q after each
+        (and, with ``outputs=True``, a dict of the further outputs)."""
         Z = np.empty((len(Y), self.nz))
         q = np.empty(len(Y))
+        out = {name: np.empty(len(Y)) for name in self._outputs}
         for k in range(len(Y)):
             self.step(U[k] if self.nu else (), Y[k])
             Z[k] = self.estimate()
             q[k] = self.design_parameter()
-        return Z, q
+            for name, f in self._outputs.items():
+                out[name][k] = f(self._state)
+        return (Z, q, out) if outputs else (Z, q)
 
 
 def compile_observer(files: dict, workdir, *, prefix: str = "pio", real: str = "double",
                      nu: int, ny: int, nz: int, cc: str | None = None,
-                     optimize: str = "-O2") -> CompiledObserver:
+                     optimize: str = "-O2", outputs=()) -> CompiledObserver:
     """Write ``files``, compile them with :data:`STRICT_FLAGS` into a shared library, load it.
+
+    ``outputs``: the names of the further outputs to load (``Program.outputs``).
 
     Raises
     ------
@@ -129,33 +145,65 @@ def compile_observer(files: dict, workdir, *, prefix: str = "pio", real: str = "
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed:\n{res.stderr}")
-    return CompiledObserver(lib, prefix, real, nu, ny, nz)
+    return CompiledObserver(lib, prefix, real, nu, ny, nz, outputs)
 
 
-def drive_drake(observer, U: np.ndarray, Y: np.ndarray):
+def _drake_io(observer, nu: int):
+    """``(inputs, y_port, estimate ports, outputs)`` of the Drake system behind an export:
+    ``inputs`` a list of ``(port, columns of U)``, ``outputs`` name -> port of the further
+    outputs (:attr:`~drake_pio.export.ir.Program.outputs`)."""
+    if observer.HasInputPort("measured_pressures"):          # the virtual sensor
+        inputs = [(observer.GetInputPort("valve_flows"), slice(0, 2)),
+                  (observer.GetInputPort("valve_command"), slice(2, 3))]
+        outputs = {"position": observer.GetOutputPort("estimated_position"),
+                   "rejected_samples": observer.GetOutputPort("rejected_samples")}
+        return inputs, observer.GetInputPort("measured_pressures"), outputs
+    inputs = [(observer.get_observed_system_input_input_port(), slice(0, nu))] if nu else []
+    outputs = {}
+    if observer.HasOutputPort("design_parameter"):
+        outputs["design_parameter"] = observer.GetOutputPort("design_parameter")
+    return inputs, observer.get_observed_system_output_input_port(), outputs
+
+
+def drive_drake(observer, U: np.ndarray, Y: np.ndarray, *, outputs: bool = False):
     """Run the Drake system's own periodic discrete update once per row of ``U``, ``Y``.
 
     Returns the estimate ``[x_hat; d_hat]`` (from the ``estimated_state`` and
     ``estimated_disturbance`` ports) and ``q`` (the ``design_parameter`` port, or NaN)
-    after each update — the values the exported step must reproduce.
+    after each update — the values the exported step must reproduce; with ``outputs=True``
+    also a dict of the further outputs (the virtual sensor's ``position`` and
+    ``rejected_samples``), one array each.  For the virtual sensor ``U`` is
+    ``[Q_A, Q_B, u_v]`` and ``Y`` ``[p_A, p_B]`` (:func:`~drake_pio.export.programs.virtual_sensor_program`).
     """
     ctx = observer.CreateDefaultContext()
-    u_port = observer.get_observed_system_input_input_port() if U.shape[1] else None
-    y_port = observer.get_observed_system_output_input_port()
+    inputs, y_port, extra = _drake_io(observer, U.shape[1])
+    q_port = extra.pop("design_parameter", None)
     x_port = observer.get_estimated_state_output_port()
     d_port = observer.get_estimated_disturbance_output_port()
-    q_port = observer.GetOutputPort("design_parameter") \
-        if observer.HasOutputPort("design_parameter") else None
     nz = x_port.size() + d_port.size()
     Z = np.empty((len(Y), nz))
     q = np.full(len(Y), np.nan)
+    out = {name: np.empty(len(Y)) for name in extra}
     for k in range(len(Y)):
-        if u_port is not None:
-            u_port.FixValue(ctx, U[k])
+        for port, cols in inputs:
+            port.FixValue(ctx, U[k, cols])
         y_port.FixValue(ctx, Y[k])
         ctx.SetDiscreteState(observer.EvalUniquePeriodicDiscreteUpdate(ctx).Clone())
         Z[k, :x_port.size()] = x_port.Eval(ctx)
         Z[k, x_port.size():] = d_port.Eval(ctx)
         if q_port is not None:
             q[k] = q_port.Eval(ctx)[0]
-    return Z, q
+        for name, port in extra.items():
+            out[name][k] = port.Eval(ctx)[0]
+    return (Z, q, out) if outputs else (Z, q)
+
+
+def compile_export(observer, workdir, *, prefix: str = "pio", real: str = "double",
+                   **kwargs) -> CompiledObserver:
+    """Export ``observer`` to C (:func:`~drake_pio.export.export_c`) and :func:`compile_observer`
+    it with the sizes and further outputs of its description."""
+    from . import describe, export_c
+    prog = describe(observer)
+    return compile_observer(export_c(observer, prefix, real=real), workdir, prefix=prefix,
+                            real=real, nu=prog.nu, ny=prog.ny, nz=prog.nz,
+                            outputs=[name for name, _, _ in prog.outputs], **kwargs)

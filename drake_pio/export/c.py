@@ -11,10 +11,10 @@ import re
 
 import numpy as np
 
-from .ir import (Assign, Bin, For, If, IsFinite, Not, Num, Program, Ref, While, real_literal)
+from .emit import Emitter
+from .ir import Bin, IsFinite, Not, Program, Ref
 
 REALS = {"double": 17, "float": 9}
-_C_OPS = {"and": "&&", "or": "||"}
 
 
 def _check_prefix(prefix) -> str:
@@ -23,17 +23,20 @@ def _check_prefix(prefix) -> str:
     return prefix
 
 
-class _CWriter:
+class _CWriter(Emitter):
+    ops = {"and": "&&", "or": "||"}
+    for_end = "}}"
+
     def __init__(self, program: Program, prefix: str, real: str):
-        self.p, self.prefix, self.real = program, prefix, real
+        self.p, self.prefix, self.real_type = program, prefix, real
         self.digits = REALS[real]
         self.state_names = {v.name for v in program.of_role("state")}
         self.const_names = {v.name for v in program.of_role("const")}
 
-    # ----------------------------------------------------------------- expressions
-    def lit(self, x: float) -> str:
-        s = real_literal(x, self.digits)
-        return s + ("f" if self.real == "float" else "")
+    def real(self, x: float) -> str:
+        return super().real(x) + ("f" if self.real_type == "float" else "")
+
+    lit = real
 
     def name(self, n: str) -> str:
         if n in self.state_names:
@@ -42,44 +45,11 @@ class _CWriter:
             return f"{self.prefix}_{n}"
         return n
 
-    def expr(self, e) -> str:
-        if isinstance(e, Num):
-            if e.kind == "real":
-                return self.lit(e.value)
-            return str(int(e.value))
-        if isinstance(e, Ref):
-            return self.name(e.name) + "".join(f"[{self.expr(i)}]" for i in e.index)
-        if isinstance(e, Bin):
-            return f"({self.expr(e.a)} {_C_OPS.get(e.op, e.op)} {self.expr(e.b)})"
-        if isinstance(e, Not):
-            return f"(!{self.expr(e.a)})"
-        if isinstance(e, IsFinite):
-            return f"isfinite({self.expr(e.a)})"
-        raise TypeError(f"not an IR expression: {e!r}")
+    def finite(self, a: str) -> str:
+        return f"isfinite({a})"
 
-    def stmts(self, body, indent: int) -> list:
-        pad, out = "    " * indent, []
-        for s in body:
-            if isinstance(s, Assign):
-                out.append(f"{pad}{self.expr(s.target)} = {self.expr(s.value)};")
-            elif isinstance(s, For):
-                out.append(f"{pad}for ({s.var} = 0; {s.var} < {self.expr(s.stop)}; ++{s.var}) {{")
-                out += self.stmts(s.body, indent + 1)
-                out.append(f"{pad}}}")
-            elif isinstance(s, If):
-                out.append(f"{pad}if ({self.expr(s.cond)}) {{")
-                out += self.stmts(s.then, indent + 1)
-                if s.orelse:
-                    out.append(f"{pad}}} else {{")
-                    out += self.stmts(s.orelse, indent + 1)
-                out.append(f"{pad}}}")
-            elif isinstance(s, While):
-                out.append(f"{pad}while ({self.expr(s.cond)}) {{")
-                out += self.stmts(s.body, indent + 1)
-                out.append(f"{pad}}}")
-            else:
-                raise TypeError(f"not an IR statement: {s!r}")
-        return out
+    def loop_head(self, var: str, stop) -> str:
+        return f"for ({var} = 0; {var} < {self.expr(stop)}; ++{var}) {{"
 
     # ----------------------------------------------------------------- declarations
     def ctype(self, kind: str) -> str:
@@ -110,7 +80,7 @@ class _CWriter:
                   f"#define {P}_NZ {p.nz}   /* estimate [x_hat; d_hat] */",
                   f"#define {P}_NX {p.n}   /* states x_hat (the first {P}_NX of the estimate) */",
                   f"#define {P}_ND {p.r}   /* unknown inputs d_hat (the last {P}_ND) */", "",
-                  f"typedef {self.real} {pre}_real;", "", "typedef struct {"]
+                  f"typedef {self.real_type} {pre}_real;", "", "typedef struct {"]
         for v in p.of_role("state"):
             lines.append(f"    {self.ctype(v.kind)} {v.name}{self.dims(v.shape)};"
                          + (f"   /* {v.doc} */" if v.doc else ""))
@@ -123,7 +93,10 @@ class _CWriter:
                   f"/* [x_hat; d_hat], {P}_NZ entries. */",
                   f"const {pre}_real *{pre}_estimate(const {pre}_state *s);",
                   f"/* The design parameter q in use (0 when the exported observer does not know it). */",
-                  f"double {pre}_design_parameter(const {pre}_state *s);", "", f"#endif /* {guard} */", ""]
+                  f"double {pre}_design_parameter(const {pre}_state *s);"]
+        for name, _, doc in p.outputs:
+            lines += [f"/* {doc} */", f"double {pre}_{name}(const {pre}_state *s);"]
+        lines += ["", f"#endif /* {guard} */", ""]
         return "\n".join(lines)
 
     def u_param(self) -> str:
@@ -162,9 +135,12 @@ class _CWriter:
         lines += self.stmts(p.body, 1)
         lines += ["}", "", f"const {pre}_real *{pre}_estimate(const {pre}_state *s)", "{",
                   f"    return s->{p.estimate};", "}", "",
-                  f"double {pre}_design_parameter(const {pre}_state *s)", "{",
-                  *(["    (void)s;"] if not self._reads_state(p.design_parameter) else []),
-                  f"    return (double){self.expr(p.design_parameter)};", "}", ""]
+                  ]
+        for name, value in (("design_parameter", p.design_parameter),
+                            *((n, v) for n, v, _ in p.outputs)):
+            lines += [f"double {pre}_{name}(const {pre}_state *s)", "{",
+                      *(["    (void)s;"] if not self._reads_state(value) else []),
+                      f"    return (double){self.expr(value)};", "}", ""]
         return "\n".join(lines)
 
     def _reads_state(self, e) -> bool:

@@ -15,7 +15,7 @@ read them (the builders drop the loops over them).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -204,6 +204,9 @@ class Program:
         The state array (``nz`` reals) holding ``[x_hat; d_hat]`` after the step.
     design_parameter : expression
         The current ``q`` (a constant, or a lattice table indexed by a state).
+    outputs : tuple of (name, expression, doc)
+        Further scalar outputs after the step (the virtual sensor's ``position``): C
+        ``double <prefix>_<name>(const <prefix>_state *s)``, a Structured Text ``VAR_OUTPUT``.
     """
 
     title: str
@@ -216,7 +219,7 @@ class Program:
     body: tuple
     estimate: str
     design_parameter: object
-    extra: dict = field(default_factory=dict)
+    outputs: tuple = ()
 
     @property
     def nz(self) -> int:

@@ -318,3 +318,147 @@ def default_estimate(observer) -> np.ndarray:
     ctx = observer.CreateDefaultContext()
     return np.concatenate([observer.get_estimated_state_output_port().Eval(ctx),
                            observer.get_estimated_disturbance_output_port().Eval(ctx)])
+
+
+# --------------------------------------------------------------------------- virtual sensor
+def virtual_sensor_program(sensor) -> Program:
+    r"""The virtual position sensor of §4.2 (observer (4.10) on (4.8)–(4.9), reset rules of §4.2.2).
+
+    The arithmetic of :meth:`~drake_pio.systems.hydraulic.VirtualPositionSensor.step`, with
+    ``u = [Q_A, Q_B, u_v]`` (the flows into the chambers, m³/s, and the valve command, whose
+    sign the rules read) and ``y = [p_A, p_B]`` (Pa):
+
+    .. math::  z^+ = A_d z + B_d Q + L_d\,(c\,p/k) \text{ (finite sample)},\quad
+               z^+ = \Phi z + \Gamma Q \text{ (rejected pressures)},\quad z^+ = z \text{ (non-finite } Q, u_v),
+
+    then rule 2 on ``(z_0(k), u_v)``, ``z_0(k+1) = z_0(k) + T z^+_1``, rule 1 on ``p`` (after
+    ``persistence_samples`` samples in a row), the optional clamp, rule 3 on
+    ``(z_0(k+1), p)``.  Each matrix-vector product is summed on its own and the three added
+    in the order of the Python step, so that the rules' comparisons see the same numbers.
+    The estimate is ``[v̂ (m/s), p̂_A (Pa), p̂_B (Pa), f̂_d (N)]`` (the ``estimated_state`` and
+    ``estimated_disturbance`` ports); the virtual position is the further output
+    ``position`` (the ``estimated_position`` port), ``rejected_samples`` the counter.
+    """
+    obs, rules = sensor.observer, sensor.rules
+    d = obs.discrete
+    Phi, Gam = (np.asarray(m, dtype=float) for m in obs.prediction)
+    par = obs.parameters
+    k_unit, c_gain, T = float(par.pressure_unit), float(par.sensor_gain), float(sensor.period)
+    nz, nq, ny = d.A_d.shape[0], d.B_d.shape[1], d.L_d.shape[1]
+    if (nz, nq, ny) != (4, 2, 2):
+        raise ValueError(f"{sensor.get_name()}: the virtual sensor's observer must have 4 states, "
+                         f"2 flows and 2 pressures, got {nz}, {nq}, {ny}")
+    ctx = sensor.CreateDefaultContext()
+    pos0 = float(sensor.get_estimated_position_output_port().Eval(ctx)[0])
+    z0 = sensor.observer_state(ctx)
+    high = rules.high_pressure_fraction * rules.supply_pressure
+    low = rules.low_pressure_factor * rules.tank_pressure
+    R = Ref
+    z, zn, u, y, ym = R("z"), R("zn"), R("u"), R("y"), R("ym")
+    pos, posn, acc, t1, t2 = R("pos"), R("posn"), R("acc"), R("t1"), R("t2")
+    p_ok, qu_ok, flags, streak = R("p_ok"), R("qu_ok"), R("flags"), R("streak")
+    far_n, near_n, i = R("far_n"), R("near_n"), R("i")
+    variables = [
+        _var("u", "real", (nq + 1,), "input"), _var("y", "real", (ny,), "input"),
+        _var("A_d", "real", d.A_d.shape, "const", d.A_d, "A_d of (4.10) (observer units: m/s, bar, N)"),
+        _var("B_d", "real", d.B_d.shape, "const", d.B_d, "B_d of (4.10): flows Q (m^3/s)"),
+        _var("L_d", "real", d.L_d.shape, "const", d.L_d, "L_d of (4.10): pressures (bar)"),
+        _var("Phi", "real", Phi.shape, "const", Phi, "Phi: ZOH of the extended model (rejected pressures)"),
+        _var("Gam", "real", Gam.shape, "const", Gam, "Gamma: ZOH input matrix of the flows"),
+        _var("c_coef", "real", (), "const", c_gain, "c_coef of (4.8)"),
+        _var("k_b2p", "real", (), "const", k_unit, "k_b2p of (4.9), Pa/bar"),
+        _var("T_s", "real", (), "const", T, "sampling period T (s)"),
+        _var("q_design", "real", (), "const", float(obs.design.q), "design parameter q"),
+        _var("p_high", "real", (), "const", high, "rules 1, 3: 0.7 p_0 (Pa)"),
+        _var("p_low", "real", (), "const", low, "rule 1: 1.5 p_T (Pa)"),
+        _var("x_far", "real", (), "const", rules.far_position, "rule 1: far attachment point (m)"),
+        _var("x_near", "real", (), "const", rules.near_position, "rule 1: near attachment point (m)"),
+        _var("n_persist", "real", (), "const", float(rules.persistence_samples),
+             "rule 1: samples in a row (1: the printed rule)"),
+        _var("v_far", "real", (), "const", rules.velocity_far_threshold, "rule 2: far threshold (m)"),
+        _var("v_near", "real", (), "const", rules.velocity_near_threshold, "rule 2: near threshold (m)"),
+        _var("f_reset", "real", (), "const", rules.force_value, "rule 3: force value (N)"),
+        _var("f_far", "real", (), "const", rules.force_far_threshold, "rule 3: far threshold (m)"),
+        _var("f_near", "real", (), "const", rules.force_near_threshold, "rule 3: near threshold (m)"),
+        _var("pos", "real", (), "state", pos0, "virtual position z_0 (m)"),
+        _var("z", "real", (nz,), "state", z0, "observer state [v (m/s), p_A (bar), p_B (bar), f (N)]"),
+        _var("flags", "real", (3,), "state", np.zeros(3), "rules fired at the last sample"),
+        _var("rejected", "real", (), "state", 0.0, "rejected samples"),
+        _var("streak", "real", (2,), "state", np.zeros(2), "samples in a row of rule 1 far / near"),
+        _var("est", "real", (nz,), "state",
+             np.array([z0[0], z0[1] * k_unit, z0[2] * k_unit, z0[3]]),
+             "estimate [v (m/s), p_A (Pa), p_B (Pa), f (N)]"),
+        _var("zn", "real", (nz,), "local"), _var("ym", "real", (ny,), "local"),
+        _var("acc", "real", (), "local"), _var("t1", "real", (), "local"), _var("t2", "real", (), "local"),
+        _var("posn", "real", (), "local"), _var("far_n", "real", (), "local"),
+        _var("near_n", "real", (), "local"), _var("p_ok", "int", (), "local"),
+        _var("qu_ok", "int", (), "local"),
+    ]
+
+    def matvec(M, x, cols, dst):
+        return [let(dst, 0.0), _matvec_acc(dst, R(M), x, i, cols, "j")]
+
+    Q = u                       # u[0], u[1]: the flows; u[2]: the command
+    cmd = u[nq]
+
+    def all_finite(flag, x, count):
+        return [let(flag, 1), loop("i", count, when(Not(IsFinite(x[i])), [let(flag, 0)]))]
+
+    on = rules.enabled
+    body = [
+        all_finite(p_ok, y, ny), all_finite(qu_ok, u, nq + 1),
+        when(both(cmp("!=", p_ok, 0), cmp("!=", qu_ok, 0)), [
+            loop("i", ny, let(ym[i], div(mul(R("c_coef"), y[i]), R("k_b2p")))),
+            loop("i", nz, matvec("A_d", z, nz, acc), matvec("B_d", Q, nq, t1),
+                 matvec("L_d", ym, ny, t2), let(zn[i], add(add(acc, t1), t2)))],
+             [when(cmp("!=", qu_ok, 0),
+                   [loop("i", nz, matvec("Phi", z, nz, acc), matvec("Gam", Q, nq, t1),
+                         let(zn[i], add(acc, t1)))],
+                   [loop("i", nz, let(zn[i], z[i]))])]),
+        loop("t", 3, let(flags[R("t")], 0.0)),
+    ]
+    if on:       # rule 2 on the previous position and the command
+        body.append(when(both(cmp("!=", qu_ok, 0),
+                              either(both(cmp(">=", pos, R("v_far")), cmp(">=", cmd, 0.0)),
+                                     both(cmp("<=", pos, R("v_near")), cmp("<=", cmd, 0.0)))),
+                         [let(zn[0], 0.0), let(flags[1], 1.0)]))
+    body += [let(posn, add(pos, mul(R("T_s"), zn[0]))), let(far_n, 0.0), let(near_n, 0.0)]
+    if on:       # rule 1 on the pressures (the far condition is tested first)
+        far_c = both(cmp(">=", y[0], R("p_high")), cmp("<=", y[1], R("p_low")))
+        near_c = both(cmp(">=", y[1], R("p_high")), cmp("<=", y[0], R("p_low")))
+        body.append(when(cmp("!=", p_ok, 0), [
+            when(far_c, [let(far_n, add(streak[0], 1.0))],
+                 [when(near_c, [let(near_n, add(streak[1], 1.0))])]),
+            when(cmp(">=", far_n, R("n_persist")), [let(posn, R("x_far")), let(flags[0], 1.0)]),
+            when(cmp(">=", near_n, R("n_persist")), [let(posn, R("x_near")), let(flags[0], 1.0)])]))
+    if rules.clamp_position:
+        body += [when(cmp("<", posn, R("x_near")), [let(posn, R("x_near"))]),
+                 when(cmp(">", posn, R("x_far")), [let(posn, R("x_far"))])]
+    if on:       # rule 3 on the new position and (finite) pressures
+        body.append(when(either(either(cmp(">=", posn, R("f_far")), cmp("<=", posn, R("f_near"))),
+                                both(cmp("!=", p_ok, 0), either(cmp(">=", y[0], R("p_high")),
+                                                                cmp(">=", y[1], R("p_high"))))),
+                         [let(zn[3], R("f_reset")), let(flags[2], 1.0)]))
+    body += [
+        when(either(cmp("==", p_ok, 0), cmp("==", qu_ok, 0)),
+             [let(R("rejected"), add(R("rejected"), 1.0))]),
+        let(streak[0], far_n), let(streak[1], near_n), let(pos, posn),
+        loop("i", nz, let(z[i], zn[i])),
+        let(R("est")[0], z[0]), let(R("est")[1], mul(z[1], R("k_b2p"))),
+        let(R("est")[2], mul(z[2], R("k_b2p"))), let(R("est")[3], z[3]),
+    ]
+    name = sensor.get_name()
+    return Program(
+        title=f"virtual position sensor '{name}' (thesis 4.2: PI-Observer (4.10) on (4.8), "
+              f"reset rules of 4.2.2), T = {T:g} s",
+        description=("inputs: u = [Q_A, Q_B (m^3/s, into the chambers), u_v (valve command)], "
+                     "y = [p_A, p_B] (Pa)",
+                     "a sample with a non-finite pressure is rejected (prediction Phi z + Gamma Q, "
+                     "no pressure rule); with non-finite flows or command the estimate is held",
+                     "after step(u(k), y(k)) the estimate [v (m/s), p_A (Pa), p_B (Pa), f (N)] is "
+                     "the Drake system's estimated_state / estimated_disturbance after its update at "
+                     "t_k, position its estimated_position"),
+        n=3, r=1, nu=nq + 1, ny=ny, variables=tuple(variables), body=_flat(body), estimate="est",
+        design_parameter=R("q_design"),
+        outputs=(("position", pos, "virtual position z_0 (m): the estimated_position port"),
+                 ("rejected_samples", R("rejected"), "samples rejected so far")))

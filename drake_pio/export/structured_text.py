@@ -14,9 +14,9 @@ import re
 
 import numpy as np
 
-from .ir import Assign, Bin, For, If, IsFinite, Not, Num, Program, Ref, While, real_literal
+from .emit import Emitter
+from .ir import Num, Program, real_literal
 
-_ST_OPS = {"==": "=", "!=": "<>", "and": "AND", "or": "OR"}
 _TYPES = {"real": "LREAL", "int": "DINT", "bool": "BOOL"}
 _DIGITS = 17
 
@@ -28,56 +28,29 @@ def _check_name(name) -> str:
     return name
 
 
-class _STWriter:
+class _STWriter(Emitter):
+    ops = {"==": "=", "!=": "<>", "and": "AND", "or": "OR"}
+    assign = "{target} := {value};"
+    negation = "(NOT {a})"
+    if_head, else_line, if_end = "IF {cond} THEN", "ELSE", "END_IF;"
+    while_head, while_end = "WHILE {cond} DO", "END_WHILE;"
+    for_end = "END_FOR;"
+
     def __init__(self, program: Program):
         self.p = program
 
-    def expr(self, e) -> str:
-        if isinstance(e, Num):
-            if e.kind == "real":
-                return real_literal(e.value, _DIGITS)
-            if e.kind == "bool":
-                return "TRUE" if e.value else "FALSE"
-            return str(int(e.value))
-        if isinstance(e, Ref):
-            return e.name + (f"[{', '.join(self.expr(i) for i in e.index)}]" if e.index else "")
-        if isinstance(e, Bin):
-            return f"({self.expr(e.a)} {_ST_OPS.get(e.op, e.op)} {self.expr(e.b)})"
-        if isinstance(e, Not):
-            return f"(NOT {self.expr(e.a)})"
-        if isinstance(e, IsFinite):
-            a = self.expr(e.a)
-            return f"(({a} - {a}) = 0.0)"
-        raise TypeError(f"not an IR expression: {e!r}")
+    def boolean(self, value) -> str:
+        return "TRUE" if value else "FALSE"
 
-    def last(self, stop) -> str:
-        if isinstance(stop, Num):
-            return str(int(stop.value) - 1)
-        return f"{self.expr(stop)} - 1"
+    def index(self, items: list) -> str:
+        return f"[{', '.join(items)}]"
 
-    def stmts(self, body, indent: int) -> list:
-        pad, out = "    " * indent, []
-        for s in body:
-            if isinstance(s, Assign):
-                out.append(f"{pad}{self.expr(s.target)} := {self.expr(s.value)};")
-            elif isinstance(s, For):
-                out.append(f"{pad}FOR {s.var} := 0 TO {self.last(s.stop)} DO")
-                out += self.stmts(s.body, indent + 1)
-                out.append(f"{pad}END_FOR;")
-            elif isinstance(s, If):
-                out.append(f"{pad}IF {self.expr(s.cond)} THEN")
-                out += self.stmts(s.then, indent + 1)
-                if s.orelse:
-                    out.append(f"{pad}ELSE")
-                    out += self.stmts(s.orelse, indent + 1)
-                out.append(f"{pad}END_IF;")
-            elif isinstance(s, While):
-                out.append(f"{pad}WHILE {self.expr(s.cond)} DO")
-                out += self.stmts(s.body, indent + 1)
-                out.append(f"{pad}END_WHILE;")
-            else:
-                raise TypeError(f"not an IR statement: {s!r}")
-        return out
+    def finite(self, a: str) -> str:
+        return f"(({a} - {a}) = 0.0)"
+
+    def loop_head(self, var: str, stop) -> str:
+        last = str(int(stop.value) - 1) if isinstance(stop, Num) else f"{self.expr(stop)} - 1"
+        return f"FOR {var} := 0 TO {last} DO"
 
     @staticmethod
     def typ(kind: str, shape) -> str:
@@ -107,7 +80,9 @@ class _STWriter:
                 "VAR_OUTPUT", f"    x_hat : {self.typ('real', (p.n,))};"]
         if p.r:
             out.append(f"    d_hat : {self.typ('real', (p.r,))};")
-        out += ["    q : LREAL;   (* design parameter in use; 0 when not known *)", "END_VAR", "VAR"]
+        out.append("    q : LREAL;   (* design parameter in use; 0 when not known *)")
+        out += [f"    {n} : LREAL;   (* {doc} *)" for n, _, doc in p.outputs]
+        out += ["END_VAR", "VAR"]
         for v in p.of_role("state"):
             out.append(f"    {v.name} : {self.typ(v.kind, v.shape)} := {self.init(v)};"
                        + (f"   (* {v.doc} *)" if v.doc else ""))
@@ -127,7 +102,9 @@ class _STWriter:
         if p.r:
             out += [f"    FOR i := 0 TO {p.r - 1} DO",
                     f"        d_hat[i] := {p.estimate}[{p.n} + i];", "    END_FOR;"]
-        out += [f"    q := {self.expr(p.design_parameter)};", "END_FUNCTION_BLOCK", ""]
+        out.append(f"    q := {self.expr(p.design_parameter)};")
+        out += [f"    {n} := {self.expr(v)};" for n, v, _ in p.outputs]
+        out += ["END_FUNCTION_BLOCK", ""]
         return "\n".join(out)
 
 
