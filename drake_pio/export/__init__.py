@@ -73,9 +73,6 @@ def describe(observer, *, design_parameter: float | None = None) -> Program:
         if not params.time_period > 0:
             raise ValueError(f"{name}: only a discrete Advanced PI-Observer can be exported "
                              f"(time_period > 0), got time_period = {params.time_period:g}")
-        if params.criterion != "thesis":
-            raise ValueError(f"{name}: export supports criterion 'thesis' (2.41) only, got "
-                             f"{params.criterion!r}")
         return advanced_observer_program(observer)
     discrete = getattr(observer, "discrete", None)
     if not hasattr(observer, "time_period") or not hasattr(observer, "model"):

@@ -12,7 +12,7 @@ import re
 import numpy as np
 
 from .emit import Emitter
-from .ir import Bin, IsFinite, Not, Program, Ref
+from .ir import Bin, Call, IsFinite, Not, Program, Ref
 
 REALS = {"double": 17, "float": 9}
 
@@ -26,6 +26,10 @@ def _check_prefix(prefix) -> str:
 class _CWriter(Emitter):
     ops = {"and": "&&", "or": "||"}
     for_end = "}}"
+
+    @property
+    def functions(self):
+        return {"sqrt": "sqrt({a})", "pow2": self.prefix + "_pow2({a})"}
 
     def __init__(self, program: Program, prefix: str, real: str):
         self.p, self.prefix, self.real_type = program, prefix, real
@@ -114,6 +118,13 @@ class _CWriter(Emitter):
                 lines.append(f"/* {v.doc} */")
             lines.append(f"static const {self.ctype(v.kind)} {pre}_{v.name}{self.dims(v.shape)} = "
                          f"{self.init(v)};")
+        if p.uses("pow2"):
+            lines += ["", "/* x ** 2 as the library's Python computes it: libm's pow(x, 2), which is not",
+                      "   always the rounded x * x; the volatile exponent keeps the compiler from",
+                      "   replacing the call by x * x (docs/decisions/export.md). */",
+                      f"static {pre}_real {pre}_pow2({pre}_real x)", "{",
+                      "    volatile double two = 2.0;",
+                      f"    return ({pre}_real)pow((double)x, two);", "}"]
         lines += ["", f"void {pre}_init({pre}_state *s)", "{"]
         for v in p.of_role("state"):
             lines.append(f"    static const {self.ctype(v.kind)} init_{v.name}{self.dims(v.shape)} = "
@@ -125,7 +136,7 @@ class _CWriter(Emitter):
                 lines.append(f"    s->{v.name} = init_{v.name};")
         lines += ["}", "", f"void {pre}_step({pre}_state *s, {self.u_param()}, "
                   f"const {pre}_real y[{pre.upper()}_NY])", "{"]
-        for v in p.of_role("local"):
+        for v in p.locals():
             lines.append(f"    {self.ctype(v.kind)} {v.name}{self.dims(v.shape)};")
         loops = p.loop_variables()
         if loops:
@@ -148,7 +159,7 @@ class _CWriter(Emitter):
             return e.name in self.state_names or any(self._reads_state(i) for i in e.index)
         if isinstance(e, Bin):
             return self._reads_state(e.a) or self._reads_state(e.b)
-        if isinstance(e, (Not, IsFinite)):
+        if isinstance(e, (Not, IsFinite, Call)):
             return self._reads_state(e.a)
         return False
 

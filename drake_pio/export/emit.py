@@ -7,7 +7,7 @@ the program exists once (docs/decisions/export.md).
 
 from __future__ import annotations
 
-from .ir import Assign, Bin, For, If, IsFinite, Not, Num, Ref, While, real_literal
+from .ir import Assign, Bin, Call, For, If, IsFinite, Not, Num, Ref, While, real_literal
 
 
 class Emitter:
@@ -15,7 +15,7 @@ class Emitter:
 
     Subclasses set the class attributes (``str.format`` templates) and may override the
     hooks :meth:`real`, :meth:`boolean`, :meth:`name`, :meth:`index`, :meth:`finite` and
-    :meth:`loop_head`.
+    :meth:`loop_head`, and the call templates :attr:`functions`.
     """
 
     #: real literal digits (17 reproduce a double, 9 a float)
@@ -47,6 +47,9 @@ class Emitter:
     def loop_head(self, var: str, stop) -> str:
         raise NotImplementedError
 
+    #: IR function -> ``str.format`` template of its call
+    functions: dict = {}
+
     # ----------------------------------------------------------------- the walk
     def expr(self, e) -> str:
         if isinstance(e, Num):
@@ -63,6 +66,8 @@ class Emitter:
             return self.negation.format(a=self.expr(e.a))
         if isinstance(e, IsFinite):
             return self.finite(self.expr(e.a))
+        if isinstance(e, Call):
+            return self.functions[e.fn].format(a=self.expr(e.a))
         raise TypeError(f"not an IR expression: {e!r}")
 
     def stmts(self, body, indent: int) -> list:

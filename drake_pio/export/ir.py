@@ -65,11 +65,30 @@ class IsFinite:
     a: object
 
 
+@dataclass(frozen=True)
+class Call:
+    """``fn(a)`` of a real: ``"sqrt"`` (the IEEE 754 square root) or ``"pow2"`` (``a ** 2`` as
+    Python and numpy compute it on scalars: libm's ``pow(a, 2)``, which is not always the
+    rounded ``a * a``; docs/decisions/export.md)."""
+
+    fn: str
+    a: object
+
+
+FUNCTIONS = ("sqrt", "pow2")
+
+
+def call(fn: str, a) -> Call:
+    if fn not in FUNCTIONS:
+        raise ValueError(f"IR function must be one of {FUNCTIONS}, got {fn!r}")
+    return Call(fn, _expr(a))
+
+
 BIN_OPS = ("+", "-", "*", "/", "<", "<=", ">", ">=", "==", "!=", "and", "or")
 
 
 def _expr(x):
-    if isinstance(x, (Num, Ref, Bin, Not, IsFinite)):
+    if isinstance(x, (Num, Ref, Bin, Not, IsFinite, Call)):
         return x
     if isinstance(x, bool):
         return Num(x, "bool")
@@ -237,6 +256,45 @@ class Program:
     def constants(self) -> dict:
         """Name → table of every constant (what both back ends must carry)."""
         return {v.name: np.asarray(v.value) for v in self.of_role("const")}
+
+    def expressions(self):
+        """Every expression of the step and its sub-expressions (depth first)."""
+        def sub(e):
+            yield e
+            if isinstance(e, Bin):
+                yield from sub(e.a)
+                yield from sub(e.b)
+            elif isinstance(e, (Not, IsFinite, Call)):
+                yield from sub(e.a)
+            elif isinstance(e, Ref):
+                for i in e.index:
+                    yield from sub(i)
+
+        def walk(stmts):
+            for s in stmts:
+                if isinstance(s, Assign):
+                    yield from sub(s.target)
+                    yield from sub(s.value)
+                elif isinstance(s, For):
+                    yield from sub(s.stop)
+                    yield from walk(s.body)
+                elif isinstance(s, If):
+                    yield from sub(s.cond)
+                    yield from walk(s.then)
+                    yield from walk(s.orelse)
+                elif isinstance(s, While):
+                    yield from sub(s.cond)
+                    yield from walk(s.body)
+        yield from walk(self.body)
+
+    def uses(self, fn: str) -> bool:
+        """Whether the step calls the IR function ``fn``."""
+        return any(isinstance(e, Call) and e.fn == fn for e in self.expressions())
+
+    def locals(self) -> list:
+        """The locals the step uses (a builder may declare more)."""
+        used = {e.name for e in self.expressions() if isinstance(e, Ref)}
+        return [v for v in self.of_role("local") if v.name in used]
 
     def loop_variables(self) -> list:
         names: list = []

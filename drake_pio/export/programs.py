@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..design.discrete import DiscreteObserver, discretize_observer, zoh
-from .ir import (IsFinite, Not, Program, Ref, Variable, _flat, add, both, cmp, div, either, let,
+from .ir import (IsFinite, Not, Program, Ref, Variable, _flat, add, both, call, cmp, div, either, let,
                  loop, mul, repeat_while, sub, when)
 
 POLICIES = ("hold", "trust")
@@ -85,6 +85,8 @@ def pi_observer_program(disc: DiscreteObserver, n: int, r: int, *, initial_estim
 
 
 # --------------------------------------------------------------------------- Advanced PI-Observer
+_PENALTY_DOC = {"thesis": "q (2.41)", "log": "w log10(q / q_min)", "innovation": "w log10(q / q_min)"}
+
 def _bank_tables(observer):
     """The discrete bank's step matrices, built as :class:`~drake_pio.design.advanced_bank.DiscreteAPIBank`
     builds them: per lattice point ``G_k = [[A_d,k, B_d,k, L_d,k]; C_e [A_d,k, B_d,k, L_d,k]]``
@@ -102,7 +104,57 @@ def _bank_tables(observer):
     return np.vstack(tables), np.vstack([top, model.C_e @ top])
 
 
+def _triple(dst, center, a, b, K):
+    """``dst = (max(c - a, 0), c, min(c + b, K - 1))`` — :meth:`~drake_pio.design.advanced.QLattice.triple_of`."""
+    return [when(cmp(">", sub(center, a), 0), [let(dst[0], sub(center, a))], [let(dst[0], 0)]),
+            let(dst[1], center),
+            when(cmp("<", add(center, b), K - 1), [let(dst[2], add(center, b))],
+                 [let(dst[2], K - 1)])]
+
+
+def _selection(start, costs_of_triple, a, b, K, budget, evals, sel):
+    """The selection rule of Fig. 2.3 (:func:`~drake_pio.design.advanced.select_design_parameter`)
+    from the lattice index ``start``: ``costs_of_triple`` gives the statements that fill
+    ``cst[0..2]`` for the triple in ``tri``; ends with the accepted index in ``sel`` and the
+    number of evaluated triples in ``evals`` (``cst`` holds the last evaluated triple's costs)."""
+    tri, cst, kc, best, done = Ref("tri"), Ref("cst"), Ref("kc"), Ref("best"), Ref("done")
+    return [
+        let(kc, start), let(evals, 0), let(done, 0),
+        repeat_while(cmp("==", done, 0),
+                     _triple(tri, kc, a, b, K), costs_of_triple,
+                     let(evals, add(evals, 1)),
+                     # best = first argmin; the main one wins ties
+                     let(best, 0),
+                     when(cmp("<", cst[1], cst[best]), [let(best, 1)]),
+                     when(cmp("<", cst[2], cst[best]), [let(best, 2)]),
+                     when(cmp("<=", cst[1], cst[best]), [let(best, 1)]),
+                     when(either(cmp("==", best, 1), cmp("==", tri[best], kc)),
+                          [let(sel, kc), let(done, 1)],
+                          [when(cmp(">=", evals, budget), [let(sel, tri[best]), let(done, 1)],
+                                [let(kc, tri[best])])]))]
+
+
+def _check_exportable_bank(observer):
+    """The options the exported programs implement (else ``ValueError`` naming them)."""
+    params = observer.parameters
+    if params.criterion not in ("thesis", "log", "innovation", "predicted_mse"):
+        raise ValueError(f"{observer.get_name()}: export supports the criteria 'thesis', 'log', "
+                         f"'innovation' and 'predicted_mse', got {params.criterion!r}")
+    if getattr(params, "reseed", "accepted") != "accepted":
+        raise ValueError(f"{observer.get_name()}: export supports reseed='accepted' (Fig. 2.3 as "
+                         f"written), got reseed={params.reseed!r}")
+
+
 def advanced_observer_program(observer) -> Program:
+    """The discrete Advanced PI-Observer's program for its criterion (see the builders below)."""
+    _check_exportable_bank(observer)
+    criterion = observer.parameters.criterion
+    if criterion in ("thesis", "log"):
+        return reseeded_observer_program(observer)
+    return free_running_observer_program(observer)
+
+
+def reseeded_observer_program(observer) -> Program:
     r"""The discrete Advanced PI-Observer (Fig. 2.3, cost (2.41)) as a Program.
 
     The same arithmetic as :class:`~drake_pio.design.advanced_bank.DiscreteAPIBank` with
@@ -121,6 +173,7 @@ def advanced_observer_program(observer) -> Program:
     qv = lattice.values
     a, b = lattice.steps_down, lattice.steps_up
     budget = K if params.max_evaluations is None else int(params.max_evaluations)
+    penalties = np.asarray(params.rule.penalty(qv), dtype=float)
     z0 = default_estimate(observer)
     k0 = lattice.initial_index
     tri0 = lattice.triple_of(k0)
@@ -134,9 +187,13 @@ def advanced_observer_program(observer) -> Program:
              "for a rejected sample"),
         _var("C_e", "real", model.C_e.shape, "const", model.C_e, "C_e: y_hat = C_e z"),
         _var("q_values", "real", (K,), "const", qv, "the q lattice q_initial rho^k"),
-        _var("mu", "real", (), "const", params.mu, "mu of (2.41)"),
-        _var("T_s", "real", (), "const", params.time_period, "sampling period T (s)"),
-        _var("h_step", "real", (), "const", params.adaptation_period, "step h = M T (s)"),
+        _var("penalty", "real", (K,), "const", penalties,
+             "the q term of the cost per lattice point: " + _PENALTY_DOC[params.criterion]),
+        *([_var("c1", "real", (), "const", params.mu * params.time_period / params.adaptation_period,
+                "mu T / h of (2.41)")] if M == 1 else
+          [_var("mu", "real", (), "const", params.mu, "mu of (2.41)"),
+           _var("T_s", "real", (), "const", params.time_period, "sampling period T (s)"),
+           _var("h_step", "real", (), "const", params.adaptation_period, "step h = M T (s)")]),
         # state
         _var("z_start", "real", (nz,), "state", z0, "the step's starting estimate"),
         _var("u_buf", "real", (M, p), "state", np.zeros((M, p)), "the step's u samples"),
@@ -148,7 +205,7 @@ def advanced_observer_program(observer) -> Program:
         _var("j", "int", (), "state", 0, "samples into the step"),
         _var("valid", "int", (), "state", 0, "finite cost samples in the step"),
         _var("km", "int", (), "state", k0, "lattice index of q_m"),
-        _var("costs", "real", (3,), "state", qv[list(tri0)], "(J_l, J_m, J_r) of the last step"),
+        _var("costs", "real", (3,), "state", penalties[list(tri0)], "(J_l, J_m, J_r) of the last step"),
         _var("rejected", "int", (), "state", 0, "non-finite y samples"),
         _var("redos", "int", (), "state", 0, "redone steps"),
         _var("zhat", "real", (nz,), "state", z0, "estimate [x_hat; d_hat] (the main member)"),
@@ -172,11 +229,7 @@ def advanced_observer_program(observer) -> Program:
     Gr, Go = R("G"), R("G_open")
 
     def triple(dst, center):
-        """dst = (max(c - a, 0), c, min(c + b, K - 1)) — QLattice.triple_of."""
-        return [when(cmp(">", sub(center, a), 0), [let(dst[0], sub(center, a))], [let(dst[0], 0)]),
-                let(dst[1], center),
-                when(cmp("<", add(center, b), K - 1), [let(dst[2], add(center, b))],
-                     [let(dst[2], K - 1)])]
+        return _triple(dst, center, a, b, K)
 
     def apply(rowbase, use_open, dst_row, dst):
         """dst[dst_row, 0..nz+m-1] = (G_open or G[rowbase + ...]) @ w."""
@@ -225,8 +278,12 @@ def advanced_observer_program(observer) -> Program:
                      add_error(lambda ii: R("y_buf")[add(tm, 1), ii]))
         return [when(cmp("<", add(tm, 1), M), [inner], [end])]
 
-    def cost(sq_expr, q_expr):
-        return add(div(mul(R("mu"), mul(R("T_s"), sq_expr)), R("h_step")), q_expr)
+    def cost(sq_expr, pen_expr):
+        """``rule.cost(T Σ/h, q, μ) = μ ((T Σ)/h) + penalty``; with ``M = 1`` the bank's fast
+        path ``c1 Σ + penalty``, ``c1 = (μ T)/h`` (the same association as the bank)."""
+        if M == 1:
+            return add(mul(R("c1"), sq_expr), pen_expr)
+        return add(mul(R("mu"), div(mul(R("T_s"), sq_expr), R("h_step"))), pen_expr)
 
     def seed(z_row):
         return [loop("i", nz, let(R("z_start")[i], z_row(i))),
@@ -243,23 +300,11 @@ def advanced_observer_program(observer) -> Program:
         triple(tri, s_km),
         # at a bound two members share an index: the main's values win (order l, r, m)
         [[let(msq[tri[tt]], R("sq")[tt]), let(mset[tri[tt]], 1)] for tt in (0, 2, 1)],
-        let(kc, s_km), let(evals, 0), let(done, 0),
-        repeat_while(cmp("==", done, 0),
-                     triple(tri, kc),
-                     loop("t", 3, let(kk, tri[t]),
-                          when(cmp("==", mset[kk], 0), [run_member(kk), let(msq[kk], srun),
-                                                        let(mset[kk], 1)]),
-                          let(cst[t], cost(msq[kk], R("q_values")[kk]))),
-                     let(evals, add(evals, 1)),
-                     # best = first argmin; the main one wins ties
-                     let(best, 0),
-                     when(cmp("<", cst[1], cst[best]), [let(best, 1)]),
-                     when(cmp("<", cst[2], cst[best]), [let(best, 2)]),
-                     when(cmp("<=", cst[1], cst[best]), [let(best, 1)]),
-                     when(either(cmp("==", best, 1), cmp("==", tri[best], kc)),
-                          [let(sel, kc), let(done, 1)],
-                          [when(cmp(">=", evals, budget), [let(sel, tri[best]), let(done, 1)],
-                                [let(kc, tri[best])])])),
+        _selection(s_km, loop("t", 3, let(kk, tri[t]),
+                              when(cmp("==", mset[kk], 0), [run_member(kk), let(msq[kk], srun),
+                                                            let(mset[kk], 1)]),
+                              let(cst[t], cost(msq[kk], R("penalty")[kk]))),
+                   a, b, K, budget, evals, sel),
         let(R("redos"), add(R("redos"), sub(evals, 1))),
         loop("t", 3, let(R("costs")[t], cst[t])),
         # the accepted estimate: a member of the step's triple (main, then r, then l), else a re-run
@@ -301,9 +346,10 @@ def advanced_observer_program(observer) -> Program:
         loop("i", nz, let(R("zhat")[i], bank[1, i])),
     ]
     return Program(
-        title=f"discrete Advanced PI-Observer '{name}' (Fig. 2.3, criterion (2.41)), "
+        title=f"discrete Advanced PI-Observer '{name}' (Fig. 2.3, criterion '{params.criterion}'), "
               f"T = {params.time_period:g} s, M = {M}, {K} lattice points",
-        description=("cost J = mu (T sum e_y^T e_y)/h + q over the M samples after the step's "
+        description=(f"cost J = mu (T sum e_y^T e_y)/h + {_PENALTY_DOC[params.criterion]} over the M "
+                     "samples after the step's "
                      "start; redo loop of Fig. 2.3 (at most %d triple evaluations per step)" % budget,
                      "a sample with a non-finite y is rejected: open-loop ZOH advance, no cost, "
                      "counted in 'rejected'",
@@ -311,6 +357,229 @@ def advanced_observer_program(observer) -> Program:
                      "system's estimated_state / estimated_disturbance after its update at t_k"),
         n=n, r=r, nu=p, ny=m, variables=tuple(variables), body=_flat(body), estimate="zhat",
         design_parameter=R("q_values")[R("km")])
+
+
+#: Largest running-median window the exported predicted-MSE criterion accepts (samples): the
+#: sorted copy of the window is a fixed array of this bound at most (no dynamic memory).
+MAX_NOISE_WINDOW = 4096
+
+
+def free_running_observer_program(observer) -> Program:
+    r"""The discrete Advanced PI-Observer on a free-running bank: ``criterion="innovation"`` or
+    ``"predicted_mse"`` (the arithmetic of
+    :class:`~drake_pio.design.advanced_bank.InnovationBank` /
+    :class:`~drake_pio.design.advanced_bank.PredictedMSEBank`).
+
+    Every lattice point ``k`` runs as its own (4.10) observer, ``[z_k; ŷ_k](j+1) =
+    G_k [z_k; u; y]`` (the open-loop ZOH for a rejected sample), never re-seeded.  Per sample,
+    before the advance:
+
+    * ``"innovation"``: ``ē_k = (1 - a) ē_k + Σ_r a (ŷ_k - y)_r²``, ``a = T/h``; ``J_k = μ ē_k +
+      w log10(q_k/q_min)``; the selection rule of Fig. 2.3 on ``J`` when the main one is not
+      the least of its triple;
+    * ``"predicted_mse"``: the online statistics of
+      :class:`~drake_pio.design.predicted_mse.PredictedMSECriterion` (the running median of
+      ``Δs²`` over ``W`` samples as a sorted copy of the window, updated by one replace per
+      sample), ``J_k = s_k² σ̂² + b_k² Â²``, the first argmin once ``σ̂`` is known (member 0
+      until then).
+
+    The estimate is the selected member's after the advance.
+    """
+    model, params, lattice = observer.model, observer.parameters, observer.lattice
+    name, criterion = observer.get_name(), params.criterion
+    n, r, p, m = model.n, model.r, model.p, model.m
+    nz, K = n + r, len(lattice)
+    W = nz + p + m
+    G, G_open = _bank_tables(observer)
+    qv = lattice.values
+    a_dn, b_up = lattice.steps_down, lattice.steps_up
+    budget = K if params.max_evaluations is None else int(params.max_evaluations)
+    z0 = default_estimate(observer)
+    R = Ref
+    i, t, jj, kk = R("i"), R("t"), R("jj"), R("kk")
+    Z, Yh, out, y, u = R("Z"), R("Yh"), R("out"), R("y"), R("u")
+    ok, acc, t1, ee, e = R("ok"), R("acc"), R("t1"), R("ee"), R("e")
+    km = R("km")
+    variables = [
+        _var("u", "real", (p,), "input"), _var("y", "real", (m,), "input"),
+        _var("G", "real", G.shape, "const", G, "rows k*(NZ+NY) ...: [A_d,k B_d,k L_d,k; C_e(...)] "
+             "of lattice point k (4.10)"),
+        _var("G_open", "real", G_open.shape, "const", G_open, "open-loop ZOH [Phi Gamma 0; C_e(...)] "
+             "for a rejected sample"),
+        _var("q_values", "real", (K,), "const", qv, "the q lattice q_initial rho^k"),
+        _var("Z", "real", (K, nz), "state", np.tile(z0, (K, 1)), "every lattice point's estimate"),
+        _var("Yh", "real", (K, m), "state", np.tile(model.C_e @ z0, (K, 1)), "their predicted y"),
+        _var("started", "int", (), "state", 0, "1 once a sample was processed"),
+        _var("km", "int", (), "state", 0 if criterion == "predicted_mse" else lattice.initial_index,
+             "lattice index of the selected member"),
+        _var("rejected", "int", (), "state", 0, "non-finite y samples"),
+        _var("zhat", "real", (nz,), "state", z0, "estimate [x_hat; d_hat] (the selected member)"),
+        _var("out", "real", (K, nz + m), "local"), _var("ok", "int", (), "local"),
+        _var("acc", "real", (), "local"), _var("t1", "real", (), "local"),
+        _var("ee", "real", (), "local"), _var("e", "real", (), "local"),
+    ]
+    body = [let(ok, 1), loop("i", m, when(Not(IsFinite(y[i])), [let(ok, 0)])),
+            when(cmp("==", ok, 0), [let(R("rejected"), add(R("rejected"), 1))])]
+    if criterion == "innovation":
+        select, extra_vars, doc = _innovation_rule(observer, K, m, a_dn, b_up, budget)
+    else:
+        select, extra_vars, doc = _predicted_mse_rule(observer, K, n, m)
+    variables += extra_vars
+    body += select
+    # advance every member (4.10): out = G_z z + G_uy [u; y], or the open loop
+    row = lambda ii: add(mul(kk, nz + m), ii)     # noqa: E731
+    body += [
+        loop("kk", K, loop("i", nz + m,
+             when(cmp("!=", ok, 0), [
+                 let(acc, 0.0), loop("jj", nz, let(acc, add(acc, mul(R("G")[row(i), jj], Z[kk, jj])))),
+                 let(t1, 0.0), loop("jj", p, let(t1, add(t1, mul(R("G")[row(i), add(nz, jj)], u[jj])))),
+                 loop("jj", m, let(t1, add(t1, mul(R("G")[row(i), add(nz + p, jj)], y[jj])))),
+                 let(out[kk, i], add(acc, t1))],
+                 [let(acc, 0.0), loop("jj", nz, let(acc, add(acc, mul(R("G_open")[i, jj], Z[kk, jj])))),
+                  loop("jj", p, let(acc, add(acc, mul(R("G_open")[i, add(nz, jj)], u[jj])))),
+                  let(out[kk, i], acc)]))),
+        loop("kk", K, loop("i", nz, let(Z[kk, i], out[kk, i])),
+             loop("i", m, let(Yh[kk, i], out[kk, add(nz, i)]))),
+        let(R("started"), 1),
+        loop("i", nz, let(R("zhat")[i], Z[km, i])),
+    ]
+    return Program(
+        title=f"discrete Advanced PI-Observer '{name}' (criterion '{criterion}', free-running "
+              f"bank), T = {params.time_period:g} s, {K} lattice points",
+        description=(doc, "a sample with a non-finite y is rejected: open-loop ZOH advance of every "
+                          "member, no cost, counted in 'rejected'",
+                     "after step(u(k), y(k)) the estimate is the selected member's: the Drake "
+                     "system's estimated_state / estimated_disturbance after its update at t_k"),
+        n=n, r=r, nu=p, ny=m, variables=tuple(variables), body=_flat(body), estimate="zhat",
+        design_parameter=R("q_values")[km])
+
+
+def _innovation_rule(observer, K, m, a_dn, b_up, budget):
+    """InnovationBank.step before the advance: the means, the costs, the selection rule."""
+    params, bank = observer.parameters, observer.bank
+    a = params.time_period / params.adaptation_period
+    R = Ref
+    i, t, kk, km, y, Yh = R("i"), R("t"), R("kk"), R("km"), R("y"), R("Yh")
+    ew, J, tri, cst, acc, e = R("ew"), R("J"), R("tri"), R("cst"), R("acc"), R("e")
+    evals, sel = R("evals"), R("sel")
+    variables = [
+        _var("penalty", "real", (K,), "const", bank.penalties, "w log10(q / q_min) per lattice point"),
+        _var("mu", "real", (), "const", params.mu, "mu of the cost"),
+        _var("a_ew", "real", (), "const", a, "a = T / h of the innovations' mean"),
+        _var("b_ew", "real", (), "const", 1.0 - a, "1 - a"),
+        _var("ew", "real", (K,), "state", np.zeros(K), "the means of the squared innovations"),
+        _var("costs", "real", (3,), "state", bank.penalties[list(observer.lattice.triple_of(
+            observer.lattice.initial_index))], "(J_l, J_m, J_r) of the main triple"),
+        _var("redos", "int", (), "state", 0, "triples evaluated beyond the first"),
+        _var("J", "real", (K,), "local"), _var("tri", "int", (3,), "local"),
+        _var("cst", "real", (3,), "local"), _var("kc", "int", (), "local"),
+        _var("best", "int", (), "local"), _var("evals", "int", (), "local"),
+        _var("done", "int", (), "local"), _var("sel", "int", (), "local"),
+    ]
+    look = loop("t", 3, let(cst[t], J[tri[t]]))
+    body = [when(both(cmp("!=", R("ok"), 0), cmp("!=", R("started"), 0)), [
+        loop("kk", K, let(acc, 0.0),
+             loop("i", m, let(e, sub(Yh[kk, i], y[i])), let(acc, add(acc, mul(mul(e, e), R("a_ew"))))),
+             let(ew[kk], add(mul(ew[kk], R("b_ew")), acc)),
+             let(J[kk], add(mul(R("mu"), ew[kk]), R("penalty")[kk]))),
+        _triple(tri, km, a_dn, b_up, K),
+        when(Not(both(cmp("<=", J[tri[1]], J[tri[0]]), cmp("<=", J[tri[1]], J[tri[2]]))), [
+            _selection(km, look, a_dn, b_up, K, budget, evals, sel),
+            let(R("redos"), add(R("redos"), sub(evals, 1))), let(km, sel),
+            _triple(tri, km, a_dn, b_up, K)]),
+        loop("t", 3, let(R("costs")[t], J[tri[t]]))])]
+    doc = ("criterion 'innovation': e_k = (1 - a) e_k + a |y_hat_k - y|^2, J_k = mu e_k + "
+           "w log10(q_k / q_min), the selection rule of Fig. 2.3 on J")
+    return body, variables, doc
+
+
+def _predicted_mse_rule(observer, K, n, m):
+    """PredictedMSEBank.step before the advance: PredictedMSECriterion.feed and the argmin."""
+    crit = observer.bank.criterion
+    d = crit.design
+    Wn = int(crit.noise_window)
+    if Wn > MAX_NOISE_WINDOW:
+        raise ValueError(f"{observer.get_name()}: export supports a noise_window of at most "
+                         f"{MAX_NOISE_WINDOW} samples (a fixed buffer), got {Wn}")
+    from ..design.predicted_mse import CHI2_1_MEDIAN
+    s2 = d.noise_gains ** 2
+    b2 = d.tracking_losses ** 2
+    R = Ref
+    i, kk, km, y, Yh, Z = R("i"), R("kk"), R("km"), R("y"), R("Yh"), R("Z")
+    ring, srt, seen, pos = R("ring"), R("srt"), R("seen"), R("ring_pos")
+    last, mean, sig, pw = R("last"), R("mean"), R("sigma"), R("power")
+    sp, dref, v, old, ps, go = R("sp"), R("dref"), R("v"), R("old"), R("ps"), R("go")
+    costs, best, acc = R("costs"), R("best"), R("acc")
+    h = Wn // 2
+    variables = [
+        _var("proj", "real", (m,), "const", d.projection, "w = C_h / C_h^T C_h"),
+        _var("s2", "real", (K,), "const", s2, "s_j^2: noise gains squared"),
+        _var("b2", "real", (K,), "const", b2, "b_j^2: tracking losses squared"),
+        _var("a_pw", "real", (), "const", d.period / crit.power_time_constant, "a = T / tau"),
+        _var("sigma_scale", "real", (), "const", CHI2_1_MEDIAN * d.difference_gain,
+             "0.4549 kappa (median of chi2_1 times the difference gain)"),
+        _var("s_ref2", "real", (), "const", float(d.noise_gains[d.power_member]) ** 2,
+             "s_ref^2 of the power member"),
+        _var("power_transfer", "real", (), "const", d.power_transfer, "|T_ref(i w_p)|^2"),
+        _var("ring", "real", (Wn,), "state", np.zeros(Wn), "the last W squared differences (ring)"),
+        _var("srt", "real", (Wn,), "state", np.zeros(Wn), "the same values, sorted"),
+        _var("seen", "int", (), "state", 0, "finite samples fed, saturated at W + 1"),
+        _var("ring_pos", "int", (), "state", 0, "(seen - 1) mod W: the ring slot written next"),
+        _var("last", "real", (), "state", 0.0, "the last projected innovation"),
+        _var("mean", "real", (), "state", 0.0, "EWMA of d_ref^2"),
+        _var("sigma", "real", (), "state", 0.0, "sigma_hat"),
+        _var("power", "real", (), "state", 0.0, "A_hat^2"),
+        _var("costs", "real", (K,), "state", np.zeros(K), "J_j, 0 until sigma_hat is known"),
+        _var("sp", "real", (), "local"), _var("dref", "real", (), "local"),
+        _var("v", "real", (), "local"), _var("old", "real", (), "local"),
+        _var("ps", "int", (), "local"), _var("go", "int", (), "local"),
+        _var("best", "int", (), "local"),
+    ]
+    median = (srt[h] if Wn % 2 else div(add(srt[h - 1], srt[h]), 2.0))
+    # replace `old` by `v` in the sorted copy: find old, then slide v to its place
+    replace = [
+        let(ps, 0), repeat_while(cmp("!=", srt[ps], old), let(ps, add(ps, 1))),
+        let(go, 1),
+        when(cmp(">", v, old),
+             [repeat_while(cmp("!=", go, 0),
+                           when(cmp("<", add(ps, 1), Wn),
+                                [when(cmp("<", srt[add(ps, 1)], v),
+                                      [let(srt[ps], srt[add(ps, 1)]), let(ps, add(ps, 1))],
+                                      [let(go, 0)])], [let(go, 0)]))],
+             [repeat_while(cmp("!=", go, 0),
+                           when(cmp(">", ps, 0),
+                                [when(cmp(">", srt[sub(ps, 1)], v),
+                                      [let(srt[ps], srt[sub(ps, 1)]), let(ps, sub(ps, 1))],
+                                      [let(go, 0)])], [let(go, 0)]))]),
+        let(srt[ps], v)]
+    nm, pm = int(d.noise_member), int(d.power_member)
+    feed = [
+        let(sp, 0.0), loop("i", m, let(sp, add(sp, mul(R("proj")[i], sub(y[i], Yh[nm, i]))))),
+        let(dref, Z[pm, n]),
+        when(both(IsFinite(sp), IsFinite(dref)), [
+            when(cmp(">", seen, 0), [
+                let(v, call("pow2", sub(sp, last))), let(old, ring[pos]), let(ring[pos], v),
+                replace,
+                let(pos, add(pos, 1)), when(cmp("==", pos, Wn), [let(pos, 0)]),
+                when(cmp(">=", seen, Wn), [let(sig, call("sqrt", div(median, R("sigma_scale"))))])]),
+            let(last, sp),
+            let(mean, add(mean, mul(R("a_pw"), sub(call("pow2", dref), mean)))),
+            when(cmp(">=", seen, Wn), [
+                let(acc, sub(mean, mul(R("s_ref2"), call("pow2", sig)))),
+                when(cmp(">", acc, 0.0), [let(pw, div(acc, R("power_transfer")))],
+                     [let(pw, div(0.0, R("power_transfer")))])]),
+            when(cmp("<=", seen, Wn), [let(seen, add(seen, 1))]),
+            when(cmp(">", seen, Wn), [
+                loop("kk", K, let(costs[kk], add(mul(R("s2")[kk], call("pow2", sig)),
+                                                  mul(R("b2")[kk], pw)))),
+                let(best, 0),
+                loop("kk", K, when(cmp("<", costs[kk], costs[best]), [let(best, kk)])),
+                let(km, best)])])]
+    body = [when(cmp("!=", R("ok"), 0), feed)]
+    doc = (f"criterion 'predicted_mse': sigma_hat^2 = median(ds^2, last {Wn} samples) / (0.4549 "
+           "kappa), A_hat^2 from the EWMA of d_ref^2, J_j = s_j^2 sigma_hat^2 + b_j^2 A_hat^2, "
+           "the first argmin once sigma_hat is known (member 0 until then)")
+    return body, variables, doc
 
 
 def default_estimate(observer) -> np.ndarray:

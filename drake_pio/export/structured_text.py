@@ -35,6 +35,7 @@ class _STWriter(Emitter):
     if_head, else_line, if_end = "IF {cond} THEN", "ELSE", "END_IF;"
     while_head, while_end = "WHILE {cond} DO", "END_WHILE;"
     for_end = "END_FOR;"
+    functions = {"sqrt": "SQRT({a})", "pow2": "EXPT({a}, 2.0)"}
 
     def __init__(self, program: Program):
         self.p = program
@@ -86,7 +87,7 @@ class _STWriter(Emitter):
         for v in p.of_role("state"):
             out.append(f"    {v.name} : {self.typ(v.kind, v.shape)} := {self.init(v)};"
                        + (f"   (* {v.doc} *)" if v.doc else ""))
-        for v in p.of_role("local"):
+        for v in p.locals():
             out.append(f"    {v.name} : {self.typ(v.kind, v.shape)};")
         loops = p.loop_variables()
         for var in loops + ([] if "i" in loops else ["i"]):
