@@ -115,11 +115,31 @@ def test_c_without_known_input_compiles_and_matches(tmp_path):
     assert _relative_error(Zc, Zd) <= 1e-12
 
 
+def _drake_ulp_sensitivity(observer, U, Y, Zd):
+    """Relative change of Drake's own estimate when every finite y moves by one ulp: how far
+    two correct implementations of the same arithmetic may drift apart on this run."""
+    Zp, _ = drive_drake(observer, U, np.nextafter(Y, np.inf))
+    return _relative_error(Zp, Zd)
+
+
+API_CASES = {   # criterion, M, mu, q_max, options
+    "thesis M=1": ("thesis", 1, 1e9, 1e16, {}),
+    "thesis M=3": ("thesis", 3, 1e6, 1e16, {}),
+    "thesis M=3 mu=1e12": ("thesis", 3, 1e12, 1e16, {}),
+    "log M=1": ("log", 1, 1e6, 1e12, {}),
+    "log M=3": ("log", 3, 1e6, 1e12, {}),
+    "innovation h=T": ("innovation", 1, 1e6, 1e12, dict(log_weight=0.1)),
+    "innovation h=3T": ("innovation", 3, 1e6, 1e12, dict(log_weight=0.1)),
+}
+
+
 @needs_cc
-@pytest.mark.parametrize("M,mu", [(1, 1e9), (3, 1e6), (3, 1e12)])
-def test_c_advanced_observer_matches_drake_with_identical_q(M, mu, tmp_path):
+@pytest.mark.parametrize("label", list(API_CASES))
+def test_c_advanced_observer_matches_drake_with_identical_q(label, tmp_path):
+    criterion, M, mu, q_max, options = API_CASES[label]
     api = dp.AdvancedPIObserver(A, B, C, N, mu=mu, time_period=T, adaptation_period=M * T,
-                                q_range=(1.0, 1e16), initial_estimate=[0.0, 0.1, 0.0])
+                                q_range=(1.0, q_max), initial_estimate=[0.0, 0.1, 0.0],
+                                criterion=criterion, **options)
     U, Y = _inputs(1, 1, seed=4, nan_fraction=0.01, structured=True)
     Zd, qd = drive_drake(api, U, Y)
     c = _compiled(api, tmp_path, prefix="api")
@@ -128,11 +148,52 @@ def test_c_advanced_observer_matches_drake_with_identical_q(M, mu, tmp_path):
     err = _relative_error(Zc, Zd)
     cf = _compiled(api, tmp_path, prefix="api", real="float")
     Zf, qf = cf.run(U, Y)
-    print(f"\nAPI M={M} mu={mu:g}: {SAMPLES} samples, {changes} q changes over "
+    print(f"\nAPI {label}: {SAMPLES} samples, {changes} q changes over "
           f"{len(np.unique(qd))} lattice points; C double: relative error {err:.3g}, q identical "
           f"{np.array_equal(qc, qd)}; float: relative error {_relative_error(Zf, Zd):.3g}, "
           f"q equal on {np.mean(qf == qd):.1%} of the samples")
     assert changes > 100, "the test must exercise the selection rule and its redo loop"
+    np.testing.assert_array_equal(qc, qd)
+    assert err <= 1e-12
+
+
+@needs_cc
+def test_c_log_criterion_over_the_whole_q_range_drifts_no_more_than_drake_itself(tmp_path):
+    # q jumps between 1 and 1e16 (gains ~1e8): a one-ulp change of y moves Drake's own
+    # estimate by ~1e-5 relative, so no other implementation can meet 1e-12 here; the C
+    # keeps the q sequence and stays within Drake's own sensitivity (docs/decisions/export.md)
+    api = dp.AdvancedPIObserver(A, B, C, N, mu=1e6, time_period=T, q_range=(1.0, 1e16),
+                                initial_estimate=[0.0, 0.1, 0.0], criterion="log")
+    U, Y = _inputs(1, 1, seed=4, nan_fraction=0.01, structured=True)
+    Zd, qd = drive_drake(api, U, Y)
+    Zc, qc = _compiled(api, tmp_path, prefix="api").run(U, Y)
+    err, ulp = _relative_error(Zc, Zd), _drake_ulp_sensitivity(api, U, Y, Zd)
+    print(f"\nlog criterion, q in [1, 1e16]: C vs Drake {err:.3g}; Drake vs Drake with y + 1 ulp "
+          f"{ulp:.3g}")
+    np.testing.assert_array_equal(qc, qd)
+    assert ulp > 1e-9 and err <= ulp
+
+
+@needs_cc
+@pytest.mark.parametrize("window", [51, 50])
+def test_c_predicted_mse_criterion_matches_drake_with_identical_q(window, tmp_path):
+    # odd and even windows: the median is one middle value or the mean of two
+    api = dp.AdvancedPIObserver(A, B, C, N, time_period=T, criterion="predicted_mse",
+                                q_initial=1e4, alpha=10 ** -0.5, beta=10 ** 0.5,
+                                q_range=(1e4, 1e12), bandwidth=10.0, noise_member_q=1e12,
+                                power_member_q=1e8, noise_window=window,
+                                initial_estimate=[0.0, 0.1, 0.0])
+    rng = np.random.default_rng(5)
+    U, Y = _inputs(1, 1, seed=6, nan_fraction=0.01, structured=True)
+    Y += 1e-2 * rng.normal(size=Y.shape)
+    Zd, qd = drive_drake(api, U, Y)
+    Zc, qc = _compiled(api, tmp_path, prefix="pmse").run(U, Y)
+    Zf, qf = _compiled(api, tmp_path, prefix="pmse", real="float").run(U, Y)
+    err, changes = _relative_error(Zc, Zd), int(np.count_nonzero(np.diff(qd)))
+    print(f"\npredicted_mse W={window}: {SAMPLES} samples, {changes} q changes over "
+          f"{len(np.unique(qd))} members; C double: relative error {err:.3g}; float: "
+          f"{_relative_error(Zf, Zd):.3g}, q equal on {np.mean(qf == qd):.1%} of the samples")
+    assert changes > 100 and len(np.unique(qd)) > 3
     np.testing.assert_array_equal(qc, qd)
     assert err <= 1e-12
 
@@ -150,9 +211,14 @@ def test_export_rejects_what_it_cannot_export():
         export_c(disc, real="half")
     with pytest.raises(ValueError, match="name must be an IEC 61131-3 identifier"):
         export_structured_text(disc, "two__underscores")
-    log = dp.AdvancedPIObserver(A, B, C, N, mu=1.0, time_period=T, criterion="log")
-    with pytest.raises(ValueError, match="export supports criterion 'thesis' \\(2.41\\) only, got 'log'"):
-        export_c(log)
+    own = dp.AdvancedPIObserver(A, B, C, N, mu=1.0, time_period=T, reseed="own")
+    with pytest.raises(ValueError, match="export supports reseed='accepted' .*, got reseed='own'"):
+        export_c(own)
+    wide = dp.AdvancedPIObserver(A, B, C, N, time_period=T, criterion="predicted_mse",
+                                 q_initial=1e4, q_range=(1e4, 1e12), bandwidth=10.0,
+                                 noise_member_q=1e12, power_member_q=1e8, noise_window=5000)
+    with pytest.raises(ValueError, match="noise_window of at most 4096 samples .*, got 5000"):
+        export_c(wide)
     api_c = dp.AdvancedPIObserver(A, B, C, N, mu=1.0, adaptation_period=T)
     with pytest.raises(ValueError, match="only a discrete Advanced PI-Observer can be exported"):
         export_structured_text(api_c)

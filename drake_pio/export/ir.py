@@ -245,7 +245,17 @@ class Program:
         return self.n + self.r
 
     def of_role(self, role: str) -> list:
-        return [v for v in self.variables if v.role == role and v.size > 0]
+        """The variables of ``role`` that are not empty; constants and locals only when the
+        program reads or writes them (a builder may declare more, and C rejects an unused
+        ``static const`` under ``-Werror``)."""
+        used = self.used_names() if role in ("const", "local") else None
+        return [v for v in self.variables if v.role == role and v.size > 0
+                and (used is None or v.name in used)]
+
+    def used_names(self) -> set:
+        """Names of the variables the step, the design parameter or an output refers to."""
+        extra = [self.design_parameter, *(v for _, v, _ in self.outputs)]
+        return {e.name for e in self.expressions(extra) if isinstance(e, Ref)}
 
     def variable(self, name: str) -> Variable:
         for v in self.variables:
@@ -257,8 +267,8 @@ class Program:
         """Name → table of every constant (what both back ends must carry)."""
         return {v.name: np.asarray(v.value) for v in self.of_role("const")}
 
-    def expressions(self):
-        """Every expression of the step and its sub-expressions (depth first)."""
+    def expressions(self, extra=()):
+        """Every expression of the step (and of ``extra``) with its sub-expressions, depth first."""
         def sub(e):
             yield e
             if isinstance(e, Bin):
@@ -286,15 +296,16 @@ class Program:
                     yield from sub(s.cond)
                     yield from walk(s.body)
         yield from walk(self.body)
+        for e in extra:
+            yield from sub(e)
 
     def uses(self, fn: str) -> bool:
         """Whether the step calls the IR function ``fn``."""
         return any(isinstance(e, Call) and e.fn == fn for e in self.expressions())
 
     def locals(self) -> list:
-        """The locals the step uses (a builder may declare more)."""
-        used = {e.name for e in self.expressions() if isinstance(e, Ref)}
-        return [v for v in self.of_role("local") if v.name in used]
+        """The locals the step uses."""
+        return self.of_role("local")
 
     def loop_variables(self) -> list:
         names: list = []

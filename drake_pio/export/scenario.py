@@ -1,8 +1,11 @@
 """The exportable observers of a scenario file, for ``drake-pio export`` (scenario layer).
 
 A scenario's diagram is built (not simulated) with its kind's builder, and every discrete
-PI-Observer and discrete Advanced PI-Observer with the thesis criterion in it is offered,
-labelled by its system name.
+PI-Observer, discrete Advanced PI-Observer (any criterion, ``reseed="accepted"``) and virtual
+position sensor in it is offered, labelled by its system name.
+
+:func:`virtual_sensor_samples` turns a logged hydraulic run (``diagrams/virtual_sensor.yaml``)
+into the exported virtual sensor's inputs, for replaying it (tests, the example).
 """
 
 from __future__ import annotations
@@ -22,8 +25,14 @@ def _beam(config):
     return make_beam_comparison_diagram(config).diagram
 
 
+def _virtual_sensor(config):
+    from ..builders.virtual_sensor import make_virtual_sensor_diagram
+    return make_virtual_sensor_diagram(config).diagram
+
+
 #: Scenario kind -> ``config -> Diagram`` (the kinds whose observers can be exported).
-DIAGRAM_BUILDERS = {"pi_observer_demo": _demo, "beam_comparison": _beam}
+DIAGRAM_BUILDERS = {"pi_observer_demo": _demo, "beam_comparison": _beam,
+                    "virtual_sensor": _virtual_sensor}
 
 
 def _subsystems(system):
@@ -79,3 +88,31 @@ def export_scenario_observer(scenario, label: str, lang: str, out_dir, *, real: 
         (out / name).write_text(text)
         paths.append(out / name)
     return paths
+
+
+def virtual_sensor_samples(loop_data, cylinder=None):
+    """The virtual sensor's export inputs at the samples of one logged loop of a
+    ``virtual_sensor`` run (:func:`~drake_pio.scenarios.virtual_sensor.simulate_virtual_sensor`,
+    ``data[loop]``, logged at the sensor's period).
+
+    ``Y = [p_A, p_B]`` (Pa) from the logged plant state ``x = [x, v, p_A, p_B]`` (no sensor
+    noise in the log: the plant's pressures); ``U = [Q_A, Q_B, u_v]`` with ``u_v`` the dead-zone
+    inverse of the logged valve command and the flows of
+    :class:`~drake_pio.systems.hydraulic.ValveFlowModel` at those pressures.  The samples are
+    the sensor's inputs up to the timing within a sample, so the replay is a hydraulic signal
+    with the run's end stops and resets, not the run's own sensor history.
+
+    Returns
+    -------
+    U : (N, 3) ndarray, Y : (N, 2) ndarray
+    """
+    import numpy as np
+    from ..systems.hydraulic import (HydraulicCylinderParameters, ValveFlowModel,
+                                     valve_voltage_for_opening)
+    cyl = cylinder if cylinder is not None else HydraulicCylinderParameters()
+    x = np.asarray(loop_data["x"], dtype=float)
+    Y = x[:, 2:4].copy()
+    uv = valve_voltage_for_opening(np.asarray(loop_data["u"], dtype=float)[:, 0], cyl)
+    flows = ValveFlowModel(cyl)
+    Q = np.array([flows.flows(p, v) for p, v in zip(Y, uv)])
+    return np.column_stack([Q, uv]), Y
