@@ -114,13 +114,13 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_export(args) -> int:
-    from .export.scenario import export_scenario_observer, scenario_observers
-    if args.list or args.observer is None:
+    from .export.scenario import export_scenario_observers, scenario_observers
+    if args.list or not args.observer:
         labels = sorted(scenario_observers(args.scenario))
         print("\n".join(labels) if labels else "no exportable (discrete) observers")
         return 0 if args.list else 2
-    for path in export_scenario_observer(args.scenario, args.observer, args.lang, args.out,
-                                         real=args.real):
+    for path in export_scenario_observers(args.scenario, args.observer, args.lang, args.out,
+                                          real=args.real):
         print(f"wrote {path}")
     return 0
 
@@ -167,7 +167,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("export", help="C99 or IEC 61131-3 Structured Text of a scenario's discrete observer")
     p.add_argument("scenario", help="a scenario YAML path or a name in diagrams/")
-    p.add_argument("--observer", default=None, help="the observer's label (see --list)")
+    p.add_argument("--observer", action="append", default=None,
+                   help="the observer's label (see --list); repeat it for several")
     p.add_argument("--lang", choices=("c", "st"), default="c", help="c (default) or st")
     p.add_argument("--out", default="out/export", help="output folder (default: ./out/export)")
     p.add_argument("--real", choices=("double", "float"), default="double", help="C arithmetic type")

@@ -319,3 +319,35 @@ def test_export_example_replays_a_logged_run(tmp_path):
     diff = ns["main"](["--out", str(tmp_path), "--duration", "2"])
     assert diff <= 1e-12
     assert (tmp_path / "export_pi_observer.png").is_file()
+
+
+@needs_cc
+def test_cli_exports_the_virtual_sensor_and_an_api_of_each_criterion(tmp_path, capsys):
+    from drake_pio.cli import main
+    assert main(["export", "virtual_sensor", "--list"]) == 0
+    assert "virtual_virtual_sensor" in capsys.readouterr().out.split()
+    for lang, files in (("c", {"virtual_virtual_sensor.h", "virtual_virtual_sensor.c"}),
+                        ("st", {"virtual_virtual_sensor.st"})):
+        out = tmp_path / f"vs_{lang}"
+        assert main(["export", "virtual_sensor", "--observer", "virtual_virtual_sensor",
+                     "--lang", lang, "--out", str(out)]) == 0
+        assert {p.name for p in out.iterdir()} == files
+    st = (tmp_path / "vs_st" / "virtual_virtual_sensor.st").read_text()
+    assert "FUNCTION_BLOCK VIRTUAL_VIRTUAL_SENSOR" in st and "position : LREAL;" in st
+    # the noisy beam (discrete) has an Advanced PI-Observer of every criterion
+    labels = {"API_thesis": "thesis", "API_log": "log", "API_innovation_1e10-1e16": "innovation",
+              "API_predicted-MSE": "predicted_mse"}
+    out = tmp_path / "api"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZOHAccuracyWarning)     # the beam's fixed-q observers
+        argv = ["export", "beam_noisy_discrete", "--lang", "c", "--out", str(out)]
+        for label in labels:
+            argv += ["--observer", label]
+        assert main(argv) == 0
+    for path in [tmp_path / "vs_c" / "virtual_virtual_sensor.c", *sorted(out.glob("*.c"))]:
+        res = subprocess.run([find_compiler(), *STRICT_FLAGS, "-c", str(path),
+                              "-o", str(tmp_path / "o.o")], capture_output=True, text=True)
+        assert res.returncode == 0, f"{path.name}: {res.stderr}"
+    for label, criterion in labels.items():
+        ident = re.sub(r"[^A-Za-z0-9]", "_", label)
+        assert f"criterion '{criterion}'" in (out / f"{ident}.h").read_text()

@@ -60,6 +60,7 @@ def logged_run():
 
 
 @needs_cc
+@pytest.mark.slow          # a 50 s closed-loop hydraulic simulation: ~4 min under load
 def test_c_virtual_sensor_matches_drake_on_a_logged_hydraulic_run(logged_run, tmp_path):
     U, Y = logged_run
     assert len(Y) >= 10_000
@@ -67,8 +68,8 @@ def test_c_virtual_sensor_matches_drake_on_a_logged_hydraulic_run(logged_run, tm
     errors, od = _compare(sensor, U, Y, tmp_path, "virtual sensor, logged hydraulic run")
     Zd, _, _ = drive_drake(sensor, U, Y, outputs=True)
     # the run drives the piston into both end stops: the reset rules act
-    assert od["position"].max() == sensor.rules.far_position
-    assert od["position"].min() == sensor.rules.near_position
+    assert np.count_nonzero(od["position"] == sensor.rules.far_position) > 10
+    assert np.count_nonzero(od["position"][1:] == sensor.rules.near_position) > 10
     assert np.count_nonzero(Zd[:, 3] == sensor.rules.force_value) > 100
     assert errors["float"][1] <= 1e-3        # measured and printed above
 

@@ -68,25 +68,32 @@ def scenario_observers(scenario) -> dict:
 def export_scenario_observer(scenario, label: str, lang: str, out_dir, *, real: str = "double") -> list:
     """Write the C (``<label>.h``, ``<label>.c``) or Structured Text (``<label>.st``) of one
     observer of ``scenario``; returns the written paths."""
+    return export_scenario_observers(scenario, [label], lang, out_dir, real=real)
+
+
+def export_scenario_observers(scenario, labels, lang: str, out_dir, *, real: str = "double") -> list:
+    """:func:`export_scenario_observer` for several labels, building the scenario's diagram once."""
     if lang not in ("c", "st"):
         raise ValueError(f"lang must be 'c' or 'st', got {lang!r}")
     observers = scenario_observers(scenario)
-    if label not in observers:
-        raise ValueError(f"scenario {scenario}: no exportable observer {label!r}; exportable: "
+    missing = [label for label in labels if label not in observers]
+    if missing:
+        raise ValueError(f"scenario {scenario}: no exportable observer {missing[0]!r}; exportable: "
                          f"{sorted(observers) or 'none (only discrete observers export)'}")
-    obs = observers[label]
-    ident = "".join(ch if ch.isalnum() else "_" for ch in label)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    if lang == "c":
-        files = export_c(obs, ident, real=real)
-    else:
-        block = "_".join(p for p in ident.split("_") if p).upper()
-        files = {f"{ident}.st": export_structured_text(obs, block)}
     paths = []
-    for name, text in files.items():
-        (out / name).write_text(text)
-        paths.append(out / name)
+    for label in labels:
+        obs = observers[label]
+        ident = "".join(ch if ch.isalnum() else "_" for ch in label)
+        if lang == "c":
+            files = export_c(obs, ident, real=real)
+        else:
+            block = "_".join(p for p in ident.split("_") if p).upper()
+            files = {f"{ident}.st": export_structured_text(obs, block)}
+        for name, text in files.items():
+            (out / name).write_text(text)
+            paths.append(out / name)
     return paths
 
 
