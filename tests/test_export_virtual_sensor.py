@@ -123,3 +123,15 @@ def test_virtual_sensor_structured_text_parses_and_carries_the_c_constants():
     for name, table in prog.constants().items():
         np.testing.assert_array_equal(st_consts[name], table.reshape(-1), err_msg=name)
         np.testing.assert_array_equal(c_consts[name], table.reshape(-1), err_msg=name)
+
+
+@needs_cc
+def test_export_virtual_sensor_example_replays_a_logged_run(tmp_path):
+    import runpy
+    from pathlib import Path
+    ns = runpy.run_path(str(Path(__file__).parents[1] / "examples" / "export_virtual_sensor.py"))
+    diff = ns["main"](["--out", str(tmp_path), "--duration", "3"])
+    assert diff <= 1e-12
+    assert (tmp_path / "export_virtual_sensor.png").is_file()
+    data = np.load(tmp_path / "export_virtual_sensor.npz")
+    assert len(data["t"]) == 301 and np.abs(data["position_c"] - data["x_measured"]).max() < 0.01
