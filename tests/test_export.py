@@ -245,6 +245,25 @@ def _c_constants(source: str, prefix: str) -> dict:
     return out
 
 
+def assert_structured_text_parses_with_the_c_constants(observer, block: str) -> str:
+    """blark parses the block of ``observer``; its VAR CONSTANT tables equal the C's and the
+    description's, bit for bit.  Returns the Structured Text."""
+    from blark import parse_source_code
+    st = export_structured_text(observer, block)
+    result = parse_source_code(st)
+    assert result.exception is None, result.exception
+    tree = result.transform()
+    assert str(tree.items[0].name) == block
+    st_consts = _st_constants(tree)
+    c_consts = _c_constants(export_c(observer)["pio.c"], "pio")
+    prog = describe(observer)
+    assert set(st_consts) == set(c_consts) == set(prog.constants())
+    for name, table in prog.constants().items():
+        np.testing.assert_array_equal(st_consts[name], table.reshape(-1), err_msg=name)
+        np.testing.assert_array_equal(c_consts[name], table.reshape(-1), err_msg=name)
+    return st
+
+
 @pytest.fixture(scope="module")
 def blark():
     try:
@@ -254,29 +273,23 @@ def blark():
     return blark
 
 
-@pytest.mark.parametrize("kind", ["pio", "api"])
+@pytest.mark.parametrize("kind", ["pio", "api", "pmse"])
 def test_structured_text_parses_and_carries_the_c_constants(kind, blark):
     from blark import parse_source_code
     if kind == "pio":
         obs = dp.make_pi_observer_from_q(A, B, C, N, 1e8, time_period=T)
+    elif kind == "pmse":
+        # the free-running bank with the running median (WHILE loops, SQRT, EXPT) on 3 members
+        obs = dp.AdvancedPIObserver(A, B, C, N, time_period=T, criterion="predicted_mse",
+                                    q_initial=1e4, alpha=10 ** -0.5, beta=10 ** 0.5,
+                                    q_range=(1e4, 1e5), bandwidth=10.0, noise_member_q=1e5,
+                                    power_member_q=1e4, noise_window=5)
     else:
         # a 3-point lattice: the program is the same for any lattice, and lark's Earley parser
         # takes ~13 s on it but minutes on the 13-point one (measured)
         obs = dp.AdvancedPIObserver(A, B, C, N, mu=1e6, time_period=T, adaptation_period=3 * T,
                                     q_range=(1.0, 1e2))
-    st = export_structured_text(obs, "PIO_" + kind.upper())
-    result = parse_source_code(st)
-    assert result.exception is None, result.exception
-    tree = result.transform()
-    fb = tree.items[0]
-    assert str(fb.name) == "PIO_" + kind.upper()
-    st_consts = _st_constants(tree)
-    c_consts = _c_constants(export_c(obs)["pio.c"], "pio")
-    prog = describe(obs)
-    assert set(st_consts) == set(c_consts) == set(prog.constants())
-    for name, table in prog.constants().items():
-        np.testing.assert_array_equal(st_consts[name], table.reshape(-1), err_msg=name)
-        np.testing.assert_array_equal(c_consts[name], table.reshape(-1), err_msg=name)
+    st = assert_structured_text_parses_with_the_c_constants(obs, "PIO_" + kind.upper())
     # a broken block is rejected: the check can fail (shown on the small block: on the API's,
     # lark's Earley error recovery explores for many minutes before it gives up)
     if kind == "pio":

@@ -108,21 +108,10 @@ def test_virtual_sensor_interface_and_initial_state():
 # ------------------------------------------------------------------- Structured Text
 def test_virtual_sensor_structured_text_parses_and_carries_the_c_constants():
     pytest.importorskip("blark", reason="blark (an IEC 61131-3 parser) is in the test extra")
-    from blark import parse_source_code
-    from test_export import _c_constants, _st_constants
-    sensor = VirtualPositionSensor(name="vs")
-    st = export_structured_text(sensor, "VIRTUAL_SENSOR")
-    result = parse_source_code(st)
-    assert result.exception is None, result.exception
-    tree = result.transform()
-    assert str(tree.items[0].name) == "VIRTUAL_SENSOR"
-    st_consts = _st_constants(tree)
-    c_consts = _c_constants(export_c(sensor)["pio.c"], "pio")
-    prog = describe(sensor)
-    assert set(st_consts) == set(c_consts) == set(prog.constants())
-    for name, table in prog.constants().items():
-        np.testing.assert_array_equal(st_consts[name], table.reshape(-1), err_msg=name)
-        np.testing.assert_array_equal(c_consts[name], table.reshape(-1), err_msg=name)
+    from test_export import assert_structured_text_parses_with_the_c_constants
+    st = assert_structured_text_parses_with_the_c_constants(VirtualPositionSensor(name="vs"),
+                                                            "VIRTUAL_SENSOR")
+    assert "IF ((p_ok <> 0) AND (qu_ok <> 0)) THEN" in st
 
 
 @needs_cc

@@ -104,6 +104,15 @@ def _bank_tables(observer):
     return np.vstack(tables), np.vstack([top, model.C_e @ top])
 
 
+def _bank_io(p, m, G, G_open) -> list:
+    """The inputs ``u``, ``y`` and the step tables of every bank program (:func:`_bank_tables`)."""
+    return [_var("u", "real", (p,), "input"), _var("y", "real", (m,), "input"),
+            _var("G", "real", G.shape, "const", G, "rows k*(NZ+NY) ...: [A_d,k B_d,k L_d,k; "
+                 "C_e(...)] of lattice point k (4.10)"),
+            _var("G_open", "real", G_open.shape, "const", G_open, "open-loop ZOH [Phi Gamma 0; "
+                 "C_e(...)] for a rejected sample")]
+
+
 def _triple(dst, center, a, b, K):
     """``dst = (max(c - a, 0), c, min(c + b, K - 1))`` — :meth:`~drake_pio.design.advanced.QLattice.triple_of`."""
     return [when(cmp(">", sub(center, a), 0), [let(dst[0], sub(center, a))], [let(dst[0], 0)]),
@@ -180,11 +189,7 @@ def reseeded_observer_program(observer) -> Program:
     R = Ref
     i, t, jj, tm = R("i"), R("t"), R("jj"), R("tm")
     variables = [
-        _var("u", "real", (p,), "input"), _var("y", "real", (m,), "input"),
-        _var("G", "real", G.shape, "const", G, "rows k*(NZ+NY) ...: [A_d,k B_d,k L_d,k; C_e(...)] "
-             "of lattice point k (4.10)"),
-        _var("G_open", "real", G_open.shape, "const", G_open, "open-loop ZOH [Phi Gamma 0; C_e(...)] "
-             "for a rejected sample"),
+        *_bank_io(p, m, G, G_open),
         _var("C_e", "real", model.C_e.shape, "const", model.C_e, "C_e: y_hat = C_e z"),
         _var("q_values", "real", (K,), "const", qv, "the q lattice q_initial rho^k"),
         _var("penalty", "real", (K,), "const", penalties,
@@ -401,11 +406,7 @@ def free_running_observer_program(observer) -> Program:
     ok, acc, t1, ee, e = R("ok"), R("acc"), R("t1"), R("ee"), R("e")
     km = R("km")
     variables = [
-        _var("u", "real", (p,), "input"), _var("y", "real", (m,), "input"),
-        _var("G", "real", G.shape, "const", G, "rows k*(NZ+NY) ...: [A_d,k B_d,k L_d,k; C_e(...)] "
-             "of lattice point k (4.10)"),
-        _var("G_open", "real", G_open.shape, "const", G_open, "open-loop ZOH [Phi Gamma 0; C_e(...)] "
-             "for a rejected sample"),
+        *_bank_io(p, m, G, G_open),
         _var("q_values", "real", (K,), "const", qv, "the q lattice q_initial rho^k"),
         _var("Z", "real", (K, nz), "state", np.tile(z0, (K, 1)), "every lattice point's estimate"),
         _var("Yh", "real", (K, m), "state", np.tile(model.C_e @ z0, (K, 1)), "their predicted y"),
