@@ -202,7 +202,8 @@ def test_export_rejects_what_it_cannot_export():
     cont = dp.make_pi_observer_from_q(A, B, C, N, 1e8)
     with pytest.raises(ValueError, match=r"only a discrete observer can be exported \(time_period > 0\)"):
         export_c(cont)
-    with pytest.raises(TypeError, match="export needs a discrete PIObserver or AdvancedPIObserver, got ndarray"):
+    with pytest.raises(TypeError, match="export needs a discrete PIObserver, AdvancedPIObserver "
+                                        "or VirtualPositionSensor, got ndarray"):
         export_c(np.eye(2))
     disc = dp.make_pi_observer_from_q(A, B, C, N, 1e8, time_period=T)
     with pytest.raises(ValueError, match="prefix must be a C identifier"):

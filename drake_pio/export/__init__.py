@@ -8,8 +8,13 @@ and the Structured Text cannot drift (docs/decisions/export.md).
 * :func:`export_structured_text` → one ``FUNCTION_BLOCK``
 
 Supported: a discrete :class:`~drake_pio.systems.observers.PIObserver` (either
-``measurement_policy``, any discrete design), and a discrete Advanced PI-Observer with
-``criterion="thesis"``.
+``measurement_policy``, any discrete design); a discrete Advanced PI-Observer with any
+criterion (``"thesis"`` (2.41), ``"log"``, ``"innovation"``, ``"predicted_mse"`` with a
+``noise_window`` of at most :data:`~drake_pio.export.programs.MAX_NOISE_WINDOW` samples) and
+``reseed="accepted"``; the virtual position sensor
+:class:`~drake_pio.systems.hydraulic.VirtualPositionSensor` of §4.2 with its reset rules
+(inputs ``u = [Q_A, Q_B, u_v]``, ``y = [p_A, p_B]``; the further output
+``<prefix>_position`` / ``position``; docs/decisions/export.md).
 
 Semantics of the exported step: after ``<prefix>_step(s, u, y)`` with the samples
 ``u(k), y(k)``, ``<prefix>_estimate(s)`` equals the Drake system's estimate after its periodic
@@ -50,7 +55,7 @@ def describe(observer, *, design_parameter: float | None = None) -> Program:
 
     Parameters
     ----------
-    observer : PIObserver or AdvancedPIObserver
+    observer : PIObserver, AdvancedPIObserver or VirtualPositionSensor
         A discrete one (``time_period > 0``).
     design_parameter : float, optional
         PI-Observer only: the q to report from ``<prefix>_design_parameter`` / ``q``; default
@@ -62,8 +67,8 @@ def describe(observer, *, design_parameter: float | None = None) -> Program:
     TypeError
         Not an observer this module can export.
     ValueError
-        A continuous observer, or an Advanced PI-Observer with a criterion other than
-        ``"thesis"``.
+        A continuous observer; an Advanced PI-Observer with ``reseed="own"`` or a
+        predicted-MSE ``noise_window`` above ``MAX_NOISE_WINDOW``.
     """
     name = observer.get_name() if hasattr(observer, "get_name") else type(observer).__name__
     if _is_virtual_sensor(observer):
@@ -76,8 +81,8 @@ def describe(observer, *, design_parameter: float | None = None) -> Program:
         return advanced_observer_program(observer)
     discrete = getattr(observer, "discrete", None)
     if not hasattr(observer, "time_period") or not hasattr(observer, "model"):
-        raise TypeError(f"export needs a discrete PIObserver or AdvancedPIObserver, got "
-                        f"{type(observer).__name__}")
+        raise TypeError(f"export needs a discrete PIObserver, AdvancedPIObserver or "
+                        f"VirtualPositionSensor, got {type(observer).__name__}")
     if discrete is None or not observer.time_period > 0:
         raise ValueError(f"{name}: only a discrete observer can be exported (time_period > 0), "
                          f"got time_period = {observer.time_period:g}")
@@ -106,6 +111,8 @@ def export_c(observer, prefix: str = "pio", *, real: str = "double",
         void pio_step(pio_state *s, const pio_real u[PIO_NU], const pio_real y[PIO_NY]);
         const pio_real *pio_estimate(const pio_state *s);     [x_hat; d_hat]
         double pio_design_parameter(const pio_state *s);      q in use
+        double pio_position(const pio_state *s);              virtual sensor: z_0 (m)
+        double pio_rejected_samples(const pio_state *s);      virtual sensor: rejected samples
 
     ``pio_real`` is ``real`` (``double`` gives exactly the signatures above with ``double``).
     With ``PIO_NU = 0`` the ``u`` parameter is a pointer that is never read (C has no
