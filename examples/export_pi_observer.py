@@ -12,15 +12,14 @@ Drake's.
 """
 
 import argparse
-import tempfile
 from pathlib import Path
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LinearSystem, Multiplexer
 
-from drake_pio.export import describe, export_c
-from drake_pio.export.build import compile_observer, drive_drake, find_compiler
+from drake_pio.export import describe
+from drake_pio.export.build import replay_export
 from drake_pio.plotting import new_figure, save_figure
 from drake_pio.scenarios.base import load_scenario
 from drake_pio.builders.demo import _plant_matrices
@@ -63,15 +62,10 @@ def main(argv=None):
     ap.add_argument("--out", default="out/export_pi_observer")
     ap.add_argument("--duration", type=float, default=10.0)
     args = ap.parse_args(argv)
-    if find_compiler() is None:
-        raise SystemExit("this example needs a C compiler (cc, gcc or clang)")
     out = Path(args.out)
     t, U, Y, d, obs = logged_run(args.duration)
     prog = describe(obs)
-    with tempfile.TemporaryDirectory() as work:
-        c = compile_observer(export_c(obs), work, nu=prog.nu, ny=prog.ny, nz=prog.nz)
-        Z, _ = c.run(U, Y)
-    Zd, _ = drive_drake(obs, U, Y)
+    (Z, _, _), (Zd, _, _) = replay_export(obs, U, Y)
     # both: the estimate after the update with sample k, valid on (t_k, t_k+1]
     d_c, d_drake = Z[:, prog.n], Zd[:, prog.n]
     diff = np.abs(d_c - d_drake).max() / np.abs(d_drake).max()

@@ -15,13 +15,12 @@ measured one; the maximum relative difference C vs Drake is printed.
 """
 
 import argparse
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from drake_pio.export import describe
-from drake_pio.export.build import compile_export, drive_drake, find_compiler
+from drake_pio.export.build import replay_export
 from drake_pio.export.scenario import scenario_observers, virtual_sensor_samples
 from drake_pio.plotting import new_figure, save_figure
 from drake_pio.scenarios.base import load_scenario
@@ -52,15 +51,10 @@ def main(argv=None):
     ap.add_argument("--out", default="out/export_virtual_sensor")
     ap.add_argument("--duration", type=float, default=24.0, help="simulated time, s")
     args = ap.parse_args(argv)
-    if find_compiler() is None:
-        raise RuntimeError("this example needs a C compiler (cc, gcc or clang, or $CC)")
     out = Path(args.out)
     t, U, Y, x_measured, sensor = logged_run(args.duration)
     prog = describe(sensor)
-    with tempfile.TemporaryDirectory() as work:
-        c = compile_export(sensor, work, prefix="virtual_sensor")
-        Zc, _, oc = c.run(U, Y, outputs=True)
-    Zd, _, od = drive_drake(sensor, U, Y, outputs=True)
+    (Zc, _, oc), (Zd, _, od) = replay_export(sensor, U, Y, prefix="virtual_sensor")
     # both: the values after the update with sample k, held on (t_k, t_k+1]
     diff_pos = relative_difference(oc["position"], od["position"])
     diff_est = relative_difference(Zc, Zd)

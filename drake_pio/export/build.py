@@ -207,3 +207,16 @@ def compile_export(observer, workdir, *, prefix: str = "pio", real: str = "doubl
     return compile_observer(export_c(observer, prefix, real=real), workdir, prefix=prefix,
                             real=real, nu=prog.nu, ny=prog.ny, nz=prog.nz,
                             outputs=[name for name, _, _ in prog.outputs], **kwargs)
+
+
+def replay_export(observer, U: np.ndarray, Y: np.ndarray, *, prefix: str = "pio",
+                  real: str = "double"):
+    """The exported C of ``observer`` (compiled in a temporary folder) and the Drake system's
+    own update on the same samples: ``((Z, q, outputs) of the C, (Z, q, outputs) of Drake)``
+    (:meth:`CompiledObserver.run`, :func:`drive_drake`)."""
+    import tempfile
+    if find_compiler() is None:
+        raise RuntimeError("no C compiler found (set CC or install cc/gcc/clang)")
+    with tempfile.TemporaryDirectory() as work:
+        c = compile_export(observer, work, prefix=prefix, real=real).run(U, Y, outputs=True)
+    return c, drive_drake(observer, U, Y, outputs=True)

@@ -401,10 +401,9 @@ def free_running_observer_program(observer) -> Program:
     budget = K if params.max_evaluations is None else int(params.max_evaluations)
     z0 = default_estimate(observer)
     R = Ref
-    i, t, jj, kk = R("i"), R("t"), R("jj"), R("kk")
+    i, jj, kk = R("i"), R("jj"), R("kk")
     Z, Yh, out, y, u = R("Z"), R("Yh"), R("out"), R("y"), R("u")
-    ok, acc, t1, ee, e = R("ok"), R("acc"), R("t1"), R("ee"), R("e")
-    km = R("km")
+    ok, acc, t1, km = R("ok"), R("acc"), R("t1"), R("km")
     variables = [
         *_bank_io(p, m, G, G_open),
         _var("q_values", "real", (K,), "const", qv, "the q lattice q_initial rho^k"),
@@ -417,7 +416,7 @@ def free_running_observer_program(observer) -> Program:
         _var("zhat", "real", (nz,), "state", z0, "estimate [x_hat; d_hat] (the selected member)"),
         _var("out", "real", (K, nz + m), "local"), _var("ok", "int", (), "local"),
         _var("acc", "real", (), "local"), _var("t1", "real", (), "local"),
-        _var("ee", "real", (), "local"), _var("e", "real", (), "local"),
+        _var("e", "real", (), "local"),
     ]
     body = [let(ok, 1), loop("i", m, when(Not(IsFinite(y[i])), [let(ok, 0)])),
             when(cmp("==", ok, 0), [let(R("rejected"), add(R("rejected"), 1))])]
