@@ -115,11 +115,31 @@ def test_c_without_known_input_compiles_and_matches(tmp_path):
     assert _relative_error(Zc, Zd) <= 1e-12
 
 
+def _drake_ulp_sensitivity(observer, U, Y, Zd):
+    """Relative change of Drake's own estimate when every finite y moves by one ulp: how far
+    two correct implementations of the same arithmetic may drift apart on this run."""
+    Zp, _ = drive_drake(observer, U, np.nextafter(Y, np.inf))
+    return _relative_error(Zp, Zd)
+
+
+API_CASES = {   # criterion, M, mu, q_max, options
+    "thesis M=1": ("thesis", 1, 1e9, 1e16, {}),
+    "thesis M=3": ("thesis", 3, 1e6, 1e16, {}),
+    "thesis M=3 mu=1e12": ("thesis", 3, 1e12, 1e16, {}),
+    "log M=1": ("log", 1, 1e6, 1e12, {}),
+    "log M=3": ("log", 3, 1e6, 1e12, {}),
+    "innovation h=T": ("innovation", 1, 1e6, 1e12, dict(log_weight=0.1)),
+    "innovation h=3T": ("innovation", 3, 1e6, 1e12, dict(log_weight=0.1)),
+}
+
+
 @needs_cc
-@pytest.mark.parametrize("M,mu", [(1, 1e9), (3, 1e6), (3, 1e12)])
-def test_c_advanced_observer_matches_drake_with_identical_q(M, mu, tmp_path):
+@pytest.mark.parametrize("label", list(API_CASES))
+def test_c_advanced_observer_matches_drake_with_identical_q(label, tmp_path):
+    criterion, M, mu, q_max, options = API_CASES[label]
     api = dp.AdvancedPIObserver(A, B, C, N, mu=mu, time_period=T, adaptation_period=M * T,
-                                q_range=(1.0, 1e16), initial_estimate=[0.0, 0.1, 0.0])
+                                q_range=(1.0, q_max), initial_estimate=[0.0, 0.1, 0.0],
+                                criterion=criterion, **options)
     U, Y = _inputs(1, 1, seed=4, nan_fraction=0.01, structured=True)
     Zd, qd = drive_drake(api, U, Y)
     c = _compiled(api, tmp_path, prefix="api")
@@ -128,7 +148,7 @@ def test_c_advanced_observer_matches_drake_with_identical_q(M, mu, tmp_path):
     err = _relative_error(Zc, Zd)
     cf = _compiled(api, tmp_path, prefix="api", real="float")
     Zf, qf = cf.run(U, Y)
-    print(f"\nAPI M={M} mu={mu:g}: {SAMPLES} samples, {changes} q changes over "
+    print(f"\nAPI {label}: {SAMPLES} samples, {changes} q changes over "
           f"{len(np.unique(qd))} lattice points; C double: relative error {err:.3g}, q identical "
           f"{np.array_equal(qc, qd)}; float: relative error {_relative_error(Zf, Zd):.3g}, "
           f"q equal on {np.mean(qf == qd):.1%} of the samples")
@@ -137,11 +157,53 @@ def test_c_advanced_observer_matches_drake_with_identical_q(M, mu, tmp_path):
     assert err <= 1e-12
 
 
+@needs_cc
+def test_c_log_criterion_over_the_whole_q_range_drifts_no_more_than_drake_itself(tmp_path):
+    # q jumps between 1 and 1e16 (gains ~1e8): a one-ulp change of y moves Drake's own
+    # estimate by ~1e-5 relative, so no other implementation can meet 1e-12 here; the C
+    # keeps the q sequence and stays within Drake's own sensitivity (docs/decisions/export.md)
+    api = dp.AdvancedPIObserver(A, B, C, N, mu=1e6, time_period=T, q_range=(1.0, 1e16),
+                                initial_estimate=[0.0, 0.1, 0.0], criterion="log")
+    U, Y = _inputs(1, 1, seed=4, nan_fraction=0.01, structured=True)
+    Zd, qd = drive_drake(api, U, Y)
+    Zc, qc = _compiled(api, tmp_path, prefix="api").run(U, Y)
+    err, ulp = _relative_error(Zc, Zd), _drake_ulp_sensitivity(api, U, Y, Zd)
+    print(f"\nlog criterion, q in [1, 1e16]: C vs Drake {err:.3g}; Drake vs Drake with y + 1 ulp "
+          f"{ulp:.3g}")
+    np.testing.assert_array_equal(qc, qd)
+    assert ulp > 1e-9 and err <= ulp
+
+
+@needs_cc
+@pytest.mark.parametrize("window", [51, 50])
+def test_c_predicted_mse_criterion_matches_drake_with_identical_q(window, tmp_path):
+    # odd and even windows: the median is one middle value or the mean of two
+    api = dp.AdvancedPIObserver(A, B, C, N, time_period=T, criterion="predicted_mse",
+                                q_initial=1e4, alpha=10 ** -0.5, beta=10 ** 0.5,
+                                q_range=(1e4, 1e12), bandwidth=10.0, noise_member_q=1e12,
+                                power_member_q=1e8, noise_window=window,
+                                initial_estimate=[0.0, 0.1, 0.0])
+    rng = np.random.default_rng(5)
+    U, Y = _inputs(1, 1, seed=6, nan_fraction=0.01, structured=True)
+    Y += 1e-2 * rng.normal(size=Y.shape)
+    Zd, qd = drive_drake(api, U, Y)
+    Zc, qc = _compiled(api, tmp_path, prefix="pmse").run(U, Y)
+    Zf, qf = _compiled(api, tmp_path, prefix="pmse", real="float").run(U, Y)
+    err, changes = _relative_error(Zc, Zd), int(np.count_nonzero(np.diff(qd)))
+    print(f"\npredicted_mse W={window}: {SAMPLES} samples, {changes} q changes over "
+          f"{len(np.unique(qd))} members; C double: relative error {err:.3g}; float: "
+          f"{_relative_error(Zf, Zd):.3g}, q equal on {np.mean(qf == qd):.1%} of the samples")
+    assert changes > 100 and len(np.unique(qd)) > 3
+    np.testing.assert_array_equal(qc, qd)
+    assert err <= 1e-12
+
+
 def test_export_rejects_what_it_cannot_export():
     cont = dp.make_pi_observer_from_q(A, B, C, N, 1e8)
     with pytest.raises(ValueError, match=r"only a discrete observer can be exported \(time_period > 0\)"):
         export_c(cont)
-    with pytest.raises(TypeError, match="export needs a discrete PIObserver or AdvancedPIObserver, got ndarray"):
+    with pytest.raises(TypeError, match="export needs a discrete PIObserver, AdvancedPIObserver "
+                                        "or VirtualPositionSensor, got ndarray"):
         export_c(np.eye(2))
     disc = dp.make_pi_observer_from_q(A, B, C, N, 1e8, time_period=T)
     with pytest.raises(ValueError, match="prefix must be a C identifier"):
@@ -150,9 +212,14 @@ def test_export_rejects_what_it_cannot_export():
         export_c(disc, real="half")
     with pytest.raises(ValueError, match="name must be an IEC 61131-3 identifier"):
         export_structured_text(disc, "two__underscores")
-    log = dp.AdvancedPIObserver(A, B, C, N, mu=1.0, time_period=T, criterion="log")
-    with pytest.raises(ValueError, match="export supports criterion 'thesis' \\(2.41\\) only, got 'log'"):
-        export_c(log)
+    own = dp.AdvancedPIObserver(A, B, C, N, mu=1.0, time_period=T, reseed="own")
+    with pytest.raises(ValueError, match="export supports reseed='accepted' .*, got reseed='own'"):
+        export_c(own)
+    wide = dp.AdvancedPIObserver(A, B, C, N, time_period=T, criterion="predicted_mse",
+                                 q_initial=1e4, q_range=(1e4, 1e12), bandwidth=10.0,
+                                 noise_member_q=1e12, power_member_q=1e8, noise_window=5000)
+    with pytest.raises(ValueError, match="noise_window of at most 4096 samples .*, got 5000"):
+        export_c(wide)
     api_c = dp.AdvancedPIObserver(A, B, C, N, mu=1.0, adaptation_period=T)
     with pytest.raises(ValueError, match="only a discrete Advanced PI-Observer can be exported"):
         export_structured_text(api_c)
@@ -179,6 +246,25 @@ def _c_constants(source: str, prefix: str) -> dict:
     return out
 
 
+def assert_structured_text_parses_with_the_c_constants(observer, block: str) -> str:
+    """blark parses the block of ``observer``; its VAR CONSTANT tables equal the C's and the
+    description's, bit for bit.  Returns the Structured Text."""
+    from blark import parse_source_code
+    st = export_structured_text(observer, block)
+    result = parse_source_code(st)
+    assert result.exception is None, result.exception
+    tree = result.transform()
+    assert str(tree.items[0].name) == block
+    st_consts = _st_constants(tree)
+    c_consts = _c_constants(export_c(observer)["pio.c"], "pio")
+    prog = describe(observer)
+    assert set(st_consts) == set(c_consts) == set(prog.constants())
+    for name, table in prog.constants().items():
+        np.testing.assert_array_equal(st_consts[name], table.reshape(-1), err_msg=name)
+        np.testing.assert_array_equal(c_consts[name], table.reshape(-1), err_msg=name)
+    return st
+
+
 @pytest.fixture(scope="module")
 def blark():
     try:
@@ -188,29 +274,23 @@ def blark():
     return blark
 
 
-@pytest.mark.parametrize("kind", ["pio", "api"])
+@pytest.mark.parametrize("kind", ["pio", "api", "pmse"])
 def test_structured_text_parses_and_carries_the_c_constants(kind, blark):
     from blark import parse_source_code
     if kind == "pio":
         obs = dp.make_pi_observer_from_q(A, B, C, N, 1e8, time_period=T)
+    elif kind == "pmse":
+        # the free-running bank with the running median (WHILE loops, SQRT, EXPT) on 3 members
+        obs = dp.AdvancedPIObserver(A, B, C, N, time_period=T, criterion="predicted_mse",
+                                    q_initial=1e4, alpha=10 ** -0.5, beta=10 ** 0.5,
+                                    q_range=(1e4, 1e5), bandwidth=10.0, noise_member_q=1e5,
+                                    power_member_q=1e4, noise_window=5)
     else:
         # a 3-point lattice: the program is the same for any lattice, and lark's Earley parser
         # takes ~13 s on it but minutes on the 13-point one (measured)
         obs = dp.AdvancedPIObserver(A, B, C, N, mu=1e6, time_period=T, adaptation_period=3 * T,
                                     q_range=(1.0, 1e2))
-    st = export_structured_text(obs, "PIO_" + kind.upper())
-    result = parse_source_code(st)
-    assert result.exception is None, result.exception
-    tree = result.transform()
-    fb = tree.items[0]
-    assert str(fb.name) == "PIO_" + kind.upper()
-    st_consts = _st_constants(tree)
-    c_consts = _c_constants(export_c(obs)["pio.c"], "pio")
-    prog = describe(obs)
-    assert set(st_consts) == set(c_consts) == set(prog.constants())
-    for name, table in prog.constants().items():
-        np.testing.assert_array_equal(st_consts[name], table.reshape(-1), err_msg=name)
-        np.testing.assert_array_equal(c_consts[name], table.reshape(-1), err_msg=name)
+    st = assert_structured_text_parses_with_the_c_constants(obs, "PIO_" + kind.upper())
     # a broken block is rejected: the check can fail (shown on the small block: on the API's,
     # lark's Earley error recovery explores for many minutes before it gives up)
     if kind == "pio":
@@ -253,3 +333,35 @@ def test_export_example_replays_a_logged_run(tmp_path):
     diff = ns["main"](["--out", str(tmp_path), "--duration", "2"])
     assert diff <= 1e-12
     assert (tmp_path / "export_pi_observer.png").is_file()
+
+
+@needs_cc
+def test_cli_exports_the_virtual_sensor_and_an_api_of_each_criterion(tmp_path, capsys):
+    from drake_pio.cli import main
+    assert main(["export", "virtual_sensor", "--list"]) == 0
+    assert "virtual_virtual_sensor" in capsys.readouterr().out.split()
+    for lang, files in (("c", {"virtual_virtual_sensor.h", "virtual_virtual_sensor.c"}),
+                        ("st", {"virtual_virtual_sensor.st"})):
+        out = tmp_path / f"vs_{lang}"
+        assert main(["export", "virtual_sensor", "--observer", "virtual_virtual_sensor",
+                     "--lang", lang, "--out", str(out)]) == 0
+        assert {p.name for p in out.iterdir()} == files
+    st = (tmp_path / "vs_st" / "virtual_virtual_sensor.st").read_text()
+    assert "FUNCTION_BLOCK VIRTUAL_VIRTUAL_SENSOR" in st and "position : LREAL;" in st
+    # the noisy beam (discrete) has an Advanced PI-Observer of every criterion
+    labels = {"API_thesis": "thesis", "API_log": "log", "API_innovation_1e10-1e16": "innovation",
+              "API_predicted-MSE": "predicted_mse"}
+    out = tmp_path / "api"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZOHAccuracyWarning)     # the beam's fixed-q observers
+        argv = ["export", "beam_noisy_discrete", "--lang", "c", "--out", str(out)]
+        for label in labels:
+            argv += ["--observer", label]
+        assert main(argv) == 0
+    for path in [tmp_path / "vs_c" / "virtual_virtual_sensor.c", *sorted(out.glob("*.c"))]:
+        res = subprocess.run([find_compiler(), *STRICT_FLAGS, "-c", str(path),
+                              "-o", str(tmp_path / "o.o")], capture_output=True, text=True)
+        assert res.returncode == 0, f"{path.name}: {res.stderr}"
+    for label, criterion in labels.items():
+        ident = re.sub(r"[^A-Za-z0-9]", "_", label)
+        assert f"criterion '{criterion}'" in (out / f"{ident}.h").read_text()

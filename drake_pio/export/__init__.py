@@ -8,8 +8,13 @@ and the Structured Text cannot drift (docs/decisions/export.md).
 * :func:`export_structured_text` → one ``FUNCTION_BLOCK``
 
 Supported: a discrete :class:`~drake_pio.systems.observers.PIObserver` (either
-``measurement_policy``, any discrete design), and a discrete Advanced PI-Observer with
-``criterion="thesis"``.
+``measurement_policy``, any discrete design); a discrete Advanced PI-Observer with any
+criterion (``"thesis"`` (2.41), ``"log"``, ``"innovation"``, ``"predicted_mse"`` with a
+``noise_window`` of at most :data:`~drake_pio.export.programs.MAX_NOISE_WINDOW` samples) and
+``reseed="accepted"``; the virtual position sensor
+:class:`~drake_pio.systems.hydraulic.VirtualPositionSensor` of §4.2 with its reset rules
+(inputs ``u = [Q_A, Q_B, u_v]``, ``y = [p_A, p_B]``; the further output
+``<prefix>_position`` / ``position``; docs/decisions/export.md).
 
 Semantics of the exported step: after ``<prefix>_step(s, u, y)`` with the samples
 ``u(k), y(k)``, ``<prefix>_estimate(s)`` equals the Drake system's estimate after its periodic
@@ -21,7 +26,8 @@ from __future__ import annotations
 
 from .c import generate_c
 from .ir import Program
-from .programs import advanced_observer_program, default_estimate, pi_observer_program
+from .programs import (advanced_observer_program, default_estimate, pi_observer_program,
+                       virtual_sensor_program)
 from .structured_text import generate_structured_text
 
 __all__ = ["describe", "export_c", "export_structured_text", "Program"]
@@ -29,6 +35,11 @@ __all__ = ["describe", "export_c", "export_structured_text", "Program"]
 
 def _is_advanced(observer) -> bool:
     return all(hasattr(observer, a) for a in ("parameters", "lattice", "gain_grid", "model"))
+
+
+def _is_virtual_sensor(observer) -> bool:
+    return all(hasattr(observer, a) for a in ("observer", "rules", "period",
+                                               "get_estimated_position_output_port"))
 
 
 def _measurement_policy(observer) -> str:
@@ -44,7 +55,7 @@ def describe(observer, *, design_parameter: float | None = None) -> Program:
 
     Parameters
     ----------
-    observer : PIObserver or AdvancedPIObserver
+    observer : PIObserver, AdvancedPIObserver or VirtualPositionSensor
         A discrete one (``time_period > 0``).
     design_parameter : float, optional
         PI-Observer only: the q to report from ``<prefix>_design_parameter`` / ``q``; default
@@ -56,23 +67,22 @@ def describe(observer, *, design_parameter: float | None = None) -> Program:
     TypeError
         Not an observer this module can export.
     ValueError
-        A continuous observer, or an Advanced PI-Observer with a criterion other than
-        ``"thesis"``.
+        A continuous observer; an Advanced PI-Observer with ``reseed="own"`` or a
+        predicted-MSE ``noise_window`` above ``MAX_NOISE_WINDOW``.
     """
     name = observer.get_name() if hasattr(observer, "get_name") else type(observer).__name__
+    if _is_virtual_sensor(observer):
+        return virtual_sensor_program(observer)
     if _is_advanced(observer):
         params = observer.parameters
         if not params.time_period > 0:
             raise ValueError(f"{name}: only a discrete Advanced PI-Observer can be exported "
                              f"(time_period > 0), got time_period = {params.time_period:g}")
-        if params.criterion != "thesis":
-            raise ValueError(f"{name}: export supports criterion 'thesis' (2.41) only, got "
-                             f"{params.criterion!r}")
         return advanced_observer_program(observer)
     discrete = getattr(observer, "discrete", None)
     if not hasattr(observer, "time_period") or not hasattr(observer, "model"):
-        raise TypeError(f"export needs a discrete PIObserver or AdvancedPIObserver, got "
-                        f"{type(observer).__name__}")
+        raise TypeError(f"export needs a discrete PIObserver, AdvancedPIObserver or "
+                        f"VirtualPositionSensor, got {type(observer).__name__}")
     if discrete is None or not observer.time_period > 0:
         raise ValueError(f"{name}: only a discrete observer can be exported (time_period > 0), "
                          f"got time_period = {observer.time_period:g}")
@@ -101,6 +111,8 @@ def export_c(observer, prefix: str = "pio", *, real: str = "double",
         void pio_step(pio_state *s, const pio_real u[PIO_NU], const pio_real y[PIO_NY]);
         const pio_real *pio_estimate(const pio_state *s);     [x_hat; d_hat]
         double pio_design_parameter(const pio_state *s);      q in use
+        double pio_position(const pio_state *s);              virtual sensor: z_0 (m)
+        double pio_rejected_samples(const pio_state *s);      virtual sensor: rejected samples
 
     ``pio_real`` is ``real`` (``double`` gives exactly the signatures above with ``double``).
     With ``PIO_NU = 0`` the ``u`` parameter is a pointer that is never read (C has no

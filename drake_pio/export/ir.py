@@ -15,7 +15,7 @@ read them (the builders drop the loops over them).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -65,11 +65,30 @@ class IsFinite:
     a: object
 
 
+@dataclass(frozen=True)
+class Call:
+    """``fn(a)`` of a real: ``"sqrt"`` (the IEEE 754 square root) or ``"pow2"`` (``a ** 2`` as
+    Python and numpy compute it on scalars: libm's ``pow(a, 2)``, which is not always the
+    rounded ``a * a``; docs/decisions/export.md)."""
+
+    fn: str
+    a: object
+
+
+FUNCTIONS = ("sqrt", "pow2")
+
+
+def call(fn: str, a) -> Call:
+    if fn not in FUNCTIONS:
+        raise ValueError(f"IR function must be one of {FUNCTIONS}, got {fn!r}")
+    return Call(fn, _expr(a))
+
+
 BIN_OPS = ("+", "-", "*", "/", "<", "<=", ">", ">=", "==", "!=", "and", "or")
 
 
 def _expr(x):
-    if isinstance(x, (Num, Ref, Bin, Not, IsFinite)):
+    if isinstance(x, (Num, Ref, Bin, Not, IsFinite, Call)):
         return x
     if isinstance(x, bool):
         return Num(x, "bool")
@@ -204,6 +223,9 @@ class Program:
         The state array (``nz`` reals) holding ``[x_hat; d_hat]`` after the step.
     design_parameter : expression
         The current ``q`` (a constant, or a lattice table indexed by a state).
+    outputs : tuple of (name, expression, doc)
+        Further scalar outputs after the step (the virtual sensor's ``position``): C
+        ``double <prefix>_<name>(const <prefix>_state *s)``, a Structured Text ``VAR_OUTPUT``.
     """
 
     title: str
@@ -216,14 +238,24 @@ class Program:
     body: tuple
     estimate: str
     design_parameter: object
-    extra: dict = field(default_factory=dict)
+    outputs: tuple = ()
 
     @property
     def nz(self) -> int:
         return self.n + self.r
 
     def of_role(self, role: str) -> list:
-        return [v for v in self.variables if v.role == role and v.size > 0]
+        """The variables of ``role`` that are not empty; constants and locals only when the
+        program reads or writes them (a builder may declare more, and C rejects an unused
+        ``static const`` under ``-Werror``)."""
+        used = self.used_names() if role in ("const", "local") else None
+        return [v for v in self.variables if v.role == role and v.size > 0
+                and (used is None or v.name in used)]
+
+    def used_names(self) -> set:
+        """Names of the variables the step, the design parameter or an output refers to."""
+        extra = [self.design_parameter, *(v for _, v, _ in self.outputs)]
+        return {e.name for e in self.expressions(extra) if isinstance(e, Ref)}
 
     def variable(self, name: str) -> Variable:
         for v in self.variables:
@@ -234,6 +266,46 @@ class Program:
     def constants(self) -> dict:
         """Name → table of every constant (what both back ends must carry)."""
         return {v.name: np.asarray(v.value) for v in self.of_role("const")}
+
+    def expressions(self, extra=()):
+        """Every expression of the step (and of ``extra``) with its sub-expressions, depth first."""
+        def sub(e):
+            yield e
+            if isinstance(e, Bin):
+                yield from sub(e.a)
+                yield from sub(e.b)
+            elif isinstance(e, (Not, IsFinite, Call)):
+                yield from sub(e.a)
+            elif isinstance(e, Ref):
+                for i in e.index:
+                    yield from sub(i)
+
+        def walk(stmts):
+            for s in stmts:
+                if isinstance(s, Assign):
+                    yield from sub(s.target)
+                    yield from sub(s.value)
+                elif isinstance(s, For):
+                    yield from sub(s.stop)
+                    yield from walk(s.body)
+                elif isinstance(s, If):
+                    yield from sub(s.cond)
+                    yield from walk(s.then)
+                    yield from walk(s.orelse)
+                elif isinstance(s, While):
+                    yield from sub(s.cond)
+                    yield from walk(s.body)
+        yield from walk(self.body)
+        for e in extra:
+            yield from sub(e)
+
+    def uses(self, fn: str) -> bool:
+        """Whether the step calls the IR function ``fn``."""
+        return any(isinstance(e, Call) and e.fn == fn for e in self.expressions())
+
+    def locals(self) -> list:
+        """The locals the step uses."""
+        return self.of_role("local")
 
     def loop_variables(self) -> list:
         names: list = []
