@@ -50,6 +50,8 @@ error-controlled integrators hang, and one at the first step crashes its implici
 
 from __future__ import annotations
 
+from math import isfinite as _isfinite
+
 import numpy as np
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem, LeafSystem_
 from pydrake.systems.primitives import Demultiplexer, LinearSystem, Multiplexer
@@ -121,7 +123,13 @@ def MeasurementGuard_(T):
             self._u = (self.DeclareVectorInputPort("known_input", self._input_size)
                        if self._input_size else None)
             if T is float:
-                self.DeclareVectorOutputPort("guarded_measurement", self._size, self._calc_guarded)
+                # The output reads only the inputs (t only names the fault): narrowing its
+                # prerequisites from "all sources" spares Drake's cache invalidations.
+                reads = {self._y.ticket(), self._yhat.ticket()} | (
+                    {self._u.ticket()} if self._u is not None else set())
+                self._ones = np.ones(self._size)
+                self.DeclareVectorOutputPort("guarded_measurement", self._size, self._calc_guarded,
+                                             prerequisites_of_calc=reads)
                 self.DeclareVectorOutputPort("measurement_valid", self._size, self._calc_valid,
                                              prerequisites_of_calc={self._y.ticket()})
             else:
@@ -135,22 +143,34 @@ def MeasurementGuard_(T):
             Impl._construct(self, other._size, other._input_size, converter=converter)
 
         def _calc_guarded(self, context, output):
-            if self._u is not None and self._u.HasValue(context):
-                u = self._u.Eval(context)
-                if not np.isfinite(u).all():
-                    raise NonFiniteError(
-                        f"{self.GetSystemPathname()}: known input is not finite at t = "
-                        f"{context.get_time():.6g} s (port known_input, fed by the observer's "
-                        f"observed_system_input): u = {u.tolist()}")
+            # Measured per call (docs/decisions/observers.md §6): a sum of the list is a
+            # finiteness test (NaN and inf propagate through it) at a fraction of
+            # np.isfinite(...).all(); a sum that overflows falls to the per-channel test.
+            # ``known_input`` is evaluated first and HasValue asked only when that fails, so
+            # an unconnected port is skipped and any other failure still propagates.
+            if self._u is not None:
+                try:
+                    u = self._u.Eval(context)
+                except Exception:
+                    if self._u.HasValue(context):
+                        raise
+                else:
+                    if not _isfinite(sum(u.tolist())) and not np.isfinite(u).all():
+                        raise NonFiniteError(
+                            f"{self.GetSystemPathname()}: known input is not finite at t = "
+                            f"{context.get_time():.6g} s (port known_input, fed by the "
+                            f"observer's observed_system_input): u = {u.tolist()}")
             y = self._y.Eval(context)
-            ok = np.isfinite(y)
-            if ok.all():
+            if _isfinite(sum(y.tolist())):
                 output.SetFromVector(y)
-            else:
-                output.SetFromVector(np.where(ok, y, self._yhat.Eval(context)))
+                return
+            ok = np.isfinite(y)
+            output.SetFromVector(y if ok.all() else np.where(ok, y, self._yhat.Eval(context)))
 
         def _calc_valid(self, context, output):
-            output.SetFromVector(np.isfinite(self._y.Eval(context)).astype(float))
+            y = self._y.Eval(context)
+            output.SetFromVector(self._ones if _isfinite(sum(y.tolist()))
+                                 else np.isfinite(y).astype(float))
 
         def _pass_through(self, context, output):
             output.SetFromVector(self._y.Eval(context))
