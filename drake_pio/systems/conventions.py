@@ -18,7 +18,9 @@ Record: docs/decisions/drake-conventions.md.
 
 from __future__ import annotations
 
+import contextlib
 import inspect
+import sys
 
 __all__ = ["ALL_SCALAR_TYPES", "FLOAT_ONLY", "SYSTEM_FACTORIES", "declared_scalar_types",
            "document_template_constructor"]
@@ -56,7 +58,8 @@ def document_template_constructor(template) -> None:
     the class docstring (equation, port block, parameters).
     """
     for param in template.param_list:
-        cls = template[param]
+        with _template_scope_without_stack():
+            cls = template[param]
         sig = inspect.signature(cls._construct)
         params = [p for name, p in sig.parameters.items() if name not in ("self", "converter")]
         init = cls.__init__
@@ -64,3 +67,33 @@ def document_template_constructor(template) -> None:
         public = template.name.rstrip("_")
         init.__doc__ = (f"Constructor of {public}; its parameters are listed in help({public}) "
                         "(the class docstring).")
+
+
+def _module_of_frame(frame=2):
+    """``inspect.getmodule`` of the frame ``frame`` levels up: what pydrake's
+    ``_get_module_from_stack`` returns, without ``inspect.stack()``."""
+    return inspect.getmodule(sys._getframe(frame))
+
+
+@contextlib.contextmanager
+def _template_scope_without_stack():
+    """Instantiate a ``TemplateSystem`` with pydrake's scope look-up done by frame.
+
+    pydrake names the scope of each template and of each instantiation's ``ToScalarType``
+    methods with ``inspect.getmodule(inspect.stack()[2][0])``; ``inspect.stack()`` reads the
+    source context of every frame of the (deep, importing) stack, and for each importlib
+    frame scans ``sys.modules``.  The package's templates made 80 such calls at import,
+    measured at 2-3 s of CPU of ``drake-pio run`` (docs/decisions/benchmarks.md).  The same
+    module is found from the frame itself; pydrake's function is restored on exit.
+    """
+    from pydrake.common import cpp_template
+    from pydrake.systems import scalar_conversion
+    modules = [m for m in (cpp_template, scalar_conversion) if hasattr(m, "_get_module_from_stack")]
+    saved = [m._get_module_from_stack for m in modules]
+    for m in modules:
+        m._get_module_from_stack = _module_of_frame
+    try:
+        yield
+    finally:
+        for m, f in zip(modules, saved):
+            m._get_module_from_stack = f
