@@ -531,6 +531,7 @@ class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
         self._Be, self._Ce, self._Ae = model.B_e, model.C_e, model.A_e
         self._flow_cache = {}
         self._ones_m = np.ones(m)
+        self._ones_out = np.ones(3 * nz + 3)
         self.DeclareContinuousState(BasicVector(self._initial_continuous(self._z0)))
         self._disc_index = idx = self.DeclareDiscreteState(BasicVector(self._initial_discrete()))
         h = self._params.adaptation_period
@@ -596,7 +597,8 @@ class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
         y = self._y_port.Eval(context)
         yl = y.tolist()
         if math.isfinite(sum(yl)):
-            k = int(context.get_discrete_state(self._disc_index).get_value()[0])
+            # GetAtIndex: a float, not a numpy view (k is entry 0 of AdaptationLayout)
+            k = int(context.get_discrete_state(self._disc_index).GetAtIndex(0))
             r = self._flow_matrix(k) @ np.concatenate((x[:nz3], u, y))
             e = r[nz3:].tolist()
             out = r[:nz3 + 3]      # the members' derivatives, then the three e_i^T e_i
@@ -608,7 +610,9 @@ class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
         else:                      # rejected sample: the members follow the model's prediction
             out = np.zeros(nz3 + 3)
             out[:nz3] = (x[:nz3].reshape(3, -1) @ self._Ae.T + self._Be @ u).reshape(-1)
-        if not math.isfinite(out.sum()):
+        # NaN and inf propagate through the dot product (cheaper than out.sum()); a product
+        # that overflows falls to the per-entry test
+        if not math.isfinite(out @ self._ones_out) and not np.isfinite(out).all():
             raise NonFiniteError(f"{system_label(self)}: non-finite derivative at "
                                  f"t = {context.get_time():g}, x = {x}")
         derivatives.get_mutable_vector().SetFromVector(out)
