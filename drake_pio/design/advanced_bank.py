@@ -336,23 +336,18 @@ class DiscreteAPIBank(_Bank):
         dot, isfinite = np.dot, math.isfinite
         rm = range(m)
 
-        # yhat (3 m), sq (3), j, valid, k are adjacent: one read gets the predictions, j and k
-        if (L.sq.start, L.j.start, L.valid.start, L.k.start) != (yh1, yh1 + 3, yh1 + 4, yh1 + 5):
-            raise AssertionError(f"DiscreteAPIBank: layout {L} is not the one the fast path reads")
-        jh, kh = 3 * m + 3, 3 * m + 5
-
         def step(s, u, y):
-            head = s[yh0:kx + 1].tolist()
-            if head[jh] > 0.0:
+            if s[jx] > 0.0:
                 if s[vx] == 0.0:             # the step's advance had no measurement
                     return general(s, u, y)
-                k = int(head[kh])
+                k = int(s[kx])
+                yh = s[yh0:yh1].tolist()
                 yl = y.tolist()
                 sq = [0.0, 0.0, 0.0]
                 for i in range(3):
                     acc = 0.0
                     for r in rm:
-                        e = head[i * m + r] - yl[r]
+                        e = yh[i * m + r] - yl[r]
                         acc += e * e
                     sq[i] = acc
                 pl, pm, pr = pen3[k]
@@ -366,15 +361,13 @@ class DiscreteAPIBank(_Bank):
                     s[c0:c1x] = J
                 else:
                     k = redo(s, k, y, sq)
-                s[zs1:yb0] = u
-                s[yb0:yb1] = y
-                dot(G2[k], s[zs0:yb1], out=s[b0:yh1])
-                return                       # j and v_buf are 1 already
-            if not isfinite(sum(y.tolist())):    # NaN and inf propagate through a sum
-                return general(s, u, y)
+            else:
+                if not isfinite(sum(y.tolist())):    # NaN and inf propagate through a sum
+                    return general(s, u, y)
+                k = int(s[kx])
             s[zs1:yb0] = u
             s[yb0:yb1] = y
-            dot(G2[int(head[kh])], s[zs0:yb1], out=s[b0:yh1])
+            dot(G2[k], s[zs0:yb1], out=s[b0:yh1])
             s[vx] = 1.0
             s[jx] = 1.0
 
