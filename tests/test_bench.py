@@ -45,6 +45,18 @@ _TARGET_ROWS = [
     "drake-pio run (default scenario, beam_noisy_discrete), wall",
 ]
 
+#: Rows that give the measured floor of a missed target.
+_FLOOR_ROWS = [
+    "closed loop continuous: hand-built LinearSystem, y through a Python pass-through (floor of "
+    "a Python guard)",
+    "closed loop discrete 1 ms: hand-built LinearSystem, y through a Python pass-through (floor "
+    "of a Python guard)",
+    "MeasurementGuard per call (float, m = p = 1: u checked, y guarded)",
+    "noisy beam scenario (continuous without its API-Observers: the floor of the rest: 3 PIO + "
+    "0 API, 0.02 s)",
+    "Drake floor: empty Python discrete update, same ports and sources",
+]
+
 
 @pytest.mark.slow
 def test_quick_bench_writes_every_row_group_as_json(tmp_path, capsys):
@@ -69,6 +81,9 @@ def test_quick_bench_writes_every_row_group_as_json(tmp_path, capsys):
     assert names[_TARGET_ROWS[5]]["target_check"] == {"quantity": "value", "op": ">=",
                                                       "bound": 0.2}
     assert names[_TARGET_ROWS[6]]["value"] is None, "quick mode does not run drake-pio run"
+    for name in _FLOOR_ROWS:
+        assert name in names, name
+        assert isinstance(names[name]["value"], float) and names[name]["value"] > 0, name
     for r in rows:
         if r["status"]:
             assert isinstance(r["value"], float)

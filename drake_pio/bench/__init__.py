@@ -29,6 +29,7 @@ from dataclasses import dataclass
 ROWS: list[tuple[str, str]] = [
     ("closed loop", "drake_pio.bench.observers:closed_loop_rows"),
     ("discrete", "drake_pio.bench.observers:discrete_per_sample_rows"),
+    ("guard", "drake_pio.bench.observers:guard_per_call_rows"),
     ("gain grid", "drake_pio.bench.observers:gain_grid_rows"),
     ("advanced observer", "drake_pio.bench.advanced_observer:bench_rows"),
     ("beam", "drake_pio.bench.beam:bench_rows"),

@@ -4,9 +4,10 @@ The noisy beam scenarios (``diagrams/beam_noisy.yaml`` continuous, ``beam_noisy_
 are run over their first seconds and reported in simulated seconds per wall second: the
 continuous one over 0.1 s (it integrates with fixed steps at the noise period, so its rate does
 not depend on the contacts), the discrete one over 0.4 s (the beam hits the contact from
-0.31 s on).  The continuous scenario's target is 0.2 simulated s per wall s.  The default
-``drake-pio run`` (the first of ``cli.DEFAULT_SCENARIOS``, figures and data included) has a
-target of 10 s wall.
+0.31 s on).  The continuous scenario's target is 0.2 simulated s per wall s; the same
+scenario without its API-Observers is the floor the rest of the diagram sets
+(docs/decisions/benchmarks.md).  The default ``drake-pio run`` (the first of
+``cli.DEFAULT_SCENARIOS``, figures and data included) has a target of 10 s wall.
 """
 
 from __future__ import annotations
@@ -24,9 +25,13 @@ CONTINUOUS_TARGET_RATE = 0.2   # simulated s per wall s
 RUN_TARGET_S = 10.0            # wall s of the default `drake-pio run`
 
 
-def beam_rate(scenario: str = "beam_noisy", duration: float = 0.4) -> tuple[float, str]:
-    """Simulated s per wall s of ``scenario`` over ``duration`` s (build excluded), and its observers."""
+def beam_rate(scenario: str = "beam_noisy", duration: float = 0.4,
+              with_api: bool = True) -> tuple[float, str]:
+    """Simulated s per wall s of ``scenario`` over ``duration`` s (build excluded), and its
+    observers; ``with_api=False`` drops the API-Observers (the floor of the rest)."""
     _, config = load_scenario(scenario)
+    if not with_api:
+        config.api = []
     what = f"{len(config.q_values)} PIO + {len(config.api)} API"
     config.simulator = dataclasses.replace(config.simulator, duration=duration)
     built = make_beam_comparison_diagram(config)
@@ -37,12 +42,14 @@ def beam_rate(scenario: str = "beam_noisy", duration: float = 0.4) -> tuple[floa
 
 def bench_rows(quick: bool = False) -> list[dict]:
     rows = []
-    for scenario, what, duration, target in (
-            ("beam_noisy", "continuous", 0.1, Target("value", ">=", CONTINUOUS_TARGET_RATE)),
-            ("beam_noisy_discrete", "discrete 1e-4 s", 0.4, "informative")):
+    for scenario, what, duration, target, with_api in (
+            ("beam_noisy", "continuous", 0.1, Target("value", ">=", CONTINUOUS_TARGET_RATE), True),
+            ("beam_noisy", "continuous without its API-Observers: the floor of the rest", 0.1,
+             "informative", False),
+            ("beam_noisy_discrete", "discrete 1e-4 s", 0.4, "informative", True)):
         if quick:
             duration /= 5
-        rate, observers = beam_rate(scenario, duration)
+        rate, observers = beam_rate(scenario, duration, with_api)
         rows.append({"name": f"noisy beam scenario ({what}: {observers}, {duration:g} s)",
                      "value": rate, "unit": "simulated s / wall s", "reference": None,
                      "ratio": None, "target": target})

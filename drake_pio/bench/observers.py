@@ -12,7 +12,7 @@
 
 import numpy as np
 from pydrake.systems.analysis import Simulator, SimulatorConfig
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, MatrixGain, Multiplexer
 
 from ..design import (ObserverGainGrid, discretize_observer, extended_model, luenberger_gain_lqr,
@@ -31,9 +31,21 @@ def spring_chain_model():
                                measured_masses=(0,))
 
 
-def _hand_built_observer(builder, F, G, n, p, period):
+class _PythonPassThrough(LeafSystem):
+    """``y`` copied by a Python output (no check): the cost of any Python system on the path
+    of ``y``, the floor of a guard written in Python."""
+
+    def __init__(self, size):
+        super().__init__()
+        y = self.DeclareVectorInputPort("y", size)
+        self.DeclareVectorOutputPort("y_out", size, lambda c, o: o.SetFromVector(y.Eval(c)),
+                                     prerequisites_of_calc={y.ticket()})
+
+
+def _hand_built_observer(builder, F, G, n, p, period, python_y=False):
     """The observer ``z' = F z + G [u; y]`` (ZOH-discretised when ``period > 0``) built by hand
-    from Drake primitives, ``x_hat`` its first ``n`` states: the reference of the closed loops."""
+    from Drake primitives, ``x_hat`` its first ``n`` states: the reference of the closed loops.
+    ``python_y``: ``y`` passes a :class:`_PythonPassThrough` first (the Python-guard floor)."""
     nz, nu = F.shape[0], G.shape[1]
     if period > 0:
         F, G = zoh(F, G, period)
@@ -43,7 +55,12 @@ def _hand_built_observer(builder, F, G, n, p, period):
     builder.Connect(mux.get_output_port(0), core.get_input_port())
     x_hat = builder.AddSystem(MatrixGain(np.eye(nz)[:n]))
     builder.Connect(core.get_output_port(), x_hat.get_input_port())
-    return mux.get_input_port(0), mux.get_input_port(1), x_hat.get_output_port()
+    y_in = mux.get_input_port(1)
+    if python_y:
+        passing = builder.AddSystem(_PythonPassThrough(nu - p))
+        builder.Connect(passing.get_output_port(), y_in)
+        y_in = passing.get_input_port()
+    return mux.get_input_port(0), y_in, x_hat.get_output_port()
 
 
 def _closed_loop(variant: str, period: float, q: float = 1e10, observer: str = "PIObserver"):
@@ -64,8 +81,9 @@ def _closed_loop(variant: str, period: float, q: float = 1e10, observer: str = "
     b.Connect(ctrl.get_output_port(), mux.get_input_port(0))
     b.Connect(load.get_output_port(), mux.get_input_port(1))
     b.Connect(mux.get_output_port(0), plant.get_input_port())
-    if variant == "hand-built":
-        u_in, y_in, x_hat = _hand_built_observer(b, F, G, n, B.shape[1], period)
+    if variant in ("hand-built", "hand-built/python y"):
+        u_in, y_in, x_hat = _hand_built_observer(b, F, G, n, B.shape[1], period,
+                                                 python_y=variant != "hand-built")
     else:
         impl, policy = variant.split("/")
         kw = dict(time_period=period, implementation=impl, measurement_policy=policy)
@@ -80,8 +98,11 @@ def _closed_loop(variant: str, period: float, q: float = 1e10, observer: str = "
 
 
 #: Closed-loop variants timed per observer class: (implementation/policy, target).  The
-#: default construction (drake/hold) is the one users get; its target is 1.2x.
-_VARIANTS = {"PIObserver": (("drake/hold", 1.2), ("drake/trust", None), ("python/trust", None)),
+#: default construction (drake/hold) is the one users get; its target is 1.2x.  "hand-built/
+#: python y" is the hand-built loop with y through a Python pass-through: the floor of any
+#: guard written in Python.
+_VARIANTS = {"PIObserver": (("drake/hold", 1.2), ("drake/trust", None), ("python/trust", None),
+                            ("hand-built/python y", None)),
              "LuenbergerObserver": (("drake/hold", 1.2),)}
 
 
@@ -93,16 +114,24 @@ def closed_loop_rows(quick: bool = False) -> list[dict]:
     for period in (0.0, 1e-3):
         label = "continuous" if period == 0 else "discrete 1 ms"
         for observer, variants in _VARIANTS.items():
-            times = {}
-            for variant in ("hand-built",) + tuple(v for v, _ in variants):
-                diagram = _closed_loop(variant, period, observer=observer)
-                times[variant] = timed(lambda: run_simulation(diagram, settings), repeats)
+            # interleaved repeats, the minimum of each: the run least disturbed by other
+            # processes, the same for every variant (docs/decisions/benchmarks.md)
+            names = ("hand-built",) + tuple(v for v, _ in variants)
+            diagrams = {v: _closed_loop(v, period, observer=observer) for v in names}
+            samples = {v: [] for v in names}
+            for _ in range(repeats):
+                for v in names:
+                    samples[v].append(timed(lambda: run_simulation(diagrams[v], settings), 1))
+            times = {v: min(samples[v]) for v in names}
             ref = times["hand-built"]
             for variant, bound in variants:
                 impl, policy = variant.split("/")
                 default = " (default)" if variant == "drake/hold" else ""
+                what = (f"{observer} {impl}, policy {policy}{default}" if impl != "hand-built" else
+                        "hand-built LinearSystem, y through a Python pass-through (floor of a "
+                        "Python guard)")
                 rows.append(dict(
-                    name=f"closed loop {label}: {observer} {impl}, policy {policy}{default}",
+                    name=f"closed loop {label}: {what}",
                     value=times[variant] / settings.duration * 1e3, unit="ms / sim s",
                     reference=ref / settings.duration * 1e3, ratio=times[variant] / ref,
                     target=Target("ratio", "<=", bound, "hand-built LinearSystem")
@@ -155,3 +184,35 @@ def gain_grid_rows(quick: bool = False) -> list[dict]:
     t = timed(lambda: ObserverGainGrid(A, C, N, qs), 2 if quick else 5)
     return [dict(name="verified gains for a 31-point q grid 1..1e30, 21-state extended model",
                  value=t, unit="s", reference=None, ratio=None, target=Target("value", "<=", 1.0))]
+
+
+def guard_per_call_rows(quick: bool = False) -> list[dict]:
+    """One evaluation of the default guard's output (:class:`MeasurementGuard`, float, m = 1,
+    p = 1) against Drake's C++ ``PassThrough``, inputs from ``Sine`` sources so that each new
+    time recomputes it: the per-call cost the continuous closed loop pays at every derivative."""
+    from pydrake.systems.primitives import PassThrough, Sine
+
+    from ..systems.observers import MeasurementGuard
+    calls, repeats = (2000, 3) if quick else (20000, 7)
+
+    def per_call(system, port_name):
+        b = DiagramBuilder()
+        s = b.AddSystem(system)
+        for i in range(s.num_input_ports()):
+            src = b.AddSystem(Sine(1.0, 3.0, 0.1 * i, s.get_input_port(i).size()))
+            b.Connect(src.get_output_port(0), s.get_input_port(i))
+        b.ExportOutput(s.GetOutputPort(port_name), "out")
+        diagram = b.Build()
+        ctx, port = diagram.CreateDefaultContext(), diagram.get_output_port(0)
+
+        def run():
+            for k in range(calls):
+                ctx.SetTime(k * 1e-6)
+                port.Eval(ctx)
+        return min(timed(run, 1) for _ in range(repeats)) / calls
+
+    ref = per_call(PassThrough(1), "y")
+    guard = per_call(MeasurementGuard(1, 1), "guarded_measurement")
+    return [dict(name="MeasurementGuard per call (float, m = p = 1: u checked, y guarded)",
+                 value=guard * 1e6, unit="us / call", reference=ref * 1e6, ratio=guard / ref,
+                 target="informative (C++ PassThrough)")]

@@ -143,7 +143,7 @@ def MeasurementGuard_(T):
             Impl._construct(self, other._size, other._input_size, converter=converter)
 
         def _calc_guarded(self, context, output):
-            # Measured per call (docs/decisions/observers.md §6): a sum of the list is a
+            # Measured per call (docs/decisions/benchmarks.md): a sum of the list is a
             # finiteness test (NaN and inf propagate through it) at a fraction of
             # np.isfinite(...).all(); a sum that overflows falls to the per-channel test.
             # ``known_input`` is evaluated first and HasValue asked only when that fails, so
