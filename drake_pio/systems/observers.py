@@ -40,7 +40,8 @@ error-controlled integrators hang, and one at the first step crashes its implici
     ``ToSymbolic()`` see the linear law.  No C++ primitive of pydrake 1.51.1 realises it:
     ``Saturation`` propagates NaN, and a stateless ``SymbolicVectorSystem`` (which can test
     ``abs(y) < inf``) aborts in ``DoCalcTimeDerivatives`` inside any diagram with continuous
-    state.  Measured cost and the choice: docs/decisions/observers.md.
+    state.  Measured cost and the choice: docs/decisions/observers.md; its cost per call and the
+    floor of any Python guard: docs/decisions/benchmarks.md.
 ``"trust"``
     No guard: the caller guarantees finite ``y`` and ``u``.  The C++ speed floor.
     :func:`~drake_pio.simulation.run_simulation` still turns a non-finite value into a
