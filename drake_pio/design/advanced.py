@@ -73,6 +73,7 @@ from typing import Callable
 import numpy as np
 
 from .._validation import as_real, reject_unknown
+from .discrete import checked_discrete_design
 from .riccati import Q_MAX, Q_MIN
 
 
@@ -266,6 +267,9 @@ class APIParameters:
         ``"predicted_mse"``: ``W``, samples of the running median.
     power_time_constant : float or None
         ``"predicted_mse"``: ``τ``, s (None: 5 sampling periods).
+    discrete_design : str
+        Discrete realisation: the members' design, ``"zoh"`` ((4.10), the thesis) or
+        ``"riccati"`` (the discrete Riccati design per lattice point; docs/decisions/export.md).
     """
 
     q_initial: float
@@ -286,6 +290,7 @@ class APIParameters:
     power_member_q: float | None = None
     noise_window: int = 501
     power_time_constant: float | None = None
+    discrete_design: str = "zoh"
 
     @property
     def max_evaluations(self) -> int | None:
@@ -320,7 +325,8 @@ def validate_api_parameters(*, q_initial=1.0, alpha=0.1, beta=10.0, mu, time_per
                             log_weight=1.0, max_redos=None, reseed="accepted",
                             noise_gains=None, bandwidth=None, noise_member_q=None,
                             power_member_q=None, noise_window=501, power_time_constant=None,
-                            name="AdvancedPIObserver", **kwargs) -> APIParameters:
+                            discrete_design="zoh", name="AdvancedPIObserver",
+                            **kwargs) -> APIParameters:
     """Check every API-Observer parameter before any work; raise naming the parameter and its range.
 
     Raises
@@ -332,7 +338,10 @@ def validate_api_parameters(*, q_initial=1.0, alpha=0.1, beta=10.0, mu, time_per
         ``q_initial`` outside ``q_range``, a period ≤ 0 (``time_period < 0``), an adaptation
         period that is not a multiple of the sampling period, an unknown criterion, or
         ``log_weight ≤ 0``, ``max_redos`` not None or a non-negative integer (or not 0 in the
-        continuous realisation, which cannot redo a step).
+        continuous realisation, which cannot redo a step), a ``discrete_design`` other than
+        ``"zoh"`` / ``"riccati"``, ``"riccati"`` in the continuous realisation (it has no
+        discrete design) or with ``criterion="predicted_mse"`` (whose noise gains and tracking
+        losses are those of the (4.10) members, docs/decisions/predicted_mse.md).
     """
     reject_unknown(name, kwargs)
     pre = f"{name}: "
@@ -382,10 +391,19 @@ def validate_api_parameters(*, q_initial=1.0, alpha=0.1, beta=10.0, mu, time_per
                                 bandwidth=bandwidth, noise_member_q=noise_member_q,
                                 power_member_q=power_member_q, noise_window=noise_window,
                                 power_time_constant=power_time_constant)
+    design = checked_discrete_design(discrete_design, name)
+    if design == "riccati" and T == 0.0:
+        raise ValueError(f"{pre}discrete_design='riccati' applies to the discrete realisation "
+                         f"only (the continuous members have no discrete design): give "
+                         f"time_period > 0 or discrete_design='zoh'")
+    if design == "riccati" and cls.name == "predicted_mse":
+        raise ValueError(f"{pre}criterion 'predicted_mse' supports discrete_design='zoh' only: "
+                         f"its noise gains and tracking losses are designed on the (4.10) "
+                         f"members")
     return APIParameters(q_initial=q0, alpha=alpha, beta=beta, mu=mu, q_range=(lo, hi),
                          time_period=T, adaptation_period=h, samples_per_step=M,
                          criterion=criterion, log_weight=w, max_redos=max_redos,
-                         reseed=reseed, **pm)
+                         reseed=reseed, discrete_design=design, **pm)
 
 
 #: ``reseed`` modes of the re-seeded criteria (docs/decisions/advanced-observer.md).

@@ -188,34 +188,140 @@ def discrete_pi_observer(A, B, C, N, q, period, V=None, Q_x=None, R=None) -> tup
     -------
     (DiscreteObserver, K)
     """
-    q = _checked_q(q)
+    disc = discrete_pi_observer_grid(A, B, C, N, [q], period, V=V, Q_x=Q_x, R=R)[0]
+    return disc, disc.L_d
+
+
+def discrete_pi_observer_grid(A, B, C, N, q_values, period, V=None, Q_x=None,
+                              R=None) -> list[DiscreteObserver]:
+    """:func:`discrete_pi_observer` at every q of ``q_values`` — a gain lattice's riccati design.
+
+    One verified discrete Riccati solve per q: the values are solved in increasing order, each
+    continued from the previous solution (the scaling and continuation of
+    :class:`~drake_pio.design.ObserverGainGrid`), so a 31-point lattice 1 … 1e30 costs 31
+    solves plus the continuation steps between points more than a factor 100 apart.
+
+    Parameters
+    ----------
+    A, B, C, N, V, Q_x, R
+        As :func:`discrete_pi_observer`.
+    q_values : array_like
+        Design parameters in ``[1, 1e30]``, strictly increasing.
+    period : float
+        Sampling period ``T`` (s), > 0.
+
+    Returns
+    -------
+    list of DiscreteObserver
+        One per q, ``method="riccati"``, in the order of ``q_values``.
+
+    Raises
+    ------
+    ValueError
+        A q outside ``[1, 1e30]``, q not increasing, a period ≤ 0.
+    ObservabilityError, RiccatiError
+        The extended pair not observable (2.11), a solve that fails its verification.
+    """
+    qs = [_checked_q(q) for q in np.atleast_1d(np.asarray(q_values, dtype=float))]
+    if not qs or any(b <= a for a, b in zip(qs, qs[1:])):
+        raise ValueError(f"discrete_pi_observer_grid: q_values must be strictly increasing and "
+                         f"not empty, got {list(qs)}")
     T = _checked_period(period)
     model = check_pi_observability(A, C, N, V)
     B_e = extended_model(A, B, C, N, V).B_e
     Phi, Gam = zoh(model.A_e, B_e, T)
     Ce = model.C_e
     Qx, Rm = _checked_weights(model, Q_x, R)
-    P = None
-    for qk in _continuation_path(q):
-        Q = _extended_weight(Qx, qk, model.r)
-        s = _scaling_from(P, Phi.shape[0])
-        Phs = Phi * (1.0 / s)[:, None] * s[None, :]
-        Cs = Ce * s[None, :]
-        Qs = Q / np.outer(s, s)
-        try:
-            Ps = sla.solve_discrete_are(Phs.T, Cs.T, Qs, Rm)
-        except (np.linalg.LinAlgError, ValueError) as e:
-            raise RiccatiError(f"discrete PI-Observer Riccati equation at q = {qk:g}: {e}") from e
-        Ps = 0.5 * (Ps + Ps.T)
-        S_inn = Cs @ Ps @ Cs.T + Rm
-        Ks = Phs @ Ps @ Cs.T @ np.linalg.inv(S_inn)
-        res = Phs @ Ps @ Phs.T + Qs - Ks @ S_inn @ Ks.T - Ps
-        rel = np.linalg.norm(res) / max(np.linalg.norm(Ps) + np.linalg.norm(Qs), 1e-300)
-        rho = np.abs(np.linalg.eigvals(Phs - Ks @ Cs)).max()
-        if not rel <= 1e-8 or not rho < 1:
-            raise RiccatiError(f"discrete PI-Observer Riccati equation at q = {qk:g}: relative "
-                               f"residual {rel:.3g}, spectral radius {rho:.6g}")
-        P = Ps * np.outer(s, s)
-        K = Ks * s[:, None]
-    return DiscreteObserver(A_d=Phi - K @ Ce, B_d=Gam, L_d=K, C_e=Ce, period=T,
-                            method="riccati"), K
+    P, start, out = None, None, []
+    for q in qs:
+        path = _continuation_path(q) if start is None else [
+            p for p in _continuation_path(q, start=start) if p > start]
+        for qk in path:
+            P, K = _discrete_riccati_at(Phi, Ce, _extended_weight(Qx, qk, model.r), Rm, P, qk)
+        start = q
+        out.append(DiscreteObserver(A_d=Phi - K @ Ce, B_d=Gam, L_d=K, C_e=Ce, period=T,
+                                    method="riccati"))
+    return out
+
+
+def _discrete_riccati_at(Phi, Ce, Q, Rm, P_prev, q):
+    """``(P, K)`` of the discrete PI-Observer Riccati equation at one q, solved on the problem
+    scaled by ``P_prev``'s diagonal and verified (relative residual ≤ 1e-8, ``ρ(Φ - K C_e) < 1``)."""
+    s = _scaling_from(P_prev, Phi.shape[0])
+    Phs = Phi * (1.0 / s)[:, None] * s[None, :]
+    Cs = Ce * s[None, :]
+    Qs = Q / np.outer(s, s)
+    try:
+        Ps = sla.solve_discrete_are(Phs.T, Cs.T, Qs, Rm)
+    except (np.linalg.LinAlgError, ValueError) as e:
+        raise RiccatiError(f"discrete PI-Observer Riccati equation at q = {q:g}: {e}") from e
+    Ps = 0.5 * (Ps + Ps.T)
+    S_inn = Cs @ Ps @ Cs.T + Rm
+    Ks = Phs @ Ps @ Cs.T @ np.linalg.inv(S_inn)
+    res = Phs @ Ps @ Phs.T + Qs - Ks @ S_inn @ Ks.T - Ps
+    rel = np.linalg.norm(res) / max(np.linalg.norm(Ps) + np.linalg.norm(Qs), 1e-300)
+    rho = np.abs(np.linalg.eigvals(Phs - Ks @ Cs)).max()
+    if not rel <= 1e-8 or not rho < 1:
+        raise RiccatiError(f"discrete PI-Observer Riccati equation at q = {q:g}: relative "
+                           f"residual {rel:.3g}, spectral radius {rho:.6g}")
+    return Ps * np.outer(s, s), Ks * s[:, None]
+
+
+#: The discrete designs by name (``discrete_design=`` of the discrete observers).
+DISCRETE_DESIGNS = ("zoh", "riccati")
+
+
+def checked_discrete_design(design, name: str) -> str:
+    """``design`` if it is one of :data:`DISCRETE_DESIGNS`, else a ``ValueError`` naming ``name``."""
+    if not isinstance(design, str) or design not in DISCRETE_DESIGNS:
+        raise ValueError(f"{name}: discrete_design must be one of {DISCRETE_DESIGNS}, got {design!r}")
+    return design
+
+
+def lattice_discrete_designs(model: ExtendedModel, gains, q_values, period, design: str = "zoh", *,
+                             Q_x=None, R=None) -> list[DiscreteObserver]:
+    """The discrete observer of every point of a gain lattice (the Advanced PI-Observer's bank).
+
+    Parameters
+    ----------
+    model : ExtendedModel
+        The plant's extended model (2.5)–(2.8).
+    gains : sequence of (n+r, m) arrays
+        The continuous gains ``L(q_j)`` of the lattice (``ObserverGainGrid.gains[j].L``).
+    q_values : array_like
+        The lattice's q, increasing, one per gain.
+    period : float
+        ``T`` (s), > 0.
+    design : {"zoh", "riccati"}
+        ``"zoh"``: (4.10) of each ``L(q_j)`` (:func:`discretize_observer`), exact for ``u``
+        and ``y`` held over the sample; ``"riccati"``: :func:`discrete_pi_observer_grid` at
+        the same q and weights, exact for a held ``u`` and ``d`` constant over the sample.
+    Q_x, R : array_like, optional
+        The weights of (2.22) the gains were designed with (used by ``"riccati"``).
+    """
+    design = checked_discrete_design(design, "lattice_discrete_designs")
+    qv = np.asarray(q_values, dtype=float).reshape(-1)
+    if len(gains) != qv.size:
+        raise ValueError(f"lattice_discrete_designs: {len(gains)} gains for {qv.size} q values")
+    if design == "zoh":
+        return [discretize_observer(model, L, period) for L in gains]
+    return discrete_pi_observer_grid(model.A, model.B, model.C, model.N, qv, period, V=model.V,
+                                     Q_x=Q_x, R=R)
+
+
+def warn_if_lattice_zoh_inaccurate(designs, q_values, name: str, *, stacklevel: int = 3) -> None:
+    """One :class:`ZOHAccuracyWarning` for a lattice of (4.10) designs with ``ρ T`` above
+    :data:`ZOH_SAMPLING_INDEX_LIMIT` at some points, naming how many, from which q, and the
+    worst q with its ``ρ T``; nothing when every point is accurate (or not a ``"zoh"`` design)."""
+    qv = np.asarray(q_values, dtype=float).reshape(-1)
+    bad = [j for j, d in enumerate(designs) if not d.zoh_accurate]
+    if not bad:
+        return
+    worst = max(bad, key=lambda j: designs[j].zoh_sampling_index)
+    warnings.warn(f"{name}: the ZOH design (4.10) has rho*T > {ZOH_SAMPLING_INDEX_LIMIT:g} at "
+                  f"{len(bad)} of {len(designs)} lattice points (the lowest at q = {qv[bad[0]]:g}); worst "
+                  f"rho*T = {designs[worst].zoh_sampling_index:.3g} at q = {qv[worst]:g} "
+                  f"(T = {designs[worst].period:g} s): those members hold y over the sample and "
+                  f"depart from the continuous observers; use discrete_design='riccati', a "
+                  f"narrower q_range or a shorter period", ZOHAccuracyWarning,
+                  stacklevel=stacklevel)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..design.discrete import DiscreteObserver, discretize_observer, zoh
+from ..design.discrete import DiscreteObserver, zoh
 from .ir import (IsFinite, Not, Program, Ref, Variable, _flat, add, both, cmp, div, either, let,
                  loop, mul, repeat_while, sub, when)
 
@@ -87,14 +87,14 @@ def pi_observer_program(disc: DiscreteObserver, n: int, r: int, *, initial_estim
 # --------------------------------------------------------------------------- Advanced PI-Observer
 def _bank_tables(observer):
     """The discrete bank's step matrices, built as :class:`~drake_pio.design.advanced_bank.DiscreteAPIBank`
-    builds them: per lattice point ``G_k = [[A_d,k, B_d,k, L_d,k]; C_e [A_d,k, B_d,k, L_d,k]]``
+    builds them, from its ``lattice_designs`` ((4.10) or the discrete Riccati design, its
+    ``discrete_design``): per lattice point ``G_k = [[A_d,k, B_d,k, L_d,k]; C_e [A_d,k, B_d,k, L_d,k]]``
     and the open-loop ``G_open`` (ZOH of the extended model, no correction)."""
     model, params = observer.model, observer.parameters
     T = params.time_period
     nz, p, m = model.A_e.shape[0], model.p, model.m
     tables = []
-    for g in observer.gain_grid.gains:
-        obs = discretize_observer(model, g.L, T)
+    for obs in observer.lattice_designs:
         top = np.hstack([obs.A_d, obs.B_d, obs.L_d])
         tables.append(np.vstack([top, model.C_e @ top]))
     Phi, Gam = zoh(model.A_e, model.B_e, T)
@@ -107,7 +107,7 @@ def advanced_observer_program(observer) -> Program:
 
     The same arithmetic as :class:`~drake_pio.design.advanced_bank.DiscreteAPIBank` with
     ``criterion="thesis"``: the triple around ``k_m`` is advanced sample by sample with the
-    lattice's (4.10) matrices (the open-loop ZOH for a rejected sample); after ``M`` samples
+    lattice's matrices (the open-loop ZOH for a rejected sample); after ``M`` samples
     the costs ``J = μ (T Σ e_y^T e_y)/h + q`` select the next ``k_m`` with the redo loop of
     Fig. 2.3 — each newly needed lattice point re-runs the ``M`` buffered samples from the
     step's starting estimate — and the bank is re-seeded from the accepted estimate.

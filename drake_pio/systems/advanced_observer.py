@@ -22,7 +22,7 @@ from .._validation import as_real, as_vector
 from ..design.advanced import (CRITERIA, q_lattice, select_design_parameter,
                                validate_api_parameters)
 from ..design.advanced_bank import consecutive_layout, make_bank
-from ..design.discrete import discretize_observer
+from ..design.discrete import lattice_discrete_designs, warn_if_lattice_zoh_inaccurate
 from ..design.extended import extended_model
 from ..design.riccati import Q_MAX, Q_MIN, ObserverGainGrid
 from ..errors import NonFiniteError
@@ -60,9 +60,9 @@ class AdvancedPIObserverBase(LeafSystem):
 
     **How "redo the step" is realised.**
 
-    * *Discrete* (``time_period = T > 0``): every member is the exact ZOH observer (4.10),
-      ``z(k+1) = A_d z(k) + B_d u(k) + L_d y(k)``, with ``A_d, B_d, L_d`` cached per lattice
-      point.  One periodic discrete update per sample runs the whole rule as a plain loop
+    * *Discrete* (``time_period = T > 0``): every member is a discrete PI-Observer
+      ``z(k+1) = A_d z(k) + B_d u(k) + L_d y(k)`` of its lattice point's ``discrete_design``
+      (the ZOH (4.10) by default), with ``A_d, B_d, L_d`` cached per lattice point.  One periodic discrete update per sample runs the whole rule as a plain loop
       (:class:`~drake_pio.design.advanced_bank.DiscreteAPIBank`): the step is ``M = h / T`` samples; its
       inputs ``u, y`` are buffered in the state, and a redo re-runs those ``M`` samples from
       the step's starting estimate for each newly needed q.  The redo is exact and complete
@@ -203,6 +203,17 @@ class AdvancedPIObserverBase(LeafSystem):
         two-mass plant: docs/decisions/predicted_mse.md.
     initial_estimate : array_like, shape (n+r,), optional
         Default estimate ``[x_hat0; d_hat0]`` of every member (zero when omitted).
+    discrete_design : {"zoh", "riccati"}
+        Discrete realisation: the design of every lattice point's member
+        (docs/decisions/export.md).  ``"zoh"`` (default, the thesis) — (4.10), the ZOH of
+        the continuous closed loop with ``L(q_j)``, exact when ``u`` and ``y`` are constant
+        over the sample; one :class:`~drake_pio.design.discrete.ZOHAccuracyWarning` names the
+        lattice points whose ``ρ T`` exceeds
+        :data:`~drake_pio.design.discrete.ZOH_SAMPLING_INDEX_LIMIT` and the worst q.
+        ``"riccati"`` — the discrete Riccati design at each ``q_j`` with the same ``Q_x, R``
+        (:func:`~drake_pio.design.discrete.discrete_pi_observer_grid`), exact for a held
+        ``u`` and a ``d`` constant over the sample; refused by the continuous realisation
+        and by ``criterion="predicted_mse"``.  The designs are :attr:`lattice_designs`.
     name : str, optional
         System name; ``None`` (default) leaves Drake's unique default (type and address), so
         any number of unnamed instances go into one builder (:func:`~drake_pio.systems.naming.apply_name`).
@@ -242,6 +253,7 @@ class AdvancedPIObserverBase(LeafSystem):
         if grid.q_values.size != len(lattice):
             raise ValueError(f"{name}: q lattice points are not distinct: {lattice.values}")
         self._params, self._model, self._lattice, self._grid = params, model, lattice, grid
+        self._weights = (Q_x, R)
         n, r, m, p = model.n, model.r, model.m, model.p
         self._n, self._nz, self._p = n, n + r, p
         self._no_u = np.zeros(0)
@@ -380,8 +392,8 @@ class AdvancedPIObserverBase(LeafSystem):
 class DiscreteAdvancedPIObserver(AdvancedPIObserverBase):
     r"""The discrete realisation (``time_period = T > 0``) of :class:`AdvancedPIObserverBase`.
 
-    Every member is the exact ZOH observer (4.10); one periodic discrete update per sample
-    runs the whole rule in the bank :func:`~drake_pio.design.advanced_bank.make_bank` chooses
+    Every member is the discrete PI-Observer of ``discrete_design`` (default the ZOH (4.10));
+    one periodic discrete update per sample runs the whole rule in the bank :func:`~drake_pio.design.advanced_bank.make_bank` chooses
     (:class:`~drake_pio.design.advanced_bank.DiscreteAPIBank` for the thesis's rule,
     :class:`~drake_pio.design.advanced_bank.InnovationBank` for ``criterion="innovation"``).
     The discrete state is the bank's flat state; its slices are ``bank.layout``.  Parameters,
@@ -412,9 +424,20 @@ class DiscreteAdvancedPIObserver(AdvancedPIObserverBase):
         """The per-sample engine (read-only use: its ``layout`` names the state's slices)."""
         return self._bank
 
+    @property
+    def lattice_designs(self) -> list:
+        """The :class:`~drake_pio.design.DiscreteObserver` of every lattice point, in
+        ``q_values`` order (``method`` is the ``discrete_design``)."""
+        return list(self._lattice_designs)
+
     def _declare_state_and_outputs(self):
-        T, model = self._params.time_period, self._model
-        observers = [discretize_observer(model, g.L, T) for g in self._grid.gains]
+        T, model, (Q_x, R) = self._params.time_period, self._model, self._weights
+        observers = lattice_discrete_designs(model, [g.L for g in self._grid.gains],
+                                             self._grid.q_values, T, self._params.discrete_design,
+                                             Q_x=Q_x, R=R)
+        warn_if_lattice_zoh_inaccurate(observers, self._grid.q_values, system_label(self),
+                                       stacklevel=5)
+        self._lattice_designs = tuple(observers)
         self._bank = bank = make_bank(model, observers, self._lattice, self._params,
                                       gains=[g.L for g in self._grid.gains])
         self._state_index = idx = self.DeclareDiscreteState(
