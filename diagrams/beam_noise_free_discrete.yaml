@@ -13,6 +13,7 @@ plant_xi_factor: 1.0
 noise_std: 0.0
 q_values: [1.0e+10, 1.0e+14, 1.0e+16]
 time_period: 1.0e-4
+discrete_designs: [zoh]          # (4.10), as in the thesis; [zoh, riccati]: beam_*_discrete_designs.yaml
 api:
   - label: "API thesis"
     criterion: thesis

@@ -18,6 +18,7 @@ noise_gains: [0.3, 1.0]
 noise_period: 1.0e-4
 q_values: [1.0e+10, 1.0e+14, 1.0e+16]
 time_period: 1.0e-4
+discrete_designs: [zoh]          # (4.10), as in the thesis; [zoh, riccati]: beam_*_discrete_designs.yaml
 api:
   - label: "API thesis"
     criterion: thesis

@@ -24,6 +24,7 @@ noise_correlated: false
 noise_period: 1.0e-4
 q_values: [1.0e+8, 1.0e+12]
 time_period: 1.0e-4
+discrete_designs: [zoh]          # (4.10), as in the thesis; [zoh, riccati]: beam_*_discrete_designs.yaml
 api:
   - label: "API thesis"
     criterion: thesis

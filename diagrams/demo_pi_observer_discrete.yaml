@@ -4,6 +4,7 @@ description: "Mass-spring-damper, unknown step + sine load: PI-Observer vs Luenb
 q: 1.0e+8
 noise_std: 1.0e-5
 time_period: 1.0e-3
+discrete_design: zoh             # the PI-Observer: (4.10), as in the thesis; riccati: the discrete Riccati design
 simulator:
   duration: 10.0
   seed: 1

@@ -132,3 +132,116 @@ def test_discrete_design_options():
     with pytest.raises(ValueError, match=r"discrete_design must be 'zoh', 'riccati' or a "
                                          r"DiscreteObserver, got 'tustin'"):
         dp.PIObserver(A, B, C, N, L, time_period=T, discrete_design="tustin")
+
+
+def test_designs_order_continuous_then_riccati_then_zoh_at_every_q(table):
+    """At every q of the table: continuous < riccati < (4.10), the riccati design at least 1e4
+    times closer to the load than (4.10) (measured: 2.4e7 / 7.6e7 / 2.0e8 times)."""
+    for q, r in table.items():
+        assert r["continuous"] < r["riccati"] < r["zoh (4.10)"], (q, r)
+        assert r["riccati"] * 1e4 < r["zoh (4.10)"], (q, r)
+
+
+# ---- the Advanced PI-Observer's gain lattice ------------------------------------------------
+
+def _api(**kw):
+    from drake_pio.systems.advanced_observer import AdvancedPIObserver
+    return AdvancedPIObserver(A, B, C, N, mu=1.0, time_period=T, alpha=0.01, beta=100.0, **kw)
+
+
+def test_api_lattice_zoh_warns_once_naming_the_worst_q_and_riccati_is_quiet():
+    with pytest.warns(ZOHAccuracyWarning) as rec:
+        zoh = _api(q_initial=1e8, q_range=(1e4, 1e14))
+    assert len(rec) == 1, [str(w.message) for w in rec]
+    msg = str(rec[0].message)
+    # rho*T of the lattice 1e4 ... 1e14 (x100) grows as q^(1/6) here: 0.046 at 1e10, above
+    # 0.05 at 1e12 and 1e14 (0.100, 0.215: the table's values), worst at 1e14
+    index = [d.zoh_sampling_index for d in zoh.lattice_designs]
+    assert index[3] < ZOH_SAMPLING_INDEX_LIMIT < index[4] < index[5]
+    assert "at 2 of 6 lattice points (the lowest at q = 1e+12)" in msg, msg
+    assert "worst rho*T = 0.215 at q = 1e+14" in msg, msg
+    assert [d.method for d in zoh.lattice_designs] == ["zoh"] * 6
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ZOHAccuracyWarning)
+        low = _api(q_initial=1e4, q_range=(1.0, 1e8))               # every rho*T <= 0.0215
+        ric = _api(q_initial=1e8, q_range=(1e4, 1e14), discrete_design="riccati")
+    assert max(d.zoh_sampling_index for d in low.lattice_designs) < ZOH_SAMPLING_INDEX_LIMIT
+    assert [d.method for d in ric.lattice_designs] == ["riccati"] * 6
+    for q, d in zip(ric.q_values, ric.lattice_designs):
+        ref, _ = dp.discrete_pi_observer(A, B, C, N, q, T)
+        np.testing.assert_allclose(d.L_d, ref.L_d, rtol=1e-7, atol=0)
+        np.testing.assert_allclose(d.A_d, ref.A_d, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(d.B_d, ref.B_d)
+
+
+def test_api_on_a_one_point_riccati_lattice_is_the_riccati_pi_observer():
+    """With one lattice point the API-Observer is that member: its estimate equals the discrete
+    PIObserver with discrete_design='riccati' at that q, sample by sample."""
+    q = 1e12
+    b = DiagramBuilder()
+    plant = b.AddNamedSystem("plant", LinearSystem(A, np.hstack([B, N]), C, np.zeros((1, 2))))
+    src = b.AddNamedSystem("u_and_d", ConstantVectorSource([0.0, LOAD]))
+    b.Connect(src.get_output_port(), plant.get_input_port())
+    zero = b.AddNamedSystem("u", ConstantVectorSource([0.0]))
+    api = b.AddSystem(_api(q_initial=q, q_range=(q, q), discrete_design="riccati"))
+    pio = b.AddSystem(dp.make_pi_observer_from_q(A, B, C, N, q, time_period=T,
+                                                 discrete_design="riccati"))
+    logs = []
+    for obs in (api, pio):
+        b.Connect(plant.get_output_port(), obs.get_observed_system_output_input_port())
+        b.Connect(zero.get_output_port(), obs.get_observed_system_input_input_port())
+        logs.append(LogVectorOutput(obs.get_estimated_disturbance_output_port(), b, T))
+    sim = Simulator(b.Build())
+    sim.AdvanceTo(0.5)
+    d_api, d_pio = (lg.FindLog(sim.get_context()).data()[0] for lg in logs)
+    assert np.abs(d_pio[-100:] - LOAD).max() < 1e-6 * LOAD
+    np.testing.assert_allclose(d_api, d_pio, rtol=1e-9, atol=1e-12)
+
+
+def test_api_discrete_design_is_validated_with_the_other_parameters():
+    with pytest.raises(ValueError, match=r"discrete_design must be one of \('zoh', 'riccati'\), "
+                                         r"got 'tustin'"):
+        _api(q_initial=1e8, discrete_design="tustin")
+    from drake_pio.systems.advanced_observer import AdvancedPIObserver
+    with pytest.raises(ValueError, match="discrete_design='riccati' applies to the discrete "
+                                         "realisation only"):
+        AdvancedPIObserver(A, B, C, N, mu=1.0, adaptation_period=1e-3, discrete_design="riccati")
+    with pytest.raises(ValueError, match="'predicted_mse' supports discrete_design='zoh' only"):
+        _api(q_initial=1e8, q_range=(1e4, 1e12), criterion="predicted_mse", bandwidth=10.0,
+             power_member_q=1e8, discrete_design="riccati")
+
+
+# ---- the virtual sensor and the demo ---------------------------------------------------------
+
+def test_virtual_sensor_design_options():
+    from drake_pio.systems.hydraulic.simplified import (VirtualSensorDesign, design_virtual_sensor,
+                                                        simplified_cylinder_model)
+    from drake_pio.systems.hydraulic.virtual_sensor import VirtualPositionSensor
+    zoh = design_virtual_sensor()
+    assert zoh.discrete.method == "zoh" and zoh.discrete.zoh_sampling_index > 100
+    ric = design_virtual_sensor(design=VirtualSensorDesign(discrete_design="riccati"))
+    d = ric.design
+    A_, B_, C_, N_ = simplified_cylinder_model(ric.parameters)
+    ref, _ = dp.discrete_pi_observer(A_, B_, C_, N_, d.q, d.period, V=[[d.f_design]],
+                                     Q_x=np.diag(d.state_weights))
+    assert ric.discrete.method == "riccati"
+    np.testing.assert_array_equal(ric.discrete.A_d, ref.A_d)
+    np.testing.assert_array_equal(ric.discrete.L_d, ref.L_d)
+    np.testing.assert_array_equal(ric.gain.L, zoh.gain.L)    # the continuous gain is kept
+    sensor = VirtualPositionSensor(ric)
+    assert sensor.observer.discrete is ric.discrete
+    with pytest.raises(ValueError, match="discrete_design"):
+        design_virtual_sensor(design=VirtualSensorDesign(discrete_design="tustin"))
+
+
+def test_demo_discrete_design_option():
+    from drake_pio.builders.demo import PIObserverDemo, make_demo_diagram
+    built = make_demo_diagram(PIObserverDemo(time_period=T, discrete_design="riccati"))
+    pio = built.parts["pi_observer"]
+    assert pio.discrete.method == "riccati"
+    ref, _ = dp.discrete_pi_observer(pio.model.A, pio.model.B, pio.model.C, pio.model.N, 1e8, T)
+    np.testing.assert_array_equal(pio.discrete.A_d, ref.A_d)
+    assert make_demo_diagram(PIObserverDemo(time_period=T)).parts["pi_observer"] \
+        .discrete.method == "zoh"
+    with pytest.raises(ValueError, match="discrete_design"):
+        PIObserverDemo(time_period=T, discrete_design="tustin").validate()

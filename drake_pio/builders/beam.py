@@ -38,6 +38,14 @@ Choices (measured; the numbers are in the scenario module's docstring and the re
   ``y`` constant over a sample, and the high-gain members amplify that mismatch: noise-free,
   the q = 1e16 discrete observer's ``d̂`` RMS outside contact is 4–5 m/s² at 1e-4 s and 15 at
   2e-4 s (continuous: 0.2), against contact peaks of 85 m/s².  The noise is sampled at the same period.
+* **Discrete designs.** ``discrete_designs`` lists the designs every discrete observer is built
+  with: ``["zoh"]`` (default, (4.10) as in the thesis), ``["riccati"]`` (the discrete Riccati
+  design, exact for a held ``u`` and ``d`` constant over the sample) or both, side by side,
+  each label then suffixed ``[zoh]`` / ``[riccati]`` (``diagrams/beam_*_discrete_designs.yaml``;
+  numbers in docs/decisions/export.md).  On this beam at ``T = 1e-4`` s the discrete Riccati
+  equation is verified up to q = 1e24 only (at 1e25 its residual is 1e-8 and at 1e26 the
+  solution is no longer stabilising in double precision), so a riccati API-Observer needs
+  ``q_max`` ≤ 1e24.
 """
 
 from __future__ import annotations
@@ -50,6 +58,7 @@ from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 from pydrake.systems.analysis import SimulatorConfig
 
 from .._validation import as_real, as_vector
+from ..design.discrete import DISCRETE_DESIGNS
 from ..design.riccati import Q_MAX, Q_MIN
 from ..signals import add_sine, add_sum
 from ..simulation import SimulatorSettings, add_logger, add_measurement_noise
@@ -57,7 +66,8 @@ from ..systems.beam import (BeamParameters, ContactParameters, ElasticBeam, beam
 from ..systems.observers import make_pi_observer_from_q
 
 __all__ = ["ApiObserverSettings", "BeamComparisonConfig", "BeamComparison",
-           "add_compared_observers", "make_beam_comparison_diagram", "observer_models"]
+           "add_compared_observers", "design_label", "make_beam_comparison_diagram",
+           "observer_models", "q_label"]
 
 
 @dataclass
@@ -173,6 +183,8 @@ class BeamComparisonConfig:
                                           #   channel noises of std noise_std * C_h
     q_values: list[float] = field(default_factory=lambda: [1e10, 1e14, 1e16])
     time_period: float = 0.0              # s; 0: continuous observers, > 0: discrete (4.10)
+    discrete_designs: list[str] = field(default_factory=lambda: ["zoh"])  # "zoh" (4.10) and/or
+                                          #   "riccati": every discrete observer once per design
     api: list[ApiObserverSettings] = field(default_factory=list)
     log_period: float = 2e-4              # s
     simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(
@@ -187,6 +199,14 @@ class BeamComparisonConfig:
         as_real("noise_period", self.noise_period, low=0.0, low_open=True)
         as_real("time_period", self.time_period, low=0.0)
         as_real("log_period", self.log_period, low=0.0, low_open=True)
+        designs = list(self.discrete_designs)
+        if not designs or len(set(designs)) != len(designs) or \
+                any(d not in DISCRETE_DESIGNS for d in designs):
+            raise ValueError(f"BeamComparisonConfig: discrete_designs must list distinct entries "
+                             f"of {DISCRETE_DESIGNS}, got {self.discrete_designs!r}")
+        if self.time_period == 0 and designs != ["zoh"]:
+            raise ValueError(f"BeamComparisonConfig: discrete_designs {designs} apply to discrete "
+                             f"observers only (time_period > 0), got time_period = 0")
         as_vector("noise_gains", self.noise_gains, len(self.outputs),
                   meaning="one C_h entry per measurement")
         for i, q in enumerate(self.q_values):
@@ -241,7 +261,8 @@ def observer_models(config: BeamComparisonConfig):
     return real, nominal
 
 
-def _q_label(q: float) -> str:
+def q_label(q: float) -> str:
+    """The row label of the fixed-q PI-Observer at ``q``: ``"PIO q=1e14"``."""
     e = np.log10(q)
     return f"PIO q=1e{int(round(e))}" if abs(e - round(e)) < 1e-9 else f"PIO q={q:.3g}"
 
@@ -285,7 +306,8 @@ def make_beam_comparison_diagram(config: BeamComparisonConfig) -> BeamComparison
     A, B, C, N = nominal.A, nominal.B, nominal.C, nominal.N
     observers, labels = add_compared_observers(
         b, (A, B, C, N), u, y, c.q_values, c.api, time_period=T,
-        adaptation_period=T if T > 0 else c.noise_period, loggers=loggers, log_period=lp)
+        adaptation_period=T if T > 0 else c.noise_period, loggers=loggers, log_period=lp,
+        discrete_designs=tuple(c.discrete_designs))
     diagram = b.Build()
     diagram.set_name("beam_observer_comparison")
     return BeamComparison(diagram=diagram, config=c, plant_model=real, observer_model=nominal,
@@ -293,8 +315,14 @@ def make_beam_comparison_diagram(config: BeamComparisonConfig) -> BeamComparison
                           excitation_frequency=f_exc)
 
 
+def design_label(label: str, design: str, designs) -> str:
+    """``label`` suffixed with ``[design]`` when more than one discrete design is compared."""
+    return label if len(designs) < 2 else f"{label} [{design}]"
+
+
 def add_compared_observers(builder, model, u, y, q_values, api, *, time_period: float,
-                           adaptation_period: float, loggers: dict, log_period: float):
+                           adaptation_period: float, loggers: dict, log_period: float,
+                           discrete_designs=("zoh",)):
     """Add fixed-q PI-Observers and API-Observers fed by ``u`` and ``y``, with their loggers.
 
     Shared by the beam comparison and the second test plant (:mod:`drake_pio.builders.two_mass`).
@@ -318,6 +346,10 @@ def add_compared_observers(builder, model, u, y, q_values, api, *, time_period: 
         ``"<label>/q"``, ``"<label>/costs"``.
     log_period : float
         s.
+    discrete_designs : sequence of {"zoh", "riccati"}
+        Discrete observers: every one is built once per design (``discrete_design`` of
+        :class:`~drake_pio.systems.observers.PIObserver` and of the API-Observer), labels
+        suffixed by :func:`design_label` when there are several.
 
     Returns
     -------
@@ -326,30 +358,37 @@ def add_compared_observers(builder, model, u, y, q_values, api, *, time_period: 
     b, T, lp = builder, float(time_period), log_period
     A, B, C, N = model
     observers, labels = {}, []
-    for q in q_values:
-        label = _q_label(float(q))
-        if label in observers:
-            raise ValueError(f"q value {q:g} is listed twice in q_values")
-        # measurement_policy "trust": the plant checks its own derivatives and the noise is finite.
-        obs = b.AddSystem(make_pi_observer_from_q(A, B, C, N, float(q), time_period=T,
-                                                  measurement_policy="trust",
-                                                  name=label.replace(" ", "_").replace("=", "")))
-        observers[label] = obs
-        labels.append(label)
-    for s in api:
-        from ..systems.advanced_observer import AdvancedPIObserver
-        obs = b.AddSystem(AdvancedPIObserver(
-            A, B, C, N, q_initial=s.q_initial, alpha=s.alpha, beta=s.beta, mu=s.mu,
-            time_period=T, adaptation_period=s.adaptation_period or adaptation_period,
-            q_range=(s.q_min, s.q_max), criterion=s.criterion, log_weight=s.log_weight,
-            max_redos=None if s.max_redos == -1 else s.max_redos,
-            name=s.label.replace(" ", "_"), **s.observer_options()))
-        observers[s.label] = obs
-        labels.append(s.label)
-        loggers[f"{s.label}/q"] = add_logger(b, obs.get_design_parameter_output_port(),
-                                             f"log_{s.label}_q", lp)
-        loggers[f"{s.label}/costs"] = add_logger(b, obs.get_costs_output_port(),
-                                                 f"log_{s.label}_costs", lp)
+    designs = tuple(discrete_designs) if T > 0 else ("zoh",)
+    for design in designs:
+        for q in q_values:
+            label = design_label(q_label(float(q)), design, designs)
+            if label in observers:
+                raise ValueError(f"q value {q:g} is listed twice in q_values")
+            # measurement_policy "trust": the plant checks its own derivatives and the noise is finite.
+            obs = b.AddSystem(make_pi_observer_from_q(
+                A, B, C, N, float(q), time_period=T, measurement_policy="trust",
+                discrete_design=design,
+                name=label.replace(" ", "_").replace("=", "").replace("[", "").replace("]", "")))
+            observers[label] = obs
+            labels.append(label)
+    from ..systems.advanced_observer import AdvancedPIObserver
+    for design in designs:
+        for s in api:
+            label = design_label(s.label, design, designs)
+            extra = {} if T == 0 else {"discrete_design": design}
+            obs = b.AddSystem(AdvancedPIObserver(
+                A, B, C, N, q_initial=s.q_initial, alpha=s.alpha, beta=s.beta, mu=s.mu,
+                time_period=T, adaptation_period=s.adaptation_period or adaptation_period,
+                q_range=(s.q_min, s.q_max), criterion=s.criterion, log_weight=s.log_weight,
+                max_redos=None if s.max_redos == -1 else s.max_redos,
+                name=label.replace(" ", "_").replace("[", "").replace("]", ""),
+                **extra, **s.observer_options()))
+            observers[label] = obs
+            labels.append(label)
+            loggers[f"{label}/q"] = add_logger(b, obs.get_design_parameter_output_port(),
+                                               f"log_{label}_q", lp)
+            loggers[f"{label}/costs"] = add_logger(b, obs.get_costs_output_port(),
+                                                   f"log_{label}_costs", lp)
     for label in labels:
         obs = observers[label]
         b.Connect(u, obs.get_observed_system_input_input_port())

@@ -17,6 +17,7 @@ from pydrake.systems.primitives import Demultiplexer, LinearSystem, Multiplexer
 from .._validation import check_fields, param
 from ..design import pi_observer_gain
 from ..design.placement import LUENBERGER_SHAPES, luenberger_gain_place, matched_luenberger_poles
+from ..design.discrete import DISCRETE_DESIGNS
 from ..design.riccati import Q_MAX, Q_MIN
 from ..signals import add_piecewise_constant, add_sine, add_sum
 from ..simulation import SimulatorSettings, add_logger, add_measurement_noise
@@ -56,6 +57,9 @@ class PIObserverDemo:
                                 doc="noise sample hold")
     time_period: float = param(0.0, "s", "T of (4.10)", low=0.0,
                                doc="0: continuous observers; > 0: discrete (4.10)")
+    discrete_design: str = param("zoh", "", "(4.10) or the discrete Riccati design "
+                                 "(docs/decisions/export.md)", kind=str, choices=DISCRETE_DESIGNS,
+                                 doc="the PI-Observer's design when time_period > 0")
     simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(duration=10.0))
 
     def validate(self) -> "PIObserverDemo":
@@ -110,7 +114,8 @@ def make_demo_diagram(c: PIObserverDemo) -> DemoDiagram:
     split = b.AddNamedSystem("split_y_x", Demultiplexer([1, 2]))
     b.Connect(plant.get_output_port(), split.get_input_port(0))
     y = add_measurement_noise(b, split.get_output_port(0), c.noise_std, c.noise_period)
-    pio = b.AddSystem(PIObserver(A, B, C, N, gain.L, time_period=c.time_period, name="pi_observer"))
+    pio = b.AddSystem(PIObserver(A, B, C, N, gain.L, time_period=c.time_period,
+                                 discrete_design=c.discrete_design, q=c.q, name="pi_observer"))
     lue = b.AddSystem(LuenbergerObserver(A, B, C, L_lue, time_period=c.time_period,
                                          name="luenberger_observer"))
     for obs in (pio, lue):

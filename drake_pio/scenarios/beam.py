@@ -90,7 +90,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..builders.beam import ApiObserverSettings, BeamComparisonConfig, make_beam_comparison_diagram
+from ..builders.beam import (ApiObserverSettings, BeamComparisonConfig, design_label,
+                             make_beam_comparison_diagram, q_label)
 from ..plotting import new_figure, save_figure
 from ..simulation import log_arrays, run_simulation
 from .base import ScenarioResult, register_scenario, rms, save_arrays
@@ -257,6 +258,40 @@ def _plot(out_dir, stem, t, true, estimates, labels, swamping, ylabel, title, zo
     return save_figure(fig, out_dir, stem)
 
 
+#: Column titles of the side-by-side figure of the discrete designs.
+_DESIGN_TITLES = {"zoh": "ZOH design (4.10), as in the thesis",
+                  "riccati": "discrete Riccati design (ZOH of the extended plant)"}
+
+
+def _design_plot(out_dir, stem, t, d, estimates: dict, q_labels, designs, zoom, pulses, title):
+    """The fixed-q contact-force estimates, one column per discrete design (same axes, same
+    colour per q): the full run and the zoom on a large pulse."""
+    ncol = len(designs)
+    fig, axes = new_figure(2, ncol, figsize=(6.2 * ncol, 6.6), sharey="row")
+    lim = (1.6 * min(d.min(), -1e-9), 0.6 * max(-d.min(), 1e-9))
+    for j, design in enumerate(designs):
+        for row, window in ((0, None), (1, zoom)):
+            ax = axes[row, j]
+            sel = slice(None) if window is None else (t >= window[0]) & (t <= window[1])
+            _shade_contacts(ax, t, [(a, b) for a, b in pulses if window is None
+                                    or (t[a] <= window[1] and t[b - 1] >= window[0])])
+            ax.plot(t[sel], d[sel], "k-", lw=1.8, label="true d", zorder=10)
+            for i, label in enumerate(q_labels):
+                ax.plot(t[sel], estimates[design_label(label, design, designs)][sel],
+                        lw=1.0 if window else 0.7, color=f"C{i}", label=label)
+            ax.set_ylim(*lim)
+            ax.grid(True, alpha=0.3)
+            ax.set_xlabel("t [s]" if window is None else
+                          f"t [s]  (zoom on {window[0]:g}–{window[1]:g} s)")
+            if j == 0:
+                ax.set_ylabel("d [m/s²] (tip acceleration)")
+        axes[0, j].set_title(_DESIGN_TITLES.get(design, design), fontsize=10)
+    axes[0, -1].legend(fontsize=8, loc="lower right")
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    return save_figure(fig, out_dir, stem)
+
+
 def _zoom_window(config, t, d) -> tuple[float, float]:
     """The configured zoom, or (``zoom_end <= zoom_start``) 6 ms before to 12 ms after the largest |d|."""
     if config.zoom_end > config.zoom_start:
@@ -337,6 +372,14 @@ def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
                         **{f"d_hat_{_safe(l)}": v for l, v in zip(labels, d_hats)},
                         units={"t": "s", "d_true": "m/s^2",
                                **{f"d_hat_{_safe(l)}": "m/s^2" for l in labels}})
+    designs = list(config.discrete_designs)
+    if config.time_period > 0 and len(designs) > 1:
+        figs.append(_design_plot(
+            out_dir, _stem(nf, "contact_force_designs"), t, d, dict(zip(labels, d_hats)),
+            [q_label(float(q)) for q in config.q_values], designs, zoom, pulses,
+            f"Fig. {nf}: contact force (as tip acceleration), true vs estimated by the fixed-q "
+            f"PI-Observers ({config.case}, discrete T = {config.time_period:g} s): "
+            f"{' vs '.join(designs)}"))
     # x9 estimates stay within the plot's range for every observer here: no separate panel
     figs.append(_plot(out_dir, _stem(nx, "x9"), t, x9, x9_hats, labels, [False] * len(labels), "x9 [mm]",
                       f"Fig. {nx}: tip displacement x9, true vs estimated ({config.case}, {mode})",

@@ -578,7 +578,14 @@ def pi_observer_from_system(system, context, *, q, input_port=None, disturbance_
     Q_x, R : array_like, optional
         Weights of (2.22); default identities.
     time_period : float
-        0 (continuous) or the sampling period in s (discrete-Riccati predictor gain).
+        0 (continuous) or the sampling period in s (discrete-Riccati predictor gain).  There
+        is no ``discrete_design`` option: the discrete observer integrates the nonlinear
+        extended model over each period (``DiscreteTimeApproximation``, input held) and
+        corrects it with the predictor gain ``K`` of
+        :func:`~drake_pio.design.discrete_pi_observer` on the linearisation — the
+        ``"riccati"`` design of :class:`~drake_pio.systems.observers.PIObserver`.  The ZOH
+        design (4.10) discretises a *linear* closed loop ``A_e − L C_e`` and has no
+        counterpart for a nonlinear model (docs/decisions/export.md).
     name : str, optional
         System name; None (default) leaves Drake's unique default (``Class@address`` once added
         to a builder).

@@ -62,6 +62,7 @@ import numpy as np
 from ..._validation import VECTOR, as_real, as_vector, check_fields
 from ...design import (DiscreteObserver, ExtendedModel, PIObserverGain, discretize_observer,
                       extended_model, pi_observer_gain, zoh)
+from ...design.discrete import DISCRETE_DESIGNS, discrete_pi_observer
 from ...design.riccati import Q_MAX, Q_MIN
 from .model import (_POSITIVE, HydraulicCylinderParameters, _p, bulk_modulus, chamber_volumes,
                     moving_mass)
@@ -175,6 +176,12 @@ class VirtualSensorDesign:
         ``x1`` (m) at which the average mass and volume of (4.8) are taken (mid-stroke).
     model_pressure : float
         Pressure (Pa) at which the average bulk modulus is taken (``(p_0 + p_t)/2``).
+    discrete_design : {"zoh", "riccati"}
+        ``"zoh"`` (default, the thesis): (4.10), the ZOH of (4.9) with ``L``, exact when the
+        flows and the pressures are constant over the sample.  ``"riccati"``: the discrete
+        Riccati design on the ZOH of the extended model (4.8) with the same ``Q_x``, ``q``,
+        ``R`` (:func:`~drake_pio.design.discrete_pi_observer`), exact for held flows and a
+        force constant over the sample (docs/decisions/export.md).
 
     The defaults give a near-deadbeat observer, as the printed (4.10) is: all four poles of
     (4.9) faster than 4000 rad/s, ``ρ(A_d) < 1e-12`` at 10 ms.  Its velocity is then the
@@ -192,6 +199,8 @@ class VirtualSensorDesign:
     model_position: float = _p(0.25, "m", "x1 of (4.8)'s average m and V (mid-stroke)", low=0.0)
     model_pressure: float = _p(4.25e6, "Pa", "p of (4.8)'s average E_oil ((p_0 + p_t)/2)",
                                **_POSITIVE)
+    discrete_design: str = _p("zoh", "", "(4.10) or the discrete Riccati design", kind=str,
+                              choices=DISCRETE_DESIGNS)
 
     def validate(self) -> "VirtualSensorDesign":
         """Check every field against its declaration (docs/decisions/parameters.md); return ``self``."""
@@ -211,7 +220,9 @@ class VirtualSensorObserver:
     gain : PIObserverGain
         The continuous gain ``L``.
     discrete : DiscreteObserver
-        ``A_d, B_d, L_d`` of (4.10), the exact ZOH of (4.9) at ``design.period``.
+        ``A_d, B_d, L_d`` at ``design.period``: (4.10), the ZOH of (4.9) (``method="zoh"``,
+        with its ``zoh_sampling_index``), or the discrete Riccati design
+        (``design.discrete_design="riccati"``, ``method="riccati"``).
     prediction : tuple of ndarray
         ``(Φ, Γ)``, the ZOH of the extended model alone (no correction), used for samples whose
         pressures are rejected as non-finite.
@@ -227,7 +238,14 @@ class VirtualSensorObserver:
 
 def design_virtual_sensor(parameters: SimplifiedCylinderParameters | None = None,
                           design: VirtualSensorDesign | None = None) -> VirtualSensorObserver:
-    """Design the PI-Observer (4.9) on (4.8) and discretise it exactly (4.10).
+    """Design the PI-Observer (4.9) on (4.8) and its discrete form (4.10) (or, with
+    ``design.discrete_design="riccati"``, the discrete Riccati design).
+
+    No :class:`~drake_pio.design.discrete.ZOHAccuracyWarning`: the default (4.10) design is
+    near-deadbeat on purpose (``ρ T`` ≈ 101, ``ρ(A_d) < 1e-12``, as the printed (4.10)), and
+    holding the pressures over the sample is what it is designed for; the index is kept as
+    ``discrete.zoh_sampling_index``.  The two designs on ``diagrams/virtual_sensor.yaml``:
+    docs/decisions/export.md.
 
     Parameters
     ----------
@@ -251,7 +269,11 @@ def design_virtual_sensor(parameters: SimplifiedCylinderParameters | None = None
     V = np.array([[float(design.f_design)]])
     model = extended_model(A, B, C, N, V)
     gain = pi_observer_gain(A, C, N, design.q, V=V, Q_x=np.diag(np.asarray(design.state_weights, float)))
-    disc = discretize_observer(model, gain.L, design.period)
+    if design.discrete_design == "riccati":
+        disc = discrete_pi_observer(A, B, C, N, design.q, design.period, V=V,
+                                    Q_x=np.diag(np.asarray(design.state_weights, float)))[0]
+    else:
+        disc = discretize_observer(model, gain.L, design.period)
     prediction = zoh(model.A_e, model.B_e, design.period)
     return VirtualSensorObserver(parameters=parameters, design=design, model=model, gain=gain,
                                  discrete=disc, prediction=prediction)

@@ -128,6 +128,11 @@ class ResetRules:
 class VirtualPositionSensor(LeafSystem):
     r"""The virtual position sensor: the discrete PI-Observer (4.10) plus the integrated position with resets.
 
+    ``A_d, B_d, L_d`` are ``observer.discrete``: the ZOH (4.10) by default, or the discrete
+    Riccati design with ``VirtualSensorDesign(discrete_design="riccati")``
+    (:func:`~drake_pio.systems.hydraulic.simplified.design_virtual_sensor`); the update below
+    is the same for both.
+
     .. pydrake_system::
 
         name: VirtualPositionSensor
