@@ -5,7 +5,7 @@
 # Fig. 2.13 *_contact_force_designs shows the fixed-q PI-Observers (q = 1e10, 1e14, 1e16) of both designs
 # side by side (builders/beam.py; numbers in docs/decisions/export.md).
 # API-Observers: the two kept within [1e10, 1e16] of beam_noisy_discrete.yaml. Over [1, 1e30] the discrete
-# Riccati equation of this beam at 1e-4 s is not verifiable above q = 1e24 in double precision, and the
+# Riccati equation of this beam at 1e-4 s cannot be solved above q = 1e25 in double precision, and the
 # predicted-MSE criterion is designed on the (4.10) members: those stay in beam_noisy_discrete.yaml.
 kind: beam_comparison
 description: "Beam + tip contact, noise 0.5 %, real xi +10 %: PIO q=1e10/1e14/1e16 vs API, discrete T = 1e-4 s: (4.10) vs discrete Riccati design"

@@ -176,13 +176,21 @@ def discrete_pi_observer(A, B, C, N, q, period, V=None, Q_x=None, R=None) -> tup
     The extended model is discretised with a ZOH, ``Φ = e^{A_e T}``, ``Γ = ∫ e^{A_e τ} dτ B_e``,
     and the predictor gain solves
 
-    .. math::  P = Φ P Φ^T + Q - Φ P C_e^T (C_e P C_e^T + R)^{-1} C_e P Φ^T,\quad
-               K = Φ P C_e^T (C_e P C_e^T + R)^{-1},
+    .. math::  P = Φ P Φ^T + Q_d - Φ P C_e^T (C_e P C_e^T + R_d)^{-1} C_e P Φ^T,\quad
+               K = Φ P C_e^T (C_e P C_e^T + R_d)^{-1},
 
     giving ``z(k+1) = (Φ - K C_e) z(k) + Γ u(k) + K y(k)``: exact for the sampled plant with
-    held ``u`` and ``d`` constant over the sample (no assumption on ``y`` between samples).  ``Q = diag(Q_x, q I_r)`` as in
-    (2.22).  Solved on a diagonally scaled problem with a continuation in q, and verified
-    (residual, Schur stability).
+    held ``u`` and ``d`` constant over the sample (no assumption on ``y`` between samples).
+
+    Weights: the sampled counterparts of the continuous weights of (2.22),
+    ``Q_d = T diag(Q_x, q I_r)`` and ``R_d = R / T`` (the white noises of the continuous design
+    integrated, and the measurement averaged, over one sample), so that one q means one
+    observer: the poles ``ln(λ)/T`` of the design approach those of the continuous
+    PI-Observer (2.21) at the same q as ``T → 0`` (mass on a spring at q = 1e8, 1e12, T = 1 ms:
+    equal to 1e-8 relative).  With ``Q_d = diag(Q_x, q I)``, ``R_d = R`` instead, the design at
+    q is the continuous one at about ``q / T²`` (1e6 q at 1 ms: poles at 100 and 962 rad/s
+    instead of 21.5 at q = 1e8; docs/decisions/export.md).  Solved on a diagonally scaled
+    problem with a continuation in q, and verified (residual, Schur stability).
 
     Returns
     -------
@@ -196,7 +204,8 @@ def discrete_pi_observer_grid(A, B, C, N, q_values, period, V=None, Q_x=None,
                               R=None) -> list[DiscreteObserver]:
     """:func:`discrete_pi_observer` at every q of ``q_values`` — a gain lattice's riccati design.
 
-    One verified discrete Riccati solve per q: the values are solved in increasing order, each
+    The weights are :func:`discrete_pi_observer`'s sampled ``Q_d = T diag(Q_x, q I)``,
+    ``R_d = R / T``.  One verified discrete Riccati solve per q: the values are solved in increasing order, each
     continued from the previous solution (the scaling and continuation of
     :class:`~drake_pio.design.ObserverGainGrid`), so a 31-point lattice 1 … 1e30 costs 31
     solves plus the continuation steps between points more than a factor 100 apart.
@@ -232,12 +241,14 @@ def discrete_pi_observer_grid(A, B, C, N, q_values, period, V=None, Q_x=None,
     Phi, Gam = zoh(model.A_e, B_e, T)
     Ce = model.C_e
     Qx, Rm = _checked_weights(model, Q_x, R)
+    Qx_d, R_d = T * Qx, Rm / T                 # the sampled weights (docstring)
     P, start, out = None, None, []
     for q in qs:
         path = _continuation_path(q) if start is None else [
             p for p in _continuation_path(q, start=start) if p > start]
         for qk in path:
-            P, K = _discrete_riccati_at(Phi, Ce, _extended_weight(Qx, qk, model.r), Rm, P, qk)
+            P, K = _discrete_riccati_at(Phi, Ce, _extended_weight(Qx_d, T * qk, model.r), R_d,
+                                        P, qk)
         start = q
         out.append(DiscreteObserver(A_d=Phi - K @ Ce, B_d=Gam, L_d=K, C_e=Ce, period=T,
                                     method="riccati"))
