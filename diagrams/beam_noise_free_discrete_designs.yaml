@@ -3,7 +3,7 @@
 # at x9 >= 1 mm about every 57 ms; every observer is built once with the ZOH design (4.10) (labels [zoh])
 # and once with the discrete Riccati design on the ZOH of the extended plant (labels [riccati]).
 # Fig. 2.7d *_contact_force_designs shows the fixed-q PI-Observers (q = 1e10, 1e14, 1e16) of both designs
-# side by side (builders/beam.py; numbers in docs/decisions/export.md).
+# side by side (builders/beam.py; numbers in docs/decisions/observers.md).
 # API-Observers: the two kept within [1e10, 1e16] of beam_noise_free_discrete.yaml. Over [1, 1e30] the discrete
 # Riccati equation of this beam at 1e-4 s cannot be solved above q = 1e25 in double precision, and the
 # predicted-MSE criterion is designed on the (4.10) members: those stay in beam_noise_free_discrete.yaml.

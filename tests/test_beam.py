@@ -261,6 +261,12 @@ def _short_config(**kw):
     (dict(q_values=[1e40]), ValueError, "q"),
     (dict(api=[ApiObserverSettings(label="a"), ApiObserverSettings(label="a")]), ValueError,
      "labels must be distinct"),
+    (dict(time_period=1e-4, discrete_designs=["zoh", "tustin"]), ValueError,
+     r"discrete_designs must list distinct entries of \('zoh', 'riccati'\), got \['zoh', 'tustin'\]"),
+    (dict(time_period=1e-4, discrete_designs=["zoh", "zoh"]), ValueError, "distinct entries"),
+    (dict(time_period=1e-4, discrete_designs=[]), ValueError, "distinct entries"),
+    (dict(discrete_designs=["riccati"]), ValueError,
+     r"apply to discrete observers only \(time_period > 0\), got time_period = 0"),
 ])
 def test_builder_rejects_bad_config(kw, exc, match):
     with pytest.raises(exc, match=match):
@@ -299,7 +305,8 @@ def test_high_q_observer_tracks_the_contact_force():
 
 def test_scenario_files_load():
     for name in ("beam_noise_free", "beam_noisy", "beam_noise_free_discrete", "beam_noisy_discrete",
-                 "beam_test_rig"):
+                 "beam_test_rig", "beam_noise_free_discrete_designs",
+                 "beam_noisy_discrete_designs"):
         kind, cfg = load_scenario(name)
         assert kind == "beam_comparison" and isinstance(cfg, BeamScenario)
         cfg.validate()
@@ -366,3 +373,24 @@ def test_scenario_run_end_to_end(tmp_path):
     assert {c["verdict"].split()[0] for c in claims(result)} <= {"reproduced", "not", "partly"}
     with pytest.raises(ValueError, match="case must be one of"):
         run(dataclasses.replace(cfg, case="wet"), tmp_path)
+
+
+def test_both_discrete_designs_side_by_side(tmp_path):
+    """discrete_designs [zoh, riccati]: every observer twice, labelled by design, and the
+    side-by-side contact-force figure.  Noise-free, between the contacts the riccati q = 1e16
+    observer is quiet where (4.10) ripples (1 s run: 0.215 against 4.95 m/s^2 RMS;
+    docs/decisions/observers.md §7)."""
+    from drake_pio.scenarios.beam import run
+    _, cfg = load_scenario("beam_noise_free_discrete_designs")
+    assert cfg.discrete_designs == ["zoh", "riccati"]
+    cfg.q_values = [1e16]
+    cfg.api = [ApiObserverSettings(label="API", q_initial=1e10, q_min=1e10, q_max=1e12,
+                                   criterion="log", mu=4.9e4)]
+    cfg.simulator = dataclasses.replace(cfg.simulator, duration=0.35)
+    result = run(cfg, tmp_path)
+    rows = {r["observer"]: r for r in result.metrics}
+    assert list(rows) == ["PIO q=1e16 [zoh]", "PIO q=1e16 [riccati]", "API [zoh]", "API [riccati]",
+                          "reference: d_hat = 0"]
+    assert rows["PIO q=1e16 [riccati]"]["d_rms_free"] < 0.2 * rows["PIO q=1e16 [zoh]"]["d_rms_free"]
+    assert "fig2_7d_contact_force_designs.png" in [p.name for p in result.figures]
+    assert all(p.exists() for p in result.figures)

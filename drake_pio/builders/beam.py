@@ -42,7 +42,7 @@ Choices (measured; the numbers are in the scenario module's docstring and the re
   with: ``["zoh"]`` (default, (4.10) as in the thesis), ``["riccati"]`` (the discrete Riccati
   design, exact for a held ``u`` and ``d`` constant over the sample) or both, side by side,
   each label then suffixed ``[zoh]`` / ``[riccati]`` (``diagrams/beam_*_discrete_designs.yaml``;
-  numbers in docs/decisions/export.md).  On this beam at ``T = 1e-4`` s the discrete Riccati
+  numbers in docs/decisions/observers.md).  On this beam at ``T = 1e-4`` s the discrete Riccati
   equation is solved and verified up to q = 1e25 only (at 1e26 scipy's ordered Schur form fails
   in double precision), so a riccati API-Observer needs ``q_max`` ≤ 1e25.
 """

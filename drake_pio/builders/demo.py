@@ -58,7 +58,7 @@ class PIObserverDemo:
     time_period: float = param(0.0, "s", "T of (4.10)", low=0.0,
                                doc="0: continuous observers; > 0: discrete (4.10)")
     discrete_design: str = param("zoh", "", "(4.10) or the discrete Riccati design "
-                                 "(docs/decisions/export.md)", kind=str, choices=DISCRETE_DESIGNS,
+                                 "(docs/decisions/observers.md)", kind=str, choices=DISCRETE_DESIGNS,
                                  doc="the PI-Observer's design when time_period > 0")
     simulator: SimulatorSettings = field(default_factory=lambda: SimulatorSettings(duration=10.0))
 

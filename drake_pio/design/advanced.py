@@ -269,7 +269,7 @@ class APIParameters:
         ``"predicted_mse"``: ``τ``, s (None: 5 sampling periods).
     discrete_design : str
         Discrete realisation: the members' design, ``"zoh"`` ((4.10), the thesis) or
-        ``"riccati"`` (the discrete Riccati design per lattice point; docs/decisions/export.md).
+        ``"riccati"`` (the discrete Riccati design per lattice point; docs/decisions/observers.md).
     """
 
     q_initial: float

@@ -20,7 +20,10 @@ Since ``A_e - L C_e`` is Hurwitz, ``|eig(A_d)| < 1`` for every gain and period; 
 
 ``"riccati"`` — :func:`discrete_pi_observer`.  The predictor designed on the exact ZOH of the
 extended *plant* (held ``u``, sampled ``y``): exact for a plant whose input is held and whose
-unknown input is constant over the sample, whatever the sampled ``y`` does in between.
+unknown input is constant over the sample, whatever the sampled ``y`` does in between.  Its
+weights are the sampled ones of (2.22), so its poles are the continuous PI-Observer's at the
+same q as ``T → 0`` (docs/decisions/observers.md §7).  A gain lattice (the Advanced
+PI-Observer's bank) is designed by :func:`lattice_discrete_designs`.
 
 Diagnostic: :attr:`DiscreteObserver.zoh_sampling_index` ``= ρ T`` of a (4.10) design;
 above :data:`ZOH_SAMPLING_INDEX_LIMIT` a discrete ``PIObserver`` built on it warns with
@@ -189,7 +192,7 @@ def discrete_pi_observer(A, B, C, N, q, period, V=None, Q_x=None, R=None) -> tup
     PI-Observer (2.21) at the same q as ``T → 0`` (mass on a spring at q = 1e8, 1e12, T = 1 ms:
     equal to 1e-8 relative).  With ``Q_d = diag(Q_x, q I)``, ``R_d = R`` instead, the design at
     q is the continuous one at about ``q / T²`` (1e6 q at 1 ms: poles at 100 and 962 rad/s
-    instead of 21.5 at q = 1e8; docs/decisions/export.md).  Solved on a diagonally scaled
+    instead of 21.5 at q = 1e8; docs/decisions/observers.md).  Solved on a diagonally scaled
     problem with a continuation in q, and verified (residual, Schur stability).
 
     Returns

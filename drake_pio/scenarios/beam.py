@@ -258,7 +258,8 @@ def _plot(out_dir, stem, t, true, estimates, labels, swamping, ylabel, title, zo
     return save_figure(fig, out_dir, stem)
 
 
-#: Column titles of the side-by-side figure of the discrete designs.
+#: Short names and column titles of the side-by-side figure of the discrete designs.
+_DESIGN_NAMES = {"zoh": "(4.10)", "riccati": "discrete Riccati"}
 _DESIGN_TITLES = {"zoh": "ZOH design (4.10), as in the thesis",
                   "riccati": "discrete Riccati design (ZOH of the extended plant)"}
 
@@ -379,7 +380,7 @@ def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
             [q_label(float(q)) for q in config.q_values], designs, zoom, pulses,
             f"Fig. {nf}: contact force (as tip acceleration), true vs estimated by the fixed-q "
             f"PI-Observers ({config.case}, discrete T = {config.time_period:g} s): "
-            f"{' vs '.join(designs)}"))
+            f"{' vs '.join(_DESIGN_NAMES.get(x, x) for x in designs)}"))
     # x9 estimates stay within the plot's range for every observer here: no separate panel
     figs.append(_plot(out_dir, _stem(nx, "x9"), t, x9, x9_hats, labels, [False] * len(labels), "x9 [mm]",
                       f"Fig. {nx}: tip displacement x9, true vs estimated ({config.case}, {mode})",

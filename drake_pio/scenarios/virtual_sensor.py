@@ -248,16 +248,20 @@ def run_virtual_sensor(config: VirtualSensorScenario, out_dir: Path) -> Scenario
             if k in _SIGNAL_UNITS:
                 units[f"{label}_{k}"] = _SIGNAL_UNITS[k]
     files = save_arrays(out, f"{stem}_signals", **arrays, units=units)
-    comparison = compare_with_printed(observer)
-    files += save_arrays(out, f"{stem}_printed_4_10_comparison",
-                         quantity=np.array([r["quantity"] for r in comparison]),
-                         printed=np.array([r["printed"] for r in comparison]),
-                         ours=np.array([r["ours"] for r in comparison]),
-                         units={"quantity": "-", "printed": "that of the row's quantity",
-                                "ours": "that of the row's quantity"})
+    # the printed (4.10) is compared with the (4.10) design only (not with the riccati design)
+    zoh = observer.discrete.method == "zoh"
+    comparison = compare_with_printed(observer) if zoh else []
+    if comparison:
+        files += save_arrays(out, f"{stem}_printed_4_10_comparison",
+                             quantity=np.array([r["quantity"] for r in comparison]),
+                             printed=np.array([r["printed"] for r in comparison]),
+                             ours=np.array([r["ours"] for r in comparison]),
+                             units={"quantity": "-", "printed": "that of the row's quantity",
+                                    "ours": "that of the row's quantity"})
     notes = [f"observer: q = {config.design.q:g}, Q_x = diag{tuple(config.design.state_weights)}, "
              f"f_design = {config.design.f_design:g} 1/s, T = {config.design.period:g} s; "
-             f"spectral radius of A_d = {observer.discrete.spectral_radius:.3g} (near-deadbeat as (4.10))",
+             f"discrete design {observer.discrete.method}; spectral radius of A_d = "
+             f"{observer.discrete.spectral_radius:.3g}" + (" (near-deadbeat as (4.10))" if zoh else ""),
              f"noise: pressures {config.pressure_noise_std:g} Pa, position {config.position_noise_std:g} m "
              f"(std, held per sample)",
              "flows from the full model's valve law at the measured pressures (lookup tables of "

@@ -205,7 +205,7 @@ class AdvancedPIObserverBase(LeafSystem):
         Default estimate ``[x_hat0; d_hat0]`` of every member (zero when omitted).
     discrete_design : {"zoh", "riccati"}
         Discrete realisation: the design of every lattice point's member
-        (docs/decisions/export.md).  ``"zoh"`` (default, the thesis) — (4.10), the ZOH of
+        (docs/decisions/observers.md).  ``"zoh"`` (default, the thesis) — (4.10), the ZOH of
         the continuous closed loop with ``L(q_j)``, exact when ``u`` and ``y`` are constant
         over the sample; one :class:`~drake_pio.design.discrete.ZOHAccuracyWarning` names the
         lattice points whose ``ρ T`` exceeds

@@ -585,7 +585,7 @@ def pi_observer_from_system(system, context, *, q, input_port=None, disturbance_
         :func:`~drake_pio.design.discrete_pi_observer` on the linearisation — the
         ``"riccati"`` design of :class:`~drake_pio.systems.observers.PIObserver`.  The ZOH
         design (4.10) discretises a *linear* closed loop ``A_e − L C_e`` and has no
-        counterpart for a nonlinear model (docs/decisions/export.md).
+        counterpart for a nonlinear model (docs/decisions/observers.md).
     name : str, optional
         System name; None (default) leaves Drake's unique default (``Class@address`` once added
         to a builder).

@@ -181,7 +181,7 @@ class VirtualSensorDesign:
         flows and the pressures are constant over the sample.  ``"riccati"``: the discrete
         Riccati design on the ZOH of the extended model (4.8) with the same ``Q_x``, ``q``,
         ``R`` (:func:`~drake_pio.design.discrete_pi_observer`), exact for held flows and a
-        force constant over the sample (docs/decisions/export.md).
+        force constant over the sample (docs/decisions/observers.md).
 
     The defaults give a near-deadbeat observer, as the printed (4.10) is: all four poles of
     (4.9) faster than 4000 rad/s, ``ρ(A_d) < 1e-12`` at 10 ms.  Its velocity is then the
@@ -245,7 +245,7 @@ def design_virtual_sensor(parameters: SimplifiedCylinderParameters | None = None
     near-deadbeat on purpose (``ρ T`` ≈ 101, ``ρ(A_d) < 1e-12``, as the printed (4.10)), and
     holding the pressures over the sample is what it is designed for; the index is kept as
     ``discrete.zoh_sampling_index``.  The two designs on ``diagrams/virtual_sensor.yaml``:
-    docs/decisions/export.md.
+    docs/decisions/observers.md.
 
     Parameters
     ----------
