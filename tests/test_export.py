@@ -116,10 +116,14 @@ def test_c_without_known_input_compiles_and_matches(tmp_path):
 
 
 @needs_cc
-@pytest.mark.parametrize("M,mu", [(1, 1e9), (3, 1e6), (3, 1e12)])
-def test_c_advanced_observer_matches_drake_with_identical_q(M, mu, tmp_path):
-    api = dp.AdvancedPIObserver(A, B, C, N, mu=mu, time_period=T, adaptation_period=M * T,
-                                q_range=(1.0, 1e16), initial_estimate=[0.0, 0.1, 0.0])
+@pytest.mark.parametrize("M,mu,design", [(1, 1e9, "zoh"), (3, 1e6, "zoh"), (3, 1e12, "zoh"),
+                                         (3, 1e6, "riccati")])
+def test_c_advanced_observer_matches_drake_with_identical_q(M, mu, design, tmp_path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZOHAccuracyWarning)      # (4.10) at high q, as in the thesis
+        api = dp.AdvancedPIObserver(A, B, C, N, mu=mu, time_period=T, adaptation_period=M * T,
+                                    q_range=(1.0, 1e16), initial_estimate=[0.0, 0.1, 0.0],
+                                    discrete_design=design)
     U, Y = _inputs(1, 1, seed=4, nan_fraction=0.01, structured=True)
     Zd, qd = drive_drake(api, U, Y)
     c = _compiled(api, tmp_path, prefix="api")
@@ -128,7 +132,7 @@ def test_c_advanced_observer_matches_drake_with_identical_q(M, mu, tmp_path):
     err = _relative_error(Zc, Zd)
     cf = _compiled(api, tmp_path, prefix="api", real="float")
     Zf, qf = cf.run(U, Y)
-    print(f"\nAPI M={M} mu={mu:g}: {SAMPLES} samples, {changes} q changes over "
+    print(f"\nAPI {design} M={M} mu={mu:g}: {SAMPLES} samples, {changes} q changes over "
           f"{len(np.unique(qd))} lattice points; C double: relative error {err:.3g}, q identical "
           f"{np.array_equal(qc, qd)}; float: relative error {_relative_error(Zf, Zd):.3g}, "
           f"q equal on {np.mean(qf == qd):.1%} of the samples")
