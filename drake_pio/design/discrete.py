@@ -42,7 +42,8 @@ import scipy.linalg as sla
 from .._validation import as_matrix, as_real
 from ..errors import RiccatiError
 from .extended import ExtendedModel, check_pi_observability, extended_model
-from .riccati import _checked_q, _checked_weights, _continuation_path, _extended_weight, _scaling_from
+from .riccati import (Q_MIN, _checked_q, _checked_weights, _continuation_path, _extended_weight,
+                      _scaling_from)
 
 
 #: ``ρ T`` above which the (4.10) design is reported as inaccurate (docs/decisions/export.md):
@@ -247,8 +248,9 @@ def discrete_pi_observer_grid(A, B, C, N, q_values, period, V=None, Q_x=None,
     Qx_d, R_d = T * Qx, Rm / T                 # the sampled weights (docstring)
     P, start, out = None, None, []
     for q in qs:
-        path = _continuation_path(q) if start is None else [
-            p for p in _continuation_path(q, start=start) if p > start]
+        path = [p for p in _continuation_path(q, start=Q_MIN if start is None else start,
+                                              factor=_DISCRETE_CONTINUATION_FACTOR)
+                if start is None or p > start]
         for qk in path:
             P, K = _discrete_riccati_at(Phi, Ce, _extended_weight(Qx_d, T * qk, model.r), R_d,
                                         P, qk)
@@ -256,6 +258,12 @@ def discrete_pi_observer_grid(A, B, C, N, q_values, period, V=None, Q_x=None,
         out.append(DiscreteObserver(A_d=Phi - K @ Ce, B_d=Gam, L_d=K, C_e=Ce, period=T,
                                     method="riccati"))
     return out
+
+
+#: q step of the discrete design's continuation: a decade.  On the beam at T = 1e-4 s the
+#: continuous design's factor 100 failed at q = 1e24, a decade reaches 1e25
+#: (docs/decisions/observers.md §7).
+_DISCRETE_CONTINUATION_FACTOR = 10.0
 
 
 def _discrete_riccati_at(Phi, Ce, Q, Rm, P_prev, q):

@@ -237,10 +237,11 @@ def _checked_q(q) -> float:
     return as_real("q", q, low=Q_MIN, high=Q_MAX)
 
 
-def _continuation_path(q: float, start: float = Q_MIN) -> list[float]:
+def _continuation_path(q: float, start: float = Q_MIN,
+                       factor: float = _CONTINUATION_FACTOR) -> list[float]:
     path = [start]
-    while path[-1] * _CONTINUATION_FACTOR < q:
-        path.append(path[-1] * _CONTINUATION_FACTOR)
+    while path[-1] * factor < q:
+        path.append(path[-1] * factor)
     if path[-1] != q:
         path.append(q)
     return path

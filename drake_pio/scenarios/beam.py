@@ -270,6 +270,9 @@ def _design_plot(out_dir, stem, t, d, estimates: dict, q_labels, designs, zoom, 
     ncol = len(designs)
     fig, axes = new_figure(2, ncol, figsize=(6.2 * ncol, 6.6), sharey="row")
     lim = (1.6 * min(d.min(), -1e-9), 0.6 * max(-d.min(), 1e-9))
+    # an estimate that would swamp the full-run panel (in either design) is shown in the zoom only
+    loud = {label for label in q_labels for design in designs
+            if _swamping(d, estimates[design_label(label, design, designs)])}
     for j, design in enumerate(designs):
         for row, window in ((0, None), (1, zoom)):
             ax = axes[row, j]
@@ -278,6 +281,8 @@ def _design_plot(out_dir, stem, t, d, estimates: dict, q_labels, designs, zoom, 
                                     or (t[a] <= window[1] and t[b - 1] >= window[0])])
             ax.plot(t[sel], d[sel], "k-", lw=1.8, label="true d", zorder=10)
             for i, label in enumerate(q_labels):
+                if window is None and label in loud:
+                    continue
                 ax.plot(t[sel], estimates[design_label(label, design, designs)][sel],
                         lw=1.0 if window else 0.7, color=f"C{i}", label=label)
             ax.set_ylim(*lim)
@@ -286,8 +291,10 @@ def _design_plot(out_dir, stem, t, d, estimates: dict, q_labels, designs, zoom, 
                           f"t [s]  (zoom on {window[0]:g}–{window[1]:g} s)")
             if j == 0:
                 ax.set_ylabel("d [m/s²] (tip acceleration)")
-        axes[0, j].set_title(_DESIGN_TITLES.get(design, design), fontsize=10)
-    axes[0, -1].legend(fontsize=8, loc="lower right")
+        axes[0, j].set_title(_DESIGN_TITLES.get(design, design) + (
+            f"\n({', '.join(sorted(loud))}: zoom only, its noise would hide the others)"
+            if loud else ""), fontsize=10)
+    axes[1, -1].legend(fontsize=8, loc="lower right")
     fig.suptitle(title, fontsize=11)
     fig.tight_layout()
     return save_figure(fig, out_dir, stem)
