@@ -136,7 +136,7 @@ def test_discrete_design_options():
 
 def test_designs_order_continuous_then_riccati_then_zoh_at_every_q(table):
     """At every q of the table: continuous < riccati < (4.10), the riccati design at least 1e4
-    times closer to the load than (4.10) (measured: 2.7e8 / 5.9e8 / 2.2e10 times)."""
+    times closer to the load than (4.10) (measured: 2.6e8 / 5.8e8 / 2.1e10 times)."""
     for q, r in table.items():
         assert r["continuous"] < r["riccati"] < r["zoh (4.10)"], (q, r)
         assert r["riccati"] * 1e4 < r["zoh (4.10)"], (q, r)
