@@ -11,7 +11,7 @@ design:
   state_weights: [1.0, 1.0e+8, 1.0e+8]
   f_design: -1.0
   period: 0.01
-  discrete_design: zoh          # (4.10), as in the thesis (riccati: the discrete Riccati design)
+  discrete_design: zoh          # (4.10), as in the thesis; riccati diverges under the reset rules and is refused
 reference_times: [0.0, 4.0, 8.0, 12.0, 16.0, 20.0]
 reference_positions: [0.25, 0.52, 0.15, 0.35, -0.02, 0.30]
 proportional_gain: 20.0

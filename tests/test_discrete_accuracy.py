@@ -228,7 +228,15 @@ def test_virtual_sensor_design_options():
     np.testing.assert_array_equal(ric.discrete.A_d, ref.A_d)
     np.testing.assert_array_equal(ric.discrete.L_d, ref.L_d)
     np.testing.assert_array_equal(ric.gain.L, zoh.gain.L)    # the continuous gain is kept
-    sensor = VirtualPositionSensor(ric)
+    # the reset rules hold v_hat and f_hat at an end stop: A_d with those rows zeroed must stay
+    # Schur-stable.  (4.10) is near-deadbeat; the riccati design is not, and diverges there
+    # (diagrams/virtual_sensor.yaml with it: position error 2e120 mm after 24 s)
+    from drake_pio.systems.hydraulic.virtual_sensor import ResetRules
+    with pytest.raises(ValueError, match=r"unstable under the reset rules .* v_hat \(rule 2\) and "
+                                         r"f_hat \(rule 3\) reset .* spectral radius 1\.2"):
+        VirtualPositionSensor(ric)
+    VirtualPositionSensor(zoh)
+    sensor = VirtualPositionSensor(ric, rules=ResetRules.for_cylinder(enabled=False))
     assert sensor.observer.discrete is ric.discrete
     with pytest.raises(ValueError, match="discrete_design"):
         design_virtual_sensor(design=VirtualSensorDesign(discrete_design="tustin"))

@@ -181,7 +181,9 @@ class VirtualSensorDesign:
         flows and the pressures are constant over the sample.  ``"riccati"``: the discrete
         Riccati design on the ZOH of the extended model (4.8) with the same ``Q_x``, ``q``,
         ``R`` (:func:`~drake_pio.design.discrete_pi_observer`), exact for held flows and a
-        force constant over the sample (docs/decisions/observers.md).
+        force constant over the sample.  Not near-deadbeat, so the reset rules destabilise
+        it and :class:`~drake_pio.systems.hydraulic.virtual_sensor.VirtualPositionSensor`
+        refuses it with the rules on (docs/decisions/observers.md §7.6).
 
     The defaults give a near-deadbeat observer, as the printed (4.10) is: all four poles of
     (4.9) faster than 4000 rad/s, ``ρ(A_d) < 1e-12`` at 10 ms.  Its velocity is then the

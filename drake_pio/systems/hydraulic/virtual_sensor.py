@@ -125,13 +125,38 @@ class ResetRules:
                     or p_A >= high or p_B >= high)
 
 
+#: The observer-state entries the reset rules set (rule 2: ``v̂``, rule 3: ``f̂_d``), alone and together.
+_RESET_ENTRIES = ((0,), (3,), (0, 3))
+
+
+def _check_reset_stability(discrete, name: str) -> None:
+    """Raise ``ValueError`` when ``A_d`` with the entries of some reset rule held (the rows of
+    ``z^+`` the rule overwrites zeroed) is not Schur-stable: the estimate then diverges while
+    the rule keeps firing, e.g. with the piston at an end stop."""
+    for entries in _RESET_ENTRIES:
+        keep = np.ones(discrete.A_d.shape[0])
+        keep[list(entries)] = 0.0
+        rho = float(np.abs(np.linalg.eigvals(keep[:, None] * discrete.A_d)).max())
+        if not rho < 1.0:
+            which = " and ".join({0: "v_hat (rule 2)", 3: "f_hat (rule 3)"}[e] for e in entries)
+            raise ValueError(
+                f"{name}: the {discrete.method!r} discrete design is unstable under the reset rules "
+                f"of §4.2.2: with {which} reset at every sample (an end stop) the sample map has "
+                f"spectral radius {rho:.4g} >= 1, so the estimate diverges; use the (4.10) design "
+                f"(discrete_design='zoh') or ResetRules(enabled=False)")
+
+
 class VirtualPositionSensor(LeafSystem):
     r"""The virtual position sensor: the discrete PI-Observer (4.10) plus the integrated position with resets.
 
     ``A_d, B_d, L_d`` are ``observer.discrete``: the ZOH (4.10) by default, or the discrete
     Riccati design with ``VirtualSensorDesign(discrete_design="riccati")``
     (:func:`~drake_pio.systems.hydraulic.simplified.design_virtual_sensor`); the update below
-    is the same for both.
+    is the same for both.  With the reset rules on, the design must stay Schur-stable with the
+    reset estimates held (rules 2 and 3 at an end stop): the near-deadbeat (4.10) design does
+    (spectral radius ≤ 1.4e-12); the riccati design of the default weights does not (1.20 with
+    ``v̂`` and ``f̂`` reset: its estimate diverges at an end stop), and is refused
+    (docs/decisions/observers.md §7.6).
 
     .. pydrake_system::
 
@@ -222,6 +247,8 @@ class VirtualPositionSensor(LeafSystem):
         self._obs = observer
         self._rules = (rules if rules is not None else ResetRules.for_cylinder()).validate()
         d = observer.discrete
+        if self._rules.enabled:
+            _check_reset_stability(d, system_label(self))
         self._T = float(d.period)
         self._Ad, self._Bd, self._Ld = d.A_d.copy(), d.B_d.copy(), d.L_d.copy()
         self._Phi, self._Gam = (np.array(m, copy=True) for m in observer.prediction)
