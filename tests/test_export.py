@@ -126,6 +126,7 @@ API_CASES = {   # criterion, M, mu, q_max, options
     "thesis M=1": ("thesis", 1, 1e9, 1e16, {}),
     "thesis M=3": ("thesis", 3, 1e6, 1e16, {}),
     "thesis M=3 mu=1e12": ("thesis", 3, 1e12, 1e16, {}),
+    "thesis M=3 riccati": ("thesis", 3, 1e6, 1e16, dict(discrete_design="riccati")),
     "log M=1": ("log", 1, 1e6, 1e12, {}),
     "log M=3": ("log", 3, 1e6, 1e12, {}),
     "innovation h=T": ("innovation", 1, 1e6, 1e12, dict(log_weight=0.1)),
@@ -137,9 +138,11 @@ API_CASES = {   # criterion, M, mu, q_max, options
 @pytest.mark.parametrize("label", list(API_CASES))
 def test_c_advanced_observer_matches_drake_with_identical_q(label, tmp_path):
     criterion, M, mu, q_max, options = API_CASES[label]
-    api = dp.AdvancedPIObserver(A, B, C, N, mu=mu, time_period=T, adaptation_period=M * T,
-                                q_range=(1.0, q_max), initial_estimate=[0.0, 0.1, 0.0],
-                                criterion=criterion, **options)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ZOHAccuracyWarning)      # (4.10) at high q, as in the thesis
+        api = dp.AdvancedPIObserver(A, B, C, N, mu=mu, time_period=T, adaptation_period=M * T,
+                                    q_range=(1.0, q_max), initial_estimate=[0.0, 0.1, 0.0],
+                                    criterion=criterion, **options)
     U, Y = _inputs(1, 1, seed=4, nan_fraction=0.01, structured=True)
     Zd, qd = drive_drake(api, U, Y)
     c = _compiled(api, tmp_path, prefix="api")

@@ -20,7 +20,10 @@ Since ``A_e - L C_e`` is Hurwitz, ``|eig(A_d)| < 1`` for every gain and period; 
 
 ``"riccati"`` — :func:`discrete_pi_observer`.  The predictor designed on the exact ZOH of the
 extended *plant* (held ``u``, sampled ``y``): exact for a plant whose input is held and whose
-unknown input is constant over the sample, whatever the sampled ``y`` does in between.
+unknown input is constant over the sample, whatever the sampled ``y`` does in between.  Its
+weights are the sampled ones of (2.22), so its poles are the continuous PI-Observer's at the
+same q as ``T → 0`` (docs/decisions/observers.md §7).  A gain lattice (the Advanced
+PI-Observer's bank) is designed by :func:`lattice_discrete_designs`.
 
 Diagnostic: :attr:`DiscreteObserver.zoh_sampling_index` ``= ρ T`` of a (4.10) design;
 above :data:`ZOH_SAMPLING_INDEX_LIMIT` a discrete ``PIObserver`` built on it warns with
@@ -39,7 +42,8 @@ import scipy.linalg as sla
 from .._validation import as_matrix, as_real
 from ..errors import RiccatiError
 from .extended import ExtendedModel, check_pi_observability, extended_model
-from .riccati import _checked_q, _checked_weights, _continuation_path, _extended_weight, _scaling_from
+from .riccati import (Q_MIN, _checked_q, _checked_weights, _continuation_path, _extended_weight,
+                      _scaling_from)
 
 
 #: ``ρ T`` above which the (4.10) design is reported as inaccurate (docs/decisions/export.md):
@@ -176,46 +180,170 @@ def discrete_pi_observer(A, B, C, N, q, period, V=None, Q_x=None, R=None) -> tup
     The extended model is discretised with a ZOH, ``Φ = e^{A_e T}``, ``Γ = ∫ e^{A_e τ} dτ B_e``,
     and the predictor gain solves
 
-    .. math::  P = Φ P Φ^T + Q - Φ P C_e^T (C_e P C_e^T + R)^{-1} C_e P Φ^T,\quad
-               K = Φ P C_e^T (C_e P C_e^T + R)^{-1},
+    .. math::  P = Φ P Φ^T + Q_d - Φ P C_e^T (C_e P C_e^T + R_d)^{-1} C_e P Φ^T,\quad
+               K = Φ P C_e^T (C_e P C_e^T + R_d)^{-1},
 
     giving ``z(k+1) = (Φ - K C_e) z(k) + Γ u(k) + K y(k)``: exact for the sampled plant with
-    held ``u`` and ``d`` constant over the sample (no assumption on ``y`` between samples).  ``Q = diag(Q_x, q I_r)`` as in
-    (2.22).  Solved on a diagonally scaled problem with a continuation in q, and verified
-    (residual, Schur stability).
+    held ``u`` and ``d`` constant over the sample (no assumption on ``y`` between samples).
+
+    Weights: the sampled counterparts of the continuous weights of (2.22),
+    ``Q_d = T diag(Q_x, q I_r)`` and ``R_d = R / T`` (the white noises of the continuous design
+    integrated, and the measurement averaged, over one sample), so that one q means one
+    observer: the poles ``ln(λ)/T`` of the design approach those of the continuous
+    PI-Observer (2.21) at the same q as ``T → 0`` (mass on a spring at q = 1e8, 1e12, T = 1 ms:
+    equal to 1e-8 relative).  With ``Q_d = diag(Q_x, q I)``, ``R_d = R`` instead, the design at
+    q is the continuous one at about ``q / T²`` (1e6 q at 1 ms: poles at 100 and 962 rad/s
+    instead of 21.5 at q = 1e8; docs/decisions/observers.md).  Solved on a diagonally scaled
+    problem with a continuation in q, and verified (residual, Schur stability).
 
     Returns
     -------
     (DiscreteObserver, K)
     """
-    q = _checked_q(q)
+    disc = discrete_pi_observer_grid(A, B, C, N, [q], period, V=V, Q_x=Q_x, R=R)[0]
+    return disc, disc.L_d
+
+
+def discrete_pi_observer_grid(A, B, C, N, q_values, period, V=None, Q_x=None,
+                              R=None) -> list[DiscreteObserver]:
+    """:func:`discrete_pi_observer` at every q of ``q_values`` — a gain lattice's riccati design.
+
+    The weights are :func:`discrete_pi_observer`'s sampled ``Q_d = T diag(Q_x, q I)``,
+    ``R_d = R / T``.  One verified discrete Riccati solve per q: the values are solved in increasing order, each
+    continued from the previous solution (the scaling and continuation of
+    :class:`~drake_pio.design.ObserverGainGrid`), so a 31-point lattice 1 … 1e30 costs 31
+    solves plus the continuation steps between points more than a factor 100 apart.
+
+    Parameters
+    ----------
+    A, B, C, N, V, Q_x, R
+        As :func:`discrete_pi_observer`.
+    q_values : array_like
+        Design parameters in ``[1, 1e30]``, strictly increasing.
+    period : float
+        Sampling period ``T`` (s), > 0.
+
+    Returns
+    -------
+    list of DiscreteObserver
+        One per q, ``method="riccati"``, in the order of ``q_values``.
+
+    Raises
+    ------
+    ValueError
+        A q outside ``[1, 1e30]``, q not increasing, a period ≤ 0.
+    ObservabilityError, RiccatiError
+        The extended pair not observable (2.11), a solve that fails its verification.
+    """
+    qs = [_checked_q(q) for q in np.atleast_1d(np.asarray(q_values, dtype=float))]
+    if not qs or any(b <= a for a, b in zip(qs, qs[1:])):
+        raise ValueError(f"discrete_pi_observer_grid: q_values must be strictly increasing and "
+                         f"not empty, got {list(qs)}")
     T = _checked_period(period)
     model = check_pi_observability(A, C, N, V)
     B_e = extended_model(A, B, C, N, V).B_e
     Phi, Gam = zoh(model.A_e, B_e, T)
     Ce = model.C_e
     Qx, Rm = _checked_weights(model, Q_x, R)
-    P = None
-    for qk in _continuation_path(q):
-        Q = _extended_weight(Qx, qk, model.r)
-        s = _scaling_from(P, Phi.shape[0])
-        Phs = Phi * (1.0 / s)[:, None] * s[None, :]
-        Cs = Ce * s[None, :]
-        Qs = Q / np.outer(s, s)
-        try:
-            Ps = sla.solve_discrete_are(Phs.T, Cs.T, Qs, Rm)
-        except (np.linalg.LinAlgError, ValueError) as e:
-            raise RiccatiError(f"discrete PI-Observer Riccati equation at q = {qk:g}: {e}") from e
-        Ps = 0.5 * (Ps + Ps.T)
-        S_inn = Cs @ Ps @ Cs.T + Rm
-        Ks = Phs @ Ps @ Cs.T @ np.linalg.inv(S_inn)
-        res = Phs @ Ps @ Phs.T + Qs - Ks @ S_inn @ Ks.T - Ps
-        rel = np.linalg.norm(res) / max(np.linalg.norm(Ps) + np.linalg.norm(Qs), 1e-300)
-        rho = np.abs(np.linalg.eigvals(Phs - Ks @ Cs)).max()
-        if not rel <= 1e-8 or not rho < 1:
-            raise RiccatiError(f"discrete PI-Observer Riccati equation at q = {qk:g}: relative "
-                               f"residual {rel:.3g}, spectral radius {rho:.6g}")
-        P = Ps * np.outer(s, s)
-        K = Ks * s[:, None]
-    return DiscreteObserver(A_d=Phi - K @ Ce, B_d=Gam, L_d=K, C_e=Ce, period=T,
-                            method="riccati"), K
+    Qx_d, R_d = T * Qx, Rm / T                 # the sampled weights (docstring)
+    P, start, out = None, None, []
+    for q in qs:
+        path = [p for p in _continuation_path(q, start=Q_MIN if start is None else start,
+                                              factor=_DISCRETE_CONTINUATION_FACTOR)
+                if start is None or p > start]
+        for qk in path:
+            P, K = _discrete_riccati_at(Phi, Ce, _extended_weight(Qx_d, T * qk, model.r), R_d,
+                                        P, qk)
+        start = q
+        out.append(DiscreteObserver(A_d=Phi - K @ Ce, B_d=Gam, L_d=K, C_e=Ce, period=T,
+                                    method="riccati"))
+    return out
+
+
+#: q step of the discrete design's continuation: a decade.  On the beam at T = 1e-4 s the
+#: continuous design's factor 100 failed at q = 1e24, a decade reaches 1e25
+#: (docs/decisions/observers.md §7).
+_DISCRETE_CONTINUATION_FACTOR = 10.0
+
+
+def _discrete_riccati_at(Phi, Ce, Q, Rm, P_prev, q):
+    """``(P, K)`` of the discrete PI-Observer Riccati equation at one q, solved on the problem
+    scaled by ``P_prev``'s diagonal and verified (relative residual ≤ 1e-8, ``ρ(Φ - K C_e) < 1``)."""
+    s = _scaling_from(P_prev, Phi.shape[0])
+    Phs = Phi * (1.0 / s)[:, None] * s[None, :]
+    Cs = Ce * s[None, :]
+    Qs = Q / np.outer(s, s)
+    try:
+        Ps = sla.solve_discrete_are(Phs.T, Cs.T, Qs, Rm)
+    except (np.linalg.LinAlgError, ValueError) as e:
+        raise RiccatiError(f"discrete PI-Observer Riccati equation at q = {q:g}: {e}") from e
+    Ps = 0.5 * (Ps + Ps.T)
+    S_inn = Cs @ Ps @ Cs.T + Rm
+    Ks = Phs @ Ps @ Cs.T @ np.linalg.inv(S_inn)
+    res = Phs @ Ps @ Phs.T + Qs - Ks @ S_inn @ Ks.T - Ps
+    rel = np.linalg.norm(res) / max(np.linalg.norm(Ps) + np.linalg.norm(Qs), 1e-300)
+    rho = np.abs(np.linalg.eigvals(Phs - Ks @ Cs)).max()
+    if not rel <= 1e-8 or not rho < 1:
+        raise RiccatiError(f"discrete PI-Observer Riccati equation at q = {q:g}: relative "
+                           f"residual {rel:.3g}, spectral radius {rho:.6g}")
+    return Ps * np.outer(s, s), Ks * s[:, None]
+
+
+#: The discrete designs by name (``discrete_design=`` of the discrete observers).
+DISCRETE_DESIGNS = ("zoh", "riccati")
+
+
+def checked_discrete_design(design, name: str) -> str:
+    """``design`` if it is one of :data:`DISCRETE_DESIGNS`, else a ``ValueError`` naming ``name``."""
+    if not isinstance(design, str) or design not in DISCRETE_DESIGNS:
+        raise ValueError(f"{name}: discrete_design must be one of {DISCRETE_DESIGNS}, got {design!r}")
+    return design
+
+
+def lattice_discrete_designs(model: ExtendedModel, gains, q_values, period, design: str = "zoh", *,
+                             Q_x=None, R=None) -> list[DiscreteObserver]:
+    """The discrete observer of every point of a gain lattice (the Advanced PI-Observer's bank).
+
+    Parameters
+    ----------
+    model : ExtendedModel
+        The plant's extended model (2.5)–(2.8).
+    gains : sequence of (n+r, m) arrays
+        The continuous gains ``L(q_j)`` of the lattice (``ObserverGainGrid.gains[j].L``).
+    q_values : array_like
+        The lattice's q, increasing, one per gain.
+    period : float
+        ``T`` (s), > 0.
+    design : {"zoh", "riccati"}
+        ``"zoh"``: (4.10) of each ``L(q_j)`` (:func:`discretize_observer`), exact for ``u``
+        and ``y`` held over the sample; ``"riccati"``: :func:`discrete_pi_observer_grid` at
+        the same q and weights, exact for a held ``u`` and ``d`` constant over the sample.
+    Q_x, R : array_like, optional
+        The weights of (2.22) the gains were designed with (used by ``"riccati"``).
+    """
+    design = checked_discrete_design(design, "lattice_discrete_designs")
+    qv = np.asarray(q_values, dtype=float).reshape(-1)
+    if len(gains) != qv.size:
+        raise ValueError(f"lattice_discrete_designs: {len(gains)} gains for {qv.size} q values")
+    if design == "zoh":
+        return [discretize_observer(model, L, period) for L in gains]
+    return discrete_pi_observer_grid(model.A, model.B, model.C, model.N, qv, period, V=model.V,
+                                     Q_x=Q_x, R=R)
+
+
+def warn_if_lattice_zoh_inaccurate(designs, q_values, name: str, *, stacklevel: int = 3) -> None:
+    """One :class:`ZOHAccuracyWarning` for a lattice of (4.10) designs with ``ρ T`` above
+    :data:`ZOH_SAMPLING_INDEX_LIMIT` at some points, naming how many, from which q, and the
+    worst q with its ``ρ T``; nothing when every point is accurate (or not a ``"zoh"`` design)."""
+    qv = np.asarray(q_values, dtype=float).reshape(-1)
+    bad = [j for j, d in enumerate(designs) if not d.zoh_accurate]
+    if not bad:
+        return
+    worst = max(bad, key=lambda j: designs[j].zoh_sampling_index)
+    warnings.warn(f"{name}: the ZOH design (4.10) has rho*T > {ZOH_SAMPLING_INDEX_LIMIT:g} at "
+                  f"{len(bad)} of {len(designs)} lattice points (the lowest at q = {qv[bad[0]]:g}); worst "
+                  f"rho*T = {designs[worst].zoh_sampling_index:.3g} at q = {qv[worst]:g} "
+                  f"(T = {designs[worst].period:g} s): those members hold y over the sample and "
+                  f"depart from the continuous observers; use discrete_design='riccati', a "
+                  f"narrower q_range or a shorter period", ZOHAccuracyWarning,
+                  stacklevel=stacklevel)
