@@ -1,6 +1,7 @@
 """The predicted-MSE criterion of the Advanced PI-Observer against the best fixed q (thesis §2.4–2.5).
 
-On the beam (§2.5.1, discrete, T = 1e-4 s) and on the two-mass burst plant, by replay of one
+On the beam (§2.5.1, discrete, T = 1e-4 s; and continuous, noise held 1e-4 s) and on the
+two-mass burst plant, by replay of one
 noise-free Drake run per plant (:mod:`drake_pio.scenarios.api_replay`) with seeded noise draws:
 
 * a half-decade sweep of fixed q over the whole useful range;
@@ -13,6 +14,7 @@ between-event noise)::
 
     PYTHONPATH=. python examples/predicted_mse_study.py --out out/predicted_mse
     PYTHONPATH=. python examples/predicted_mse_study.py --workers 2     # a local process pool
+    PYTHONPATH=. python examples/predicted_mse_study.py --plants beam_continuous   # one plant
 
 Decisions and the measured numbers: docs/decisions/predicted_mse.md.
 """
@@ -21,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -54,6 +57,19 @@ PLANTS = {
                   "pmse w=500 tau=1ms": _pmse(1e13, 1e17, 500.0, 1e16, 10 ** 14.5, 501, 1e-3),
                   "pmse w=500 q>=1e12": _pmse(1e12, 1e17, 500.0, 1e16, 10 ** 14.5, 501, 5e-4)},
         mu=[1e6, 1e14, 1e18, 1e20, 1e22], mu_main=[1e6, 1e20]),
+    # the continuous realisation (ContinuousPredictedMSEObserver) on the continuous beam
+    # scenarios: continuous members, noise held over the noise period (1e-4 s), the same
+    # candidate settings, chosen again on the tuning seeds; no thesis rows (their continuous
+    # realisation re-seeds at events, which the replay does not model)
+    "beam_continuous": dict(
+        noisy="beam_noisy", noise_free="beam_noise_free", noise_std=4.5e-3, event="contact",
+        fixed=half_decade_grid(8, 18), members="continuous",
+        variants={"pmse w=500": _pmse(1e13, 1e17, 500.0, 1e16, 10 ** 14.5, 501, 5e-4),
+                  "pmse w=300": _pmse(1e13, 1e17, 300.0, 1e16, 10 ** 14.5, 501, 5e-4),
+                  "pmse w=800": _pmse(1e13, 1e17, 800.0, 1e16, 10 ** 14.5, 501, 5e-4),
+                  "pmse w=500 tau=1ms": _pmse(1e13, 1e17, 500.0, 1e16, 10 ** 14.5, 501, 1e-3),
+                  "pmse w=500 q>=1e12": _pmse(1e12, 1e17, 500.0, 1e16, 10 ** 14.5, 501, 5e-4)},
+        mu=[], mu_main=[]),
     "two_mass": dict(
         noisy="two_mass_bursts", noise_free="two_mass_bursts", noise_std=0.1, event="burst",
         fixed=half_decade_grid(4, 14),
@@ -66,15 +82,19 @@ PLANTS = {
 }
 
 
-def signals(out: Path) -> dict:
+def signals(out: Path, plants) -> dict:
     """One noise-free Drake run per plant and case (cached)."""
     files = {}
-    for plant, spec in PLANTS.items():
+    for plant in plants:
+        spec = PLANTS[plant]
         for case in ("noise_free", "noisy"):
             path = out / f"signals_{plant}_{case}.npz"
             if not path.is_file():
                 _, cfg = load_scenario(spec[case])
-                mod = beam_scenario if plant == "beam" else two_mass_scenario
+                if spec.get("members") == "continuous":
+                    # samples at the noise period (the observers do not act on the plant)
+                    cfg = replace(cfg, time_period=cfg.noise_period)
+                mod = two_mass_scenario if plant == "two_mass" else beam_scenario
                 t0 = time.perf_counter()
                 mod.replay_signals(cfg, path)
                 print(f"signals {plant}/{case}: {time.perf_counter() - t0:.1f} s")
@@ -82,9 +102,10 @@ def signals(out: Path) -> dict:
     return files
 
 
-def cases(files: dict) -> list[dict]:
+def cases(files: dict, plants) -> list[dict]:
     out = []
-    for plant, spec in PLANTS.items():
+    for plant in plants:
+        spec = PLANTS[plant]
         def thesis(mus):
             return {f"API thesis mu={mu:g}": {"mu": mu, "q_initial": 1e10 if plant == "beam" else 1e8}
                     for mu in mus}
@@ -94,7 +115,8 @@ def cases(files: dict) -> list[dict]:
                 else spec["mu_main"]
             out.append({"id": f"{plant}/{case}/seed={seed}", "signals": files[(plant, case)],
                         "seed": seed, "noise_std": sigma, "fixed_q": spec["fixed"],
-                        "predicted_mse": spec["variants"], "thesis": thesis(mus)})
+                        "predicted_mse": spec["variants"], "thesis": thesis(mus),
+                        "members": spec.get("members", "discrete")})
     return out
 
 
@@ -123,8 +145,9 @@ def _collect(values: dict, plant: str, case: str, seeds):
     return runs
 
 
-def report(values: dict, out: Path) -> None:
-    for plant, spec in PLANTS.items():
+def report(values: dict, out: Path, plants) -> None:
+    for plant in plants:
+        spec = PLANTS[plant]
         tune = _collect(values, plant, "noisy", TUNING_SEEDS)
         fresh = _collect(values, plant, "noisy", FRESH_SEEDS)
         free = _collect(values, plant, "noise_free", [0])
@@ -166,7 +189,7 @@ def report(values: dict, out: Path) -> None:
 def frontier(plant, spec, fresh, free, chosen, out: Path) -> Path:
     """Event error against between-event noise: fixed q as points, API variants on the same axes."""
     fig, axes = new_figure(1, 2, figsize=(12.0, 5.2))
-    unit = "m/s²" if plant == "beam" else "N"
+    unit = "N" if plant == "two_mass" else "m/s²"
     for ax, data, title in ((axes[0, 0], fresh, f"noise: mean over fresh seeds {FRESH_SEEDS[0]}-{FRESH_SEEDS[-1]} "
                                                 f"(bar: min-max of the chosen criterion)"),
                             (axes[0, 1], free, "no noise")):
@@ -214,12 +237,14 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="out/predicted_mse")
     ap.add_argument("--workers", type=int, default=0, help="0: serial; n: a local process pool")
+    ap.add_argument("--plants", nargs="+", choices=list(PLANTS), default=list(PLANTS),
+                    help="the plants to run and report (default: all)")
     args = ap.parse_args(argv)
     out = Path(args.out)
     t0 = time.perf_counter()
-    files = signals(out)
+    files = signals(out, args.plants)
     t1 = time.perf_counter()
-    cs = cases(files)
+    cs = cases(files, args.plants)
     if args.workers:
         with local_process_pool(args.workers) as pool:
             res = sweep(replay_case, cs, executor=pool, results=out / "replay.jsonl", progress=False)
@@ -232,7 +257,7 @@ def main(argv=None) -> int:
     cpu = sum(r["cpu_time"] or 0.0 for r in res.records)
     print(f"signals {t1 - t0:.1f} s; sweep of {len(cs)} cases {res.wall_time:.1f} s wall, "
           f"{cpu:.1f} s CPU in the jobs ({res.resumed} resumed) [shared 2-core machine, loaded]")
-    report(res.values, out)
+    report(res.values, out, args.plants)
     return 0
 
 

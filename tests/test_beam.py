@@ -331,20 +331,29 @@ def test_noise_is_one_signal_through_C_h_and_api_is_wired():
     assert J.shape[1] == 3 and np.all(np.isfinite(J))
 
 
-def test_claims_read_the_metrics():
+def test_claims_read_the_values():
+    """The claims read ``ScenarioResult.values`` (machine keys), not labels or notes."""
     from drake_pio.scenarios.base import ScenarioResult
-    from drake_pio.scenarios.beam import claims
+    from drake_pio.scenarios.beam import BeamScenario, claim_values, claims
     rows = [{"observer": "PIO q=1e10", "d_rms_contact": 20.0},
             {"observer": "PIO q=1e14", "d_rms_contact": 10.0},
             {"observer": "API", "d_rms_contact": 11.0, "log10q_contact": 14.0, "log10q_free": 10.5,
              "log10q_max": 16.0}]
-    noisy = claims(ScenarioResult("x", metrics=rows, notes=["case: noisy"]))
+    cfg = BeamScenario(case="noisy", q_values=[1e10, 1e14],
+                       api=[ApiObserverSettings(label="API", criterion="log")])
+
+    def result(case):
+        cfg.case = case
+        return ScenarioResult("x", metrics=[dict(r, observer="relabelled") for r in rows],
+                              notes=["reworded"], values=claim_values(cfg, rows))
+    noisy = claims(result("noisy"))
     assert [c["verdict"] for c in noisy] == ["not reproduced", "reproduced"]
-    free = claims(ScenarioResult("x", metrics=rows, notes=["case: noise_free"]))
+    assert "PIO q=1e14 10" in noisy[0]["measured"] and "1e10, 1e14" in noisy[0]["measured"]
+    free = claims(result("noise_free"))
     assert free[0]["verdict"] == "reproduced" and "ratio 1.1" in free[0]["measured"]
     rows[2]["log10q_contact"] = 10.7
-    assert claims(ScenarioResult("x", metrics=rows, notes=["case: test_rig"]))[1]["verdict"] \
-        .startswith("partly")
+    assert claims(result("test_rig"))[1]["verdict"].startswith("partly")
+    assert claims(ScenarioResult("x", metrics=rows, notes=["case: noisy"])) == []
 
 
 def test_scenario_run_end_to_end(tmp_path):
@@ -363,6 +372,8 @@ def test_scenario_run_end_to_end(tmp_path):
     assert [p.name for p in result.figures] == ["fig2_13_contact_force.png", "fig2_14_x9.png",
                                                 "fig2_15_q.png"]
     assert all(p.exists() for p in result.figures + result.data)
-    assert {c["verdict"].split()[0] for c in claims(result)} <= {"reproduced", "not", "partly"}
+    assert result.values["fixed/1e14/d_rms_contact"] == result.metrics[0]["d_rms_contact"]
+    assert claims(result) and \
+        {c["verdict"].split()[0] for c in claims(result)} <= {"reproduced", "not", "partly"}
     with pytest.raises(ValueError, match="case must be one of"):
         run(dataclasses.replace(cfg, case="wet"), tmp_path)

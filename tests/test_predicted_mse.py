@@ -365,9 +365,11 @@ def test_predicted_mse_parameters_are_checked():
                 power_member_q=10 ** 9.5)
     api = AdvancedPIObserver(m.A, m.B, m.C, m.N, **base)     # mu not needed, C_h defaults to ones
     assert api.parameters.noise_member_q is None and api.bank.criterion.design.noise_member == 7
-    with pytest.raises(ValueError, match="discrete realisation only"):
-        AdvancedPIObserver(m.A, m.B, m.C, m.N, **{**base, "time_period": 0.0,
-                                                  "adaptation_period": T})
+    from drake_pio.systems.advanced_predicted_mse import ContinuousPredictedMSEObserver
+    cont = AdvancedPIObserver(m.A, m.B, m.C, m.N, **{**base, "time_period": 0.0,
+                                                     "adaptation_period": T})
+    assert isinstance(cont, ContinuousPredictedMSEObserver)
+    assert cont.criterion.design.noise_member == 7
     with pytest.raises(ValueError, match="needs bandwidth"):
         AdvancedPIObserver(m.A, m.B, m.C, m.N, **{**base, "bandwidth": None})
     with pytest.raises(ValueError, match="not a member of the bank"):
@@ -389,16 +391,60 @@ def test_beam_claims_quote_the_study_for_the_predicted_mse_row():
     study's recorded measurement (noisy: 0.986×, 14/15 seeds)."""
     from drake_pio.scenarios.base import ScenarioResult
     from drake_pio.scenarios.beam import PREDICTED_MSE_STUDY, claims
+    from drake_pio.builders.beam import ApiObserverSettings
+    from drake_pio.scenarios.beam import BeamScenario, claim_values
     rows = [{"observer": "PIO q=1e14", "d_rms_contact": 21.76},
             {"observer": "API predicted-MSE", "d_rms_contact": 20.75, "log10q_contact": 13.66,
              "log10q_free": 13.17, "log10q_max": 15.5}]
-    res = ScenarioResult(name="beam", metrics=rows, figures=[], data=[],
-                         notes=["case: noisy", "predicted_mse: API predicted-MSE"])
+    cfg = BeamScenario(case="noisy", q_values=[1e14],
+                       api=[ApiObserverSettings(label="API predicted-MSE", criterion="predicted_mse")])
+    values = claim_values(cfg, rows)
+    assert values["fixed/1e14/d_rms_contact"] == 21.76
+    assert values["api/API predicted-MSE/criterion_predicted_mse"] == 1.0
+    # the claims read the values, not the display strings: relabelled rows, no notes
+    res = ScenarioResult(name="beam", metrics=[{"observer": "renamed", **r} for r in rows],
+                         figures=[], data=[], notes=["wording changed"], values=values)
     out = claims(res)
     study = [c for c in out if "half-decade sweep" in c["claim"]]
     assert len(study) == 1 and "0.986x" in study[0]["measured"] and "14 of 15" in study[0]["measured"]
     assert study[0]["measured"] == PREDICTED_MSE_STUDY["noisy"][0]
     below = [c for c in out if "below every fixed-q" in c["claim"]]
     assert below and below[0]["verdict"] == "reproduced"
-    res.notes = ["case: test_rig", "predicted_mse: API predicted-MSE"]
+    cfg.case = "test_rig"
+    res.values = claim_values(cfg, rows)
     assert not [c for c in claims(res) if "half-decade sweep" in c["claim"]]
+    assert claims(ScenarioResult(name="beam", metrics=rows, figures=[], data=[])) == []
+
+
+def test_two_mass_claims_read_values_and_say_when_the_api_loses():
+    """The second plant's claims: each API row against the best of the run's fixed q, read
+    from ``ScenarioResult.values``; a ratio above 1 is "not reproduced"; the predicted-MSE
+    row also quotes the replay study (1.054x, 1/15 seeds: not better)."""
+    from drake_pio.scenarios.base import ScenarioResult, load_scenario
+    from drake_pio.scenarios.beam import claim_values
+    from drake_pio.sweep.scenario import scenario_claims
+    from drake_pio.scenarios.two_mass import PREDICTED_MSE_STUDY, claims
+    _, cfg = load_scenario("two_mass_bursts")
+    rows = [{"observer": "a", "rel_event": 0.80, "quiet_rms": 3.0},
+            {"observer": "b", "rel_event": 0.715, "quiet_rms": 3.17},
+            {"observer": "c", "rel_event": 0.90, "quiet_rms": 2.9},
+            {"observer": "d", "rel_event": 0.85, "quiet_rms": 1.3},
+            {"observer": "e", "rel_event": 0.727, "quiet_rms": 2.2}]
+    values = claim_values(cfg, rows, fixed_keys=("rel_event", "quiet_rms"),
+                          api_keys=("rel_event", "quiet_rms"))
+    values["noise_std"] = 0.1
+    assert values["fixed/1e9/rel_event"] == 0.715
+    out = claims(ScenarioResult(name="t", metrics=rows, values=values))
+    by = {c["claim"].split(":")[0]: c for c in out if "half-decade" not in c["claim"]}
+    assert by["API thesis"]["verdict"] == "not reproduced"
+    pm = by["API predicted-MSE"]
+    assert pm["verdict"] == "not reproduced" and "ratio 1.017" in pm["measured"]
+    study = [c for c in out if "half-decade" in c["claim"]]
+    assert len(study) == 1 and study[0]["measured"] == PREDICTED_MSE_STUDY["noisy"][0]
+    assert study[0]["verdict"].startswith("not reproduced")
+    values["api/API predicted-MSE/rel_event"] = 0.70
+    out = claims(ScenarioResult(name="t", values=values))
+    assert [c["verdict"] for c in out if c["claim"].startswith("API predicted-MSE: burst error at most")] \
+        == ["reproduced"]
+    assert scenario_claims("two_mass_bursts", ScenarioResult(name="t", values=values))
+    assert claims(ScenarioResult(name="t", metrics=rows)) == []

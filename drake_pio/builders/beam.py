@@ -94,7 +94,7 @@ class ApiObserverSettings:
     criterion : str
         ``"thesis"`` (literal (2.41)), ``"log"`` (log-q penalty), ``"innovation"`` (log-q
         penalty on free-running members' innovations, discrete only) or
-        ``"predicted_mse"`` (predicted mean-square error of ``d̂``, discrete only); see
+        ``"predicted_mse"`` (predicted mean-square error of ``d̂``, both realisations); see
         :mod:`drake_pio.design.advanced`.
     log_weight : float
         ``w`` of the log / innovation criterion.

@@ -189,15 +189,15 @@ class PredictedMSESelection(Criterion):
     ``J_j = (s_j σ̂)² + b_j² Â²`` is selected — the noise gain ``s_j``, the tracking loss
     ``b_j`` at the disturbance bandwidth ``ω_p``, the noise level ``σ̂`` and the disturbance
     power ``Â²`` measured online (:mod:`drake_pio.design.predicted_mse`,
-    docs/decisions/predicted_mse.md).  No ``μ`` and no q penalty: ``penalty`` is 0.  Discrete
-    realisation only: ``s_j`` and ``σ̂`` are defined per sample of white measurement noise
-    (the ZOH members (4.10) and the differenced innovation); a continuous Drake system has no
-    samples to take the running median over.
+    docs/decisions/predicted_mse.md).  No ``μ`` and no q penalty: ``penalty`` is 0.  Both
+    realisations: the continuous one is a C++ bank of continuous members with a discrete
+    selector (:class:`~drake_pio.systems.advanced_predicted_mse.ContinuousPredictedMSEObserver`;
+    its ``s_j`` and ``κ`` assume noise held over the selector's period).
     """
 
     name = "predicted_mse"
     free_running = True
-    continuous = False
+    continuous = True
     uses_mu = False
     summary = "the predicted mean-square error of d_hat on a free-running bank"
 

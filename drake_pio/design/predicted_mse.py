@@ -60,7 +60,8 @@ from ..errors import DimensionError
 from .discrete import zoh
 
 __all__ = ["CHI2_1_MEDIAN", "PredictedMSEDesign", "PredictedMSECriterion", "noise_gain",
-           "difference_noise_gain", "tracking_loss", "predicted_mse_design", "replay_bank"]
+           "difference_noise_gain", "sampled_difference_noise_gain", "white_noise_gain",
+           "tracking_loss", "predicted_mse_design", "replay_bank"]
 
 #: Median of a χ² variable with one degree of freedom (scipy.stats.chi2(1).median()).
 CHI2_1_MEDIAN = 0.454936423119572
@@ -120,6 +121,59 @@ def difference_noise_gain(A_d, L_d, C_e, noise_gains) -> float:
     X = _noise_covariance(A_d, L_d, c)
     g = w @ C_e @ (A_d - np.eye(n))
     return float(1.0 + (1.0 + w @ C_e @ L_d @ c) ** 2 + g @ X @ g)
+
+
+def sampled_difference_noise_gain(A_d, L_d, C_e, noise_gains) -> float:
+    r"""``κ`` of a *continuous* member whose innovation is sampled at the end of each hold.
+
+    The continuous member ``ż = F z + B_e u + L y`` driven by noise held over
+    ``[t_{k−1}, t_k)`` (a zero-order-held white sequence ``h``, Drake's ``RandomSource``) is,
+    at the hold instants, exactly the ZOH recursion ``ε(k) = A_d ε(k−1) + L_d c η(k)`` with
+    ``η(k) = h(k−1)`` the value held over the last interval; a periodic update at ``t_k`` reads
+    the measurement still holding ``η(k)``, so the sampled innovation's noise part is
+    ``s(k) = η(k) − wᵀC_e ε(k)``: unlike the discrete member (4.10), ``ε(k)`` already
+    contains the same noise value.  Substituting ``ε(k)`` and ``ε(k−1)``:
+
+    .. math::  Δs(k) = (1 − a)\,η(k) − (1 + g L_d c)\,η(k−1) − g A_d\,ε(k−2),
+               \qquad a = wᵀC_e L_d c,\quad g = wᵀC_e(A_d − I),
+
+    three uncorrelated terms, so ``κ = (1 − a)² + (1 + g L_d c)² + (g A_d) X (g A_d)ᵀ`` with
+    ``X`` of :func:`noise_gain`.  Arguments as :func:`difference_noise_gain`.
+    """
+    A_d = as_matrix("A_d", A_d)
+    n = A_d.shape[0]
+    L_d = as_matrix("L_d", L_d, rows=n, rows_meaning="states of A_d")
+    C_e = as_matrix("C_e", C_e, rows=L_d.shape[1], cols=n, rows_meaning="measurements",
+                    cols_meaning="states of A_d")
+    c = as_vector("noise_gains", noise_gains, L_d.shape[1], meaning="one C_h entry per measurement")
+    w = c / (c @ c)
+    X = _noise_covariance(A_d, L_d, c)
+    g = w @ C_e @ (A_d - np.eye(n))
+    ga = g @ A_d
+    return float((1.0 - w @ C_e @ L_d @ c) ** 2 + (1.0 + g @ L_d @ c) ** 2 + ga @ X @ ga)
+
+
+def white_noise_gain(F, L, noise_gains, disturbance_index: int, noise_period: float) -> float:
+    r"""``s ≈ √P_dd``: the white-noise approximation of :func:`noise_gain` for a continuous member.
+
+    A zero-order-held white sequence of std ``σ`` and period ``T_n`` has the spectral density
+    ``σ² T_n`` at frequencies well below ``1/T_n``; the continuous member's noise response
+    ``ε̇ = F ε + L c v`` then has the stationary covariance of the continuous Lyapunov equation
+
+    .. math::  F P + P F^T + T_n (L c)(L c)^T = 0, \qquad s^2 ≈ P_{dd}
+
+    (per unit ``σ²``).  Valid for ``T_n`` much shorter than the member's time constants; the
+    exact value at the hold instants is :func:`noise_gain` of ``zoh(F, L, T_n)``, which the
+    criterion uses (a high-q member's poles reach ``1/T_n``, where the two differ).
+    """
+    F = as_matrix("F", F)
+    n = F.shape[0]
+    L = as_matrix("L", L, rows=n, rows_meaning="states of F")
+    c = as_vector("noise_gains", noise_gains, L.shape[1], meaning="one C_h entry per measurement")
+    Tn = as_real("noise_period", noise_period, low=0.0, low_open=True)
+    g = (L @ c).reshape(-1, 1)
+    P = sla.solve_continuous_lyapunov(F, -Tn * (g @ g.T))
+    return float(np.sqrt(max(0.5 * (P + P.T)[disturbance_index, disturbance_index], 0.0)))
 
 
 def _transfer_at(F: np.ndarray, i: int, omega: float) -> complex:
@@ -201,7 +255,7 @@ def _member_index(name: str, q_values: np.ndarray, q) -> int:
 
 def predicted_mse_design(q_values, closed_loops, gains, C_e, period, *, disturbance_index: int,
                          noise_gains, bandwidth: float, noise_member_q: float,
-                         power_member_q: float) -> PredictedMSEDesign:
+                         power_member_q: float, members: str = "discrete") -> PredictedMSEDesign:
     r"""The criterion's constants from the members' designs (see the module docstring).
 
     Parameters
@@ -225,6 +279,12 @@ def predicted_mse_design(q_values, closed_loops, gains, C_e, period, *, disturba
     noise_member_q, power_member_q : float
         q of the member that measures the noise (a high q: its innovation is nearly white)
         and of the one that measures the disturbance power (a moderate q: little noise).
+    members : {"discrete", "continuous"}
+        ``"discrete"``: ZOH members (4.10), sampled every ``period``.  ``"continuous"``:
+        continuous members (2.9) whose measurement noise is held over ``period`` (Drake's
+        ``RandomSource``) and whose innovation is read at the hold instants; ``s_j`` and
+        ``|T_ref|²`` are the same (the hold makes the noise path exactly the ZOH one at those
+        instants), ``κ`` is :func:`sampled_difference_noise_gain`.
 
     Raises
     ------
@@ -249,6 +309,10 @@ def predicted_mse_design(q_values, closed_loops, gains, C_e, period, *, disturba
     c = as_vector("noise_gains", noise_gains, m, meaning="one C_h entry per measurement")
     T = as_real("period", period, low=0.0, low_open=True)
     w_p = as_real("bandwidth", bandwidth, low=0.0, low_open=True)
+    if members not in ("discrete", "continuous"):
+        raise ValueError(f"predicted_mse_design: members must be 'discrete' or 'continuous', "
+                         f"got {members!r}")
+    kappa_of = difference_noise_gain if members == "discrete" else sampled_difference_noise_gain
     i = int(disturbance_index)
     if not 0 <= i < n:
         raise ValueError(f"predicted_mse_design: disturbance_index must be in [0, {n}), got {i}")
@@ -264,7 +328,7 @@ def predicted_mse_design(q_values, closed_loops, gains, C_e, period, *, disturba
         loss = _transfer_at(F[k], i, w_p)
         b[k] = abs(loss)
         if k == kn:
-            kappa = difference_noise_gain(A_d, L_d, C_e, c)
+            kappa = kappa_of(A_d, L_d, C_e, c)
         if k == kp:
             t_ref = abs(1.0 - loss) ** 2
     return PredictedMSEDesign(q_values=q, noise_gains=s, tracking_losses=b, noise_member=kn,

@@ -85,6 +85,46 @@ class ReplayBank:
     def run(self, u, y):
         return replay_bank(self.A_d, self.B_d, self.L_d, self.model.C_e, u, y)
 
+    def run_continuous(self, u, y_clean, noise):
+        r"""Continuous members (2.9) over one sample each, exactly: the known input and the
+        clean output linear between samples (first-order hold), the noise held (ZOH, Drake's
+        ``RandomSource``).  With ``w = [u; y_clean]``, ``G_j = [B_e, L_j]``,
+        ``Γ0 = ∫_0^T e^{F_j s} ds G_j`` and ``Γ1 = (1/T) ∫_0^T e^{F_j (T−τ)} τ dτ G_j``
+        (the blocks of ``expm([[F_j, G_j, 0], [0, 0, I/T], [0, 0, 0]] T)``):
+
+        .. math::  z_j(k+1) = Φ_j z_j(k) + (Γ0 − Γ1) w(k) + Γ1 w(k+1) + L_{d,j} v(k).
+
+        Returns ``(Z, E)`` as :meth:`run`, ``E`` the innovations ``y(k) − C_e z_j(t_k)`` of
+        ``y = y_clean + noise``.
+        """
+        from scipy.linalg import expm
+        u = np.asarray(u, float).reshape(len(u), -1)
+        yc = np.asarray(y_clean, float).reshape(len(y_clean), -1)
+        v = np.asarray(noise, float).reshape(yc.shape)
+        w = np.hstack([u, yc])
+        w_next = np.vstack([w[1:], w[-1:]])          # no ramp after the last sample
+        K, n = self.closed_loops.shape[:2]
+        nw, T = w.shape[1], self.period
+        Phi = np.empty((K, n, n))
+        G0, G1 = np.empty((K, n, nw)), np.empty((K, n, nw))
+        for j in range(K):
+            G = np.hstack([self.model.B_e, self.gains[j]])
+            M = np.zeros((n + 2 * nw, n + 2 * nw))
+            M[:n, :n], M[:n, n:n + nw] = self.closed_loops[j], G
+            M[n:n + nw, n + nw:] = np.eye(nw) / T
+            E = expm(M * T)
+            Phi[j], G0[j], G1[j] = E[:n, :n], E[:n, n:n + nw], E[:n, n + nw:]
+        N = w.shape[0]
+        drive = (np.einsum("knw,tw->tkn", G0 - G1, w) + np.einsum("knw,tw->tkn", G1, w_next)
+                 + np.einsum("knm,tm->tkn", self.L_d, v))
+        Z = np.empty((N + 1, K, n))
+        Z[0] = 0.0
+        Pt = np.ascontiguousarray(np.transpose(Phi, (0, 2, 1)))
+        for k in range(N):
+            Z[k + 1] = np.einsum("kn,knj->kj", Z[k], Pt) + drive[k]
+        Ei = (yc + v)[:, None, :] - np.einsum("mn,tkn->tkm", self.model.C_e, Z[:-1])
+        return Z, Ei
+
 
 def event_metrics(d, d_hat, q=None) -> dict:
     """``rel_event``, ``event_rms``, ``quiet_rms`` (and mean log10 q in/between events)."""
@@ -100,15 +140,26 @@ def event_metrics(d, d_hat, q=None) -> dict:
     return out
 
 
-def _predicted_mse_run(bank: ReplayBank, Z, E, signals, settings: dict):
-    """Replay the predicted-MSE criterion over a free-running bank: (d̂ output, q(t))."""
+def _predicted_mse_run(bank: ReplayBank, Z, E, signals, settings: dict, *, held=None,
+                       members: str = "discrete"):
+    """Replay the predicted-MSE criterion over a free-running bank: (d̂ output, q(t)).
+
+    ``members="discrete"``: the ZOH members (4.10), fed ``e_j(k) = y(k) − C_e ẑ_j(k)`` at every
+    sample.  ``members="continuous"``: continuous members whose input ``y(k)`` is held over
+    ``[t_k, t_{k+1})`` — at the hold instants exactly the ZOH recursion of ``Z`` — and a
+    selector that reads, at ``t_k`` (k ≥ 1), a measurement whose held part ``held`` (``(N, m)``:
+    the noise ``C_h h``, or all of ``y`` when ``y`` itself is held) still holds its value of
+    ``t_{k−1}``: ``e_j(k) = y(k) − held(k) + held(k−1) − C_e z_j(t_k)``; the constants of
+    ``predicted_mse_design(..., members="continuous")``.  Both output member ``j(k)``'s
+    state at ``t_{k+1}``.
+    """
     lo, hi = settings["q_min"], settings["q_max"]
     sel = np.flatnonzero((bank.q_values >= lo * (1 - 1e-9)) & (bank.q_values <= hi * (1 + 1e-9)))
     design = predicted_mse_design(bank.q_values[sel], bank.closed_loops[sel], bank.gains[sel],
                                   bank.model.C_e, bank.period, disturbance_index=bank.d_index,
                                   noise_gains=signals["noise_gains"], bandwidth=settings["bandwidth"],
                                   noise_member_q=settings["noise_member_q"],
-                                  power_member_q=settings["power_member_q"])
+                                  power_member_q=settings["power_member_q"], members=members)
     crit = PredictedMSECriterion(design, noise_window=int(settings["noise_window"]),
                                  power_time_constant=settings["power_time_constant"])
     N = E.shape[0]
@@ -118,7 +169,13 @@ def _predicted_mse_run(bank: ReplayBank, Z, E, signals, settings: dict):
     out[0] = dh[0, 0]
     q[0] = design.q_values[0]
     Es = E[:, sel]
-    for k in range(N - 1):
+    first = 0
+    if members == "continuous":
+        held = np.asarray(held, float).reshape(N, -1)
+        Es = Es.copy()
+        Es[1:] += (held[:-1] - held[1:])[:, None, :]
+        out[1], q[1], first = dh[1, 0], design.q_values[0], 1   # no event at t = 0
+    for k in range(first, N - 1):
         crit.update(Es[k], dh[k])
         j = crit.selected()
         out[k + 1] = dh[k + 1, j]          # member j(k)'s ẑ(k+1): data up to y(k)
@@ -155,7 +212,7 @@ def _thesis_run(bank_signals: dict, u, y, settings: dict):
 
 def replay_case(signals: str, seed: int = 0, noise_std: float = 0.0, fixed_q: list | None = None,
                 predicted_mse: dict | None = None, thesis: dict | None = None,
-                keep_traces: bool = False) -> dict:
+                keep_traces: bool = False, members: str = "discrete") -> dict:
     """One noise draw of one plant: every estimator's :func:`event_metrics` (a sweep job).
 
     Parameters
@@ -175,6 +232,12 @@ def replay_case(signals: str, seed: int = 0, noise_std: float = 0.0, fixed_q: li
         Label → settings of the thesis API (``mu``; optional ``q_initial``, ``q_min``, ``q_max``).
     keep_traces : bool
         Also return ``traces`` (label → d̂ list) and ``t``, ``d`` (for figures).
+    members : {"discrete", "continuous"}
+        The realisation replayed.  ``"continuous"``: every row (fixed q and the predicted-MSE
+        bank) is a continuous PI-Observer (2.9) integrated exactly over each sample
+        (:meth:`ReplayBank.run_continuous`: ``u`` and the clean output linear between
+        samples, the noise held), the selector of :func:`_predicted_mse_run`
+        ``members="continuous"``.
 
     Returns
     -------
@@ -183,15 +246,20 @@ def replay_case(signals: str, seed: int = 0, noise_std: float = 0.0, fixed_q: li
     """
     s = load_signals(signals)
     y = s["y"].copy()
+    noise = np.zeros_like(y)
     if noise_std > 0:
         h = np.random.default_rng(int(seed)).standard_normal(y.shape[0]) * float(noise_std)
-        y += h[:, None] * s["noise_gains"][None, :]
+        noise = h[:, None] * s["noise_gains"][None, :]
+        y += noise
     u, d = s["u"], s["d"]
     qs = list(fixed_q or [])
     for v in (predicted_mse or {}).values():
         qs += [v["noise_member_q"], v["power_member_q"]]
     bank = ReplayBank(s, sorted(set(float(q) for q in qs)))
-    Z, E = bank.run(u, y)
+    if members == "continuous":
+        Z, E = bank.run_continuous(u, s["y"], noise)
+    else:
+        Z, E = bank.run(u, y)
     res = {"fixed": {}, "adaptive": {}}
     traces = {}
     for q in fixed_q or []:
@@ -200,7 +268,7 @@ def replay_case(signals: str, seed: int = 0, noise_std: float = 0.0, fixed_q: li
         res["fixed"][key] = event_metrics(d, dh)
         traces[f"q={key}"] = dh
     for label, st in (predicted_mse or {}).items():
-        dh, q = _predicted_mse_run(bank, Z[:-1], E, s, st)
+        dh, q = _predicted_mse_run(bank, Z[:-1], E, s, st, held=noise, members=members)
         res["adaptive"][label] = event_metrics(d, dh, q)
         traces[label] = dh
     for label, st in (thesis or {}).items():

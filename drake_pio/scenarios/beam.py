@@ -308,8 +308,7 @@ def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
                  **contact_force_metrics(t, d, np.zeros_like(d), x9, np.zeros_like(x9))})
     y_amp = np.abs(X[:, np.asarray(config.outputs) - 1]).max(axis=0)
     sim_config = config.simulator.config
-    notes = [f"case: {config.case}"] + [f"predicted_mse: {a.label}" for a in config.api
-                                          if a.criterion == "predicted_mse"] + [
+    notes = [f"case: {config.case}",
              f"simulated {config.simulator.duration:g} s in {wall:.1f} s wall "
              f"({config.simulator.duration / wall:.3g} simulated s per wall s; build {t_build:.1f} s; "
              f"integrator {sim_config.integration_scheme}, "
@@ -372,25 +371,64 @@ def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
         data += save_arrays(out_dir, _stem(nq, "q"), t=t, d_true=d,
                             **{f"q_{_safe(l)}": v for l, v in q_logs.items()},
                             units={"t": "s", "d_true": "m/s^2", **{f"q_{_safe(l)}": "1" for l in q_logs}})
-    return ScenarioResult(name="", metrics=rows, figures=figs, data=data, notes=notes)
+    return ScenarioResult(name="", metrics=rows, figures=figs, data=data, notes=notes,
+                          values=claim_values(config, rows))
+
+
+#: Row keys of the metrics table that the claims read, stored under machine keys.
+_CLAIM_KEYS = ("d_rms_contact", "log10q_contact", "log10q_free", "log10q_max")
+
+
+def claim_values(config, rows: list[dict], fixed_keys=("d_rms_contact",),
+                 api_keys=_CLAIM_KEYS) -> dict:
+    """``ScenarioResult.values`` of a comparison run: ``case/<case>`` (1.0, when the config
+    has a case), and per observer ``fixed/<q>/<key>`` or ``api/<label>/<key>``, with
+    ``api/<label>/criterion_<name>`` = 1.0.
+
+    ``rows`` are the metrics rows in the builder's order
+    (:func:`~drake_pio.builders.beam.add_compared_observers`): the fixed q, then the API entries."""
+    values = {f"case/{config.case}": 1.0} if getattr(config, "case", None) else {}
+    nq = len(config.q_values)
+    for q, row in zip(config.q_values, rows[:nq]):
+        mant, _, exp = format(float(q), "g").partition("e")
+        name = f"{mant}e{int(exp)}" if exp else mant              # 1e14, 3.16228e11
+        values.update({f"fixed/{name}/{k}": float(row[k]) for k in fixed_keys})
+    for a, row in zip(config.api, rows[nq:nq + len(config.api)]):
+        values[f"api/{a.label}/criterion_{a.criterion}"] = 1.0
+        values.update({f"api/{a.label}/{k}": float(row[k]) for k in api_keys})
+    return values
+
+
+def _by_prefix(values: dict, prefix: str) -> dict:
+    """``{name: {key: value}}`` of the entries ``<prefix>/<name>/<key>``."""
+    out: dict = {}
+    for k, v in values.items():
+        if k.startswith(prefix + "/"):
+            name, _, key = k[len(prefix) + 1:].rpartition("/")
+            if key and name:
+                out.setdefault(name, {})[key] = v
+    return out
 
 
 def claims(result: ScenarioResult) -> list[dict]:
-    """The issue's reading of the thesis's claim (§2.5.1), measured."""
-    case = next((n.split(":", 1)[1].strip() for n in result.notes if n.startswith("case:")), "")
-    fixed = [r for r in result.metrics if str(r["observer"]).startswith("PIO")]
-    apis = [r for r in result.metrics if "log10q_contact" in r]
+    """The issue's reading of the thesis's claim (§2.5.1), measured (reads ``result.values``)."""
+    v = result.values
+    case = next((k[5:] for k in v if k.startswith("case/")), "")
+    fixed = _by_prefix(v, "fixed")
+    apis = _by_prefix(v, "api")
     if not fixed or not apis:
         return []
-    best = min(fixed, key=lambda r: r["d_rms_contact"])
+    best_q = min(fixed, key=lambda q: fixed[q]["d_rms_contact"])
+    best = {"observer": f"PIO q={best_q}", **fixed[best_q]}
     # The baseline is the best of the listed q only; a half-decade sweep's best is stronger
     # (docs/decisions/predicted_mse.md), so the verdict names the set it was judged against.
-    among = f" (best of the listed q only: {', '.join(r['observer'][6:] for r in fixed)})"
+    among = f" (best of the listed q only: {', '.join(sorted(fixed, key=float))})"
     out = []
-    for a in apis:
+    for label, a in apis.items():
+        a = {"observer": label, **a}
         rms = a["d_rms_contact"]
         if case in ("noisy", "test_rig"):
-            ok = all(rms < r["d_rms_contact"] for r in fixed)
+            ok = all(rms < r["d_rms_contact"] for r in fixed.values())
             out.append({"claim": f"{'noisy case' if case == 'noisy' else 'simulated test rig'}: "
                                  f"{a['observer']} contact-force RMS error below every fixed-q observer's",
                         "reference": "Figs. 2.10-2.15, §2.5.1" if case == "noisy" else "Fig. 2.17, §2.5.2",
@@ -414,7 +452,7 @@ def claims(result: ScenarioResult) -> list[dict]:
                     "measured": f"mean log10 q {a['log10q_contact']:.3g} in contact vs {a['log10q_free']:.3g} "
                                 f"between (max {a['log10q_max']:.3g})",
                     "verdict": verdict})
-    pmse = [n.split(":", 1)[1].strip() for n in result.notes if n.startswith("predicted_mse:")]
+    pmse = [label for label, a in apis.items() if "criterion_predicted_mse" in a]
     for label in pmse:
         study = PREDICTED_MSE_STUDY.get(case)
         if study is not None:

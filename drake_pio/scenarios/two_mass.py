@@ -24,10 +24,10 @@ from ..builders.two_mass import TwoMassBurstsConfig, make_two_mass_bursts_diagra
 from ..plotting import new_figure, save_figure
 from ..simulation import log_arrays, run_simulation
 from .api_replay import event_metrics, save_signals
-from .beam import _plot, _shade_contacts, _swamping, contact_pulses
+from .beam import _by_prefix, _plot, _shade_contacts, _swamping, claim_values, contact_pulses
 from .base import ScenarioResult, register_scenario, save_arrays
 
-__all__ = ["TwoMassBurstsScenario", "run", "replay_signals"]
+__all__ = ["TwoMassBurstsScenario", "run", "replay_signals", "claims", "PREDICTED_MSE_STUDY"]
 
 
 @dataclass
@@ -105,7 +105,57 @@ def run(config: TwoMassBurstsScenario, out_dir: Path) -> ScenarioResult:
     notes = [f"simulated {config.simulator.duration:g} s in {wall:.1f} s wall (build included)",
              f"{len(config.burst_starts)} bursts; peak |d| = {np.abs(d).max():.4g} N; noise std "
              f"{config.noise_std:g} mm; observers {'discrete, T = ' + format(config.time_period, 'g') + ' s' if config.time_period > 0 else 'continuous'}"]
-    return ScenarioResult(name="", metrics=rows, figures=figs, data=data, notes=notes)
+    values = claim_values(config, rows, fixed_keys=("rel_event", "quiet_rms"),
+                          api_keys=("rel_event", "quiet_rms"))
+    values["noise_std"] = float(config.noise_std)
+    return ScenarioResult(name="", metrics=rows, figures=figs, data=data, notes=notes,
+                          values=values)
 
 
-register_scenario("two_mass_bursts", TwoMassBurstsScenario)(run)
+#: The replay study's comparison of the predicted-MSE criterion with the best fixed q of a
+#: half-decade sweep on this plant (fresh seeds 101-115, docs/decisions/predicted_mse.md;
+#: printed by examples/predicted_mse_study.py): a recorded measurement, not this run's.
+PREDICTED_MSE_STUDY = {
+    "noisy": ("rel_event 1.054x the best fixed q (1e9) on average (range 0.986-1.123), below it "
+              "in 1 of 15 seeds; quiet RMS 2.29 against 3.22 N",
+              "not reproduced in the replay study (1/15 seeds)"),
+    "noise_free": ("rel_event 1.126x the best fixed q (1e11.5)", "within 1.15x in the replay study"),
+}
+
+
+def claims(result: ScenarioResult) -> list[dict]:
+    """Each API variant's burst error against the best of the run's fixed q (reads
+    ``result.values``), and the predicted-MSE criterion's replay-study verdict.
+
+    The criterion of the issue: an adaptive q is worth it when its burst error is at most the
+    best fixed q's.  The run's fixed q are the listed ones; the replay study's baseline is a
+    half-decade sweep, quoted for the predicted-MSE row."""
+    v = result.values
+    fixed, apis = _by_prefix(v, "fixed"), _by_prefix(v, "api")
+    if not fixed or not apis:
+        return []
+    noisy = v.get("noise_std", 0.0) > 0
+    best = min(fixed, key=lambda q: fixed[q]["rel_event"])
+    ref = fixed[best]["rel_event"]
+    listed = ", ".join(sorted(fixed, key=float))
+    out = []
+    for label, a in apis.items():
+        ratio = a["rel_event"] / ref
+        out.append({
+            "claim": f"{label}: burst error at most the best fixed q's "
+                     f"({'with' if noisy else 'without'} noise)",
+            "reference": "§2.4, Fig. 2.2 (second test plant)",
+            "measured": f"rel_event {a['rel_event']:.4g} vs best fixed q={best} {ref:.4g} "
+                        f"(ratio {ratio:.3f}; listed q {listed}); quiet RMS "
+                        f"{a['quiet_rms']:.3g} vs {fixed[best]['quiet_rms']:.3g} N",
+            "verdict": "reproduced" if ratio <= 1.0 else "not reproduced"})
+        if "criterion_predicted_mse" in a:
+            measured, verdict = PREDICTED_MSE_STUDY["noisy" if noisy else "noise_free"]
+            out.append({"claim": f"{label}: burst error against the best fixed q of a "
+                                 f"half-decade sweep (replay study, fresh seeds 101-115)",
+                        "reference": "Fig. 2.2, §2.4; docs/decisions/predicted_mse.md",
+                        "measured": measured, "verdict": verdict})
+    return out
+
+
+register_scenario("two_mass_bursts", TwoMassBurstsScenario, claims=claims)(run)

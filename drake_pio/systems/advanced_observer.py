@@ -16,7 +16,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem, System_
 
 from .._validation import as_real, as_vector
 from ..design.advanced import (CRITERIA, q_lattice, select_design_parameter,
@@ -84,7 +84,7 @@ class AdvancedPIObserverBase(LeafSystem):
     * *``criterion="innovation"``* (discrete only): every lattice point runs as a free
       PI-Observer; redoing the step with a new q_m is a look-up of the member that already
       ran it, so the rule walks to the local minimum of the costs at every sample.
-    * *``criterion="predicted_mse"``* (discrete only): every lattice point runs as a free
+    * *``criterion="predicted_mse"``*: every lattice point runs as a free
       PI-Observer (4.10); per sample the member of least predicted mean-square error of
       ``d̂``, ``J_j = (s_j σ̂)² + b_j² Â²`` (Fig. 2.2's compromise: noise gain ``s_j`` and
       tracking loss ``b_j`` at ``ω_p`` from the design, noise level ``σ̂`` and disturbance
@@ -93,9 +93,10 @@ class AdvancedPIObserverBase(LeafSystem):
       no triple search, no ``μ`` and no q penalty; the lattice (``q_initial``, ``α``, ``β``,
       ``q_range``) is the bank.  The online statistics (running median window, last
       innovation, EWMA, ``σ̂``, ``Â²``) are discrete state, so a cloned context reproduces a
-      run.  The continuous realisation refuses it: ``s_j`` and ``σ̂`` are defined per
-      sample of white measurement noise (the ZOH members and the differenced innovation of
-      a sampled run); a continuous-time system has no such samples.
+      run.  With ``time_period = 0`` the factory :func:`AdvancedPIObserver` returns
+      :class:`~drake_pio.systems.advanced_predicted_mse.ContinuousPredictedMSEObserver`
+      (continuous members in one C++ ``LinearSystem``, a discrete selector of period ``h``;
+      :class:`ContinuousAdvancedPIObserver` refuses the criterion).
 
     **Non-finite measurements.**  A sample of ``y`` with a NaN or infinite entry is rejected:
     the correction ``L (y - C_e z)`` is skipped (the members follow the model's prediction),
@@ -521,6 +522,10 @@ class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
         if "time_period" in kwargs:
             raise TypeError("ContinuousAdvancedPIObserver takes no time_period (it is 0); use "
                             "DiscreteAdvancedPIObserver or AdvancedPIObserver(time_period=T)")
+        if kwargs.get("criterion") == "predicted_mse":
+            raise ValueError("ContinuousAdvancedPIObserver: criterion 'predicted_mse' is realised "
+                             "by ContinuousPredictedMSEObserver (AdvancedPIObserver(time_period=0) "
+                             "returns it)")
         super().__init__(A, B, C, N, time_period=0.0, **kwargs)
 
     def _declare_state_and_outputs(self):
@@ -648,14 +653,17 @@ class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
 _inherit_parameters_section(ContinuousAdvancedPIObserver)
 
 
-def AdvancedPIObserver(A, B, C, N, *, time_period=0.0, **kwargs) -> AdvancedPIObserverBase:
+def AdvancedPIObserver(A, B, C, N, *, time_period=0.0, **kwargs) -> System_[float]:
     """The Advanced PI-Observer of the realisation ``time_period`` selects (thesis §2.4).
 
     As Drake's ``SteadyStateKalmanFilter`` returns a system, this factory returns a
     :class:`DiscreteAdvancedPIObserver` (``time_period > 0``) or a
     :class:`ContinuousAdvancedPIObserver` (``time_period = 0``, the default); both are
     :class:`AdvancedPIObserverBase`, whose docstring gives the equations, the ports and every
-    parameter (docs/decisions/advanced-observer.md).
+    parameter (docs/decisions/advanced-observer.md).  For ``criterion="predicted_mse"`` and
+    ``time_period = 0`` it returns a
+    :class:`~drake_pio.systems.advanced_predicted_mse.ContinuousPredictedMSEObserver` (a
+    Diagram with the same ports and accessors; docs/decisions/predicted_mse.md).
 
     Raises
     ------
@@ -665,4 +673,7 @@ def AdvancedPIObserver(A, B, C, N, *, time_period=0.0, **kwargs) -> AdvancedPIOb
     T = as_real("AdvancedPIObserver: time_period", time_period, low=0.0)
     if T > 0.0:
         return DiscreteAdvancedPIObserver(A, B, C, N, time_period=T, **kwargs)
+    if kwargs.get("criterion") == "predicted_mse":
+        from .advanced_predicted_mse import ContinuousPredictedMSEObserver
+        return ContinuousPredictedMSEObserver(A, B, C, N, **kwargs)
     return ContinuousAdvancedPIObserver(A, B, C, N, **kwargs)
