@@ -27,6 +27,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from matplotlib import ticker
 
 from drake_pio.plotting import new_figure, save_figure
 from drake_pio.scenarios import beam as beam_scenario
@@ -63,8 +64,14 @@ PLANTS = {
     # realisation re-seeds at events, which the replay does not model)
     "beam_continuous": dict(
         noisy="beam_noisy", noise_free="beam_noise_free", noise_std=4.5e-3, event="contact",
-        fixed=half_decade_grid(8, 18), members="continuous",
+        fixed=half_decade_grid(8, 22), members="continuous",
+        # q_max as the discrete beam's (1e17) and higher: the continuous members have no
+        # held-y ripple, and the noise-free error of the fixed-q sweep still falls at 1e20
+        # (it was the top of sweeps to 1e18 and to 1e20); q_max is set by the noise-free run
         variants={"pmse w=500": _pmse(1e13, 1e17, 500.0, 1e16, 10 ** 14.5, 501, 5e-4),
+                  "pmse w=500 q<=1e19": _pmse(1e13, 1e19, 500.0, 1e16, 10 ** 14.5, 501, 5e-4),
+                  "pmse w=500 q<=1e21": _pmse(1e13, 1e21, 500.0, 1e16, 10 ** 14.5, 501, 5e-4),
+                  "pmse w=500 q<=1e22": _pmse(1e13, 1e22, 500.0, 1e16, 10 ** 14.5, 501, 5e-4),
                   "pmse w=300": _pmse(1e13, 1e17, 300.0, 1e16, 10 ** 14.5, 501, 5e-4),
                   "pmse w=800": _pmse(1e13, 1e17, 800.0, 1e16, 10 ** 14.5, 501, 5e-4),
                   "pmse w=500 tau=1ms": _pmse(1e13, 1e17, 500.0, 1e16, 10 ** 14.5, 501, 1e-3),
@@ -219,8 +226,12 @@ def frontier(plant, spec, fresh, free, chosen, out: Path) -> Path:
                 ax.plot(a[:, 1].mean(), a[:, 0].mean(), "s", ms=7, mfc="none", mew=1.5,
                         color=cmap(i / max(1, len(apis) - 1)), label=k)
         ax.axhline(1.0, color="k", lw=0.6, ls=":")
-        ax.text(ax.get_xlim()[0], 1.0, " d̂ ≡ 0", fontsize=7, va="bottom")
+        ax.text(0.01, 1.0, "d̂ ≡ 0", fontsize=7, va="bottom", transform=ax.get_yaxis_transform())
         ax.set_xscale("log")
+        # plain tick labels at 1, 2, 5 per decade (the default minor labels overlap)
+        ax.xaxis.set_major_locator(ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
+        ax.xaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.xaxis.set_minor_formatter(ticker.NullFormatter())
         ax.set_xlabel(f"RMS of d̂ between {spec['event']}s [{unit}] (log)")
         ax.set_ylabel(f"{spec['event']} error: RMS(d̂ − d) / RMS(d) in {spec['event']}s")
         ax.set_title(title, fontsize=9)

@@ -664,7 +664,8 @@ def test_criteria_are_a_registry_of_small_classes():
                                            criterion_of, register_criterion)
     assert CRITERIA == {"thesis": ThesisCriterion, "log": LogCriterion,
                         "innovation": InnovationCriterion, "predicted_mse": PredictedMSESelection}
-    assert PredictedMSESelection.free_running and not PredictedMSESelection.continuous
+    assert PredictedMSESelection.free_running and PredictedMSESelection.continuous
+    assert not InnovationCriterion.continuous
     assert not PredictedMSESelection.uses_mu and ThesisCriterion.uses_mu
     assert criterion_of("log", log_weight=2.0, q_min=10.0).penalty(1e3) == pytest.approx(4.0)
     assert criterion_of("thesis").penalty(7.0) == 7.0

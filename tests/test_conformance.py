@@ -125,6 +125,12 @@ def _advanced_continuous():
                                         adaptation_period=1e-2)
 
 
+def _advanced_pmse_continuous():
+    from drake_pio.systems.advanced_predicted_mse import ContinuousPredictedMSEObserver
+    return ContinuousPredictedMSEObserver(A, B, C, N, q_range=(1.0, 1e6), adaptation_period=1e-2,
+                                          bandwidth=1.0, power_member_q=1e3)
+
+
 def _beam():
     from drake_pio.systems.beam import ElasticBeam, beam_model
     return ElasticBeam(beam_model())
@@ -211,6 +217,7 @@ RECIPES: dict[str, Recipe] = {
     "AdvancedPIObserverBase": Recipe(_advanced, step=2e-2),
     "DiscreteAdvancedPIObserver": Recipe(_advanced, step=2e-2),
     "ContinuousAdvancedPIObserver": Recipe(_advanced_continuous, step=2e-2),
+    "ContinuousPredictedMSEObserver": Recipe(_advanced_pmse_continuous, step=2e-2),
     # plants
     "ElasticBeam": Recipe(_beam),
     "FlexibleJointArm": Recipe(_arm),

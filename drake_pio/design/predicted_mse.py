@@ -42,6 +42,15 @@ the two sides of the thesis's Fig. 2.2: the noise part grows with q, the trackin
   the information pattern of a fixed-q PI-Observer.  Until the noise window is full, ``σ̂``
   is unknown and the lowest q is chosen (fail-safe: the quietest member).
 
+**Continuous members** (``members="continuous"`` of :func:`predicted_mse_design`; the
+Drake realisation ``ContinuousPredictedMSEObserver``): members (2.9) integrated in continuous
+time, noise held over the selector's period ``T`` (Drake's ``RandomSource``), innovations read
+at the hold instants.  There the noise path is exactly the ZOH recursion, so ``s_j`` is the
+same discrete Lyapunov solution; only ``κ`` changes, because the measurement read at ``t_k``
+still holds the noise value that ``ε(k)`` already contains
+(:func:`sampled_difference_noise_gain`).  The white-noise approximation (continuous Lyapunov
+equation, density ``σ² T``) is :func:`white_noise_gain`.
+
 Without noise ``σ̂ → 0`` and the criterion takes the highest q of the bank (the bank's
 ``q_max`` then sets the noise-free result); with noise it takes a high q only while
 ``Â²`` — a disturbance present now — pays for the noise.

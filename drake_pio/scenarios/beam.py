@@ -84,11 +84,13 @@ behind the test rig's ``API log`` row: d̂ frozen at −30 m/s² after a switch 
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from matplotlib.ticker import FuncFormatter, NullFormatter
 
 from ..builders.beam import ApiObserverSettings, BeamComparisonConfig, make_beam_comparison_diagram
 from ..plotting import new_figure, save_figure
@@ -218,6 +220,26 @@ def _shade_contacts(ax, t, pulses):
 _STYLES = ("-", "--", "-.", ":")
 
 
+def observer_color(i: int) -> str:
+    """The colour of observer ``i`` (its index in the scenario's labels) in every figure."""
+    return f"C{i % 10}"
+
+
+def _quiet_rms(true, d_hat) -> float:
+    free = np.asarray(true) == 0.0 if true is not None else slice(None)
+    return rms(np.asarray(d_hat)[free]) if np.any(free) else 0.0
+
+
+def _symlog_ticks(lin: float, top: float) -> list[float]:
+    """Ticks of a symlog axis: 0, ±(a round value ≤ ``lin``), ±decades above ``lin`` up to ``top``
+    (the default puts decades inside the linear band, where their labels overlap)."""
+    e = math.floor(math.log10(lin))
+    r = max(m * 10.0 ** e for m in (1, 2, 5) if m * 10.0 ** e <= lin)
+    pos = [r] + [10.0 ** k for k in range(e + 1, math.ceil(math.log10(max(top, lin))) + 1)
+                 if 10.0 ** k > 2 * lin]
+    return sorted([-p for p in pos] + [0.0] + pos)
+
+
 def _plot(out_dir, stem, t, true, estimates, labels, swamping, ylabel, title, zoom, true_label,
           pulses, ylim=None):
     """Full run and zoom of the readable estimates, plus a panel of the swamping ones (own scale)."""
@@ -234,14 +256,23 @@ def _plot(out_dir, stem, t, true, estimates, labels, swamping, ylabel, title, zo
                                 if window is None or (t[a] <= window[1] and t[b - 1] >= window[0])])
         if true is not None:
             ax.plot(t[sel], true[sel], "k-", lw=1.8, label=true_label, zorder=10)
-        for i in which:
+        # the noisiest estimate underneath, the quietest on top, so that no band hides the
+        # others; colours follow ``labels`` (as in the q(t) figure)
+        noise = {i: _quiet_rms(true, estimates[i]) for i in which}
+        for z, i in enumerate(sorted(which, key=lambda i: -noise[i])):
             ax.plot(t[sel], estimates[i][sel], lw=1.0 if window else 0.7, label=labels[i],
-                    color=f"C{i % 10}", ls=_STYLES[(i // 10) % 4], alpha=1.0 if window else 0.75)
+                    color=observer_color(i), ls=_STYLES[(i // 10) % 4],
+                    alpha=1.0 if window else 0.75, zorder=2 + z)
+        handles, names = ax.get_legend_handles_labels()
+        order = sorted(range(len(names)), key=lambda k: (names[k] not in (true_label, "contact"),
+                                                       labels.index(names[k]) if names[k] in labels else -1))
+        handles, names = [handles[k] for k in order], [names[k] for k in order]
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
         if ylim is not None and which is calm:
             ax.set_ylim(*ylim)
-        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+        ax.legend(handles, names, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                  borderaxespad=0.0)
     axes[0, 0].set_title(title + ("\n(axes clipped to the true signal's range)" if ylim else ""),
                          fontsize=10)
     axes[0, 0].set_xlabel("t [s]")
@@ -249,7 +280,12 @@ def _plot(out_dir, stem, t, true, estimates, labels, swamping, ylabel, title, zo
     if wild:
         # symmetric log beyond the true signal's range: spikes and a frozen offset both show
         if true is not None and np.abs(true).max() > 0:
-            axes[2, 0].set_yscale("symlog", linthresh=float(np.abs(true).max()), linscale=2.0)
+            lin = float(np.abs(true).max())
+            top = max(float(np.abs(estimates[i]).max()) for i in wild)
+            axes[2, 0].set_yscale("symlog", linthresh=lin, linscale=2.0)
+            axes[2, 0].set_yticks(_symlog_ticks(lin, top))
+            axes[2, 0].yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+            axes[2, 0].yaxis.set_minor_formatter(NullFormatter())
         axes[2, 0].set_title("estimates that would swamp the plots above (own scale, logarithmic "
                              "beyond the true signal's range)", fontsize=9)
         axes[2, 0].set_xlabel("t [s]")
@@ -353,7 +389,7 @@ def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
         for i, (lab, q) in enumerate(q_logs.items()):
             ax = axes[i, 0]
             _shade_contacts(ax, t, pulses)
-            ax.semilogy(t, q, lw=1.0, color=f"C{i}", label=lab)
+            ax.semilogy(t, q, lw=1.0, color=observer_color(labels.index(lab)), label=lab)
             ax.set_ylim(qmin / 10, qmax * 10)
             ax.set_ylabel("q_m")
             ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)

@@ -24,7 +24,8 @@ from ..builders.two_mass import TwoMassBurstsConfig, make_two_mass_bursts_diagra
 from ..plotting import new_figure, save_figure
 from ..simulation import log_arrays, run_simulation
 from .api_replay import event_metrics, save_signals
-from .beam import _by_prefix, _plot, _shade_contacts, _swamping, claim_values, contact_pulses
+from .beam import (_by_prefix, _plot, _shade_contacts, _swamping, claim_values, contact_pulses,
+                   observer_color)
 from .base import ScenarioResult, register_scenario, save_arrays
 
 __all__ = ["TwoMassBurstsScenario", "run", "replay_signals", "claims", "PREDICTED_MSE_STUDY"]
@@ -90,7 +91,7 @@ def run(config: TwoMassBurstsScenario, out_dir: Path) -> ScenarioResult:
         for i, (label, q) in enumerate(qs.items()):
             ax = axes[i, 0]
             _shade_contacts(ax, t, pulses)
-            ax.semilogy(t, q, lw=1.0, color=f"C{i}", label=label)
+            ax.semilogy(t, q, lw=1.0, color=observer_color(labels.index(label)), label=label)
             ax.set_ylabel("q (design units)")
             ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
             ax.grid(True, alpha=0.3)

@@ -268,6 +268,9 @@ class ContinuousPredictedMSEObserver(Diagram):
         # y to every member (C++ gain); under "hold" a Python guard replaces a non-finite
         # channel by the member's own ŷ_j, so its correction is skipped
         tile = b.AddNamedSystem("y_to_members", MatrixGain(np.tile(np.eye(m), (K, 1))))
+        if p:                                    # ports in the order of the block above
+            mux = b.AddNamedSystem("u_y", Multiplexer([p, K * m]))
+            b.ExportInput(mux.get_input_port(0), "observed_system_input")
         b.ExportInput(tile.get_input_port(), "observed_system_output")
         b.ConnectInput("observed_system_output", sel.GetInputPort("observed_system_output"))
         y_members = tile.get_output_port()
@@ -279,8 +282,6 @@ class ContinuousPredictedMSEObserver(Diagram):
             b.Connect(y_members, guard.get_measurement_input_port())
             y_members = guard.get_guarded_measurement_output_port()
         if p:
-            mux = b.AddNamedSystem("u_y", Multiplexer([p, K * m]))
-            b.ExportInput(mux.get_input_port(0), "observed_system_input")
             if measurement_policy == "hold":
                 b.ConnectInput("observed_system_input", guard.get_known_input_input_port())
             b.Connect(y_members, mux.get_input_port(1))
