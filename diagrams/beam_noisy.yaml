@@ -46,7 +46,7 @@ api:
     alpha: 0.31622776601683794                # seeds 1-5 + the noise-free run of the continuous replay study
     beta: 3.1622776601683795                  # (docs/decisions/predicted_mse.md), not retuned here
     q_min: 1.0e+13
-    q_max: 1.0e+17
+    q_max: 1.0e+21                            # the continuous study's noise-free choice (no held-y ripple)
     noise_gains: [0.3, 1.0]                   # C_h
     bandwidth: 500.0                          # omega_p, rad/s
     noise_member_q: 1.0e+16

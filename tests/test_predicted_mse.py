@@ -388,7 +388,7 @@ def test_predicted_mse_parameters_are_checked():
 def test_beam_claims_quote_the_study_for_the_predicted_mse_row():
     """The default scenario's claims: the predicted-MSE row is judged like every API row on
     this run, and its comparison with the best fixed q of a half-decade sweep is the replay
-    study's recorded measurement (noisy: 0.986×, 14/15 seeds)."""
+    study's recorded measurement of the run's realisation (continuous noisy: 0.984×, 14/15)."""
     from drake_pio.scenarios.base import ScenarioResult
     from drake_pio.scenarios.beam import PREDICTED_MSE_STUDY, claims
     from drake_pio.builders.beam import ApiObserverSettings
@@ -406,8 +406,12 @@ def test_beam_claims_quote_the_study_for_the_predicted_mse_row():
                          figures=[], data=[], notes=["wording changed"], values=values)
     out = claims(res)
     study = [c for c in out if "half-decade sweep" in c["claim"]]
-    assert len(study) == 1 and "0.986x" in study[0]["measured"] and "14 of 15" in study[0]["measured"]
-    assert study[0]["measured"] == PREDICTED_MSE_STUDY["noisy"][0]
+    assert len(study) == 1 and "0.984x" in study[0]["measured"] and "14 of 15" in study[0]["measured"]
+    assert study[0]["measured"] == PREDICTED_MSE_STUDY[("noisy", "continuous")][0]
+    cfg.time_period = 1e-4                    # the discrete realisation quotes its own study
+    res.values = claim_values(cfg, rows)
+    study = [c for c in claims(res) if "half-decade sweep" in c["claim"]]
+    assert study[0]["measured"] == PREDICTED_MSE_STUDY[("noisy", "discrete")][0]
     below = [c for c in out if "below every fixed-q" in c["claim"]]
     assert below and below[0]["verdict"] == "reproduced"
     cfg.case = "test_rig"

@@ -424,6 +424,7 @@ def claim_values(config, rows: list[dict], fixed_keys=("d_rms_contact",),
     ``rows`` are the metrics rows in the builder's order
     (:func:`~drake_pio.builders.beam.add_compared_observers`): the fixed q, then the API entries."""
     values = {f"case/{config.case}": 1.0} if getattr(config, "case", None) else {}
+    values["time_period"] = float(config.time_period)
     nq = len(config.q_values)
     for q, row in zip(config.q_values, rows[:nq]):
         mant, _, exp = format(float(q), "g").partition("e")
@@ -489,8 +490,9 @@ def claims(result: ScenarioResult) -> list[dict]:
                                 f"between (max {a['log10q_max']:.3g})",
                     "verdict": verdict})
     pmse = [label for label, a in apis.items() if "criterion_predicted_mse" in a]
+    realisation = "discrete" if v.get("time_period", 0.0) > 0 else "continuous"
     for label in pmse:
-        study = PREDICTED_MSE_STUDY.get(case)
+        study = PREDICTED_MSE_STUDY.get((case, realisation))
         if study is not None:
             out.append({"claim": f"{label}: contact-force error against the best fixed q of a "
                                  f"half-decade sweep (replay study, fresh seeds 101-115)",
@@ -506,11 +508,17 @@ def claims(result: ScenarioResult) -> list[dict]:
 #: hindsight on the same seeds; printed by examples/predicted_mse_study.py.  It is a
 #: recorded measurement (numpy noise draws), not this run's: this run's row is in the table.
 PREDICTED_MSE_STUDY = {
-    "noisy": ("rel_event 0.986x the best fixed q (1e14.5) on average (range 0.970-1.017), below "
-              "it in 14 of 15 seeds, quiet RMS 3.76 against 10.2 m/s^2; without noise 1.128x "
-              "the best fixed q (1e17)", "reproduced in the replay study (14/15 seeds)"),
-    "noise_free": ("rel_event 1.128x the best fixed q (1e17), quiet RMS 4.99 against 15.7 m/s^2",
-                   "within 1.15x in the replay study"),
+    ("noisy", "discrete"): (
+        "rel_event 0.986x the best fixed q (1e14.5) on average (range 0.970-1.017), below it in "
+        "14 of 15 seeds, quiet RMS 3.76 against 10.2 m/s^2; without noise 1.128x the best "
+        "fixed q (1e17)", "reproduced in the replay study (14/15 seeds)"),
+    ("noise_free", "discrete"): (
+        "rel_event 1.128x the best fixed q (1e17), quiet RMS 4.99 against 15.7 m/s^2",
+        "within 1.15x in the replay study"),
+    ("noisy", "continuous"): (
+        "rel_event 0.984x the best fixed q (1e14.5) on average (range 0.967-1.013), below it in "
+        "14 of 15 seeds, quiet RMS 3.72 against 10.1 m/s^2; without noise 1.143x the best "
+        "fixed q (1e20.5)", "reproduced in the replay study (14/15 seeds)"),
 }
 
 
