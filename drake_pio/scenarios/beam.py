@@ -84,11 +84,13 @@ behind the test rig's ``API log`` row: d̂ frozen at −30 m/s² after a switch 
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from matplotlib.ticker import FuncFormatter, NullFormatter
 
 from ..builders.beam import (ApiObserverSettings, BeamComparisonConfig, design_label,
                              make_beam_comparison_diagram, q_label)
@@ -219,6 +221,26 @@ def _shade_contacts(ax, t, pulses):
 _STYLES = ("-", "--", "-.", ":")
 
 
+def observer_color(i: int) -> str:
+    """The colour of observer ``i`` (its index in the scenario's labels) in every figure."""
+    return f"C{i % 10}"
+
+
+def _quiet_rms(true, d_hat) -> float:
+    free = np.asarray(true) == 0.0 if true is not None else slice(None)
+    return rms(np.asarray(d_hat)[free]) if np.any(free) else 0.0
+
+
+def _symlog_ticks(lin: float, top: float) -> list[float]:
+    """Ticks of a symlog axis: 0, ±(a round value ≤ ``lin``), ±decades above ``lin`` up to ``top``
+    (the default puts decades inside the linear band, where their labels overlap)."""
+    e = math.floor(math.log10(lin))
+    r = max(m * 10.0 ** e for m in (1, 2, 5) if m * 10.0 ** e <= lin)
+    pos = [r] + [10.0 ** k for k in range(e + 1, math.ceil(math.log10(max(top, lin))) + 1)
+                 if 10.0 ** k > 2 * lin]
+    return sorted([-p for p in pos] + [0.0] + pos)
+
+
 def _plot(out_dir, stem, t, true, estimates, labels, swamping, ylabel, title, zoom, true_label,
           pulses, ylim=None):
     """Full run and zoom of the readable estimates, plus a panel of the swamping ones (own scale)."""
@@ -235,14 +257,23 @@ def _plot(out_dir, stem, t, true, estimates, labels, swamping, ylabel, title, zo
                                 if window is None or (t[a] <= window[1] and t[b - 1] >= window[0])])
         if true is not None:
             ax.plot(t[sel], true[sel], "k-", lw=1.8, label=true_label, zorder=10)
-        for i in which:
+        # the noisiest estimate underneath, the quietest on top, so that no band hides the
+        # others; colours follow ``labels`` (as in the q(t) figure)
+        noise = {i: _quiet_rms(true, estimates[i]) for i in which}
+        for z, i in enumerate(sorted(which, key=lambda i: -noise[i])):
             ax.plot(t[sel], estimates[i][sel], lw=1.0 if window else 0.7, label=labels[i],
-                    color=f"C{i % 10}", ls=_STYLES[(i // 10) % 4], alpha=1.0 if window else 0.75)
+                    color=observer_color(i), ls=_STYLES[(i // 10) % 4],
+                    alpha=1.0 if window else 0.75, zorder=2 + z)
+        handles, names = ax.get_legend_handles_labels()
+        order = sorted(range(len(names)), key=lambda k: (names[k] not in (true_label, "contact"),
+                                                       labels.index(names[k]) if names[k] in labels else -1))
+        handles, names = [handles[k] for k in order], [names[k] for k in order]
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
         if ylim is not None and which is calm:
             ax.set_ylim(*ylim)
-        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+        ax.legend(handles, names, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                  borderaxespad=0.0)
     axes[0, 0].set_title(title + ("\n(axes clipped to the true signal's range)" if ylim else ""),
                          fontsize=10)
     axes[0, 0].set_xlabel("t [s]")
@@ -250,7 +281,12 @@ def _plot(out_dir, stem, t, true, estimates, labels, swamping, ylabel, title, zo
     if wild:
         # symmetric log beyond the true signal's range: spikes and a frozen offset both show
         if true is not None and np.abs(true).max() > 0:
-            axes[2, 0].set_yscale("symlog", linthresh=float(np.abs(true).max()), linscale=2.0)
+            lin = float(np.abs(true).max())
+            top = max(float(np.abs(estimates[i]).max()) for i in wild)
+            axes[2, 0].set_yscale("symlog", linthresh=lin, linscale=2.0)
+            axes[2, 0].set_yticks(_symlog_ticks(lin, top))
+            axes[2, 0].yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+            axes[2, 0].yaxis.set_minor_formatter(NullFormatter())
         axes[2, 0].set_title("estimates that would swamp the plots above (own scale, logarithmic "
                              "beyond the true signal's range)", fontsize=9)
         axes[2, 0].set_xlabel("t [s]")
@@ -351,8 +387,7 @@ def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
                  **contact_force_metrics(t, d, np.zeros_like(d), x9, np.zeros_like(x9))})
     y_amp = np.abs(X[:, np.asarray(config.outputs) - 1]).max(axis=0)
     sim_config = config.simulator.config
-    notes = [f"case: {config.case}"] + [f"predicted_mse: {a.label}" for a in config.api
-                                          if a.criterion == "predicted_mse"] + [
+    notes = [f"case: {config.case}",
              f"simulated {config.simulator.duration:g} s in {wall:.1f} s wall "
              f"({config.simulator.duration / wall:.3g} simulated s per wall s; build {t_build:.1f} s; "
              f"integrator {sim_config.integration_scheme}, "
@@ -405,7 +440,7 @@ def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
         for i, (lab, q) in enumerate(q_logs.items()):
             ax = axes[i, 0]
             _shade_contacts(ax, t, pulses)
-            ax.semilogy(t, q, lw=1.0, color=f"C{i}", label=lab)
+            ax.semilogy(t, q, lw=1.0, color=observer_color(labels.index(lab)), label=lab)
             ax.set_ylim(qmin / 10, qmax * 10)
             ax.set_ylabel("q_m")
             ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
@@ -423,25 +458,65 @@ def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
         data += save_arrays(out_dir, _stem(nq, "q"), t=t, d_true=d,
                             **{f"q_{_safe(l)}": v for l, v in q_logs.items()},
                             units={"t": "s", "d_true": "m/s^2", **{f"q_{_safe(l)}": "1" for l in q_logs}})
-    return ScenarioResult(name="", metrics=rows, figures=figs, data=data, notes=notes)
+    return ScenarioResult(name="", metrics=rows, figures=figs, data=data, notes=notes,
+                          values=claim_values(config, rows))
+
+
+#: Row keys of the metrics table that the claims read, stored under machine keys.
+_CLAIM_KEYS = ("d_rms_contact", "log10q_contact", "log10q_free", "log10q_max")
+
+
+def claim_values(config, rows: list[dict], fixed_keys=("d_rms_contact",),
+                 api_keys=_CLAIM_KEYS) -> dict:
+    """``ScenarioResult.values`` of a comparison run: ``case/<case>`` (1.0, when the config
+    has a case), and per observer ``fixed/<q>/<key>`` or ``api/<label>/<key>``, with
+    ``api/<label>/criterion_<name>`` = 1.0.
+
+    ``rows`` are the metrics rows in the builder's order
+    (:func:`~drake_pio.builders.beam.add_compared_observers`): the fixed q, then the API entries."""
+    values = {f"case/{config.case}": 1.0} if getattr(config, "case", None) else {}
+    values["time_period"] = float(config.time_period)
+    nq = len(config.q_values)
+    for q, row in zip(config.q_values, rows[:nq]):
+        mant, _, exp = format(float(q), "g").partition("e")
+        name = f"{mant}e{int(exp)}" if exp else mant              # 1e14, 3.16228e11
+        values.update({f"fixed/{name}/{k}": float(row[k]) for k in fixed_keys})
+    for a, row in zip(config.api, rows[nq:nq + len(config.api)]):
+        values[f"api/{a.label}/criterion_{a.criterion}"] = 1.0
+        values.update({f"api/{a.label}/{k}": float(row[k]) for k in api_keys})
+    return values
+
+
+def _by_prefix(values: dict, prefix: str) -> dict:
+    """``{name: {key: value}}`` of the entries ``<prefix>/<name>/<key>``."""
+    out: dict = {}
+    for k, v in values.items():
+        if k.startswith(prefix + "/"):
+            name, _, key = k[len(prefix) + 1:].rpartition("/")
+            if key and name:
+                out.setdefault(name, {})[key] = v
+    return out
 
 
 def claims(result: ScenarioResult) -> list[dict]:
-    """The issue's reading of the thesis's claim (§2.5.1), measured."""
-    case = next((n.split(":", 1)[1].strip() for n in result.notes if n.startswith("case:")), "")
-    fixed = [r for r in result.metrics if str(r["observer"]).startswith("PIO")]
-    apis = [r for r in result.metrics if "log10q_contact" in r]
+    """The issue's reading of the thesis's claim (§2.5.1), measured (reads ``result.values``)."""
+    v = result.values
+    case = next((k[5:] for k in v if k.startswith("case/")), "")
+    fixed = _by_prefix(v, "fixed")
+    apis = _by_prefix(v, "api")
     if not fixed or not apis:
         return []
-    best = min(fixed, key=lambda r: r["d_rms_contact"])
+    best_q = min(fixed, key=lambda q: fixed[q]["d_rms_contact"])
+    best = {"observer": f"PIO q={best_q}", **fixed[best_q]}
     # The baseline is the best of the listed q only; a half-decade sweep's best is stronger
     # (docs/decisions/predicted_mse.md), so the verdict names the set it was judged against.
-    among = f" (best of the listed q only: {', '.join(r['observer'][6:] for r in fixed)})"
+    among = f" (best of the listed q only: {', '.join(sorted(fixed, key=float))})"
     out = []
-    for a in apis:
+    for label, a in apis.items():
+        a = {"observer": label, **a}
         rms = a["d_rms_contact"]
         if case in ("noisy", "test_rig"):
-            ok = all(rms < r["d_rms_contact"] for r in fixed)
+            ok = all(rms < r["d_rms_contact"] for r in fixed.values())
             out.append({"claim": f"{'noisy case' if case == 'noisy' else 'simulated test rig'}: "
                                  f"{a['observer']} contact-force RMS error below every fixed-q observer's",
                         "reference": "Figs. 2.10-2.15, §2.5.1" if case == "noisy" else "Fig. 2.17, §2.5.2",
@@ -465,9 +540,10 @@ def claims(result: ScenarioResult) -> list[dict]:
                     "measured": f"mean log10 q {a['log10q_contact']:.3g} in contact vs {a['log10q_free']:.3g} "
                                 f"between (max {a['log10q_max']:.3g})",
                     "verdict": verdict})
-    pmse = [n.split(":", 1)[1].strip() for n in result.notes if n.startswith("predicted_mse:")]
+    pmse = [label for label, a in apis.items() if "criterion_predicted_mse" in a]
+    realisation = "discrete" if v.get("time_period", 0.0) > 0 else "continuous"
     for label in pmse:
-        study = PREDICTED_MSE_STUDY.get(case)
+        study = PREDICTED_MSE_STUDY.get((case, realisation))
         if study is not None:
             out.append({"claim": f"{label}: contact-force error against the best fixed q of a "
                                  f"half-decade sweep (replay study, fresh seeds 101-115)",
@@ -483,11 +559,17 @@ def claims(result: ScenarioResult) -> list[dict]:
 #: hindsight on the same seeds; printed by examples/predicted_mse_study.py.  It is a
 #: recorded measurement (numpy noise draws), not this run's: this run's row is in the table.
 PREDICTED_MSE_STUDY = {
-    "noisy": ("rel_event 0.986x the best fixed q (1e14.5) on average (range 0.970-1.017), below "
-              "it in 14 of 15 seeds, quiet RMS 3.76 against 10.2 m/s^2; without noise 1.128x "
-              "the best fixed q (1e17)", "reproduced in the replay study (14/15 seeds)"),
-    "noise_free": ("rel_event 1.128x the best fixed q (1e17), quiet RMS 4.99 against 15.7 m/s^2",
-                   "within 1.15x in the replay study"),
+    ("noisy", "discrete"): (
+        "rel_event 0.986x the best fixed q (1e14.5) on average (range 0.970-1.017), below it in "
+        "14 of 15 seeds, quiet RMS 3.76 against 10.2 m/s^2; without noise 1.128x the best "
+        "fixed q (1e17)", "reproduced in the replay study (14/15 seeds)"),
+    ("noise_free", "discrete"): (
+        "rel_event 1.128x the best fixed q (1e17), quiet RMS 4.99 against 15.7 m/s^2",
+        "within 1.15x in the replay study"),
+    ("noisy", "continuous"): (
+        "rel_event 0.984x the best fixed q (1e14.5) on average (range 0.967-1.013), below it in "
+        "14 of 15 seeds, quiet RMS 3.72 against 10.1 m/s^2; without noise 1.143x the best "
+        "fixed q (1e20.5)", "reproduced in the replay study (14/15 seeds)"),
 }
 
 
