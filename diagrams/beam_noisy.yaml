@@ -2,12 +2,13 @@
 # natural frequency hits the one-sided contact (2.46) at x9 >= 1 mm about every 57 ms.
 # White noise C_h h(t), C_h = [0.3, 1], std 4.5e-3 mm = 0.5 % of the x7 amplitude (0.91 mm), and
 # the real damping xi 10 % above the observers'. 
-# Fixed-step radau3 at the noise period (see builders/beam.py). PI-Observers at q = 1e10, 1e14, 1e16 and four API-Observers
+# Fixed-step radau3 at the noise period (see builders/beam.py). PI-Observers at q = 1e10, 1e14, 1e16 and three API-Observers
 # (the literal cost (2.41) with mu = 1/(1 um)^2; the log-q criterion with mu = 1/sigma^2,
-# sigma = 0.5 % of the x7 amplitude, over q in [1, 1e30] and over [1e10, 1e16]) and the library's
-# predicted-MSE criterion (docs/decisions/predicted_mse.md) side by side, continuous time.
+# sigma = 0.5 % of the x7 amplitude, over q in [1, 1e30] and over [1e10, 1e16]) side by side, continuous time.
+# The library's predicted-MSE criterion in continuous time runs in beam_noisy_predicted_mse.yaml
+# (its bank of 17 continuous members adds 357 states to this file's radau3 solve).
 kind: beam_comparison
-description: "Beam + tip contact, noise 0.5 %, real xi +10 %: PIO q=1e10/1e14/1e16 vs API, incl. predicted-MSE (continuous)"
+description: "Beam + tip contact, noise 0.5 %, real xi +10 %: PIO q=1e10/1e14/1e16 vs API (continuous)"
 case: noisy
 figure_numbers: ["2.10", "2.11", "2.12"]
 excitation_amplitude: 0.1        # N at the tip, at the first natural frequency (17.4 Hz)
@@ -40,19 +41,6 @@ api:
     q_min: 1.0e+10
     q_max: 1.0e+16
     mu: 4.9e+4
-  - label: "API predicted-MSE"                # the library's predicted-MSE criterion, continuous realisation
-    criterion: predicted_mse                  # (ContinuousPredictedMSEObserver: C++ bank of continuous members,
-    q_initial: 1.0e+13                        # selector every noise period 1e-4 s); settings chosen on tuning
-    alpha: 0.31622776601683794                # seeds 1-5 + the noise-free run of the continuous replay study
-    beta: 3.1622776601683795                  # (docs/decisions/predicted_mse.md), not retuned here
-    q_min: 1.0e+13
-    q_max: 1.0e+21                            # the continuous study's noise-free choice (no held-y ripple)
-    noise_gains: [0.3, 1.0]                   # C_h
-    bandwidth: 500.0                          # omega_p, rad/s
-    noise_member_q: 1.0e+16
-    power_member_q: 3.1622776601683795e+14    # 1e14.5
-    noise_window: 501                         # selector events (50 ms)
-    power_time_constant: 5.0e-4               # s
 log_period: 2.0e-4
 zoom_start: 0.412               # s: the largest pulse (0.419-0.426 s, 85 m/s^2)
 zoom_end: 0.434

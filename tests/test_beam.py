@@ -306,7 +306,7 @@ def test_high_q_observer_tracks_the_contact_force():
 def test_scenario_files_load():
     for name in ("beam_noise_free", "beam_noisy", "beam_noise_free_discrete", "beam_noisy_discrete",
                  "beam_test_rig", "beam_noise_free_discrete_designs",
-                 "beam_noisy_discrete_designs"):
+                 "beam_noisy_discrete_designs", "beam_noisy_predicted_mse"):
         kind, cfg = load_scenario(name)
         assert kind == "beam_comparison" and isinstance(cfg, BeamScenario)
         cfg.validate()

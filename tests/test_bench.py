@@ -41,7 +41,7 @@ _TARGET_ROWS = [
     "closed loop discrete 1 ms: PIObserver drake, policy hold (default)",
     "closed loop discrete 1 ms: LuenbergerObserver drake, policy hold (default)",
     "api_observer discrete, per sample (beam, 21 states, Drake Simulator)",
-    "noisy beam scenario (continuous: 3 PIO + 4 API, 0.02 s)",
+    "noisy beam scenario (continuous: 3 PIO + 3 API, 0.02 s)",
     "drake-pio run (default scenario, beam_noisy_discrete), wall",
 ]
 

@@ -304,7 +304,7 @@ def test_set_initial_estimate_on_the_root_context_writes_only_its_own_sensor():
     np.testing.assert_allclose(first.observer_state(root), [0.0, 0.0, 0.0, 10.0])
     assert first.get_estimated_position_output_port().Eval(first.GetMyContextFromRoot(root))[0] == 0.2
     np.testing.assert_allclose(second.observer_state(root), [0.01, 20.0, 50.0, -50.0])
-    with pytest.raises(ValueError, match="first: context must be this sensor's context or the root"):
+    with pytest.raises(ValueError, match="first: context must be this system's context or the root"):
         first.set_initial_estimate(VirtualPositionSensor(name="other").CreateDefaultContext(), 0.1)
 
 

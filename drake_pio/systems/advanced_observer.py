@@ -26,7 +26,7 @@ from ..design.discrete import lattice_discrete_designs, warn_if_lattice_zoh_inac
 from ..design.extended import extended_model
 from ..design.riccati import Q_MAX, Q_MIN, ObserverGainGrid
 from ..errors import NonFiniteError
-from .conventions import FLOAT_ONLY, observer_ports
+from .conventions import FLOAT_ONLY, observer_ports, own_context
 from .naming import apply_name, system_label
 
 
@@ -332,27 +332,16 @@ class AdvancedPIObserverBase(LeafSystem):
         """
         z0 = as_vector(f"{system_label(self)}: z0", z0, self._nz,
                        meaning=f"n + r = {self._n} + {self._nz - self._n}")
-        self._write_initial_state(self._my_context(context, mutable=True), z0)
+        self._write_initial_state(own_context(self, context, mutable=True), z0)
 
     def switch_count(self, context) -> int:
         """Adaptations so far at which the accepted ``q_m`` differed from the previous one
         (``context``: this system's or the root context)."""
-        return int(self._counter(self._my_context(context), "switches"))
+        return int(self._counter(own_context(self, context), "switches"))
 
     def redo_count(self, context) -> int:
         """Triples evaluated beyond the first, summed over the steps (continuous: always 0)."""
-        return int(self._counter(self._my_context(context), "redos"))
-
-    def _my_context(self, context, *, mutable: bool = False):
-        """This system's context, given it or the root context of a diagram holding it."""
-        try:
-            self.ValidateContext(context)
-            return context
-        except RuntimeError:       # not ours: a root context (else Drake's clear refusal)
-            pass
-        return self.GetMyMutableContextFromRoot(context) if mutable else \
-            self.GetMyContextFromRoot(context)
-
+        return int(self._counter(own_context(self, context), "redos"))
 
 @observer_ports("advanced")
 class DiscreteAdvancedPIObserver(AdvancedPIObserverBase):

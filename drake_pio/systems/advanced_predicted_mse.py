@@ -39,7 +39,7 @@ from ..design.advanced import q_lattice, validate_api_parameters
 from ..design.extended import extended_model
 from ..design.predicted_mse import PredictedMSECriterion, predicted_mse_design
 from ..design.riccati import Q_MAX, Q_MIN, ObserverGainGrid
-from .conventions import FLOAT_ONLY
+from .conventions import FLOAT_ONLY, observer_ports, own_context
 from .naming import apply_name, system_label
 from .observers import MEASUREMENT_POLICIES, MeasurementGuard
 
@@ -120,6 +120,7 @@ class _Selector(LeafSystem):
         s[0] = j
 
 
+@observer_ports("advanced")
 class ContinuousPredictedMSEObserver(Diagram):
     r"""Advanced PI-Observer, criterion ``"predicted_mse"``, continuous time (thesis §2.4, Fig. 2.2).
 
@@ -151,19 +152,7 @@ class ContinuousPredictedMSEObserver(Diagram):
     ``ToAutoDiffXd()`` / ``ToSymbolic()`` raise ``RuntimeError``; the bank alone
     (:attr:`bank`) converts.
 
-    .. pydrake_system::
-
-        name: ContinuousPredictedMSEObserver
-        input_ports:
-        - observed_system_input
-        - observed_system_output
-        output_ports:
-        - estimated_state
-        - estimated_disturbance
-        - estimated_output
-        - design_parameter
-        - costs
-        - rejected_measurements
+    .. pydrake_system:: @system_ports
 
     ``observed_system_input`` exists only when ``B`` has columns.
 
@@ -327,53 +316,20 @@ class ContinuousPredictedMSEObserver(Diagram):
         """The bank of free-running members (a C++ ``LinearSystem``, state ``[z_1; …; z_K]``)."""
         return self._bank
 
-    def get_observed_system_input_input_port(self):
-        """The known input ``u`` (absent, ``None``, when ``B`` has no columns)."""
-        return self.GetInputPort("observed_system_input") if self._model.p else None
-
-    def get_observed_system_output_input_port(self):
-        return self.GetInputPort("observed_system_output")
-
-    def get_estimated_state_output_port(self):
-        return self.GetOutputPort("estimated_state")
-
-    def get_estimated_disturbance_output_port(self):
-        return self.GetOutputPort("estimated_disturbance")
-
-    def get_estimated_output_output_port(self):
-        return self.GetOutputPort("estimated_output")
-
-    def get_design_parameter_output_port(self):
-        return self.GetOutputPort("design_parameter")
-
-    def get_costs_output_port(self):
-        return self.GetOutputPort("costs")
-
-    def get_rejected_measurements_output_port(self):
-        return self.GetOutputPort("rejected_measurements")
-
     # ------------------------------------------------------------------ state
-    def _my_context(self, context):
-        try:
-            self.ValidateContext(context)
-            return context
-        except RuntimeError:       # not ours: a root context (else Drake's clear refusal)
-            pass
-        return self.GetMyMutableContextFromRoot(context)
-
     def set_initial_estimate(self, context, z0) -> None:
         """Every member at ``z0 = [x_hat0; d_hat0]``, the selector at its start (lowest q,
         statistics and counters 0); ``context``: this system's or the root context."""
         z0 = as_vector(f"{system_label(self)}: z0", z0, self._nz,
                        meaning=f"n + r = {self._model.n} + {self._model.r}")
-        ctx = self._my_context(context)
+        ctx = own_context(self, context, mutable=True)
         self.GetMutableSubsystemContext(self._bank, ctx).SetContinuousState(
             np.tile(z0, len(self._lattice)))
         self.GetMutableSubsystemContext(self._selector, ctx).SetDiscreteState(
             self._selector.initial_state())
 
     def _selector_state(self, context) -> np.ndarray:
-        ctx = self._my_context(context)
+        ctx = own_context(self, context, mutable=True)
         return self.GetSubsystemContext(self._selector, ctx).get_discrete_state(0).get_value()
 
     def selected_member(self, context) -> int:
@@ -386,5 +342,5 @@ class ContinuousPredictedMSEObserver(Diagram):
 
     def redo_count(self, context) -> int:
         """Always 0 (no step is redone)."""
-        self._my_context(context)
+        own_context(self, context, mutable=True)
         return 0

@@ -207,3 +207,29 @@ def _template_scope_without_stack():
     finally:
         for m, f in zip(modules, saved):
             m._get_module_from_stack = f
+
+
+def own_context(system, context, *, mutable: bool = False):
+    """``system``'s own context, given it or the root context of a diagram that holds it.
+
+    The library's methods that read or write one system's state (``set_initial_estimate``,
+    ``get_estimate``, the counters) accept either, as Drake's ``GetMyContextFromRoot`` users
+    expect.  ``mutable`` asks for ``GetMyMutableContextFromRoot``.
+
+    Raises
+    ------
+    ValueError
+        ``context`` is neither ``system``'s context nor a root context of a diagram holding it.
+    """
+    try:
+        system.ValidateContext(context)
+        return context
+    except (RuntimeError, ValueError, TypeError):
+        pass
+    try:
+        return (system.GetMyMutableContextFromRoot(context) if mutable
+                else system.GetMyContextFromRoot(context))
+    except (RuntimeError, ValueError, TypeError) as e:
+        from .naming import system_label
+        raise ValueError(f"{system_label(system)}: context must be this system's context or the "
+                         f"root context of a diagram that contains it ({e})") from e

@@ -48,7 +48,7 @@ from .._validation import as_matrix, as_real, as_vector, reject_unknown
 from ..design.discrete import discrete_pi_observer
 from ..design.extended import ExtendedModel, extended_model
 from ..design.riccati import PIObserverGain, pi_observer_gain
-from .conventions import observer_ports
+from .conventions import observer_ports, own_context
 from .naming import apply_name, system_label
 from .observers import MEASUREMENT_POLICIES, MeasurementGuard
 
@@ -97,20 +97,6 @@ def _port(system, which, kind: str, *, default_only: bool):
     return port
 
 
-def _own_context(system, context):
-    """``system``'s own context: ``context`` itself, or its subcontext when it is a root context."""
-    try:
-        system.ValidateContext(context)
-        return context
-    except (RuntimeError, ValueError, TypeError):
-        pass
-    try:
-        return system.GetMyContextFromRoot(context)
-    except (RuntimeError, ValueError, TypeError) as e:
-        raise ValueError(f"context is neither a context of {system.get_name()!r} nor a root "
-                         f"context of a diagram that contains it") from e
-
-
 def _convertible_scalar_types(system) -> tuple[str, ...]:
     """The scalar types ``system`` converts to, read from its ``SystemScalarConverter`` (a
     diagram keeps only the conversions every subsystem supports)."""
@@ -142,7 +128,7 @@ class ExtendedPlant:
 
     def __init__(self, system, context, *, input_port=None, disturbance_port=None,
                  output_port=None, C=None, V=None):
-        ctx = _own_context(system, context)
+        ctx = own_context(system, context)
         if ctx.num_discrete_state_groups() or ctx.num_abstract_states():
             raise ValueError(f"{system.get_name()!r} must have only continuous state, got "
                              f"{ctx.num_discrete_state_groups()} discrete group(s) and "

@@ -16,7 +16,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from ..._validation import as_real, as_vector, check_fields
 from ...errors import DimensionError, NonFiniteError
-from ..conventions import FLOAT_ONLY, system_ports
+from ..conventions import FLOAT_ONLY, system_ports, own_context
 from ..naming import apply_name, system_label
 from .model import _POSITIVE, HydraulicCylinderParameters, _p, valve_flows, valve_opening
 from .simplified import VirtualSensorObserver, design_virtual_sensor
@@ -283,20 +283,6 @@ class VirtualPositionSensor(LeafSystem):
         return self._T
 
     # state access -----------------------------------------------------------------------------
-    def _own_context(self, context):
-        """This sensor's context from ``context``: its own context, or the root context of a
-        diagram that contains it (docs/decisions/hydraulic-loops.md)."""
-        try:
-            self.ValidateContext(context)
-            return context
-        except RuntimeError:
-            pass
-        try:
-            return self.GetMyMutableContextFromRoot(context)
-        except RuntimeError as e:
-            raise ValueError(f"{system_label(self)}: context must be this sensor's context or the root "
-                             f"context of a diagram that contains it ({e})") from e
-
     def set_initial_estimate(self, context, position: float, state=None, force: float | None = None):
         """Set ``z_0`` (m) and, optionally, ``[v̂ (m/s), p̂_A (Pa), p̂_B (Pa)]`` and ``f̂_d`` (N).
 
@@ -304,7 +290,7 @@ class VirtualPositionSensor(LeafSystem):
         only this sensor's state is written.
         """
         pos = as_real(f"{system_label(self)} initial position", position)
-        context = self._own_context(context)
+        context = own_context(self, context, mutable=True)
         context.get_mutable_discrete_state(self._pos_idx).SetFromVector([pos])
         z = context.get_discrete_state(self._z_idx).CopyToVector()
         if state is not None:
@@ -317,7 +303,7 @@ class VirtualPositionSensor(LeafSystem):
     def observer_state(self, context) -> np.ndarray:
         """``z = [v̂ (m/s), p̂_A (bar), p̂_B (bar), f̂_d (N)]`` in observer units (this sensor's
         context or the root context)."""
-        return self._own_context(context).get_discrete_state(self._z_idx).CopyToVector()
+        return own_context(self, context, mutable=True).get_discrete_state(self._z_idx).CopyToVector()
 
     # the update ------------------------------------------------------------------------------
     def step(self, position: float, z: np.ndarray, pressures, flows, command, streaks=(0.0, 0.0)):
