@@ -43,12 +43,14 @@ import datetime
 import hashlib
 import html
 import os
-import re
 import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from .tables import (VERDICT_MARK, claims_html, claims_md, claims_table_html, claims_table_md,
+                     metrics_html, metrics_md, verdict_class)
 
 __all__ = ["ReproduceResult", "add_arguments", "discover_scenarios", "reproduce", "run_from_args",
            "verdict_class", "write_report"]
@@ -169,21 +171,6 @@ def _reproduce_case(scenario: str, overrides: dict, out_dir: str, scenario_sha: 
 # The report
 # --------------------------------------------------------------------------------------
 
-def verdict_class(verdict: str) -> str:
-    """``"pass"``, ``"fail"``, ``"partial"`` or ``"other"`` from a verdict's wording."""
-    v = str(verdict).lower()
-    if re.search(r"\b(not|no|fails?|failed|contradicted|refuted)\b", v):
-        return "fail"
-    if re.search(r"\b(part\w*|mixed|qualitative\w*)\b", v):
-        return "partial"
-    if re.search(r"\b(reproduced|holds|confirmed|pass|ok|yes)\b", v):
-        return "pass"
-    return "other"
-
-
-_MARK = {"pass": "✅", "fail": "❌", "partial": "⚠️", "other": "•"}
-
-
 def _figure_claims(claims: list[dict], figure: Path) -> list[dict]:
     own = [c for c in claims if c.get("figure") in (figure.stem, figure.name)]
     return own
@@ -202,53 +189,6 @@ def _rel(path: str, out: Path) -> str:
         return os.path.relpath(path, out)
     except ValueError:
         return path
-
-
-def _md_cell(v) -> str:
-    from .scenarios.base import format_cell
-    return format_cell(v).replace("|", "\\|").replace("\n", " ")
-
-
-def _metrics_md(rows: list[dict]) -> list[str]:
-    if not rows:
-        return []
-    from .scenarios.base import table_columns
-    keys = table_columns(rows)
-    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-    lines += ["| " + " | ".join(_md_cell(r.get(k)) for k in keys) + " |" for r in rows]
-    return lines
-
-
-def _metrics_html(rows: list[dict]) -> str:
-    if not rows:
-        return ""
-    from .scenarios.base import format_cell, table_columns
-    keys = table_columns(rows)
-    head = "".join(f"<th>{html.escape(k)}</th>" for k in keys)
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(format_cell(r.get(k)))}</td>" for k in keys) + "</tr>"
-                   for r in rows)
-    return f"<table class='metrics'><tr>{head}</tr>{body}</table>"
-
-
-def _claims_md(claims: list[dict]) -> list[str]:
-    lines = []
-    for c in claims:
-        ref = f" ({c['reference']})" if c.get("reference") else ""
-        lines.append(f"- {_MARK[verdict_class(c['verdict'])]} **{c['verdict']}** — "
-                     f"*{c['claim']}*{ref}. Measured: {c['measured']}")
-    return lines
-
-
-def _claims_html(claims: list[dict]) -> str:
-    items = []
-    for c in claims:
-        ref = f" <span class='ref'>({html.escape(str(c['reference']))})</span>" if c.get("reference") else ""
-        cls = verdict_class(c["verdict"])
-        items.append(f"<div class='claim {cls}'><div class='verdict'>{_MARK[cls]} "
-                     f"{html.escape(str(c['verdict']))}</div><div class='text'>"
-                     f"{html.escape(str(c['claim']))}{ref}</div><div class='measured'>Measured: "
-                     f"{html.escape(str(c['measured']))}</div></div>")
-    return "".join(items) or "<div class='claim other'>(no claim registered for this figure)</div>"
 
 
 _CSS = """body{font-family:sans-serif;max-width:1200px;margin:2em auto;color:#222}
@@ -280,20 +220,12 @@ def write_report(records: list[dict], out: Path, *, wall_time: float | None = No
                 f"{idle:.0f} s of wall time).")
 
     md = ["# drake_pio — the thesis reproduced", "", header, "", "## Claims", ""]
-    md += ["| scenario | claim | measured | verdict |", "|---|---|---|---|"]
-    md += ["| " + " | ".join(_md_cell(x) for x in (sid, c["claim"], c["measured"],
-                                                    f"{_MARK[verdict_class(c['verdict'])]} {c['verdict']}"))
-           + " |" for sid, c in all_claims]
+    md += claims_table_md(all_claims)
     page = [f"<!doctype html><html><head><meta charset='utf-8'><title>drake_pio reproduce</title>"
             f"<style>{_CSS}</style></head><body><h1>drake_pio — the thesis reproduced</h1>"
             f"<p>{html.escape(header)}</p>"]
     if all_claims:
-        page.append("<table><tr><th>scenario</th><th>claim</th><th>measured</th><th>verdict</th></tr>"
-                    + "".join(f"<tr><td>{html.escape(s)}</td><td style='text-align:left'>"
-                              f"{html.escape(str(c['claim']))}</td><td>{html.escape(str(c['measured']))}"
-                              f"</td><td>{_MARK[verdict_class(c['verdict'])]} "
-                              f"{html.escape(str(c['verdict']))}</td></tr>" for s, c in all_claims)
-                    + "</table>")
+        page.append(claims_table_html(all_claims))
 
     for r in records:
         sid = r["id"]
@@ -328,21 +260,21 @@ def write_report(records: list[dict], out: Path, *, wall_time: float | None = No
                 continue
             placed.update(id(c) for c in mine)
             rel = _rel(str(fig), out)
-            md += [f"![{fig.stem}]({rel})", ""] + _claims_md(mine) + [""]
+            md += [f"![{fig.stem}]({rel})", ""] + claims_md(mine) + [""]
             page.append(f"<div class='row'><img src='{html.escape(rel)}' alt='{html.escape(fig.stem)}'>"
                         f"<div class='claims'><div class='ref'>{html.escape(fig.name)}</div>"
-                        f"{_claims_html(mine)}</div></div>")
+                        f"{claims_html(mine)}</div></div>")
         rest = [c for c in claims if id(c) not in placed]
         if loose or rest:
             rels = [_rel(str(f), out) for f in loose]
             md += [" ".join(f"![{f.stem}]({r})" for f, r in zip(loose, rels)), ""] if loose else []
-            md += (_claims_md(rest) if rest else ["- (no claim registered for these figures)"]) + [""]
+            md += (claims_md(rest) if rest else ["- (no claim registered for these figures)"]) + [""]
             imgs = "".join(f"<img src='{html.escape(r)}' alt='{html.escape(f.stem)}'>"
                            for f, r in zip(loose, rels))
             page.append(f"<div class='row'><div class='figs'>{imgs}</div><div class='claims'>"
-                        f"{_claims_html(rest) if rest else _claims_html([])}</div></div>")
-        md += _metrics_md(v.get("metrics", []))
-        page.append(_metrics_html(v.get("metrics", [])))
+                        f"{claims_html(rest) if rest else claims_html([])}</div></div>")
+        md += metrics_md(v.get("metrics", []))
+        page.append(metrics_html(v.get("metrics", [])))
         if v.get("notes"):
             md += [""] + ["> " + str(n).replace("\n", "\n> ") + "\n" for n in v["notes"]]
             page.append("".join(f"<pre class='ref'>{html.escape(str(n))}</pre>" for n in v["notes"]))
@@ -396,7 +328,7 @@ def run_from_args(args: argparse.Namespace) -> int:
         if executor is not None:
             executor.shutdown(wait=True)
     for c in res.claims:
-        print(f"{_MARK[verdict_class(c['verdict'])]} {c['scenario']}: {c['claim']} — "
+        print(f"{VERDICT_MARK[verdict_class(c['verdict'])]} {c['scenario']}: {c['claim']} — "
               f"{c['verdict']} ({c['measured']})")
     for r in res.failed:
         print(f"FAILED {r['id']}: {r['error_type']}: {r['error']}", file=sys.stderr)

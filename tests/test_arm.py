@@ -177,17 +177,24 @@ def test_scenario_config_errors():
         ArmEflScenario(observer_design="magic").validate()
 
 
-def test_claims_verdicts_follow_the_metrics():
+def test_claims_verdicts_follow_the_measured_values_not_the_labels():
     from drake_pio.scenarios.arm import claims
     from drake_pio.scenarios.base import ScenarioResult
     base = dict(max_abs_e_after_torque=2.0, rms_d_hat_error=0.5, max_re_eig_at_origin=-1.0)
-    rows = [dict(case="EFL-Lue, disturbed", status="ok", steady_state_error=1.57, **base),
-            dict(case="EFL-Lue, nominal", status="ok", steady_state_error=0.0, **base),
-            dict(case="EFL-PIO (loop design), disturbed", status="ok", steady_state_error=0.02,
-                 **base)]
-    verdicts = [c["verdict"] for c in claims(ScenarioResult(name="arm", metrics=rows))]
+    cases = [dict(case="disturbed", controller="luenberger", label="EFL-Lue", status="ok",
+                  steady_state_error=1.57, **base),
+             dict(case="nominal", controller="luenberger", label="EFL-Lue", status="ok",
+                  steady_state_error=0.0, **base),
+             dict(case="disturbed", controller="pio", label="EFL-PIO (loop design)", status="ok",
+                  steady_state_error=0.02, **base)]
+    # the table's labels are display text: relabelled rows cannot change a verdict
+    rows = [dict(case="renamed row", status="ok", steady_state_error=0.0, **base)]
+    verdicts = [c["verdict"] for c in claims(ScenarioResult(name="arm", metrics=rows,
+                                                            values={"cases": cases}))]
     assert verdicts == ["partly: the loop stays stable but leaves a large steady offset",
                         "does not hold"]
+    cases[2]["steady_state_error"] = 1e-5
+    assert claims(ScenarioResult(name="arm", values={"cases": cases}))[1]["verdict"] == "holds"
 
 
 def test_arm_builder_returns_a_built_diagram_and_checks_the_case():

@@ -251,19 +251,20 @@ def test_sensitivity_claims_compare_against_the_nominal_plant():
     from drake_pio.scenarios.base import ScenarioResult
     from drake_pio.scenarios.hydraulic import _sensitivity_claims
 
-    def row(variation, plant, ctl, gain, final, stop=False, e2=0.01, q=1e10):
-        label = ("P K_p=" if ctl == "p" else ("EFL-PIO λ=" if ctl == "efl_pio" else "EFL-Lue λ=")) + f"{gain:g}"
-        return {"loop": f"{variation} | {label}", "variation": variation, "loop_label": label, "controller": ctl,
-                "gain": gain, "q": q, "base_q": 1e10, "plant": plant, "int_u2": 0.1, "int_e2": e2,
-                "final_error_m": final, "hit_end_stop": stop, "tolerance_m": 2e-3}
+    def row(variation, factors, added_mass, ctl, gain, final, stop=False, e2=0.01, q=1e10):
+        # the labels are display text only: the claims find the loops by plant, controller, gain, q
+        return {"variation": f"row {variation}", "loop_label": f"loop {ctl} {gain}", "controller": ctl,
+                "gain": float(gain), "q": q, "base_q": 1e10, "factors": factors, "added_mass": added_mass,
+                "int_u2": 0.1, "int_e2": e2, "final_error_m": final, "hit_end_stop": stop, "tolerance_m": 2e-3}
 
-    metrics = [row("nominal", "nominal; Δm=0", "efl_pio", 1, -0.014), row("nominal", "nominal; Δm=0", "p", 8, -1e-4),
-               row("B_v -10%", "flow_coefficient×0.9; Δm=0", "efl_pio", 1, 0.038),
-               row("B_v +10%", "flow_coefficient×1.1; Δm=0", "efl_pio", 1, -0.35, stop=True),
-               row("Δm +150 kg", "nominal; Δm=150", "efl_pio", 1, -0.014)]
-    claims = {c["claim"][:30]: c["verdict"] for c in _sensitivity_claims(ScenarioResult("s", metrics))}
+    loops = [row(0, {}, 0.0, "efl_pio", 1, -0.014), row(1, {}, 0.0, "p", 8, -1e-4),
+             row(2, {"flow_coefficient": 0.9}, 0.0, "efl_pio", 1, 0.038),
+             row(3, {"flow_coefficient": 1.1}, 0.0, "efl_pio", 1, -0.35, stop=True),
+             row(4, {}, 150.0, "efl_pio", 1, -0.014)]
+    claims = {c["claim"][:30]: c["verdict"] for c in _sensitivity_claims(ScenarioResult("s", values={"loops": loops}))}
     assert list(claims.values()) == ["holds"] * 4, claims
     # a slow loop that is equally far from the reference on the heavy plant is not a Δm effect; a moved one is
-    metrics[-1] = row("Δm +150 kg", "nominal; Δm=150", "efl_pio", 1, -0.030)
-    verdicts = [c["verdict"] for c in _sensitivity_claims(ScenarioResult("s", metrics)) if "Δm" in c["claim"]]
+    loops[-1] = row(4, {}, 150.0, "efl_pio", 1, -0.030)
+    verdicts = [c["verdict"] for c in _sensitivity_claims(ScenarioResult("s", values={"loops": loops}))
+                if "Δm" in c["claim"]]
     assert verdicts == ["does not hold"]

@@ -410,3 +410,30 @@ def test_explicit_luenberger_poles_and_the_closed_form_offset():
     assert r["e"][-1, 0] == pytest.approx(predicted, rel=0.01)
     with pytest.raises(ValueError, match=r"luenberger_poles\[1\] must be in \(0"):
         bc.ChainLoopConfig(controller="luenberger", luenberger_poles=[30, -1, 30]).validate()
+
+
+def test_claims_read_the_values_not_the_case_labels():
+    from drake_pio.scenarios.base import ScenarioResult
+
+    def run(controller, disturbed, int_e2, alternative=None, ss=0.001):
+        r = dict(controller=controller, disturbed=disturbed, alternative=alternative, ok=True,
+                 int_e2=int_e2, int_u2=1.0, ss_err_x1=ss, ss_err_x3=ss, rel_rms_eta2=float("nan"),
+                 gain_d3=float("nan"))
+        if controller == "luenberger" and disturbed:
+            r.update(lue_gains="some gains", x1_offset_closed_form=ss, x1_offset_floor=0.1)
+        return r
+
+    runs = [run("pio", False, 0.013), run("pio", True, 0.0128), run("luenberger", False, 0.013),
+            run("luenberger", True, 0.134, ss=0.113),
+            run("luenberger", True, 0.3, alternative=[30.0, 150.0, 30.0], ss=0.244)]
+    pk = [dict(controller=c, disturbed=d, pole_scale=s, input_energy=1.0 + s,
+               error_energy=(0.01 / s) * (1.0 if c == "pio" or not d else 5.0))
+          for c in ("pio", "luenberger") for d in (False, True) for s in (0.5, 1.0, 2.0)]
+    metrics = [{"case": "relabelled x99", "int_e2": 1e9}]
+    found = sc.claims(ScenarioResult("chain", metrics=metrics, values={"runs": runs, "pk": pk}))
+    verdicts = {c["claim"][:40]: c["verdict"] for c in found}
+    assert list(verdicts.values()) == ["reproduced", "reproduced", "reproduced", "reproduced",
+                                       "not reproduced"], verdicts
+    assert "0.244" in found[1]["measured"], "the alternative Luenberger gains are reported"
+    runs[1]["int_e2"] = 0.05          # EFL-PIO moved by the disturbances: the verdict follows
+    assert sc.claims(ScenarioResult("chain", values={"runs": runs, "pk": pk}))[0]["verdict"] == "not reproduced"

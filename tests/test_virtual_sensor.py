@@ -406,33 +406,40 @@ def test_scenario_files_load():
         config.validate()
 
 
-def test_claims_read_the_metrics():
+def test_claims_read_the_measured_values():
     import dataclasses
 
     from drake_pio.scenarios.base import ScenarioResult
     from drake_pio.scenarios.virtual_sensor import virtual_sensor_claims
 
-    def row(loop, est, settled):
-        return {"loop": loop, "virtual pos. RMS err [mm]": est / 2, "virtual pos. max err [mm]": est,
-                "virtual pos. max err at samples [mm]": est, "control RMS err [mm]": 100.0,
-                "settled control err [mm]": settled, "int u^2 [s]": 8.0}
+    def loop(est, settled):
+        return {"virtual_rms_mm": est / 2, "virtual_max_mm": est, "virtual_max_at_samples_mm": est,
+                "control_rms_mm": 100.0, "settled_control_mm": settled, "int_u2": 8.0}
 
-    good = ScenarioResult("x", metrics=[row("P on measured position", 2.0, 0.1),
-                                        row("P on virtual position", 2.0, 0.8)],
+    printed = {"4.10/spectral radius of A_d/printed": 1e-15,
+               "4.10/spectral radius of A_d/ours": 5e-13,
+               "4.10/max |L_d[p rows] - I| (pressure rows = identity)/printed": 1e-16,
+               "4.10/max |L_d[p rows] - I| (pressure rows = identity)/ours": 3e-07,
+               "4.10/A_A/A_B implied by B_d[v]/printed": 0.7933,
+               "4.10/A_A/A_B implied by B_d[v]/ours": 2.042}
+    good = ScenarioResult("x", metrics=[{"loop": "a renamed row", "a renamed column": 1e9}],
                           notes=["display text only: the claims never parse it"],
-                          values={"4.10/spectral radius of A_d/printed": 1e-15,
-                                  "4.10/spectral radius of A_d/ours": 5e-13,
-                                  "4.10/max |L_d[p rows] - I| (pressure rows = identity)/printed": 1e-16,
-                                  "4.10/max |L_d[p rows] - I| (pressure rows = identity)/ours": 3e-07,
-                                  "4.10/A_A/A_B implied by B_d[v]/printed": 0.7933,
-                                  "4.10/A_A/A_B implied by B_d[v]/ours": 2.042})
+                          values={"loop/measured": loop(2.0, 0.1), "loop/virtual": loop(2.0, 0.8), **printed})
     verdicts = [c["verdict"] for c in virtual_sensor_claims(good)]
     assert verdicts == ["reproduced", "reproduced", "partly reproduced"]
     reworded = dataclasses.replace(good, notes=["(4.10) spectral radius of A_d: printed 9, ours 9"])
     assert [c["verdict"] for c in virtual_sensor_claims(reworded)] == verdicts, \
         "a reworded note cannot change a verdict"
-    bad = ScenarioResult("x", metrics=[row("P on measured position", 300.0, 1.0),
-                                       row("P on virtual position", 2.0, 0.7)])
+    bad = ScenarioResult("x", values={"loop/measured": loop(300.0, 1.0), "loop/virtual": loop(2.0, 0.7)})
     verdicts = [c["verdict"] for c in virtual_sensor_claims(bad)]
     assert verdicts[0] == "partly reproduced" and verdicts[1].startswith("partly reproduced")
     assert len(verdicts) == 2
+
+
+def test_metrics_rows_show_the_machine_keys_under_their_columns():
+    from drake_pio.scenarios.virtual_sensor import METRIC_COLUMNS, metrics_rows
+    rows = metrics_rows({"measured": {"virtual_rms_mm": 1.5, "int_u2": 2.0},
+                         "virtual": {"settled_control_mm": 0.5}})
+    assert rows == [{"loop": "P on measured position", METRIC_COLUMNS["virtual_rms_mm"]: 1.5,
+                     METRIC_COLUMNS["int_u2"]: 2.0},
+                    {"loop": "P on virtual position", METRIC_COLUMNS["settled_control_mm"]: 0.5}]

@@ -206,14 +206,13 @@ def _figures(config, name, runs, out_dir):
 
 
 def claims(result: ScenarioResult) -> list[dict]:
-    """The thesis's claims of §3.4.1 checked against the disturbed case's metrics."""
+    """The thesis's claims of §3.4.1 checked against the disturbed case's numbers (``result.values``)."""
     out = []
-    for row in result.metrics:
-        label = row["case"]
-        if not label.endswith("disturbed"):
+    for row in result.values.get("cases", []):
+        if row["case"] != "disturbed":
             continue
-        sse, st = row["steady_state_error"], row["status"]
-        if label.startswith("EFL-Lue"):
+        sse, st, label = row["steady_state_error"], row["status"], row["label"]
+        if row["controller"] == "luenberger":
             out.append(dict(
                 claim="Fig. 3.3(b): with the unknown effects EFL-Lue cannot stabilise the arm",
                 measured=f"status {st}, steady-state error {sse:.3g} rad, max |e| after the "
@@ -227,7 +226,7 @@ def claims(result: ScenarioResult) -> list[dict]:
         elif not row.get("disturbance_rejection", True):
             pred = row["offset_predicted"]
             out.append(dict(
-                claim=f"{label.split(',')[0]} without the -K3·d̂ term: a steady offset "
+                claim=f"{label} without the -K3·d̂ term: a steady offset "
                       "K3·M_ex/(I·K1) remains and the loop stays stable",
                 measured=f"status {st}, steady-state error {sse:.4g} rad against "
                          f"K3·M_ex/(I·K1) = {pred:.4g} rad, RMS(d̂ - d) "
@@ -236,7 +235,7 @@ def claims(result: ScenarioResult) -> list[dict]:
                 else "does not hold"))
         else:
             out.append(dict(
-                claim=f"{label.split(',')[0]}: tracks the unit step with zero steady-state error "
+                claim=f"{label}: tracks the unit step with zero steady-state error "
                       "under the external torque and estimates the unknown effects (Fig. 3.4)",
                 measured=f"status {st}, steady-state error {sse:.3g} rad, RMS(d̂ - d) "
                          f"{row['rms_d_hat_error']:.3g} rad/s², max Re eig {row['max_re_eig_at_origin']:.3g}, "
@@ -264,8 +263,10 @@ def run(config: ArmEflScenario, out_dir: Path) -> ScenarioResult:
                                    "z_hat": ["rad", "rad/s", "rad/s^2", "rad/s^3"]})
     notes = [f"K = {np.array2string(runs[0]['K'].ravel(), precision=4)}; "
              f"L = {np.array2string(runs[0]['L'].ravel(), precision=4)}"]
+    values = {"cases": [dict(m, case=r["case"], controller=config.controller, label=config.label)
+                        for r, m in zip(runs, metrics)]}
     return ScenarioResult(name=name, metrics=metrics, figures=_figures(config, name, runs, out_dir),
-                          data=data, notes=notes)
+                          data=data, notes=notes, values=values)
 
 
 # --- the q map of the PI-Observer designs ---------------------------------------------------

@@ -40,6 +40,8 @@ import numpy as np
 from pydrake.common.yaml import yaml_load, yaml_load_typed
 
 from .._validation import as_real
+# The tables of metrics rows live in one module; re-exported here for the scenarios' users.
+from ..tables import format_cell, format_table, table_columns  # noqa: F401
 
 
 @dataclass
@@ -58,10 +60,11 @@ class ScenarioResult:
         Findings worth printing below the table (display text: never parsed).
     kind : str
         The registered scenario kind (set by :func:`run_scenario`).
-    values : dict[str, float]
-        Measured values under machine keys (``"4.10/spectral_radius_A_d/ours"``) for the
-        scenario's claims to read, so that renaming a table column or rewording a note cannot
-        change a verdict.
+    values : dict
+        Measured values under machine keys (``"4.10/spectral_radius_A_d/ours"``, or plain
+        records such as ``{"runs": [{"controller": "pio", "disturbed": True, ...}]}``) for the
+        scenario's claims to read, so that renaming a table column, relabelling a row or
+        rewording a note cannot change a verdict.
     """
 
     name: str
@@ -472,31 +475,3 @@ def run_family(job: Callable, cases: list[dict], *, workers: int | None = None,
 def rms(values) -> float:
     """Root mean square of all entries of ``values`` (the metrics tables' RMS errors)."""
     return float(np.sqrt(np.mean(np.square(values))))
-
-
-def table_columns(rows: list[dict]) -> list[str]:
-    """Every key of the metrics rows, in order of first appearance (a table's columns)."""
-    keys: list[str] = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
-    return keys
-
-
-def format_cell(value) -> str:
-    """A metrics cell as text: floats in %.4g, None empty."""
-    if isinstance(value, (float, np.floating)):
-        return f"{value:.4g}"
-    return "" if value is None else str(value)
-
-
-def format_table(rows: list[dict]) -> str:
-    """A plain-text table of metrics rows (floats in %.4g)."""
-    if not rows:
-        return "(no metrics)"
-    keys = table_columns(rows)
-    table = [keys] + [[format_cell(r.get(k)) for k in keys] for r in rows]
-    widths = [max(len(row[j]) for row in table) for j in range(len(keys))]
-    lines = ["  ".join(c.ljust(w) if j == 0 else c.rjust(w) for j, (c, w) in enumerate(zip(row, widths)))
-             for row in table]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    return "\n".join(lines)

@@ -228,10 +228,16 @@ def plot_criterion(rows: list[dict], out_dir: Path, stem: str, title: str) -> Pa
     return save_figure(fig, out_dir, stem)
 
 
+def pk_points(rows: list[dict]) -> list[dict]:
+    """The ``P_K`` points the claims read: ``case``, ``controller``, ``gain``, ``input_energy``,
+    ``error_energy`` of each loop row (:func:`hydraulic_loop_job`)."""
+    return [{k: r[k] for k in ("case", "controller", "gain", "input_energy", "error_energy")} for r in rows]
+
+
 def _case_claims(result: ScenarioResult) -> list[dict]:
-    """The per-case claims of §4.1.5 (Fig. 4.2) measured on one case's metrics rows."""
-    rows = [{"case": m["case"], "controller": m["controller"], "gain": m["gain"],
-             "input_energy": m["int_u2"], "error_energy": m["int_e2"]} for m in result.metrics]
+    """The per-case claims of §4.1.5 (Fig. 4.2) measured on one case's ``P_K`` points
+    (``result.values["loops"]``, :func:`pk_points`)."""
+    rows = result.values.get("loops", [])
     out = []
     for r in claims_table(rows):
         if r["case"] in ("III-VIII vs I", "III vs I, IV vs II", "II vs I"):
@@ -309,8 +315,10 @@ def run_hydraulic_case(config: HydraulicCase, out_dir: Path) -> ScenarioResult:
     notes = [f"{LABELS[r['controller']]} gain {r['gain']:g}: a chamber pressure fell to {r['min_pressure'] / 1e6:.2f} MPa "
              f"(below zero: cavitation, which the model does not describe; E is taken at max(p, 0))"
              for r in rows if r["min_pressure"] < 0.0]
-    notes += [f"{c['claim']}: {c['measured']} -> {c['verdict']}" for c in _case_claims(ScenarioResult(name, metrics))]
-    return ScenarioResult(name=name, metrics=metrics, figures=[fig], data=data, notes=notes)
+    values = {"loops": pk_points(rows)}
+    notes += [f"{c['claim']}: {c['measured']} -> {c['verdict']}"
+              for c in _case_claims(ScenarioResult(name, metrics, values=values))]
+    return ScenarioResult(name=name, metrics=metrics, figures=[fig], data=data, notes=notes, values=values)
 
 
 # --------------------------------------------------------------------------------------------
@@ -552,22 +560,26 @@ def plot_sensitivity(rows: list[dict], config: HydraulicSensitivity, out_dir: Pa
     return save_figure(fig, out_dir, stem)
 
 
-def _sensitivity_rows(result: ScenarioResult) -> dict:
-    """``{(variation, loop label): metrics row}``."""
-    return {(m["variation"], m["loop_label"]): m for m in result.metrics}
-
-
 def _sensitivity_claims(result: ScenarioResult) -> list[dict]:
-    """The claims about valve-model errors (not in the thesis; they qualify the §4.1.5 verdict)."""
-    rows = _sensitivity_rows(result)
-    tol = next(iter(rows.values()))["tolerance_m"] if rows else 0.0
+    """The claims about valve-model errors (not in the thesis; they qualify the §4.1.5 verdict).
 
-    def get(var, loop):
-        return rows.get((var, loop))
+    Read from ``result.values["loops"]``: per loop its ``controller``, ``gain``, observer ``q``
+    against the study's ``base_q``, the plant's ``factors`` and ``added_mass`` and the numbers;
+    the loops are found by those, not by the rows' labels.
+    """
+    loops = result.values.get("loops", [])
+    tol = loops[0]["tolerance_m"] if loops else 0.0
+
+    def plant_is(m, factors=None, added_mass=0.0):
+        return m["factors"] == (factors or {}) and m["added_mass"] == added_mass
+
+    def find(controller, gain, **plant):
+        return next((m for m in loops if plant_is(m, **plant) and m["controller"] == controller
+                     and m["gain"] == gain and m["q"] == m["base_q"]), None)
 
     out = []
-    strong = [m for (v, _), m in rows.items() if v == "B_v +10%" and m["controller"] != "p" and m["gain"] <= 2
-              and m["q"] == m["base_q"]]
+    strong = [m for m in loops if plant_is(m, {"flow_coefficient": 1.1}) and m["controller"] != "p"
+              and m["gain"] <= 2 and m["q"] == m["base_q"]]
     if strong:
         stops = [m for m in strong if m["hit_end_stop"] or abs(m["final_error_m"]) > 0.05]
         out.append({"claim": "a plant valve 10 % stronger than modelled drives EFL-Lue and EFL-PIO at λ <= 2 "
@@ -576,8 +588,8 @@ def _sensitivity_claims(result: ScenarioResult) -> list[dict]:
                                           f"end stop {'hit' if m['hit_end_stop'] else 'not hit'}" for m in strong),
                     "verdict": "holds" if len(stops) == len(strong) else
                     f"partly: {len(stops)} of {len(strong)} loops", "reference": "(4.3), §4.1.5"})
-    weak = get("B_v -10%", "EFL-PIO λ=1")
-    nom = get("nominal", "EFL-PIO λ=1")
+    weak = find("efl_pio", 1.0, factors={"flow_coefficient": 0.9})
+    nom = find("efl_pio", 1.0)
     if weak and nom:
         extra = abs(weak["final_error_m"]) - abs(nom["final_error_m"])
         out.append({"claim": "a plant valve 10 % weaker than modelled makes EFL-PIO at λ = 1 stall short of the "
@@ -585,23 +597,24 @@ def _sensitivity_claims(result: ScenarioResult) -> list[dict]:
                     "measured": f"final error {weak['final_error_m'] * 1e3:.1f} mm against "
                                 f"{nom['final_error_m'] * 1e3:.1f} mm with the exact valve",
                     "verdict": "holds" if extra > 0.01 else "does not hold", "reference": "(4.3), §4.1.5"})
-    p_rows = [m for (v, _), m in rows.items() if m["controller"] == "p"]
+    p_rows = [m for m in loops if m["controller"] == "p"]
     if p_rows:
         worst = max(p_rows, key=lambda m: abs(m["final_error_m"]))
-        nominal = {m["loop_label"]: m for m in rows.values() if m["plant"] == "nominal; Δm=0"}
-        du = max(abs(m["int_u2"] / nominal[m["loop_label"]]["int_u2"] - 1) for m in p_rows
-                 if m["loop_label"] in nominal) if nominal else float("nan")
+        nominal = {(m["controller"], m["gain"], m["q"]): m for m in loops if plant_is(m)}
+        du = max(abs(m["int_u2"] / nominal[(m["controller"], m["gain"], m["q"])]["int_u2"] - 1)
+                 for m in p_rows if (m["controller"], m["gain"], m["q"]) in nominal) if nominal else float("nan")
         out.append({"claim": "P keeps the reference on every plant of the study",
                     "measured": f"largest |final error| {abs(worst['final_error_m']) * 1e3:.2f} mm "
                                 f"({worst['variation']}); ∫u² within {100 * du:.1f} % of nominal",
                     "verdict": "holds" if abs(worst["final_error_m"]) < tol else "does not hold",
                     "reference": "§4.1.5"})
-    fast = [m for m in rows.values() if m["controller"] == "efl_pio" and m["q"] > m["base_q"]]
+    fast = [m for m in loops if m["controller"] == "efl_pio" and m["q"] > m["base_q"]]
     if fast:
         txt, worse = [], 0
         for m in fast:
-            slow = next((o for o in rows.values() if o["plant"] == m["plant"] and o["controller"] == "efl_pio"
-                         and o["gain"] == m["gain"] and o["q"] == o["base_q"]), None)
+            slow = next((o for o in loops if o["factors"] == m["factors"] and o["added_mass"] == m["added_mass"]
+                         and o["controller"] == "efl_pio" and o["gain"] == m["gain"] and o["q"] == o["base_q"]),
+                        None)
             if slow:
                 txt.append(f"{m['variation']} λ={m['gain']:g}: {m['final_error_m'] * 1e3:.1f} mm at q={m['q']:.0e} "
                            f"against {slow['final_error_m'] * 1e3:.1f} mm at q={m['base_q']:.0e}")
@@ -609,7 +622,8 @@ def _sensitivity_claims(result: ScenarioResult) -> list[dict]:
         out.append({"claim": "under a valve-model error a faster PI-Observer does not help (it is worse)",
                     "measured": "; ".join(txt), "verdict": f"holds in {worse} of {len(txt)} comparisons",
                     "reference": "(4.6)"})
-    dm = [(m, get("nominal", k)) for (v, k), m in rows.items() if v == "Δm +150 kg" and m["controller"] != "p"]
+    dm = [(m, find(m["controller"], m["gain"])) for m in loops
+          if plant_is(m, added_mass=150.0) and m["controller"] != "p" and m["q"] == m["base_q"]]
     dm = [(m, n) for m, n in dm if n is not None]
     if dm:
         out.append({"claim": "Δm = 150 kg does not move the EFL loops (it cancels in L_f^3h / L_gL_f^2h)",
@@ -635,7 +649,8 @@ def run_hydraulic_sensitivity(config: HydraulicSensitivity, out_dir: Path) -> Sc
         result = sweep(hydraulic_loop_job, cases, executor=executor, results=out_dir / "sensitivity.jsonl",
                        progress=False, description="hydraulic sensitivity")
     by_id = {r["id"]: r for r in result.records}
-    metrics, rows, notes = [], [], [f"sweep of {len(cases)} loops: {result.wall_time:.0f} s wall"]
+    metrics, rows, loops = [], [], []
+    notes = [f"sweep of {len(cases)} loops: {result.wall_time:.0f} s wall"]
     for v in c.variations:
         q = float(v.observer_q or c.observer_q)
         for ctl, g in c._loops_of(v):
@@ -654,8 +669,13 @@ def run_hydraulic_sensitivity(config: HydraulicSensitivity, out_dir: Path) -> Sc
                             "final_error_m": r["final_error"], "hit_end_stop": r["hit_end_stop"],
                             "min_pressure_MPa": r["min_pressure"] / 1e6, "valid": r["valid"],
                             "keeps_reference": abs(r["final_error"]) < c.tolerance, "tolerance_m": c.tolerance})
+            loops.append({k: metrics[-1][k] for k in ("variation", "loop_label", "controller", "gain", "q", "base_q",
+                                                      "int_u2", "int_e2", "final_error_m", "hit_end_stop",
+                                                      "tolerance_m")}
+                         | {"factors": dict(v.plant_parameter_factors), "added_mass": float(v.added_mass)})
     fig = plot_sensitivity(rows, c, out_dir, "hydraulic_sensitivity")
-    result_obj = ScenarioResult(name="hydraulic_sensitivity", metrics=metrics, figures=[fig], notes=notes)
+    result_obj = ScenarioResult(name="hydraulic_sensitivity", metrics=metrics, figures=[fig], notes=notes,
+                                values={"loops": loops})
     notes += [f"{k['claim']}: {k['measured']} -> {k['verdict']}" for k in _sensitivity_claims(result_obj)]
     return result_obj
 
@@ -746,9 +766,9 @@ class HydraulicAllCases:
 
 
 def _all_cases_claims(result: ScenarioResult) -> list[dict]:
-    """The cross-case claims of §4.1.5 (Figs. 4.2–4.3) on the aggregate's rows."""
-    rows = [{"case": m["case"], "controller": m["controller"], "gain": m["gain"],
-             "input_energy": m["int_u2"], "error_energy": m["int_e2"]} for m in result.metrics]
+    """The cross-case claims of §4.1.5 (Figs. 4.2–4.3) on the aggregate's ``P_K`` points
+    (``result.values["loops"]``, :func:`pk_points`)."""
+    rows = result.values.get("loops", [])
     out = []
     for r in claims_table(rows):
         if r["case"] not in ("III-VIII vs I", "III vs I, IV vs II", "II vs I"):
@@ -785,6 +805,7 @@ def run_hydraulic_all_cases(config: HydraulicAllCases, out_dir: Path) -> Scenari
                        input_energy=np.array([r["input_energy"] for r in rows]),
                        error_energy=np.array([r["error_energy"] for r in rows]),
                        units={"case": "- (Table 4.2 case)", **CRITERION_UNITS})
-    result = ScenarioResult(name="hydraulic_all_cases", metrics=metrics, figures=figures, data=data)
+    result = ScenarioResult(name="hydraulic_all_cases", metrics=metrics, figures=figures, data=data,
+                            values={"loops": pk_points(rows)})
     result.notes = [f"{k['claim']}: {k['measured']} -> {k['verdict']}" for k in _all_cases_claims(result)]
     return result

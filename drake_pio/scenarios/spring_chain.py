@@ -476,7 +476,26 @@ def run(config: ChainEflScenario, out_dir: Path) -> ScenarioResult:
         notes += pk_notes(rows)
     notes.append("q = " + ", ".join(f"{q:.3g}" for q in config.observer_q)
                  + " (observers (3.27), (3.28), (3.29)); EFL-Lue: Butterworth poles at the same radius")
-    return ScenarioResult(name=name, metrics=metrics, figures=figs, data=data, notes=notes)
+    return ScenarioResult(name=name, metrics=metrics, figures=figs, data=data, notes=notes,
+                          values=claim_values(runs, metrics, rows))
+
+
+def claim_values(runs: list[dict], metrics: list[dict], pk_rows: list[dict]) -> dict:
+    """The numbers :func:`claims` reads, under machine keys (not the table's labels).
+
+    ``"runs"``: per simulated run its ``controller``, ``disturbed``, ``alternative`` (the
+    Luenberger poles of ``lue_alternatives``, ``None`` for the matched gains) and the numbers of
+    :func:`case_metrics`; ``"pk"``: the ``P_K`` points of :func:`chain_pk_case` (``controller``,
+    ``disturbed``, ``pole_scale``, ``input_energy``, ``error_energy``).
+    """
+    out = []
+    for r, m in zip(runs, metrics):
+        out.append({k: v for k, v in m.items() if k not in ("case", "status")}
+                   | {"controller": r["controller"], "disturbed": bool(r["disturbed"]),
+                      "alternative": r.get("alternative"), "ok": r["status"] == "ok"})
+    pk = [{k: r[k] for k in ("controller", "disturbed", "pole_scale", "input_energy", "error_energy")}
+          for r in pk_rows]
+    return {"runs": out, "pk": pk}
 
 
 def pk_notes(rows: list[dict]) -> list[str]:
@@ -496,11 +515,12 @@ def pk_notes(rows: list[dict]) -> list[str]:
 
 
 def claims(result: ScenarioResult) -> list[dict]:
-    """The thesis's claims of §3.4.2 (Figs. 3.6–3.9), read from the measured metrics."""
-    rows = {r["case"]: r for r in result.metrics}
+    """The thesis's claims of §3.4.2 (Figs. 3.6–3.9), read from ``result.values`` (:func:`claim_values`)."""
+    runs = result.values.get("runs", [])
+    main = {(r["controller"], r["disturbed"]): r for r in runs if not r["alternative"]}
     out = []
     for c, lab in LABELS.items():
-        a, b = rows.get(f"{lab}, nominal"), rows.get(f"{lab}, disturbed")
+        a, b = main.get((c, False)), main.get((c, True))
         if not a or not b or not (np.isfinite(a["int_e2"]) and np.isfinite(b["int_e2"])):
             continue
         ratio = b["int_e2"] / a["int_e2"]
@@ -522,7 +542,7 @@ def claims(result: ScenarioResult) -> list[dict]:
                                         f"η3 {b['rms_eta3']:.3g} m/s²",
                             "verdict": "reproduced" if b["rel_rms_eta2"] < 0.25 else "partly reproduced"})
         else:
-            alts = [r for k, r in rows.items() if k.startswith(f"{lab}, disturbed, ")
+            alts = [r for r in runs if r["controller"] == c and r["disturbed"] and r["alternative"]
                     and np.isfinite(r.get("ss_err_x1", np.nan))]
             ok = ratio > 3.0 and all(r["ss_err_x1"] > 0.05 for r in [b] + alts)
             per_gain = "; ".join(f"{r['lue_gains']}: {r['ss_err_x1']:.3g} m (closed form "
@@ -550,18 +570,17 @@ def claims(result: ScenarioResult) -> list[dict]:
                                     f"over-estimated by {100 * (b['gain_d3'] - 1):.0f} % (erratum "
                                     f"of (3.24))",
                         "verdict": "partly reproduced" if b["gain_d3"] > 1.05 else "reproduced"})
-    pk = [r for r in result.metrics if str(r["case"]).startswith("P_K ")]
-    for lab in LABELS.values():
+    pk = result.values.get("pk", [])
+    for c, lab in LABELS.items():
         pts = {}
         for r in pk:
-            if r["case"].startswith(f"P_K {lab},") and np.isfinite(r["int_e2"]):
-                scale = r["case"].rsplit("x", 1)[1]
-                pts.setdefault(scale, {})["disturbed" in r["case"]] = r["int_e2"]
+            if r["controller"] == c and np.isfinite(r["error_energy"]):
+                pts.setdefault(r["pole_scale"], {})[r["disturbed"]] = r["error_energy"]
         ratios = [v[True] / v[False] for v in pts.values() if len(v) == 2]
         if not ratios:
             continue
         worst = max(ratios, key=lambda q: abs(np.log(q)))
-        if lab == "EFL-PIO":
+        if c == "pio":
             out.append({"claim": "P_K trajectories of EFL-PIO with and without disturbance are "
                                  "almost identical", "reference": "Fig. 3.8", "figure": "fig3_8",
                         "measured": f"∫e² disturbed / nominal over {len(ratios)} gains: "
@@ -573,11 +592,11 @@ def claims(result: ScenarioResult) -> list[dict]:
                         "measured": f"∫e² disturbed / nominal over {len(ratios)} gains: "
                                     f"{min(ratios):.3g} … {max(ratios):.3g} (largest at the lowest gain)",
                         "verdict": "reproduced" if min(ratios) > 2.0 else "partly reproduced"})
-    nominal = {lab: {r["case"].rsplit("x", 1)[1]: (r["int_u2"], r["int_e2"]) for r in pk
-                     if r["case"].startswith(f"P_K {lab}, nominal")} for lab in LABELS.values()}
-    common = set(nominal["EFL-PIO"]) & set(nominal["EFL-Lue"])
+    nominal = {c: {r["pole_scale"]: (r["input_energy"], r["error_energy"]) for r in pk
+                   if r["controller"] == c and not r["disturbed"]} for c in LABELS}
+    common = set(nominal["pio"]) & set(nominal["luenberger"])
     if common:
-        dev = max(max(abs(nominal["EFL-PIO"][s][i] / nominal["EFL-Lue"][s][i] - 1) for i in (0, 1))
+        dev = max(max(abs(nominal["pio"][s][i] / nominal["luenberger"][s][i] - 1) for i in (0, 1))
                   for s in common)
         out.append({"claim": "without disturbance EFL-Lue is more effective than EFL-PIO "
                              "(its P_K trajectory lies lower)", "reference": "Fig. 3.8",

@@ -84,6 +84,66 @@ def _settled_mask(t, reference_times, window: float = 0.5):
     return mask
 
 
+#: The metrics table's column of each machine key of :func:`loop_metrics` (in table order).
+METRIC_COLUMNS = {
+    "virtual_rms_mm": "virtual pos. RMS err [mm]",
+    "virtual_max_mm": "virtual pos. max err [mm]",
+    "velocity_rms_mm_s": "velocity RMS err [mm/s]",
+    "control_rms_mm": "control RMS err [mm]",
+    "control_max_mm": "control max err [mm]",
+    "int_e2": "int e^2 [m^2 s]",
+    "int_u2": "int u^2 [s]",
+    "position_resets": "position resets",
+    "virtual_rms_at_samples_mm": "virtual pos. RMS err at samples [mm]",
+    "virtual_max_at_samples_mm": "virtual pos. max err at samples [mm]",
+    "settled_control_mm": "settled control err [mm]",
+}
+
+#: The metrics table's row label of each loop.
+LOOP_TITLES = {"measured": "P on measured position", "virtual": "P on virtual position"}
+
+
+def loop_metrics(t, data, stroke: float, reference_times=None, period: float | None = None) -> dict:
+    """Per loop (``"measured"``, ``"virtual"``): the numbers of :func:`virtual_sensor_metrics` under
+    machine keys (:data:`METRIC_COLUMNS`), for the claims to read."""
+    r = np.clip(data["r"], 0.0, stroke)
+    dt = np.diff(t, prepend=t[0])
+    aligned = period is not None and t.size > 2 and abs((t[1] - t[0]) - period) < 1e-9
+    settled = _settled_mask(t, reference_times) if reference_times is not None else None
+    out = {}
+    for label in LOOP_TITLES:
+        d = data[label]
+        x = d["x"][:, 0]
+        xv = d["x_virtual"][:, 0]
+        ev = xv - x
+        ec = x - r
+        u = d["u"][:, 0]
+        m = {
+            "virtual_rms_mm": 1e3 * rms(ev),
+            "virtual_max_mm": 1e3 * float(np.abs(ev).max()),
+            "velocity_rms_mm_s": 1e3 * rms(d["xhat"][:, 0] - d["x"][:, 1]),
+            "control_rms_mm": 1e3 * rms(ec),
+            "control_max_mm": 1e3 * float(np.abs(ec).max()),
+            "int_e2": float(np.sum(ec ** 2 * dt)),
+            "int_u2": float(np.sum(u ** 2 * dt)),
+            "position_resets": int(np.sum(d["resets"][:, 0] > 0)),
+        }
+        if aligned:
+            es = xv[1:] - x[:-1]
+            m["virtual_rms_at_samples_mm"] = 1e3 * rms(es)
+            m["virtual_max_at_samples_mm"] = 1e3 * float(np.abs(es).max())
+        if settled is not None:
+            m["settled_control_mm"] = 1e3 * float(np.mean(np.abs(ec[settled])))
+        out[label] = m
+    return out
+
+
+def metrics_rows(per_loop: dict) -> list[dict]:
+    """The metrics table's rows (display columns) of :func:`loop_metrics`' numbers."""
+    return [{"loop": LOOP_TITLES[label], **{METRIC_COLUMNS[k]: v for k, v in m.items()}}
+            for label, m in per_loop.items()]
+
+
 def virtual_sensor_metrics(t, data, stroke: float, reference_times=None, period: float | None = None) -> list[dict]:
     """Rows per loop: virtual-position error (RMS, max), control error (RMS, max, ∫e², settled), ∫u², resets.
 
@@ -91,39 +151,10 @@ def virtual_sensor_metrics(t, data, stroke: float, reference_times=None, period:
     ``x(kT)``, the instant it refers to (needs logs at the sensor's period); the plain
     columns compare the held signal with the moving truth, as a controller sees it.
     Control errors are against the reference clipped to ``[0, H]``; ``settled`` is the mean
-    ``|x - r|`` over the last 0.5 s before each reference change.
+    ``|x - r|`` over the last 0.5 s before each reference change.  The same numbers under
+    machine keys: :func:`loop_metrics`.
     """
-    r = np.clip(data["r"], 0.0, stroke)
-    dt = np.diff(t, prepend=t[0])
-    aligned = period is not None and t.size > 2 and abs((t[1] - t[0]) - period) < 1e-9
-    settled = _settled_mask(t, reference_times) if reference_times is not None else None
-    rows = []
-    for label, title in (("measured", "P on measured position"), ("virtual", "P on virtual position")):
-        d = data[label]
-        x = d["x"][:, 0]
-        xv = d["x_virtual"][:, 0]
-        ev = xv - x
-        ec = x - r
-        u = d["u"][:, 0]
-        row = {
-            "loop": title,
-            "virtual pos. RMS err [mm]": 1e3 * rms(ev),
-            "virtual pos. max err [mm]": 1e3 * float(np.abs(ev).max()),
-            "velocity RMS err [mm/s]": 1e3 * rms(d["xhat"][:, 0] - d["x"][:, 1]),
-            "control RMS err [mm]": 1e3 * rms(ec),
-            "control max err [mm]": 1e3 * float(np.abs(ec).max()),
-            "int e^2 [m^2 s]": float(np.sum(ec ** 2 * dt)),
-            "int u^2 [s]": float(np.sum(u ** 2 * dt)),
-            "position resets": int(np.sum(d["resets"][:, 0] > 0)),
-        }
-        if aligned:
-            es = xv[1:] - x[:-1]
-            row["virtual pos. RMS err at samples [mm]"] = 1e3 * rms(es)
-            row["virtual pos. max err at samples [mm]"] = 1e3 * float(np.abs(es).max())
-        if settled is not None:
-            row["settled control err [mm]"] = 1e3 * float(np.mean(np.abs(ec[settled])))
-        rows.append(row)
-    return rows
+    return metrics_rows(loop_metrics(t, data, stroke, reference_times, period))
 
 
 def _figures(t, data, out: Path, stem: str) -> list[Path]:
@@ -167,14 +198,12 @@ ACCEPTABLE_POSITION_ERROR = 5e-3
 
 
 def virtual_sensor_claims(result: ScenarioResult) -> list[dict]:
-    """The thesis's claims of §4.2.3 read from the measured metrics (``drake-pio reproduce``)."""
-    m = {row["loop"]: row for row in result.metrics}
-    meas, virt = m["P on measured position"], m["P on virtual position"]
+    """The thesis's claims of §4.2.3 read from the measured numbers (``result.values``)."""
+    meas, virt = result.values["loop/measured"], result.values["loop/virtual"]
     tol_mm = 1e3 * ACCEPTABLE_POSITION_ERROR
     claims = []
-    est_key = "virtual pos. max err at samples [mm]"
-    est = virt.get(est_key, virt["virtual pos. max err [mm]"])
-    est_meas = meas.get(est_key, meas["virtual pos. max err [mm]"])
+    est = virt.get("virtual_max_at_samples_mm", virt["virtual_max_mm"])
+    est_meas = meas.get("virtual_max_at_samples_mm", meas["virtual_max_mm"])
     ok = est <= tol_mm and est_meas <= tol_mm
     claims.append({
         "claim": "the position calculated from the PI-Observer's velocity estimate (with the resets at "
@@ -182,12 +211,12 @@ def virtual_sensor_claims(result: ScenarioResult) -> list[dict]:
         "reference": "Figs. 4.7-4.8, §4.2.3",
         "figure": "fig4_7_4_8",
         "measured": f"virtual - true position: max {est_meas:.3g} mm (P loop on measured position), "
-                    f"{est:.3g} mm (P loop on virtual position), RMS {meas['virtual pos. RMS err [mm]']:.3g} / "
-                    f"{virt['virtual pos. RMS err [mm]']:.3g} mm; criterion here: max <= {tol_mm:g} mm (1 % of H)",
+                    f"{est:.3g} mm (P loop on virtual position), RMS {meas['virtual_rms_mm']:.3g} / "
+                    f"{virt['virtual_rms_mm']:.3g} mm; criterion here: max <= {tol_mm:g} mm (1 % of H)",
         "verdict": "reproduced" if ok else ("partly reproduced" if min(est, est_meas) <= tol_mm else "not reproduced"),
     })
-    s_virt = virt.get("settled control err [mm]", float("nan"))
-    s_meas = meas.get("settled control err [mm]", float("nan"))
+    s_virt = virt.get("settled_control_mm", float("nan"))
+    s_meas = meas.get("settled_control_mm", float("nan"))
     worse = s_virt > s_meas          # steady-state accuracy; the RMS is dominated by the step transients
     settled_ok = s_virt <= tol_mm
     claims.append({
@@ -197,8 +226,8 @@ def virtual_sensor_claims(result: ScenarioResult) -> list[dict]:
         "figure": "fig4_9_4_10",
         "measured": f"settled error (mean |x - r| over the last 0.5 s of each step) {s_virt:.3g} mm "
                     f"(virtual) vs {s_meas:.3g} mm (measured); control error RMS "
-                    f"{virt['control RMS err [mm]']:.4g} vs {meas['control RMS err [mm]']:.4g} mm; "
-                    f"int u^2 {virt['int u^2 [s]']:.4g} vs {meas['int u^2 [s]']:.4g} s; "
+                    f"{virt['control_rms_mm']:.4g} vs {meas['control_rms_mm']:.4g} mm; "
+                    f"int u^2 {virt['int_u2']:.4g} vs {meas['int_u2']:.4g} s; "
                     f"acceptable here: settled error <= {tol_mm:g} mm",
         "verdict": ("reproduced" if worse and settled_ok else
                     "partly reproduced: acceptable, and not worse than the loop on the measured position "
@@ -234,7 +263,8 @@ def run_virtual_sensor(config: VirtualSensorScenario, out_dir: Path) -> Scenario
     """Hydraulic cylinder: P position control on the PI-Observer virtual position vs the measured one."""
     t, data, observer = simulate_virtual_sensor(config)
     cylinder = HydraulicCylinderParameters()
-    rows = virtual_sensor_metrics(t, data, cylinder.stroke, config.reference_times, config.design.period)
+    per_loop = loop_metrics(t, data, cylinder.stroke, config.reference_times, config.design.period)
+    rows = metrics_rows(per_loop)
     noisy = config.pressure_noise_std > 0 or config.position_noise_std > 0
     stem = ("virtual_sensor_noisy" if noisy else "virtual_sensor") + (
         "_persistent" if config.reset_persistence_samples > 1 else "")
@@ -265,6 +295,7 @@ def run_virtual_sensor(config: VirtualSensorScenario, out_dir: Path) -> Scenario
     notes += [f"(4.10) {r['quantity']}: printed {r['printed']:.4g}, ours {r['ours']:.4g}" for r in comparison]
     values = {f"4.10/{r['quantity']}/{which}": float(r[which]) for r in comparison
               for which in ("printed", "ours")}
+    values.update({f"loop/{label}": m for label, m in per_loop.items()})
     return ScenarioResult(name="", metrics=rows, figures=figures, data=files, notes=notes,
                           values=values)
 
@@ -303,36 +334,41 @@ def _scale_label(s) -> str:
 
 def _budget_claims(result: ScenarioResult) -> list[dict]:
     """What the valve model's accuracy does to the virtual sensor (qualifies the §4.2.3 verdict)."""
-    rows = {(m["model"], m["loop"]): m for m in result.metrics}
+    runs = result.values.get("budget", [])
+
+    def find(scales, loop):
+        return next((m for m in runs if m["loop"] == loop and np.allclose(m["flow_scale"], scales,
+                                                                          rtol=0.0, atol=1e-9)), None)
+
     out = []
-    exact = rows.get(("exact", "P on measured position"))
-    five = rows.get(("+5 %", "P on measured position"))
-    five_v = rows.get(("+5 %", "P on virtual position"))
-    split = rows.get(("+5 % ext / -5 % retr", "P on measured position"))
+    exact = find([1.0, 1.0], "measured")
+    five = find([1.05, 1.05], "measured")
+    five_v = find([1.05, 1.05], "virtual")
+    split = find([1.05, 0.95], "measured")
     if exact and five:
         out.append({"claim": "the virtual position is only as accurate as the sensor's valve model: a 5 % flow "
                              "error gives about 12.5 mm RMS / 25 mm max (exact model: about 1 mm RMS)",
-                    "measured": f"exact {exact['virtual pos. RMS err [mm]']:.3g} / "
-                                f"{exact['virtual pos. max err [mm]']:.3g} mm; +5 % "
-                                f"{five['virtual pos. RMS err [mm]']:.3g} / {five['virtual pos. max err [mm]']:.3g} mm "
+                    "measured": f"exact {exact['virtual_rms_mm']:.3g} / "
+                                f"{exact['virtual_max_mm']:.3g} mm; +5 % "
+                                f"{five['virtual_rms_mm']:.3g} / {five['virtual_max_mm']:.3g} mm "
                                 f"(RMS / max, P loop on the measured position)",
-                    "verdict": "holds" if five["virtual pos. RMS err [mm]"] > 5 * exact["virtual pos. RMS err [mm]"]
+                    "verdict": "holds" if five["virtual_rms_mm"] > 5 * exact["virtual_rms_mm"]
                     else "does not hold", "reference": "§4.2, Figs. 4.7-4.8"})
     if split:
         out.append({"claim": "a valve-model error that differs by direction (+5 % extending, -5 % retracting) "
                              "drifts further between resets (about 43 mm max)",
-                    "measured": f"{split['virtual pos. RMS err [mm]']:.3g} mm RMS / "
-                                f"{split['virtual pos. max err [mm]']:.3g} mm max",
-                    "verdict": "holds" if five and split["virtual pos. max err [mm]"] > five["virtual pos. max err [mm]"]
+                    "measured": f"{split['virtual_rms_mm']:.3g} mm RMS / "
+                                f"{split['virtual_max_mm']:.3g} mm max",
+                    "verdict": "holds" if five and split["virtual_max_mm"] > five["virtual_max_mm"]
                     else "does not hold", "reference": "§4.2.2"})
     if five_v:
-        ex_v = rows.get(("exact", "P on virtual position"))
+        ex_v = find([1.0, 1.0], "virtual")
         out.append({"claim": "with a 5 % valve-model error the loop closed on the virtual position settles "
                              "about 9 mm off (against under 1 mm with the exact model)",
-                    "measured": f"settled control error {five_v.get('settled control err [mm]', float('nan')):.3g} mm"
-                                + (f" (exact model {ex_v.get('settled control err [mm]', float('nan')):.3g} mm)"
+                    "measured": f"settled control error {five_v.get('settled_control_mm', float('nan')):.3g} mm"
+                                + (f" (exact model {ex_v.get('settled_control_mm', float('nan')):.3g} mm)"
                                    if ex_v else ""),
-                    "verdict": "holds" if five_v.get("settled control err [mm]", 0.0) > ACCEPTABLE_POSITION_ERROR * 1e3
+                    "verdict": "holds" if five_v.get("settled_control_mm", 0.0) > ACCEPTABLE_POSITION_ERROR * 1e3
                     else "does not hold", "reference": "Figs. 4.9-4.10"})
     return out
 
@@ -344,14 +380,16 @@ def run_virtual_sensor_error_budget(config: VirtualSensorErrorBudget, out_dir: P
     cylinder = HydraulicCylinderParameters()
     out = Path(out_dir)
     fig, ax = new_figure(2, 1, sharex=True, figsize=(9.0, 7.0))
-    metrics = []
+    metrics, budget = [], []
     for s in c.flow_scales:
         run = dataclasses.replace(c, sensor_flow_scale=[float(v) for v in s])
         t, data, _ = simulate_virtual_sensor(run)
         label = _scale_label(s)
-        for row in virtual_sensor_metrics(t, data, cylinder.stroke, c.reference_times, c.design.period):
+        per_loop = loop_metrics(t, data, cylinder.stroke, c.reference_times, c.design.period)
+        for row in metrics_rows(per_loop):
             metrics.append({"loop": row["loop"], "model": label, "flow_scale": [float(v) for v in s], **{
                 k: v for k, v in row.items() if k != "loop"}})
+        budget += [{"flow_scale": [float(v) for v in s], "loop": loop, **m} for loop, m in per_loop.items()]
         for i, loop in enumerate(LOOPS):
             ax[i, 0].plot(t, 1e3 * (data[loop]["x_virtual"][:, 0] - data[loop]["x"][:, 0]), lw=0.8, label=label)
     for i, loop in enumerate(LOOPS):
@@ -360,6 +398,6 @@ def run_virtual_sensor_error_budget(config: VirtualSensorErrorBudget, out_dir: P
         ax[i, 0].legend(fontsize=7, ncol=3)
     ax[1, 0].set_xlabel("t [s]")
     figure = save_figure(fig, out, "virtual_sensor_error_budget")
-    result = ScenarioResult(name="", metrics=metrics, figures=[figure])
+    result = ScenarioResult(name="", metrics=metrics, figures=[figure], values={"budget": budget})
     result.notes = [f"{k['claim']}: {k['measured']} -> {k['verdict']}" for k in _budget_claims(result)]
     return result
