@@ -43,6 +43,7 @@ import datetime
 import hashlib
 import html
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -52,8 +53,8 @@ from pathlib import Path
 from .tables import (VERDICT_MARK, claims_html, claims_md, claims_table_html, claims_table_md,
                      metrics_html, metrics_md, verdict_class)
 
-__all__ = ["ReproduceResult", "add_arguments", "discover_scenarios", "reproduce", "run_from_args",
-           "verdict_class", "write_report"]
+__all__ = ["ReproduceResult", "add_arguments", "discover_scenarios", "family_points", "reproduce",
+           "run_from_args", "verdict_class", "write_report"]
 
 
 @dataclass
@@ -67,12 +68,16 @@ class ReproduceResult:
     report_md, report_html : Path
     wall_time : float
         s, of this call.
+    point_records : list of dict
+        The sweep records of the family points run before the scenarios (value: nothing; the
+        points are in ``DIR/_family_points``), with their ``wall_time`` and ``cpu_time``.
     """
 
     records: list = field(default_factory=list)
     report_md: Path | None = None
     report_html: Path | None = None
     wall_time: float = 0.0
+    point_records: list = field(default_factory=list)
 
     @property
     def failed(self) -> list[dict]:
@@ -139,13 +144,31 @@ def reproduce(out_dir="out/reproduce", *, diagrams=None, only=None, executor=Non
     previous = load_results(results)
     if not resume and results.exists():
         results.unlink()
+    cache = out / "_family_points"
     cases = [{"id": p.stem, "scenario": str(p.resolve()), "overrides": {},
-              "out_dir": str(out / p.stem), "scenario_sha": _file_digest(p)} for p in paths]
+              "out_dir": str(out / p.stem), "scenario_sha": _file_digest(p),
+              "family_cache": str(cache)} for p in paths]
+    point_results = out / "family_points.jsonl"
+    point_times = load_results(point_results)
+    if not resume:
+        shutil.rmtree(cache, ignore_errors=True)
+        point_results.unlink(missing_ok=True)
+    points = family_points(paths, cache)
+    # The family points longest first too (by the last run's times of the same points).
+    points.sort(key=lambda c: -(point_times.get(c["id"], {}).get("wall_time") or 0.0))
     # Longest first (by the last run's times), so two workers finish together.
     cases.sort(key=lambda c: -(previous.get(c["id"], {}).get("wall_time") or 0.0))
     own = executor is None
     ex = local_process_pool(workers) if own else executor
     try:
+        point_records = []
+        if points:
+            # The scenarios' families first, spread over the pool point by point; each
+            # scenario then reads its points from the cache (docs/decisions/reproduce-speed.md).
+            point_records = sweep(_family_point, points, executor=ex, results=point_results,
+                                  wall_clock_limit=wall_clock_limit, progress=progress,
+                                  description="reproduce: family points", retry_failed=True,
+                                  non_finite="flag").records
         res = sweep(_reproduce_case, cases, executor=ex, results=results,
                     wall_clock_limit=wall_clock_limit, progress=progress, description="reproduce",
                     retry_failed=True, non_finite="flag")
@@ -156,15 +179,66 @@ def reproduce(out_dir="out/reproduce", *, diagrams=None, only=None, executor=Non
     order = {p.stem: i for i, p in enumerate(paths)}
     res.records.sort(key=lambda r: order[r["id"]])
     md, page = write_report(res.records, out, wall_time=wall,
-                            executor=type(ex).__name__ + (f" ({workers} workers)" if own else ""))
-    return ReproduceResult(records=res.records, report_md=md, report_html=page, wall_time=wall)
+                            executor=type(ex).__name__ + (f" ({workers} workers)" if own else ""),
+                            points=point_records)
+    return ReproduceResult(records=res.records, report_md=md, report_html=page, wall_time=wall,
+                           point_records=point_records)
 
 
-def _reproduce_case(scenario: str, overrides: dict, out_dir: str, scenario_sha: str) -> dict:
-    """Sweep job of one scenario (the digest only keys the resume)."""
+def _reproduce_case(scenario: str, overrides: dict, out_dir: str, scenario_sha: str,
+                    family_cache: str) -> dict:
+    """Sweep job of one scenario (the digest only keys the resume), its family points read from
+    ``family_cache``."""
+    from .scenarios.base import family_cache as cache_block
     from .sweep.scenario import scenario_case
 
-    return scenario_case(scenario, overrides, out_dir)
+    with cache_block(family_cache):
+        return scenario_case(scenario, overrides, out_dir)
+
+
+def family_points(paths, cache: Path) -> list[dict]:
+    """The sweep cases of :func:`_family_point` for every family point the scenario files declare
+    (:func:`~drake_pio.scenarios.base.scenario_families`) that ``cache`` does not hold yet.
+
+    Each case is ``{"id", "job" ("module:name"), "case", "cache"}``; a point two scenarios share
+    (the same job and case) is listed once.  A file that does not load is skipped here: its
+    scenario run reports the error.
+    """
+    from .scenarios.base import cached_point, family_key, load_scenario, scenario_families
+
+    out, seen = [], set()
+    for p in paths:
+        try:
+            kind, config = load_scenario(p)
+            families = scenario_families(kind, config)
+        except (ValueError, TypeError, FileNotFoundError):
+            continue
+        for job, cases in families:
+            for c in cases:
+                key = family_key(job, c)
+                if key in seen or cached_point(job, c, cache)[0]:
+                    continue
+                seen.add(key)
+                out.append({"id": f"{p.stem}/{key[:12]}", "job": f"{job.__module__}:{job.__qualname__}",
+                            "case": c, "cache": str(cache)})
+    return out
+
+
+def _family_point(job: str, case: dict, cache: str) -> dict:
+    """Sweep job: one family point, computed and stored in ``cache`` as
+    :func:`~drake_pio.scenarios.base.run_family` would return it."""
+    import importlib
+
+    from .scenarios.base import store_point
+    from .sweep.core import _to_plain_result
+
+    module, name = job.split(":")
+    fn = importlib.import_module(module)
+    for part in name.split("."):
+        fn = getattr(fn, part)
+    value = _to_plain_result(fn(**case))
+    store_point(fn, case, value, cache)
+    return {"stored": True}
 
 
 # --------------------------------------------------------------------------------------
@@ -201,8 +275,12 @@ th{background:#eee}pre{background:#f4f4f4;padding:.5em;overflow-x:auto;font-size
 
 
 def write_report(records: list[dict], out: Path, *, wall_time: float | None = None,
-                 executor: str = "") -> tuple[Path, Path]:
-    """Write ``REPORT.md`` and ``report.html`` in ``out`` from reproduce's sweep records."""
+                 executor: str = "", points: list[dict] | None = None) -> tuple[Path, Path]:
+    """Write ``REPORT.md`` and ``report.html`` in ``out`` from reproduce's sweep records.
+
+    ``points`` are the records of the family points run before the scenarios; their CPU time
+    is counted with the scenarios' (the header says how much of it they took).
+    """
     out = Path(out)
     now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     ok = [r for r in records if r["status"] == "ok"]
@@ -210,14 +288,17 @@ def write_report(records: list[dict], out: Path, *, wall_time: float | None = No
     counts = {k: sum(1 for _, c in all_claims if verdict_class(c["verdict"]) == k)
               for k in ("pass", "partial", "fail", "other")}
     cpu = [r.get("cpu_time") or 0.0 for r in records]
-    idle = max(sum(cpu) / 2.0, max(cpu, default=0.0))
+    point_cpu = [r.get("cpu_time") or 0.0 for r in points or []]
+    idle = max((sum(cpu) + sum(point_cpu)) / 2.0, max(cpu + point_cpu, default=0.0))
     header = (f"{len(ok)}/{len(records)} scenarios ran; claims: {counts['pass']} reproduced, "
               f"{counts['partial']} partly, {counts['fail']} not reproduced, {counts['other']} other. "
               f"Commit {_git_commit()}, {now}"
               + (f", wall time {wall_time:.1f} s" if wall_time is not None else "")
               + (f", executor {executor}" if executor else "") + f", {os.cpu_count()} cores"
-              + f"; CPU time of the scenarios {sum(cpu):.1f} s (on an idle 2-core machine about "
-                f"{idle:.0f} s of wall time).")
+              + f"; CPU time of the scenarios {sum(cpu) + sum(point_cpu):.1f} s"
+              + (f" ({sum(point_cpu):.1f} s of it in {len(point_cpu)} family points run first, "
+                 f"{sum(1 for r in points if r['status'] != 'ok')} of them failed)" if points else "")
+              + f" (on an idle 2-core machine about {idle:.0f} s of wall time).")
 
     md = ["# drake_pio — the thesis reproduced", "", header, "", "## Claims", ""]
     md += claims_table_md(all_claims)

@@ -100,3 +100,45 @@ def test_cli_arguments():
     rp.add_arguments(parser)
     args = parser.parse_args(["--out", "x", "--workers", "0"])
     assert rp.run_from_args(args) == 2
+
+
+_CALLS = []
+
+
+def _counted_job(x):
+    _CALLS.append(x)
+    return {"y": 2.0 * x, "nan": float("nan")}
+
+
+def test_run_family_reads_and_stores_points_in_the_family_cache(tmp_path):
+    from drake_pio.scenarios.base import family_cache, run_family
+
+    calls, job = _CALLS, _counted_job
+    calls.clear()
+    with family_cache(tmp_path / "points"):
+        first = run_family(job, [{"x": 1.0}, {"x": 2.0}], workers=1)
+        assert calls == [1.0, 2.0]
+        again = run_family(job, [{"x": 2.0}, {"x": 3.0}, {"x": 1.0}], workers=1)
+    assert calls == [1.0, 2.0, 3.0], "the cached points are not run again"
+    assert [v["y"] for v in again] == [4.0, 6.0, 2.0] and again[2]["y"] == first[0]["y"]
+    run_family(job, [{"x": 1.0}], workers=1)
+    assert calls[-1] == 1.0, "outside the block nothing is cached"
+
+
+def test_reproduce_runs_the_declared_family_points_first(tmp_path):
+    from drake_pio.scenarios.base import family_key
+    from toy import toy_closed_loop
+
+    diagrams = tmp_path / "diagrams"
+    _write(diagrams, "fam_a.yaml", "kind: sweep_toy_family\npoles: [2.0, 3.0]\nduration: 0.5\n")
+    _write(diagrams, "fam_b.yaml", "kind: sweep_toy_family\npoles: [3.0, 4.0]\nduration: 0.5\n")
+    points = rp.family_points(sorted(diagrams.glob("*.yaml")), tmp_path / "cache")
+    assert [p["case"]["pole"] for p in points] == [2.0, 3.0, 4.0], "a shared point is listed once"
+    res = rp.reproduce(tmp_path / "out", diagrams=diagrams, executor=SerialExecutor(), progress=False)
+    assert not res.failed
+    cache = tmp_path / "out" / "_family_points"
+    assert sorted(f.stem for f in cache.glob("*.pkl")) == sorted(
+        family_key(toy_closed_loop, {"pole": p, "duration": 0.5}) for p in (2.0, 3.0, 4.0))
+    by = {r["id"]: r["value"]["metrics"] for r in res.records}
+    direct = toy_closed_loop(pole=3.0, duration=0.5)
+    assert by["fam_a"][1]["int_e2"] == by["fam_b"][0]["int_e2"] == direct["int_e2"]

@@ -446,16 +446,21 @@ def q_map_claims(result: ScenarioResult) -> list[dict]:
     return out
 
 
-@register_scenario("arm_q_map", ArmQMapScenario, claims=q_map_claims)
+def q_map_families(config: ArmQMapScenario) -> list:
+    """The family of :func:`run_q_map`: :func:`arm_q_point` per design and q."""
+    config.validate()
+    sims = {"thesis": set(config.simulate_thesis), "loop": set(config.simulate_loop)}
+    return [(arm_q_point, [dict(design=d, q=float(q), simulate=q in sims[d], duration=float(config.duration),
+                                controller_poles=[float(p) for p in config.controller_poles])
+                           for d in config.designs for q in config.q_values])]
+
+
+@register_scenario("arm_q_map", ArmQMapScenario, claims=q_map_claims, families=q_map_families)
 def run_q_map(config: ArmQMapScenario, out_dir: Path) -> ScenarioResult:
     """Flexible-joint arm, §3.4.1: stability and steady error of EFL-PIO over q = 1 … 1e30."""
-    config.validate()
     out_dir = Path(out_dir)
-    sims = {"thesis": set(config.simulate_thesis), "loop": set(config.simulate_loop)}
-    cases = [dict(design=d, q=float(q), simulate=q in sims[d], duration=float(config.duration),
-                  controller_poles=[float(p) for p in config.controller_poles])
-             for d in config.designs for q in config.q_values]
-    rows = run_family(arm_q_point, cases, description="arm q map")
+    (job, cases), = q_map_families(config)
+    rows = run_family(job, cases, description="arm q map")
     metrics = [dict(case=f"{r['design']} design, q = {r['q']:.0e}", **r) for r in rows]
     data = []
     for d in config.designs:

@@ -19,14 +19,17 @@ bad value is refused at load time naming the file and the field, before any work
 
 from __future__ import annotations
 
+import contextlib
 import contextvars
 import csv
 import dataclasses
 import datetime
 import functools
+import hashlib
 import importlib
 import json
 import os
+import pickle
 import pkgutil
 import shlex
 import subprocess
@@ -83,6 +86,7 @@ class _Registration:
     run: Callable
     claims: Callable | None
     summary: str
+    families: Callable | None = None
 
 
 _REGISTRY: dict[str, _Registration] = {}
@@ -109,7 +113,8 @@ def _resolve_annotations(cls, seen=None) -> None:
             stack.extend(typing.get_args(t))
 
 
-def register_scenario(kind: str, config_type: type, *, claims: Callable | None = None):
+def register_scenario(kind: str, config_type: type, *, claims: Callable | None = None,
+                      families: Callable | None = None):
     """Register ``run(config, out_dir) -> ScenarioResult`` for scenario files of ``kind``.
 
     Parameters
@@ -121,6 +126,11 @@ def register_scenario(kind: str, config_type: type, *, claims: Callable | None =
     claims : callable, optional
         ``claims(result) -> list[dict(claim=..., measured=..., verdict=...)]``, the thesis
         claims this scenario tests (used by ``drake-pio reproduce``).
+    families : callable, optional
+        ``families(config) -> [(job, cases), ...]``: the families of runs that ``run`` passes to
+        :func:`run_family`, exactly (same job, same cases).  ``drake-pio reproduce`` runs their
+        points on its pool before the scenario, which then reads them from
+        :func:`family_cache` (docs/decisions/reproduce-speed.md).
     """
     if "kind" not in getattr(config_type, "__dataclass_fields__", {}):
         raise TypeError(f"register_scenario({kind!r}): config_type {config_type.__name__} must be "
@@ -132,7 +142,7 @@ def register_scenario(kind: str, config_type: type, *, claims: Callable | None =
             raise ValueError(f"scenario kind {kind!r} is registered twice "
                              f"({_REGISTRY[kind].run.__module__} and {run.__module__})")
         summary = (run.__doc__ or config_type.__doc__ or kind).strip().splitlines()[0]
-        _REGISTRY[kind] = _Registration(kind, config_type, run, claims, summary)
+        _REGISTRY[kind] = _Registration(kind, config_type, run, claims, summary, families)
         return run
 
     return decorator
@@ -432,6 +442,74 @@ def save_arrays(out_dir, stem: str, *, units: dict | None = None, provenance_ext
     return paths
 
 
+#: The folder of finished family points (:func:`family_cache`), or None.
+_FAMILY_CACHE: contextvars.ContextVar = contextvars.ContextVar("drake_pio_family_cache", default=None)
+
+
+@contextlib.contextmanager
+def family_cache(folder):
+    """Within this block :func:`run_family` reads finished points from ``folder`` and stores new ones.
+
+    A point is keyed by its job (module and name) and its case (:func:`family_key`); its file
+    holds the job's value as :func:`run_family` returns it (plain data), so a point read from
+    the cache is the point computed.  ``drake-pio reproduce`` fills the folder on its pool
+    before it runs the scenarios (docs/decisions/reproduce-speed.md).
+    """
+    path = Path(folder)
+    path.mkdir(parents=True, exist_ok=True)
+    token = _FAMILY_CACHE.set(path)
+    try:
+        yield path
+    finally:
+        _FAMILY_CACHE.reset(token)
+
+
+def _key_text(value) -> str:
+    """A case entry that JSON does not know, as text: a dataclass by its fields, a pydrake
+    value (``SimulatorConfig``) by its ``repr``, which names every field."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return json.dumps(dataclasses.asdict(value), sort_keys=True, default=_key_text)
+    return f"{type(value).__module__}.{type(value).__qualname__}:{value!r}"
+
+
+def family_key(job: Callable, case: dict) -> str:
+    """The cache key of one family point: a digest of the job's module and name and the case."""
+    from ..sweep.core import _encode_non_finite
+    text = f"{job.__module__}:{job.__qualname__}\n" + json.dumps(
+        _encode_non_finite(dict(case)), sort_keys=True, allow_nan=False, default=_key_text)
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+def cached_point(job: Callable, case: dict, folder=None):
+    """``(True, value)`` of a point in the family cache (``folder`` or the active one), else ``(False, None)``."""
+    folder = Path(folder) if folder is not None else _FAMILY_CACHE.get()
+    if folder is None:
+        return False, None
+    f = folder / f"{family_key(job, case)}.pkl"
+    if not f.is_file():
+        return False, None
+    with open(f, "rb") as fh:
+        return True, pickle.load(fh)
+
+
+def store_point(job: Callable, case: dict, value, folder=None) -> None:
+    """Write one point's plain value into the family cache (``folder`` or the active one; none: no-op)."""
+    folder = Path(folder) if folder is not None else _FAMILY_CACHE.get()
+    if folder is None:
+        return
+    f = folder / f"{family_key(job, case)}.pkl"
+    tmp = f.with_name(f"{f.name}.{os.getpid()}.tmp")
+    with open(tmp, "wb") as fh:
+        pickle.dump(value, fh)
+    os.replace(tmp, f)          # atomic: a reader sees the whole point or none
+
+
+def scenario_families(kind: str, config) -> list[tuple[Callable, list[dict]]]:
+    """The families of runs a scenario of ``kind`` declares for ``config`` (``[]`` when none)."""
+    reg = discover()[kind]
+    return [(job, [dict(c) for c in cases]) for job, cases in (reg.families(config) if reg.families else [])]
+
+
 def run_family(job: Callable, cases: list[dict], *, workers: int | None = None,
                description: str = "family") -> list:
     """Run a scenario's family of runs through the sweep engine; the jobs' values, in order.
@@ -442,8 +520,9 @@ def run_family(job: Callable, cases: list[dict], *, workers: int | None = None,
     nest), otherwise on a :func:`~drake_pio.sweep.local_process_pool` of ``workers``
     processes (default: the number of cores, at most one per case), with a progress bar of
     cases inside a :func:`~drake_pio.simulation.simulation_progress` block (``drake-pio run``
-    on a terminal).  Non-finite numbers in a
-    value are kept (a diverged run reports NaN energies).
+    on a terminal); ``workers=1`` runs them in this process.  Non-finite numbers in a
+    value are kept (a diverged run reports NaN energies).  Inside a :func:`family_cache` block
+    the points found there are not run again and the new ones are stored.
 
     Raises
     ------
@@ -456,11 +535,20 @@ def run_family(job: Callable, cases: list[dict], *, workers: int | None = None,
     cases = [dict(c) for c in cases]
     if not cases:
         return []
-    serial = len(cases) == 1 or in_sweep_worker()
+    values, todo = [None] * len(cases), []
+    for i, c in enumerate(cases):
+        found, value = cached_point(job, c)
+        if found:
+            values[i] = value
+        else:
+            todo.append(i)
+    if not todo:
+        return values
+    serial = len(todo) == 1 or workers == 1 or in_sweep_worker()
     executor = SerialExecutor() if serial else \
-        local_process_pool(min(workers or os.cpu_count() or 1, len(cases)))
+        local_process_pool(min(workers or os.cpu_count() or 1, len(todo)))
     try:
-        result = sweep(job, [dict(c, id=str(i)) for i, c in enumerate(cases)], executor=executor,
+        result = sweep(job, [dict(cases[i], id=str(i)) for i in todo], executor=executor,
                        progress=simulation_progress_active(), description=description,
                        non_finite="flag")
     finally:
@@ -469,7 +557,11 @@ def run_family(job: Callable, cases: list[dict], *, workers: int | None = None,
         bad = result.failed[0]
         raise RuntimeError(f"{description}: case {bad['params']!r} failed: "
                            f"{bad['error_type']}: {bad['error']}")
-    return [r["value"] for r in result.records]
+    for r in result.records:
+        i = int(r["id"])
+        values[i] = r["value"]
+        store_point(job, cases[i], r["value"])
+    return values
 
 
 def rms(values) -> float:

@@ -82,7 +82,7 @@ from ..design.criterion import performance_criterion
 from ..plotting import new_figure, save_figure
 from ..simulation import log_arrays, run_simulation
 from ..systems.hydraulic import disturbance_force, rest_state
-from .base import ScenarioResult, register_scenario, rms, save_arrays
+from .base import ScenarioResult, register_scenario, rms, run_family, save_arrays
 
 ROMAN = {1: "I", 2: "II", 3: "III", 4: "IV", 5: "V", 6: "VI", 7: "VII", 8: "VIII"}
 
@@ -209,6 +209,15 @@ def case_jobs(config: HydraulicCase) -> list[dict]:
             for ctl in config.controllers for g in gains_of(config, ctl)]
 
 
+def _without_id(jobs: list[dict]) -> list[dict]:
+    return [{k: v for k, v in j.items() if k != "id"} for j in jobs]
+
+
+def case_families(config: HydraulicCase) -> list:
+    """The family of :func:`run_hydraulic_case`: :func:`hydraulic_loop_job` over :func:`case_jobs`."""
+    return [(hydraulic_loop_job, _without_id(case_jobs(config)))]
+
+
 LABELS = {"p": "P", "efl_lue": "EFL-Lue", "efl_pio": "EFL-PIO", "p_voltage": "P on u_v (no inverse)"}
 
 
@@ -290,14 +299,13 @@ CRITERION_UNITS = {"controller": "-", "gain": "1/m (p) | V/m (p_voltage) | 1/s (
                    "input_energy": "s (V^2 s for p_voltage)", "error_energy": "m^2 s"}
 
 
-@register_scenario("hydraulic_case", HydraulicCase, claims=_case_claims)
+@register_scenario("hydraulic_case", HydraulicCase, claims=_case_claims, families=case_families)
 def run_hydraulic_case(config: HydraulicCase, out_dir: Path) -> ScenarioResult:
     """Table 4.2 case: P, EFL-Lue, EFL-PIO on the full cylinder; P_K (3.32) over each gain family."""
     c = config.validate()
-    rows, data = [], []
-    for job in case_jobs(c):
-        row = hydraulic_loop_job(job["config"], job["controller"], job["gain"])
-        rows.append(row)
+    data = []
+    (job, cases), = case_families(c)
+    rows = run_family(job, cases, description=f"Table 4.2 case {c.case}")
     name = f"hydraulic_case_{c.case}"
     metrics = [{"loop": f"{LABELS[r['controller']]} gain={r['gain']:g}", "int_u2": r["input_energy"],
                 "int_e2": r["error_energy"], "final_error_m": r["final_error"],
@@ -636,21 +644,39 @@ def _sensitivity_claims(result: ScenarioResult) -> list[dict]:
     return out
 
 
-@register_scenario("hydraulic_sensitivity", HydraulicSensitivity, claims=_sensitivity_claims)
+def sensitivity_loop_job(config: dict, controller: str, gain: float) -> dict:
+    """:func:`hydraulic_loop_job` for the sensitivity study: ``{"status": "ok", "value": row}``, or
+    ``{"status": "failed", "error_type", "error"}`` when the loop raises or gives a non-finite
+    number (the study reports such a loop and goes on)."""
+    try:
+        row = hydraulic_loop_job(config, controller, gain)
+    except Exception as e:  # noqa: BLE001 - reported in the study's notes
+        return {"status": "failed", "error_type": type(e).__name__, "error": str(e)}
+    bad = [k for k, v in row.items() if isinstance(v, float) and not np.isfinite(v)]
+    if bad:
+        return {"status": "failed", "error_type": "NonFiniteResult", "error": f"non-finite {bad}"}
+    return {"status": "ok", "value": row}
+
+
+def sensitivity_families(config: HydraulicSensitivity) -> list:
+    """The family of :func:`run_hydraulic_sensitivity`: :func:`sensitivity_loop_job` per plant and loop."""
+    return [(sensitivity_loop_job, _without_id(config.sweep_cases()))]
+
+
+@register_scenario("hydraulic_sensitivity", HydraulicSensitivity, claims=_sensitivity_claims,
+                   families=sensitivity_families)
 def run_hydraulic_sensitivity(config: HydraulicSensitivity, out_dir: Path) -> ScenarioResult:
     """Plant parameter errors (B_v, E, V, p_0, Δm) against P, EFL-Lue and EFL-PIO, on the sweep engine."""
-    from ..sweep import SerialExecutor, local_process_pool, sweep
+    import time
     c = config.validate()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    cases = c.sweep_cases()
-    executor = SerialExecutor() if c.workers == 1 else local_process_pool(c.workers)
-    with executor:
-        result = sweep(hydraulic_loop_job, cases, executor=executor, results=out_dir / "sensitivity.jsonl",
-                       progress=False, description="hydraulic sensitivity")
-    by_id = {r["id"]: r for r in result.records}
+    ids = [case["id"] for case in c.sweep_cases()]
+    (job, cases), = sensitivity_families(c)
+    start = time.perf_counter()
+    by_id = dict(zip(ids, run_family(job, cases, workers=c.workers, description="hydraulic sensitivity")))
     metrics, rows, loops = [], [], []
-    notes = [f"sweep of {len(cases)} loops: {result.wall_time:.0f} s wall"]
+    notes = [f"sweep of {len(cases)} loops: {time.perf_counter() - start:.0f} s wall"]
     for v in c.variations:
         q = float(v.observer_q or c.observer_q)
         for ctl, g in c._loops_of(v):
@@ -764,6 +790,36 @@ class HydraulicAllCases:
                                        efl_poles=list(self.efl_poles), controllers=list(CONTROLLERS))
                 for k in self.cases}
 
+    def loop_cases(self) -> list[dict]:
+        """Every loop: ``{"config", "controller", "gain"}`` of :func:`hydraulic_loop_job`, the config
+        being the case file's own, so that a loop the case file runs too is the same point
+        (:func:`~drake_pio.scenarios.base.run_family` computes it once)."""
+        from .base import load_scenario
+        out = []
+        for k, cfg in self.case_configs().items():
+            plain = _to_plain(load_scenario(f"hydraulic_case_{k}")[1].validate())
+            out += [{"config": plain, "controller": ctl, "gain": float(g)}
+                    for ctl in cfg.controllers for g in gains_of(cfg, ctl)]
+        return out
+
+    def response_loop_cases(self) -> list[dict]:
+        """The loops of Fig. 4.4, for :func:`hydraulic_response_job`."""
+        return [c for c in self.loop_cases() if c["config"]["case"] in self.response_cases
+                and c["gain"] == (self.response_p_gain if c["controller"] == "p" else self.response_efl_pole)]
+
+
+def hydraulic_response_job(config: dict, controller: str, gain: float) -> dict:
+    """A sweep job: one loop's logged ``t``, ``x``, ``u``, ``r`` (and ``d_hat``), as plain lists (Fig. 4.4)."""
+    c = _from_plain(config, HydraulicCase)
+    o = simulate_hydraulic_loop(c, controller, float(gain))
+    return {k: np.asarray(o[k]).tolist() for k in ("t", "x", "u", "r", "d_hat") if k in o}
+
+
+def all_cases_families(config: HydraulicAllCases) -> list:
+    """The families of :func:`run_hydraulic_all_cases`: the ``P_K`` loops and the loops of Fig. 4.4."""
+    c = config.validate()
+    return [(hydraulic_loop_job, c.loop_cases()), (hydraulic_response_job, c.response_loop_cases())]
+
 
 def _all_cases_claims(result: ScenarioResult) -> list[dict]:
     """The cross-case claims of §4.1.5 (Figs. 4.2–4.3) on the aggregate's ``P_K`` points
@@ -778,24 +834,19 @@ def _all_cases_claims(result: ScenarioResult) -> list[dict]:
     return out
 
 
-@register_scenario("hydraulic_all_cases", HydraulicAllCases, claims=_all_cases_claims)
+@register_scenario("hydraulic_all_cases", HydraulicAllCases, claims=_all_cases_claims, families=all_cases_families)
 def run_hydraulic_all_cases(config: HydraulicAllCases, out_dir: Path) -> ScenarioResult:
     """All eight Table 4.2 cases (reduced gains): Fig. 4.3, Fig. 4.4 and the cross-case claims."""
     c = config.validate()
     out_dir = Path(out_dir)
-    configs = c.case_configs()
-    rows, responses = [], {}
-    for k, cfg in configs.items():
-        for job in case_jobs(cfg):
-            ctl, g = job["controller"], job["gain"]
-            keep = k in c.response_cases and g == (c.response_p_gain if ctl == "p" else c.response_efl_pole)
-            o = simulate_hydraulic_loop(cfg, ctl, g)
-            rows.append({"case": k, "controller": ctl, "gain": g, "input_energy": o["input_energy"],
-                         "error_energy": o["error_energy"], "final_error": float(o["r"][-1] - o["x"][-1, 0]),
-                         "min_pressure": o["min_pressure"], "valid": o["valid"]})
-            if keep:
-                responses.setdefault(k, {})[(ctl, g)] = o
-    figures = [plot_all_cases(rows, list(configs), out_dir), plot_responses(responses, out_dir)]
+    (loop_job, loop_cases), (response_job, response_cases) = all_cases_families(c)
+    keys = ("case", "controller", "gain", "input_energy", "error_energy", "final_error", "min_pressure", "valid")
+    rows = [{k: r[k] for k in keys} for r in run_family(loop_job, loop_cases, description="Table 4.2, all cases")]
+    responses = {}
+    for case, o in zip(response_cases, run_family(response_job, response_cases, description="Fig. 4.4")):
+        responses.setdefault(case["config"]["case"], {})[(case["controller"], case["gain"])] = \
+            {k: np.asarray(v) for k, v in o.items()}
+    figures = [plot_all_cases(rows, list(c.cases), out_dir), plot_responses(responses, out_dir)]
     metrics = [{"loop": f"{ROMAN[r['case']]} {LABELS[r['controller']]} {r['gain']:g}", "case": r["case"],
                 "controller": r["controller"], "gain": r["gain"], "int_u2": r["input_energy"],
                 "int_e2": r["error_energy"], "final_error_m": r["final_error"],

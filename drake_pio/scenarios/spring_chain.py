@@ -430,17 +430,24 @@ _RUN_UNITS = {"t": "s", "x": ["m", "m", "m", "m/s", "m/s", "m/s"], "u": "N",
               "d": ["N", "N", "N"], "d_hat": ["N", "N", "N"]}
 
 
-@register_scenario("chain_efl", ChainEflScenario)
+def families(config: ChainEflScenario) -> list:
+    """The family of :func:`run`: :func:`chain_pk_case` over :func:`pk_cases` (none without ``P_K``)."""
+    if not (config.pk_controllers and config.pk_pole_scales):
+        return []
+    return [(chain_pk_case, pk_cases(config.pk_controllers, config.pk_pole_scales,
+                                     observer_q=config.observer_q, window=config.pk_window,
+                                     luenberger_shape=config.luenberger_shape))]
+
+
+@register_scenario("chain_efl", ChainEflScenario, families=families)
 def run(config: ChainEflScenario, out_dir: Path) -> ScenarioResult:
     """Mass-spring chain, §3.4.2: EFL-PIO vs EFL-Lue, nominal and disturbed, P_K (Figs. 3.6-3.9)."""
     config.validate()
     out_dir = Path(out_dir)
     name = "chain_efl_pio" if config.controller == "pio" else "chain_efl_lue"
     runs = _runs(config)
-    rows = run_family(chain_pk_case, pk_cases(
-        config.pk_controllers, config.pk_pole_scales, observer_q=config.observer_q,
-        window=config.pk_window, luenberger_shape=config.luenberger_shape),
-        description="P_K family") if config.pk_controllers and config.pk_pole_scales else []
+    rows = [row for job, cases in families(config)
+            for row in run_family(job, cases, description="P_K family")]
     metrics = [case_metrics(config, r) for r in runs]
     data, figs = [], []
     for r in runs:

@@ -170,3 +170,29 @@ def run_toy_scenario(config: ToyLoopConfig, out_dir: Path) -> ScenarioResult:
            "disturbance": config.disturbance, "k1": k1, "int_u2": float(x[2]),
            "int_e2": float(x[3]), "final_error": float(x[0] - 1.0), "steps": steps}
     return ScenarioResult(name="sweep_toy", metrics=[row], figures=[figure], data=data)
+
+
+# ---- a toy with a family of runs (kind "sweep_toy_family"), for reproduce's family points ----
+
+@dataclass
+class ToyFamilyConfig:
+    """The toy loop over a family of poles: ``toy_closed_loop(pole)`` for each of ``poles``."""
+
+    kind: str = "sweep_toy_family"
+    poles: list[float] = field(default_factory=lambda: [2.0, 3.0])
+    duration: float = 0.5
+
+
+def toy_families(config: ToyFamilyConfig) -> list:
+    return [(toy_closed_loop, [{"pole": float(p), "duration": float(config.duration)} for p in config.poles])]
+
+
+@register_scenario("sweep_toy_family", ToyFamilyConfig, families=toy_families)
+def run_toy_family(config: ToyFamilyConfig, out_dir: Path) -> ScenarioResult:
+    """Toy loop over a family of poles through ``run_family`` (reproduce's family points)."""
+    from drake_pio.scenarios.base import run_family
+
+    (job, cases), = toy_families(config)
+    rows = run_family(job, cases, workers=1)
+    return ScenarioResult(name="sweep_toy_family",
+                          metrics=[{"pole": c["pole"], **r} for c, r in zip(cases, rows)])
