@@ -414,3 +414,28 @@ def test_radau3_passes_an_end_stop_with_the_valve_open():
     x = plant.get_state(ctx)
     assert x[0] == pytest.approx(0.5, abs=1e-3) and abs(x[1]) < 1e-3, "resting on the stop at H"
     assert x[2] == pytest.approx(8e6, rel=1e-3) and x[3] == pytest.approx(5e5, rel=1e-2)
+
+
+def test_job_reports_the_log_minimum_beside_the_per_step_minimum():
+    from drake_pio.scenarios.hydraulic import case_jobs, hydraulic_loop_job
+    (job,) = case_jobs(_short_case(controllers=["p"], p_gains=[8.0]))
+    row = hydraulic_loop_job(job["config"], "p", 8.0)
+    assert row["min_pressure"] <= row["min_pressure_log"] + 1e-6, "every step sees at least the log samples"
+    assert abs(row["input_energy_log"] / row["input_energy"] - 1) < 0.05
+
+
+def test_integral_and_pressure_claims_read_the_points():
+    from drake_pio.scenarios.hydraulic import integral_claims
+
+    def pt(ctl, gain, log_bias, p_min, valid=True):
+        return {"case": 1, "controller": ctl, "gain": gain, "input_energy": 1.0, "error_energy": 0.01,
+                "input_energy_log": 1.0 + log_bias, "error_energy_log": 0.01 * (1 + log_bias),
+                "min_pressure": p_min, "min_pressure_log": p_min + 1e5, "valid": valid,
+                "cavitation_time": None if valid else 0.5}
+
+    good = integral_claims([pt("p", 8.0, 0.001, 2e5), pt("efl_pio", 2.0, -0.002, 3e5)])
+    assert [c["verdict"] for c in good] == ["holds", "holds"]
+    bad = integral_claims([pt("p", 8.0, 0.017, -2.3e5, valid=False), pt("efl_pio", 2.0, 0.0, 3e5)])
+    assert [c["verdict"].split(":")[0] for c in bad] == ["does not hold", "does not hold"]
+    assert "+1.70 … +1.70 %" in bad[0]["measured"] and "-0.23 MPa" in bad[1]["measured"]
+    assert "first at t = 0.5 s" in bad[1]["measured"]

@@ -327,7 +327,7 @@ def test_scenario_run_writes_figures_metrics_and_claims(tmp_path):
     found = sc.claims(res)
     assert {c["verdict"] for c in found} <= {"reproduced", "not reproduced", "partly reproduced",
                                              "measured, see the figure"}
-    assert len(found) == 7 and all(c["measured"] for c in found)
+    assert len(found) == 8 and all(c["measured"] for c in found)
     forces = [c for c in found if c["reference"].startswith("Fig. 3.9,")]
     assert len(forces) == 1 and "d̂3 through (3.24)" in forces[0]["measured"]
 
@@ -429,11 +429,16 @@ def test_claims_read_the_values_not_the_case_labels():
     pk = [dict(controller=c, disturbed=d, pole_scale=s, input_energy=1.0 + s,
                error_energy=(0.01 / s) * (1.0 if c == "pio" or not d else 5.0))
           for c in ("pio", "luenberger") for d in (False, True) for s in (0.5, 1.0, 2.0)]
+    for r in pk:
+        r.update(input_energy_log=r["input_energy"] * (1.2 if r["pole_scale"] == 2.0 else 1.0),
+                 error_energy_log=r["error_energy"])
     metrics = [{"case": "relabelled x99", "int_e2": 1e9}]
     found = sc.claims(ScenarioResult("chain", metrics=metrics, values={"runs": runs, "pk": pk}))
     verdicts = {c["claim"][:40]: c["verdict"] for c in found}
     assert list(verdicts.values()) == ["reproduced", "reproduced", "reproduced", "reproduced",
+                                       "does not hold: the figure and the claims use the exact integrals",
                                        "not reproduced"], verdicts
+    assert "∫u² 20 %" in found[4]["measured"] and "pole scale 2" in found[4]["measured"]
     assert "0.244" in found[1]["measured"], "the alternative Luenberger gains are reported"
     runs[1]["int_e2"] = 0.05          # EFL-PIO moved by the disturbances: the verdict follows
     assert sc.claims(ScenarioResult("chain", values={"runs": runs, "pk": pk}))[0]["verdict"] == "not reproduced"

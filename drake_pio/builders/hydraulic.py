@@ -42,7 +42,7 @@ from ..design import pi_observer_gain
 from ..design.placement import (chain_feedback_gain, chain_observer_gain, integrator_chain,
                                 matched_luenberger_poles)
 from ..signals import add_piecewise_constant
-from ..simulation import SimulatorSettings, add_logger, add_measurement_noise
+from ..simulation import SimulatorSettings, add_logger, add_measurement_noise, simulator_config_fields
 from ..systems.hydraulic import (EndStopParameters, FrictionParameters, HydraulicCylinder,
                                  HydraulicCylinderParameters, HydraulicLinearizingFeedback, PassiveCylinder,
                                  PassiveCylinderDynamics, PassiveCylinderParameters, ProportionalValve, ValveInverse,
@@ -406,7 +406,11 @@ class HydraulicLoopConfig:
 
 
 def _to_plain(config: HydraulicLoopConfig) -> dict:
-    return dataclasses.asdict(config)
+    """The config as plain data (picklable, JSON-able: the sweep's cases), Drake's
+    ``SimulatorConfig`` as the dict of its fields."""
+    d = dataclasses.asdict(config)
+    d["simulator"]["config"] = simulator_config_fields(config.simulator.config)
+    return d
 
 
 def _from_plain(d: dict, cls: type = HydraulicLoopConfig):
@@ -417,7 +421,10 @@ def _from_plain(d: dict, cls: type = HydraulicLoopConfig):
     d["passive_cylinder"] = PassiveCylinderParameters(**d["passive_cylinder"])
     d["passive_cylinder_dynamics"] = PassiveCylinderDynamics(**d["passive_cylinder_dynamics"])
     d["end_stops"] = EndStopParameters(**d["end_stops"])
-    d["simulator"] = SimulatorSettings(**d["simulator"])
+    sim = dict(d["simulator"])
+    if isinstance(sim.get("config"), dict):
+        sim["config"] = SimulatorConfig(**sim["config"])
+    d["simulator"] = SimulatorSettings(**sim)
     return cls(**d)
 
 

@@ -174,8 +174,9 @@ def hydraulic_loop_job(config: dict, controller: str, gain: float) -> dict:
     ``config`` is ``dataclasses.asdict(HydraulicCase)``.  Returns plain values: ``input_energy``
     (∫u², s) and ``error_energy`` (∫e², m²·s) from the integrator states, the log-trapezoid
     ``input_energy_log`` / ``error_energy_log``, ``final_error`` (m), ``rms_error_last_second``
-    (m), ``min_pressure`` / ``max_pressure`` over every step (Pa), ``cavitation_time`` (s or
-    ``None``), ``valid`` and ``hit_end_stop`` (:data:`END_STOP_MARGIN`).
+    (m), ``min_pressure`` / ``max_pressure`` over every step (Pa), ``min_pressure_log`` (Pa, the
+    smallest chamber pressure of the ``log_period`` samples, the former way), ``cavitation_time``
+    (s or ``None``), ``valid`` and ``hit_end_stop`` (:data:`END_STOP_MARGIN`).
     """
     c = _from_plain(config, HydraulicCase)
     out = simulate_hydraulic_loop(c, controller, float(gain))
@@ -187,6 +188,7 @@ def hydraulic_loop_job(config: dict, controller: str, gain: float) -> dict:
             "input_energy_log": float(out["input_energy_log"]), "error_energy_log": float(out["error_energy_log"]),
             "final_error": float(e[-1]), "rms_error_last_second": rms(e[late]),
             "min_pressure": out["min_pressure"], "max_pressure": out["max_pressure"],
+            "min_pressure_log": float(out["x"][:, 2:4].min()) if len(t) else float("nan"),
             "cavitation_time": None if not np.isfinite(cav) else float(cav), "valid": bool(out["valid"]),
             "hit_end_stop": bool(out["x"][:, 0].min() <= END_STOP_MARGIN
                                  or out["x"][:, 0].max() >= c.parameters.stroke - END_STOP_MARGIN)}
@@ -237,10 +239,61 @@ def plot_criterion(rows: list[dict], out_dir: Path, stem: str, title: str) -> Pa
     return save_figure(fig, out_dir, stem)
 
 
+#: The numbers of a loop row (:func:`hydraulic_loop_job`) that the claims read.
+PK_KEYS = ("case", "controller", "gain", "input_energy", "error_energy", "input_energy_log",
+           "error_energy_log", "min_pressure", "min_pressure_log", "cavitation_time", "valid")
+
+
 def pk_points(rows: list[dict]) -> list[dict]:
-    """The ``P_K`` points the claims read: ``case``, ``controller``, ``gain``, ``input_energy``,
-    ``error_energy`` of each loop row (:func:`hydraulic_loop_job`)."""
-    return [{k: r[k] for k in ("case", "controller", "gain", "input_energy", "error_energy")} for r in rows]
+    """The ``P_K`` points the claims read: the :data:`PK_KEYS` of each loop row that has them."""
+    return [{k: r[k] for k in PK_KEYS if k in r} for r in rows]
+
+
+def integral_claims(rows) -> list[dict]:
+    """Per case: the 5 ms log trapezoid of (3.32) against the exact integrals, and the chamber
+    pressures (per integrator step and from the log) against zero absolute (no cavitation model)."""
+    out = []
+    for case in sorted({r["case"] for r in rows}):
+        pts = [r for r in rows if r["case"] == case and "input_energy_log" in r
+               and np.isfinite(r["input_energy"]) and np.isfinite(r["input_energy_log"])]
+        if pts:
+            parts, worst = [], 0.0
+            for ctl in CONTROLLERS + EXTRA_CONTROLLERS:
+                mine = [r for r in pts if r["controller"] == ctl]
+                if not mine:
+                    continue
+                du = [100 * (r["input_energy_log"] / r["input_energy"] - 1) for r in mine]
+                de = [100 * (r["error_energy_log"] / r["error_energy"] - 1) for r in mine]
+                worst = max(worst, max(map(abs, du + de)))
+                parts.append(f"{LABELS[ctl]} ∫u² {min(du):+.2f} … {max(du):+.2f} %, "
+                             f"∫e² {min(de):+.2f} … {max(de):+.2f} %")
+            out.append({"claim": f"case {ROMAN.get(case, case)}: P_K (3.32) from the trapezoid over the "
+                                 f"5 ms log agrees with the exact integrals (integrator states) to 0.5 %",
+                        "measured": "log / exact - 1 over the gains: " + "; ".join(parts),
+                        "verdict": "holds" if worst <= 0.5 else
+                        "does not hold: the figures and the claims use the exact integrals",
+                        "reference": "(3.32), Fig. 4.2"})
+        low = [r for r in rows if r["case"] == case and "min_pressure" in r]
+        if low:
+            parts = []
+            for ctl in CONTROLLERS + EXTRA_CONTROLLERS:
+                mine = [r for r in low if r["controller"] == ctl]
+                if mine:
+                    m = min(mine, key=lambda r: r["min_pressure"])
+                    parts.append(f"{LABELS[ctl]} {m['min_pressure'] / 1e6:.3g} MPa at gain {m['gain']:g} "
+                                 f"(5 ms log: {m.get('min_pressure_log', float('nan')) / 1e6:.3g} MPa)")
+            invalid = [r for r in low if not r.get("valid", True)]
+            first = min((r["cavitation_time"] for r in invalid if r.get("cavitation_time") is not None),
+                        default=None)
+            out.append({"claim": f"case {ROMAN.get(case, case)}: the chamber pressures stay above zero absolute "
+                                 f"(the cylinder model (4.1) has no cavitation)",
+                        "measured": "lowest chamber pressure per controller, over every integrator step: "
+                                    + "; ".join(parts) + f"; {len(invalid)} of {len(low)} loops below the floor"
+                                    + (f" (first at t = {first:.3g} s)" if first is not None else ""),
+                        "verdict": "holds" if not invalid and min(r["min_pressure"] for r in low) >= 0.0
+                        else "does not hold: those loops are marked invalid",
+                        "reference": "(4.1), §4.1.5"})
+    return out
 
 
 def _case_claims(result: ScenarioResult) -> list[dict]:
@@ -260,6 +313,7 @@ def _case_claims(result: ScenarioResult) -> list[dict]:
         out.append({"claim": f"case {r['case']}: {r['claim']}", "measured": measured,
                     "verdict": r["verdict"], "reference": "§4.1.5, Fig. 4.2"})
     out += lq_bound_claims(rows)
+    out += integral_claims(rows)
     return out
 
 

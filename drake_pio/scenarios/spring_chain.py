@@ -81,6 +81,7 @@ from pydrake.systems.analysis import Simulator
 from .._validation import as_real
 from ..builders.chain import (CASES, CONTROLLERS, DEFAULT_Q, DEFAULT_STEP, ChainLoopConfig,
                               check_explicit_step, default_simulator, make_chain_diagram)
+from ..design.criterion import performance_criterion
 from ..errors import NonFiniteError, SingularDecouplingError
 from ..plotting import new_figure, save_figure
 from ..simulation import SimulatorSettings, log_arrays, run_simulation
@@ -159,8 +160,10 @@ def chain_pk_case(controller: str, disturbed: bool, pole_scale: float, observer_
 
     Builds its own diagram (no pydrake object crosses a process boundary), simulates
     ``window`` seconds and returns ``dict(controller, disturbed, pole_scale, observer_q,
-    input_energy, error_energy, status, wall)``; a failed run has NaN energies and its error
-    in ``status``.
+    input_energy, error_energy, status, wall)`` (the energies from the diagram's integrator
+    states) and ``input_energy_log``, ``error_energy_log`` (the trapezoid of (3.32) over the
+    ``step`` log, the former way, kept for comparison); a failed run has NaN energies and its
+    error in ``status``.
     """
     r = simulate_chain_case(controller, disturbed, pole_scale=pole_scale, observer_q=observer_q,
                             references=references, log_period=step,
@@ -168,9 +171,13 @@ def chain_pk_case(controller: str, disturbed: bool, pole_scale: float, observer_
                             luenberger_shape=luenberger_shape)
     row = dict(controller=controller, disturbed=bool(disturbed), pole_scale=float(pole_scale),
                observer_q=[float(q) for q in observer_q], status=r["status"], wall=r["wall"],
-               input_energy=float("nan"), error_energy=float("nan"))
+               input_energy=float("nan"), error_energy=float("nan"),
+               input_energy_log=float("nan"), error_energy_log=float("nan"))
     if r["status"] == "ok":
         row.update(input_energy=r["int_u2"], error_energy=r["int_e2"])
+        if len(r["t"]) > 1 and r["t"][-1] >= window - 1e-9:
+            log = performance_criterion(r["t"], r["u"], r["e"], T=window)
+            row.update(input_energy_log=log.input_energy, error_energy_log=log.error_energy)
     return row
 
 
@@ -500,8 +507,8 @@ def claim_values(runs: list[dict], metrics: list[dict], pk_rows: list[dict]) -> 
         out.append({k: v for k, v in m.items() if k not in ("case", "status")}
                    | {"controller": r["controller"], "disturbed": bool(r["disturbed"]),
                       "alternative": r.get("alternative"), "ok": r["status"] == "ok"})
-    pk = [{k: r[k] for k in ("controller", "disturbed", "pole_scale", "input_energy", "error_energy")}
-          for r in pk_rows]
+    pk = [{k: r[k] for k in ("controller", "disturbed", "pole_scale", "input_energy", "error_energy",
+                             "input_energy_log", "error_energy_log")} for r in pk_rows]
     return {"runs": out, "pk": pk}
 
 
@@ -601,6 +608,22 @@ def claims(result: ScenarioResult) -> list[dict]:
                         "verdict": "reproduced" if min(ratios) > 2.0 else "partly reproduced"})
     nominal = {c: {r["pole_scale"]: (r["input_energy"], r["error_energy"]) for r in pk
                    if r["controller"] == c and not r["disturbed"]} for c in LABELS}
+    logged = [r for r in pk if np.isfinite(r["input_energy_log"]) and np.isfinite(r["input_energy"])]
+    if logged:
+        dev = {r_key: max(abs(r[f"{r_key}_log"] / r[r_key] - 1) for r in logged)
+               for r_key in ("input_energy", "error_energy")}
+        top = max(logged, key=lambda r: (r["controller"] == "pio", not r["disturbed"], r["pole_scale"]))
+        out.append({"claim": "P_K (3.32) from the trapezoid over the 2 ms log agrees with the exact "
+                             "integrals (integrator states of the diagram) to 1 %",
+                    "reference": "(3.32), Fig. 3.8", "figure": "fig3_8",
+                    "measured": f"largest deviation over {len(logged)} P_K points: ∫u² "
+                                f"{100 * dev['input_energy']:.3g} %, ∫e² {100 * dev['error_energy']:.3g} %; "
+                                f"{LABELS[top['controller']]}, "
+                                f"{'disturbed' if top['disturbed'] else 'nominal'}, pole scale "
+                                f"{top['pole_scale']:g}: ∫u² {top['input_energy']:.4g} N²s exact, "
+                                f"{top['input_energy_log']:.4g} from the log",
+                    "verdict": "holds" if max(dev.values()) <= 0.01 else
+                    "does not hold: the figure and the claims use the exact integrals"})
     common = set(nominal["pio"]) & set(nominal["luenberger"])
     if common:
         dev = max(max(abs(nominal["pio"][s][i] / nominal["luenberger"][s][i] - 1) for i in (0, 1))
