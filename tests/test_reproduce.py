@@ -135,7 +135,8 @@ def test_reproduce_runs_the_declared_family_points_first(tmp_path):
     points = rp.family_points(sorted(diagrams.glob("*.yaml")), tmp_path / "cache")
     assert [p["case"]["pole"] for p in points] == [2.0, 3.0, 4.0], "a shared point is listed once"
     res = rp.reproduce(tmp_path / "out", diagrams=diagrams, executor=SerialExecutor(), progress=False)
-    assert not res.failed
+    assert not res.failed and all(r["status"] == "ok" for r in res.point_records)
+    assert len(res.point_records) == 3
     cache = tmp_path / "out" / "_family_points"
     assert sorted(f.stem for f in cache.glob("*.pkl")) == sorted(
         family_key(toy_closed_loop, {"pole": p, "duration": 0.5}) for p in (2.0, 3.0, 4.0))

@@ -497,6 +497,7 @@ def store_point(job: Callable, case: dict, value, folder=None) -> None:
     folder = Path(folder) if folder is not None else _FAMILY_CACHE.get()
     if folder is None:
         return
+    folder.mkdir(parents=True, exist_ok=True)
     f = folder / f"{family_key(job, case)}.pkl"
     tmp = f.with_name(f"{f.name}.{os.getpid()}.tmp")
     with open(tmp, "wb") as fh:
