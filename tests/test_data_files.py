@@ -153,7 +153,8 @@ def test_hydraulic_case_data_file_has_units_for_every_column(tmp_path, monkeypat
         return {"controller": controller, "gain": gain, "input_energy": 0.1 * gain,
                 "error_energy": 0.01 / gain, "final_error": 0.0, "min_pressure": 1e6,
                 "case": config["case"]}
-    monkeypatch.setattr(hydraulic, "hydraulic_loop_job", fake_job)
+    # the family of loops runs through run_family: stand it in with the fake rows, in this process
+    monkeypatch.setattr(hydraulic, "run_family", lambda job, cases, **kw: [fake_job(**c) for c in cases])
     _, config = load_scenario("hydraulic_case_1")
     result = hydraulic.run_hydraulic_case(config, tmp_path)
     csv_path = next(p for p in result.data if p.suffix == ".csv")
