@@ -33,7 +33,17 @@ function::
 scenario's figures that no claim names), ``reference`` names the thesis figure/equation. A module-level function
 named ``claims`` beside the run function is used when ``claims=`` is not given. Verdicts
 are the measurement's honest reading: a claim that does not reproduce says so, with the
-numbers.
+numbers.  Claims read the machine keys of ``result.values``, not the table's labels
+(docs/decisions/tables.md).
+
+Families
+--------
+A scenario whose run passes families of runs to
+:func:`~drake_pio.scenarios.base.run_family` declares them with ``register_scenario(...,
+families=f)``, ``f(config) -> [(job, cases), ...]``.  ``reproduce`` runs every declared point
+first, point by point on its pool (``DIR/family_points.jsonl``), storing the values in
+``DIR/_family_points``; the scenarios then read them there, so a long family spreads over the
+workers and a point two scenarios share runs once (docs/decisions/reproduce-speed.md).
 """
 
 from __future__ import annotations

@@ -65,7 +65,11 @@ changes; ``examples/hydraulic_cases.py``, all 8 cases, 120 loops, ~9 min on 2 bu
   Lue 0.85, PIO 1.34), because it ignores the noisy pressures and velocity estimate.
 
 Per-case jobs are module-level functions of plain parameters (:func:`hydraulic_loop_job`), so a
-sweep can run them on a process pool; :func:`run_hydraulic_case` runs them serially.
+sweep can run them on a process pool; :func:`run_hydraulic_case`, :func:`run_hydraulic_all_cases` and
+:func:`run_hydraulic_sensitivity` run them with :func:`~drake_pio.scenarios.base.run_family` and
+declare them as their families, which ``drake-pio reproduce`` spreads over its pool (the 48
+loops of the all-cases figure are those of the case files, computed once;
+docs/decisions/reproduce-speed.md).
 """
 
 from __future__ import annotations
