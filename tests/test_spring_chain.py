@@ -326,7 +326,8 @@ def test_scenario_run_writes_figures_metrics_and_claims(tmp_path):
     assert any("∫e² with disturbances / without" in n for n in res.notes)
     found = sc.claims(res)
     assert {c["verdict"] for c in found} <= {"reproduced", "not reproduced", "partly reproduced",
-                                             "measured, see the figure"}
+                                             "measured, see the figure", "holds",
+                                             "does not hold: the figure and the claims use the exact integrals"}
     assert len(found) == 8 and all(c["measured"] for c in found)
     forces = [c for c in found if c["reference"].startswith("Fig. 3.9,")]
     assert len(forces) == 1 and "d̂3 through (3.24)" in forces[0]["measured"]
