@@ -33,7 +33,17 @@ function::
 scenario's figures that no claim names), ``reference`` names the thesis figure/equation. A module-level function
 named ``claims`` beside the run function is used when ``claims=`` is not given. Verdicts
 are the measurement's honest reading: a claim that does not reproduce says so, with the
-numbers.
+numbers.  Claims read the machine keys of ``result.values``, not the table's labels
+(docs/decisions/tables.md).
+
+Families
+--------
+A scenario whose run passes families of runs to
+:func:`~drake_pio.scenarios.base.run_family` declares them with ``register_scenario(...,
+families=f)``, ``f(config) -> [(job, cases), ...]``.  ``reproduce`` runs every declared point
+first, point by point on its pool (``DIR/family_points.jsonl``), storing the values in
+``DIR/_family_points``; the scenarios then read them there, so a long family spreads over the
+workers and a point two scenarios share runs once (docs/decisions/reproduce-speed.md).
 """
 
 from __future__ import annotations
@@ -43,15 +53,18 @@ import datetime
 import hashlib
 import html
 import os
-import re
+import shutil
 import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["ReproduceResult", "add_arguments", "discover_scenarios", "reproduce", "run_from_args",
-           "verdict_class", "write_report"]
+from .tables import (VERDICT_MARK, claims_html, claims_md, claims_table_html, claims_table_md,
+                     metrics_html, metrics_md, verdict_class)
+
+__all__ = ["ReproduceResult", "add_arguments", "discover_scenarios", "family_points", "reproduce",
+           "run_from_args", "verdict_class", "write_report"]
 
 
 @dataclass
@@ -65,12 +78,16 @@ class ReproduceResult:
     report_md, report_html : Path
     wall_time : float
         s, of this call.
+    point_records : list of dict
+        The sweep records of the family points run before the scenarios (value: nothing; the
+        points are in ``DIR/_family_points``), with their ``wall_time`` and ``cpu_time``.
     """
 
     records: list = field(default_factory=list)
     report_md: Path | None = None
     report_html: Path | None = None
     wall_time: float = 0.0
+    point_records: list = field(default_factory=list)
 
     @property
     def failed(self) -> list[dict]:
@@ -137,13 +154,31 @@ def reproduce(out_dir="out/reproduce", *, diagrams=None, only=None, executor=Non
     previous = load_results(results)
     if not resume and results.exists():
         results.unlink()
+    cache = out / "_family_points"
     cases = [{"id": p.stem, "scenario": str(p.resolve()), "overrides": {},
-              "out_dir": str(out / p.stem), "scenario_sha": _file_digest(p)} for p in paths]
+              "out_dir": str(out / p.stem), "scenario_sha": _file_digest(p),
+              "family_cache": str(cache)} for p in paths]
+    point_results = out / "family_points.jsonl"
+    point_times = load_results(point_results)
+    if not resume:
+        shutil.rmtree(cache, ignore_errors=True)
+        point_results.unlink(missing_ok=True)
+    points = family_points(paths, cache)
+    # The family points longest first too (by the last run's times of the same points).
+    points.sort(key=lambda c: -(point_times.get(c["id"], {}).get("wall_time") or 0.0))
     # Longest first (by the last run's times), so two workers finish together.
     cases.sort(key=lambda c: -(previous.get(c["id"], {}).get("wall_time") or 0.0))
     own = executor is None
     ex = local_process_pool(workers) if own else executor
     try:
+        point_records = []
+        if points:
+            # The scenarios' families first, spread over the pool point by point; each
+            # scenario then reads its points from the cache (docs/decisions/reproduce-speed.md).
+            point_records = sweep(_family_point, points, executor=ex, results=point_results,
+                                  wall_clock_limit=wall_clock_limit, progress=progress,
+                                  description="reproduce: family points", retry_failed=True,
+                                  non_finite="flag").records
         res = sweep(_reproduce_case, cases, executor=ex, results=results,
                     wall_clock_limit=wall_clock_limit, progress=progress, description="reproduce",
                     retry_failed=True, non_finite="flag")
@@ -154,35 +189,71 @@ def reproduce(out_dir="out/reproduce", *, diagrams=None, only=None, executor=Non
     order = {p.stem: i for i, p in enumerate(paths)}
     res.records.sort(key=lambda r: order[r["id"]])
     md, page = write_report(res.records, out, wall_time=wall,
-                            executor=type(ex).__name__ + (f" ({workers} workers)" if own else ""))
-    return ReproduceResult(records=res.records, report_md=md, report_html=page, wall_time=wall)
+                            executor=type(ex).__name__ + (f" ({workers} workers)" if own else ""),
+                            points=point_records)
+    return ReproduceResult(records=res.records, report_md=md, report_html=page, wall_time=wall,
+                           point_records=point_records)
 
 
-def _reproduce_case(scenario: str, overrides: dict, out_dir: str, scenario_sha: str) -> dict:
-    """Sweep job of one scenario (the digest only keys the resume)."""
+def _reproduce_case(scenario: str, overrides: dict, out_dir: str, scenario_sha: str,
+                    family_cache: str) -> dict:
+    """Sweep job of one scenario (the digest only keys the resume), its family points read from
+    ``family_cache``."""
+    from .scenarios.base import family_cache as cache_block
     from .scenarios.sweeps import scenario_case
 
-    return scenario_case(scenario, overrides, out_dir)
+    with cache_block(family_cache):
+        return scenario_case(scenario, overrides, out_dir)
+
+
+def family_points(paths, cache: Path) -> list[dict]:
+    """The sweep cases of :func:`_family_point` for every family point the scenario files declare
+    (:func:`~drake_pio.scenarios.base.scenario_families`) that ``cache`` does not hold yet.
+
+    Each case is ``{"id", "job" ("module:name"), "case", "cache"}``; a point two scenarios share
+    (the same job and case) is listed once.  A file that does not load is skipped here: its
+    scenario run reports the error.
+    """
+    from .scenarios.base import cached_point, family_key, load_scenario, scenario_families
+
+    out, seen = [], set()
+    for p in paths:
+        try:
+            kind, config = load_scenario(p)
+            families = scenario_families(kind, config)
+        except (ValueError, TypeError, FileNotFoundError):
+            continue
+        for job, cases in families:
+            for c in cases:
+                key = family_key(job, c)
+                if key in seen or cached_point(job, c, cache)[0]:
+                    continue
+                seen.add(key)
+                out.append({"id": f"{p.stem}/{key[:12]}", "job": f"{job.__module__}:{job.__qualname__}",
+                            "case": c, "cache": str(cache)})
+    return out
+
+
+def _family_point(job: str, case: dict, cache: str) -> dict:
+    """Sweep job: one family point, computed and stored in ``cache`` as
+    :func:`~drake_pio.scenarios.base.run_family` would return it."""
+    import importlib
+
+    from .scenarios.base import store_point
+    from .sweep.core import _to_plain_result
+
+    module, name = job.split(":")
+    fn = importlib.import_module(module)
+    for part in name.split("."):
+        fn = getattr(fn, part)
+    value = _to_plain_result(fn(**case))
+    store_point(fn, case, value, cache)
+    return {"stored": True}
 
 
 # --------------------------------------------------------------------------------------
 # The report
 # --------------------------------------------------------------------------------------
-
-def verdict_class(verdict: str) -> str:
-    """``"pass"``, ``"fail"``, ``"partial"`` or ``"other"`` from a verdict's wording."""
-    v = str(verdict).lower()
-    if re.search(r"\b(not|no|fails?|failed|contradicted|refuted)\b", v):
-        return "fail"
-    if re.search(r"\b(part\w*|mixed|qualitative\w*)\b", v):
-        return "partial"
-    if re.search(r"\b(reproduced|holds|confirmed|pass|ok|yes)\b", v):
-        return "pass"
-    return "other"
-
-
-_MARK = {"pass": "✅", "fail": "❌", "partial": "⚠️", "other": "•"}
-
 
 def _figure_claims(claims: list[dict], figure: Path) -> list[dict]:
     own = [c for c in claims if c.get("figure") in (figure.stem, figure.name)]
@@ -204,53 +275,6 @@ def _rel(path: str, out: Path) -> str:
         return path
 
 
-def _md_cell(v) -> str:
-    from .scenarios.base import format_cell
-    return format_cell(v).replace("|", "\\|").replace("\n", " ")
-
-
-def _metrics_md(rows: list[dict]) -> list[str]:
-    if not rows:
-        return []
-    from .scenarios.base import table_columns
-    keys = table_columns(rows)
-    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-    lines += ["| " + " | ".join(_md_cell(r.get(k)) for k in keys) + " |" for r in rows]
-    return lines
-
-
-def _metrics_html(rows: list[dict]) -> str:
-    if not rows:
-        return ""
-    from .scenarios.base import format_cell, table_columns
-    keys = table_columns(rows)
-    head = "".join(f"<th>{html.escape(k)}</th>" for k in keys)
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(format_cell(r.get(k)))}</td>" for k in keys) + "</tr>"
-                   for r in rows)
-    return f"<table class='metrics'><tr>{head}</tr>{body}</table>"
-
-
-def _claims_md(claims: list[dict]) -> list[str]:
-    lines = []
-    for c in claims:
-        ref = f" ({c['reference']})" if c.get("reference") else ""
-        lines.append(f"- {_MARK[verdict_class(c['verdict'])]} **{c['verdict']}** — "
-                     f"*{c['claim']}*{ref}. Measured: {c['measured']}")
-    return lines
-
-
-def _claims_html(claims: list[dict]) -> str:
-    items = []
-    for c in claims:
-        ref = f" <span class='ref'>({html.escape(str(c['reference']))})</span>" if c.get("reference") else ""
-        cls = verdict_class(c["verdict"])
-        items.append(f"<div class='claim {cls}'><div class='verdict'>{_MARK[cls]} "
-                     f"{html.escape(str(c['verdict']))}</div><div class='text'>"
-                     f"{html.escape(str(c['claim']))}{ref}</div><div class='measured'>Measured: "
-                     f"{html.escape(str(c['measured']))}</div></div>")
-    return "".join(items) or "<div class='claim other'>(no claim registered for this figure)</div>"
-
-
 _CSS = """body{font-family:sans-serif;max-width:1200px;margin:2em auto;color:#222}
 .row{display:flex;gap:1.5em;align-items:flex-start;margin:1em 0;border-top:1px solid #ddd;padding-top:1em}
 .row>img,.figs{max-width:640px;width:55%}.figs img{width:100%;display:block;margin-bottom:.5em}.claims{flex:1}.claim{border-left:5px solid #999;padding:.4em .8em;margin-bottom:.6em;background:#fafafa}
@@ -261,8 +285,12 @@ th{background:#eee}pre{background:#f4f4f4;padding:.5em;overflow-x:auto;font-size
 
 
 def write_report(records: list[dict], out: Path, *, wall_time: float | None = None,
-                 executor: str = "") -> tuple[Path, Path]:
-    """Write ``REPORT.md`` and ``report.html`` in ``out`` from reproduce's sweep records."""
+                 executor: str = "", points: list[dict] | None = None) -> tuple[Path, Path]:
+    """Write ``REPORT.md`` and ``report.html`` in ``out`` from reproduce's sweep records.
+
+    ``points`` are the records of the family points run before the scenarios; their CPU time
+    is counted with the scenarios' (the header says how much of it they took).
+    """
     out = Path(out)
     now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     ok = [r for r in records if r["status"] == "ok"]
@@ -270,30 +298,25 @@ def write_report(records: list[dict], out: Path, *, wall_time: float | None = No
     counts = {k: sum(1 for _, c in all_claims if verdict_class(c["verdict"]) == k)
               for k in ("pass", "partial", "fail", "other")}
     cpu = [r.get("cpu_time") or 0.0 for r in records]
-    idle = max(sum(cpu) / 2.0, max(cpu, default=0.0))
+    point_cpu = [r.get("cpu_time") or 0.0 for r in points or []]
+    idle = max((sum(cpu) + sum(point_cpu)) / 2.0, max(cpu + point_cpu, default=0.0))
     header = (f"{len(ok)}/{len(records)} scenarios ran; claims: {counts['pass']} reproduced, "
               f"{counts['partial']} partly, {counts['fail']} not reproduced, {counts['other']} other. "
               f"Commit {_git_commit()}, {now}"
               + (f", wall time {wall_time:.1f} s" if wall_time is not None else "")
               + (f", executor {executor}" if executor else "") + f", {os.cpu_count()} cores"
-              + f"; CPU time of the scenarios {sum(cpu):.1f} s (on an idle 2-core machine about "
-                f"{idle:.0f} s of wall time).")
+              + f"; CPU time of the scenarios {sum(cpu) + sum(point_cpu):.1f} s"
+              + (f" ({sum(point_cpu):.1f} s of it in {len(point_cpu)} family points run first, "
+                 f"{sum(1 for r in points if r['status'] != 'ok')} of them failed)" if points else "")
+              + f" (on an idle 2-core machine about {idle:.0f} s of wall time).")
 
     md = ["# drake_pio — the thesis reproduced", "", header, "", "## Claims", ""]
-    md += ["| scenario | claim | measured | verdict |", "|---|---|---|---|"]
-    md += ["| " + " | ".join(_md_cell(x) for x in (sid, c["claim"], c["measured"],
-                                                    f"{_MARK[verdict_class(c['verdict'])]} {c['verdict']}"))
-           + " |" for sid, c in all_claims]
+    md += claims_table_md(all_claims)
     page = [f"<!doctype html><html><head><meta charset='utf-8'><title>drake_pio reproduce</title>"
             f"<style>{_CSS}</style></head><body><h1>drake_pio — the thesis reproduced</h1>"
             f"<p>{html.escape(header)}</p>"]
     if all_claims:
-        page.append("<table><tr><th>scenario</th><th>claim</th><th>measured</th><th>verdict</th></tr>"
-                    + "".join(f"<tr><td>{html.escape(s)}</td><td style='text-align:left'>"
-                              f"{html.escape(str(c['claim']))}</td><td>{html.escape(str(c['measured']))}"
-                              f"</td><td>{_MARK[verdict_class(c['verdict'])]} "
-                              f"{html.escape(str(c['verdict']))}</td></tr>" for s, c in all_claims)
-                    + "</table>")
+        page.append(claims_table_html(all_claims))
 
     for r in records:
         sid = r["id"]
@@ -328,21 +351,21 @@ def write_report(records: list[dict], out: Path, *, wall_time: float | None = No
                 continue
             placed.update(id(c) for c in mine)
             rel = _rel(str(fig), out)
-            md += [f"![{fig.stem}]({rel})", ""] + _claims_md(mine) + [""]
+            md += [f"![{fig.stem}]({rel})", ""] + claims_md(mine) + [""]
             page.append(f"<div class='row'><img src='{html.escape(rel)}' alt='{html.escape(fig.stem)}'>"
                         f"<div class='claims'><div class='ref'>{html.escape(fig.name)}</div>"
-                        f"{_claims_html(mine)}</div></div>")
+                        f"{claims_html(mine)}</div></div>")
         rest = [c for c in claims if id(c) not in placed]
         if loose or rest:
             rels = [_rel(str(f), out) for f in loose]
             md += [" ".join(f"![{f.stem}]({r})" for f, r in zip(loose, rels)), ""] if loose else []
-            md += (_claims_md(rest) if rest else ["- (no claim registered for these figures)"]) + [""]
+            md += (claims_md(rest) if rest else ["- (no claim registered for these figures)"]) + [""]
             imgs = "".join(f"<img src='{html.escape(r)}' alt='{html.escape(f.stem)}'>"
                            for f, r in zip(loose, rels))
             page.append(f"<div class='row'><div class='figs'>{imgs}</div><div class='claims'>"
-                        f"{_claims_html(rest) if rest else _claims_html([])}</div></div>")
-        md += _metrics_md(v.get("metrics", []))
-        page.append(_metrics_html(v.get("metrics", [])))
+                        f"{claims_html(rest) if rest else claims_html([])}</div></div>")
+        md += metrics_md(v.get("metrics", []))
+        page.append(metrics_html(v.get("metrics", [])))
         if v.get("notes"):
             md += [""] + ["> " + str(n).replace("\n", "\n> ") + "\n" for n in v["notes"]]
             page.append("".join(f"<pre class='ref'>{html.escape(str(n))}</pre>" for n in v["notes"]))
@@ -396,7 +419,7 @@ def run_from_args(args: argparse.Namespace) -> int:
         if executor is not None:
             executor.shutdown(wait=True)
     for c in res.claims:
-        print(f"{_MARK[verdict_class(c['verdict'])]} {c['scenario']}: {c['claim']} — "
+        print(f"{VERDICT_MARK[verdict_class(c['verdict'])]} {c['scenario']}: {c['claim']} — "
               f"{c['verdict']} ({c['measured']})")
     for r in res.failed:
         print(f"FAILED {r['id']}: {r['error_type']}: {r['error']}", file=sys.stderr)

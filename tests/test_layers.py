@@ -16,7 +16,7 @@ PACKAGE = Path(drake_pio.__file__).parent
 
 #: Rooms from the bottom up; a room may import only rooms at its level or below.
 LAYERS = [
-    {"_version", "errors", "_validation", "signals"},
+    {"_version", "errors", "_validation", "signals", "tables"},
     {"design", "efl"},
     {"systems"},
     {"simulation", "plotting"},

@@ -426,7 +426,7 @@ def test_two_mass_claims_read_values_and_say_when_the_api_loses():
     row also quotes the replay study (1.054x, 1/15 seeds: not better)."""
     from drake_pio.scenarios.base import ScenarioResult, load_scenario
     from drake_pio.scenarios.beam import claim_values
-    from drake_pio.sweep.scenario import scenario_claims
+    from drake_pio.scenarios.sweeps import scenario_claims
     from drake_pio.scenarios.two_mass import PREDICTED_MSE_STUDY, claims
     _, cfg = load_scenario("two_mass_bursts")
     rows = [{"observer": "a", "rel_event": 0.80, "quiet_rms": 3.0},

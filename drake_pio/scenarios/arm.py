@@ -206,14 +206,13 @@ def _figures(config, name, runs, out_dir):
 
 
 def claims(result: ScenarioResult) -> list[dict]:
-    """The thesis's claims of §3.4.1 checked against the disturbed case's metrics."""
+    """The thesis's claims of §3.4.1 checked against the disturbed case's numbers (``result.values``)."""
     out = []
-    for row in result.metrics:
-        label = row["case"]
-        if not label.endswith("disturbed"):
+    for row in result.values.get("cases", []):
+        if row["case"] != "disturbed":
             continue
-        sse, st = row["steady_state_error"], row["status"]
-        if label.startswith("EFL-Lue"):
+        sse, st, label = row["steady_state_error"], row["status"], row["label"]
+        if row["controller"] == "luenberger":
             out.append(dict(
                 claim="Fig. 3.3(b): with the unknown effects EFL-Lue cannot stabilise the arm",
                 measured=f"status {st}, steady-state error {sse:.3g} rad, max |e| after the "
@@ -227,7 +226,7 @@ def claims(result: ScenarioResult) -> list[dict]:
         elif not row.get("disturbance_rejection", True):
             pred = row["offset_predicted"]
             out.append(dict(
-                claim=f"{label.split(',')[0]} without the -K3·d̂ term: a steady offset "
+                claim=f"{label} without the -K3·d̂ term: a steady offset "
                       "K3·M_ex/(I·K1) remains and the loop stays stable",
                 measured=f"status {st}, steady-state error {sse:.4g} rad against "
                          f"K3·M_ex/(I·K1) = {pred:.4g} rad, RMS(d̂ - d) "
@@ -236,7 +235,7 @@ def claims(result: ScenarioResult) -> list[dict]:
                 else "does not hold"))
         else:
             out.append(dict(
-                claim=f"{label.split(',')[0]}: tracks the unit step with zero steady-state error "
+                claim=f"{label}: tracks the unit step with zero steady-state error "
                       "under the external torque and estimates the unknown effects (Fig. 3.4)",
                 measured=f"status {st}, steady-state error {sse:.3g} rad, RMS(d̂ - d) "
                          f"{row['rms_d_hat_error']:.3g} rad/s², max Re eig {row['max_re_eig_at_origin']:.3g}, "
@@ -264,8 +263,10 @@ def run(config: ArmEflScenario, out_dir: Path) -> ScenarioResult:
                                    "z_hat": ["rad", "rad/s", "rad/s^2", "rad/s^3"]})
     notes = [f"K = {np.array2string(runs[0]['K'].ravel(), precision=4)}; "
              f"L = {np.array2string(runs[0]['L'].ravel(), precision=4)}"]
+    values = {"cases": [dict(m, case=r["case"], controller=config.controller, label=config.label)
+                        for r, m in zip(runs, metrics)]}
     return ScenarioResult(name=name, metrics=metrics, figures=_figures(config, name, runs, out_dir),
-                          data=data, notes=notes)
+                          data=data, notes=notes, values=values)
 
 
 # --- the q map of the PI-Observer designs ---------------------------------------------------
@@ -445,16 +446,21 @@ def q_map_claims(result: ScenarioResult) -> list[dict]:
     return out
 
 
-@register_scenario("arm_q_map", ArmQMapScenario, claims=q_map_claims)
+def q_map_families(config: ArmQMapScenario) -> list:
+    """The family of :func:`run_q_map`: :func:`arm_q_point` per design and q."""
+    config.validate()
+    sims = {"thesis": set(config.simulate_thesis), "loop": set(config.simulate_loop)}
+    return [(arm_q_point, [dict(design=d, q=float(q), simulate=q in sims[d], duration=float(config.duration),
+                                controller_poles=[float(p) for p in config.controller_poles])
+                           for d in config.designs for q in config.q_values])]
+
+
+@register_scenario("arm_q_map", ArmQMapScenario, claims=q_map_claims, families=q_map_families)
 def run_q_map(config: ArmQMapScenario, out_dir: Path) -> ScenarioResult:
     """Flexible-joint arm, §3.4.1: stability and steady error of EFL-PIO over q = 1 … 1e30."""
-    config.validate()
     out_dir = Path(out_dir)
-    sims = {"thesis": set(config.simulate_thesis), "loop": set(config.simulate_loop)}
-    cases = [dict(design=d, q=float(q), simulate=q in sims[d], duration=float(config.duration),
-                  controller_poles=[float(p) for p in config.controller_poles])
-             for d in config.designs for q in config.q_values]
-    rows = run_family(arm_q_point, cases, description="arm q map")
+    (job, cases), = q_map_families(config)
+    rows = run_family(job, cases, description="arm q map")
     metrics = [dict(case=f"{r['design']} design, q = {r['q']:.0e}", **r) for r in rows]
     data = []
     for d in config.designs:

@@ -65,7 +65,11 @@ changes; ``examples/hydraulic_cases.py``, all 8 cases, 120 loops, ~9 min on 2 bu
   Lue 0.85, PIO 1.34), because it ignores the noisy pressures and velocity estimate.
 
 Per-case jobs are module-level functions of plain parameters (:func:`hydraulic_loop_job`), so a
-sweep can run them on a process pool; :func:`run_hydraulic_case` runs them serially.
+sweep can run them on a process pool; :func:`run_hydraulic_case`, :func:`run_hydraulic_all_cases` and
+:func:`run_hydraulic_sensitivity` run them with :func:`~drake_pio.scenarios.base.run_family` and
+declare them as their families, which ``drake-pio reproduce`` spreads over its pool (the 48
+loops of the all-cases figure are those of the case files, computed once;
+docs/decisions/reproduce-speed.md).
 """
 
 from __future__ import annotations
@@ -82,7 +86,7 @@ from ..design.criterion import performance_criterion
 from ..plotting import new_figure, save_figure
 from ..simulation import log_arrays, run_simulation
 from ..systems.hydraulic import disturbance_force, rest_state
-from .base import ScenarioResult, register_scenario, rms, save_arrays
+from .base import ScenarioResult, register_scenario, rms, run_family, save_arrays
 
 ROMAN = {1: "I", 2: "II", 3: "III", 4: "IV", 5: "V", 6: "VI", 7: "VII", 8: "VIII"}
 
@@ -174,8 +178,9 @@ def hydraulic_loop_job(config: dict, controller: str, gain: float) -> dict:
     ``config`` is ``dataclasses.asdict(HydraulicCase)``.  Returns plain values: ``input_energy``
     (∫u², s) and ``error_energy`` (∫e², m²·s) from the integrator states, the log-trapezoid
     ``input_energy_log`` / ``error_energy_log``, ``final_error`` (m), ``rms_error_last_second``
-    (m), ``min_pressure`` / ``max_pressure`` over every step (Pa), ``cavitation_time`` (s or
-    ``None``), ``valid`` and ``hit_end_stop`` (:data:`END_STOP_MARGIN`).
+    (m), ``min_pressure`` / ``max_pressure`` over every step (Pa), ``min_pressure_log`` (Pa, the
+    smallest chamber pressure of the ``log_period`` samples, the former way), ``cavitation_time``
+    (s or ``None``), ``valid`` and ``hit_end_stop`` (:data:`END_STOP_MARGIN`).
     """
     c = _from_plain(config, HydraulicCase)
     out = simulate_hydraulic_loop(c, controller, float(gain))
@@ -187,6 +192,7 @@ def hydraulic_loop_job(config: dict, controller: str, gain: float) -> dict:
             "input_energy_log": float(out["input_energy_log"]), "error_energy_log": float(out["error_energy_log"]),
             "final_error": float(e[-1]), "rms_error_last_second": rms(e[late]),
             "min_pressure": out["min_pressure"], "max_pressure": out["max_pressure"],
+            "min_pressure_log": float(out["x"][:, 2:4].min()) if len(t) else float("nan"),
             "cavitation_time": None if not np.isfinite(cav) else float(cav), "valid": bool(out["valid"]),
             "hit_end_stop": bool(out["x"][:, 0].min() <= END_STOP_MARGIN
                                  or out["x"][:, 0].max() >= c.parameters.stroke - END_STOP_MARGIN)}
@@ -209,6 +215,15 @@ def case_jobs(config: HydraulicCase) -> list[dict]:
             for ctl in config.controllers for g in gains_of(config, ctl)]
 
 
+def _without_id(jobs: list[dict]) -> list[dict]:
+    return [{k: v for k, v in j.items() if k != "id"} for j in jobs]
+
+
+def case_families(config: HydraulicCase) -> list:
+    """The family of :func:`run_hydraulic_case`: :func:`hydraulic_loop_job` over :func:`case_jobs`."""
+    return [(hydraulic_loop_job, _without_id(case_jobs(config)))]
+
+
 LABELS = {"p": "P", "efl_lue": "EFL-Lue", "efl_pio": "EFL-PIO", "p_voltage": "P on u_v (no inverse)"}
 
 
@@ -228,10 +243,67 @@ def plot_criterion(rows: list[dict], out_dir: Path, stem: str, title: str) -> Pa
     return save_figure(fig, out_dir, stem)
 
 
+#: The numbers of a loop row (:func:`hydraulic_loop_job`) that the claims read.
+PK_KEYS = ("case", "controller", "gain", "input_energy", "error_energy", "input_energy_log",
+           "error_energy_log", "min_pressure", "min_pressure_log", "cavitation_time", "valid")
+
+
+def pk_points(rows: list[dict]) -> list[dict]:
+    """The ``P_K`` points the claims read: the :data:`PK_KEYS` of each loop row that has them."""
+    return [{k: r[k] for k in PK_KEYS if k in r} for r in rows]
+
+
+def integral_claims(rows) -> list[dict]:
+    """Per case: the 5 ms log trapezoid of (3.32) against the exact integrals, and the chamber
+    pressures (per integrator step and from the log) against zero absolute (no cavitation model)."""
+    out = []
+    for case in sorted({r["case"] for r in rows}):
+        pts = [r for r in rows if r["case"] == case and "input_energy_log" in r
+               and np.isfinite(r["input_energy"]) and np.isfinite(r["input_energy_log"])]
+        if pts:
+            parts, worst = [], 0.0
+            for ctl in CONTROLLERS + EXTRA_CONTROLLERS:
+                mine = [r for r in pts if r["controller"] == ctl]
+                if not mine:
+                    continue
+                du = [100 * (r["input_energy_log"] / r["input_energy"] - 1) for r in mine]
+                de = [100 * (r["error_energy_log"] / r["error_energy"] - 1) for r in mine]
+                worst = max(worst, max(map(abs, du + de)))
+                parts.append(f"{LABELS[ctl]} ∫u² {min(du):+.2f} … {max(du):+.2f} %, "
+                             f"∫e² {min(de):+.2f} … {max(de):+.2f} %")
+            out.append({"claim": f"case {ROMAN.get(case, case)}: P_K (3.32) from the trapezoid over the "
+                                 f"5 ms log agrees with the exact integrals (integrator states) to 0.5 %",
+                        "measured": "log / exact - 1 over the gains: " + "; ".join(parts),
+                        "verdict": "holds" if worst <= 0.5 else
+                        "does not hold: the figures and the claims use the exact integrals",
+                        "reference": "(3.32), Fig. 4.2"})
+        low = [r for r in rows if r["case"] == case and "min_pressure" in r]
+        if low:
+            parts = []
+            for ctl in CONTROLLERS + EXTRA_CONTROLLERS:
+                mine = [r for r in low if r["controller"] == ctl]
+                if mine:
+                    m = min(mine, key=lambda r: r["min_pressure"])
+                    parts.append(f"{LABELS[ctl]} {m['min_pressure'] / 1e6:.3g} MPa at gain {m['gain']:g} "
+                                 f"(5 ms log: {m.get('min_pressure_log', float('nan')) / 1e6:.3g} MPa)")
+            invalid = [r for r in low if not r.get("valid", True)]
+            first = min((r["cavitation_time"] for r in invalid if r.get("cavitation_time") is not None),
+                        default=None)
+            out.append({"claim": f"case {ROMAN.get(case, case)}: the chamber pressures stay above zero absolute "
+                                 f"(the cylinder model (4.1) has no cavitation)",
+                        "measured": "lowest chamber pressure per controller, over every integrator step: "
+                                    + "; ".join(parts) + f"; {len(invalid)} of {len(low)} loops below the floor"
+                                    + (f" (first at t = {first:.3g} s)" if first is not None else ""),
+                        "verdict": "holds" if not invalid and min(r["min_pressure"] for r in low) >= 0.0
+                        else "does not hold: those loops are marked invalid",
+                        "reference": "(4.1), §4.1.5"})
+    return out
+
+
 def _case_claims(result: ScenarioResult) -> list[dict]:
-    """The per-case claims of §4.1.5 (Fig. 4.2) measured on one case's metrics rows."""
-    rows = [{"case": m["case"], "controller": m["controller"], "gain": m["gain"],
-             "input_energy": m["int_u2"], "error_energy": m["int_e2"]} for m in result.metrics]
+    """The per-case claims of §4.1.5 (Fig. 4.2) measured on one case's ``P_K`` points
+    (``result.values["loops"]``, :func:`pk_points`)."""
+    rows = result.values.get("loops", [])
     out = []
     for r in claims_table(rows):
         if r["case"] in ("III-VIII vs I", "III vs I, IV vs II", "II vs I"):
@@ -245,6 +317,7 @@ def _case_claims(result: ScenarioResult) -> list[dict]:
         out.append({"claim": f"case {r['case']}: {r['claim']}", "measured": measured,
                     "verdict": r["verdict"], "reference": "§4.1.5, Fig. 4.2"})
     out += lq_bound_claims(rows)
+    out += integral_claims(rows)
     return out
 
 
@@ -284,14 +357,13 @@ CRITERION_UNITS = {"controller": "-", "gain": "1/m (p) | V/m (p_voltage) | 1/s (
                    "input_energy": "s (V^2 s for p_voltage)", "error_energy": "m^2 s"}
 
 
-@register_scenario("hydraulic_case", HydraulicCase, claims=_case_claims)
+@register_scenario("hydraulic_case", HydraulicCase, claims=_case_claims, families=case_families)
 def run_hydraulic_case(config: HydraulicCase, out_dir: Path) -> ScenarioResult:
     """Table 4.2 case: P, EFL-Lue, EFL-PIO on the full cylinder; P_K (3.32) over each gain family."""
     c = config.validate()
-    rows, data = [], []
-    for job in case_jobs(c):
-        row = hydraulic_loop_job(job["config"], job["controller"], job["gain"])
-        rows.append(row)
+    data = []
+    (job, cases), = case_families(c)
+    rows = run_family(job, cases, description=f"Table 4.2 case {c.case}")
     name = f"hydraulic_case_{c.case}"
     metrics = [{"loop": f"{LABELS[r['controller']]} gain={r['gain']:g}", "int_u2": r["input_energy"],
                 "int_e2": r["error_energy"], "final_error_m": r["final_error"],
@@ -309,8 +381,10 @@ def run_hydraulic_case(config: HydraulicCase, out_dir: Path) -> ScenarioResult:
     notes = [f"{LABELS[r['controller']]} gain {r['gain']:g}: a chamber pressure fell to {r['min_pressure'] / 1e6:.2f} MPa "
              f"(below zero: cavitation, which the model does not describe; E is taken at max(p, 0))"
              for r in rows if r["min_pressure"] < 0.0]
-    notes += [f"{c['claim']}: {c['measured']} -> {c['verdict']}" for c in _case_claims(ScenarioResult(name, metrics))]
-    return ScenarioResult(name=name, metrics=metrics, figures=[fig], data=data, notes=notes)
+    values = {"loops": pk_points(rows)}
+    notes += [f"{c['claim']}: {c['measured']} -> {c['verdict']}"
+              for c in _case_claims(ScenarioResult(name, metrics, values=values))]
+    return ScenarioResult(name=name, metrics=metrics, figures=[fig], data=data, notes=notes, values=values)
 
 
 # --------------------------------------------------------------------------------------------
@@ -552,22 +626,26 @@ def plot_sensitivity(rows: list[dict], config: HydraulicSensitivity, out_dir: Pa
     return save_figure(fig, out_dir, stem)
 
 
-def _sensitivity_rows(result: ScenarioResult) -> dict:
-    """``{(variation, loop label): metrics row}``."""
-    return {(m["variation"], m["loop_label"]): m for m in result.metrics}
-
-
 def _sensitivity_claims(result: ScenarioResult) -> list[dict]:
-    """The claims about valve-model errors (not in the thesis; they qualify the §4.1.5 verdict)."""
-    rows = _sensitivity_rows(result)
-    tol = next(iter(rows.values()))["tolerance_m"] if rows else 0.0
+    """The claims about valve-model errors (not in the thesis; they qualify the §4.1.5 verdict).
 
-    def get(var, loop):
-        return rows.get((var, loop))
+    Read from ``result.values["loops"]``: per loop its ``controller``, ``gain``, observer ``q``
+    against the study's ``base_q``, the plant's ``factors`` and ``added_mass`` and the numbers;
+    the loops are found by those, not by the rows' labels.
+    """
+    loops = result.values.get("loops", [])
+    tol = loops[0]["tolerance_m"] if loops else 0.0
+
+    def plant_is(m, factors=None, added_mass=0.0):
+        return m["factors"] == (factors or {}) and m["added_mass"] == added_mass
+
+    def find(controller, gain, **plant):
+        return next((m for m in loops if plant_is(m, **plant) and m["controller"] == controller
+                     and m["gain"] == gain and m["q"] == m["base_q"]), None)
 
     out = []
-    strong = [m for (v, _), m in rows.items() if v == "B_v +10%" and m["controller"] != "p" and m["gain"] <= 2
-              and m["q"] == m["base_q"]]
+    strong = [m for m in loops if plant_is(m, {"flow_coefficient": 1.1}) and m["controller"] != "p"
+              and m["gain"] <= 2 and m["q"] == m["base_q"]]
     if strong:
         stops = [m for m in strong if m["hit_end_stop"] or abs(m["final_error_m"]) > 0.05]
         out.append({"claim": "a plant valve 10 % stronger than modelled drives EFL-Lue and EFL-PIO at λ <= 2 "
@@ -576,8 +654,8 @@ def _sensitivity_claims(result: ScenarioResult) -> list[dict]:
                                           f"end stop {'hit' if m['hit_end_stop'] else 'not hit'}" for m in strong),
                     "verdict": "holds" if len(stops) == len(strong) else
                     f"partly: {len(stops)} of {len(strong)} loops", "reference": "(4.3), §4.1.5"})
-    weak = get("B_v -10%", "EFL-PIO λ=1")
-    nom = get("nominal", "EFL-PIO λ=1")
+    weak = find("efl_pio", 1.0, factors={"flow_coefficient": 0.9})
+    nom = find("efl_pio", 1.0)
     if weak and nom:
         extra = abs(weak["final_error_m"]) - abs(nom["final_error_m"])
         out.append({"claim": "a plant valve 10 % weaker than modelled makes EFL-PIO at λ = 1 stall short of the "
@@ -585,23 +663,24 @@ def _sensitivity_claims(result: ScenarioResult) -> list[dict]:
                     "measured": f"final error {weak['final_error_m'] * 1e3:.1f} mm against "
                                 f"{nom['final_error_m'] * 1e3:.1f} mm with the exact valve",
                     "verdict": "holds" if extra > 0.01 else "does not hold", "reference": "(4.3), §4.1.5"})
-    p_rows = [m for (v, _), m in rows.items() if m["controller"] == "p"]
+    p_rows = [m for m in loops if m["controller"] == "p"]
     if p_rows:
         worst = max(p_rows, key=lambda m: abs(m["final_error_m"]))
-        nominal = {m["loop_label"]: m for m in rows.values() if m["plant"] == "nominal; Δm=0"}
-        du = max(abs(m["int_u2"] / nominal[m["loop_label"]]["int_u2"] - 1) for m in p_rows
-                 if m["loop_label"] in nominal) if nominal else float("nan")
+        nominal = {(m["controller"], m["gain"], m["q"]): m for m in loops if plant_is(m)}
+        du = max(abs(m["int_u2"] / nominal[(m["controller"], m["gain"], m["q"])]["int_u2"] - 1)
+                 for m in p_rows if (m["controller"], m["gain"], m["q"]) in nominal) if nominal else float("nan")
         out.append({"claim": "P keeps the reference on every plant of the study",
                     "measured": f"largest |final error| {abs(worst['final_error_m']) * 1e3:.2f} mm "
                                 f"({worst['variation']}); ∫u² within {100 * du:.1f} % of nominal",
                     "verdict": "holds" if abs(worst["final_error_m"]) < tol else "does not hold",
                     "reference": "§4.1.5"})
-    fast = [m for m in rows.values() if m["controller"] == "efl_pio" and m["q"] > m["base_q"]]
+    fast = [m for m in loops if m["controller"] == "efl_pio" and m["q"] > m["base_q"]]
     if fast:
         txt, worse = [], 0
         for m in fast:
-            slow = next((o for o in rows.values() if o["plant"] == m["plant"] and o["controller"] == "efl_pio"
-                         and o["gain"] == m["gain"] and o["q"] == o["base_q"]), None)
+            slow = next((o for o in loops if o["factors"] == m["factors"] and o["added_mass"] == m["added_mass"]
+                         and o["controller"] == "efl_pio" and o["gain"] == m["gain"] and o["q"] == o["base_q"]),
+                        None)
             if slow:
                 txt.append(f"{m['variation']} λ={m['gain']:g}: {m['final_error_m'] * 1e3:.1f} mm at q={m['q']:.0e} "
                            f"against {slow['final_error_m'] * 1e3:.1f} mm at q={m['base_q']:.0e}")
@@ -609,7 +688,8 @@ def _sensitivity_claims(result: ScenarioResult) -> list[dict]:
         out.append({"claim": "under a valve-model error a faster PI-Observer does not help (it is worse)",
                     "measured": "; ".join(txt), "verdict": f"holds in {worse} of {len(txt)} comparisons",
                     "reference": "(4.6)"})
-    dm = [(m, get("nominal", k)) for (v, k), m in rows.items() if v == "Δm +150 kg" and m["controller"] != "p"]
+    dm = [(m, find(m["controller"], m["gain"])) for m in loops
+          if plant_is(m, added_mass=150.0) and m["controller"] != "p" and m["q"] == m["base_q"]]
     dm = [(m, n) for m, n in dm if n is not None]
     if dm:
         out.append({"claim": "Δm = 150 kg does not move the EFL loops (it cancels in L_f^3h / L_gL_f^2h)",
@@ -622,20 +702,39 @@ def _sensitivity_claims(result: ScenarioResult) -> list[dict]:
     return out
 
 
-@register_scenario("hydraulic_sensitivity", HydraulicSensitivity, claims=_sensitivity_claims)
+def sensitivity_loop_job(config: dict, controller: str, gain: float) -> dict:
+    """:func:`hydraulic_loop_job` for the sensitivity study: ``{"status": "ok", "value": row}``, or
+    ``{"status": "failed", "error_type", "error"}`` when the loop raises or gives a non-finite
+    number (the study reports such a loop and goes on)."""
+    try:
+        row = hydraulic_loop_job(config, controller, gain)
+    except Exception as e:  # noqa: BLE001 - reported in the study's notes
+        return {"status": "failed", "error_type": type(e).__name__, "error": str(e)}
+    bad = [k for k, v in row.items() if isinstance(v, float) and not np.isfinite(v)]
+    if bad:
+        return {"status": "failed", "error_type": "NonFiniteResult", "error": f"non-finite {bad}"}
+    return {"status": "ok", "value": row}
+
+
+def sensitivity_families(config: HydraulicSensitivity) -> list:
+    """The family of :func:`run_hydraulic_sensitivity`: :func:`sensitivity_loop_job` per plant and loop."""
+    return [(sensitivity_loop_job, _without_id(config.sweep_cases()))]
+
+
+@register_scenario("hydraulic_sensitivity", HydraulicSensitivity, claims=_sensitivity_claims,
+                   families=sensitivity_families)
 def run_hydraulic_sensitivity(config: HydraulicSensitivity, out_dir: Path) -> ScenarioResult:
     """Plant parameter errors (B_v, E, V, p_0, Δm) against P, EFL-Lue and EFL-PIO, on the sweep engine."""
-    from ..sweep import SerialExecutor, local_process_pool, sweep
+    import time
     c = config.validate()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    cases = c.sweep_cases()
-    executor = SerialExecutor() if c.workers == 1 else local_process_pool(c.workers)
-    with executor:
-        result = sweep(hydraulic_loop_job, cases, executor=executor, results=out_dir / "sensitivity.jsonl",
-                       progress=False, description="hydraulic sensitivity")
-    by_id = {r["id"]: r for r in result.records}
-    metrics, rows, notes = [], [], [f"sweep of {len(cases)} loops: {result.wall_time:.0f} s wall"]
+    ids = [case["id"] for case in c.sweep_cases()]
+    (job, cases), = sensitivity_families(c)
+    start = time.perf_counter()
+    by_id = dict(zip(ids, run_family(job, cases, workers=c.workers, description="hydraulic sensitivity")))
+    metrics, rows, loops = [], [], []
+    notes = [f"sweep of {len(cases)} loops: {time.perf_counter() - start:.0f} s wall"]
     for v in c.variations:
         q = float(v.observer_q or c.observer_q)
         for ctl, g in c._loops_of(v):
@@ -654,8 +753,13 @@ def run_hydraulic_sensitivity(config: HydraulicSensitivity, out_dir: Path) -> Sc
                             "final_error_m": r["final_error"], "hit_end_stop": r["hit_end_stop"],
                             "min_pressure_MPa": r["min_pressure"] / 1e6, "valid": r["valid"],
                             "keeps_reference": abs(r["final_error"]) < c.tolerance, "tolerance_m": c.tolerance})
+            loops.append({k: metrics[-1][k] for k in ("variation", "loop_label", "controller", "gain", "q", "base_q",
+                                                      "int_u2", "int_e2", "final_error_m", "hit_end_stop",
+                                                      "tolerance_m")}
+                         | {"factors": dict(v.plant_parameter_factors), "added_mass": float(v.added_mass)})
     fig = plot_sensitivity(rows, c, out_dir, "hydraulic_sensitivity")
-    result_obj = ScenarioResult(name="hydraulic_sensitivity", metrics=metrics, figures=[fig], notes=notes)
+    result_obj = ScenarioResult(name="hydraulic_sensitivity", metrics=metrics, figures=[fig], notes=notes,
+                                values={"loops": loops})
     notes += [f"{k['claim']}: {k['measured']} -> {k['verdict']}" for k in _sensitivity_claims(result_obj)]
     return result_obj
 
@@ -744,11 +848,41 @@ class HydraulicAllCases:
                                        efl_poles=list(self.efl_poles), controllers=list(CONTROLLERS))
                 for k in self.cases}
 
+    def loop_cases(self) -> list[dict]:
+        """Every loop: ``{"config", "controller", "gain"}`` of :func:`hydraulic_loop_job`, the config
+        being the case file's own, so that a loop the case file runs too is the same point
+        (:func:`~drake_pio.scenarios.base.run_family` computes it once)."""
+        from .base import load_scenario
+        out = []
+        for k, cfg in self.case_configs().items():
+            plain = _to_plain(load_scenario(f"hydraulic_case_{k}")[1].validate())
+            out += [{"config": plain, "controller": ctl, "gain": float(g)}
+                    for ctl in cfg.controllers for g in gains_of(cfg, ctl)]
+        return out
+
+    def response_loop_cases(self) -> list[dict]:
+        """The loops of Fig. 4.4, for :func:`hydraulic_response_job`."""
+        return [c for c in self.loop_cases() if c["config"]["case"] in self.response_cases
+                and c["gain"] == (self.response_p_gain if c["controller"] == "p" else self.response_efl_pole)]
+
+
+def hydraulic_response_job(config: dict, controller: str, gain: float) -> dict:
+    """A sweep job: one loop's logged ``t``, ``x``, ``u``, ``r`` (and ``d_hat``), as plain lists (Fig. 4.4)."""
+    c = _from_plain(config, HydraulicCase)
+    o = simulate_hydraulic_loop(c, controller, float(gain))
+    return {k: np.asarray(o[k]).tolist() for k in ("t", "x", "u", "r", "d_hat") if k in o}
+
+
+def all_cases_families(config: HydraulicAllCases) -> list:
+    """The families of :func:`run_hydraulic_all_cases`: the ``P_K`` loops and the loops of Fig. 4.4."""
+    c = config.validate()
+    return [(hydraulic_loop_job, c.loop_cases()), (hydraulic_response_job, c.response_loop_cases())]
+
 
 def _all_cases_claims(result: ScenarioResult) -> list[dict]:
-    """The cross-case claims of §4.1.5 (Figs. 4.2–4.3) on the aggregate's rows."""
-    rows = [{"case": m["case"], "controller": m["controller"], "gain": m["gain"],
-             "input_energy": m["int_u2"], "error_energy": m["int_e2"]} for m in result.metrics]
+    """The cross-case claims of §4.1.5 (Figs. 4.2–4.3) on the aggregate's ``P_K`` points
+    (``result.values["loops"]``, :func:`pk_points`)."""
+    rows = result.values.get("loops", [])
     out = []
     for r in claims_table(rows):
         if r["case"] not in ("III-VIII vs I", "III vs I, IV vs II", "II vs I"):
@@ -758,24 +892,19 @@ def _all_cases_claims(result: ScenarioResult) -> list[dict]:
     return out
 
 
-@register_scenario("hydraulic_all_cases", HydraulicAllCases, claims=_all_cases_claims)
+@register_scenario("hydraulic_all_cases", HydraulicAllCases, claims=_all_cases_claims, families=all_cases_families)
 def run_hydraulic_all_cases(config: HydraulicAllCases, out_dir: Path) -> ScenarioResult:
     """All eight Table 4.2 cases (reduced gains): Fig. 4.3, Fig. 4.4 and the cross-case claims."""
     c = config.validate()
     out_dir = Path(out_dir)
-    configs = c.case_configs()
-    rows, responses = [], {}
-    for k, cfg in configs.items():
-        for job in case_jobs(cfg):
-            ctl, g = job["controller"], job["gain"]
-            keep = k in c.response_cases and g == (c.response_p_gain if ctl == "p" else c.response_efl_pole)
-            o = simulate_hydraulic_loop(cfg, ctl, g)
-            rows.append({"case": k, "controller": ctl, "gain": g, "input_energy": o["input_energy"],
-                         "error_energy": o["error_energy"], "final_error": float(o["r"][-1] - o["x"][-1, 0]),
-                         "min_pressure": o["min_pressure"], "valid": o["valid"]})
-            if keep:
-                responses.setdefault(k, {})[(ctl, g)] = o
-    figures = [plot_all_cases(rows, list(configs), out_dir), plot_responses(responses, out_dir)]
+    (loop_job, loop_cases), (response_job, response_cases) = all_cases_families(c)
+    keys = ("case", "controller", "gain", "input_energy", "error_energy", "final_error", "min_pressure", "valid")
+    rows = [{k: r[k] for k in keys} for r in run_family(loop_job, loop_cases, description="Table 4.2, all cases")]
+    responses = {}
+    for case, o in zip(response_cases, run_family(response_job, response_cases, description="Fig. 4.4")):
+        responses.setdefault(case["config"]["case"], {})[(case["controller"], case["gain"])] = \
+            {k: np.asarray(v) for k, v in o.items()}
+    figures = [plot_all_cases(rows, list(c.cases), out_dir), plot_responses(responses, out_dir)]
     metrics = [{"loop": f"{ROMAN[r['case']]} {LABELS[r['controller']]} {r['gain']:g}", "case": r["case"],
                 "controller": r["controller"], "gain": r["gain"], "int_u2": r["input_energy"],
                 "int_e2": r["error_energy"], "final_error_m": r["final_error"],
@@ -785,6 +914,7 @@ def run_hydraulic_all_cases(config: HydraulicAllCases, out_dir: Path) -> Scenari
                        input_energy=np.array([r["input_energy"] for r in rows]),
                        error_energy=np.array([r["error_energy"] for r in rows]),
                        units={"case": "- (Table 4.2 case)", **CRITERION_UNITS})
-    result = ScenarioResult(name="hydraulic_all_cases", metrics=metrics, figures=figures, data=data)
+    result = ScenarioResult(name="hydraulic_all_cases", metrics=metrics, figures=figures, data=data,
+                            values={"loops": pk_points(rows)})
     result.notes = [f"{k['claim']}: {k['measured']} -> {k['verdict']}" for k in _all_cases_claims(result)]
     return result

@@ -81,6 +81,7 @@ from pydrake.systems.analysis import Simulator
 from .._validation import as_real
 from ..builders.chain import (CASES, CONTROLLERS, DEFAULT_Q, DEFAULT_STEP, ChainLoopConfig,
                               check_explicit_step, default_simulator, make_chain_diagram)
+from ..design.criterion import performance_criterion
 from ..errors import NonFiniteError, SingularDecouplingError
 from ..plotting import new_figure, save_figure
 from ..simulation import SimulatorSettings, log_arrays, run_simulation
@@ -159,8 +160,10 @@ def chain_pk_case(controller: str, disturbed: bool, pole_scale: float, observer_
 
     Builds its own diagram (no pydrake object crosses a process boundary), simulates
     ``window`` seconds and returns ``dict(controller, disturbed, pole_scale, observer_q,
-    input_energy, error_energy, status, wall)``; a failed run has NaN energies and its error
-    in ``status``.
+    input_energy, error_energy, status, wall)`` (the energies from the diagram's integrator
+    states) and ``input_energy_log``, ``error_energy_log`` (the trapezoid of (3.32) over the
+    ``step`` log, the former way, kept for comparison); a failed run has NaN energies and its
+    error in ``status``.
     """
     r = simulate_chain_case(controller, disturbed, pole_scale=pole_scale, observer_q=observer_q,
                             references=references, log_period=step,
@@ -168,9 +171,13 @@ def chain_pk_case(controller: str, disturbed: bool, pole_scale: float, observer_
                             luenberger_shape=luenberger_shape)
     row = dict(controller=controller, disturbed=bool(disturbed), pole_scale=float(pole_scale),
                observer_q=[float(q) for q in observer_q], status=r["status"], wall=r["wall"],
-               input_energy=float("nan"), error_energy=float("nan"))
+               input_energy=float("nan"), error_energy=float("nan"),
+               input_energy_log=float("nan"), error_energy_log=float("nan"))
     if r["status"] == "ok":
         row.update(input_energy=r["int_u2"], error_energy=r["int_e2"])
+        if len(r["t"]) > 1 and r["t"][-1] >= window - 1e-9:
+            log = performance_criterion(r["t"], r["u"], r["e"], T=window)
+            row.update(input_energy_log=log.input_energy, error_energy_log=log.error_energy)
     return row
 
 
@@ -430,17 +437,24 @@ _RUN_UNITS = {"t": "s", "x": ["m", "m", "m", "m/s", "m/s", "m/s"], "u": "N",
               "d": ["N", "N", "N"], "d_hat": ["N", "N", "N"]}
 
 
-@register_scenario("chain_efl", ChainEflScenario)
+def families(config: ChainEflScenario) -> list:
+    """The family of :func:`run`: :func:`chain_pk_case` over :func:`pk_cases` (none without ``P_K``)."""
+    if not (config.pk_controllers and config.pk_pole_scales):
+        return []
+    return [(chain_pk_case, pk_cases(config.pk_controllers, config.pk_pole_scales,
+                                     observer_q=config.observer_q, window=config.pk_window,
+                                     luenberger_shape=config.luenberger_shape))]
+
+
+@register_scenario("chain_efl", ChainEflScenario, families=families)
 def run(config: ChainEflScenario, out_dir: Path) -> ScenarioResult:
     """Mass-spring chain, §3.4.2: EFL-PIO vs EFL-Lue, nominal and disturbed, P_K (Figs. 3.6-3.9)."""
     config.validate()
     out_dir = Path(out_dir)
     name = "chain_efl_pio" if config.controller == "pio" else "chain_efl_lue"
     runs = _runs(config)
-    rows = run_family(chain_pk_case, pk_cases(
-        config.pk_controllers, config.pk_pole_scales, observer_q=config.observer_q,
-        window=config.pk_window, luenberger_shape=config.luenberger_shape),
-        description="P_K family") if config.pk_controllers and config.pk_pole_scales else []
+    rows = [row for job, cases in families(config)
+            for row in run_family(job, cases, description="P_K family")]
     metrics = [case_metrics(config, r) for r in runs]
     data, figs = [], []
     for r in runs:
@@ -476,7 +490,26 @@ def run(config: ChainEflScenario, out_dir: Path) -> ScenarioResult:
         notes += pk_notes(rows)
     notes.append("q = " + ", ".join(f"{q:.3g}" for q in config.observer_q)
                  + " (observers (3.27), (3.28), (3.29)); EFL-Lue: Butterworth poles at the same radius")
-    return ScenarioResult(name=name, metrics=metrics, figures=figs, data=data, notes=notes)
+    return ScenarioResult(name=name, metrics=metrics, figures=figs, data=data, notes=notes,
+                          values=claim_values(runs, metrics, rows))
+
+
+def claim_values(runs: list[dict], metrics: list[dict], pk_rows: list[dict]) -> dict:
+    """The numbers :func:`claims` reads, under machine keys (not the table's labels).
+
+    ``"runs"``: per simulated run its ``controller``, ``disturbed``, ``alternative`` (the
+    Luenberger poles of ``lue_alternatives``, ``None`` for the matched gains) and the numbers of
+    :func:`case_metrics`; ``"pk"``: the ``P_K`` points of :func:`chain_pk_case` (``controller``,
+    ``disturbed``, ``pole_scale``, ``input_energy``, ``error_energy``).
+    """
+    out = []
+    for r, m in zip(runs, metrics):
+        out.append({k: v for k, v in m.items() if k not in ("case", "status")}
+                   | {"controller": r["controller"], "disturbed": bool(r["disturbed"]),
+                      "alternative": r.get("alternative"), "ok": r["status"] == "ok"})
+    pk = [{k: r[k] for k in ("controller", "disturbed", "pole_scale", "input_energy", "error_energy",
+                             "input_energy_log", "error_energy_log")} for r in pk_rows]
+    return {"runs": out, "pk": pk}
 
 
 def pk_notes(rows: list[dict]) -> list[str]:
@@ -496,11 +529,12 @@ def pk_notes(rows: list[dict]) -> list[str]:
 
 
 def claims(result: ScenarioResult) -> list[dict]:
-    """The thesis's claims of §3.4.2 (Figs. 3.6–3.9), read from the measured metrics."""
-    rows = {r["case"]: r for r in result.metrics}
+    """The thesis's claims of §3.4.2 (Figs. 3.6–3.9), read from ``result.values`` (:func:`claim_values`)."""
+    runs = result.values.get("runs", [])
+    main = {(r["controller"], r["disturbed"]): r for r in runs if not r["alternative"]}
     out = []
     for c, lab in LABELS.items():
-        a, b = rows.get(f"{lab}, nominal"), rows.get(f"{lab}, disturbed")
+        a, b = main.get((c, False)), main.get((c, True))
         if not a or not b or not (np.isfinite(a["int_e2"]) and np.isfinite(b["int_e2"])):
             continue
         ratio = b["int_e2"] / a["int_e2"]
@@ -522,7 +556,7 @@ def claims(result: ScenarioResult) -> list[dict]:
                                         f"η3 {b['rms_eta3']:.3g} m/s²",
                             "verdict": "reproduced" if b["rel_rms_eta2"] < 0.25 else "partly reproduced"})
         else:
-            alts = [r for k, r in rows.items() if k.startswith(f"{lab}, disturbed, ")
+            alts = [r for r in runs if r["controller"] == c and r["disturbed"] and r["alternative"]
                     and np.isfinite(r.get("ss_err_x1", np.nan))]
             ok = ratio > 3.0 and all(r["ss_err_x1"] > 0.05 for r in [b] + alts)
             per_gain = "; ".join(f"{r['lue_gains']}: {r['ss_err_x1']:.3g} m (closed form "
@@ -550,18 +584,17 @@ def claims(result: ScenarioResult) -> list[dict]:
                                     f"over-estimated by {100 * (b['gain_d3'] - 1):.0f} % (erratum "
                                     f"of (3.24))",
                         "verdict": "partly reproduced" if b["gain_d3"] > 1.05 else "reproduced"})
-    pk = [r for r in result.metrics if str(r["case"]).startswith("P_K ")]
-    for lab in LABELS.values():
+    pk = result.values.get("pk", [])
+    for c, lab in LABELS.items():
         pts = {}
         for r in pk:
-            if r["case"].startswith(f"P_K {lab},") and np.isfinite(r["int_e2"]):
-                scale = r["case"].rsplit("x", 1)[1]
-                pts.setdefault(scale, {})["disturbed" in r["case"]] = r["int_e2"]
+            if r["controller"] == c and np.isfinite(r["error_energy"]):
+                pts.setdefault(r["pole_scale"], {})[r["disturbed"]] = r["error_energy"]
         ratios = [v[True] / v[False] for v in pts.values() if len(v) == 2]
         if not ratios:
             continue
         worst = max(ratios, key=lambda q: abs(np.log(q)))
-        if lab == "EFL-PIO":
+        if c == "pio":
             out.append({"claim": "P_K trajectories of EFL-PIO with and without disturbance are "
                                  "almost identical", "reference": "Fig. 3.8", "figure": "fig3_8",
                         "measured": f"∫e² disturbed / nominal over {len(ratios)} gains: "
@@ -573,11 +606,27 @@ def claims(result: ScenarioResult) -> list[dict]:
                         "measured": f"∫e² disturbed / nominal over {len(ratios)} gains: "
                                     f"{min(ratios):.3g} … {max(ratios):.3g} (largest at the lowest gain)",
                         "verdict": "reproduced" if min(ratios) > 2.0 else "partly reproduced"})
-    nominal = {lab: {r["case"].rsplit("x", 1)[1]: (r["int_u2"], r["int_e2"]) for r in pk
-                     if r["case"].startswith(f"P_K {lab}, nominal")} for lab in LABELS.values()}
-    common = set(nominal["EFL-PIO"]) & set(nominal["EFL-Lue"])
+    nominal = {c: {r["pole_scale"]: (r["input_energy"], r["error_energy"]) for r in pk
+                   if r["controller"] == c and not r["disturbed"]} for c in LABELS}
+    logged = [r for r in pk if np.isfinite(r["input_energy_log"]) and np.isfinite(r["input_energy"])]
+    if logged:
+        dev = {r_key: max(abs(r[f"{r_key}_log"] / r[r_key] - 1) for r in logged)
+               for r_key in ("input_energy", "error_energy")}
+        top = max(logged, key=lambda r: (r["controller"] == "pio", not r["disturbed"], r["pole_scale"]))
+        out.append({"claim": "P_K (3.32) from the trapezoid over the 2 ms log agrees with the exact "
+                             "integrals (integrator states of the diagram) to 1 %",
+                    "reference": "(3.32), Fig. 3.8", "figure": "fig3_8",
+                    "measured": f"largest deviation over {len(logged)} P_K points: ∫u² "
+                                f"{100 * dev['input_energy']:.3g} %, ∫e² {100 * dev['error_energy']:.3g} %; "
+                                f"{LABELS[top['controller']]}, "
+                                f"{'disturbed' if top['disturbed'] else 'nominal'}, pole scale "
+                                f"{top['pole_scale']:g}: ∫u² {top['input_energy']:.4g} N²s exact, "
+                                f"{top['input_energy_log']:.4g} from the log",
+                    "verdict": "holds" if max(dev.values()) <= 0.01 else
+                    "does not hold: the figure and the claims use the exact integrals"})
+    common = set(nominal["pio"]) & set(nominal["luenberger"])
     if common:
-        dev = max(max(abs(nominal["EFL-PIO"][s][i] / nominal["EFL-Lue"][s][i] - 1) for i in (0, 1))
+        dev = max(max(abs(nominal["pio"][s][i] / nominal["luenberger"][s][i] - 1) for i in (0, 1))
                   for s in common)
         out.append({"claim": "without disturbance EFL-Lue is more effective than EFL-PIO "
                              "(its P_K trajectory lies lower)", "reference": "Fig. 3.8",
