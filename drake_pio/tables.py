@@ -81,10 +81,18 @@ def metrics_html(rows: list[dict]) -> str:
 def verdict_class(verdict: str) -> str:
     """``"pass"``, ``"fail"``, ``"partial"`` or ``"other"`` from a verdict's wording."""
     v = str(verdict).lower()
-    if re.search(r"\b(not|no|fails?|failed|contradicted|refuted)\b", v):
+    # The verdict's head (before its first ':' ';' '(' or dash) decides: "partly reproduced:
+    # acceptable, and not worse ..." is partial, whatever its explanation says.
+    head = re.split(r"[:;(\u2014]| - ", v, maxsplit=1)[0]
+    if re.search(r"\b(part\w*|mixed|qualitative\w*)\b", head):
+        return "partial"
+    if re.search(r"\b(not|no|fails?|failed|contradicted|refuted)\b", head):
         return "fail"
+    passed = re.search(r"\b(reproduced|holds|confirmed|pass|ok|yes)\b", head)
     if re.search(r"\b(part\w*|mixed|qualitative\w*)\b", v):
         return "partial"
+    if re.search(r"\b(not|no|fails?|failed|contradicted|refuted)\b", v):
+        return "partial" if passed else "fail"     # "reproduced with X; not with Y"
     if re.search(r"\b(reproduced|holds|confirmed|pass|ok|yes)\b", v):
         return "pass"
     return "other"

@@ -74,7 +74,11 @@ def test_resume_keeps_finished_scenarios(reproduced, tmp_path):
 
 @pytest.mark.parametrize("verdict, cls", [
     ("reproduced", "pass"), ("not reproduced", "fail"), ("partly reproduced", "partial"),
-    ("does not hold", "fail"), ("holds", "pass"), ("see notes", "other")])
+    ("does not hold", "fail"), ("holds", "pass"), ("see notes", "other"),
+    # the head of the verdict decides, not a negation in its explanation
+    ("partly reproduced: acceptable, and not worse than the measured loop", "partial"),
+    ("reproduced with the exact valve law; not with a 5 % error", "partial"),
+    ("not reproduced: the least change is P's", "fail")])
 def test_verdict_class(verdict, cls):
     assert rp.verdict_class(verdict) == cls
 
