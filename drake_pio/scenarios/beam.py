@@ -472,18 +472,30 @@ def claim_values(config, rows: list[dict], fixed_keys=("d_rms_contact",),
     has a case), and per observer ``fixed/<q>/<key>`` or ``api/<label>/<key>``, with
     ``api/<label>/criterion_<name>`` = 1.0.
 
-    ``rows`` are the metrics rows in the builder's order
-    (:func:`~drake_pio.builders.beam.add_compared_observers`): the fixed q, then the API entries."""
+    ``rows`` are the metrics rows, found by their ``observer`` label
+    (:func:`~drake_pio.builders.beam.q_label`, :func:`~drake_pio.builders.beam.design_label`);
+    with several discrete designs the first one's values carry the plain keys and each further
+    design's the prefix ``design/<name>/``."""
+    from ..builders.beam import design_label, q_label
+
     values = {f"case/{config.case}": 1.0} if getattr(config, "case", None) else {}
     values["time_period"] = float(config.time_period)
-    nq = len(config.q_values)
-    for q, row in zip(config.q_values, rows[:nq]):
-        mant, _, exp = format(float(q), "g").partition("e")
-        name = f"{mant}e{int(exp)}" if exp else mant              # 1e14, 3.16228e11
-        values.update({f"fixed/{name}/{k}": float(row[k]) for k in fixed_keys})
-    for a, row in zip(config.api, rows[nq:nq + len(config.api)]):
-        values[f"api/{a.label}/criterion_{a.criterion}"] = 1.0
-        values.update({f"api/{a.label}/{k}": float(row[k]) for k in api_keys})
+    by_label = {row["observer"]: row for row in rows}
+    designs = tuple(getattr(config, "discrete_designs", None) or ("zoh",))
+    designs = designs if config.time_period > 0 else ("zoh",)
+    for design in designs:
+        # the first design (the thesis's (4.10) by default) under the plain keys the claims
+        # read; a further design under design/<name>/...
+        pre = "" if design == designs[0] else f"design/{design}/"
+        for q in config.q_values:
+            row = by_label[design_label(q_label(float(q)), design, designs)]
+            mant, _, exp = format(float(q), "g").partition("e")
+            name = f"{mant}e{int(exp)}" if exp else mant              # 1e14, 3.16228e11
+            values.update({f"{pre}fixed/{name}/{k}": float(row[k]) for k in fixed_keys})
+        for a in config.api:
+            row = by_label[design_label(a.label, design, designs)]
+            values[f"{pre}api/{a.label}/criterion_{a.criterion}"] = 1.0
+            values.update({f"{pre}api/{a.label}/{k}": float(row[k]) for k in api_keys})
     return values
 
 
