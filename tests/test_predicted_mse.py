@@ -429,11 +429,11 @@ def test_two_mass_claims_read_values_and_say_when_the_api_loses():
     from drake_pio.scenarios.sweeps import scenario_claims
     from drake_pio.scenarios.two_mass import PREDICTED_MSE_STUDY, claims
     _, cfg = load_scenario("two_mass_bursts")
-    rows = [{"observer": "a", "rel_event": 0.80, "quiet_rms": 3.0},
-            {"observer": "b", "rel_event": 0.715, "quiet_rms": 3.17},
-            {"observer": "c", "rel_event": 0.90, "quiet_rms": 2.9},
-            {"observer": "d", "rel_event": 0.85, "quiet_rms": 1.3},
-            {"observer": "e", "rel_event": 0.727, "quiet_rms": 2.2}]
+    from drake_pio.builders.beam import q_label
+    labels = [q_label(q) for q in cfg.q_values] + [a.label for a in cfg.api]
+    assert len(labels) == 5
+    rows = [{"observer": label, "rel_event": e, "quiet_rms": r}
+            for label, e, r in zip(labels, (0.80, 0.715, 0.90, 0.85, 0.727), (3.0, 3.17, 2.9, 1.3, 2.2))]
     values = claim_values(cfg, rows, fixed_keys=("rel_event", "quiet_rms"),
                           api_keys=("rel_event", "quiet_rms"))
     values["noise_std"] = 0.1

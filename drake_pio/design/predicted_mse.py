@@ -109,6 +109,22 @@ def noise_gain(A_d, L_d, noise_gains, disturbance_index: int) -> float:
     return float(np.sqrt(max(X[disturbance_index, disturbance_index], 0.0)))
 
 
+def _innovation_noise_terms(A_d, L_d, C_e, noise_gains):
+    """The checked terms of the innovation's noise shared by :func:`difference_noise_gain` and
+    :func:`sampled_difference_noise_gain`: ``a = wᵀC_e L_d c``, ``g = wᵀC_e(A_d − I)`` and the
+    member's noise covariance ``X`` (``w = c / cᵀc``)."""
+    A_d = as_matrix("A_d", A_d)
+    n = A_d.shape[0]
+    L_d = as_matrix("L_d", L_d, rows=n, rows_meaning="states of A_d")
+    C_e = as_matrix("C_e", C_e, rows=L_d.shape[1], cols=n, rows_meaning="measurements",
+                    cols_meaning="states of A_d")
+    c = as_vector("noise_gains", noise_gains, L_d.shape[1], meaning="one C_h entry per measurement")
+    w = c / (c @ c)
+    X = _noise_covariance(A_d, L_d, c)
+    g = w @ C_e @ (A_d - np.eye(n))
+    return float(w @ C_e @ L_d @ c), g, X
+
+
 def difference_noise_gain(A_d, L_d, C_e, noise_gains) -> float:
     r"""``κ = var(Δs)/σ²`` of the differenced, projected innovation of one member.
 
@@ -120,16 +136,8 @@ def difference_noise_gain(A_d, L_d, C_e, noise_gains) -> float:
     three uncorrelated terms, so ``κ = 1 + (1 + wᵀC_e L_d c)² + g X gᵀ`` with
     ``g = wᵀC_e(A_d − I)`` and ``X`` of :func:`noise_gain`.
     """
-    A_d = as_matrix("A_d", A_d)
-    n = A_d.shape[0]
-    L_d = as_matrix("L_d", L_d, rows=n, rows_meaning="states of A_d")
-    C_e = as_matrix("C_e", C_e, rows=L_d.shape[1], cols=n, rows_meaning="measurements",
-                    cols_meaning="states of A_d")
-    c = as_vector("noise_gains", noise_gains, L_d.shape[1], meaning="one C_h entry per measurement")
-    w = c / (c @ c)
-    X = _noise_covariance(A_d, L_d, c)
-    g = w @ C_e @ (A_d - np.eye(n))
-    return float(1.0 + (1.0 + w @ C_e @ L_d @ c) ** 2 + g @ X @ g)
+    a, g, X = _innovation_noise_terms(A_d, L_d, C_e, noise_gains)
+    return float(1.0 + (1.0 + a) ** 2 + g @ X @ g)
 
 
 def sampled_difference_noise_gain(A_d, L_d, C_e, noise_gains) -> float:
@@ -149,17 +157,11 @@ def sampled_difference_noise_gain(A_d, L_d, C_e, noise_gains) -> float:
     three uncorrelated terms, so ``κ = (1 − a)² + (1 + g L_d c)² + (g A_d) X (g A_d)ᵀ`` with
     ``X`` of :func:`noise_gain`.  Arguments as :func:`difference_noise_gain`.
     """
-    A_d = as_matrix("A_d", A_d)
-    n = A_d.shape[0]
-    L_d = as_matrix("L_d", L_d, rows=n, rows_meaning="states of A_d")
-    C_e = as_matrix("C_e", C_e, rows=L_d.shape[1], cols=n, rows_meaning="measurements",
-                    cols_meaning="states of A_d")
-    c = as_vector("noise_gains", noise_gains, L_d.shape[1], meaning="one C_h entry per measurement")
-    w = c / (c @ c)
-    X = _noise_covariance(A_d, L_d, c)
-    g = w @ C_e @ (A_d - np.eye(n))
+    a, g, X = _innovation_noise_terms(A_d, L_d, C_e, noise_gains)
+    A_d, L_d = np.asarray(A_d, dtype=float), np.asarray(L_d, dtype=float)
+    c = np.asarray(noise_gains, dtype=float)
     ga = g @ A_d
-    return float((1.0 - w @ C_e @ L_d @ c) ** 2 + (1.0 + g @ L_d @ c) ** 2 + ga @ X @ ga)
+    return float((1.0 - a) ** 2 + (1.0 + g @ L_d @ c) ** 2 + ga @ X @ ga)
 
 
 def white_noise_gain(F, L, noise_gains, disturbance_index: int, noise_period: float) -> float:

@@ -30,8 +30,39 @@ from .conventions import FLOAT_ONLY, observer_ports, own_context
 from .naming import apply_name, system_label
 
 
+class AdvancedDesignAccessors:
+    """The read-only design of an Advanced PI-Observer, shared by every realisation: the
+    checked parameters, the extended model, the q lattice and its gains (attributes
+    ``_params``, ``_model``, ``_lattice``, ``_grid`` set by the constructor)."""
+
+    @property
+    def parameters(self):
+        """The checked :class:`~drake_pio.design.advanced.APIParameters`."""
+        return self._params
+
+    @property
+    def model(self):
+        """The extended model (2.5)–(2.8) the members run."""
+        return self._model
+
+    @property
+    def lattice(self):
+        """The :class:`~drake_pio.design.advanced.QLattice` of reachable q (the members' q)."""
+        return self._lattice
+
+    @property
+    def gain_grid(self) -> ObserverGainGrid:
+        """The Riccati gains (2.21)–(2.24) of every lattice point."""
+        return self._grid
+
+    @property
+    def q_values(self) -> np.ndarray:
+        """The lattice's q values (a copy)."""
+        return self._lattice.values.copy()
+
+
 @observer_ports("advanced", name="AdvancedPIObserver")
-class AdvancedPIObserverBase(LeafSystem):
+class AdvancedPIObserverBase(AdvancedDesignAccessors, LeafSystem):
     r"""Advanced PI-Observer: a bank of three PI-Observers whose design parameter q adapts online.
 
     Each member ``i ∈ {l, m, r}`` is the PI-Observer (2.9) with the Riccati gain
@@ -253,29 +284,6 @@ class AdvancedPIObserverBase(LeafSystem):
         self._u_port = self.DeclareVectorInputPort("observed_system_input", p) if p else None
         self._y_port = self.DeclareVectorInputPort("observed_system_output", m)
         self._declare_state_and_outputs()
-
-    # ------------------------------------------------------------------ read-only accessors
-    @property
-    def parameters(self):
-        """The checked :class:`~drake_pio.design.advanced.APIParameters`."""
-        return self._params
-
-    @property
-    def model(self):
-        return self._model
-
-    @property
-    def lattice(self):
-        """The :class:`~drake_pio.design.advanced.QLattice` of reachable q (the gain grid)."""
-        return self._lattice
-
-    @property
-    def gain_grid(self) -> ObserverGainGrid:
-        return self._grid
-
-    @property
-    def q_values(self) -> np.ndarray:
-        return self._lattice.values.copy()
 
     # ------------------------------------------------------------------ shared helpers
     def _u(self, context):

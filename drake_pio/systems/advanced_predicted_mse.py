@@ -39,6 +39,7 @@ from ..design.advanced import q_lattice, validate_api_parameters
 from ..design.extended import extended_model
 from ..design.predicted_mse import PredictedMSECriterion, predicted_mse_design
 from ..design.riccati import Q_MAX, Q_MIN, ObserverGainGrid
+from .advanced_observer import AdvancedDesignAccessors
 from .conventions import FLOAT_ONLY, observer_ports, own_context
 from .naming import apply_name, system_label
 from .observers import MEASUREMENT_POLICIES, MeasurementGuard
@@ -121,7 +122,7 @@ class _Selector(LeafSystem):
 
 
 @observer_ports("advanced")
-class ContinuousPredictedMSEObserver(Diagram):
+class ContinuousPredictedMSEObserver(AdvancedDesignAccessors, Diagram):
     r"""Advanced PI-Observer, criterion ``"predicted_mse"``, continuous time (thesis §2.4, Fig. 2.2).
 
     Bank (C++ ``LinearSystem``, block-diagonal, ``K n_z`` states, no feedthrough)
@@ -284,28 +285,6 @@ class ContinuousPredictedMSEObserver(Diagram):
         self._bank, self._selector, self._z0 = bank, sel, z0
 
     # ------------------------------------------------------------------ read-only accessors
-    @property
-    def parameters(self):
-        """The checked :class:`~drake_pio.design.advanced.APIParameters`."""
-        return self._params
-
-    @property
-    def model(self):
-        return self._model
-
-    @property
-    def lattice(self):
-        """The :class:`~drake_pio.design.advanced.QLattice`: the bank's members."""
-        return self._lattice
-
-    @property
-    def gain_grid(self) -> ObserverGainGrid:
-        return self._grid
-
-    @property
-    def q_values(self) -> np.ndarray:
-        return self._lattice.values.copy()
-
     @property
     def criterion(self) -> PredictedMSECriterion:
         """The criterion's constants (``criterion.design``) and arithmetic."""
