@@ -13,11 +13,8 @@ import tempfile
 import warnings
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource
-
 from . import timed
+from .observers import drake_per_sample
 from ..design.discrete import ZOHAccuracyWarning
 from ..export import describe, export_c
 from ..export.build import compile_observer, find_compiler
@@ -35,22 +32,6 @@ def _beam_observer(policy: str):
                                        measurement_policy=policy, name=f"beam_pio_{policy}")
 
 
-def _drake_per_sample(observer, u, y, samples: int, repeats: int) -> float:
-    b = DiagramBuilder()
-    obs = b.AddSystem(observer)
-    b.Connect(b.AddSystem(ConstantVectorSource(u)).get_output_port(),
-              obs.get_observed_system_input_input_port())
-    b.Connect(b.AddSystem(ConstantVectorSource(y)).get_output_port(),
-              obs.get_observed_system_output_input_port())
-    diagram = b.Build()
-
-    def run():
-        sim = Simulator(diagram)
-        sim.Initialize()
-        sim.AdvanceTo(samples * PERIOD - PERIOD / 2)
-    return timed(run, repeats) / samples
-
-
 def export_step_rows(samples: int = 20000, repeats: int = 3) -> list[dict]:
     """Rows: per-sample time of the exported C step (double, float) and of Drake's update."""
     if find_compiler() is None:
@@ -61,7 +42,7 @@ def export_step_rows(samples: int = 20000, repeats: int = 3) -> list[dict]:
         obs = _beam_observer(policy)
         prog = describe(obs)
         u, y = np.array([0.3]), np.array([1e-3, 2e-3])
-        drake = _drake_per_sample(obs, u, y, samples, repeats)
+        drake = drake_per_sample(obs, u, y, samples, PERIOD, repeats)
         for real in ("double", "float"):
             with tempfile.TemporaryDirectory() as work:
                 c = compile_observer(export_c(obs, "beam", real=real), work, prefix="beam",

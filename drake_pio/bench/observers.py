@@ -158,24 +158,30 @@ def discrete_per_sample_rows(quick: bool = False) -> list[dict]:
     ref = timed(numpy_loop, 3) / samples
     rows = []
     for impl, policy in (("drake", "trust"), ("drake", "hold"), ("python", "trust")):
-        b = DiagramBuilder()
-        obs = b.AddSystem(PIObserver(A, B, C, N, L, time_period=T, implementation=impl,
-                                     measurement_policy=policy))
-        b.Connect(b.AddSystem(ConstantVectorSource(u)).get_output_port(),
-                  obs.get_observed_system_input_input_port())
-        b.Connect(b.AddSystem(ConstantVectorSource(y)).get_output_port(),
-                  obs.get_observed_system_output_input_port())
-        diagram = b.Build()
-
-        def run():
-            sim = Simulator(diagram)
-            sim.Initialize()
-            sim.AdvanceTo(samples * T - T / 2)
-        per = timed(run, 3) / samples
+        per = drake_per_sample(PIObserver(A, B, C, N, L, time_period=T, implementation=impl,
+                                          measurement_policy=policy), u, y, samples, T, 3)
         rows.append(dict(name=f"discrete PIObserver per sample ({impl}, policy {policy}), 21 states",
                          value=per * 1e6, unit="us / sample", reference=ref * 1e6,
                          ratio=per / ref, target="informative (numpy loop)"))
     return rows
+
+
+def drake_per_sample(observer, u, y, samples: int, period: float, repeats: int) -> float:
+    """Seconds per sample of a discrete observer stepped by Drake's ``Simulator`` on constant
+    ``u``, ``y`` (the minimum over ``repeats`` runs of ``samples`` samples)."""
+    b = DiagramBuilder()
+    obs = b.AddSystem(observer)
+    b.Connect(b.AddSystem(ConstantVectorSource(u)).get_output_port(),
+              obs.get_observed_system_input_input_port())
+    b.Connect(b.AddSystem(ConstantVectorSource(y)).get_output_port(),
+              obs.get_observed_system_output_input_port())
+    diagram = b.Build()
+
+    def run():
+        sim = Simulator(diagram)
+        sim.Initialize()
+        sim.AdvanceTo(samples * period - period / 2)
+    return timed(run, repeats) / samples
 
 
 def gain_grid_rows(quick: bool = False) -> list[dict]:

@@ -55,6 +55,24 @@ def save_signals(path, *, t, u, y, d, A, B, C, N, period, noise_gains) -> Path:
     return path
 
 
+def record_signals(built, simulator, path, *, disturbance: str, model, excitation, period,
+                   noise_gains) -> Path:
+    """Simulate a built comparison once and store it with :func:`save_signals`.
+
+    ``built`` is a :class:`~drake_pio.builders.base.BuiltDiagram` with the loggers ``"state"``
+    and ``disturbance``; ``model`` the observers' design model (``A, B, C, N``); ``excitation``
+    the known input as a function of the logged times.
+    """
+    from ..simulation import log_arrays, run_simulation
+
+    sim = run_simulation(built.diagram, simulator)
+    ctx = sim.get_context()
+    t, X = log_arrays(built.loggers["state"], ctx)
+    _, D = log_arrays(built.loggers[disturbance], ctx)
+    return save_signals(path, t=t, u=excitation(t), y=X @ model.C.T, d=D[:, 0], A=model.A,
+                        B=model.B, C=model.C, N=model.N, period=period, noise_gains=noise_gains)
+
+
 def load_signals(path) -> dict:
     with np.load(Path(path)) as f:
         return {k: f[k] for k in f.files}

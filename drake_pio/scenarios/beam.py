@@ -178,20 +178,16 @@ def replay_signals(config: BeamComparisonConfig, path) -> Path:
     Requires discrete observers (``time_period > 0``): the samples are taken at that period.
     """
     from dataclasses import replace
-    from .api_replay import save_signals
+    from .api_replay import record_signals
     if not config.time_period > 0:
         raise ValueError(f"replay_signals: the beam config must have discrete observers "
                          f"(time_period > 0), got {config.time_period!r}")
     c = replace(config, noise_std=0.0, api=[], q_values=[1e14], log_period=config.time_period)
     built = make_beam_comparison_diagram(c)
-    sim = run_simulation(built.diagram, c.simulator)
-    ctx = sim.get_context()
-    t, X = log_arrays(built.loggers["state"], ctx)
-    _, D = log_arrays(built.loggers["contact"], ctx)
-    m = built.observer_model
-    u = c.excitation_amplitude * np.sin(2 * np.pi * built.excitation_frequency * t)
-    return save_signals(path, t=t, u=u, y=X @ m.C.T, d=D[:, 0], A=m.A, B=m.B, C=m.C, N=m.N,
-                        period=c.time_period, noise_gains=c.noise_gains)
+    return record_signals(
+        built, c.simulator, path, disturbance="contact", model=built.observer_model,
+        excitation=lambda t: c.excitation_amplitude * np.sin(2 * np.pi * built.excitation_frequency * t),
+        period=c.time_period, noise_gains=c.noise_gains)
 
 
 def _stem(num: str, what: str) -> str:

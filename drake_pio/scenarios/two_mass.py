@@ -23,7 +23,7 @@ import numpy as np
 from ..builders.two_mass import TwoMassBurstsConfig, make_two_mass_bursts_diagram
 from ..plotting import new_figure, save_figure
 from ..simulation import log_arrays, run_simulation
-from .api_replay import event_metrics, save_signals
+from .api_replay import event_metrics, record_signals
 from .beam import (_by_prefix, _plot, _shade_contacts, _swamping, claim_values, contact_pulses,
                    observer_color)
 from .base import ScenarioResult, register_scenario, save_arrays
@@ -42,14 +42,10 @@ def replay_signals(config: TwoMassBurstsConfig, path) -> Path:
     """Simulate ``config`` once without noise (observers dropped) and store it for replay."""
     c = replace(config, noise_std=0.0, api=[], q_values=[1e8], log_period=config.time_period)
     built = make_two_mass_bursts_diagram(c)
-    sim = run_simulation(built.diagram, c.simulator)
-    ctx = sim.get_context()
-    t, X = log_arrays(built.loggers["state"], ctx)
-    _, D = log_arrays(built.loggers["burst"], ctx)
-    m = built.model
-    u = c.excitation_amplitude * np.sin(2 * np.pi * c.excitation_frequency * t)
-    return save_signals(path, t=t, u=u, y=X @ m.C.T, d=D[:, 0], A=m.A, B=m.B, C=m.C, N=m.N,
-                        period=c.time_period, noise_gains=[1.0])
+    return record_signals(
+        built, c.simulator, path, disturbance="burst", model=built.model,
+        excitation=lambda t: c.excitation_amplitude * np.sin(2 * np.pi * c.excitation_frequency * t),
+        period=c.time_period, noise_gains=[1.0])
 
 
 def run(config: TwoMassBurstsScenario, out_dir: Path) -> ScenarioResult:
