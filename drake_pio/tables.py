@@ -78,24 +78,30 @@ def metrics_html(rows: list[dict]) -> str:
     return f"<table class='metrics'><tr>{head}</tr>{body}</table>"
 
 
+#: Words of a verdict, by what they say.
+_PARTIAL = re.compile(r"\b(part\w*|mixed|qualitative\w*)\b")
+_FAIL = re.compile(r"\b(not|no|fails?|failed|contradicted|refuted)\b")
+_PASS = re.compile(r"\b(reproduced|holds|confirmed|pass|ok|yes)\b")
+
+
 def verdict_class(verdict: str) -> str:
-    """``"pass"``, ``"fail"``, ``"partial"`` or ``"other"`` from a verdict's wording."""
+    """``"pass"``, ``"fail"``, ``"partial"`` or ``"other"`` from a verdict's wording.
+
+    The verdict's head (before its first ':' ';' '(' or dash) decides first: "partly
+    reproduced: acceptable, and not worse ..." is partial, whatever its explanation says;
+    "reproduced with X; not with Y" (a pass head, a negation after it) is partial too.
+    """
     v = str(verdict).lower()
-    # The verdict's head (before its first ':' ';' '(' or dash) decides: "partly reproduced:
-    # acceptable, and not worse ..." is partial, whatever its explanation says.
     head = re.split(r"[:;(\u2014]| - ", v, maxsplit=1)[0]
-    if re.search(r"\b(part\w*|mixed|qualitative\w*)\b", head):
+    if _PARTIAL.search(head):
         return "partial"
-    if re.search(r"\b(not|no|fails?|failed|contradicted|refuted)\b", head):
+    if _FAIL.search(head):
         return "fail"
-    passed = re.search(r"\b(reproduced|holds|confirmed|pass|ok|yes)\b", head)
-    if re.search(r"\b(part\w*|mixed|qualitative\w*)\b", v):
+    if _PARTIAL.search(v):
         return "partial"
-    if re.search(r"\b(not|no|fails?|failed|contradicted|refuted)\b", v):
-        return "partial" if passed else "fail"     # "reproduced with X; not with Y"
-    if re.search(r"\b(reproduced|holds|confirmed|pass|ok|yes)\b", v):
-        return "pass"
-    return "other"
+    if _FAIL.search(v):
+        return "partial" if _PASS.search(head) else "fail"
+    return "pass" if _PASS.search(v) else "other"
 
 
 #: The mark of each verdict class.

@@ -33,6 +33,7 @@ import numpy as np
 
 from ..design import ObserverGainGrid, extended_model, discretize_observer
 from ..design.predicted_mse import PredictedMSECriterion, predicted_mse_design, replay_bank
+from ..simulation import log_arrays, run_simulation
 from .base import rms
 
 __all__ = ["save_signals", "load_signals", "ReplayBank", "event_metrics", "replay_case",
@@ -63,8 +64,6 @@ def record_signals(built, simulator, path, *, disturbance: str, model, excitatio
     and ``disturbance``; ``model`` the observers' design model (``A, B, C, N``); ``excitation``
     the known input as a function of the logged times.
     """
-    from ..simulation import log_arrays, run_simulation
-
     sim = run_simulation(built.diagram, simulator)
     ctx = sim.get_context()
     t, X = log_arrays(built.loggers["state"], ctx)
