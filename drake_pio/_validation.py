@@ -20,6 +20,18 @@ import numpy as np
 
 from .errors import DimensionError
 
+
+def all_finite(values) -> bool:
+    """True when every entry of the float array ``values`` is finite (no NaN, no ±inf).
+
+    The hot-path check of the systems and of the simulation monitor: the array method
+    ``.all()`` skips the dispatch of ``np.all`` (2.8 µs against 4.7 µs on 21 entries,
+    docs/decisions/reproduce-speed.md).  A dot-product or sum shortcut would be faster still,
+    but it raises numpy's overflow warning on large finite entries.
+    """
+    return bool(np.isfinite(values).all())
+
+
 #: Largest seed Drake's ``RandomGenerator`` (a 32-bit Mersenne twister) keeps distinct.
 SEED_MAX = 2 ** 32 - 1
 

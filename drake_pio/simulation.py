@@ -21,7 +21,7 @@ from pydrake.systems.analysis import (ApplySimulatorConfig, GetIntegrationScheme
 from pydrake.systems.framework import Diagram, EventStatus, PortDataType
 from pydrake.systems.primitives import Adder, Gain, LogVectorOutput, RandomSource
 
-from ._validation import as_real, as_seed, as_vector
+from ._validation import all_finite, as_real, as_seed, as_vector
 from .errors import NonFiniteError
 
 
@@ -154,11 +154,11 @@ def _first_non_finite_subsystem(diagram, context) -> str:
     """Name the subsystem whose state holds the first non-finite value (only on failure)."""
     for sub, sub_ctx in _leaf_systems(diagram, context):
         xc = sub_ctx.get_continuous_state_vector().CopyToVector()
-        if xc.size and not np.all(np.isfinite(xc)):
+        if xc.size and not all_finite(xc):
             return f"{_path_in(diagram, sub)} (continuous state {_non_finite_entries(xc)})"
         for g in range(sub_ctx.num_discrete_state_groups()):
             xd = sub_ctx.get_discrete_state(g).CopyToVector()
-            if xd.size and not np.all(np.isfinite(xd)):
+            if xd.size and not all_finite(xd):
                 return f"{_path_in(diagram, sub)} (discrete state group {g})"
     return "unknown subsystem"
 
@@ -176,10 +176,10 @@ def non_finite_derivative_report(diagram, root_context) -> str | None:
         if sub_ctx.num_continuous_states() == 0:
             continue
         xdot = sub.EvalTimeDerivatives(sub_ctx).CopyToVector()
-        if np.all(np.isfinite(xdot)):
+        if all_finite(xdot):
             continue
         bad_inputs = [f"{name} = {value.tolist()}" for name, value in _vector_inputs(sub, sub_ctx)
-                      if not np.all(np.isfinite(value))]
+                      if not all_finite(value)]
         where = f"; non-finite input port(s): {', '.join(bad_inputs)}" if bad_inputs else \
             "; all its inputs are finite, so the system's own dynamics made it"
         return (f"non-finite derivative at t = {t:.6g} s in {_path_in(diagram, sub)} "
@@ -216,14 +216,12 @@ _STUCK_STEPS = 100     # that many in a row: probe the derivatives for a NaN/inf
 
 
 def _state_is_finite(context) -> bool:
-    xc = context.get_continuous_state_vector().CopyToVector()
-    if not np.all(np.isfinite(xc)):
+    """Every continuous and discrete state entry of ``context`` finite (the monitor's check at
+    each step; ``get_value`` reads each group without a copy)."""
+    if not all_finite(context.get_continuous_state_vector().CopyToVector()):
         return False
     dstate = context.get_discrete_state()
-    for g in range(dstate.num_groups()):
-        if not np.all(np.isfinite(dstate.get_vector(g).CopyToVector())):
-            return False
-    return True
+    return all(all_finite(dstate.get_vector(g).get_value()) for g in range(dstate.num_groups()))
 
 
 def _numeric_values(context) -> list[np.ndarray]:

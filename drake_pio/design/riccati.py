@@ -25,7 +25,8 @@ silently wrong gain.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections import OrderedDict
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.linalg as sla
@@ -247,7 +248,38 @@ def _continuation_path(q: float, start: float = Q_MIN,
     return path
 
 
+#: Verified gains already computed in this process, keyed by every input of :func:`_gain_at`
+#: (docs/decisions/reproduce-speed.md, "One Riccati solve per distinct problem").
+_GAIN_MEMO: "OrderedDict[tuple, PIObserverGain]" = OrderedDict()
+_GAIN_MEMO_SIZE = 2048
+
+
+def _memo_key(model, q, Qx, Rm, scaling_from) -> tuple:
+    def arr(a):
+        return None if a is None else (a.shape, np.ascontiguousarray(a, dtype=float).tobytes())
+    return (arr(model.A_e), arr(model.C_e), model.n, model.r, float(q), arr(Qx), arr(Rm), arr(scaling_from))
+
+
 def _gain_at(model, q, Qx, Rm, scaling_from):
+    """The verified gain at ``q`` (scaled by ``scaling_from``), from the memo when this process
+    has solved the same problem: the result depends on these inputs only, so a hit is the
+    identical gain (its arrays are read-only)."""
+    key = _memo_key(model, q, Qx, Rm, scaling_from)
+    hit = _GAIN_MEMO.get(key)
+    if hit is not None:
+        _GAIN_MEMO.move_to_end(key)
+        return hit
+    gain = _solve_gain_at(model, q, Qx, Rm, scaling_from)
+    gain = replace(gain, R=np.array(gain.R))     # its own R: the caller's array stays writable
+    for a in (gain.L, gain.P, gain.Q, gain.R):
+        a.setflags(write=False)
+    _GAIN_MEMO[key] = gain
+    if len(_GAIN_MEMO) > _GAIN_MEMO_SIZE:
+        _GAIN_MEMO.popitem(last=False)
+    return gain
+
+
+def _solve_gain_at(model, q, Qx, Rm, scaling_from):
     Q = _extended_weight(Qx, q, model.r)
 
     def identity_at_round_off(s):

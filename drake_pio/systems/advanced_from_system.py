@@ -25,7 +25,7 @@ import numpy as np
 from pydrake.systems.analysis import DiscreteTimeApproximation
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from .._validation import as_vector, reject_unknown
+from .._validation import all_finite, as_vector, reject_unknown
 from ..design import (ObserverGainGrid, api_cost, discrete_pi_observer, q_lattice,
                       select_design_parameter, validate_api_parameters)
 from ..design.riccati import Q_MAX, Q_MIN
@@ -184,7 +184,7 @@ class NonlinearAdvancedPIObserver(LeafSystem):
         """``(next or derivative of the three members, their squared output errors)``."""
         nz = self._nz
         tri = self._lattice.triple_of(k)
-        finite = bool(np.all(np.isfinite(y)))
+        finite = all_finite(y)
         out = np.empty(3 * nz)
         errs = np.zeros(3)
         for i, kk in enumerate(tri):
@@ -195,7 +195,7 @@ class NonlinearAdvancedPIObserver(LeafSystem):
                 errs[i] = float(e @ e)
             else:
                 out[i * nz:(i + 1) * nz] = flow
-        if not np.all(np.isfinite(out)):
+        if not all_finite(out):
             raise NonFiniteError(f"{system_label(self)}: non-finite model evaluation at z = {bank}")
         return out, errs
 
@@ -236,7 +236,7 @@ class NonlinearAdvancedPIObserver(LeafSystem):
         book = context.get_discrete_state(self._book).get_value().copy()
         bank = context.get_continuous_state_vector().CopyToVector()
         y = self._y_port.Eval(context)
-        new = self._select(book, bank, bool(np.all(np.isfinite(y))))
+        new = self._select(book, bank, all_finite(y))
         state.get_mutable_continuous_state().get_mutable_vector().SetFromVector(new)
         state.get_mutable_discrete_state(self._book).SetFromVector(book)
 
@@ -252,7 +252,7 @@ class NonlinearAdvancedPIObserver(LeafSystem):
         bank[3 * nz:] += self._params.time_period * errs
         count += 1
         if count >= self._steps:
-            bank = self._select(book, bank, bool(np.all(np.isfinite(y))))
+            bank = self._select(book, bank, all_finite(y))
             count = 0
         discrete_state.get_mutable_vector(self._bank).SetFromVector(bank)
         discrete_state.get_mutable_vector(self._book).SetFromVector(book)

@@ -44,7 +44,7 @@ import scipy.linalg as sla
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from .._validation import as_matrix, check_fields, param
+from .._validation import all_finite, as_matrix, check_fields, param
 from ..errors import NonFiniteError
 from .conventions import ALL_SCALAR_TYPES, document_template_constructor, system_ports
 from .naming import apply_name, system_label
@@ -388,7 +388,7 @@ def ElasticBeam_(T):
             u = self._u_port.Eval(context)
             xdot = self._A @ x + self._B @ u
             xdot[self._tip_vel] = xdot[self._tip_vel] + self._contact(x)
-            if xdot.dtype == float and not np.all(np.isfinite(xdot)):
+            if xdot.dtype == float and not all_finite(xdot):
                 raise NonFiniteError(f"{system_label(self)}: non-finite derivative at t = "
                                      f"{context.get_time():.6g} s; x = {x}, u = {u}")
             derivatives.get_mutable_vector().SetFromVector(xdot)

@@ -18,7 +18,7 @@ from pydrake.systems.framework import (BasicVector, BasicVector_, EventStatus, L
                                        LeafSystem_)
 from pydrake.systems.framework import SystemScalarConverter
 
-from .._validation import as_real, as_vector, reject_unknown
+from .._validation import all_finite, as_real, as_vector, reject_unknown
 from ..efl.derivation import FeedbackLinearization
 from ..errors import DivergenceError, NonFiniteError, SingularDecouplingError
 from .conventions import ALL_SCALAR_TYPES, FLOAT_ONLY, system_ports
@@ -172,7 +172,7 @@ class ExactLinearizingFeedback(_FeedbackPorts, LeafSystem):
             g = G[0, 0]
             smin = abs(g)
         else:
-            smin = self._sigma_min(G) if np.all(np.isfinite(G)) else float("nan")
+            smin = self._sigma_min(G) if all_finite(G) else float("nan")
         if smin < self.singular_tolerance:
             raise SingularDecouplingError(
                 f"{system_label(self)}: decoupling matrix Γ(x) near-singular at t = {t:.6g}, "
@@ -184,10 +184,10 @@ class ExactLinearizingFeedback(_FeedbackPorts, LeafSystem):
         return u
 
     def _raise_non_finite(self, x, v, G, b, t):
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
+        if not (all_finite(x) and all_finite(v)):
             raise NonFiniteError(f"{system_label(self)}: non-finite input at t = {t}: "
                                  f"x = {x.tolist()}, v = {v.tolist()}")
-        if not (np.all(np.isfinite(G)) and np.all(np.isfinite(b))):
+        if not (all_finite(G) and all_finite(b)):
             raise NonFiniteError(f"{system_label(self)}: Γ(x) or L_f^r h(x) non-finite at t = {t}, "
                                  f"x = {x.tolist()}")
         raise NonFiniteError(f"{system_label(self)}: non-finite control at t = {t}, "

@@ -34,7 +34,7 @@ from pydrake.symbolic import Expression, MakeVectorContinuousVariable
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from .._validation import as_real, check_fields, param
+from .._validation import all_finite, as_real, check_fields, param
 from ..errors import NonFiniteError
 from .conventions import ALL_SCALAR_TYPES, document_template_constructor, system_ports
 from .naming import apply_name, system_label
@@ -167,7 +167,7 @@ def FlexibleJointArm_(T):
             u = self._u.Eval(context)[0]
             m_ex = self._m.Eval(context)[0] if self._m.HasValue(context) else 0.0
             xdot = arm_derivatives(self.params, x, u, m_ex)
-            if T == float and not np.all(np.isfinite(xdot)):
+            if T == float and not all_finite(xdot):
                 raise NonFiniteError(f"{system_label(self)}: non-finite derivative at t = "
                                      f"{context.get_time()}, x = {x.tolist()}, u = {u}")
             derivatives.get_mutable_vector().SetFromVector(xdot)
@@ -319,7 +319,7 @@ def ArmCoordinateMaps_(T):
             Impl._construct(self, other.params, converter=converter)
 
         def _check(self, context, what, val):
-            if T == float and not np.all(np.isfinite(val)):
+            if T == float and not all_finite(val):
                 raise NonFiniteError(f"{system_label(self)}: non-finite {what} at t = "
                                      f"{context.get_time()}: {np.asarray(val).tolist()}")
             return val

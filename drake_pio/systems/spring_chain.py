@@ -42,7 +42,7 @@ from pydrake.symbolic import Expression, Jacobian, MakeVectorContinuousVariable
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from .._validation import as_matrix, as_vector, check_fields, param
+from .._validation import all_finite, as_matrix, as_vector, check_fields, param
 from ..errors import NonFiniteError
 from .conventions import ALL_SCALAR_TYPES, document_template_constructor, system_ports
 from .naming import apply_name, system_label
@@ -200,7 +200,7 @@ def SpringChain_(T):
             x = context.get_continuous_state_vector().CopyToVector()
             u = self._control.Eval(context)
             t = context.get_time()
-            if T is float and not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
+            if T is float and not (all_finite(x) and all_finite(u)):
                 raise NonFiniteError(f"{system_label(self)}: non-finite state or control at t = {t:.6g} s: "
                                      f"x = {x}, u = {u}")
             a = spring_chain_accelerations(x, u, self._disturbances.value(t), self._parameters)
@@ -479,7 +479,7 @@ def SpringChainEstimateMaps_(T):
             Impl._construct(self, other._parameters, converter=converter)
 
         def _checked(self, context, what, value):
-            if T == float and not np.all(np.isfinite(value)):
+            if T == float and not all_finite(value):
                 raise NonFiniteError(f"{system_label(self)}: non-finite {what} at t = "
                                      f"{context.get_time():.6g} s: {np.asarray(value).tolist()}")
             return value
