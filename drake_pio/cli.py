@@ -34,13 +34,12 @@ from .errors import error_line
 
 def _default_scenario() -> Path:
     """The first of :data:`~drake_pio.scenarios.base.DEFAULT_SCENARIOS` in diagrams/."""
-    from .scenarios.base import DEFAULT_SCENARIOS, diagrams_dir, discover
+    from .scenarios.base import DEFAULT_SCENARIOS, diagrams_dir, registration
     from pydrake.common.yaml import yaml_load
     folder = diagrams_dir()
-    kinds = discover()
     for stem in DEFAULT_SCENARIOS:
         p = folder / f"{stem}.yaml"
-        if p.is_file() and yaml_load(filename=str(p)).get("kind") in kinds:
+        if p.is_file() and registration(str(yaml_load(filename=str(p)).get("kind"))) is not None:
             return p
     raise FileNotFoundError(f"none of the default scenarios {DEFAULT_SCENARIOS} is in {folder}")
 

@@ -162,6 +162,27 @@ def discover() -> dict[str, _Registration]:
     return dict(_REGISTRY)
 
 
+def registration(kind: str) -> "_Registration | None":
+    """The registration of ``kind``, importing only as many scenario modules as it takes.
+
+    The modules whose name starts with the kind's first word (``beam`` for ``beam_comparison``)
+    are imported first, then the others, one at a time; ``None`` when no module registers
+    ``kind``.  A run of one scenario file thus skips the imports of the other plants (the
+    default ``drake-pio run``: 0.8 s instead of 1.4 s of imports, docs/decisions/reproduce-speed.md).
+    """
+    if kind in _REGISTRY:
+        return _REGISTRY[kind]
+    package = importlib.import_module("drake_pio.scenarios")
+    names = [info.name for info in pkgutil.iter_modules(package.__path__)
+             if info.name not in ("base", "__init__")]
+    head = kind.split("_")[0]
+    for name in sorted(names, key=lambda n: not n.startswith(head)):
+        importlib.import_module(f"drake_pio.scenarios.{name}")
+        if kind in _REGISTRY:
+            return _REGISTRY[kind]
+    return None
+
+
 def registered_kinds() -> list[str]:
     return sorted(discover())
 
@@ -221,13 +242,13 @@ def load_scenario(path):
     if not isinstance(raw, dict) or "kind" not in raw:
         raise ValueError(f"scenario file {path}: must be a mapping with a 'kind' field naming the "
                          f"scenario type (one of {registered_kinds()})")
-    registry = discover()
     kind = raw["kind"]
-    if kind not in registry:
+    reg = registration(kind) if isinstance(kind, str) else None
+    if reg is None:
         raise ValueError(f"scenario file {path}: unknown kind {kind!r}; registered kinds: "
-                         f"{sorted(registry)}")
+                         f"{registered_kinds()}")
     try:
-        config = yaml_load_typed(schema=registry[kind].config_type, filename=str(path))
+        config = yaml_load_typed(schema=reg.config_type, filename=str(path))
     except (RuntimeError, ValueError, TypeError) as e:
         raise ValueError(f"scenario file {path}: {e}") from e
     validate_config(config, f"scenario file {path}")
@@ -512,7 +533,9 @@ def store_point(job: Callable, case: dict, value, folder=None) -> None:
 
 def scenario_families(kind: str, config) -> list[tuple[Callable, list[dict]]]:
     """The families of runs a scenario of ``kind`` declares for ``config`` (``[]`` when none)."""
-    reg = discover()[kind]
+    reg = registration(kind)
+    if reg is None:
+        raise KeyError(f"scenario_families: no scenario module registers the kind {kind!r}")
     return [(job, [dict(c) for c in cases]) for job, cases in (reg.families(config) if reg.families else [])]
 
 

@@ -227,9 +227,12 @@ def _replace_path(obj, parts, value, dotted):
 # --------------------------------------------------------------------------------------
 
 def _registration(kind: str):
-    from .base import discover
+    from .base import registration
 
-    return discover()[kind]
+    reg = registration(kind)
+    if reg is None:
+        raise KeyError(f"no scenario module registers the kind {kind!r}")
+    return reg
 
 
 def scenario_claims(kind: str, result) -> list[dict]:
