@@ -9,6 +9,6 @@ simulator:
   duration: 10.0
   seed: 1
   config:
-    integration_scheme: radau3
+    integration_scheme: runge_kutta3   # non-stiff: 2x less CPU than radau3, metrics equal to 9e-7 (docs/decisions/integrators.md)
     accuracy: 1.0e-6
     max_step_size: 1.0e-3

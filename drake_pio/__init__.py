@@ -48,6 +48,7 @@ _LAZY = {
     "add_efl_controller": "drake_pio.builders.efl",
     # plants and the virtual sensor
     "ElasticBeam": "drake_pio.systems.beam",
+    "ElasticBeamNative": "drake_pio.systems.beam",
     "beam_model": "drake_pio.systems.beam",
     "FlexibleJointArm": "drake_pio.systems.flexible_joint_arm",
     "SpringChain": "drake_pio.systems.spring_chain",

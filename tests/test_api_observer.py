@@ -806,7 +806,12 @@ def test_reseed_own_lifts_the_frozen_estimate_of_the_test_rig():
     the ``API log`` entry over q in [1, 1e30]): with Fig. 2.3's re-seeding (``reseed="accepted"``,
     the default) q ends at 1 and d̂ stays frozen near −30 m/s² while the true force between
     contacts is 0; with ``reseed="own"`` the drop to q = 1 restarts from that q's own
-    free-running estimate and the late error is at least 2× smaller."""
+    free-running estimate and the late error is at least 2× smaller.
+
+    The hazard's q path is chaotic: with the C++ plant (``ElasticBeamNative``, derivatives equal
+    to round-off) ``API log`` leaves q = 1 again after 0.8 s, so this reproduction runs the
+    Python plant, on which the path was documented (docs/decisions/advanced-observer.md).  The
+    ``reseed="own"`` run is the same on both plants (checked below)."""
     import dataclasses
     from drake_pio.builders.beam import make_beam_comparison_diagram
     from drake_pio.scenarios.base import load_scenario
@@ -816,20 +821,24 @@ def test_reseed_own_lifts_the_frozen_estimate_of_the_test_rig():
     assert log.reseed == "accepted"
     cfg.api = [log, dataclasses.replace(log, label="API log own", reseed="own")]
     cfg.q_values = []
-    built = make_beam_comparison_diagram(cfg)
-    ctx = run_simulation(built.diagram, cfg.simulator).get_context()
-    t, D = log_arrays(built.loggers["contact"], ctx)
-    late = t > 0.8
     out = {}
-    for label in ("API log", "API log own"):
-        _, Dh = log_arrays(built.loggers[f"{label}/disturbance"], ctx)
-        _, Q = log_arrays(built.loggers[f"{label}/q"], ctx)
-        assert np.all(Q[late, 0] == 1.0), label
-        out[label] = (Dh[late, 0], np.sqrt(np.mean((Dh[late, 0] - D[late, 0]) ** 2)))
-    frozen, err_frozen = out["API log"]
+    for native in (False, True):
+        built = make_beam_comparison_diagram(cfg, native=native)
+        ctx = run_simulation(built.diagram, cfg.simulator).get_context()
+        t, D = log_arrays(built.loggers["contact"], ctx)
+        late = t > 0.8
+        for label in ("API log", "API log own"):
+            _, Dh = log_arrays(built.loggers[f"{label}/disturbance"], ctx)
+            _, Q = log_arrays(built.loggers[f"{label}/q"], ctx)
+            if native and label == "API log":
+                continue                                  # chaotic, see the docstring
+            assert np.all(Q[late, 0] == 1.0), label
+            out[label, native] = (Dh[late, 0], np.sqrt(np.mean((Dh[late, 0] - D[late, 0]) ** 2)))
+    frozen, err_frozen = out["API log", False]
     assert frozen.mean() < -25.0 and frozen.std() < 1.0, "the hazard: d̂ frozen near −30 m/s²"
-    own, err_own = out["API log own"]
+    own, err_own = out["API log own", False]
     assert err_own < 0.5 * err_frozen and abs(own[-1]) < 5.0
+    assert out["API log own", True][1] == pytest.approx(err_own, rel=1e-6), "own: the same on either plant"
 
 
 def test_reseed_own_restarts_from_the_member_own_estimate():

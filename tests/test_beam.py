@@ -405,3 +405,79 @@ def test_both_discrete_designs_side_by_side(tmp_path):
     assert rows["PIO q=1e16 [riccati]"]["d_rms_free"] < 0.2 * rows["PIO q=1e16 [zoh]"]["d_rms_free"]
     assert "fig2_7d_contact_force_designs.png" in [p.name for p in result.figures]
     assert all(p.exists() for p in result.figures)
+
+
+# ------------------------------------------------------------------ the C++ realisation
+
+@pytest.mark.parametrize("contact", [ContactParameters(), ContactParameters(hysteresis=0.05)],
+                         ids=["elastic (2.46)", "hysteretic"])
+def test_native_beam_equals_the_python_beam(model, contact):
+    from drake_pio.systems.beam import ElasticBeamNative
+    native, python = ElasticBeamNative(model, contact), ElasticBeam(model, contact)
+    assert [native.get_output_port(i).get_name() for i in range(3)] == \
+        ["state", "measured_output", "contact_disturbance"]
+    assert native.num_continuous_states() == 20
+    for i in range(3):
+        assert not native.HasDirectFeedthrough(0, i), "outputs depend on the state only"
+    rng = np.random.default_rng(11)
+    in_contact = 0
+    for _ in range(40):
+        x = rng.normal(size=20) * 0.5
+        x[8] = 1.0 + rng.normal() * 0.05                 # tip around the gap, both sides
+        u = rng.normal()
+        nctx = native.CreateDefaultContext()
+        native.get_excitation_input_port().FixValue(nctx, [u])
+        native.set_initial_state(nctx, x)
+        pctx = _context(python, x, u=u)
+        # the two sum A x + B u in different orders: round-off bound of each row's terms
+        terms = np.abs(np.hstack([model.A, model.B]) * np.r_[x, u]).sum(axis=1)
+        terms[18] += abs(contact_acceleration(x[8], x[18], contact))
+        diff = native.EvalTimeDerivatives(nctx).CopyToVector() - python.EvalTimeDerivatives(pctx).CopyToVector()
+        assert np.all(np.abs(diff) <= 32 * np.finfo(float).eps * terms), np.abs(diff) / terms
+        for name in ("state", "measured_output", "contact_disturbance"):
+            np.testing.assert_allclose(native.GetOutputPort(name).Eval(nctx),
+                                       python.GetOutputPort(name).Eval(pctx), rtol=1e-12, atol=1e-12)
+        in_contact += x[8] >= contact.gap
+    assert 5 < in_contact < 35, "the draws cover both sides of the contact"
+
+
+def test_native_beam_linearizes_like_the_python_beam(model):
+    from drake_pio.systems.beam import ElasticBeamNative
+    native = ElasticBeamNative(model)
+    x = np.zeros(20)
+    x[8] = 1.05
+    ctx = native.CreateDefaultContext()
+    native.get_excitation_input_port().FixValue(ctx, [0.0])
+    native.set_initial_state(ctx, x)
+    python = ElasticBeam(model)
+    lin = Linearize(native, ctx, input_port_index=native.get_input_port(0).get_index(),
+                    output_port_index=native.get_output_port(0).get_index(), equilibrium_check_tolerance=1e12)
+    ref = Linearize(python, _context(python, x), input_port_index=python.get_input_port(0).get_index(),
+                    output_port_index=python.get_output_port(0).get_index(), equilibrium_check_tolerance=1e12)
+    np.testing.assert_allclose(lin.A(), ref.A(), rtol=1e-12, atol=1e-6)
+    np.testing.assert_allclose(lin.B(), ref.B(), rtol=1e-12, atol=1e-12)
+    assert native.ToSymbolic().num_continuous_states() == 20
+
+
+def test_native_beam_refuses_bad_inputs_and_keeps_the_seeded_noise(model):
+    from drake_pio.systems.beam import ElasticBeamNative
+    with pytest.raises(TypeError, match="ElasticBeamNative: model must be a BeamModel"):
+        ElasticBeamNative(model.A)
+    with pytest.raises(TypeError, match="contact must be a ContactParameters"):
+        ElasticBeamNative(model, {"gap": 1.0})
+    native = ElasticBeamNative(model)
+    with pytest.raises(ValueError, match="beam x0 must have 20 rows"):
+        native.set_initial_state(native.CreateDefaultContext(), np.zeros(19))
+    # The same seed gives the same measurement noise with either plant: the native beam draws
+    # nothing from the generator (a LinearSystem core would, and shift the noise source's seed).
+    _, cfg = load_scenario("beam_noisy_discrete")
+    cfg = dataclasses.replace(cfg, api=[], q_values=[1e10],
+                              simulator=dataclasses.replace(cfg.simulator, duration=0.01))
+    logs = []
+    for native_plant in (True, False):
+        built = make_beam_comparison_diagram(cfg, native=native_plant)
+        sim = run_simulation(built.diagram, cfg.simulator)
+        logs.append(log_arrays(built.loggers["measurement"], sim.get_context())[1])
+    assert logs[0].shape == logs[1].shape
+    np.testing.assert_allclose(logs[0], logs[1], rtol=0, atol=1e-3 * cfg.noise_std)
+    assert np.std(logs[0] - logs[0].mean(axis=0)) > 0

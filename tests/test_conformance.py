@@ -136,6 +136,11 @@ def _beam():
     return ElasticBeam(beam_model())
 
 
+def _beam_native():
+    from drake_pio.systems.beam import ElasticBeamNative, beam_model
+    return ElasticBeamNative(beam_model())
+
+
 def _arm():
     from drake_pio.systems.flexible_joint_arm import FlexibleJointArm
     return FlexibleJointArm()
@@ -220,6 +225,7 @@ RECIPES: dict[str, Recipe] = {
     "ContinuousPredictedMSEObserver": Recipe(_advanced_pmse_continuous, step=2e-2),
     # plants
     "ElasticBeam": Recipe(_beam),
+    "ElasticBeamNative": Recipe(_beam_native),
     "FlexibleJointArm": Recipe(_arm),
     "SpringChain": Recipe(_chain),
     "HydraulicCylinder": Recipe(_hydraulic("HydraulicCylinder"), prepare=_cylinder_rest),

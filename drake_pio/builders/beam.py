@@ -61,7 +61,8 @@ from ..design.discrete import DISCRETE_DESIGNS
 from ..design.riccati import Q_MAX, Q_MIN
 from ..signals import add_sine, add_sum
 from ..simulation import SimulatorSettings, add_logger, add_measurement_noise
-from ..systems.beam import (BeamParameters, ContactParameters, ElasticBeam, beam_model)
+from ..systems.beam import (BeamParameters, ContactParameters, ElasticBeam, ElasticBeamNative,
+                            beam_model)
 from ..systems.observers import make_pi_observer_from_q
 
 __all__ = ["ApiObserverSettings", "BeamComparisonConfig", "BeamComparison",
@@ -266,8 +267,12 @@ def q_label(q: float) -> str:
     return f"PIO q=1e{int(round(e))}" if abs(e - round(e)) < 1e-9 else f"PIO q={q:.3g}"
 
 
-def make_beam_comparison_diagram(config: BeamComparisonConfig) -> BeamComparison:
+def make_beam_comparison_diagram(config: BeamComparisonConfig, *, native: bool = True) -> BeamComparison:
     """Wire the plant, noise, fixed-q PI-Observers and API-Observers of §2.5 into a Diagram.
+
+    ``native`` (default): the plant is :class:`~drake_pio.systems.beam.ElasticBeamNative`, the
+    beam in Drake's C++ systems; ``False``: the Python :class:`~drake_pio.systems.beam.ElasticBeam`
+    (the same equations; docs/decisions/reproduce-speed.md).
 
     Raises
     ------
@@ -283,7 +288,7 @@ def make_beam_comparison_diagram(config: BeamComparisonConfig) -> BeamComparison
     b = DiagramBuilder()
     f_exc = c.excitation_frequency or float(nominal.natural_frequencies[0] / (2 * np.pi))
     u = add_sine(b, c.excitation_amplitude, f_exc, name="excitation_b")
-    plant = b.AddSystem(ElasticBeam(real, c.contact, name="beam"))
+    plant = b.AddSystem((ElasticBeamNative if native else ElasticBeam)(real, c.contact, name="beam"))
     b.Connect(u, plant.get_excitation_input_port())
 
     y = plant.get_measured_output_port()

@@ -41,12 +41,14 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import pydrake.math as dm
 import scipy.linalg as sla
-from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.symbolic import Expression, MakeVectorContinuousVariable
+from pydrake.systems.framework import BasicVector_, Diagram, DiagramBuilder, LeafSystem_
+from pydrake.systems.primitives import Demultiplexer, SymbolicVectorSystem
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from .._validation import all_finite, as_matrix, check_fields, param
 from ..errors import NonFiniteError
-from .conventions import ALL_SCALAR_TYPES, document_template_constructor, system_ports
+from .conventions import ALL_SCALAR_TYPES, document_template_constructor, own_context, system_ports
 from .naming import apply_name, system_label
 from .scalar import ite
 
@@ -416,5 +418,83 @@ ElasticBeam = ElasticBeam_[None]
 """Float instantiation of :class:`ElasticBeam_` (``ElasticBeam(model, contact, name=None)``)."""
 document_template_constructor(ElasticBeam_)
 
+
+def _linear_expressions(M: np.ndarray, v) -> list:
+    """``M v`` for a float matrix and a list of symbolic variables, one ``Expression`` per row
+    (the nonzero terms only; numpy's object ``@`` would raise a floating-point warning)."""
+    return [sum((float(M[i, j]) * v[j] for j in np.flatnonzero(M[i])), Expression(0.0))
+            for i in range(M.shape[0])]
+
+
+@system_ports(
+    inputs=("excitation",),
+    outputs=("state", "measured_output", "contact_disturbance"),
+    aliases=("measured_output",),
+)
+class ElasticBeamNative(Diagram):
+    r"""The beam (2.43)–(2.46) of :class:`ElasticBeam_`, evaluated in C++ (the builders' default).
+
+    .. math::  \dot x = A x + B u + e_{19}\, d(x_9, \dot x_9),\quad y = C x
+
+    .. pydrake_system:: @system_ports
+
+    Same constructor, ports, units and :meth:`set_initial_state` as :class:`ElasticBeam_`: one
+    Drake ``SymbolicVectorSystem`` holds the 20 states, with the dynamics ``A x + B u`` and the
+    contact law written by :func:`contact_acceleration` itself on symbolic variables (so the law
+    stays written once), and outputs ``[x; C x; d / 1000]`` split into the three ports.  The
+    default beam scenario's simulation takes about a quarter less CPU than with the Python
+    plant, with the same random draws when seeded (a ``LinearSystem`` core would draw its own
+    random initial state and so shift every noise source seeded after it;
+    docs/decisions/reproduce-speed.md).  It does not raise ``NonFiniteError`` itself: a
+    non-finite input reaches the state, which :func:`~drake_pio.simulation.run_simulation`
+    checks after every step.
+
+    Parameters
+    ----------
+    model, contact, name
+        As :class:`ElasticBeam_`.
+
+    Raises
+    ------
+    TypeError
+        As :class:`ElasticBeam_`.
+    """
+
+    #: Scalar types this system converts to and from (docs/decisions/drake-conventions.md).
+    scalar_types = ALL_SCALAR_TYPES
+
+    def __init__(self, model=None, contact=None, *, name=None):
+        """Constructor of ElasticBeamNative; its parameters are listed in help(ElasticBeamNative)."""
+        Diagram.__init__(self)
+        reference = ElasticBeam(model, contact, name=name or "ElasticBeamNative")   # validates both
+        apply_name(self, name, "ElasticBeamNative")
+        self.model, self.contact = reference.model, reference.contact
+        nx, p, m = model.A.shape[0], model.B.shape[1], model.C.shape[0]
+        self._nx = nx
+        x = MakeVectorContinuousVariable(nx, "x")
+        u = MakeVectorContinuousVariable(p, "u")
+        d = contact_acceleration(x[model.tip_index], x[model.tip_velocity_index], self.contact)
+        xdot = _linear_expressions(np.hstack([model.A, model.B]), [*x, *u])
+        xdot[model.tip_velocity_index] += d
+        b = DiagramBuilder()
+        core = b.AddNamedSystem("beam_dynamics", SymbolicVectorSystem(
+            state=x, input=u, dynamics=xdot,
+            output=[*x, *_linear_expressions(model.C, x), d / DISTURBANCE_SCALE]))
+        self._core = core
+        split = b.AddNamedSystem("split", Demultiplexer([nx, m, 1]))
+        b.Connect(core.get_output_port(), split.get_input_port())
+        b.ExportInput(core.get_input_port(), "excitation")
+        for i, port in enumerate(("state", "measured_output", "contact_disturbance")):
+            b.ExportOutput(split.get_output_port(i), port)
+        b.BuildInto(self)
+
+    def set_initial_state(self, context, x0):
+        """Set ``x(0)`` (20 entries) in ``context`` (this system's or its root diagram's)."""
+        x0 = as_matrix("beam x0", x0, rows=self._nx, cols=1, rows_meaning="beam states").reshape(-1)
+        own = own_context(self, context, mutable=True)
+        self._core.GetMyMutableContextFromRoot(own).SetContinuousState(x0)
+
+
 __all__ = ["BeamParameters", "ContactParameters", "BeamModel", "beam_model", "contact_acceleration",
-           "cantilever_natural_frequencies", "ElasticBeam", "ElasticBeam_", "DISTURBANCE_SCALE"]
+           "cantilever_natural_frequencies", "ElasticBeam", "ElasticBeam_", "ElasticBeamNative",
+           "DISTURBANCE_SCALE"]
