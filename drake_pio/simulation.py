@@ -216,12 +216,12 @@ _STUCK_STEPS = 100     # that many in a row: probe the derivatives for a NaN/inf
 
 
 def _state_is_finite(context) -> bool:
-    """Every continuous and discrete state entry of ``context`` finite (the monitor's check at
-    each step; ``get_value`` reads each group without a copy)."""
-    if not all_finite(context.get_continuous_state_vector().CopyToVector()):
-        return False
+    """Every continuous and discrete state entry of ``context`` finite: the monitor's check at
+    each step, on one concatenated vector (one test instead of one per group: 31 against 79 µs
+    on the default beam diagram's nine groups, docs/decisions/reproduce-speed.md)."""
     dstate = context.get_discrete_state()
-    return all(all_finite(dstate.get_vector(g).get_value()) for g in range(dstate.num_groups()))
+    return all_finite(np.concatenate([context.get_continuous_state_vector().CopyToVector()]
+                                     + [dstate.value(g) for g in range(dstate.num_groups())]))
 
 
 def _numeric_values(context) -> list[np.ndarray]:
