@@ -47,6 +47,8 @@ from ..systems.hydraulic import (EndStopParameters, FrictionParameters, Hydrauli
                                  HydraulicCylinderParameters, HydraulicLinearizingFeedback, PassiveCylinder,
                                  PassiveCylinderDynamics, PassiveCylinderParameters, ProportionalValve, ValveInverse,
                                  cylinder_feedback_linearizations)
+from ..systems.hydraulic.native import (HydraulicCylinderNative, _native_linearizing_feedback,
+                                        _native_static_map)
 from .base import BuiltDiagram
 
 __all__ = ["HydraulicPlantParts", "HydraulicControllerParts", "CONTROLLERS", "add_hydraulic_plant",
@@ -66,8 +68,8 @@ class HydraulicPlantParts:
 
     Attributes
     ----------
-    plant : HydraulicCylinder
-    valve : ProportionalValve
+    plant : HydraulicCylinderNative (``native=True``, default) or HydraulicCylinder
+    valve : the ProportionalValve's map in C++ (``native=True``) or ProportionalValve
     valve_voltage : InputPort — the valve's voltage input (connect a controller's voltage here).
     measured_output : OutputPort (3) — ``[x1, p_A, p_B]`` with the measurement noise.
     state : OutputPort (4) — the true state (SI).
@@ -125,8 +127,14 @@ def add_hydraulic_plant(builder: DiagramBuilder, parameters: HydraulicCylinderPa
                         friction=None, passive_cylinder=None, end_stops=EndStopParameters(),
                         added_mass: float = 0.0, noise_std=(0.0, 0.0, 0.0), noise_period: float = 1e-3,
                         passive_dynamics: PassiveCylinderDynamics | None = None,
-                        name: str = "cylinder", **kwargs) -> HydraulicPlantParts:
+                        name: str = "cylinder", native: bool = True, **kwargs) -> HydraulicPlantParts:
     """Add valve + cylinder (+ measurement noise); see :class:`HydraulicPlantParts`.
+
+    ``native=True`` (default) adds the C++ realisations of the same equations
+    (:class:`~drake_pio.systems.hydraulic.native.HydraulicCylinderNative` and the valve's map),
+    ``False`` the Python :class:`~drake_pio.systems.hydraulic.HydraulicCylinder` and
+    :class:`~drake_pio.systems.hydraulic.ProportionalValve` with their own non-finite checks
+    (docs/decisions/hydraulic-speed.md).
 
     ``passive_cylinder`` is the algebraic ``f_syn`` inside the plant; ``passive_dynamics`` adds a
     :class:`~drake_pio.systems.hydraulic.PassiveCylinder` with its own states on the plant's
@@ -136,39 +144,40 @@ def add_hydraulic_plant(builder: DiagramBuilder, parameters: HydraulicCylinderPa
     p = (parameters or HydraulicCylinderParameters()).validate()
     if passive_cylinder is not None and passive_dynamics is not None:
         raise ValueError(f"{name}: give passive_cylinder (algebraic f_syn) or passive_dynamics, not both")
-    plant = builder.AddSystem(HydraulicCylinder(p, friction, passive_cylinder, end_stops, added_mass,
-                                                passive_dynamics is not None))
+    plant = builder.AddSystem((HydraulicCylinderNative if native else HydraulicCylinder)(
+        p, friction, passive_cylinder, end_stops, added_mass, passive_dynamics is not None))
     plant.set_name(name)
     if passive_dynamics is not None:
         passive = builder.AddSystem(PassiveCylinder(passive_dynamics))
         passive.set_name(f"{name}_passive_cylinder")
         builder.Connect(plant.get_state_output_port(), passive.get_cart_state_input_port())
         builder.Connect(passive.get_force_output_port(), plant.get_external_force_input_port())
-    valve = builder.AddSystem(ProportionalValve(p))
+    valve = builder.AddSystem(_native_static_map(ProportionalValve(p)) if native else ProportionalValve(p))
     valve.set_name(f"{name}_valve")
-    builder.Connect(valve.get_valve_opening_output_port(), plant.get_valve_opening_input_port())
+    builder.Connect(valve.get_output_port(0), plant.get_valve_opening_input_port())
     std = as_vector(f"{name} noise_std", noise_std, 3, meaning="[x1 m, p_A Pa, p_B Pa]")
     y = add_measurement_noise(builder, plant.get_measured_output_port(), std, noise_period,
                               name=f"{name}_measurement_noise")
-    return HydraulicPlantParts(plant=plant, valve=valve, valve_voltage=valve.get_valve_voltage_input_port(),
+    return HydraulicPlantParts(plant=plant, valve=valve, valve_voltage=valve.get_input_port(0),
                                measured_output=y, state=plant.get_state_output_port(),
-                               valve_opening=valve.get_valve_opening_output_port())
+                               valve_opening=valve.get_output_port(0))
 
 
-def _valve_inverse(builder, u_port, p, name):
-    inv = builder.AddSystem(ValveInverse(p))
+def _valve_inverse(builder, u_port, p, name, native=True):
+    inv = builder.AddSystem(_native_static_map(ValveInverse(p)) if native else ValveInverse(p))
     inv.set_name(f"{name}_valve_inverse")
-    builder.Connect(u_port, inv.get_valve_opening_command_input_port())
-    return inv.get_valve_voltage_output_port()
+    builder.Connect(u_port, inv.get_input_port(0))
+    return inv.get_output_port(0)
 
 
 def add_p_controller(builder: DiagramBuilder, measured_output, reference, gain: float,
                      parameters: HydraulicCylinderParameters | None = None, *, invert_valve: bool = True,
-                     name: str = "p_controller") -> HydraulicControllerParts:
+                     name: str = "p_controller", native: bool = True) -> HydraulicControllerParts:
     """``u = sat_[-1,1](K_p (r - y_m1))`` and its dead-zone inverse (``K_p`` in 1/m).
 
     ``invert_valve=False``: ``u_v = sat(K_p (r - y_m1))`` directly on the voltage (``K_p`` in V/m,
     saturated where the valve saturates, ``|u_v| = dz + sqrt(x_v,max)``), no dead-zone inverse.
+    ``native``: the dead-zone inverse in C++ (default) or the Python :class:`ValveInverse`.
     """
     p = (parameters or HydraulicCylinderParameters()).validate()
     kp = as_real(f"{name} gain", gain, low=0.0, low_open=True)
@@ -187,7 +196,7 @@ def add_p_controller(builder: DiagramBuilder, measured_output, reference, gain: 
     u = sat.get_output_port()
     if not invert_valve:
         return HydraulicControllerParts(control=u, valve_voltage=u, state_feedback_gain=np.array([[kp]]))
-    return HydraulicControllerParts(control=u, valve_voltage=_valve_inverse(builder, u, p, name),
+    return HydraulicControllerParts(control=u, valve_voltage=_valve_inverse(builder, u, p, name, native),
                                     state_feedback_gain=np.array([[kp]]))
 
 
@@ -215,7 +224,8 @@ def add_hydraulic_efl_controller(builder: DiagramBuilder, measured_output, refer
                                  controller_pole: float, observer: str = "pio", observer_q: float = 1e14,
                                  initial_position: float = 0.0, efl_branches=None,
                                  disturbance_rejection: bool = True,
-                                 name: str | None = None, **kwargs) -> HydraulicControllerParts:
+                                 name: str | None = None, native: bool = True,
+                                 **kwargs) -> HydraulicControllerParts:
     """EFL-PIO (``observer="pio"``) or EFL-Lue (``"luenberger"``) position control, (4.5)–(4.7).
 
     Parameters
@@ -236,6 +246,10 @@ def add_hydraulic_efl_controller(builder: DiagramBuilder, measured_output, refer
     disturbance_rejection : bool
         EFL-PIO: keep the ``-d̂`` term of (4.7) (True).  False removes only that term; the
         PI-Observer, its ``d̂`` output and ``K`` are unchanged.  Ignored by EFL-Lue (no ``d̂``).
+    native : bool
+        The linearizing feedback and the dead-zone inverse as C++ systems (default), or the Python
+        :class:`HydraulicLinearizingFeedback` (which also refuses a singular decoupling) and
+        :class:`ValveInverse` (docs/decisions/hydraulic-speed.md).
     """
     reject_unknown("add_hydraulic_efl_controller", kwargs)
     p = (parameters or HydraulicCylinderParameters()).validate()
@@ -284,16 +298,18 @@ def add_hydraulic_efl_controller(builder: DiagramBuilder, measured_output, refer
     x_hat = builder.AddNamedSystem(f"{name}_state_estimate", MatrixGain(M))
     builder.Connect(x_in.get_output_port(0), x_hat.get_input_port())
 
-    fb = builder.AddSystem(HydraulicLinearizingFeedback(
-        p, efl_branches if efl_branches is not None else cylinder_feedback_linearizations(p),
-        name=f"{name}_linearizing_feedback"))
-    builder.Connect(x_hat.get_output_port(), fb.get_plant_state_input_port())
-    builder.Connect(v, fb.get_linearized_input_input_port())
-    builder.Connect(fb.get_applied_linearized_input_output_port(), obs.get_observed_system_input_input_port())
-    u = fb.get_control_output_port()
+    branches = efl_branches if efl_branches is not None else cylinder_feedback_linearizations(p)
+    fb_name = f"{name}_linearizing_feedback"
+    fb = builder.AddSystem(_native_linearizing_feedback(p, branches, name=fb_name) if native
+                           else HydraulicLinearizingFeedback(p, branches, name=fb_name))
+    builder.Connect(x_hat.get_output_port(), fb.GetInputPort("plant_state"))
+    builder.Connect(v, fb.GetInputPort("linearized_input"))
+    v_applied = fb.GetOutputPort("applied_linearized_input")
+    builder.Connect(v_applied, obs.get_observed_system_input_input_port())
+    u = fb.GetOutputPort("control")
     return HydraulicControllerParts(
-        control=u, valve_voltage=_valve_inverse(builder, u, p, name), linearized_input=v,
-        applied_linearized_input=fb.get_applied_linearized_input_output_port(), chain_estimate=zeta,
+        control=u, valve_voltage=_valve_inverse(builder, u, p, name, native), linearized_input=v,
+        applied_linearized_input=v_applied, chain_estimate=zeta,
         disturbance_estimate=d_hat, observer=obs, feedback=fb, state_feedback_gain=K, observer_gain=L)
 
 
@@ -446,7 +462,7 @@ def add_hydraulic_metrics(builder: DiagramBuilder, plant: HydraulicPlantParts, r
             "pressure_extrema": add_step_extrema(builder, pick.get_output_port(), "pressure_steps")}
 
 
-def make_hydraulic_diagram(config: HydraulicLoopConfig, *, efl_branches=None) -> BuiltDiagram:
+def make_hydraulic_diagram(config: HydraulicLoopConfig, *, efl_branches=None, native: bool = True) -> BuiltDiagram:
     """One closed loop of ``config``: its ``controller`` at its ``gain`` on the case's plant.
 
     Parameters
@@ -455,6 +471,10 @@ def make_hydraulic_diagram(config: HydraulicLoopConfig, *, efl_branches=None) ->
     efl_branches : optional
         Pre-computed :func:`~drake_pio.systems.hydraulic.cylinder_feedback_linearizations` of
         ``config.parameters`` (derived when omitted; EFL controllers only).
+    native : bool
+        Plant, valve, dead-zone inverse and linearizing feedback as C++ systems (default; the
+        same numbers to rounding, about 3× faster) or as the Python systems
+        (docs/decisions/hydraulic-speed.md).
 
     Returns
     -------
@@ -485,17 +505,18 @@ def make_hydraulic_diagram(config: HydraulicLoopConfig, *, efl_branches=None) ->
         else None,
         end_stops=c.end_stops, added_mass=c.added_mass,
         noise_std=measurement_noise_std(c.noise_level, p) * np.asarray(c.noise_weights, dtype=float),
-        noise_period=c.noise_period)
+        noise_period=c.noise_period, native=native)
     ref = add_piecewise_constant(b, c.reference_times, c.reference_values, name="position_reference")
     if controller in ("p", "p_voltage"):
         ctrl = add_p_controller(b, parts.measured_output, ref, gain, p, invert_valve=controller == "p",
-                                name="p_controller" if controller == "p" else "p_voltage_controller")
+                                name="p_controller" if controller == "p" else "p_voltage_controller",
+                                native=native)
     else:
         ctrl = add_hydraulic_efl_controller(
             b, parts.measured_output, ref, p, controller_pole=gain,
             observer="pio" if controller == "efl_pio" else "luenberger", observer_q=c.observer_q,
             initial_position=c.initial_position, efl_branches=efl_branches,
-            disturbance_rejection=c.disturbance_rejection, name=controller)
+            disturbance_rejection=c.disturbance_rejection, name=controller, native=native)
     b.Connect(ctrl.valve_voltage, parts.valve_voltage)
     metrics = add_hydraulic_metrics(b, parts, ref)
     period = c.log_period
