@@ -11,6 +11,7 @@ integrator failure (docs/decisions/observers.md).
 import contextlib
 import contextvars
 import copyreg
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -217,7 +218,9 @@ _STUCK_STEPS = 100     # that many in a row: probe the derivatives for a NaN/inf
 
 def _state_is_finite(context) -> bool:
     xc = context.get_continuous_state_vector().CopyToVector()
-    if not np.all(np.isfinite(xc)):
+    # Once per step: a sum is a finiteness test (NaN and inf propagate through it) at half the
+    # cost of np.isfinite(...).all(); a sum that overflows falls to the per-entry test.
+    if not math.isfinite(xc.sum()) and not np.all(np.isfinite(xc)):
         return False
     dstate = context.get_discrete_state()
     for g in range(dstate.num_groups()):
@@ -394,6 +397,7 @@ def run_simulation(diagram, settings, *, set_initial_conditions=None,
     progress = {"t": -np.inf, "stuck": 0}
     on_progress = _PROGRESS.get()
     reported = {"wall": start}
+    did_nothing = EventStatus.DidNothing()     # one instance (the Simulator copies the status)
 
     def monitor(context):
         t = context.get_time()
@@ -422,7 +426,7 @@ def run_simulation(diagram, settings, *, set_initial_conditions=None,
                 f"{name}: wall-clock budget of {limit:g} s exceeded at "
                 f"t = {context.get_time():.6g} s of {end_time:g} s")
             return EventStatus.Failed(None, str(failure["error"]))
-        return EventStatus.DidNothing()
+        return did_nothing
 
     sim.set_monitor(monitor)
     try:

@@ -223,6 +223,7 @@ RECIPES: dict[str, Recipe] = {
     "FlexibleJointArm": Recipe(_arm),
     "SpringChain": Recipe(_chain),
     "HydraulicCylinder": Recipe(_hydraulic("HydraulicCylinder"), prepare=_cylinder_rest),
+    "HydraulicCylinderNative": Recipe(_hydraulic("HydraulicCylinderNative"), prepare=_cylinder_rest),
     "ProportionalValve": Recipe(_hydraulic("ProportionalValve")),
     "ValveInverse": Recipe(_hydraulic("ValveInverse")),
     "PassiveCylinder": Recipe(_hydraulic("PassiveCylinder")),

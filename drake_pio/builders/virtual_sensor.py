@@ -13,7 +13,8 @@ held over the period, through the dead-zone inverse
 flows of :class:`~drake_pio.systems.hydraulic.ValveFlowModel`.  Because Drake updates all discrete
 systems of one sample together, the virtual loop's controller reads the sensor's estimate of the
 previous sample (one period of extra delay; the measured loop samples the plant directly).
-Config split: docs/decisions/hydraulic-loops.md.
+Plant, valve and dead-zone inverse are the C++ realisations of those systems
+(:mod:`drake_pio.systems.hydraulic.native`, docs/decisions/hydraulic-speed.md).  Config split: docs/decisions/hydraulic-loops.md.
 """
 
 from __future__ import annotations
@@ -28,10 +29,11 @@ from pydrake.systems.analysis import SimulatorConfig
 from .._validation import as_real, as_vector
 from ..signals import add_piecewise_constant
 from ..simulation import SimulatorSettings, add_logger, add_measurement_noise
-from ..systems.hydraulic import (EndStopParameters, FrictionParameters, HydraulicCylinder,
+from ..systems.hydraulic import (EndStopParameters, FrictionParameters,
                                  HydraulicCylinderParameters, PassiveCylinderParameters,
                                  ProportionalValve, ResetRules, ValveFlowModel, ValveInverse,
                                  VirtualPositionSensor, VirtualSensorDesign, design_virtual_sensor)
+from ..systems.hydraulic.native import HydraulicCylinderNative, _native_static_map
 from .base import BuiltDiagram
 
 __all__ = ["LOOPS", "VirtualSensorLoopConfig", "VirtualSensorDiagram", "make_virtual_sensor_diagram"]
@@ -97,7 +99,7 @@ class VirtualSensorDiagram(BuiltDiagram):
         ``"r"`` (the reference) and, per loop of :data:`LOOPS`, ``"<loop>/<signal>"`` with the
         signals ``x``, ``f_d``, ``u``, ``x_virtual``, ``xhat``, ``fhat``, ``resets``.
     parts : dict
-        ``"<loop>/plant"`` (HydraulicCylinder) and ``"<loop>/sensor"`` (VirtualPositionSensor).
+        ``"<loop>/plant"`` (:class:`~drake_pio.systems.hydraulic.native.HydraulicCylinderNative`) and ``"<loop>/sensor"`` (VirtualPositionSensor).
     observer : VirtualSensorObserver
         The designed observer (4.9)–(4.10), shared by both sensors.
     loops : tuple[str, ...]
@@ -116,17 +118,17 @@ class VirtualSensorDiagram(BuiltDiagram):
 
 def _add_loop(b, c: VirtualSensorLoopConfig, cylinder, observer, reference, label: str, feedback: str):
     """One closed loop: plant, valve, noise, flow model, virtual sensor and the P controller."""
-    plant = b.AddSystem(HydraulicCylinder(
+    plant = b.AddSystem(HydraulicCylinderNative(
         cylinder, friction=FrictionParameters() if c.friction else None,
         passive_cylinder=PassiveCylinderParameters() if c.passive_cylinder else None,
         end_stops=EndStopParameters(), added_mass=c.added_mass))
     plant.set_name(f"{label}_cylinder")
-    valve = b.AddSystem(ProportionalValve(cylinder))
+    valve = b.AddSystem(_native_static_map(ProportionalValve(cylinder)))
     valve.set_name(f"{label}_valve")
-    inverse = b.AddSystem(ValveInverse(cylinder))
+    inverse = b.AddSystem(_native_static_map(ValveInverse(cylinder)))
     inverse.set_name(f"{label}_valve_inverse")
-    b.Connect(inverse.get_valve_voltage_output_port(), valve.get_valve_voltage_input_port())
-    b.Connect(valve.get_valve_opening_output_port(), plant.get_valve_opening_input_port())
+    b.Connect(inverse.get_output_port(0), valve.get_input_port(0))
+    b.Connect(valve.get_output_port(0), plant.get_valve_opening_input_port())
 
     T = c.design.period
     measured = add_measurement_noise(b, plant.get_measured_output_port(),
@@ -144,10 +146,10 @@ def _add_loop(b, c: VirtualSensorLoopConfig, cylinder, observer, reference, labe
                                           persistence_samples=c.reset_persistence_samples),
         initial_position=c.initial_position, name=f"{label}_virtual_sensor"))
     b.Connect(pick_p.get_output_port(), flows.get_measured_pressures_input_port())
-    b.Connect(inverse.get_valve_voltage_output_port(), flows.get_valve_voltage_input_port())
+    b.Connect(inverse.get_output_port(0), flows.get_valve_voltage_input_port())
     b.Connect(pick_p.get_output_port(), sensor.get_measured_pressures_input_port())
     b.Connect(flows.get_valve_flows_output_port(), sensor.get_valve_flows_input_port())
-    b.Connect(inverse.get_valve_voltage_output_port(), sensor.get_valve_command_input_port())
+    b.Connect(inverse.get_output_port(0), sensor.get_valve_command_input_port())
 
     # The P controller of the PLC: u(k) = sat(Kp (r - x_fb)), held over the period.
     fb = pick_x.get_output_port() if feedback == "measured" else sensor.get_estimated_position_output_port()
@@ -160,7 +162,7 @@ def _add_loop(b, c: VirtualSensorLoopConfig, cylinder, observer, reference, labe
     b.Connect(mux.get_output_port(0), kp.get_input_port())
     b.Connect(kp.get_output_port(), sat.get_input_port())
     b.Connect(sat.get_output_port(), hold.get_input_port())
-    b.Connect(hold.get_output_port(), inverse.get_valve_opening_command_input_port())
+    b.Connect(hold.get_output_port(), inverse.get_input_port(0))
 
     P = c.log_period
     logs = {

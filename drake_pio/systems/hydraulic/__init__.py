@@ -3,6 +3,8 @@
 * :mod:`.model` — parameters (Table 4.1), the model (4.1) on every scalar type, the valve law;
 * :mod:`.plant` — :class:`HydraulicCylinder`, :class:`PassiveCylinder`, :class:`ProportionalValve`,
   :class:`ValveInverse`;
+* :mod:`.native` — :class:`HydraulicCylinderNative`, the plant (4.1) evaluated in C++ (and the
+  C++ valve, dead-zone inverse and linearizing feedback the builders use);
 * :mod:`.feedback` — the linearizing feedback (4.2)–(4.3): :class:`HydraulicLinearizingFeedback`,
   :func:`cylinder_feedback_linearizations`;
 * :mod:`.simplified` — the simplified model (4.8), the observer design (4.9)–(4.10), the printed
@@ -10,7 +12,7 @@
 * :mod:`.virtual_sensor` — the reset rules of §4.2.2, :class:`VirtualPositionSensor`,
   :class:`ValveFlowModel`.
 
-Every public name of the five modules is importable from here.  :mod:`.analysis` (numpy/scipy
+Every public name of the six modules is importable from here.  :mod:`.analysis` (numpy/scipy
 design math: the LQ argument, the ``99/64`` bound, ``Δm`` in ``L_f³h / L_g L_f²h``) is imported by
 its module path.
 """
@@ -24,6 +26,7 @@ from .model import (LAMINAR_PRESSURE, LN10, NUM_STATES, PRESSURE_STATE_SCALE, RO
                     valve_flows, valve_opening, valve_voltage_for_opening)
 from .plant import (HydraulicCylinder, HydraulicCylinder_, PassiveCylinder, PassiveCylinder_, ProportionalValve,
                     ProportionalValve_, ValveInverse, ValveInverse_)
+from .native import HydraulicCylinderNative
 from .simplified import (NUM_OBSERVER_STATES, PASCAL_PER_BAR, PRINTED_4_10, SimplifiedCylinderParameters,
                          VirtualSensorDesign, VirtualSensorObserver, compare_with_printed,
                          deadbeat_flow_map_areas, design_virtual_sensor, simplified_cylinder_model,
@@ -40,6 +43,8 @@ __all__ = [
     # plant
     "HydraulicCylinder_", "HydraulicCylinder", "PassiveCylinder_", "PassiveCylinder", "ProportionalValve_", "ProportionalValve", "ValveInverse_",
     "ValveInverse",
+    # native
+    "HydraulicCylinderNative",
     # feedback
     "cylinder_feedback_linearizations", "PRESSURE_MARGIN", "HydraulicLinearizingFeedback",
     # simplified

@@ -31,7 +31,7 @@ from pydrake.systems.primitives import Demultiplexer, Multiplexer, Saturation, S
 import pydrake.math as dm
 
 from ..._validation import as_real
-from ..conventions import ALL_SCALAR_TYPES, system_ports
+from ..conventions import system_ports
 from ..naming import apply_name, system_label
 from ..scalar import ite
 from .feedback import PRESSURE_MARGIN, cylinder_feedback_linearizations
@@ -108,6 +108,12 @@ class HydraulicCylinderNative(Diagram):
     It does not raise ``NonFiniteError`` itself: a non-finite input or derivative reaches the
     state, which :func:`~drake_pio.simulation.run_simulation` checks after every step.
 
+    Scalar types: float and ``Expression``.  ``ToAutoDiffXd()`` raises ``RuntimeError``: Drake's
+    ``SymbolicVectorSystem`` takes AutoDiffXd derivatives from symbolic Jacobians, and those of the
+    end stops, ``max(p, 0)`` and the valve branches are NaN on their switching surfaces (the
+    default state ``x = 0`` is on three of them), where the Python plant's AutoDiffXd instance
+    takes one side; linearize with :class:`~.plant.HydraulicCylinder_`.
+
     Parameters
     ----------
     parameters, friction, passive_cylinder, end_stops, added_mass, external_force_input
@@ -123,7 +129,7 @@ class HydraulicCylinderNative(Diagram):
     """
 
     #: Scalar types this system converts to and from (docs/decisions/drake-conventions.md).
-    scalar_types = ALL_SCALAR_TYPES
+    scalar_types = ("float", "Expression")
 
     def __init__(self, parameters=None, friction=None, passive_cylinder=None,
                  end_stops=EndStopParameters(), added_mass=0.0, external_force_input=False, *,
@@ -171,6 +177,12 @@ class HydraulicCylinderNative(Diagram):
         b.ExportOutput(split.get_output_port(2), "disturbance_force")
         b.BuildInto(self)
         apply_name(self, name, "HydraulicCylinderNative")
+
+    def ToAutoDiffXd(self):
+        """Refused (see the class docstring): raises ``RuntimeError``."""
+        raise RuntimeError(f"{system_label(self)}: HydraulicCylinderNative does not support scalar conversion "
+                           f"to AutoDiffXd (the symbolic Jacobians of its switching laws are NaN on their "
+                           f"switching surfaces); use HydraulicCylinder, the Python plant, for AutoDiffXd")
 
     # the Python plant's read-only views -----------------------------------------------------
     @property
