@@ -247,9 +247,11 @@ def add_hydraulic_efl_controller(builder: DiagramBuilder, measured_output, refer
         EFL-PIO: keep the ``-d̂`` term of (4.7) (True).  False removes only that term; the
         PI-Observer, its ``d̂`` output and ``K`` are unchanged.  Ignored by EFL-Lue (no ``d̂``).
     native : bool
-        The linearizing feedback and the dead-zone inverse as C++ systems (default), or the Python
-        :class:`HydraulicLinearizingFeedback` (which also refuses a singular decoupling) and
-        :class:`ValveInverse` (docs/decisions/hydraulic-speed.md).
+        The linearizing feedback and the dead-zone inverse as C++ systems and the chain observer
+        with ``measurement_policy="trust"`` (default), or the Python
+        :class:`HydraulicLinearizingFeedback` (which also refuses a singular decoupling),
+        :class:`ValveInverse` and the observer's measurement guard ("hold"): a non-finite
+        measurement then stops the run as a non-finite state (docs/decisions/hydraulic-speed.md).
     """
     reject_unknown("add_hydraulic_efl_controller", kwargs)
     p = (parameters or HydraulicCylinderParameters()).validate()
@@ -264,12 +266,16 @@ def add_hydraulic_efl_controller(builder: DiagramBuilder, measured_output, refer
     K = chain_feedback_gain([-lam] * 3)
     L, _ = chain_observer_design(observer, q)
     x0 = float(initial_position)
+    # native: measurement_policy "trust" — y is the loop's own measurement (finite noise), u the
+    # feedback's v_applied, and run_simulation checks the state after every step
+    # (docs/decisions/hydraulic-speed.md); the Python loop keeps the guard.
+    policy = "trust" if native else "hold"
     if observer == "pio":
         obs = builder.AddSystem(PIObserver(A, B, C, N, L, initial_estimate=[x0, 0.0, 0.0, 0.0],
-                                           name=f"{name}_observer"))
+                                           measurement_policy=policy, name=f"{name}_observer"))
     else:
         obs = builder.AddSystem(LuenbergerObserver(A, B, C, L, initial_estimate=[x0, 0.0, 0.0],
-                                                   name=f"{name}_observer"))
+                                                   measurement_policy=policy, name=f"{name}_observer"))
     pick_y = builder.AddNamedSystem(f"{name}_measured_position", MatrixGain(np.array([[1.0, 0.0, 0.0]])))
     builder.Connect(measured_output, pick_y.get_input_port())
     builder.Connect(pick_y.get_output_port(), obs.get_observed_system_output_input_port())
