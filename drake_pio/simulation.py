@@ -216,15 +216,19 @@ _STUCK_STEP = 1e-12    # a step shorter than this (relative to max(1, |t|)) make
 _STUCK_STEPS = 100     # that many in a row: probe the derivatives for a NaN/inf
 
 
+def _finite(values: np.ndarray) -> bool:
+    # Once per step and state group: a sum is a finiteness test (NaN and inf propagate through
+    # it) at half the cost of np.isfinite(...).all(); a sum that overflows falls to the
+    # per-entry test.
+    return math.isfinite(values.sum()) or bool(np.all(np.isfinite(values)))
+
+
 def _state_is_finite(context) -> bool:
-    xc = context.get_continuous_state_vector().CopyToVector()
-    # Once per step: a sum is a finiteness test (NaN and inf propagate through it) at half the
-    # cost of np.isfinite(...).all(); a sum that overflows falls to the per-entry test.
-    if not math.isfinite(xc.sum()) and not np.all(np.isfinite(xc)):
+    if not _finite(context.get_continuous_state_vector().CopyToVector()):
         return False
     dstate = context.get_discrete_state()
     for g in range(dstate.num_groups()):
-        if not np.all(np.isfinite(dstate.get_vector(g).CopyToVector())):
+        if not _finite(dstate.get_vector(g).CopyToVector()):
             return False
     return True
 
