@@ -30,6 +30,7 @@ builder does not model; the parts (derivation, compiled evaluation, chain gains)
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -207,8 +208,15 @@ def chain_observer_design(observer: str, q: float):
     ``"luenberger"``: the 3-chain with poles ``-ω_o`` (triple), ``ω_o`` the geometric mean of the
     PI-Observer's pole magnitudes at the same ``q``: the ``"real"`` shape of
     :func:`~drake_pio.design.placement.matched_luenberger_poles`
-    (docs/decisions/luenberger-baseline.md).
+    (docs/decisions/luenberger-baseline.md).  Designed once per ``(observer, q)`` (copies are
+    returned; docs/decisions/hydraulic-speed.md).
     """
+    L, poles = _chain_observer_design(observer, float(q))
+    return L.copy(), poles.copy()
+
+
+@functools.lru_cache(maxsize=32)
+def _chain_observer_design(observer: str, q: float):
     A, _, C, N = integrator_chain(3)
     gain = pi_observer_gain(A, C, N, q)
     if observer == "pio":

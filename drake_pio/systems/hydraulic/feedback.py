@@ -9,6 +9,8 @@ valve's saturation (thesis §4.1.3).
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -25,10 +27,17 @@ def cylinder_feedback_linearizations(p: HydraulicCylinderParameters | None = Non
 
     Returns ``(efl_pos, efl_neg)`` (:class:`~drake_pio.efl.FeedbackLinearization` of
     :func:`hydraulic_symbolic` with ``branch = +1 / -1``); relative degree 3, one internal state
-    (the zero dynamics (4.4) in ``ξ = x3 - x4/φ``).
+    (the zero dynamics (4.4) in ``ξ = x3 - x4/φ``).  Derived once per parameter set and shared
+    (the derivation takes ~0.1 s, a sweep builds a loop per gain; docs/decisions/hydraulic-speed.md).
     """
-    from ...efl import exact_feedback_linearization
     p = (p or HydraulicCylinderParameters()).validate()
+    return _derived_linearizations(dataclasses.astuple(p))
+
+
+@functools.lru_cache(maxsize=16)
+def _derived_linearizations(fields: tuple):
+    from ...efl import exact_feedback_linearization
+    p = HydraulicCylinderParameters(*fields)
     return tuple(exact_feedback_linearization(*hydraulic_symbolic(p, branch)) for branch in (1, -1))
 
 
