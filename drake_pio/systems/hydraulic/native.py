@@ -30,7 +30,6 @@ from pydrake.systems.primitives import Demultiplexer, Multiplexer, Saturation, S
 
 import pydrake.math as dm
 
-from ..._validation import as_real
 from ..conventions import system_ports
 from ..naming import apply_name, system_label
 from ..scalar import ite
@@ -103,8 +102,8 @@ class HydraulicCylinderNative(Diagram):
     :class:`~.plant.HydraulicCylinder_`, whose ``Expression`` instantiation supplies the
     equations: a ``SymbolicVectorSystem`` integrates ``x' = f + g u + [0, f_d/m, 0, 0]`` and
     outputs ``state``, ``measured_output`` and ``disturbance_force`` (functions of the state
-    only); a second, stateless one gives ``valve_flows`` (direct feedthrough of ``u``).  About 4×
-    cheaper per derivative evaluation than the Python plant (docs/decisions/hydraulic-speed.md).
+    only); a second one gives ``valve_flows`` (direct feedthrough of ``u``).  About 3× cheaper
+    per derivative evaluation than the Python plant (docs/decisions/hydraulic-speed.md).
     It does not raise ``NonFiniteError`` itself: a non-finite input or derivative reaches the
     state, which :func:`~drake_pio.simulation.run_simulation` checks after every step.
 
