@@ -11,6 +11,7 @@ integrator failure (docs/decisions/observers.md).
 import contextlib
 import contextvars
 import copyreg
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -392,6 +393,7 @@ def run_simulation(diagram, settings, *, set_initial_conditions=None,
     progress = {"t": -np.inf, "stuck": 0}
     on_progress = _PROGRESS.get()
     reported = {"wall": start}
+    did_nothing = EventStatus.DidNothing()     # one instance (the Simulator copies the status)
 
     def monitor(context):
         t = context.get_time()
@@ -420,7 +422,7 @@ def run_simulation(diagram, settings, *, set_initial_conditions=None,
                 f"{name}: wall-clock budget of {limit:g} s exceeded at "
                 f"t = {context.get_time():.6g} s of {end_time:g} s")
             return EventStatus.Failed(None, str(failure["error"]))
-        return EventStatus.DidNothing()
+        return did_nothing
 
     sim.set_monitor(monitor)
     try:
