@@ -41,7 +41,7 @@ from .._validation import as_real, as_vector, reject_unknown
 from ..design import pi_observer_gain
 from ..design.placement import (chain_feedback_gain, chain_observer_gain, integrator_chain,
                                 matched_luenberger_poles)
-from ..signals import add_piecewise_constant
+from ..signals import add_piecewise_constant, add_sine, add_sum
 from ..simulation import SimulatorSettings, add_logger, add_measurement_noise, simulator_config_fields
 from ..systems.hydraulic import (EndStopParameters, FrictionParameters, HydraulicCylinder,
                                  HydraulicCylinderParameters, HydraulicLinearizingFeedback, PassiveCylinder,
@@ -52,7 +52,7 @@ from .base import BuiltDiagram
 __all__ = ["HydraulicPlantParts", "HydraulicControllerParts", "CONTROLLERS", "add_hydraulic_plant",
            "measurement_noise_std", "add_p_controller", "add_hydraulic_efl_controller",
            "chain_observer_design", "TABLE_4_2", "HydraulicLoopConfig", "add_hydraulic_metrics",
-           "make_hydraulic_diagram"]
+           "make_hydraulic_diagram", "ENERGY_SIGNALS", "energy_signal_port"]
 
 CONTROLLERS = ("p", "efl_lue", "efl_pio")
 EXTRA_CONTROLLERS = ("p_voltage",)
@@ -124,26 +124,36 @@ def measurement_noise_std(level: float, parameters: HydraulicCylinderParameters)
 def add_hydraulic_plant(builder: DiagramBuilder, parameters: HydraulicCylinderParameters | None = None, *,
                         friction=None, passive_cylinder=None, end_stops=EndStopParameters(),
                         added_mass: float = 0.0, noise_std=(0.0, 0.0, 0.0), noise_period: float = 1e-3,
-                        passive_dynamics: PassiveCylinderDynamics | None = None,
+                        passive_dynamics: PassiveCylinderDynamics | None = None, load_force=None,
                         name: str = "cylinder", **kwargs) -> HydraulicPlantParts:
     """Add valve + cylinder (+ measurement noise); see :class:`HydraulicPlantParts`.
 
     ``passive_cylinder`` is the algebraic ``f_syn`` inside the plant; ``passive_dynamics`` adds a
     :class:`~drake_pio.systems.hydraulic.PassiveCylinder` with its own states on the plant's
-    ``external_force`` input instead (give at most one of them).
+    ``external_force`` input instead (give at most one of them).  ``load_force`` (an OutputPort
+    of size 1, N) is an external load on the piston, added to ``f_d`` through the same input
+    (e.g. a sine, :class:`HydraulicLoopConfig` ``load_amplitude``).
     """
     reject_unknown("add_hydraulic_plant", kwargs)
     p = (parameters or HydraulicCylinderParameters()).validate()
     if passive_cylinder is not None and passive_dynamics is not None:
         raise ValueError(f"{name}: give passive_cylinder (algebraic f_syn) or passive_dynamics, not both")
+    if load_force is not None and (not hasattr(load_force, "size") or load_force.size() != 1):
+        raise ValueError(f"{name}: load_force must be an OutputPort of size 1 (N), got "
+                         f"{getattr(load_force, 'size', lambda: type(load_force).__name__)()}")
+    external = []
     plant = builder.AddSystem(HydraulicCylinder(p, friction, passive_cylinder, end_stops, added_mass,
-                                                passive_dynamics is not None))
+                                                passive_dynamics is not None or load_force is not None))
     plant.set_name(name)
     if passive_dynamics is not None:
         passive = builder.AddSystem(PassiveCylinder(passive_dynamics))
         passive.set_name(f"{name}_passive_cylinder")
         builder.Connect(plant.get_state_output_port(), passive.get_cart_state_input_port())
-        builder.Connect(passive.get_force_output_port(), plant.get_external_force_input_port())
+        external.append(passive.get_force_output_port())
+    if load_force is not None:
+        external.append(load_force)
+    if external:
+        builder.Connect(add_sum(builder, external, f"{name}_external_force"), plant.get_external_force_input_port())
     valve = builder.AddSystem(ProportionalValve(p))
     valve.set_name(f"{name}_valve")
     builder.Connect(valve.get_valve_opening_output_port(), plant.get_valve_opening_input_port())
@@ -303,6 +313,11 @@ def add_hydraulic_efl_controller(builder: DiagramBuilder, measured_output, refer
 
 PASSIVE_CYLINDER_MODELS = ("algebraic", "dynamic")
 
+ENERGY_SIGNALS = ("opening", "flow", "velocity")
+"""The signal ``w`` whose ``∫w² dt`` is the energy component of ``P_K`` (3.32) (``energy_signal``):
+the valve opening ``u`` (s; the thesis's), the valve flow into chamber A ``Q_A`` (m⁶/s) or the
+piston velocity ``ẋ_1`` (m²/s) (docs/decisions/hydraulic-variants.md)."""
+
 TABLE_4_2 = {  # case: (Δm kg, f_syn acting, measurement error level)
     1: (0.0, False, 0.0), 2: (150.0, False, 0.0),
     3: (0.0, True, 0.0), 4: (150.0, True, 0.0),
@@ -327,7 +342,9 @@ class HydraulicLoopConfig:
     ``disturbance_rejection = False`` removes only the ``-d̂`` of (4.7) from EFL-PIO (the observer
     and its ``d̂`` stay).  ``cavitation_pressure`` (Pa, absolute) is the floor below which a run
     is reported invalid, with the time it was first crossed (docs/decisions/hydraulic-loops.md,
-    "Cavitation").
+    "Cavitation").  ``energy_signal`` (:data:`ENERGY_SIGNALS`) selects the ``w`` of the energy
+    ``∫w² dt`` of ``P_K``; ``load_amplitude`` / ``load_frequency`` add a load
+    ``F sin(2π f t)`` (N) to ``f_d`` (docs/decisions/hydraulic-variants.md).
     """
 
     case: int = 1                              # Table 4.2 row (1..8), for labels
@@ -342,6 +359,9 @@ class HydraulicLoopConfig:
     disturbance_rejection: bool = True         # EFL-PIO: keep the -d̂ term of (4.7) (False: only it goes)
     plant_parameter_factors: dict[str, float] = field(default_factory=dict)  # plant-only errors, see below
     cavitation_pressure: float = 0.0           # Pa absolute; a chamber below it marks the loop invalid
+    energy_signal: str = "opening"             # ∫w² of P_K: "opening" (u), "flow" (Q_A) or "velocity" (ẋ_1)
+    load_amplitude: float = 0.0                # N, a sine load F sin(2π f t) on the piston (added to f_d)
+    load_frequency: float = 0.0                # Hz, its frequency f
     initial_position: float = 0.1              # m, at rest
     reference_times: list[float] = field(default_factory=lambda: [0.0, 0.5, 4.0])   # s
     reference_values: list[float] = field(default_factory=lambda: [0.1, 0.2, 0.15])  # m
@@ -384,6 +404,10 @@ class HydraulicLoopConfig:
                                  f"HydraulicCylinderParameters (one of {sorted(known)})")
             as_real(f"{name}.plant_parameter_factors[{key!r}]", factor, low=0.0, low_open=True)
         as_real(f"{name}.cavitation_pressure", self.cavitation_pressure)
+        if self.energy_signal not in ENERGY_SIGNALS:
+            raise ValueError(f"{name}.energy_signal must be one of {ENERGY_SIGNALS}, got {self.energy_signal!r}")
+        as_real(f"{name}.load_amplitude", self.load_amplitude)
+        as_real(f"{name}.load_frequency", self.load_frequency, low=0.0)
         if self.passive_cylinder_model not in PASSIVE_CYLINDER_MODELS:
             raise ValueError(f"{name}.passive_cylinder_model must be one of {PASSIVE_CYLINDER_MODELS}, "
                              f"got {self.passive_cylinder_model!r}")
@@ -428,13 +452,29 @@ def _from_plain(d: dict, cls: type = HydraulicLoopConfig):
     return cls(**d)
 
 
-def add_hydraulic_metrics(builder: DiagramBuilder, plant: HydraulicPlantParts, reference) -> dict:
+def energy_signal_port(plant: HydraulicPlantParts, energy_signal: str = "opening"):
+    """``(port, matrix)`` whose ``M w`` is the signal ``energy_signal`` of :data:`ENERGY_SIGNALS`:
+    the valve opening ``u``, the flow ``Q_A`` (first entry of the plant's ``valve_flows``) or the
+    velocity ``x_2`` (second entry of ``state``)."""
+    if energy_signal == "opening":
+        return plant.valve_opening, None
+    if energy_signal == "flow":
+        return plant.plant.get_valve_flows_output_port(), [[1.0, 0.0]]
+    if energy_signal == "velocity":
+        return plant.state, [[0.0, 1.0, 0.0, 0.0]]
+    raise ValueError(f"energy_signal must be one of {ENERGY_SIGNALS}, got {energy_signal!r}")
+
+
+def add_hydraulic_metrics(builder: DiagramBuilder, plant: HydraulicPlantParts, reference, *,
+                          energy_signal: str = "opening") -> dict:
     r"""The criterion (3.32) and the pressure extrema of one loop as parts of its diagram.
 
     ``"int_u2"``: ``∫u² dt`` of the valve opening (s); ``"int_e2"``: ``∫(r - x_1)² dt`` with the
     true position (m²·s) (:func:`~drake_pio.builders.metrics.add_square_integral`);
     ``"pressure_extrema"``: ``[p_A, p_B]`` after every integrator step
-    (:func:`~drake_pio.builders.metrics.add_step_extrema`).
+    (:func:`~drake_pio.builders.metrics.add_step_extrema`).  With ``energy_signal`` ``"flow"`` or
+    ``"velocity"`` also ``"int_energy"``: ``∫Q_A² dt`` (m⁶/s) or ``∫ẋ_1² dt`` (m²/s), the energy
+    component of ``P_K`` in that variant (docs/decisions/hydraulic-variants.md).
     """
     from .metrics import add_square_integral, add_step_extrema
     int_u2 = add_square_integral(builder, plant.valve_opening, "int_u2")
@@ -442,8 +482,12 @@ def add_hydraulic_metrics(builder: DiagramBuilder, plant: HydraulicPlantParts, r
                                  matrix=[[1.0, -1.0, 0.0, 0.0, 0.0]])
     pick = builder.AddNamedSystem("chamber_pressures", MatrixGain(np.eye(4)[2:]))
     builder.Connect(plant.state, pick.get_input_port())
-    return {"int_u2": int_u2, "int_e2": int_e2,
-            "pressure_extrema": add_step_extrema(builder, pick.get_output_port(), "pressure_steps")}
+    out = {"int_u2": int_u2, "int_e2": int_e2,
+           "pressure_extrema": add_step_extrema(builder, pick.get_output_port(), "pressure_steps")}
+    if energy_signal != "opening":
+        port, matrix = energy_signal_port(plant, energy_signal)
+        out["int_energy"] = add_square_integral(builder, port, "int_energy", matrix=matrix)
+    return out
 
 
 def make_hydraulic_diagram(config: HydraulicLoopConfig, *, efl_branches=None) -> BuiltDiagram:
@@ -460,9 +504,11 @@ def make_hydraulic_diagram(config: HydraulicLoopConfig, *, efl_branches=None) ->
     -------
     BuiltDiagram
         ``loggers``: ``"state"``, ``"u"`` (valve opening), ``"reference"``, ``"measured"``,
-        ``"int_u2"``, ``"int_e2"`` (the integrals' outputs) and,
+        ``"int_u2"``, ``"int_e2"`` (the integrals' outputs), with ``energy_signal`` other than
+        ``"opening"`` ``"energy_signal"`` (``Q_A`` or ``ẋ_1``) and ``"int_energy"``, and,
         with EFL-PIO, ``"d_hat"``; ``parts``: ``"plant"``, ``"valve"``, the exact metrics of
-        :func:`add_hydraulic_metrics` (``"int_u2"``, ``"int_e2"``, ``"pressure_extrema"``) and,
+        :func:`add_hydraulic_metrics` (``"int_u2"``, ``"int_e2"``, ``"pressure_extrema"``,
+        ``"int_energy"``) and,
         with an EFL controller, ``"observer"`` and ``"feedback"``.
 
     Raises
@@ -485,7 +531,8 @@ def make_hydraulic_diagram(config: HydraulicLoopConfig, *, efl_branches=None) ->
         else None,
         end_stops=c.end_stops, added_mass=c.added_mass,
         noise_std=measurement_noise_std(c.noise_level, p) * np.asarray(c.noise_weights, dtype=float),
-        noise_period=c.noise_period)
+        noise_period=c.noise_period,
+        load_force=add_sine(b, c.load_amplitude, c.load_frequency, name="sine_load") if c.load_amplitude else None)
     ref = add_piecewise_constant(b, c.reference_times, c.reference_values, name="position_reference")
     if controller in ("p", "p_voltage"):
         ctrl = add_p_controller(b, parts.measured_output, ref, gain, p, invert_valve=controller == "p",
@@ -497,7 +544,7 @@ def make_hydraulic_diagram(config: HydraulicLoopConfig, *, efl_branches=None) ->
             initial_position=c.initial_position, efl_branches=efl_branches,
             disturbance_rejection=c.disturbance_rejection, name=controller)
     b.Connect(ctrl.valve_voltage, parts.valve_voltage)
-    metrics = add_hydraulic_metrics(b, parts, ref)
+    metrics = add_hydraulic_metrics(b, parts, ref, energy_signal=c.energy_signal)
     period = c.log_period
     loggers = {"state": add_logger(b, parts.state, "log_state", period),
                "u": add_logger(b, parts.valve_opening, "log_u", period),
@@ -505,6 +552,12 @@ def make_hydraulic_diagram(config: HydraulicLoopConfig, *, efl_branches=None) ->
                "measured": add_logger(b, parts.measured_output, "log_measured", period),
                "int_u2": add_logger(b, metrics["int_u2"].output_port, "log_int_u2", period),
                "int_e2": add_logger(b, metrics["int_e2"].output_port, "log_int_e2", period)}
+    if "int_energy" in metrics:
+        port, matrix = energy_signal_port(parts, c.energy_signal)
+        pick = b.AddNamedSystem("energy_signal", MatrixGain(np.asarray(matrix, dtype=float)))
+        b.Connect(port, pick.get_input_port())
+        loggers["energy_signal"] = add_logger(b, pick.get_output_port(), "log_energy_signal", period)
+        loggers["int_energy"] = add_logger(b, metrics["int_energy"].output_port, "log_int_energy", period)
     if ctrl.disturbance_estimate is not None:
         loggers["d_hat"] = add_logger(b, ctrl.disturbance_estimate, "log_d_hat", period)
     diagram = b.Build()

@@ -124,7 +124,9 @@ def simulate_hydraulic_loop(config: HydraulicCase, controller: str, gain: float,
     """Simulate one loop; returns a dict of arrays ``t, x, u, r, y_m`` (and ``d_hat``) and its numbers.
 
     ``input_energy`` / ``error_energy`` are the P_K point (3.32) from the diagram's integrator
-    states (:func:`~drake_pio.builders.hydraulic.add_hydraulic_metrics`), read at ``T = window``;
+    states (:func:`~drake_pio.builders.hydraulic.add_hydraulic_metrics`), read at ``T = window``
+    (``input_energy``: ``∫w²`` of the config's ``energy_signal``; ``opening_energy`` is ``∫u²`` of
+    the valve opening whatever that signal);
     ``input_energy_log`` / ``error_energy_log`` are the same from the trapezoid over the
     ``log_period`` samples (the former way, kept for comparison).  ``min_pressure`` /
     ``max_pressure`` are over every integrator step; ``cavitation_time`` is the first step end
@@ -151,10 +153,12 @@ def simulate_hydraulic_loop(config: HydraulicCase, controller: str, gain: float,
     if "d_hat" in loggers:
         out["d_hat"] = log_arrays(loggers["d_hat"], ctx)[1][:, 0]
     e = out["r"] - X[:, 0]
-    point = performance_criterion(t, out["u"], e, T=c.window)
+    energy = "int_energy" if "int_energy" in loggers else "int_u2"
+    w = log_arrays(loggers["energy_signal"], ctx)[1][:, 0] if energy == "int_energy" else out["u"]
+    point = performance_criterion(t, w, e, T=c.window)
     out["input_energy_log"], out["error_energy_log"] = point.input_energy, point.error_energy
-    out["input_energy"], out["error_energy"] = (_integral_at(built.parts[k], loggers[k], ctx, c.window)
-                                                for k in ("int_u2", "int_e2"))
+    out["input_energy"], out["error_energy"], out["opening_energy"] = (
+        _integral_at(built.parts[k], loggers[k], ctx, c.window) for k in (energy, "int_e2", "int_u2"))
     extrema = built.parts["pressure_extrema"]
     out["min_pressure"] = float(extrema.minimum(ctx).min())
     out["max_pressure"] = float(extrema.maximum(ctx).max())
@@ -176,7 +180,8 @@ def hydraulic_loop_job(config: dict, controller: str, gain: float) -> dict:
     """A sweep job (module-level, plain parameters): one loop's ``P_K`` point and summary numbers.
 
     ``config`` is ``dataclasses.asdict(HydraulicCase)``.  Returns plain values: ``input_energy``
-    (∫u², s) and ``error_energy`` (∫e², m²·s) from the integrator states, the log-trapezoid
+    (∫w² of the config's ``energy_signal``; ∫u², s, by default), ``opening_energy`` (∫u², s) and
+    ``error_energy`` (∫e², m²·s) from the integrator states, the log-trapezoid
     ``input_energy_log`` / ``error_energy_log``, ``final_error`` (m), ``rms_error_last_second``
     (m), ``min_pressure`` / ``max_pressure`` over every step (Pa), ``min_pressure_log`` (Pa, the
     smallest chamber pressure of the ``log_period`` samples, the former way), ``cavitation_time``
@@ -189,6 +194,7 @@ def hydraulic_loop_job(config: dict, controller: str, gain: float) -> dict:
     cav = out["cavitation_time"]
     return {"case": int(c.case), "controller": controller, "gain": float(gain),
             "input_energy": float(out["input_energy"]), "error_energy": float(out["error_energy"]),
+            "opening_energy": float(out["opening_energy"]),
             "input_energy_log": float(out["input_energy_log"]), "error_energy_log": float(out["error_energy_log"]),
             "final_error": float(e[-1]), "rms_error_last_second": rms(e[late]),
             "min_pressure": out["min_pressure"], "max_pressure": out["max_pressure"],
@@ -352,9 +358,10 @@ def lq_bound_claims(rows) -> list[dict]:
 
 
 #: Units of the criterion table (3.32) per loop: ``gain`` is K_p in 1/m (``p``), V/m
-#: (``p_voltage``) or λ in 1/s (EFL); ``u`` is the normalized valve opening (V for ``p_voltage``).
+#: (``p_voltage``) or λ in 1/s (EFL); ``u`` is the normalized valve opening for every controller (the
+#: valve's output; ``p_voltage`` commands the voltage, its energy is still the opening's).
 CRITERION_UNITS = {"controller": "-", "gain": "1/m (p) | V/m (p_voltage) | 1/s (EFL)",
-                   "input_energy": "s (V^2 s for p_voltage)", "error_energy": "m^2 s"}
+                   "input_energy": "s (the valve opening's, for p_voltage too)", "error_energy": "m^2 s"}
 
 
 @register_scenario("hydraulic_case", HydraulicCase, claims=_case_claims, families=case_families)
@@ -879,9 +886,107 @@ def all_cases_families(config: HydraulicAllCases) -> list:
     return [(hydraulic_loop_job, c.loop_cases()), (hydraulic_response_job, c.response_loop_cases())]
 
 
+SETTLING_BAND = 0.02
+"""Fraction of a reference step within which a response counts as settled (Fig. 4.4's readings)."""
+
+
+def step_response_metrics(t, x, r, band: float = SETTLING_BAND) -> list[dict]:
+    """Per reference step of a logged response: overshoot, settling time and the error at its end.
+
+    A step is where ``r`` changes between log samples; it lasts until the next step (or the end).
+    ``overshoot`` is ``max((x - r_new) sgn Δ) / |Δ|`` over the step, clipped at 0 (fraction);
+    ``settling_time`` is the time after the step from which ``|x - r_new| <= band |Δ|`` holds to
+    the step's end (``nan``: not settled by then); ``end_error`` is ``r_new - x`` at the step's
+    last sample (m).
+    """
+    t, x, r = (np.asarray(a, dtype=float) for a in (t, x, r))
+    starts = np.flatnonzero(np.diff(r) != 0.0) + 1
+    out = []
+    for i, k in enumerate(starts):
+        end = starts[i + 1] if i + 1 < starts.size else t.size
+        delta = r[k] - r[k - 1]
+        e = x[k:end] - r[k]
+        outside = np.flatnonzero(np.abs(e) > band * abs(delta))
+        if outside.size == 0:
+            settle = 0.0
+        elif outside[-1] == e.size - 1:
+            settle = float("nan")
+        else:
+            settle = float(t[k + outside[-1] + 1] - t[k])
+        out.append({"time": float(t[k]), "step": float(delta),
+                    "overshoot": max(0.0, float(np.max(e * np.sign(delta)) / abs(delta))),
+                    "settling_time": settle, "end_error": float(-e[-1])})
+    return out
+
+
+def response_metrics(responses: dict, band: float = SETTLING_BAND) -> list[dict]:
+    """The readings of Fig. 4.4 per loop: ``responses[case][(controller, gain)]`` (arrays ``t, x, u, r``
+    and ``d_hat``) -> rows ``{case, controller, gain, overshoot, settling_time, end_error,
+    u_rms, d_hat_rms, deviation}`` (the worst step's overshoot and settling time, the largest
+    ``|end_error|``; ``deviation``: RMS of ``x1`` against the same loop in the first case, m)."""
+    cases = sorted(responses)
+    rows = []
+    for k in cases:
+        for (ctl, g), o in sorted(responses[k].items()):
+            steps = step_response_metrics(o["t"], o["x"][:, 0], o["r"], band)
+            first = responses[cases[0]].get((ctl, g))
+            dev = float("nan")
+            if first is not None and first["x"].shape == o["x"].shape:
+                dev = float(np.sqrt(np.mean((o["x"][:, 0] - first["x"][:, 0]) ** 2)))
+            settle = [m["settling_time"] for m in steps]
+            rows.append({"case": int(k), "controller": ctl, "gain": float(g),
+                         "overshoot": max((m["overshoot"] for m in steps), default=float("nan")),
+                         "settling_time": float("nan") if any(np.isnan(settle)) or not settle else max(settle),
+                         "end_error": max((m["end_error"] for m in steps), key=abs, default=float("nan")),
+                         "u_rms": float(np.sqrt(np.mean(np.square(o["u"])))),
+                         "d_hat_rms": float(np.sqrt(np.mean(np.square(o["d_hat"])))) if "d_hat" in o else None,
+                         "deviation": dev})
+    return rows
+
+
+def fig_4_4_claims(rows: list[dict]) -> list[dict]:
+    """Fig. 4.4's reading: the "concrete view of the control performance" in cases I and VIII, read as
+    §4.1.5 reads the figures ("EFL-PIO is the most robust"): EFL-PIO's step response changes least
+    from the first to the last response case.  ``rows``: :func:`response_metrics`."""
+    cases = sorted({r["case"] for r in rows})
+    if len(cases) < 2:
+        return []
+    last = [r for r in rows if r["case"] == cases[-1] and np.isfinite(r["deviation"])]
+    if not last:
+        return []
+
+    def step_text(r):
+        settle = "not settled" if not np.isfinite(r["settling_time"]) else f"settles in {r['settling_time']:.2f} s"
+        return (f"{ROMAN.get(r['case'], r['case'])}: overshoot {100 * r['overshoot']:.1f} %, {settle}, "
+                f"end error {1e3 * r['end_error']:.1f} mm, u_rms {r['u_rms']:.2f}"
+                + (f", d̂ RMS {r['d_hat_rms']:.3g} m/s³" if r.get("d_hat_rms") is not None else ""))
+
+    parts = []
+    for r in sorted(last, key=lambda r: CONTROLLERS.index(r["controller"]) if r["controller"] in CONTROLLERS else 9):
+        mine = [o for o in rows if o["controller"] == r["controller"] and o["gain"] == r["gain"]]
+        parts.append(f"{LABELS[r['controller']]} ({r['gain']:g}): x1 RMS deviation {1e3 * r['deviation']:.2f} mm; "
+                     + "; ".join(step_text(o) for o in sorted(mine, key=lambda o: o["case"])))
+    best = min(last, key=lambda r: r["deviation"])
+    pio = [r for r in last if r["controller"] == "efl_pio"]
+    if not pio:
+        verdict = "not testable (no EFL-PIO response)"
+    elif best["controller"] == "efl_pio":
+        verdict = f"holds: EFL-PIO's response moves least ({1e3 * best['deviation']:.2f} mm RMS)"
+    else:
+        verdict = (f"does not hold: {LABELS[best['controller']]}'s response moves least "
+                   f"({1e3 * best['deviation']:.2f} mm RMS against EFL-PIO's {1e3 * pio[0]['deviation']:.2f} mm)")
+    span = f"{ROMAN.get(cases[0], cases[0])} to {ROMAN.get(cases[-1], cases[-1])}"
+    return [{"claim": f"Fig. 4.4: the control performance holds from case {span}: EFL-PIO's step response "
+                      f"changes least of the three controllers (the most robust, §4.1.5)",
+             "measured": f"settling into ±{100 * SETTLING_BAND:g} % of the step, worst of the steps; "
+                         + " | ".join(parts),
+             "verdict": verdict, "reference": "§4.1.5, Fig. 4.4", "figure": "fig_4_4_responses"}]
+
+
 def _all_cases_claims(result: ScenarioResult) -> list[dict]:
     """The cross-case claims of §4.1.5 (Figs. 4.2–4.3) on the aggregate's ``P_K`` points
-    (``result.values["loops"]``, :func:`pk_points`)."""
+    (``result.values["loops"]``, :func:`pk_points`), and Fig. 4.4's on its responses
+    (``result.values["responses"]``, :func:`response_metrics`)."""
     rows = result.values.get("loops", [])
     out = []
     for r in claims_table(rows):
@@ -889,6 +994,7 @@ def _all_cases_claims(result: ScenarioResult) -> list[dict]:
             continue
         out.append({"claim": f"{r['case']}: {r['claim']}", "measured": f"mean log-distance of P_K: {r['error_range']}",
                     "verdict": r["verdict"], "reference": "§4.1.5, Fig. 4.3", "figure": "fig_4_3_all_cases"})
+    out += fig_4_4_claims(result.values.get("responses", []))
     return out
 
 
@@ -915,6 +1021,6 @@ def run_hydraulic_all_cases(config: HydraulicAllCases, out_dir: Path) -> Scenari
                        error_energy=np.array([r["error_energy"] for r in rows]),
                        units={"case": "- (Table 4.2 case)", **CRITERION_UNITS})
     result = ScenarioResult(name="hydraulic_all_cases", metrics=metrics, figures=figures, data=data,
-                            values={"loops": pk_points(rows)})
+                            values={"loops": pk_points(rows), "responses": response_metrics(responses)})
     result.notes = [f"{k['claim']}: {k['measured']} -> {k['verdict']}" for k in _all_cases_claims(result)]
     return result
