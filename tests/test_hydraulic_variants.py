@@ -127,7 +127,9 @@ def test_variants_claim_holds_when_efl_pio_is_above_p_everywhere():
 def test_variants_claim_fails_naming_the_variant_where_efl_pio_is_cheaper():
     above, thesis = variants_claims(_result(("a", 1.0, 1.6), ("cheap", 1.0, 0.8)))
     assert above["verdict"] == "does not hold: at or below P's trajectory in cheap"
-    assert thesis["verdict"] == "holds in cheap"
+    assert thesis["verdict"] == "partly: holds in cheap only"
+    _, thesis = variants_claims(_result(("cheap", 1.0, 0.8), ("cheaper", 2.0, 0.5)))
+    assert thesis["verdict"] == "holds in every variant"
     # no common ∫e² range: that variant is not testable
     result = _result(("a", 1.0, 1.6), ("apart", 1.0, 1.6))
     for r in result.values["loops"]:

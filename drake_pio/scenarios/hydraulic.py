@@ -41,7 +41,11 @@ comparisons (λ = 6 at ``B_v`` +10 %: 23.2 mm against 1.5 mm).  ``E`` ±20 %, ``
 (``diagrams/hydraulic_all_cases.yaml``, 48 loops, 3.1 min CPU) the noisy EFL loops of cases VII–VIII
 drive a chamber to −1.3 … −1.8 MPa absolute and are reported invalid; with a passive cylinder
 with its own dynamics as ``f_syn`` (``diagrams/hydraulic_case_3_dynamic_fsyn.yaml``) EFL-PIO needs
-1.01× (max 1.03×) EFL-Lue's and 1.72× (min 1.61, max 2.41) P's energy at equal error.
+1.01× (max 1.03×) EFL-Lue's and 1.72× (min 1.61, max 2.41) P's energy at equal error.  P on the
+valve voltage, a sine load, ``∫Q_A²`` or ``∫ẋ²`` as the energy leave EFL-PIO above P too (medians
+1.49–1.70; :mod:`drake_pio.scenarios.hydraulic_variants`).  Fig. 4.4 (cases I and VIII, P
+``K_p = 16``, EFL ``λ = 6``): from case I to VIII P's position moves 1.17 mm RMS, EFL-Lue's
+21.8 mm, EFL-PIO's 36.9 mm (it ends a step 47 mm off, overshoots 18 %); :func:`fig_4_4_claims`.
 
 Measured with the former 5 ms log trapezoid (which biased P's ``∫e²`` by up to +1.7 %, no verdict
 changes; ``examples/hydraulic_cases.py``, all 8 cases, 120 loops, ~9 min on 2 busy cores):

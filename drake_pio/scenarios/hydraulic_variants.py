@@ -21,7 +21,12 @@ Per variant the measured number is ``∫w²(EFL-PIO) / ∫w²(P)`` at equal ``�
 (:func:`~drake_pio.scenarios.hydraulic.energy_ratio_at_equal_error`).  A variant's loops are the
 base file's own loops where the variant changes nothing they read (a P loop ignores the
 observer), so ``drake-pio reproduce`` computes a loop that a case file runs too only once
-(:func:`~drake_pio.scenarios.base.run_family`).
+(:func:`~drake_pio.scenarios.base.run_family`); the file adds 22 loops (61.7 CPU-s, loaded machine).
+
+Measured (``drake-pio run hydraulic_efl_pio_variants``; EFL-PIO / P at equal ``∫e²``, min / median /
+max over the common ``∫e²`` range): as shipped 1.57 / 1.69 / 2.36; P on the valve voltage 1.40 /
+1.49 / 3.26; sine load 1.5 kN at 1.5 Hz 1.56 / 1.70 / 2.38; ``∫Q_A²`` 1.55 / 1.65 / 2.19; ``∫ẋ²``
+1.51 / 1.61 / 2.16; dynamic ``f_syn`` 1.61 / 1.72 / 2.41.  EFL-PIO stays above P in every variant.
 """
 
 from __future__ import annotations
@@ -211,9 +216,12 @@ def variants_claims(result: ScenarioResult) -> list[dict]:
     out = [{"claim": "EFL-PIO stays above P's P_K trajectory (more energy at equal error) in every variant: "
                      "P is the LQ optimum of (3.32) on the integrating cylinder",
             "measured": measured, "verdict": verdict, "reference": ref, "figure": "hydraulic_efl_pio_variants"}]
-    thesis = ("holds in " + ", ".join(cheaper)) if cheaper else \
-        ("does not hold in any variant" if not untestable
-         else f"does not hold in any testable variant ({', '.join(untestable)}: not testable)")
+    if cheaper and len(cheaper) == len(variants):
+        thesis = "holds in every variant"
+    elif cheaper:
+        thesis = f"partly: holds in {', '.join(cheaper)} only"
+    else:
+        thesis = "does not hold in any variant" + (f" ({', '.join(untestable)}: not testable)" if untestable else "")
     out.append({"claim": "with f_syn acting EFL-PIO requires less input energy than P at the same control "
                          "error, whatever the variant (the thesis's reading of Fig. 4.2)",
                 "measured": "variants with EFL-PIO below P over the whole common ∫e² range: "
