@@ -365,7 +365,7 @@ def lq_bound_claims(rows) -> list[dict]:
 #: (``p_voltage``) or λ in 1/s (EFL); ``u`` is the normalized valve opening for every controller (the
 #: valve's output; ``p_voltage`` commands the voltage, its energy is still the opening's).
 CRITERION_UNITS = {"controller": "-", "gain": "1/m (p) | V/m (p_voltage) | 1/s (EFL)",
-                   "input_energy": "s (the valve opening's, for p_voltage too)", "error_energy": "m^2 s"}
+                   "input_energy": "s (of the valve opening u; p_voltage too)", "error_energy": "m^2 s"}
 
 
 @register_scenario("hydraulic_case", HydraulicCase, claims=_case_claims, families=case_families)
