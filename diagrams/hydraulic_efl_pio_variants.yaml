@@ -1,9 +1,9 @@
 # EFL-PIO against P in variants of Table 4.2 case III (§4.1.5, Fig. 4.2): per variant the ratio of
 # EFL-PIO's energy to P's at equal control error int e^2 (3.32). Each variant is a case file with one
 # change; loops a case file runs too ("as shipped", the EFL-PIO loops of "P on the valve voltage", the
-# dynamic f_syn) are computed once by drake-pio reproduce. New loops: 22 (about 60 CPU-s).
+# dynamic f_syn, the P loops of the faster observer) are computed once by drake-pio reproduce.
 kind: hydraulic_efl_pio_variants
-description: "EFL-PIO vs P in variants of case III: P on the valve voltage, a sine load, flow / velocity energy, a dynamic f_syn"
+description: "EFL-PIO vs P in variants of case III: P on the valve voltage, a sine load, flow / velocity energy, a faster observer, a dynamic f_syn"
 base: hydraulic_case_3
 variants:
   # diagrams/hydraulic_case_3.yaml itself: P K_p = 2..32 1/m, EFL-PIO lambda = 1..8 1/s
@@ -30,6 +30,10 @@ variants:
     energy_signal: velocity
     reference_gains: [2.0, 4.0, 8.0]
     efl_poles: [2.0, 4.0, 8.0]
+  # a faster observer: EFL-PIO's PI-Observer at q = 1e14 (poles about 56 rad/s) instead of the file's 1e10
+  # (17.8 rad/s); the P loops are the file's own
+  - label: "faster observer q = 1e14"
+    observer_q: 1.0e+14
   # diagrams/hydraulic_case_3_dynamic_fsyn.yaml: f_syn from a passive cylinder with its own states
   - label: "dynamic f_syn"
     base: hydraulic_case_3_dynamic_fsyn

@@ -150,6 +150,12 @@ def test_variants_file_shares_the_case_files_loops_and_rejects_bad_variants():
     shipped = {(k["controller"], k["gain"]) for k in cases if k in own}
     assert {("p", g) for g in case3.p_gains} | {("efl_pio", g) for g in case3.efl_poles} <= shipped
     assert len(cases) == len({str(sorted(k.items())) for k in cases}), "each loop once"
+    # the faster observer changes EFL-PIO's q only: its P loops are the case file's own
+    fast = next(v for v in c.variants if v.observer_q)
+    loops = [case for label, case in c.loops() if label == fast.label]
+    assert {k["config"]["observer_q"] for k in loops if k["controller"] == "efl_pio"} == {fast.observer_q}
+    assert all(k in own for k in loops if k["controller"] == "p")
+    assert not any(k in own for k in loops if k["controller"] == "efl_pio")
     with pytest.raises(ValueError, match="reference must be one of"):
         HydraulicEflPioVariants(variants=[EflPioVariant(reference="pid")]).validate()
     with pytest.raises(ValueError, match="at least 2 gains"):

@@ -14,6 +14,7 @@ is a Table 4.2 case file (``base``, default ``diagrams/hydraulic_case_3.yaml``) 
 * **flow or velocity energy** (``energy_signal``): the energy component of ``P_K`` is
   ``∫Q_A² dt`` or ``∫ẋ_1² dt`` instead of ``∫u² dt``, each an integrator state of the diagram
   (:func:`~drake_pio.builders.hydraulic.add_hydraulic_metrics`).
+* **a faster observer** (``observer_q``): EFL-PIO's PI-Observer at a larger q.
 * **another case file** (``base``), e.g. ``hydraulic_case_3_dynamic_fsyn`` (``f_syn`` with its own
   states).
 
@@ -72,6 +73,9 @@ class EflPioVariant:
         ``F`` of the sine load ``F sin(2π f t)`` added to ``f_d``, N (0: the base file's load).
     load_frequency : float
         ``f``, Hz.
+    observer_q : float
+        q of EFL-PIO's PI-Observer (2.21) (0: the base file's ``observer_q``); a larger q gives a
+        faster observer.
     reference_gains : list of float
         Gains of the P law (``K_p`` in 1/m for ``"p"``, V/m for ``"p_voltage"``; empty = the base
         file's ``p_gains`` / ``p_voltage_gains``).
@@ -85,6 +89,7 @@ class EflPioVariant:
     energy_signal: str = ""
     load_amplitude: float = 0.0
     load_frequency: float = 0.0
+    observer_q: float = 0.0
     reference_gains: list[float] = field(default_factory=list)
     efl_poles: list[float] = field(default_factory=list)
 
@@ -123,8 +128,10 @@ class HydraulicEflPioVariants:
                                      f"got {gains}")
         return self
 
-    def case_of(self, v: EflPioVariant) -> HydraulicCase:
-        """The base case file of ``v`` with ``v``'s change applied (only the fields it sets)."""
+    def case_of(self, v: EflPioVariant, controller: str = "efl_pio") -> HydraulicCase:
+        """The base case file of ``v`` with ``v``'s change applied (only the fields it sets) for
+        ``controller``'s loops; ``observer_q`` is left to the base file for a P law, which has no
+        observer, so that its loops are the file's own."""
         from .base import load_scenario
         stem = v.base or self.base
         kind, case = load_scenario(stem)
@@ -136,6 +143,8 @@ class HydraulicEflPioVariants:
             changes["energy_signal"] = v.energy_signal
         if v.load_amplitude:
             changes.update(load_amplitude=float(v.load_amplitude), load_frequency=float(v.load_frequency))
+        if v.observer_q and controller == "efl_pio":
+            changes["observer_q"] = float(v.observer_q)
         return dataclasses.replace(case, **changes).validate()
 
     @staticmethod
@@ -149,10 +158,11 @@ class HydraulicEflPioVariants:
         """``(variant label, {"config", "controller", "gain"})`` for every loop of every variant."""
         out = []
         for v in self.variants:
-            case = self.case_of(v)
-            plain = _to_plain(case)
-            out += [(v.label, {"config": plain, "controller": ctl, "gain": g})
-                    for ctl in (v.reference, "efl_pio") for g in self.gains_of(v, ctl, case)]
+            for ctl in (v.reference, "efl_pio"):
+                case = self.case_of(v, ctl)
+                plain = _to_plain(case)
+                out += [(v.label, {"config": plain, "controller": ctl, "gain": g})
+                        for g in self.gains_of(v, ctl, case)]
         return out
 
 
