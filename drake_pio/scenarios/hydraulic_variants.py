@@ -22,12 +22,14 @@ Per variant the measured number is ``∫w²(EFL-PIO) / ∫w²(P)`` at equal ``�
 (:func:`~drake_pio.scenarios.hydraulic.energy_ratio_at_equal_error`).  A variant's loops are the
 base file's own loops where the variant changes nothing they read (a P loop ignores the
 observer), so ``drake-pio reproduce`` computes a loop that a case file runs too only once
-(:func:`~drake_pio.scenarios.base.run_family`); the file adds 22 loops (61.7 CPU-s, loaded machine).
+(:func:`~drake_pio.scenarios.base.run_family`); the file adds 27 loops (the whole file: 59 s of
+wall time on a loaded 2-core machine, the loops in C++).
 
 Measured (``drake-pio run hydraulic_efl_pio_variants``; EFL-PIO / P at equal ``∫e²``, min / median /
 max over the common ``∫e²`` range): as shipped 1.57 / 1.69 / 2.36; P on the valve voltage 1.40 /
 1.49 / 3.26; sine load 1.5 kN at 1.5 Hz 1.56 / 1.70 / 2.38; ``∫Q_A²`` 1.55 / 1.65 / 2.19; ``∫ẋ²``
-1.51 / 1.61 / 2.16; dynamic ``f_syn`` 1.61 / 1.72 / 2.41.  EFL-PIO stays above P in every variant.
+1.51 / 1.61 / 2.16; faster observer (q = 1e14) 1.59 / 1.75 / 2.84; dynamic ``f_syn`` 1.61 / 1.72 /
+2.41.  EFL-PIO stays above P in every variant.
 """
 
 from __future__ import annotations
