@@ -12,4 +12,4 @@ inertia_factor: 0.75
 external_torque: 0.003
 external_torque_time: 3.0
 cases: [nominal, disturbed]
-simulator: {duration: 10.0, wall_clock_limit: 900.0, config: {integration_scheme: radau3, accuracy: 1.0e-4, max_step_size: 0.01}}
+simulator: {duration: 10.0, wall_clock_limit: 900.0, config: {integration_scheme: runge_kutta3, accuracy: 1.0e-4, max_step_size: 0.01}}

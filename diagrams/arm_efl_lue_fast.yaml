@@ -13,4 +13,4 @@ external_torque: 0.003
 external_torque_time: 3.0
 angle_bound: 3.0
 cases: [disturbed]
-simulator: {duration: 10.0, wall_clock_limit: 900.0, config: {integration_scheme: radau3, accuracy: 1.0e-4, max_step_size: 0.01}}
+simulator: {duration: 10.0, wall_clock_limit: 900.0, config: {integration_scheme: runge_kutta5, accuracy: 1.0e-7, max_step_size: 0.01}}

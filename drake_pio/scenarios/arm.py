@@ -284,7 +284,8 @@ def arm_q_point(design: str, q: float, simulate: bool = False, duration: float =
     ``max_re_nominal``: the largest real part of the loop's eigenvalues at the origin
     (nominal plant); ``max_re_disturbed``: at the rest point under the torque
     (:func:`disturbed_equilibrium`, ``I_real = 0.75 I``, ``t = 5 s``).  With ``simulate``
-    the disturbed case runs for ``duration`` s (radau3, accuracy 1e-4) and the row holds its
+    the disturbed case runs for ``duration`` s (runge_kutta5, accuracy 1e-7:
+    docs/decisions/integrators.md) and the row holds its
     ``status``, ``steady_state_error`` (mean ``|e|`` over the last 0.5 s, rad) and
     ``max_abs_e_after_torque`` (rad); otherwise those are NaN and ``status`` "not simulated".
     ``jacobian_norm`` (1/s) is ``‖J‖₂`` at the origin: eigenvalues of the finite-difference
@@ -295,7 +296,7 @@ def arm_q_point(design: str, q: float, simulate: bool = False, duration: float =
                          controller_poles=[float(p) for p in controller_poles],
                          cases=["disturbed"], simulator=SimulatorSettings(
                              duration=float(duration), wall_clock_limit=300.0,
-                             config=SimulatorConfig(integration_scheme="radau3", accuracy=1e-4,
+                             config=SimulatorConfig(integration_scheme="runge_kutta5", accuracy=1e-7,
                                                     max_step_size=1e-2))).validate()
     t0 = time.perf_counter()
     try:
