@@ -214,6 +214,22 @@ def _raise_terminated(signum, frame):
     raise _Terminated(f"signal {signal.Signals(signum).name}")
 
 
+def _one_blas_thread():
+    """One BLAS thread for the command, unless the user set a thread count in the environment.
+
+    The library's matrices are small (21 × 21 Riccati solves, 42-state banks): a second BLAS
+    thread only contends with the simulation for the other core.  ``drake-pio run`` took
+    11.3–12.0 s with one thread against 12.6–13.8 s with OpenBLAS's default on this 2-core
+    machine (docs/decisions/reproduce-speed.md).  Sweep workers get the same limit through the
+    environment (:mod:`drake_pio.sweep.executors`).  Restored when the command returns.
+    """
+    from threadpoolctl import threadpool_limits
+    from .sweep.executors import BLAS_THREAD_VARS
+    if any(v in os.environ for v in BLAS_THREAD_VARS):
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def main(argv=None) -> int:
     os.environ.setdefault("MPLBACKEND", "Agg")
     args = build_parser().parse_args(argv)
@@ -221,7 +237,8 @@ def main(argv=None) -> int:
     on_main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _raise_terminated) if on_main else None
     try:
-        return int(args.func(args) or 0)
+        with _one_blas_thread():
+            return int(args.func(args) or 0)
     except KeyboardInterrupt as e:
         if debug:
             raise

@@ -29,7 +29,8 @@ import time
 __all__ = ["DaskExecutor", "SerialExecutor", "dask_executor", "in_sweep_worker",
            "local_process_pool", "rebuild_executor"]
 
-_BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+"""The BLAS thread-count variables; a worker sets each to 1 unless the user set it."""
 SWEEP_WORKER_VAR = "DRAKE_PIO_SWEEP_WORKER"
 """Environment variable set to ``"1"`` in every :func:`local_process_pool` worker."""
 
@@ -67,7 +68,7 @@ class SerialExecutor(cf.Executor):
 
 def _limit_blas_threads() -> None:
     """Worker initializer: one BLAS thread, and the sweep-worker mark."""
-    for var in _BLAS_THREAD_VARS:
+    for var in BLAS_THREAD_VARS:
         os.environ.setdefault(var, "1")
     os.environ[SWEEP_WORKER_VAR] = "1"
 
