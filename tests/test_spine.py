@@ -291,3 +291,22 @@ def test_run_family_uses_a_pool_outside_and_runs_serially_inside_a_sweep_worker(
             "nested family: serial in the sweep worker, no pool per worker"
     with pytest.raises(RuntimeError, match=r"family: case \{'size': 1\} failed: TypeError"):
         run_family(family_pid_job, [{"size": 1}])
+
+
+def test_a_command_runs_with_one_blas_thread_unless_the_user_set_one(monkeypatch):
+    from threadpoolctl import threadpool_info
+    from drake_pio.cli import _one_blas_thread
+    from drake_pio.sweep.executors import BLAS_THREAD_VARS
+
+    def blas_threads():
+        return {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
+
+    for var in BLAS_THREAD_VARS:
+        monkeypatch.delenv(var, raising=False)
+    before = blas_threads()
+    with _one_blas_thread():
+        assert blas_threads() == {1}
+    assert blas_threads() == before, "the limit is restored after the command"
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
+    with _one_blas_thread():
+        assert blas_threads() == before, "a count the user set is left alone"
