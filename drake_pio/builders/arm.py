@@ -36,6 +36,7 @@ from ..systems.efl_feedback import ExactLinearizingFeedback, StateBoundMonitor
 from ..systems.flexible_joint_arm import (ArmCoordinateMaps, FlexibleJointArm,
                                           FlexibleJointArmParameters, arm_symbolic,
                                           disturbance_gain)
+from ..systems.native import maybe_native
 from ..systems.observers import LuenbergerObserver, PIObserver
 from .base import BuiltDiagram
 from .efl import OBSERVER_KINDS, add_chain_reference
@@ -189,7 +190,7 @@ def add_arm_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, 
                            measured_angles, reference, controller_poles, observer: str = "pio",
                            observer_q=None, observer_poles=None, observer_design: str = "thesis",
                            disturbance_rejection: bool = True, name: str = "arm_efl",
-                           **kwargs) -> ArmEflController:
+                           native: bool = False, **kwargs) -> ArmEflController:
     """EFL-PIO / EFL-Lue of the flexible-joint arm (§3.4.1, with the errata of docs/decisions/arm-loop.md).
 
     Observer on (3.21) (:func:`arm_observer_model`) fed with ``[z1, z3]`` computed from the
@@ -212,6 +213,10 @@ def add_arm_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, 
         :func:`arm_observer_model` ("loop" is this library's design, "thesis" the thesis's).
     disturbance_rejection : bool — include ``-K_3 d̂`` in ``ṽ`` (True).  False removes only
         that term; ``v = ṽ + c(x̂) d̂`` is kept (docs/decisions/arm-loop.md).
+    native : bool — the coordinate maps and the linearizing feedback as their C++ realisations
+        (:func:`~drake_pio.systems.native.native_system`, without the Python systems'
+        ``NonFiniteError`` / ``SingularDecouplingError`` checks; docs/decisions/native-loops.md).
+        Default False, the Python systems.
     """
     reject_unknown("add_arm_efl_controller", kwargs)
     if observer not in OBSERVER_KINDS:
@@ -226,7 +231,8 @@ def add_arm_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, 
     if K.shape != (1, 4):
         raise DimensionError(f"controller_poles must hold 4 poles, got {controller_poles!r}")
     A, b, C, N, N_design = arm_observer_model(params, design=observer_design)
-    maps = builder.AddSystem(ArmCoordinateMaps(params, name=f"{name}_coordinate_maps"))
+    maps = builder.AddSystem(maybe_native(ArmCoordinateMaps(params, name=f"{name}_coordinate_maps"),
+                                          native))
     builder.Connect(measured_angles, maps.get_measured_angles_input_port())
     if observer == "pio":
         if observer_poles is not None:
@@ -267,7 +273,8 @@ def add_arm_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, 
     builder.Connect(vt_port, maps.get_shifted_input_input_port())
     v_port = maps.get_linearized_input_output_port()
     builder.Connect(vt_port, obs.get_observed_system_input_input_port())
-    fb = builder.AddSystem(ExactLinearizingFeedback(efl, name=f"{name}_linearizing_feedback"))
+    fb = builder.AddSystem(maybe_native(ExactLinearizingFeedback(efl, name=f"{name}_linearizing_feedback"),
+                                        native))
     builder.Connect(maps.get_state_estimate_output_port(), fb.get_plant_state_input_port())
     builder.Connect(v_port, fb.get_linearized_input_input_port())
     return ArmEflController(control=fb.get_control_output_port(), shifted_input=vt_port,
@@ -278,7 +285,7 @@ def add_arm_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, 
 
 
 def make_arm_diagram(config: ArmLoopConfig, case: str = "disturbed", *,
-                     metrics: bool = True) -> BuiltDiagram:
+                     metrics: bool = True, native: bool = True) -> BuiltDiagram:
     """Build the arm's closed loop for one case.
 
     Parameters
@@ -290,6 +297,13 @@ def make_arm_diagram(config: ArmLoopConfig, case: str = "disturbed", *,
     metrics : bool
         Add the two integral states of ``parts["integrals"]`` (False: the loop's states only,
         e.g. for its Jacobian).
+    native : bool
+        True (default): the plant, the coordinate maps and the linearizing feedback as their
+        C++ realisations (:func:`~drake_pio.systems.native.native_system`; same equations and
+        ports, without the Python systems' ``NonFiniteError`` / ``SingularDecouplingError``
+        checks — ``run_simulation`` checks the state after every step, the
+        ``StateBoundMonitor`` stays; the maps and the feedback add one constant state each per
+        output port; docs/decisions/native-loops.md).  False: the Python systems.
 
     Returns
     -------
@@ -316,7 +330,7 @@ def make_arm_diagram(config: ArmLoopConfig, case: str = "disturbed", *,
     truth = nominal.with_link_inertia_factor(config.inertia_factor) if disturbed else nominal
     m_ex = config.external_torque if disturbed else 0.0
     b = DiagramBuilder()
-    plant = b.AddSystem(FlexibleJointArm(truth, name="flexible_joint_arm"))
+    plant = b.AddSystem(maybe_native(FlexibleJointArm(truth, name="flexible_joint_arm"), native))
     t_on = max(float(config.external_torque_time), 0.0)
     knots = [0.0, t_on, t_on + 1.0] if t_on > 0 else [0.0, 1.0]
     vals = [[0.0, m_ex, m_ex]] if t_on > 0 else [[m_ex, m_ex]]
@@ -333,7 +347,7 @@ def make_arm_diagram(config: ArmLoopConfig, case: str = "disturbed", *,
         observer_q=config.observer_q if config.observer_q > 0 else None, observer_poles=poles,
         observer_design=config.observer_design,
         disturbance_rejection=config.disturbance_rejection,
-        name="efl_pio" if config.controller == "pio" else "efl_lue")
+        name="efl_pio" if config.controller == "pio" else "efl_lue", native=native)
     b.Connect(ctrl.control, plant.get_control_input_port())
     # ∫e², ∫u² as diagram states (exact to the integrator's accuracy, independent of the log).
     # errstate: numpy's object-dtype matmul inside add_square_integral (symbolic M w) reports

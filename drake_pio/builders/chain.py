@@ -42,6 +42,7 @@ from ..design.placement import (LUENBERGER_SHAPES, chain_observer_gain, integrat
                                 matched_luenberger_poles)
 from ..efl import exact_feedback_linearization
 from ..simulation import SimulatorSettings, add_logger
+from ..systems.native import maybe_native
 from ..systems.observers import LuenbergerObserver, PIObserver
 from ..systems.spring_chain import (SpringChain, SpringChainDisturbances, SpringChainEstimateMaps,
                                     SpringChainParameters, spring_chain_symbolic)
@@ -193,7 +194,7 @@ def _matched_poles(config: ChainLoopConfig, r: int, q: float, channel: int) -> n
 
 
 def make_chain_diagram(config: ChainLoopConfig, *, disturbed: bool = True,
-                       pole_scale: float = 1.0) -> BuiltDiagram:
+                       pole_scale: float = 1.0, native: bool = True) -> BuiltDiagram:
     """Build the chain's closed loop.
 
     Parameters
@@ -203,6 +204,12 @@ def make_chain_diagram(config: ChainLoopConfig, *, disturbed: bool = True,
         Apply ``config.disturbances`` to the plant (False: none).
     pole_scale : float
         Factor on the controller poles (3.30)–(3.31) (the family of gains of ``P_K`` (3.32)).
+    native : bool
+        True (default): the plant, the estimate maps and the linearizing feedback as their C++
+        realisations (:func:`~drake_pio.systems.native.native_system`; same equations and
+        ports, about 3× less CPU per run, without the Python systems' ``NonFiniteError`` and
+        ``SingularDecouplingError`` checks — ``run_simulation`` checks the state after every
+        step; docs/decisions/native-loops.md).  False: the Python systems.
 
     Returns
     -------
@@ -229,11 +236,13 @@ def make_chain_diagram(config: ChainLoopConfig, *, disturbed: bool = True,
     name = "efl_pio" if controller == "pio" else "efl_lue"
 
     b = DiagramBuilder()
-    plant = b.AddSystem(SpringChain(parameters=params, disturbances=dist, name="spring_chain"))
+    plant = b.AddSystem(maybe_native(SpringChain(parameters=params, disturbances=dist,
+                                                 name="spring_chain"), native))
     efl = exact_feedback_linearization(*spring_chain_symbolic(params))
     r = efl.relative_degrees
     ref = add_chain_reference(b, r, config.references, 0.0, name="reference")
-    maps = b.AddSystem(SpringChainEstimateMaps(params, name=f"{name}_estimate_maps"))
+    maps = b.AddSystem(maybe_native(SpringChainEstimateMaps(params, name=f"{name}_estimate_maps"),
+                                    native))
     b.Connect(plant.get_measured_output_port(), maps.get_measured_output_input_port())
 
     # Observer 3 (3.29): x2 measured, known input v3, unknown input η3 = d2/m.
@@ -263,7 +272,8 @@ def make_chain_diagram(config: ChainLoopConfig, *, disturbed: bool = True,
                                      _matched_poles(config, r[1], qs[1], 1)]))
     ctrl = add_efl_controller(b, efl, measured_output=plant.get_controlled_output_port(),
                               reference=ref, controller_poles=_ragged(scaled_controller_poles(pole_scale)),
-                              observer=controller, state_estimate=state_estimate, name=name, **kw)
+                              observer=controller, state_estimate=state_estimate, name=name,
+                              native=native, **kw)
     b.Connect(ctrl.control, plant.get_control_input_port())
     b.Connect(ctrl.control, maps.get_control_input_port())
 

@@ -39,6 +39,7 @@ from ..design.placement import chain_feedback_gain, chain_observer_gain, integra
 from ..efl.derivation import FeedbackLinearization
 from ..errors import DimensionError
 from ..systems.efl_feedback import ExactLinearizingFeedback
+from ..systems.native import maybe_native
 from ..systems.observers import LuenbergerObserver, PIObserver
 
 __all__ = ["EflController", "OBSERVER_KINDS", "add_efl_controller", "add_chain_reference"]
@@ -105,7 +106,7 @@ def add_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, *,
                        observer_q=None, observer_poles=None,
                        state_estimate: Callable | None = None,
                        feedback_options: dict | None = None, name: str = "efl_pio",
-                       **kwargs) -> EflController:
+                       native: bool = False, **kwargs) -> EflController:
     """Add an EFL-PIO (``observer="pio"``) or EFL-Lue (``"luenberger"``) controller.
 
     Parameters
@@ -135,6 +136,11 @@ def add_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, *,
         Keyword arguments of :class:`ExactLinearizingFeedback` (e.g. ``singular_tolerance``).
     name : str
         Prefix of every added system's name.
+    native : bool
+        Add the linearizing feedback as its C++ realisation
+        (:func:`~drake_pio.systems.native.native_system`: same law and ports, without the Python
+        system's ``SingularDecouplingError`` / ``NonFiniteError`` checks;
+        docs/decisions/native-loops.md).  Default False, the Python system.
 
     Returns
     -------
@@ -240,8 +246,8 @@ def add_efl_controller(builder: DiagramBuilder, efl: FeedbackLinearization, *,
         if x_port.size() != efl.num_states:
             raise DimensionError(f"state_estimate must return a port of n = {efl.num_states} "
                                  f"entries, got {x_port.size()}")
-    fb = builder.AddSystem(ExactLinearizingFeedback(efl, name=f"{name}_linearizing_feedback",
-                                                    **(feedback_options or {})))
+    fb = builder.AddSystem(maybe_native(ExactLinearizingFeedback(
+        efl, name=f"{name}_linearizing_feedback", **(feedback_options or {})), native))
     builder.Connect(x_port, fb.get_plant_state_input_port())
     builder.Connect(v_port, fb.get_linearized_input_input_port())
     return EflController(control=fb.get_control_output_port(), linearized_input=v_port,

@@ -88,7 +88,8 @@ def linearized_spectrum(config: ArmEflScenario, case: str, *, at=None, time: flo
     scalar-convertible).  The origin is an equilibrium when the reference step and the
     torque come after t = 0 (the defaults), also with ``I_real != I`` (``sin 0 = 0``).
     """
-    built = make_arm_diagram(config, case, metrics=False)
+    # native=False: the C++ maps' constant states would add zero eigenvalues to the spectrum
+    built = make_arm_diagram(config, case, metrics=False, native=False)
     diagram = built.diagram
     ctx = diagram.CreateDefaultContext()
     ctx.SetTime(time)

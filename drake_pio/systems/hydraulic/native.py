@@ -33,38 +33,13 @@ import pydrake.math as dm
 from ..conventions import system_ports
 from ..naming import apply_name, system_label
 from ..scalar import ite
+from ..native import _static_svs, _symbolic_values
 from .feedback import PRESSURE_MARGIN, cylinder_feedback_linearizations
 from .model import (NUM_STATES, _STATE_SCALE, EndStopParameters, HydraulicCylinderParameters,
                     validate_cylinder_state)
 from .plant import HydraulicCylinder
 
 __all__ = ["HydraulicCylinderNative"]
-
-
-def _symbolic_values(system, input_sizes):
-    """Fix every input of ``system.ToSymbolic()`` to fresh variables and return
-    ``(symbolic system, its context, input variables per port)``."""
-    sym = system.ToSymbolic()
-    ctx = sym.CreateDefaultContext()
-    inputs = []
-    for i, n in enumerate(input_sizes):
-        v = MakeVectorContinuousVariable(n, f"in{i}_")
-        sym.get_input_port(i).FixValue(ctx, [Expression(vi) for vi in v])
-        inputs.append(list(v))
-    return sym, ctx, inputs
-
-
-def _static_svs(inputs, outputs) -> SymbolicVectorSystem:
-    """A ``SymbolicVectorSystem`` for the static map ``outputs(inputs)``, with one constant state.
-
-    Drake's ``Diagram`` asks every subsystem for its time derivatives, and a stateless
-    ``SymbolicVectorSystem`` aborts there (``DRAKE_DEMAND(dynamics_.size() > 0)`` in its
-    ``DoCalcTimeDerivatives``, Drake 1.51), so the map carries a state ``c`` with ``c' = 0`` that
-    its output does not read (docs/decisions/hydraulic-speed.md).
-    """
-    c = Variable("constant")
-    return SymbolicVectorSystem(state=[c], input=list(inputs), dynamics=[Expression(0.0)],
-                                output=list(outputs))
 
 
 def _native_static_map(system, name: str | None = None):
