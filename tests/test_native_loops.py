@@ -63,3 +63,42 @@ def test_native_system_refuses_a_python_only_system():
     from drake_pio.systems.efl_feedback import StateBoundMonitor
     with pytest.raises((RuntimeError, ValueError)):
         native_system(StateBoundMonitor(2, 1.0))
+
+
+def _run(built, duration):
+    from pydrake.systems.analysis import Simulator
+    from drake_pio.simulation import run_simulation
+    settings = built.config.simulator
+    settings.duration = duration
+    sim = Simulator(built.diagram)
+    run_simulation(built.diagram, settings, simulator=sim)
+    ctx = sim.get_context()
+    return ({k: v.value(ctx) for k, v in built.parts["integrals"].items()},
+            built.parts["plant"].GetMyContextFromRoot(ctx).get_continuous_state_vector().CopyToVector())
+
+
+def test_native_chain_loop_equals_python_loop():
+    """0.3 s of the disturbed EFL-PIO chain loop (fixed-step RK3 2 ms): the same numbers."""
+    from drake_pio.builders.chain import ChainLoopConfig, make_chain_diagram
+    runs = [_run(make_chain_diagram(ChainLoopConfig(), native=native), 0.3) for native in (False, True)]
+    assert isinstance(make_chain_diagram(ChainLoopConfig()).parts["plant"].source, SpringChain)
+    (ip, xp), (ic, xc) = runs
+    assert ip["int_u2"] > 0 and ip["int_e2"] > 0
+    for k in ip:
+        assert ic[k] == pytest.approx(ip[k], rel=1e-9)
+    np.testing.assert_allclose(xc, xp, rtol=1e-9, atol=1e-12)
+
+
+def test_native_arm_loop_equals_python_loop():
+    """0.05 s of the disturbed arm loop after the reference step (error-controlled RK3 1e-4):
+    equal to well within the integrator's accuracy."""
+    from drake_pio.builders.arm import make_arm_diagram
+    from drake_pio.scenarios.base import load_scenario
+    _, config = load_scenario("arm_efl_pio")
+    config.reference_step_time = 0.0   # the step inside the short window
+    runs = [_run(make_arm_diagram(config, "disturbed", native=native), 0.05) for native in (False, True)]
+    (ip, xp), (ic, xc) = runs
+    assert ip["int_e2"] > 0
+    for k in ip:
+        assert ic[k] == pytest.approx(ip[k], rel=1e-6)
+    np.testing.assert_allclose(xc, xp, rtol=1e-6, atol=1e-9)
