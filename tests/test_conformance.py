@@ -235,6 +235,9 @@ RECIPES: dict[str, Recipe] = {
     "PassiveCylinder": Recipe(_hydraulic("PassiveCylinder")),
     # maps, feedbacks and the virtual sensor
     "ArmCoordinateMaps": Recipe(_arm_maps),
+    # the C++ realisation of a Python system (docs/decisions/native-loops.md)
+    "NativeSystem": Recipe(lambda: importlib.import_module("drake_pio.systems.native").native_system(_arm_maps())),
+    "native_system": Recipe(lambda: importlib.import_module("drake_pio.systems.native").native_system(_arm_maps())),
     "StateBoundMonitor": Recipe(lambda: importlib.import_module(
         "drake_pio.systems.efl_feedback").StateBoundMonitor(2, 3.0)),
     "SpringChainEstimateMaps": Recipe(_chain_maps),

@@ -73,7 +73,31 @@ class NativeSystem(Diagram):
     source's.  A system with continuous state holds it in one ``SymbolicVectorSystem``
     (:attr:`core`), so ``GetMyMutableContextFromRoot(root).SetContinuousState(x)`` sets it as on
     the Python system; a stateless one adds one constant state per output port (``_static_svs``).
+
+    :func:`native_system` returns an instance of a subclass per source class, whose help is
+    the source's (its port block and parameters).
+
+    .. pydrake_system::
+
+        name: NativeSystem
+        input_ports:
+        - (the source's input ports)
+        output_ports:
+        - (the source's output ports)
+
+    Scalar types: float, AutoDiffXd and Expression (Drake's ``Diagram`` conversion of its
+    ``SymbolicVectorSystem`` parts; AutoDiffXd derivatives come from symbolic Jacobians).
+
+    Parameters
+    ----------
+    source : System
+        The Python system (see :func:`native_system`).
+    name : str, optional
+        Default: ``source``'s name.
     """
+
+    #: Scalar types this system converts to and from (docs/decisions/drake-conventions.md).
+    scalar_types = ("float", "AutoDiffXd", "Expression")
 
     def __init__(self, source, *, name=None):
         """Constructor of NativeSystem; see :func:`native_system`."""
@@ -204,7 +228,17 @@ def native_system(system, *, name: str | None = None) -> NativeSystem:
     RuntimeError
         ``system`` does not convert to ``Expression`` (Drake's message).
     """
-    return NativeSystem(system, name=name)
+    return _native_class(type(system))(system, name=name)
+
+
+@functools.lru_cache(maxsize=None)
+def _native_class(source_class) -> type:
+    """The :class:`NativeSystem` subclass of ``source_class``, documented with its help."""
+    label = source_class.__name__.split("_")[0] if "𝓣" in source_class.__name__ else source_class.__name__
+    doc = (f"The C++ realisation of :class:`{label}` (:func:`native_system`, "
+           f"docs/decisions/native-loops.md); ports, parameters and help as the Python system's:\n\n"
+           + (source_class.__doc__ or ""))
+    return type(f"{label}Native", (NativeSystem,), {"__doc__": doc, "__module__": __name__})
 
 
 def maybe_native(system, native: bool):
