@@ -137,7 +137,8 @@ class NativeSystem(Diagram):
             if len(ports) == 1:
                 destinations[ports[0]].append(system.get_input_port(0))
             elif ports:
-                mux = b.AddSystem(Multiplexer([sizes[i] for i in ports]))
+                mux = b.AddNamedSystem(f"{system.get_name()}_inputs",
+                                       Multiplexer([sizes[i] for i in ports]))
                 b.Connect(mux.get_output_port(0), system.get_input_port(0))
                 for j, i in enumerate(ports):
                     destinations[i].append(mux.get_input_port(j))
