@@ -256,3 +256,34 @@ def test_matched_luenberger_rule_rejects_bad_input():
         matched_luenberger_poles(p, 4)
     with pytest.raises(ValueError, match="finite and stable"):
         matched_luenberger_poles([-1.0, 2.0, -3.0], 2)
+
+
+def test_riccati_memo_returns_the_same_verified_gain_and_leaves_inputs_writable():
+    from drake_pio.design import riccati
+    A = np.array([[0.0, 1.0], [-4.0, -0.4]])
+    C = np.array([[1.0, 0.0]])
+    N = np.array([[0.0], [1.0]])
+    R = np.array([[2.0]])
+    riccati.clear_gain_memo()
+    calls = []
+    real = riccati._solve_gain_at
+
+    def counted(*args):
+        calls.append(args[1])
+        return real(*args)
+
+    riccati._solve_gain_at = counted
+    try:
+        first = riccati.pi_observer_gain(A, C, N, 1e6, R=R)
+        n = len(calls)
+        again = riccati.pi_observer_gain(A.copy(), C.copy(), N.copy(), 1e6, R=R.copy())
+        assert len(calls) == n, "the same problem is not solved twice"
+        assert again is first and not again.L.flags.writeable
+        other = riccati.pi_observer_gain(A, C, N, 1e6, R=2 * R)
+        assert len(calls) > n and not np.allclose(other.L, first.L), "another R is another problem"
+        R[0, 0] = 3.0                                       # the caller's array stays writable
+        riccati.clear_gain_memo()
+        fresh = riccati.pi_observer_gain(A, C, N, 1e6, R=np.array([[2.0]]))
+        assert fresh is not first and np.array_equal(fresh.L, first.L)
+    finally:
+        riccati._solve_gain_at = real

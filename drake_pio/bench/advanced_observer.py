@@ -19,6 +19,7 @@ import numpy as np
 from ..design.advanced import select_design_parameter
 from ..design.advanced_bank import DiscreteAPIBank
 from ..design.discrete import zoh
+from ..design.riccati import clear_gain_memo
 from . import Target
 
 
@@ -182,6 +183,7 @@ def bench_rows(quick: bool = False) -> list[dict]:
 
     U, Y, _ = sampled_plant(A, B, C, N, T, samples, u_of_t, d_of_t, noise_std=[1e-3, 4.5e-3],
                              seed=1, substeps=4)
+    clear_gain_memo()                   # the build's own 31 solves, not the memo's hits
     t0 = time.perf_counter()
     api = AdvancedPIObserver(A, B, C, N, mu=4.9e4, q_initial=1e10, time_period=T)
     t_build = time.perf_counter() - t0

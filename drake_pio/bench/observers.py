@@ -18,6 +18,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, Matri
 from ..design import (ObserverGainGrid, discretize_observer, extended_model, luenberger_gain_lqr,
                       pi_observer_gain)
 from ..design.discrete import zoh
+from ..design.riccati import clear_gain_memo
 from ..design.reference_models import linear_spring_chain
 from ..simulation import SimulatorSettings, run_simulation
 from ..systems.observers import LuenbergerObserver, PIObserver
@@ -187,7 +188,11 @@ def drake_per_sample(observer, u, y, samples: int, period: float, repeats: int) 
 def gain_grid_rows(quick: bool = False) -> list[dict]:
     A, B, C, N = spring_chain_model()
     qs = np.logspace(0, 30, 31)
-    t = timed(lambda: ObserverGainGrid(A, C, N, qs), 2 if quick else 5)
+    def solve():
+        clear_gain_memo()          # time the 31 solves, not the memo's hits
+        return ObserverGainGrid(A, C, N, qs)
+
+    t = timed(solve, 2 if quick else 5)
     return [dict(name="verified gains for a 31-point q grid 1..1e30, 21-state extended model",
                  value=t, unit="s", reference=None, ratio=None, target=Target("value", "<=", 1.0))]
 

@@ -254,6 +254,12 @@ _GAIN_MEMO: "OrderedDict[tuple, PIObserverGain]" = OrderedDict()
 _GAIN_MEMO_SIZE = 2048
 
 
+def clear_gain_memo() -> None:
+    """Forget every gain :func:`_gain_at` has kept, so that the next designs are solved afresh
+    (the benchmarks time the solves, not the memo)."""
+    _GAIN_MEMO.clear()
+
+
 def _memo_key(model, q, Qx, Rm, scaling_from) -> tuple:
     def arr(a):
         return None if a is None else (a.shape, np.ascontiguousarray(a, dtype=float).tobytes())
