@@ -183,6 +183,14 @@ def registration(kind: str) -> "_Registration | None":
     return None
 
 
+def required_registration(kind: str) -> "_Registration":
+    """:func:`registration` of ``kind``; ``KeyError`` naming the kind when no module registers it."""
+    reg = registration(kind)
+    if reg is None:
+        raise KeyError(f"no scenario module registers the kind {kind!r}")
+    return reg
+
+
 def registered_kinds() -> list[str]:
     return sorted(discover())
 
@@ -533,9 +541,7 @@ def store_point(job: Callable, case: dict, value, folder=None) -> None:
 
 def scenario_families(kind: str, config) -> list[tuple[Callable, list[dict]]]:
     """The families of runs a scenario of ``kind`` declares for ``config`` (``[]`` when none)."""
-    reg = registration(kind)
-    if reg is None:
-        raise KeyError(f"scenario_families: no scenario module registers the kind {kind!r}")
+    reg = required_registration(kind)
     return [(job, [dict(c) for c in cases]) for job, cases in (reg.families(config) if reg.families else [])]
 
 

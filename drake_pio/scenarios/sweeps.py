@@ -226,21 +226,14 @@ def _replace_path(obj, parts, value, dotted):
 # The worker job
 # --------------------------------------------------------------------------------------
 
-def _registration(kind: str):
-    from .base import registration
-
-    reg = registration(kind)
-    if reg is None:
-        raise KeyError(f"no scenario module registers the kind {kind!r}")
-    return reg
-
-
 def scenario_claims(kind: str, result) -> list[dict]:
     """The claims of a scenario result (``claims=`` of its registration, else a module-level
     ``claims`` function beside the run function); ``[]`` when it has none."""
     import sys
 
-    reg = _registration(kind)
+    from .base import required_registration
+
+    reg = required_registration(kind)
     fn = reg.claims
     if fn is None:
         fn = getattr(sys.modules.get(reg.run.__module__), "claims", None)
@@ -257,7 +250,9 @@ def scenario_claims(kind: str, result) -> list[dict]:
 
 def _registering_module(kind: str) -> str | None:
     """The module that registered ``kind`` when it is not one of ``drake_pio.scenarios``."""
-    module = _registration(kind).run.__module__
+    from .base import required_registration
+
+    module = required_registration(kind).run.__module__
     return None if module.startswith("drake_pio.scenarios.") else module
 
 
