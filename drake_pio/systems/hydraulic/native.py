@@ -48,6 +48,11 @@ def _native_static_map(system, name: str | None = None):
     ``system`` must convert to ``Expression`` (:class:`~.plant.ProportionalValve_`,
     :class:`~.plant.ValveInverse_`); its output is evaluated once on symbolic inputs and the
     result is the new system's law, so the two compute the same map.
+
+    A bare ``SymbolicVectorSystem`` (ports ``u0`` / ``y0``), not
+    :func:`~drake_pio.systems.native.native_system`'s ``Diagram`` with the source's port names:
+    both give bit-identical loops, but with the two valve maps wrapped a Table 4.2 loop ran about
+    8 % slower (EFL-Lue at λ = 2: 1.17–1.21 s against 1.08–1.09 s).
     """
     if system.num_input_ports() != 1 or system.num_output_ports() != 1 or \
             system.CreateDefaultContext().num_total_states() != 0:
