@@ -31,6 +31,7 @@ _LAZY = {
     "AdvancedPIObserver": "drake_pio.systems.advanced_observer",
     "DiscreteAdvancedPIObserver": "drake_pio.systems.advanced_observer",
     "ContinuousAdvancedPIObserver": "drake_pio.systems.advanced_observer",
+    "ContinuousAdvancedPIObserverNative": "drake_pio.systems.advanced_native",
     "pi_observer_from_system": "drake_pio.systems.from_system",
     "NonlinearPIObserver": "drake_pio.systems.from_system",
     "eso_gain": "drake_pio.design.eso",

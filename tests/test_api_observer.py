@@ -335,6 +335,7 @@ from drake_pio.systems.advanced_observer import (AdvancedPIObserver,  # noqa: E4
                                                  AdvancedPIObserverBase,
                                                  ContinuousAdvancedPIObserver,
                                                  DiscreteAdvancedPIObserver)
+from drake_pio.systems.advanced_native import ContinuousAdvancedPIObserverNative  # noqa: E402
 
 
 def _loop(api, *, d_step=1.0, t_step=1.0, duration=2.5, y_override=None, u_value=0.0,
@@ -384,10 +385,16 @@ def test_ports_by_name_and_docstring_block():
     assert api.get_estimated_disturbance_output_port().size() == 1
     assert api.get_estimated_output_output_port().size() == 1
     assert not api.HasAnyDirectFeedthrough(), "estimates depend on state only"
-    cont = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, adaptation_period=1e-2, q_range=(1.0, 1e6))
-    assert not cont.HasAnyDirectFeedthrough()
-    assert cont.num_continuous_states() == 3 * 3 + 3, "three members plus three cost integrals"
+    cont = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, adaptation_period=1e-2, q_range=(1.0, 1e6),
+                              implementation="python")
+    native = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, adaptation_period=1e-2, q_range=(1.0, 1e6))
+    for c in (cont, native):
+        assert not c.HasAnyDirectFeedthrough()
+        assert c.num_continuous_states() == 3 * 3 + 3, "three members plus three cost integrals"
+        assert [c.get_output_port(i).get_name() for i in range(c.num_output_ports())] == outs
+        assert [c.get_input_port(i).get_name() for i in range(c.num_input_ports())] == ins
     assert type(cont) is ContinuousAdvancedPIObserver
+    assert type(native) is ContinuousAdvancedPIObserverNative, "the factory's default"
     assert "DoCalcTimeDerivatives" in ContinuousAdvancedPIObserver.__dict__
     assert all("DoCalcTimeDerivatives" not in c.__dict__
                for c in DiscreteAdvancedPIObserver.__mro__ if c is not LeafSystem), \
@@ -472,7 +479,7 @@ def test_discrete_and_continuous_adapt_alike():
 
 def test_continuous_derivatives_against_numpy_formula():
     api = AdvancedPIObserver(A2, B2, C2, N2, mu=1e8, q_initial=10.0, q_range=(1.0, 1e12),
-                             adaptation_period=1e-2)
+                             adaptation_period=1e-2, implementation="python")
     ctx = api.CreateDefaultContext()
     u, y = np.array([0.3]), np.array([0.7])
     api.get_observed_system_input_input_port().FixValue(ctx, u)
@@ -499,7 +506,7 @@ def test_continuous_derivatives_against_numpy_formula():
 
 def test_continuous_event_reseeds_the_bank():
     api = AdvancedPIObserver(A2, B2, C2, N2, mu=1e8, q_initial=10.0, q_range=(1.0, 1e12),
-                             adaptation_period=1e-2)
+                             adaptation_period=1e-2, implementation="python")
     ctx = api.CreateDefaultContext()
     api.get_observed_system_input_input_port().FixValue(ctx, [0.0])
     api.get_observed_system_output_input_port().FixValue(ctx, [1.0])
@@ -559,7 +566,7 @@ def test_non_finite_measurements_are_rejected_and_counted():
 
     for T in (1e-2, 0.0):
         api = AdvancedPIObserver(A2, B2, C2, N2, mu=1e8, q_range=(1.0, 1e12), time_period=T,
-                                 adaptation_period=1e-2)
+                                 adaptation_period=1e-2, implementation="python")
         logs, _ = _loop(api, duration=2.5, y_override=wrap, integrator="runge_kutta3"
                         if T else "radau3")
         rej = logs["rejected_measurements"][1][0]
@@ -591,10 +598,14 @@ def test_system_rejects_bad_construction(kwargs, exc, match):
         AdvancedPIObserver(args.pop("A"), args.pop("B"), args.pop("C"), args.pop("N"), **args)
 
 
+#: (time_period, implementation): the discrete observer and both continuous realisations.
+REALISATIONS = [(1e-2, "drake"), (0.0, "drake"), (0.0, "python")]
+
+
 def test_set_initial_estimate():
-    for T in (1e-2, 0.0):
+    for T, impl in REALISATIONS:
         api = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, q_range=(1.0, 1e4), time_period=T,
-                                 adaptation_period=1e-2)
+                                 adaptation_period=1e-2, implementation=impl)
         ctx = api.CreateDefaultContext()
         api.set_initial_estimate(ctx, [1.0, 2.0, 3.0])
         np.testing.assert_array_equal(api.get_estimated_state_output_port().Eval(ctx), [1.0, 2.0])
@@ -704,9 +715,17 @@ def test_make_bank_picks_the_bank_of_the_criterion():
 
 def test_factory_returns_one_realisation_per_time_period():
     d = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, time_period=1e-2, q_range=(1.0, 1e4))
-    c = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, adaptation_period=1e-2, q_range=(1.0, 1e4))
+    c = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, adaptation_period=1e-2, q_range=(1.0, 1e4),
+                           implementation="python")
+    nat = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, adaptation_period=1e-2, q_range=(1.0, 1e4))
     assert type(d) is DiscreteAdvancedPIObserver and type(c) is ContinuousAdvancedPIObserver
+    assert type(nat) is ContinuousAdvancedPIObserverNative
     assert isinstance(d, AdvancedPIObserverBase) and isinstance(c, AdvancedPIObserverBase)
+    with pytest.raises(ValueError, match=r"implementation must be one of \('drake', 'python'\), "
+                                         r"got 'cpp'"):
+        AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, adaptation_period=1e-2, implementation="cpp")
+    with pytest.raises(TypeError, match="ContinuousAdvancedPIObserverNative takes no time_period"):
+        ContinuousAdvancedPIObserverNative(A2, B2, C2, N2, mu=1.0, time_period=1e-2)
     with pytest.raises(ValueError, match=r"time_period must be in \[0, inf\], got -1.0"):
         AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, time_period=-1.0)
     with pytest.raises(ValueError, match=r"DiscreteAdvancedPIObserver: time_period .* must be "
@@ -716,10 +735,10 @@ def test_factory_returns_one_realisation_per_time_period():
         ContinuousAdvancedPIObserver(A2, B2, C2, N2, mu=1.0, time_period=1e-2)
 
 
-@pytest.mark.parametrize("T", [1e-2, 0.0])
-def test_scalar_conversion_is_refused_clearly(T):
+@pytest.mark.parametrize("T, impl", REALISATIONS)
+def test_scalar_conversion_is_refused_clearly(T, impl):
     api = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, q_range=(1.0, 1e4), time_period=T,
-                             adaptation_period=1e-2)
+                             adaptation_period=1e-2, implementation=impl)
     assert "supports ``float`` only" in AdvancedPIObserverBase.__doc__
     with pytest.raises(RuntimeError, match="does not support scalar conversion to type "
                                            "drake::AutoDiffXd"):
@@ -729,10 +748,11 @@ def test_scalar_conversion_is_refused_clearly(T):
         api.ToSymbolic()
 
 
-@pytest.mark.parametrize("T", [1e-2, 0.0])
-def test_set_initial_estimate_from_the_root_context_writes_only_this_observer(T):
+@pytest.mark.parametrize("T, impl", REALISATIONS)
+def test_set_initial_estimate_from_the_root_context_writes_only_this_observer(T, impl):
     b = DiagramBuilder()
-    kw = dict(mu=1.0, q_range=(1.0, 1e4), time_period=T, adaptation_period=1e-2)
+    kw = dict(mu=1.0, q_range=(1.0, 1e4), time_period=T, adaptation_period=1e-2,
+              implementation=impl)
     api1 = b.AddSystem(AdvancedPIObserver(A2, B2, C2, N2, name="api1", **kw))
     api2 = b.AddSystem(AdvancedPIObserver(A2, B2, C2, N2, name="api2", **kw))
     for api in (api1, api2):
@@ -753,10 +773,10 @@ def test_set_initial_estimate_from_the_root_context_writes_only_this_observer(T)
     assert api1.switch_count(root) == api2.switch_count(c2) == 0
 
 
-@pytest.mark.parametrize("T", [1e-3, 0.0])
-def test_switch_count_counts_changes_of_q_in_both_realisations(T):
+@pytest.mark.parametrize("T, impl", [(1e-3, "drake"), (0.0, "drake"), (0.0, "python")])
+def test_switch_count_counts_changes_of_q_in_both_realisations(T, impl):
     api = AdvancedPIObserver(A2, B2, C2, N2, mu=1e12, q_initial=1.0, q_range=(1.0, 1e20),
-                             time_period=T, adaptation_period=1e-3)
+                             time_period=T, adaptation_period=1e-3, implementation=impl)
     logs, sim = _loop(api, duration=2.5, log_period=1e-3)
     q = logs["design_parameter"][1][0]
     changes = int(np.count_nonzero(np.diff(q)))

@@ -120,9 +120,10 @@ def _advanced(time_period=1e-2, q_range=(1.0, 1e6)):
                                         q_range=q_range, q_initial=q_range[0])
 
 
-def _advanced_continuous():
-    return drake_pio.AdvancedPIObserver(A, B, C, N, mu=1.0, q_range=(1.0, 1e6),
-                                        adaptation_period=1e-2)
+def _advanced_continuous(implementation):
+    return lambda: drake_pio.AdvancedPIObserver(A, B, C, N, mu=1.0, q_range=(1.0, 1e6),
+                                                adaptation_period=1e-2,
+                                                implementation=implementation)
 
 
 def _advanced_pmse_continuous():
@@ -221,7 +222,8 @@ RECIPES: dict[str, Recipe] = {
     "AdvancedPIObserver": Recipe(_advanced, step=2e-2),
     "AdvancedPIObserverBase": Recipe(_advanced, step=2e-2),
     "DiscreteAdvancedPIObserver": Recipe(_advanced, step=2e-2),
-    "ContinuousAdvancedPIObserver": Recipe(_advanced_continuous, step=2e-2),
+    "ContinuousAdvancedPIObserver": Recipe(_advanced_continuous("python"), step=2e-2),
+    "ContinuousAdvancedPIObserverNative": Recipe(_advanced_continuous("drake"), step=2e-2),
     "ContinuousPredictedMSEObserver": Recipe(_advanced_pmse_continuous, step=2e-2),
     # plants
     "ElasticBeam": Recipe(_beam),

@@ -30,6 +30,93 @@ from .conventions import FLOAT_ONLY, observer_ports, own_context
 from .naming import apply_name, system_label
 
 
+class APIDesign(NamedTuple):
+    """What every realisation of the Advanced PI-Observer is built from (:func:`advanced_design`)."""
+
+    params: object          # APIParameters
+    model: object           # ExtendedModel (2.5)-(2.8)
+    lattice: object         # QLattice
+    grid: ObserverGainGrid  # Riccati gains (2.21)-(2.24) of every lattice point
+    weights: tuple          # (Q_x, R) as given
+    z0: np.ndarray          # default estimate [x_hat0; d_hat0]
+
+
+def advanced_design(label, A, B, C, N, *, q_initial=1.0, alpha=0.1, beta=10.0, mu=None,
+                    time_period=0.0, adaptation_period=None, q_range=(Q_MIN, Q_MAX),
+                    criterion="thesis", log_weight=1.0, V=None, Q_x=None, R=None,
+                    max_redos=None, initial_estimate=None, kind="AdvancedPIObserver",
+                    **kwargs) -> APIDesign:
+    """Check the parameters of an Advanced PI-Observer named ``label`` (class ``kind``) and
+    design its lattice and gains: the constructor's first half, shared by every realisation.
+
+    Raises
+    ------
+    TypeError
+        ``mu`` omitted for a criterion that uses it, an unknown keyword.
+    ValueError, DimensionError, ObservabilityError, RiccatiError
+        As :func:`~drake_pio.design.advanced.validate_api_parameters`, the model and the gains.
+    """
+    rule = CRITERIA.get(criterion) if isinstance(criterion, str) else None
+    if mu is None:
+        if rule is None or rule.uses_mu:
+            raise TypeError(f"{kind}: mu (the normalisation of the cost (2.41), > 0) must be "
+                            f"given")
+        mu = 1.0                   # not used by this criterion (Criterion.uses_mu is False)
+    params = validate_api_parameters(q_initial=q_initial, alpha=alpha, beta=beta, mu=mu,
+                                     time_period=time_period,
+                                     adaptation_period=adaptation_period, q_range=q_range,
+                                     criterion=criterion, log_weight=log_weight,
+                                     max_redos=max_redos, name=kind, **kwargs)
+    model = extended_model(A, B, C, N, V)
+    lattice = q_lattice(params.q_initial, params.alpha, params.beta, params.q_range)
+    grid = ObserverGainGrid(model.A, model.C, model.N, lattice.values, V=V, Q_x=Q_x, R=R)
+    if grid.q_values.size != len(lattice):
+        raise ValueError(f"{label}: q lattice points are not distinct: {lattice.values}")
+    nz = model.n + model.r
+    z0 = np.zeros(nz) if initial_estimate is None else as_vector(
+        f"{label} initial_estimate", initial_estimate, nz, meaning="[x_hat0; d_hat0]")
+    return APIDesign(params, model, lattice, grid, (Q_x, R), z0)
+
+
+def triple_flow_matrix(model, gains, triple) -> np.ndarray:
+    """``[[blkdiag(F_i), 1⊗B_e, L_i]; [-blkdiag(C_e), 0, 1⊗I_m]]`` of the members ``triple``.
+
+    One product with ``[z_l; z_m; z_r; u; y]`` gives the three members' derivatives (2.9),
+    ``F_i = A_e - L_i C_e``, and their output errors ``e_i = y - C_e z_i``; ``gains`` are the
+    lattice's :class:`~drake_pio.design.riccati.ObserverGain` and ``triple`` three indices.
+    """
+    nz, m, p = model.n + model.r, model.m, model.p
+    M = np.zeros((3 * nz + 3 * m, 3 * nz + p + m))
+    for i, kk in enumerate(triple):
+        rows = slice(i * nz, (i + 1) * nz)
+        M[rows, rows] = gains[kk].observer_matrix
+        M[rows, 3 * nz:3 * nz + p] = model.B_e
+        M[rows, 3 * nz + p:] = gains[kk].L
+        erows = slice(3 * nz + i * m, 3 * nz + (i + 1) * m)
+        M[erows, rows] = -model.C_e
+        M[erows, 3 * nz + p:] = np.eye(m)
+    return M
+
+
+def adaptation_move(lattice, params, k: int, integrals) -> tuple:
+    """One move of the continuous rule (``max_evaluations = 1``) from the step's cost integrals.
+
+    ``integrals`` are ``∫ e_{y,i}^T e_{y,i} dτ`` of the triple of ``k`` over the last step
+    ``h``; the costs (2.41) are compared and ``q_m`` moves to the argmin of the triple.
+    Returns ``(k_new, costs, member)``: the accepted main index, ``(J_l, J_m, J_r)`` and the
+    member (0, 1, 2) whose estimate is accepted (the argmin member's: the estimate the redo
+    with the new ``q_m`` would produce).
+    """
+    tri = lattice.triple_of(k)
+    # at a bound two members share an index: the main's values win
+    local = {tri[i]: float(integrals[i]) for i in (0, 2, 1)}
+    h, q, rule = params.adaptation_period, lattice.values, params.rule
+    sel = select_design_parameter(k, lambda kk: rule.cost(local[kk] / h, q[kk], params.mu),
+                                  lattice.triple_of, len(lattice), max_evaluations=1)
+    member = tri.index(sel.index) if sel.index != k else 1
+    return sel.index, sel.costs, member
+
+
 class AdvancedDesignAccessors:
     """The read-only design of an Advanced PI-Observer, shared by every realisation: the
     checked parameters, the extended model, the q lattice and its gains (attributes
@@ -254,32 +341,20 @@ class AdvancedPIObserverBase(AdvancedDesignAccessors, LeafSystem):
                  time_period=0.0, adaptation_period=None, q_range=(Q_MIN, Q_MAX),
                  criterion="thesis", log_weight=1.0, V=None, Q_x=None, R=None,
                  max_redos=None, initial_estimate=None, name=None, **kwargs):
-        rule = CRITERIA.get(criterion) if isinstance(criterion, str) else None
-        if mu is None:
-            if rule is None or rule.uses_mu:
-                raise TypeError(f"{type(self).__name__}: mu (the normalisation of the cost "
-                                f"(2.41), > 0) must be given")
-            mu = 1.0               # not used by this criterion (Criterion.uses_mu is False)
-        params = validate_api_parameters(q_initial=q_initial, alpha=alpha, beta=beta, mu=mu,
-                                         time_period=time_period,
-                                         adaptation_period=adaptation_period, q_range=q_range,
-                                         criterion=criterion, log_weight=log_weight,
-                                         max_redos=max_redos, name=type(self).__name__,
-                                         **kwargs)
         super().__init__()
         name = apply_name(self, name, type(self).__name__)
-        model = extended_model(A, B, C, N, V)
-        lattice = q_lattice(params.q_initial, params.alpha, params.beta, params.q_range)
-        grid = ObserverGainGrid(model.A, model.C, model.N, lattice.values, V=V, Q_x=Q_x, R=R)
-        if grid.q_values.size != len(lattice):
-            raise ValueError(f"{name}: q lattice points are not distinct: {lattice.values}")
-        self._params, self._model, self._lattice, self._grid = params, model, lattice, grid
-        self._weights = (Q_x, R)
+        design = advanced_design(name, A, B, C, N, q_initial=q_initial, alpha=alpha, beta=beta,
+                                 mu=mu, time_period=time_period,
+                                 adaptation_period=adaptation_period, q_range=q_range,
+                                 criterion=criterion, log_weight=log_weight, V=V, Q_x=Q_x, R=R,
+                                 max_redos=max_redos, initial_estimate=initial_estimate,
+                                 kind=type(self).__name__, **kwargs)
+        self._params, self._model, self._lattice, self._grid = design[:4]
+        self._weights, self._z0 = design[4:]
+        model = self._model
         n, r, m, p = model.n, model.r, model.m, model.p
         self._n, self._nz, self._p = n, n + r, p
         self._no_u = np.zeros(0)
-        self._z0 = np.zeros(n + r) if initial_estimate is None else as_vector(
-            f"{name} initial_estimate", initial_estimate, n + r, meaning="[x_hat0; d_hat0]")
         # As PIObserver: the known-input port exists only when B has columns.
         self._u_port = self.DeclareVectorInputPort("observed_system_input", p) if p else None
         self._y_port = self.DeclareVectorInputPort("observed_system_output", m)
@@ -494,9 +569,6 @@ class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
 
     def _declare_state_and_outputs(self):
         model, nz, m = self._model, self._nz, self._model.m
-        gains = self._grid.gains
-        self._F = np.stack([g.observer_matrix for g in gains])     # (K, nz, nz)
-        self._L = np.stack([g.L for g in gains])                    # (K, nz, m)
         self._Be, self._Ce, self._Ae = model.B_e, model.C_e, model.A_e
         self._flow_cache = {}
         self._ones_m = np.ones(m)
@@ -539,24 +611,11 @@ class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
             getattr(self.layout, name).start]
 
     def _flow_matrix(self, k: int) -> np.ndarray:
-        """Cached ``[[blkdiag(F_i), 1⊗B_e, L_i]; [-blkdiag(C_e), 0, 1⊗I_m]]`` of the triple of k.
-
-        One matmul with ``[z_l; z_m; z_r; u; y]`` gives the three members' derivatives (2.9)
-        and their output errors ``e_i = y - C_e z_i``.
-        """
+        """Cached :func:`triple_flow_matrix` of the triple of ``k``."""
         M = self._flow_cache.get(k)
         if M is None:
-            nz, m, p = self._nz, self._model.m, self._model.p
-            M = np.zeros((3 * nz + 3 * m, 3 * nz + p + m))
-            for i, kk in enumerate(self._lattice.triple_of(k)):
-                rows = slice(i * nz, (i + 1) * nz)
-                M[rows, rows] = self._F[kk]
-                M[rows, 3 * nz:3 * nz + p] = self._Be
-                M[rows, 3 * nz + p:] = self._L[kk]
-                erows = slice(3 * nz + i * m, 3 * nz + (i + 1) * m)
-                M[erows, rows] = -self._Ce
-                M[erows, 3 * nz + p:] = np.eye(m)
-            self._flow_cache[k] = M
+            M = self._flow_cache[k] = triple_flow_matrix(self._model, self._grid.gains,
+                                                         self._lattice.triple_of(k))
         return M
 
     def DoCalcTimeDerivatives(self, context, derivatives):
@@ -600,19 +659,11 @@ class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
             d[L.rejected] += 1.0
             z_acc = x[nz:2 * nz]
         else:
-            integrals = x[3 * nz:]
-            tri = self._lattice.triple_of(k)
-            # at a bound two members share an index: the main's values win
-            local = {tri[i]: float(integrals[i]) for i in (0, 2, 1)}
-            h, q, rule = p.adaptation_period, self._lattice.values, p.rule
-            sel = select_design_parameter(k, lambda kk: rule.cost(local[kk] / h, q[kk], p.mu),
-                                          self._lattice.triple_of, len(self._lattice),
-                                          max_evaluations=1)
-            member = tri.index(sel.index) if sel.index != k else 1
+            k_new, costs, member = adaptation_move(self._lattice, p, k, x[3 * nz:])
             z_acc = x[member * nz:(member + 1) * nz]
-            if sel.index != k:
+            if k_new != k:
                 d[L.switches] += 1.0
-            d[L.k], d[L.costs] = sel.index, sel.costs
+            d[L.k], d[L.costs] = k_new, costs
         state.get_mutable_continuous_state().get_mutable_vector().SetFromVector(
             self._initial_continuous(z_acc))
         state.get_mutable_discrete_state(self._disc_index).SetFromVector(d)
@@ -621,27 +672,46 @@ class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
 _inherit_parameters_section(ContinuousAdvancedPIObserver)
 
 
-def AdvancedPIObserver(A, B, C, N, *, time_period=0.0, **kwargs) -> System_[float]:
+#: Realisations of the continuous ``"thesis"`` / ``"log"`` observer (``implementation=``).
+IMPLEMENTATIONS = ("drake", "python")
+
+
+def AdvancedPIObserver(A, B, C, N, *, time_period=0.0, implementation="drake",
+                       **kwargs) -> System_[float]:
     """The Advanced PI-Observer of the realisation ``time_period`` selects (thesis §2.4).
 
     As Drake's ``SteadyStateKalmanFilter`` returns a system, this factory returns a
-    :class:`DiscreteAdvancedPIObserver` (``time_period > 0``) or a
-    :class:`ContinuousAdvancedPIObserver` (``time_period = 0``, the default); both are
-    :class:`AdvancedPIObserverBase`, whose docstring gives the equations, the ports and every
-    parameter (docs/decisions/advanced-observer.md).  For ``criterion="predicted_mse"`` and
+    :class:`DiscreteAdvancedPIObserver` (``time_period > 0``) or, for ``time_period = 0`` (the
+    default), the continuous realisation ``implementation`` names: ``"drake"`` (default) a
+    :class:`~drake_pio.systems.advanced_native.ContinuousAdvancedPIObserverNative`, a Diagram
+    of Drake C++ primitives with no Python call per derivative evaluation, or ``"python"`` the
+    :class:`ContinuousAdvancedPIObserver` LeafSystem.  Both compute the same estimates (to
+    round-off) and q sequence; only ``"python"`` skips a non-finite ``y`` (the ``"drake"``
+    one stops the run with :class:`~drake_pio.errors.NonFiniteError`;
+    docs/decisions/advanced-observer.md).  :class:`AdvancedPIObserverBase`'s docstring gives
+    the equations, the ports and every parameter.  For ``criterion="predicted_mse"`` and
     ``time_period = 0`` it returns a
     :class:`~drake_pio.systems.advanced_predicted_mse.ContinuousPredictedMSEObserver` (a
     Diagram with the same ports and accessors; docs/decisions/predicted_mse.md).
+    ``implementation`` selects only between the two continuous thesis/log realisations: the
+    discrete and the predicted-MSE observers have one realisation each.
 
     Raises
     ------
     TypeError, ValueError
-        A ``time_period`` that is not a real number ≥ 0, and every error of the realisation.
+        A ``time_period`` that is not a real number ≥ 0, an ``implementation`` not in
+        :data:`IMPLEMENTATIONS`, and every error of the realisation.
     """
     T = as_real("AdvancedPIObserver: time_period", time_period, low=0.0)
+    if implementation not in IMPLEMENTATIONS:
+        raise ValueError(f"AdvancedPIObserver: implementation must be one of {IMPLEMENTATIONS}, "
+                         f"got {implementation!r}")
     if T > 0.0:
         return DiscreteAdvancedPIObserver(A, B, C, N, time_period=T, **kwargs)
     if kwargs.get("criterion") == "predicted_mse":
         from .advanced_predicted_mse import ContinuousPredictedMSEObserver
         return ContinuousPredictedMSEObserver(A, B, C, N, **kwargs)
+    if implementation == "drake":
+        from .advanced_native import ContinuousAdvancedPIObserverNative
+        return ContinuousAdvancedPIObserverNative(A, B, C, N, **kwargs)
     return ContinuousAdvancedPIObserver(A, B, C, N, **kwargs)
