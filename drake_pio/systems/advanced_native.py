@@ -62,7 +62,8 @@ __all__ = ["ContinuousAdvancedPIObserverNative", "RuleLayout"]
 class RuleLayout(NamedTuple):
     """Slices of the rule's discrete state: ``k`` (main lattice index), ``costs`` (J_l, J_m,
     J_r of the last adaptation), ``rejected`` (events with a non-finite y), ``switches``,
-    ``offsets`` (``c``, 3 n_z), ``integrals`` (``I(t_k)`` of the last event); ``size``."""
+    ``offsets`` (``c``, 3 n_z), ``integrals`` (``I(t_k)`` of the last event), ``drains``
+    (``r``, the rates subtracted from ``İ`` over the current step); ``size``."""
 
     k: slice
     costs: slice
@@ -70,6 +71,7 @@ class RuleLayout(NamedTuple):
     switches: slice
     offsets: slice
     integrals: slice
+    drains: slice
     size: int
 
 
@@ -82,10 +84,11 @@ class _AdaptationRule(LeafSystem):
         self.set_name("rule")
         params, model, lattice = design.params, design.model, design.lattice
         self._params, self._lattice = params, lattice
+        self._h = params.adaptation_period
         nz, m = model.n + model.r, model.m
         self._nz = nz
         self.layout = L = consecutive_layout(RuleLayout, dict(
-            k=1, costs=3, rejected=1, switches=1, offsets=3 * nz, integrals=3))
+            k=1, costs=3, rejected=1, switches=1, offsets=3 * nz, integrals=3, drains=3))
         self._initial_costs = np.asarray(initial_costs, float)
         self._members_port = self.DeclareVectorInputPort("members", 3 * nz + 3)
         self._y_port = self.DeclareVectorInputPort("observed_system_output", m)
@@ -99,6 +102,9 @@ class _AdaptationRule(LeafSystem):
             lambda c, o: o.SetFromVector(np.concatenate((-get(c)[L.offsets], no_integrals))),
             prerequisites_of_calc=pre)
         gains = [_block_gains(design.grid.gains, lattice.triple_of(k)) for k in range(len(lattice))]
+        self.DeclareVectorOutputPort("integral_drains", 3,
+                                     lambda c, o: o.SetFromVector(-get(c)[L.drains]),
+                                     prerequisites_of_calc=pre)
         self.DeclareVectorOutputPort("member_gains", gains[0].size,
                                      lambda c, o: o.SetFromVector(gains[int(get(c)[ks])]),
                                      prerequisites_of_calc=pre)
@@ -115,16 +121,14 @@ class _AdaptationRule(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=params.adaptation_period,
                                                 offset_sec=0.0, update=self._adapt)
 
-    def initial_state(self, z0, zeta=None, integrals=None) -> np.ndarray:
-        """The state of a run's start: ``k`` the initial index, the initial triple's q terms,
-        counters 0, offsets such that every member reads ``z0`` (``ζ`` = ``zeta``, default 0)."""
+    def initial_state(self, z0) -> np.ndarray:
+        """The state of a run's start (``ζ = 0``, ``I = 0``): ``k`` the initial index, the
+        initial triple's q terms, counters and drains 0, offsets ``c_i = -z0``."""
         L = self.layout
         s = np.zeros(L.size)
         s[L.k] = self._lattice.initial_index
         s[L.costs] = self._initial_costs
-        zeta = np.zeros(3 * self._nz) if zeta is None else zeta
-        s[L.offsets] = zeta - np.tile(z0, 3)
-        s[L.integrals] = 0.0 if integrals is None else integrals
+        s[L.offsets] = -np.tile(z0, 3)
         return s
 
     def _adapt(self, context, discrete_state):
@@ -141,13 +145,15 @@ class _AdaptationRule(LeafSystem):
             s[L.rejected] += 1.0   # no evidence about q: count, keep q_m, re-seed from the main
             member = 1
         else:
-            k_new, costs, member = adaptation_move(self._lattice, self._params, k,
-                                                   integrals - s[L.integrals])
+            # the step's integrals: I(t_k) = I(t_{k-1}) + ∫ e^T e dτ - r h
+            step = integrals - s[L.integrals] + s[L.drains] * self._h
+            k_new, costs, member = adaptation_move(self._lattice, self._params, k, step)
             if k_new != k:
                 s[L.switches] += 1.0
             s[L.k], s[L.costs] = k_new, costs
-        s[L.offsets] = zeta - np.tile(z[member * nz:(member + 1) * nz], 3)
+        s[L.offsets] = (zeta.reshape(3, nz) - z[member * nz:(member + 1) * nz]).reshape(-1)
         s[L.integrals] = integrals
+        s[L.drains] = integrals / self._h      # I falls back by I(t_k) over the next step
 
 
 @observer_ports("advanced")
@@ -244,7 +250,7 @@ class ContinuousAdvancedPIObserverNative(AdvancedDesignAccessors, Diagram):
             RandomDistribution.kGaussian, 3 * m, 3 * nz))
         b.Connect(split.get_output_port(1), flow.get_input_port_w_in())
         b.Connect(split.get_output_port(0), flow.get_input_port_b())
-        # I' = blkdiag(e_i^T) e
+        # I' = blkdiag(e_i^T) e - r
         squares = b.AddNamedSystem("squared_errors", LinearTransformDensity(
             RandomDistribution.kGaussian, 3 * m, 3))
         b.Connect(split.get_output_port(1), squares.get_input_port_w_in())
@@ -258,6 +264,7 @@ class ContinuousAdvancedPIObserverNative(AdvancedDesignAccessors, Diagram):
             design, design.params.rule.penalty(lattice.values[list(tri)])))
         b.Connect(rule.GetOutputPort("negative_offsets"), estimates.get_input_port(1))
         b.Connect(rule.GetOutputPort("member_gains"), flow.get_input_port_A())
+        b.Connect(rule.GetOutputPort("integral_drains"), squares.get_input_port_b())
         b.Connect(members.get_output_port(), rule.GetInputPort("members"))
         if p:
             b.ExportInput(inputs.get_input_port(1), "observed_system_input")

@@ -1,0 +1,195 @@
+"""The continuous Advanced PI-Observer in Drake primitives against the Python realisation.
+
+``ContinuousAdvancedPIObserverNative`` (``AdvancedPIObserver(time_period=0)``'s default) and
+``ContinuousAdvancedPIObserver`` (``implementation="python"``) run the same equations (2.9),
+costs (2.41) and rule (Fig. 2.3, one move per step); they must give the same q sequence and
+the same estimates to round-off (docs/decisions/advanced-observer.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import LinearSystem, LogVectorOutput, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from drake_pio.errors import NonFiniteError
+from drake_pio.simulation import SimulatorSettings, run_simulation
+from drake_pio.systems.advanced_native import ContinuousAdvancedPIObserverNative
+from drake_pio.systems.advanced_observer import AdvancedPIObserver, ContinuousAdvancedPIObserver
+
+from test_api_observer import A2, B2, C2, N2, _loop
+
+# (criterion, mu, q_range, duration, tolerance on d̂ and x̂ relative to their largest value).
+# Measured: thesis (q up to 1e5) 1.3e-15 of max |d̂| = 1.03; log (q up to 1e12, d̂ up to 17)
+# 8e-11 of max |d̂|: the gains of high q amplify the round-off of the two arithmetics
+# (Python: (A_e - L C_e) z + L y; here A_e z + L (y - C_e z)), the steps of the error-controlled
+# integrator stay the same.
+CASES = [("thesis", 1e12, (1.0, 1e20), 2.5, 1e-12), ("log", 1e8, (1.0, 1e12), 1.5, 1e-9)]
+
+
+@pytest.mark.parametrize("criterion, mu, q_range, duration, tol", CASES)
+def test_native_gives_the_python_q_sequence_and_estimates(criterion, mu, q_range, duration, tol):
+    kw = dict(mu=mu, q_initial=1.0, q_range=q_range, adaptation_period=1e-3, criterion=criterion)
+    py = AdvancedPIObserver(A2, B2, C2, N2, implementation="python", **kw)
+    nat = AdvancedPIObserver(A2, B2, C2, N2, **kw)
+    assert type(py) is ContinuousAdvancedPIObserver
+    assert type(nat) is ContinuousAdvancedPIObserverNative
+    lp, sp = _loop(py, duration=duration, log_period=1e-3, u_value=0.1)
+    ln, sn = _loop(nat, duration=duration, log_period=1e-3, u_value=0.1)
+    qp, qn = lp["design_parameter"][1][0], ln["design_parameter"][1][0]
+    np.testing.assert_array_equal(qn, qp)
+    assert nat.switch_count(sn.get_context()) == py.switch_count(sp.get_context()) >= 5
+    assert sn.get_num_steps_taken() == sp.get_num_steps_taken()
+    assert qp.max() >= 1e4, "q rises after the unknown-input step"
+    for port in ("estimated_disturbance", "estimated_state"):
+        a, b = lp[port][1], ln[port][1]
+        np.testing.assert_allclose(b, a, rtol=0, atol=tol * np.abs(a).max(), err_msg=port)
+    J = lp["costs"][1]
+    np.testing.assert_allclose(ln["costs"][1], J, rtol=1e-9, atol=1e-12 * np.abs(J).max())
+
+
+def test_native_without_known_input():
+    """``B = None``: no ``observed_system_input`` port; the same run as the Python one."""
+    kw = dict(mu=1e12, q_initial=1.0, q_range=(1.0, 1e12), adaptation_period=1e-3)
+    logs = {}
+    for impl in ("python", "drake"):
+        api = AdvancedPIObserver(A2, None, C2, N2, implementation=impl, **kw)
+        assert api.num_input_ports() == 1
+        b = DiagramBuilder()
+        plant = b.AddSystem(LinearSystem(A2, N2, C2, np.zeros((1, 1))))
+        d = b.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
+            [0.0, 0.5, 3.0], np.array([[0.0, 1.0, 1.0]]))))
+        b.Connect(d.get_output_port(), plant.get_input_port())
+        b.AddSystem(api)
+        b.Connect(plant.get_output_port(), api.get_observed_system_output_input_port())
+        log = LogVectorOutput(api.get_estimated_disturbance_output_port(), b, 1e-2)
+        qlog = LogVectorOutput(api.get_design_parameter_output_port(), b, 1e-2)
+        sim = run_simulation(b.Build(), SimulatorSettings(duration=1.5, config=SimulatorConfig(
+            integration_scheme="radau3", accuracy=1e-7, max_step_size=1e-3)))
+        ctx = sim.get_context()
+        logs[impl] = log.FindLog(ctx).data()[0], qlog.FindLog(ctx).data()[0]
+    np.testing.assert_array_equal(logs["drake"][1], logs["python"][1])
+    assert logs["python"][1].max() > 1.0
+    np.testing.assert_allclose(logs["drake"][0], logs["python"][0], rtol=0, atol=1e-12)
+    assert logs["python"][0][-1] == pytest.approx(1.0, abs=0.05)
+
+
+def test_one_event_equals_the_python_event():
+    """The rule's update on ``(ζ, I, c, I(t_{k-1}), r)`` is the Python ``_adapt`` on the members
+    ``z = ζ - c`` and the step's integrals ``I - I(t_{k-1}) + r h``: same q, costs, switch, and
+    every member re-seeded from the accepted estimate."""
+    kw = dict(mu=1e8, q_initial=10.0, q_range=(1.0, 1e12), adaptation_period=1e-2)
+    py = AdvancedPIObserver(A2, B2, C2, N2, implementation="python", **kw)
+    nat = AdvancedPIObserver(A2, B2, C2, N2, **kw)
+    z = np.array([0.0, 0.0, 0.0, 0.1, 0.2, 0.3, 0.9, 1.0, 1.1])
+    step = np.array([5.0, 3.0, 1e-9])                 # the upper member (q_r = 100) is best
+    c = np.array([3.0, -1.0, 0.5, 2.0, 7.0, -4.0, 0.25, 1.5, -2.0])
+    start = np.array([4.0, 2.0, 1e-9])                # I(t_{k-1}), drained over the step
+    rule = nat.rule
+    L = rule.layout
+    for ctx_of, system in ((lambda: py.CreateDefaultContext(), py),
+                           (lambda: nat.CreateDefaultContext(), nat)):
+        ctx = ctx_of()
+        system.get_observed_system_input_input_port().FixValue(ctx, [0.0])
+        system.get_observed_system_output_input_port().FixValue(ctx, [1.0])
+        ctx.SetTime(1e-2)
+        if system is py:
+            ctx.SetContinuousState(np.concatenate([z, step]))
+            state = ctx.Clone().get_mutable_state()
+            py._adapt(ctx, state)
+            z_new = state.get_continuous_state().get_vector().CopyToVector()[:9]
+            d = state.get_discrete_state().get_vector(0).CopyToVector()
+            want = dict(k=d[py.layout.k][0], costs=d[py.layout.costs], switches=d[py.layout.switches][0])
+        else:
+            nat.GetMutableSubsystemContext(nat.members, ctx).SetContinuousState(
+                np.concatenate([z + c, step]))           # I(t_k) = I(t_{k-1}) + step - r h
+            rc = nat.GetMutableSubsystemContext(rule, ctx)
+            s0 = rule.initial_state(np.zeros(3))
+            s0[L.offsets], s0[L.integrals], s0[L.drains] = c, start, start / 1e-2
+            rc.SetDiscreteState(s0)
+            ds = rc.get_discrete_state().Clone()
+            rule._adapt(rc, ds)
+            s = ds.get_vector(0).CopyToVector()
+            zeta = z + c
+            np.testing.assert_allclose(zeta - s[L.offsets], z_new, rtol=0, atol=1e-15)
+            np.testing.assert_array_equal(s[L.integrals], step)
+            np.testing.assert_array_equal(s[L.drains], step / 1e-2)
+            assert s[L.k][0] == want["k"] and s[L.switches][0] == want["switches"] == 1.0
+            np.testing.assert_allclose(s[L.costs], want["costs"], rtol=1e-12)
+    np.testing.assert_array_equal(z_new, np.tile([0.9, 1.0, 1.1], 3))
+
+
+def test_set_initial_estimate_sets_every_member():
+    nat = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, q_range=(1.0, 1e4), adaptation_period=1e-2,
+                             initial_estimate=[0.5, 0.0, -1.0])
+    ctx = nat.CreateDefaultContext()
+    np.testing.assert_array_equal(nat.get_estimated_disturbance_output_port().Eval(ctx), [-1.0])
+    nat.GetMutableSubsystemContext(nat.members, ctx).SetContinuousState(np.full(12, 7.0))
+    nat.set_initial_estimate(ctx, [1.0, 2.0, 3.0])
+    rc = nat.GetSubsystemContext(nat.rule, ctx)
+    off = rc.get_discrete_state(0).get_value()[nat.rule.layout.offsets]
+    zeta = nat.GetSubsystemContext(nat.members, ctx).get_continuous_state_vector().CopyToVector()
+    np.testing.assert_array_equal(zeta[:9] - off, np.tile([1.0, 2.0, 3.0], 3))
+    np.testing.assert_array_equal(zeta[9:], 0.0)
+
+
+def test_native_non_finite_measurement_stops_the_run():
+    """Drake primitives cannot hold a NaN y: it reaches the members' state within the step and
+    run_simulation's monitor names it (the Python realisation skips it instead)."""
+
+    class Dropout(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.y = self.DeclareVectorInputPort("y", 1)
+            self.DeclareVectorOutputPort("y_out", 1, self._calc)
+
+        def _calc(self, context, output):
+            output.SetFromVector(np.full(1, np.nan) if context.get_time() >= 0.5
+                                 else self.y.Eval(context))
+
+    def wrap(b, port):
+        dz = b.AddSystem(Dropout())
+        b.Connect(port, dz.get_input_port())
+        return dz.get_output_port()
+
+    api = AdvancedPIObserver(A2, B2, C2, N2, mu=1e8, q_range=(1.0, 1e12), adaptation_period=1e-2)
+    with pytest.raises(NonFiniteError, match="members"):
+        _loop(api, duration=1.0, y_override=wrap)
+
+
+def test_beam_scenario_same_q_and_estimates():
+    """The noisy beam (3 fixed PIOs + 3 API-Observers, radau3 fixed step 1e-4) over 0.04 s with
+    each realisation: the same q sequences and switch counts, d̂ equal to round-off."""
+    import drake_pio.systems.advanced_observer as ao
+    from drake_pio.builders.beam import make_beam_comparison_diagram
+    from drake_pio.scenarios.base import load_scenario
+
+    runs = {}
+    factory = ao.AdvancedPIObserver
+    for impl in ("python", "drake"):
+        _, config = load_scenario("beam_noisy")
+        config.simulator = dataclasses.replace(config.simulator, duration=0.04)
+        ao.AdvancedPIObserver = lambda *a, _impl=impl, **kw: factory(*a, implementation=_impl, **kw)
+        try:
+            built = make_beam_comparison_diagram(config)
+        finally:
+            ao.AdvancedPIObserver = factory
+        kinds = {type(built.observers[s.label]) for s in config.api}
+        assert kinds == {ContinuousAdvancedPIObserver if impl == "python"
+                         else ContinuousAdvancedPIObserverNative}
+        sim = run_simulation(built.diagram, config.simulator)
+        ctx = sim.get_context()
+        runs[impl] = ({k: v.FindLog(ctx).data().copy() for k, v in built.loggers.items()},
+                      {s.label: built.observers[s.label].switch_count(ctx) for s in config.api})
+    (lp, sp), (ln, sn) = runs["python"], runs["drake"]
+    assert sn == sp and sum(sp.values()) >= 1, sp
+    for label in sp:
+        np.testing.assert_array_equal(ln[f"{label}/q"], lp[f"{label}/q"])
+        d_py, d_nat = lp[f"{label}/disturbance"], ln[f"{label}/disturbance"]
+        # measured over 0.1 s: max |Δd̂| 6.2e-12 m/s² (1e-11 of max |d̂|)
+        np.testing.assert_allclose(d_nat, d_py, rtol=0, atol=1e-9 * np.abs(d_py).max())
