@@ -13,7 +13,7 @@ import dataclasses
 import numpy as np
 import pytest
 from pydrake.systems.analysis import SimulatorConfig
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LinearSystem, LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
@@ -22,7 +22,7 @@ from drake_pio.simulation import SimulatorSettings, run_simulation
 from drake_pio.systems.advanced_native import ContinuousAdvancedPIObserverNative
 from drake_pio.systems.advanced_observer import AdvancedPIObserver, ContinuousAdvancedPIObserver
 
-from test_api_observer import A2, B2, C2, N2, _loop
+from test_api_observer import A2, B2, C2, N2, _loop, dropout
 
 # (criterion, mu, q_range, duration, tolerance on d̂ and x̂ relative to their largest value).
 # Measured: thesis (q up to 1e5) 1.3e-15 of max |d̂| = 1.03; log (q up to 1e12, d̂ up to 17)
@@ -142,24 +142,9 @@ def test_native_non_finite_measurement_stops_the_run():
     """Drake primitives cannot hold a NaN y: it reaches the members' state within the step and
     run_simulation's monitor names it (the Python realisation skips it instead)."""
 
-    class Dropout(LeafSystem):
-        def __init__(self):
-            super().__init__()
-            self.y = self.DeclareVectorInputPort("y", 1)
-            self.DeclareVectorOutputPort("y_out", 1, self._calc)
-
-        def _calc(self, context, output):
-            output.SetFromVector(np.full(1, np.nan) if context.get_time() >= 0.5
-                                 else self.y.Eval(context))
-
-    def wrap(b, port):
-        dz = b.AddSystem(Dropout())
-        b.Connect(port, dz.get_input_port())
-        return dz.get_output_port()
-
     api = AdvancedPIObserver(A2, B2, C2, N2, mu=1e8, q_range=(1.0, 1e12), adaptation_period=1e-2)
     with pytest.raises(NonFiniteError, match="members"):
-        _loop(api, duration=1.0, y_override=wrap)
+        _loop(api, duration=1.0, y_override=dropout(0.5, np.inf))
 
 
 def test_beam_scenario_same_q_and_estimates():

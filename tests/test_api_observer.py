@@ -545,25 +545,32 @@ def test_clamping_at_the_upper_bound():
     assert q.max() == 1e6 and q.min() >= 10.0
 
 
-def test_non_finite_measurements_are_rejected_and_counted():
-    from pydrake.systems.framework import LeafSystem
+class _Dropout(LeafSystem):
+    """Passes its scalar input, NaN for ``start <= t < stop``."""
 
-    class Dropout(LeafSystem):
-        def __init__(self):
-            super().__init__()
-            self.y = self.DeclareVectorInputPort("y", 1)
-            self.DeclareVectorOutputPort("y_out", 1, self._calc)
+    def __init__(self, start, stop):
+        super().__init__()
+        self._window = (start, stop)
+        self.y = self.DeclareVectorInputPort("y", 1)
+        self.DeclareVectorOutputPort("y_out", 1, self._calc)
 
-        def _calc(self, context, output):
-            t = context.get_time()
-            v = self.y.Eval(context)
-            output.SetFromVector(np.full(1, np.nan) if 1.5 <= t < 1.55 else v)
+    def _calc(self, context, output):
+        start, stop = self._window
+        v = self.y.Eval(context)
+        output.SetFromVector(np.full(1, np.nan) if start <= context.get_time() < stop else v)
 
+
+def dropout(start, stop):
+    """A ``y_override`` of :func:`_loop`: the measurement is NaN for ``start <= t < stop``."""
     def wrap(b, port):
-        dz = b.AddSystem(Dropout())
+        dz = b.AddSystem(_Dropout(start, stop))
         b.Connect(port, dz.get_input_port())
         return dz.get_output_port()
+    return wrap
 
+
+def test_non_finite_measurements_are_rejected_and_counted():
+    wrap = dropout(1.5, 1.55)
     for T in (1e-2, 0.0):
         api = AdvancedPIObserver(A2, B2, C2, N2, mu=1e8, q_range=(1.0, 1e12), time_period=T,
                                  adaptation_period=1e-2, implementation="python")

@@ -1,9 +1,10 @@
 r"""The continuous Advanced PI-Observer (thesis §2.4, Fig. 2.3) in Drake C++ primitives.
 
-:class:`ContinuousAdvancedPIObserverNative` is the ``implementation="drake"`` realisation of
-:class:`~drake_pio.systems.advanced_observer.ContinuousAdvancedPIObserver`: same parameters,
-ports, accessors and rule, but a Drake ``Diagram`` whose derivative path calls no Python
-(docs/decisions/advanced-observer.md, "The continuous realisation in C++").
+:class:`ContinuousAdvancedPIObserverNative` is the ``implementation="drake"`` realisation (the
+default of :func:`~drake_pio.systems.advanced_observer.AdvancedPIObserver` for
+``time_period = 0``) of :class:`~drake_pio.systems.advanced_observer.ContinuousAdvancedPIObserver`:
+same parameters, ports, accessors and rule, but a Drake ``Diagram`` whose derivative path calls
+no Python (docs/decisions/advanced-observer.md, "The continuous realisation in Drake primitives").
 
 A Python system cannot write the state of a C++ one, so the members are never re-seeded in
 their integrator.  Each member ``i ∈ {l, m, r}`` is integrated as ``ζ_i`` and read through an
@@ -12,28 +13,34 @@ offset ``c_i`` held, piecewise constant, in the discrete state of a small Python
 .. math::
 
     z_i = ζ_i - c_i,\qquad
-    \dot ζ_i = F_{k_i} z_i + B_e u + L_{k_i} y \quad (2.9),\qquad
-    e_i = y - C_e z_i,\qquad \dot I_i = e_i^T e_i,
+    \dot ζ_i = A_e z_i + B_e u + L_{k_i} e_i \quad (2.9),\qquad
+    e_i = y - C_e z_i,\qquad \dot I_i = e_i^T e_i - r_i,
 
 and at each adaptation event ``t_k = k h`` the rule reads ``ζ(t_k)`` and ``I(t_k)``, takes the
-step's cost integrals ``I(t_k) - I(t_{k-1})``, moves ``q_m``
-(:func:`~drake_pio.systems.advanced_observer.adaptation_move`) and sets
-``c_i = ζ_i(t_k) - z_acc``: every member restarts from the accepted estimate, as in the
-Python realisation.  The subsystems:
+step's cost integrals ``S_i = I_i(t_k) - I_i(t_{k-1}) + r_i h``, moves ``q_m``
+(:func:`~drake_pio.systems.advanced_observer.adaptation_move`, the Python realisation's
+rule), and sets ``c_i = ζ_i(t_k) - z_acc`` (every member restarts from the accepted estimate)
+and ``r_i = I_i(t_k) / h``.  The drain ``r`` takes ``I`` back by ``I(t_k)`` over the next step,
+so ``I`` stays of the size of one step's integral and the difference keeps its digits (a
+never-drained ``I`` grows with the run and the difference loses ``log10(I / S)`` of them).
+Subsystems (C++ unless stated):
 
-* ``members`` — Drake ``Integrator`` of ``ζ`` (3 n_z; zero initial value, the offsets carry
-  the initial estimate).  Drake's ``LinearSystem`` is not used: it draws random numbers in
+* ``members`` — ``Integrator`` of ``[ζ; I]`` (zero initial value; the offsets carry the
+  initial estimate).  Drake's ``LinearSystem`` is not used: it draws random numbers in
   ``SetRandomContext`` and would shift the seeds of the diagram's noise sources.
-* ``estimates`` — ``Adder``: ``z = ζ + (-c)``, the three members' estimates.
-* ``flow_k``, one ``MatrixGain`` per lattice point ``k`` — the triple's
-  :func:`~drake_pio.systems.advanced_observer.triple_flow_matrix` applied to
-  ``[z; u; y]``, giving ``[ż; e]``; a ``PortSwitch`` (``flow``) passes the one of the current
-  ``k`` (only the selected gain is evaluated).
-* ``cost_integrals`` — ``SymbolicVectorSystem`` with the three states ``I_i`` and
-  ``İ_i = e_i^T e_i`` (the only product).
-* ``rule`` — the Python system: discrete state ``k, costs, rejected, switches, c, I(t_k)``;
-  its outputs (``-c``, the ``PortSwitch`` selector, ``q_m``, costs, count) depend on that
-  state only, so Drake caches them between events.
+* ``estimates`` — ``Adder``: ``[z; I] = [ζ; I] - [c; 0]``.
+* ``flow_inputs``, ``linear_terms``, ``drift_errors`` — ``Multiplexer`` of ``[z; I; u; y]``,
+  ``SparseMatrixGain`` to ``[A_e z_i + B_e u; e; vec(blkdiag(e_i^T))]``, ``Demultiplexer``.
+* ``corrections`` — ``LinearTransformDensity`` (``w_out = A w_in + b``, ``A`` an input): the
+  product ``blkdiag(L_{k_l}, L_{k_m}, L_{k_r}) e`` plus the drift, i.e. ``ζ'``; ``A`` is the
+  rule's output ``member_gains``.
+* ``squared_errors`` — ``LinearTransformDensity``: ``blkdiag(e_i^T) e - r``, i.e. ``I'``.
+* ``rates`` — ``Multiplexer`` of ``[ζ'; I']`` into ``members``.
+* ``estimated_state``, ``estimated_disturbance``, ``estimated_output`` — ``MatrixGain`` of the
+  main member ``z_m`` (and ``C_e z_m``).
+* ``rule`` (Python) — discrete state :class:`RuleLayout`; its outputs (``-c``, the members'
+  gains, ``-r``, ``q_m``, costs, count) depend on that state only, so Drake caches them
+  between events.
 """
 
 from __future__ import annotations
@@ -170,11 +177,12 @@ class ContinuousAdvancedPIObserverNative(AdvancedDesignAccessors, Diagram):
     and the re-seeding of all three members from the accepted estimate — the arithmetic and
     the outputs of :class:`~drake_pio.systems.advanced_observer.ContinuousAdvancedPIObserver`
     (its docstring states the rule).  Realisation (module docstring): the members integrate
-    ``ζ_i`` in a Drake ``Integrator`` and read ``z_i = ζ_i - c_i``, the offsets ``c_i`` held
-    in the discrete state of a Python rule system evaluated at the events only; the gains
-    switch through a ``PortSwitch`` of one ``MatrixGain`` per lattice point; the cost
-    integrals are a ``SymbolicVectorSystem``.  The estimates equal the Python realisation's to
-    round-off (docs/decisions/advanced-observer.md gives the numbers on the noisy beam).
+    ``ζ_i`` in a Drake ``Integrator`` and are read as ``z_i = ζ_i - c_i``, the offsets ``c_i``
+    held in the discrete state of a Python rule system that runs at the events only; the
+    gains of the current triple and the squared errors are products in Drake's
+    ``LinearTransformDensity``.  Same q sequence and switch count as the Python realisation,
+    estimates equal to round-off (the numbers on the noisy beam and the double integrator:
+    docs/decisions/advanced-observer.md).
 
     **Non-finite measurements** are not held: a NaN or infinite ``y`` or ``u`` propagates to
     the members' state within the step, and :func:`~drake_pio.simulation.run_simulation`'s
