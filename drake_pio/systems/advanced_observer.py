@@ -5,7 +5,10 @@ and accessors): :class:`DiscreteAdvancedPIObserver` (one periodic discrete updat
 runs the whole rule) and :class:`ContinuousAdvancedPIObserver` (members integrated by the
 simulator, a periodic unrestricted update per step ``h``).  :func:`AdvancedPIObserver` returns
 the one ``time_period`` selects, as Drake's ``SteadyStateKalmanFilter`` returns a system
-(docs/decisions/advanced-observer.md).  The design math (cost (2.41), triple, q lattice,
+(docs/decisions/advanced-observer.md); for ``time_period = 0`` its default is the same
+continuous observer in Drake primitives,
+:class:`~drake_pio.systems.advanced_native.ContinuousAdvancedPIObserverNative`
+(``implementation="drake"``; this module's class is ``implementation="python"``).  The design math (cost (2.41), triple, q lattice,
 selection rule) is :mod:`drake_pio.design.advanced`, the discrete banks'
 arithmetic :mod:`drake_pio.design.advanced_bank`.
 """
@@ -550,6 +553,12 @@ class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
     It is the only realisation that overrides ``DoCalcTimeDerivatives``: Drake calls a Python
     override on every derivative evaluation of the diagram, even for a system without
     continuous state, so the discrete realisation does not pay that call.
+    :func:`AdvancedPIObserver` returns it for ``implementation="python"``; its default for
+    ``time_period = 0`` is
+    :class:`~drake_pio.systems.advanced_native.ContinuousAdvancedPIObserverNative`, the same
+    observer with no Python call per derivative evaluation (same q sequence, estimates equal
+    to round-off), which does not hold a non-finite ``y`` as this class does
+    (docs/decisions/advanced-observer.md).
 
     .. pydrake_system:: @system_ports
 
