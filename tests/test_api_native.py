@@ -90,38 +90,49 @@ def test_one_event_equals_the_python_event():
     step = np.array([5.0, 3.0, 1e-9])                 # the upper member (q_r = 100) is best
     c = np.array([3.0, -1.0, 0.5, 2.0, 7.0, -4.0, 0.25, 1.5, -2.0])
     start = np.array([4.0, 2.0, 1e-9])                # I(t_{k-1}), drained over the step
-    rule = nat.rule
-    L = rule.layout
-    for ctx_of, system in ((lambda: py.CreateDefaultContext(), py),
-                           (lambda: nat.CreateDefaultContext(), nat)):
-        ctx = ctx_of()
-        system.get_observed_system_input_input_port().FixValue(ctx, [0.0])
-        system.get_observed_system_output_input_port().FixValue(ctx, [1.0])
-        ctx.SetTime(1e-2)
-        if system is py:
-            ctx.SetContinuousState(np.concatenate([z, step]))
-            state = ctx.Clone().get_mutable_state()
-            py._adapt(ctx, state)
-            z_new = state.get_continuous_state().get_vector().CopyToVector()[:9]
-            d = state.get_discrete_state().get_vector(0).CopyToVector()
-            want = dict(k=d[py.layout.k][0], costs=d[py.layout.costs], switches=d[py.layout.switches][0])
-        else:
-            nat.GetMutableSubsystemContext(nat.members, ctx).SetContinuousState(
-                np.concatenate([z + c, step]))           # I(t_k) = I(t_{k-1}) + step - r h
-            rc = nat.GetMutableSubsystemContext(rule, ctx)
-            s0 = rule.initial_state(np.zeros(3))
-            s0[L.offsets], s0[L.integrals], s0[L.drains] = c, start, start / 1e-2
-            rc.SetDiscreteState(s0)
-            ds = rc.get_discrete_state().Clone()
-            rule._adapt(rc, ds)
-            s = ds.get_vector(0).CopyToVector()
-            zeta = z + c
-            np.testing.assert_allclose(zeta - s[L.offsets], z_new, rtol=0, atol=1e-15)
-            np.testing.assert_array_equal(s[L.integrals], step)
-            np.testing.assert_array_equal(s[L.drains], step / 1e-2)
-            assert s[L.k][0] == want["k"] and s[L.switches][0] == want["switches"] == 1.0
-            np.testing.assert_allclose(s[L.costs], want["costs"], rtol=1e-12)
+    for system in (py, nat):
+        system.get_observed_system_input_input_port()
+    # the Python event
+    ctx = py.CreateDefaultContext()
+    py.get_observed_system_input_input_port().FixValue(ctx, [0.0])
+    py.get_observed_system_output_input_port().FixValue(ctx, [1.0])
+    ctx.SetTime(1e-2)
+    ctx.SetContinuousState(np.concatenate([z, step]))
+    state = ctx.Clone().get_mutable_state()
+    py._adapt(ctx, state)
+    z_new = state.get_continuous_state().get_vector().CopyToVector()[:9]
+    d = state.get_discrete_state().get_vector(0).CopyToVector()
     np.testing.assert_array_equal(z_new, np.tile([0.9, 1.0, 1.1], 3))
+    # the same event of the rule: ζ = z + c, I(t_k) = I(t_{k-1}) + step - r h with r h = I(t_{k-1})
+    rule = nat.rule
+    L, H = rule.layout, rule.held_layout
+    ctx = nat.CreateDefaultContext()
+    nat.get_observed_system_input_input_port().FixValue(ctx, [0.0])
+    nat.get_observed_system_output_input_port().FixValue(ctx, [1.0])
+    ctx.SetTime(1e-2)
+    nat.GetMutableSubsystemContext(nat.members, ctx).SetContinuousState(
+        np.concatenate([z + c, step]))
+    rc = nat.GetMutableSubsystemContext(rule, ctx)
+    s0, held0 = rule.initial_state(np.zeros(3))[:2]
+    s0[L.integrals] = start
+    held0[H.negative_offsets][:9], held0[H.negative_drains] = -c, -start / 1e-2
+    rc.SetDiscreteState(rule.group("rule"), s0)
+    rc.SetDiscreteState(rule.group("held"), held0)
+    ds = rc.get_discrete_state().Clone()
+    rule._adapt(rc, ds)
+    s, held = (ds.get_vector(rule.group(g)).CopyToVector() for g in ("rule", "held"))
+    np.testing.assert_allclose(z + c + held[H.negative_offsets][:9], z_new, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(held[H.negative_offsets][9:], 0.0)
+    np.testing.assert_array_equal(s[L.integrals], step)
+    np.testing.assert_array_equal(held[H.negative_drains], -step / 1e-2)
+    assert s[L.k][0] == d[py.layout.k][0] and s[L.switches][0] == d[py.layout.switches][0] == 1.0
+    k = int(s[L.k][0])
+    assert ds.get_vector(rule.group("design_parameter")).GetAtIndex(0) == nat.q_values[k] == 100.0
+    G = held[H.gains].reshape(9, 3, order="F")         # blkdiag(L_{k_l}, L_{k_m}, L_{k_r})
+    for i, kk in enumerate(nat.lattice.triple_of(k)):
+        np.testing.assert_array_equal(G[3 * i:3 * i + 3, i:i + 1], nat.gain_grid.gains[kk].L)
+    np.testing.assert_allclose(ds.get_vector(rule.group("costs")).CopyToVector(),
+                               d[py.layout.costs], rtol=1e-12)
 
 
 def test_set_initial_estimate_sets_every_member():
@@ -132,10 +143,12 @@ def test_set_initial_estimate_sets_every_member():
     nat.GetMutableSubsystemContext(nat.members, ctx).SetContinuousState(np.full(12, 7.0))
     nat.set_initial_estimate(ctx, [1.0, 2.0, 3.0])
     rc = nat.GetSubsystemContext(nat.rule, ctx)
-    off = rc.get_discrete_state(0).get_value()[nat.rule.layout.offsets]
+    held = rc.get_discrete_state(nat.rule.group("held")).get_value()
     zeta = nat.GetSubsystemContext(nat.members, ctx).get_continuous_state_vector().CopyToVector()
-    np.testing.assert_array_equal(zeta[:9] - off, np.tile([1.0, 2.0, 3.0], 3))
-    np.testing.assert_array_equal(zeta[9:], 0.0)
+    np.testing.assert_array_equal(zeta + held[nat.rule.held_layout.negative_offsets],
+                                  np.concatenate([np.tile([1.0, 2.0, 3.0], 3), np.zeros(3)]))
+    np.testing.assert_array_equal(nat.get_estimated_state_output_port().Eval(ctx), [1.0, 2.0])
+    assert nat.get_design_parameter_output_port().Eval(ctx)[0] == 1.0
 
 
 def test_native_non_finite_measurement_stops_the_run():

@@ -32,15 +32,17 @@ Subsystems (C++ unless stated):
 * ``flow_inputs``, ``linear_terms``, ``drift_errors`` — ``Multiplexer`` of ``[z; I; u; y]``,
   ``SparseMatrixGain`` to ``[A_e z_i + B_e u; e; vec(blkdiag(e_i^T))]``, ``Demultiplexer``.
 * ``corrections`` — ``LinearTransformDensity`` (``w_out = A w_in + b``, ``A`` an input): the
-  product ``blkdiag(L_{k_l}, L_{k_m}, L_{k_r}) e`` plus the drift, i.e. ``ζ'``; ``A`` is the
-  rule's output ``member_gains``.
+  product ``blkdiag(L_{k_l}, L_{k_m}, L_{k_r}) e`` plus the drift, i.e. ``ζ'``; ``A`` is held
+  by the rule.
 * ``squared_errors`` — ``LinearTransformDensity``: ``blkdiag(e_i^T) e - r``, i.e. ``I'``.
 * ``rates`` — ``Multiplexer`` of ``[ζ'; I']`` into ``members``.
 * ``estimated_state``, ``estimated_disturbance``, ``estimated_output`` — ``MatrixGain`` of the
   main member ``z_m`` (and ``C_e z_m``).
-* ``rule`` (Python) — discrete state :class:`RuleLayout`; its outputs (``-c``, the members'
-  gains, ``-r``, ``q_m``, costs, count) depend on that state only, so Drake caches them
-  between events.
+* ``held_inputs`` — ``Demultiplexer`` of the rule's held group (:class:`HeldLayout`:
+  ``[-c; 0]``, ``-r``, the triple's gains) into the three systems above.
+* ``rule`` (Python) — runs at the events only.  Its outputs are its discrete-state groups
+  (Drake's ``DeclareStateOutputPort``, a C++ copy): no Python call when the diagram
+  evaluates them.
 """
 
 from __future__ import annotations
@@ -67,24 +69,37 @@ __all__ = ["ContinuousAdvancedPIObserverNative", "RuleLayout"]
 
 
 class RuleLayout(NamedTuple):
-    """Slices of the rule's discrete state: ``k`` (main lattice index), ``costs`` (J_l, J_m,
-    J_r of the last adaptation), ``rejected`` (events with a non-finite y), ``switches``,
-    ``offsets`` (``c``, 3 n_z), ``integrals`` (``I(t_k)`` of the last event), ``drains``
-    (``r``, the rates subtracted from ``İ`` over the current step); ``size``."""
+    """Slices of the rule's first discrete-state group: ``k`` (main lattice index),
+    ``switches``, ``integrals`` (``I(t_k)`` of the last event); ``size``."""
 
     k: slice
-    costs: slice
-    rejected: slice
     switches: slice
-    offsets: slice
     integrals: slice
-    drains: slice
+    size: int
+
+
+class HeldLayout(NamedTuple):
+    """Slices of the rule's group of held inputs: ``negative_offsets`` (``[-c; 0]``,
+    ``3 n_z + 3``), ``negative_drains`` (``-r``, 3), ``gains`` (``blkdiag(L_{k_i})``
+    flattened column-major, ``9 n_z m``); ``size``."""
+
+    negative_offsets: slice
+    negative_drains: slice
+    gains: slice
     size: int
 
 
 class _AdaptationRule(LeafSystem):
     """The Python part of :class:`ContinuousAdvancedPIObserverNative`: one move of the rule per
-    event (period ``h``, first at ``t = h``), read-only outputs of its discrete state."""
+    event (period ``h``, first at ``t = h``).
+
+    Five discrete-state groups, each output by Drake's ``DeclareStateOutputPort`` (a C++ copy,
+    no Python call when the diagram evaluates them): ``rule`` (:class:`RuleLayout`), ``held``
+    (:class:`HeldLayout`: what the C++ part reads), ``design_parameter`` (``q_m``), ``costs``
+    (``J_l, J_m, J_r``), ``rejected_measurements``.
+    """
+
+    GROUPS = ("rule", "held", "design_parameter", "costs", "rejected_measurements")
 
     def __init__(self, design, initial_costs):
         super().__init__()
@@ -94,73 +109,71 @@ class _AdaptationRule(LeafSystem):
         self._h = params.adaptation_period
         nz, m = model.n + model.r, model.m
         self._nz = nz
-        self.layout = L = consecutive_layout(RuleLayout, dict(
-            k=1, costs=3, rejected=1, switches=1, offsets=3 * nz, integrals=3, drains=3))
+        self.layout = consecutive_layout(RuleLayout, dict(k=1, switches=1, integrals=3))
+        self.held_layout = consecutive_layout(HeldLayout, dict(
+            negative_offsets=3 * nz + 3, negative_drains=3, gains=9 * nz * m))
         self._initial_costs = np.asarray(initial_costs, float)
+        self._gains = [_block_gains(design.grid.gains, lattice.triple_of(k))
+                       for k in range(len(lattice))]
         self._members_port = self.DeclareVectorInputPort("members", 3 * nz + 3)
         self._y_port = self.DeclareVectorInputPort("observed_system_output", m)
-        self._idx = idx = self.DeclareDiscreteState(BasicVector(self.initial_state(design.z0)))
-        pre = {self.discrete_state_ticket(idx)}
-        get = lambda c: c.get_discrete_state(idx).get_value()  # noqa: E731
-        q, ks, rj = lattice.values, L.k.start, L.rejected.start
-        no_integrals = np.zeros(3)
-        self.DeclareVectorOutputPort(
-            "negative_offsets", 3 * nz + 3,
-            lambda c, o: o.SetFromVector(np.concatenate((-get(c)[L.offsets], no_integrals))),
-            prerequisites_of_calc=pre)
-        gains = [_block_gains(design.grid.gains, lattice.triple_of(k)) for k in range(len(lattice))]
-        self.DeclareVectorOutputPort("integral_drains", 3,
-                                     lambda c, o: o.SetFromVector(-get(c)[L.drains]),
-                                     prerequisites_of_calc=pre)
-        self.DeclareVectorOutputPort("member_gains", gains[0].size,
-                                     lambda c, o: o.SetFromVector(gains[int(get(c)[ks])]),
-                                     prerequisites_of_calc=pre)
-        self.DeclareVectorOutputPort("design_parameter", 1,
-                                     lambda c, o: o.SetAtIndex(0, q[int(get(c)[ks])]),
-                                     prerequisites_of_calc=pre)
-        self.DeclareVectorOutputPort("costs", 3, lambda c, o: o.SetFromVector(get(c)[L.costs]),
-                                     prerequisites_of_calc=pre)
-        self.DeclareVectorOutputPort("rejected_measurements", 1,
-                                     lambda c, o: o.SetAtIndex(0, get(c)[rj]),
-                                     prerequisites_of_calc=pre)
+        self._groups = {}
+        for name, value in zip(self.GROUPS, self.initial_state(design.z0)):
+            self._groups[name] = g = self.DeclareDiscreteState(BasicVector(value))
+            self.DeclareStateOutputPort(name, g)
         # Offset 0 and a no-op at t <= 0, as ContinuousAdvancedPIObserver (the events fall on
         # exactly the instants k h of other period-h events).
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=params.adaptation_period,
                                                 offset_sec=0.0, update=self._adapt)
 
-    def initial_state(self, z0) -> np.ndarray:
-        """The state of a run's start (``ζ = 0``, ``I = 0``): ``k`` the initial index, the
-        initial triple's q terms, counters and drains 0, offsets ``c_i = -z0``."""
-        L = self.layout
-        s = np.zeros(L.size)
-        s[L.k] = self._lattice.initial_index
-        s[L.costs] = self._initial_costs
-        s[L.offsets] = -np.tile(z0, 3)
-        return s
+    def group(self, name: str) -> int:
+        """Index of the discrete-state group ``name`` (one of :attr:`GROUPS`)."""
+        return int(self._groups[name])
+
+    def initial_state(self, z0) -> list:
+        """The groups' values at a run's start (``ζ = 0``, ``I = 0``): ``k`` the initial index,
+        counters and drains 0, offsets ``c_i = -z0``, the initial triple's gains and q terms."""
+        L, H = self.layout, self.held_layout
+        rule, held = np.zeros(L.size), np.zeros(H.size)
+        k = self._lattice.initial_index
+        rule[L.k] = k
+        held[H.negative_offsets][:3 * self._nz] = np.tile(z0, 3)
+        held[H.gains] = self._gains[k]
+        return [rule, held, np.array([self._lattice.values[k]]), self._initial_costs.copy(),
+                np.zeros(1)]
 
     def _adapt(self, context, discrete_state):
         if context.get_time() <= 0.0:
             return                 # no step has run yet
-        nz, L = self._nz, self.layout
-        s = discrete_state.get_mutable_value(int(self._idx))
+        nz, L, H = self._nz, self.layout, self.held_layout
+        g = self._groups
+        s = discrete_state.get_mutable_value(int(g["rule"]))
+        held = discrete_state.get_mutable_value(int(g["held"]))
         x = self._members_port.Eval(context)
         zeta, integrals = x[:3 * nz], x[3 * nz:]
-        z = zeta - s[L.offsets]
+        neg_c = held[H.negative_offsets][:3 * nz]
+        z = zeta + neg_c
         k = int(s[L.k.start])
         y = self._y_port.Eval(context)
         if not math.isfinite(sum(y.tolist())):
-            s[L.rejected] += 1.0   # no evidence about q: count, keep q_m, re-seed from the main
+            # no evidence about q: count, keep q_m, re-seed from the main member
+            discrete_state.get_mutable_value(int(g["rejected_measurements"]))[0] += 1.0
             member = 1
         else:
             # the step's integrals: I(t_k) = I(t_{k-1}) + ∫ e^T e dτ - r h
-            step = integrals - s[L.integrals] + s[L.drains] * self._h
+            step = integrals - s[L.integrals] - held[H.negative_drains] * self._h
             k_new, costs, member = adaptation_move(self._lattice, self._params, k, step)
             if k_new != k:
                 s[L.switches] += 1.0
-            s[L.k], s[L.costs] = k_new, costs
-        s[L.offsets] = (zeta.reshape(3, nz) - z[member * nz:(member + 1) * nz]).reshape(-1)
+                s[L.k] = k_new
+                held[H.gains] = self._gains[k_new]
+                discrete_state.get_mutable_value(int(g["design_parameter"]))[0] = \
+                    self._lattice.values[k_new]
+            discrete_state.get_mutable_value(int(g["costs"]))[:] = costs
+        # c_i = ζ_i - z_acc: every member restarts from the accepted estimate
+        neg_c[:] = (z[member * nz:(member + 1) * nz] - zeta.reshape(3, nz)).reshape(-1)
         s[L.integrals] = integrals
-        s[L.drains] = integrals / self._h      # I falls back by I(t_k) over the next step
+        held[H.negative_drains] = integrals / (-self._h)   # I falls by I(t_k) over the step
 
 
 @observer_ports("advanced")
@@ -270,9 +283,14 @@ class ContinuousAdvancedPIObserverNative(AdvancedDesignAccessors, Diagram):
         tri = lattice.triple_of(lattice.initial_index)
         rule = b.AddSystem(_AdaptationRule(
             design, design.params.rule.penalty(lattice.values[list(tri)])))
-        b.Connect(rule.GetOutputPort("negative_offsets"), estimates.get_input_port(1))
-        b.Connect(rule.GetOutputPort("member_gains"), flow.get_input_port_A())
-        b.Connect(rule.GetOutputPort("integral_drains"), squares.get_input_port_b())
+        H = rule.held_layout
+        held = b.AddNamedSystem("held_inputs", Demultiplexer(
+            [H.negative_offsets.stop, H.negative_drains.stop - H.negative_drains.start,
+             H.size - H.gains.start]))
+        b.Connect(rule.GetOutputPort("held"), held.get_input_port())
+        b.Connect(held.get_output_port(0), estimates.get_input_port(1))
+        b.Connect(held.get_output_port(1), squares.get_input_port_b())
+        b.Connect(held.get_output_port(2), flow.get_input_port_A())
         b.Connect(members.get_output_port(), rule.GetInputPort("members"))
         if p:
             b.ExportInput(inputs.get_input_port(1), "observed_system_input")
@@ -312,12 +330,14 @@ class ContinuousAdvancedPIObserverNative(AdvancedDesignAccessors, Diagram):
         ctx = own_context(self, context, mutable=True)
         self.GetMutableSubsystemContext(self._members, ctx).SetContinuousState(
             np.zeros(3 * self._nz + 3))
-        self.GetMutableSubsystemContext(self._rule, ctx).SetDiscreteState(
-            self._rule.initial_state(z0))
+        rc = self.GetMutableSubsystemContext(self._rule, ctx)
+        for group, value in enumerate(self._rule.initial_state(z0)):
+            rc.SetDiscreteState(group, value)
 
     def _rule_state(self, context) -> np.ndarray:
         ctx = own_context(self, context)
-        return self.GetSubsystemContext(self._rule, ctx).get_discrete_state(0).get_value()
+        return self.GetSubsystemContext(self._rule, ctx).get_discrete_state(
+            self._rule.group("rule")).get_value()
 
     def switch_count(self, context) -> int:
         """Adaptations so far at which the accepted ``q_m`` differed from the previous one
