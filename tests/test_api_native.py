@@ -163,20 +163,15 @@ def test_native_non_finite_measurement_stops_the_run():
 def test_beam_scenario_same_q_and_estimates():
     """The noisy beam (3 fixed PIOs + 3 API-Observers, radau3 fixed step 1e-4) over 0.04 s with
     each realisation: the same q sequences and switch counts, d̂ equal to round-off."""
-    import drake_pio.systems.advanced_observer as ao
     from drake_pio.builders.beam import make_beam_comparison_diagram
     from drake_pio.scenarios.base import load_scenario
 
     runs = {}
-    factory = ao.AdvancedPIObserver
     for impl in ("python", "drake"):
         _, config = load_scenario("beam_noisy")
         config.simulator = dataclasses.replace(config.simulator, duration=0.04)
-        ao.AdvancedPIObserver = lambda *a, _impl=impl, **kw: factory(*a, implementation=_impl, **kw)
-        try:
-            built = make_beam_comparison_diagram(config)
-        finally:
-            ao.AdvancedPIObserver = factory
+        config.api = [dataclasses.replace(a, implementation=impl) for a in config.api]
+        built = make_beam_comparison_diagram(config)
         kinds = {type(built.observers[s.label]) for s in config.api}
         assert kinds == {ContinuousAdvancedPIObserver if impl == "python"
                          else ContinuousAdvancedPIObserverNative}

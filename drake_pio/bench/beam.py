@@ -6,7 +6,9 @@ continuous one over 0.1 s (it integrates with fixed steps at the noise period, s
 not depend on the contacts), the discrete one over 0.4 s (the beam hits the contact from
 0.31 s on).  The continuous scenario's target is 0.2 simulated s per wall s; the same
 scenario without its API-Observers is the floor the rest of the diagram sets
-(docs/decisions/benchmarks.md).  The default ``drake-pio run`` (the first of
+(docs/decisions/benchmarks.md), and the same scenario with the API-Observers' Python
+realisation (``implementation="python"``) the reference of the default Drake-primitive one
+(docs/decisions/advanced-observer.md).  The default ``drake-pio run`` (the first of
 ``scenarios.base.DEFAULT_SCENARIOS``, figures and data included) has a target of 10 s wall.
 """
 
@@ -26,12 +28,16 @@ RUN_TARGET_S = 10.0            # wall s of the default `drake-pio run`
 
 
 def beam_rate(scenario: str = "beam_noisy", duration: float = 0.4,
-              with_api: bool = True) -> tuple[float, str]:
+              with_api: bool = True, implementation: str | None = None) -> tuple[float, str]:
     """Simulated s per wall s of ``scenario`` over ``duration`` s (build excluded), and its
-    observers; ``with_api=False`` drops the API-Observers (the floor of the rest)."""
+    observers; ``with_api=False`` drops the API-Observers (the floor of the rest);
+    ``implementation`` (``"drake"`` / ``"python"``) overrides the API-Observers' realisation
+    (docs/decisions/advanced-observer.md)."""
     _, config = load_scenario(scenario)
     if not with_api:
         config.api = []
+    if implementation is not None:
+        config.api = [dataclasses.replace(a, implementation=implementation) for a in config.api]
     what = f"{len(config.q_values)} PIO + {len(config.api)} API"
     config.simulator = dataclasses.replace(config.simulator, duration=duration)
     built = make_beam_comparison_diagram(config)
@@ -42,14 +48,17 @@ def beam_rate(scenario: str = "beam_noisy", duration: float = 0.4,
 
 def bench_rows(quick: bool = False) -> list[dict]:
     rows = []
-    for scenario, what, duration, target, with_api in (
-            ("beam_noisy", "continuous", 0.1, Target("value", ">=", CONTINUOUS_TARGET_RATE), True),
+    for scenario, what, duration, target, with_api, impl in (
+            ("beam_noisy", "continuous", 0.1, Target("value", ">=", CONTINUOUS_TARGET_RATE), True,
+             None),
+            ("beam_noisy", "continuous, the API-Observers' Python realisation", 0.1, "informative",
+             True, "python"),
             ("beam_noisy", "continuous without its API-Observers: the floor of the rest", 0.1,
-             "informative", False),
-            ("beam_noisy_discrete", "discrete 1e-4 s", 0.4, "informative", True)):
+             "informative", False, None),
+            ("beam_noisy_discrete", "discrete 1e-4 s", 0.4, "informative", True, None)):
         if quick:
             duration /= 5
-        rate, observers = beam_rate(scenario, duration, with_api)
+        rate, observers = beam_rate(scenario, duration, with_api, impl)
         rows.append({"name": f"noisy beam scenario ({what}: {observers}, {duration:g} s)",
                      "value": rate, "unit": "simulated s / wall s", "reference": None,
                      "ratio": None, "target": target})

@@ -111,6 +111,11 @@ class ApiObserverSettings:
     max_redos : int
         Redos per step; -1: until the main member is the smallest (the thesis), 0: at most one
         triple step per step.
+    implementation : str
+        Continuous ``"thesis"`` / ``"log"`` observers: ``"drake"`` (default, the Diagram of
+        Drake primitives) or ``"python"`` (the LeafSystem, which skips a non-finite ``y``);
+        :func:`~drake_pio.systems.advanced_observer.AdvancedPIObserver`,
+        docs/decisions/advanced-observer.md.
     reseed : str
         ``"thesis"`` / ``"log"``: ``"accepted"`` (Fig. 2.3 as written) or ``"own"`` (after a
         move down by more than one triple step, restart from the new q's own free-running
@@ -140,6 +145,7 @@ class ApiObserverSettings:
     log_weight: float = 1.0
     max_redos: int = -1
     reseed: str = "accepted"
+    implementation: str = "drake"
     noise_gains: list[float] = field(default_factory=list)
     bandwidth: float = 0.0
     noise_member_q: float = 0.0
@@ -386,7 +392,7 @@ def add_compared_observers(builder, model, u, y, q_values, api, *, time_period: 
                 q_range=(s.q_min, s.q_max), criterion=s.criterion, log_weight=s.log_weight,
                 max_redos=None if s.max_redos == -1 else s.max_redos,
                 name=label.replace(" ", "_").replace("[", "").replace("]", ""),
-                **extra, **s.observer_options()))
+                implementation=s.implementation, **extra, **s.observer_options()))
             observers[label] = obs
             labels.append(label)
             loggers[f"{label}/q"] = add_logger(b, obs.get_design_parameter_output_port(),
