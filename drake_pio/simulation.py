@@ -216,10 +216,44 @@ _STUCK_STEP = 1e-12    # a step shorter than this (relative to max(1, |t|)) make
 _STUCK_STEPS = 100     # that many in a row: probe the derivatives for a NaN/inf
 
 
+#: Up to this many state entries the monitor sums a Python list (1.9 µs on 41 entries against
+#: 2.8 µs for ``np.isfinite(v).all()``); a larger state is tested with numpy.
+_SMALL_STATE = 64
+
+
+def _finite_state_check(diagram, root_context):
+    """A function of no arguments: True while every continuous and discrete state entry of
+    ``root_context`` is finite — the monitor's check at each step.
+
+    It reads numpy views of the leaf contexts' state vectors, taken once, so a step costs one
+    concatenation and one test instead of a copy per group through pybind: 5–7 µs against
+    15 µs per step on the closed loops of ``drake-pio bench`` (docs/decisions/reproduce-speed.md).
+    A leaf whose continuous state is not a ``BasicVector`` (no view to take) makes it copy the
+    whole state at each step instead.  A Python ``sum`` of the entries is a finiteness test
+    (NaN and inf propagate through it, and an overflow of finite entries ends in the per-entry
+    test) that raises no numpy warning.
+    """
+    views = []
+    for _, sub_ctx in _leaf_systems(diagram, root_context):
+        if sub_ctx.num_continuous_states():
+            xc = sub_ctx.get_continuous_state_vector()
+            if not hasattr(xc, "get_value"):
+                return lambda: _state_is_finite(root_context)
+            views.append(xc.get_value())
+        views += [sub_ctx.get_discrete_state(g).get_value()
+                  for g in range(sub_ctx.num_discrete_state_groups())]
+    views = [v for v in views if v.size]
+    if not views:
+        return lambda: True
+    concatenate, isfinite = np.concatenate, math.isfinite
+    if sum(v.size for v in views) <= _SMALL_STATE:
+        return lambda: isfinite(sum(concatenate(views).tolist())) or all_finite(concatenate(views))
+    return lambda: all_finite(concatenate(views))
+
+
 def _state_is_finite(context) -> bool:
-    """Every continuous and discrete state entry of ``context`` finite: the monitor's check at
-    each step, on one concatenated vector (one test instead of one per group: 31 against 79 µs
-    on the default beam diagram's nine groups, docs/decisions/reproduce-speed.md)."""
+    """Every continuous and discrete state entry of ``context`` finite, from copies of the state
+    (the fallback of :func:`_finite_state_check`)."""
     dstate = context.get_discrete_state()
     return all_finite(np.concatenate([context.get_continuous_state_vector().CopyToVector()]
                                      + [dstate.value(g) for g in range(dstate.num_groups())]))
@@ -395,6 +429,8 @@ def run_simulation(diagram, settings, *, set_initial_conditions=None,
     reported = {"wall": start}
     did_nothing = EventStatus.DidNothing()     # one instance (the Simulator copies the status)
 
+    state_is_finite = _finite_state_check(diagram, ctx)
+
     def monitor(context):
         t = context.get_time()
         if t - progress["t"] <= _STUCK_STEP * max(1.0, abs(t)):
@@ -408,7 +444,7 @@ def run_simulation(diagram, settings, *, set_initial_conditions=None,
                     return EventStatus.Failed(None, str(failure["error"]))
         else:
             progress["t"], progress["stuck"] = t, 0
-        if not _state_is_finite(context):
+        if not state_is_finite():
             failure["error"] = NonFiniteError(
                 f"{name}: state became non-finite at t = "
                 f"{context.get_time():.6g} s in {_first_non_finite_subsystem(diagram, context)}")

@@ -249,3 +249,35 @@ def test_run_simulation_takes_drakes_simulator_config():
         run_simulation(d, {"duration": 1.0})
     with pytest.raises(TypeError, match=r"\['duration'\] are fields of SimulatorSettings"):
         run_simulation(d, SimulatorSettings(), duration=2.0)
+
+
+@pytest.mark.parametrize("size", [3, 200])
+def test_per_step_state_check_reads_the_live_state(size):
+    """The monitor's check (views of the leaf states, taken once) sees every later write to the
+    state, in the small-state and the large-state form; finite entries whose sum overflows are
+    finite, and no numpy warning is raised (the suite turns warnings into errors)."""
+    import numpy as np
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import LinearSystem
+
+    from drake_pio.simulation import _finite_state_check
+
+    b = DiagramBuilder()
+    cont = b.AddSystem(LinearSystem(-np.eye(size), np.zeros((size, 1)), np.eye(size),
+                                    np.zeros((size, 1))))
+    disc = b.AddSystem(LinearSystem(0.5 * np.eye(2), np.zeros((2, 1)), np.eye(2),
+                                    np.zeros((2, 1)), time_period=0.1))
+    for s in (cont, disc):
+        b.ExportInput(s.get_input_port())
+    diagram = b.Build()
+    root = diagram.CreateDefaultContext()
+    check = _finite_state_check(diagram, root)
+    assert check()
+    xc = cont.GetMyMutableContextFromRoot(root)
+    xc.SetContinuousState(np.full(size, 1e308))
+    assert check()
+    xc.SetContinuousState(np.r_[np.zeros(size - 1), np.nan])
+    assert not check()
+    xc.SetContinuousState(np.zeros(size))
+    disc.GetMyMutableContextFromRoot(root).SetDiscreteState(np.array([0.0, -np.inf]))
+    assert not check()
