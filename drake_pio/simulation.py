@@ -424,34 +424,35 @@ def run_simulation(diagram, settings, *, set_initial_conditions=None,
     ctx.SetAccuracy(config.accuracy)
     failure: dict = {}
     start = time.perf_counter()
-    progress = {"t": -np.inf, "stuck": 0}
+    last_t, stuck = -np.inf, 0           # the last time that advanced, and the steps since
     on_progress = _PROGRESS.get()
-    reported = {"wall": start}
+    reported = start                     # wall time of the last progress report
     did_nothing = EventStatus.DidNothing()     # one instance (the Simulator copies the status)
 
     state_is_finite = _finite_state_check(diagram, ctx)
 
     def monitor(context):
+        nonlocal last_t, stuck, reported
         t = context.get_time()
-        if t - progress["t"] <= _STUCK_STEP * max(1.0, abs(t)):
-            progress["stuck"] += 1      # RK3 on a NaN derivative: steps that do not advance
-            if progress["stuck"] >= _STUCK_STEPS:
-                progress["stuck"] = 0
+        if t - last_t <= _STUCK_STEP * max(1.0, abs(t)):
+            stuck += 1                  # RK3 on a NaN derivative: steps that do not advance
+            if stuck >= _STUCK_STEPS:
+                stuck = 0
                 bad = _probe_after(diagram, context)
                 if bad is not None:
                     failure["error"] = NonFiniteError(
                         f"{name}: {bad} (the integrator's steps stopped advancing at t = {t:.6g} s)")
                     return EventStatus.Failed(None, str(failure["error"]))
         else:
-            progress["t"], progress["stuck"] = t, 0
+            last_t, stuck = t, 0
         if not state_is_finite():
             failure["error"] = NonFiniteError(
                 f"{name}: state became non-finite at t = "
                 f"{context.get_time():.6g} s in {_first_non_finite_subsystem(diagram, context)}")
             return EventStatus.Failed(None, str(failure["error"]))
         now = time.perf_counter()
-        if on_progress is not None and now - reported["wall"] > _PROGRESS_PERIOD:
-            reported["wall"] = now
+        if on_progress is not None and now - reported > _PROGRESS_PERIOD:
+            reported = now
             on_progress(name, t, end_time)
         if now - start > limit:
             failure["error"] = TimeoutError(
