@@ -19,7 +19,12 @@ def new_figure(nrows: int = 1, ncols: int = 1, **kwargs):
 
 
 def save_figure(fig, out_dir, stem: str) -> Path:
-    """Save ``fig`` as ``out_dir/stem.png`` (folders made as needed), close it, return the path."""
+    """Lay ``fig`` out (``tight_layout``), save it as ``out_dir/stem.png`` (folders made as
+    needed), close it, return the path.
+
+    The one layout pass of every figure: each ``tight_layout`` draws the whole figure once to
+    measure it (0.1–0.2 s on the beam's figures), so callers do not call it themselves.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{stem}.png"

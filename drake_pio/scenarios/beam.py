@@ -286,7 +286,6 @@ def _plot(out_dir, stem, t, true, estimates, labels, swamping, ylabel, title, zo
         axes[2, 0].set_title("estimates that would swamp the plots above (own scale, logarithmic "
                              "beyond the true signal's range)", fontsize=9)
         axes[2, 0].set_xlabel("t [s]")
-    fig.tight_layout()
     return save_figure(fig, out_dir, stem)
 
 
@@ -328,7 +327,6 @@ def _design_plot(out_dir, stem, t, d, estimates: dict, q_labels, designs, zoom, 
             if loud else ""), fontsize=10)
     axes[1, -1].legend(fontsize=8, loc="lower right")
     fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
     return save_figure(fig, out_dir, stem)
 
 
@@ -449,7 +447,6 @@ def run(config: BeamScenario, out_dir: Path) -> ScenarioResult:
         axes[-1, 0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
         for a in axes[:, 0]:
             a.grid(True, alpha=0.3)
-        fig.tight_layout()
         figs.append(save_figure(fig, out_dir, _stem(nq, "q")))
         data += save_arrays(out_dir, _stem(nq, "q"), t=t, d_true=d,
                             **{f"q_{_safe(l)}": v for l, v in q_logs.items()},

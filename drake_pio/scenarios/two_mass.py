@@ -94,7 +94,6 @@ def run(config: TwoMassBurstsScenario, out_dir: Path) -> ScenarioResult:
         axes[0, 0].set_title("online adapted q of the API-Observers; bursts shaded "
                              "(q in design units: y in mm, d in N)", fontsize=10)
         axes[-1, 0].set_xlabel("t [s]")
-        fig.tight_layout()
         figs.append(save_figure(fig, out_dir, "two_mass_bursts_q"))
     d_hats = {f"d_hat_{''.join(ch if ch.isalnum() else '_' for ch in k)}": v for k, v in est.items()}
     data = save_arrays(out_dir, "two_mass_bursts", t=t, d_true=d, **d_hats,
