@@ -51,10 +51,15 @@ _FLOOR_ROWS = [
     "a Python guard)",
     "closed loop discrete 1 ms: hand-built LinearSystem, y through a Python pass-through (floor "
     "of a Python guard)",
+    "closed loop continuous: hand-built LinearSystem, y through a C++ SymbolicVectorSystem "
+    "guard (floor of a C++ guard)",
+    "closed loop discrete 1 ms: hand-built LinearSystem inside a sub-Diagram (floor of a block)",
     "MeasurementGuard per call (float, m = p = 1: u checked, y guarded)",
     "noisy beam scenario (continuous without its API-Observers: the floor of the rest: 3 PIO + "
     "0 API, 0.02 s)",
     "Drake floor: empty Python discrete update, same ports and sources",
+    "api_observer discrete bank step timed inside the Simulator's update",
+    "Drake floor + bank step inside the Simulator (the least the observer costs)",
 ]
 
 

@@ -124,6 +124,28 @@ def _empty_update(p, m, size, T):
     return EmptyUpdate()
 
 
+def _timed_step_observer(*args, **kwargs):
+    """A ``DiscreteAdvancedPIObserver`` whose bank step is timed inside its own update
+    (``step_seconds``: the total and the count): what the step costs inside the Simulator,
+    beside the same step in a plain loop.  The update closure binds ``bank.step`` when it is
+    made, so the wrapper goes in place just before."""
+    from ..systems.advanced_observer import DiscreteAdvancedPIObserver
+
+    class TimedStep(DiscreteAdvancedPIObserver):
+        def _update_function(self):
+            inner, clock = self.bank.step, time.perf_counter
+            self.step_seconds = spent = [0.0, 0]
+
+            def step(s, u, y):
+                t0 = clock()
+                inner(s, u, y)
+                spent[0] += clock() - t0
+                spent[1] += 1
+            self.bank.step = step
+            return super()._update_function()
+    return TimedStep(*args, **kwargs)
+
+
 def _drake_simulator(api, U, Y, T):
     """A Simulator of ``api`` fed with the samples ``U, Y`` (ZOH trajectory sources)."""
     from pydrake.systems.analysis import Simulator
@@ -191,10 +213,16 @@ def bench_rows(quick: bool = False) -> list[dict]:
     drake_t, ref_t, eng_t = [], [], []
     sim = _drake_simulator(api, U, Y, T)
     floor_sim = _drake_simulator(_empty_update(1, 2, api.bank.size, T), U, Y, T)
-    floor_t = []
+    timed_api = _timed_step_observer(A, B, C, N, mu=4.9e4, q_initial=1e10, time_period=T,
+                                     name="api_timed_step")
+    timed_sim = _drake_simulator(timed_api, U, Y, T)
+    floor_t, in_sim_t = [], []
     for _ in range(repeats):
         drake_t.append(_drake_run(sim, samples, T) / samples)
         floor_t.append(_drake_run(floor_sim, samples, T) / samples)
+        timed_api.step_seconds[:] = [0.0, 0]
+        _drake_run(timed_sim, samples, T)
+        in_sim_t.append(timed_api.step_seconds[0] / timed_api.step_seconds[1])
         t0 = time.perf_counter()
         ks, z_ref = _reference_loop(api.bank, U, Y, z0)
         ref_t.append((time.perf_counter() - t0) / samples)
@@ -216,7 +244,7 @@ def bench_rows(quick: bool = False) -> list[dict]:
     q_path = api.q_values[ks]
     # minimum over the repeats: the machine is shared, and the minimum is the run least
     # disturbed by other processes (the same for every column)
-    d, r, e, f = (float(np.min(x)) * 1e6 for x in (drake_t, ref_t, eng_t, floor_t))
+    d, r, e, f, w = (float(np.min(x)) * 1e6 for x in (drake_t, ref_t, eng_t, floor_t, in_sim_t))
     return [
         dict(name="api_observer discrete, per sample (beam, 21 states, Drake Simulator)", value=d,
              unit="us", reference=r, ratio=d / r, target=Target("ratio", "<=", 1.5, "numpy loop")),
@@ -224,6 +252,11 @@ def bench_rows(quick: bool = False) -> list[dict]:
              unit="us", reference=r, ratio=e / r, target="~1x"),
         dict(name="Drake floor: empty Python discrete update, same ports and sources", value=f,
              unit="us", reference=r, ratio=f / r, target="(overhead)"),
+        dict(name="api_observer discrete bank step timed inside the Simulator's update",
+             value=w, unit="us", reference=e, ratio=w / e, target="informative (step alone)"),
+        dict(name="Drake floor + bank step inside the Simulator (the least the observer costs)",
+             value=f + w, unit="us", reference=r, ratio=(f + w) / r,
+             target="informative (numpy loop)"),
         dict(name=f"api_observer discrete, criterion='innovation' ({len(innov.q_values)} free "
                   f"members), per sample",
              value=innov_t * 1e6, unit="us", reference=d, ratio=innov_t * 1e6 / d,

@@ -43,25 +43,68 @@ class _PythonPassThrough(LeafSystem):
                                      prerequisites_of_calc={y.ticket()})
 
 
-def _hand_built_observer(builder, F, G, n, p, period, python_y=False):
+def _symbolic_guard(size):
+    """The hold guard ``y_g = y`` where finite, else ``ŷ``, in C++: a ``SymbolicVectorSystem``
+    testing ``abs(y) < inf`` (also false for NaN), with the constant state a stateless one
+    needs (:func:`~drake_pio.systems.native._static_svs`).  Input ``[y; ŷ]``.  It cannot raise
+    on a non-finite ``u``, so it is the floor of a C++ guard, not a realisation of the policy."""
+    from pydrake.symbolic import MakeVectorContinuousVariable, if_then_else
+    from pydrake.symbolic import abs as symbolic_abs
+
+    from ..systems.native import _static_svs
+    y = MakeVectorContinuousVariable(size, "y")
+    y_hat = MakeVectorContinuousVariable(size, "y_hat")
+    return _static_svs(list(y) + list(y_hat),
+                       [if_then_else(symbolic_abs(y[i]) < np.inf, y[i], y_hat[i])
+                        for i in range(size)])
+
+
+#: How ``y`` reaches the hand-built observer in each floor variant of the closed loops.
+_Y_PATHS = {"hand-built": "direct", "hand-built/python y": "python",
+            "hand-built/C++ guard y": "symbolic", "hand-built/in a Diagram": "direct"}
+
+
+def _hand_built_observer(builder, F, G, C_e, n, p, period, y_path="direct", nested=False):
     """The observer ``z' = F z + G [u; y]`` (ZOH-discretised when ``period > 0``) built by hand
     from Drake primitives, ``x_hat`` its first ``n`` states: the reference of the closed loops.
-    ``python_y``: ``y`` passes a :class:`_PythonPassThrough` first (the Python-guard floor)."""
+
+    ``y_path``: ``"direct"``, ``"python"`` (through a :class:`_PythonPassThrough`, the floor of
+    a Python guard) or ``"symbolic"`` (through :func:`_symbolic_guard`, the floor of a C++
+    one).  ``nested``: the primitives inside a sub-``Diagram``, as the library's observers are
+    built (the cost of being one block).  Returns the ``u`` and ``y`` inputs and ``x_hat``."""
     nz, nu = F.shape[0], G.shape[1]
+    m = nu - p
     if period > 0:
         F, G = zoh(F, G, period)
-    core = builder.AddSystem(LinearSystem(F, G, np.eye(nz), np.zeros((nz, nu)),
-                                          time_period=period))
-    mux = builder.AddSystem(Multiplexer([p, nu - p]))
-    builder.Connect(mux.get_output_port(0), core.get_input_port())
-    x_hat = builder.AddSystem(MatrixGain(np.eye(nz)[:n]))
-    builder.Connect(core.get_output_port(), x_hat.get_input_port())
+    b = DiagramBuilder() if nested else builder
+    core = b.AddSystem(LinearSystem(F, G, np.vstack([np.eye(nz), C_e]), np.zeros((nz + m, nu)),
+                                    time_period=period))
+    mux = b.AddSystem(Multiplexer([p, m]))
+    b.Connect(mux.get_output_port(0), core.get_input_port())
+    x_hat = b.AddSystem(MatrixGain(np.eye(nz + m)[:n]))
+    b.Connect(core.get_output_port(), x_hat.get_input_port())
     y_in = mux.get_input_port(1)
-    if python_y:
-        passing = builder.AddSystem(_PythonPassThrough(nu - p))
-        builder.Connect(passing.get_output_port(), y_in)
+    if y_path == "python":
+        passing = b.AddSystem(_PythonPassThrough(m))
+        b.Connect(passing.get_output_port(), y_in)
         y_in = passing.get_input_port()
-    return mux.get_input_port(0), y_in, x_hat.get_output_port()
+    elif y_path == "symbolic":
+        guard = b.AddSystem(_symbolic_guard(m))
+        stack = b.AddSystem(Multiplexer([m, m]))
+        y_hat = b.AddSystem(MatrixGain(np.eye(nz + m)[nz:]))
+        b.Connect(core.get_output_port(), y_hat.get_input_port())
+        b.Connect(y_hat.get_output_port(), stack.get_input_port(1))
+        b.Connect(stack.get_output_port(0), guard.get_input_port())
+        b.Connect(guard.get_output_port(), y_in)
+        y_in = stack.get_input_port(0)
+    ports = mux.get_input_port(0), y_in, x_hat.get_output_port()
+    if not nested:
+        return ports
+    for port, name in zip(ports[:2], ("u", "y")):
+        b.ExportInput(port, name)
+    b.ExportOutput(ports[2], "x_hat")
+    block = builder.AddSystem(b.Build())
+    return block.get_input_port(0), block.get_input_port(1), block.get_output_port(0)
 
 
 def _closed_loop(variant: str, period: float, q: float = 1e10, observer: str = "PIObserver"):
@@ -82,9 +125,11 @@ def _closed_loop(variant: str, period: float, q: float = 1e10, observer: str = "
     b.Connect(ctrl.get_output_port(), mux.get_input_port(0))
     b.Connect(load.get_output_port(), mux.get_input_port(1))
     b.Connect(mux.get_output_port(0), plant.get_input_port())
-    if variant in ("hand-built", "hand-built/python y"):
-        u_in, y_in, x_hat = _hand_built_observer(b, F, G, n, B.shape[1], period,
-                                                 python_y=variant != "hand-built")
+    if variant in _Y_PATHS:
+        C_e = model.C_e if observer == "PIObserver" else C
+        u_in, y_in, x_hat = _hand_built_observer(b, F, G, C_e, n, B.shape[1], period,
+                                                 _Y_PATHS[variant],
+                                                 nested=variant == "hand-built/in a Diagram")
     else:
         impl, policy = variant.split("/")
         kw = dict(time_period=period, implementation=impl, measurement_policy=policy)
@@ -99,12 +144,22 @@ def _closed_loop(variant: str, period: float, q: float = 1e10, observer: str = "
 
 
 #: Closed-loop variants timed per observer class: (implementation/policy, target).  The
-#: default construction (drake/hold) is the one users get; its target is 1.2x.  "hand-built/
-#: python y" is the hand-built loop with y through a Python pass-through: the floor of any
-#: guard written in Python.
+#: default construction (drake/hold) is the one users get; its target is 1.2x.  The three
+#: "hand-built/..." variants are its floors: y through a Python pass-through (any guard written
+#: in Python), y through the C++ guard of :func:`_symbolic_guard`, and the hand-built observer
+#: inside a sub-Diagram (the cost of being one block with named ports).
 _VARIANTS = {"PIObserver": (("drake/hold", 1.2), ("drake/trust", None), ("python/trust", None),
-                            ("hand-built/python y", None)),
+                            ("hand-built/python y", None), ("hand-built/C++ guard y", None),
+                            ("hand-built/in a Diagram", None)),
              "LuenbergerObserver": (("drake/hold", 1.2),)}
+
+#: Row labels of the floor variants.
+_FLOOR_LABELS = {
+    "hand-built/python y": "hand-built LinearSystem, y through a Python pass-through (floor of a "
+                           "Python guard)",
+    "hand-built/C++ guard y": "hand-built LinearSystem, y through a C++ SymbolicVectorSystem "
+                              "guard (floor of a C++ guard)",
+    "hand-built/in a Diagram": "hand-built LinearSystem inside a sub-Diagram (floor of a block)"}
 
 
 def closed_loop_rows(quick: bool = False) -> list[dict]:
@@ -129,8 +184,7 @@ def closed_loop_rows(quick: bool = False) -> list[dict]:
                 impl, policy = variant.split("/")
                 default = " (default)" if variant == "drake/hold" else ""
                 what = (f"{observer} {impl}, policy {policy}{default}" if impl != "hand-built" else
-                        "hand-built LinearSystem, y through a Python pass-through (floor of a "
-                        "Python guard)")
+                        _FLOOR_LABELS[variant])
                 rows.append(dict(
                     name=f"closed loop {label}: {what}",
                     value=times[variant] / settings.duration * 1e3, unit="ms / sim s",

@@ -331,7 +331,7 @@ class DiscreteAPIBank(_Bank):
         zs0, zs1, yb0, yb1 = L.z_start.start, L.z_start.stop, L.y_buf.start, L.y_buf.stop
         b0, yh0, yh1 = L.bank.start, L.yhat.start, L.yhat.stop
         main0, main1 = b0 + nz, b0 + 2 * nz
-        c0, c1x = L.costs.start, L.costs.stop
+        c0, c01, c02 = range(L.costs.start, L.costs.stop)      # the three costs (J_l, J_m, J_r)
         G2, pen3, c1, general, redo = self._G2, self._pen3, self._c1, self._step, self._redo1
         dot, isfinite = np.dot, math.isfinite
         rm = range(m)
@@ -351,14 +351,17 @@ class DiscreteAPIBank(_Bank):
                         acc += e * e
                     sq[i] = acc
                 pl, pm, pr = pen3[k]
-                J = (c1 * sq[0] + pl, c1 * sq[1] + pm, c1 * sq[2] + pr)
+                jl, jm, jr = c1 * sq[0] + pl, c1 * sq[1] + pm, c1 * sq[2] + pr
                 # A non-finite y makes every cost NaN or inf (the predictions are finite):
                 # this comparison is the finiteness test of the sample, at no extra cost.
-                if not J[1] < _INF:
+                if not jm < _INF:
                     return general(s, u, y)
-                if J[1] <= J[0] and J[1] <= J[2]:
+                if jm <= jl and jm <= jr:
                     s[zs0:zs1] = s[main0:main1]
-                    s[c0:c1x] = J
+                    # three scalar writes: 0.18 µs against 0.36 µs for s[costs] = (jl, jm, jr)
+                    s[c0] = jl
+                    s[c01] = jm
+                    s[c02] = jr
                 else:
                     k = redo(s, k, y, sq)
             else:
