@@ -1,7 +1,7 @@
 """The continuous Advanced PI-Observer in Drake primitives against the Python realisation.
 
-``ContinuousAdvancedPIObserverNative`` (``AdvancedPIObserver(time_period=0)``'s default) and
-``ContinuousAdvancedPIObserver`` (``implementation="python"``) run the same equations (2.9),
+``ContinuousAdvancedPIObserverNative`` (``implementation="drake"``) and
+``ContinuousAdvancedPIObserver`` (``implementation="python"``, the factory's default) run the same equations (2.9),
 costs (2.41) and rule (Fig. 2.3, one move per step); they must give the same q sequence and
 the same estimates to round-off (docs/decisions/advanced-observer.md).
 """
@@ -35,9 +35,9 @@ CASES = [("thesis", 1e12, (1.0, 1e20), 2.5, 1e-12), ("log", 1e8, (1.0, 1e12), 1.
 @pytest.mark.parametrize("criterion, mu, q_range, duration, tol", CASES)
 def test_native_gives_the_python_q_sequence_and_estimates(criterion, mu, q_range, duration, tol):
     kw = dict(mu=mu, q_initial=1.0, q_range=q_range, adaptation_period=1e-3, criterion=criterion)
-    py = AdvancedPIObserver(A2, B2, C2, N2, implementation="python", **kw)
-    nat = AdvancedPIObserver(A2, B2, C2, N2, **kw)
-    assert type(py) is ContinuousAdvancedPIObserver
+    py = AdvancedPIObserver(A2, B2, C2, N2, **kw)
+    nat = AdvancedPIObserver(A2, B2, C2, N2, implementation="drake", **kw)
+    assert type(py) is ContinuousAdvancedPIObserver, "the default keeps the non-finite-y policy"
     assert type(nat) is ContinuousAdvancedPIObserverNative
     lp, sp = _loop(py, duration=duration, log_period=1e-3, u_value=0.1)
     ln, sn = _loop(nat, duration=duration, log_period=1e-3, u_value=0.1)
@@ -85,7 +85,7 @@ def test_one_event_equals_the_python_event():
     every member re-seeded from the accepted estimate."""
     kw = dict(mu=1e8, q_initial=10.0, q_range=(1.0, 1e12), adaptation_period=1e-2)
     py = AdvancedPIObserver(A2, B2, C2, N2, implementation="python", **kw)
-    nat = AdvancedPIObserver(A2, B2, C2, N2, **kw)
+    nat = AdvancedPIObserver(A2, B2, C2, N2, implementation="drake", **kw)
     z = np.array([0.0, 0.0, 0.0, 0.1, 0.2, 0.3, 0.9, 1.0, 1.1])
     step = np.array([5.0, 3.0, 1e-9])                 # the upper member (q_r = 100) is best
     c = np.array([3.0, -1.0, 0.5, 2.0, 7.0, -4.0, 0.25, 1.5, -2.0])
@@ -137,7 +137,7 @@ def test_one_event_equals_the_python_event():
 
 def test_set_initial_estimate_sets_every_member():
     nat = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, q_range=(1.0, 1e4), adaptation_period=1e-2,
-                             initial_estimate=[0.5, 0.0, -1.0])
+                             initial_estimate=[0.5, 0.0, -1.0], implementation="drake")
     ctx = nat.CreateDefaultContext()
     np.testing.assert_array_equal(nat.get_estimated_disturbance_output_port().Eval(ctx), [-1.0])
     nat.GetMutableSubsystemContext(nat.members, ctx).SetContinuousState(np.full(12, 7.0))
@@ -155,7 +155,8 @@ def test_native_non_finite_measurement_stops_the_run():
     """Drake primitives cannot hold a NaN y: it reaches the members' state within the step and
     run_simulation's monitor names it (the Python realisation skips it instead)."""
 
-    api = AdvancedPIObserver(A2, B2, C2, N2, mu=1e8, q_range=(1.0, 1e12), adaptation_period=1e-2)
+    api = AdvancedPIObserver(A2, B2, C2, N2, mu=1e8, q_range=(1.0, 1e12), adaptation_period=1e-2,
+                             implementation="drake")
     with pytest.raises(NonFiniteError, match="members"):
         _loop(api, duration=1.0, y_override=dropout(0.5, np.inf))
 
@@ -186,3 +187,28 @@ def test_beam_scenario_same_q_and_estimates():
         d_py, d_nat = lp[f"{label}/disturbance"], ln[f"{label}/disturbance"]
         # measured over 0.1 s: max |Δd̂| 6.2e-12 m/s² (1e-11 of max |d̂|)
         np.testing.assert_allclose(d_nat, d_py, rtol=0, atol=1e-9 * np.abs(d_py).max())
+
+
+def test_default_skips_a_non_finite_measurement_in_a_users_own_simulator():
+    """Why the factory's default is the Python realisation: in a plain ``Simulator`` on Drake's
+    default error-controlled RK3, a NaN ``y`` from t = 0.5 s is skipped and counted, and the run
+    ends.  (With ``implementation="drake"`` the same run does not return: the NaN derivative
+    makes RK3's steps shrink for ever; measured, not run here.)"""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from drake_pio.signals import add_piecewise_constant
+
+    api = AdvancedPIObserver(A2, B2, C2, N2, mu=1e8, q_range=(1.0, 1e12), adaptation_period=1e-3)
+    b = DiagramBuilder()
+    b.AddSystem(api)
+    b.Connect(b.AddSystem(ConstantVectorSource([0.1])).get_output_port(),
+              api.get_observed_system_input_input_port())
+    b.Connect(add_piecewise_constant(b, [0.0, 0.5], [[0.2, np.nan]], "y"),
+              api.get_observed_system_output_input_port())
+    sim = Simulator(b.Build())
+    sim.Initialize()
+    sim.AdvanceTo(1.0)
+    ctx = api.GetMyContextFromRoot(sim.get_context())
+    assert np.isfinite(api.get_estimated_disturbance_output_port().Eval(ctx)).all()
+    assert api.get_rejected_measurements_output_port().Eval(ctx)[0] >= 400, "one per event"

@@ -385,9 +385,9 @@ def test_ports_by_name_and_docstring_block():
     assert api.get_estimated_disturbance_output_port().size() == 1
     assert api.get_estimated_output_output_port().size() == 1
     assert not api.HasAnyDirectFeedthrough(), "estimates depend on state only"
-    cont = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, adaptation_period=1e-2, q_range=(1.0, 1e6),
-                              implementation="python")
-    native = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, adaptation_period=1e-2, q_range=(1.0, 1e6))
+    cont = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, adaptation_period=1e-2, q_range=(1.0, 1e6))
+    native = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, adaptation_period=1e-2, q_range=(1.0, 1e6),
+                                implementation="drake")
     for c in (cont, native):
         assert not c.HasAnyDirectFeedthrough()
         assert c.num_continuous_states() == 3 * 3 + 3, "three members plus three cost integrals"
@@ -722,10 +722,11 @@ def test_make_bank_picks_the_bank_of_the_criterion():
 
 def test_factory_returns_one_realisation_per_time_period():
     d = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, time_period=1e-2, q_range=(1.0, 1e4))
-    c = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, adaptation_period=1e-2, q_range=(1.0, 1e4),
-                           implementation="python")
-    nat = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, adaptation_period=1e-2, q_range=(1.0, 1e4))
-    assert type(d) is DiscreteAdvancedPIObserver and type(c) is ContinuousAdvancedPIObserver
+    c = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, adaptation_period=1e-2, q_range=(1.0, 1e4))
+    nat = AdvancedPIObserver(A2, B2, C2, N2, mu=1.0, adaptation_period=1e-2, q_range=(1.0, 1e4),
+                             implementation="drake")
+    assert type(d) is DiscreteAdvancedPIObserver and type(c) is ContinuousAdvancedPIObserver, \
+        "the default continuous realisation is the one that skips a non-finite y"
     assert type(nat) is ContinuousAdvancedPIObserverNative
     assert isinstance(d, AdvancedPIObserverBase) and isinstance(c, AdvancedPIObserverBase)
     with pytest.raises(ValueError, match=r"implementation must be one of \('drake', 'python'\), "

@@ -1,8 +1,9 @@
 r"""The continuous Advanced PI-Observer (thesis §2.4, Fig. 2.3) in Drake C++ primitives.
 
-:class:`ContinuousAdvancedPIObserverNative` is the ``implementation="drake"`` realisation (the
-default of :func:`~drake_pio.systems.advanced_observer.AdvancedPIObserver` for
-``time_period = 0``) of :class:`~drake_pio.systems.advanced_observer.ContinuousAdvancedPIObserver`:
+:class:`ContinuousAdvancedPIObserverNative` is the ``implementation="drake"`` realisation (of
+:func:`~drake_pio.systems.advanced_observer.AdvancedPIObserver` for ``time_period = 0``; the
+default is the Python one, which skips a non-finite ``y``) of
+:class:`~drake_pio.systems.advanced_observer.ContinuousAdvancedPIObserver`:
 same parameters, ports, accessors and rule, but a Drake ``Diagram`` whose derivative path calls
 no Python (docs/decisions/advanced-observer.md, "The continuous realisation in Drake primitives").
 

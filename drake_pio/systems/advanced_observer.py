@@ -5,10 +5,10 @@ and accessors): :class:`DiscreteAdvancedPIObserver` (one periodic discrete updat
 runs the whole rule) and :class:`ContinuousAdvancedPIObserver` (members integrated by the
 simulator, a periodic unrestricted update per step ``h``).  :func:`AdvancedPIObserver` returns
 the one ``time_period`` selects, as Drake's ``SteadyStateKalmanFilter`` returns a system
-(docs/decisions/advanced-observer.md); for ``time_period = 0`` its default is the same
-continuous observer in Drake primitives,
-:class:`~drake_pio.systems.advanced_native.ContinuousAdvancedPIObserverNative`
-(``implementation="drake"``; this module's class is ``implementation="python"``).  The design math (cost (2.41), triple, q lattice,
+(docs/decisions/advanced-observer.md); for ``time_period = 0``, ``implementation="drake"``
+gives the same continuous observer in Drake primitives,
+:class:`~drake_pio.systems.advanced_native.ContinuousAdvancedPIObserverNative` (this
+module's class is the default, ``implementation="python"``).  The design math (cost (2.41), triple, q lattice,
 selection rule) is :mod:`drake_pio.design.advanced`, the discrete banks'
 arithmetic :mod:`drake_pio.design.advanced_bank`.
 """
@@ -553,8 +553,8 @@ class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
     It is the only realisation that overrides ``DoCalcTimeDerivatives``: Drake calls a Python
     override on every derivative evaluation of the diagram, even for a system without
     continuous state, so the discrete realisation does not pay that call.
-    :func:`AdvancedPIObserver` returns it for ``implementation="python"``; its default for
-    ``time_period = 0`` is
+    :func:`AdvancedPIObserver` returns it for ``time_period = 0`` (its default
+    ``implementation="python"``); ``implementation="drake"`` returns
     :class:`~drake_pio.systems.advanced_native.ContinuousAdvancedPIObserverNative`, the same
     observer with no Python call per derivative evaluation (same q sequence, estimates equal
     to round-off), which does not hold a non-finite ``y`` as this class does
@@ -685,19 +685,24 @@ _inherit_parameters_section(ContinuousAdvancedPIObserver)
 IMPLEMENTATIONS = ("drake", "python")
 
 
-def AdvancedPIObserver(A, B, C, N, *, time_period=0.0, implementation="drake",
+def AdvancedPIObserver(A, B, C, N, *, time_period=0.0, implementation="python",
                        **kwargs) -> System_[float]:
     """The Advanced PI-Observer of the realisation ``time_period`` selects (thesis §2.4).
 
     As Drake's ``SteadyStateKalmanFilter`` returns a system, this factory returns a
     :class:`DiscreteAdvancedPIObserver` (``time_period > 0``) or, for ``time_period = 0`` (the
-    default), the continuous realisation ``implementation`` names: ``"drake"`` (default) a
+    default), the continuous realisation ``implementation`` names: ``"python"`` (default) the
+    :class:`ContinuousAdvancedPIObserver` LeafSystem, or ``"drake"`` a
     :class:`~drake_pio.systems.advanced_native.ContinuousAdvancedPIObserverNative`, a Diagram
-    of Drake C++ primitives with no Python call per derivative evaluation, or ``"python"`` the
-    :class:`ContinuousAdvancedPIObserver` LeafSystem.  Both compute the same estimates (to
-    round-off) and q sequence; only ``"python"`` skips a non-finite ``y`` (the ``"drake"``
-    one stops the run with :class:`~drake_pio.errors.NonFiniteError`;
-    docs/decisions/advanced-observer.md).  :class:`AdvancedPIObserverBase`'s docstring gives
+    of Drake C++ primitives with no Python call per derivative evaluation (2.8× faster on a
+    small error-controlled loop, 1.2× on the noisy beam).  Both compute the same estimates
+    (to round-off) and q sequence.  Only ``"python"`` skips a non-finite ``y`` and counts it,
+    which is why it is the default: in ``"drake"`` a NaN reaches the members' state, and
+    :func:`~drake_pio.simulation.run_simulation` stops with
+    :class:`~drake_pio.errors.NonFiniteError`, but a user's own ``Simulator`` with Drake's
+    default error-controlled RK3 never returns (its steps shrink for ever).  Choose
+    ``"drake"``, as ``measurement_policy="trust"`` of ``PIObserver``, when ``y`` is known to
+    be finite (docs/decisions/advanced-observer.md).  :class:`AdvancedPIObserverBase`'s docstring gives
     the equations, the ports and every parameter.  For ``criterion="predicted_mse"`` and
     ``time_period = 0`` it returns a
     :class:`~drake_pio.systems.advanced_predicted_mse.ContinuousPredictedMSEObserver` (a
