@@ -44,11 +44,11 @@ import scipy.linalg as sla
 from pydrake.symbolic import Expression, MakeVectorContinuousVariable
 from pydrake.systems.framework import BasicVector_, Diagram, DiagramBuilder, LeafSystem_
 from pydrake.systems.primitives import Demultiplexer, SymbolicVectorSystem
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from .._validation import all_finite, as_matrix, check_fields, param
 from ..errors import NonFiniteError
-from .conventions import ALL_SCALAR_TYPES, document_template_constructor, own_context, system_ports
+from .conventions import (ALL_SCALAR_TYPES, define_template_system, document_template_constructor,
+                          own_context, system_ports)
 from .naming import apply_name, system_label
 from .scalar import ite
 
@@ -304,7 +304,7 @@ def cantilever_natural_frequencies(parameters: BeamParameters | None = None, mod
     return np.array(CANTILEVER_BETA_L[:modes]) ** 2 * c
 
 
-@TemplateSystem.define("ElasticBeam_")
+@define_template_system("ElasticBeam_")
 def ElasticBeam_(T):
     @system_ports(
         inputs=("excitation",),

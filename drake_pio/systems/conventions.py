@@ -29,7 +29,8 @@ import sys
 
 __all__ = ["ALL_SCALAR_TYPES", "FLOAT_ONLY", "OBSERVER_INPUTS", "OBSERVER_OUTPUTS", "PORTS_MARKER",
            "SYSTEM_FACTORIES", "observer_ports",
-           "declared_scalar_types", "document_template_constructor", "system_ports"]
+           "declared_scalar_types", "define_template_system", "document_template_constructor",
+           "system_ports"]
 
 #: Every scalar type pydrake supports: float, AutoDiffXd, Expression.
 ALL_SCALAR_TYPES = ("float", "AutoDiffXd", "Expression")
@@ -180,9 +181,22 @@ def observer_ports(family: str, *, name: str | None = None):
 
 
 def _module_of_frame(frame=2):
-    """``inspect.getmodule`` of the frame ``frame`` levels up: what pydrake's
-    ``_get_module_from_stack`` returns, without ``inspect.stack()``."""
-    return inspect.getmodule(sys._getframe(frame))
+    """The module of the frame ``frame`` levels up: what pydrake's ``_get_module_from_stack``
+    returns, without ``inspect.stack()``; looked up by the frame's ``__name__`` (``inspect.getmodule``
+    by file name scans ``sys.modules`` when its cache misses)."""
+    f = sys._getframe(frame)
+    return sys.modules.get(f.f_globals.get("__name__")) or inspect.getmodule(f)
+
+
+def define_template_system(name: str):
+    """``@TemplateSystem.define(name)`` with the calling module as the template's scope.
+
+    Given no ``scope``, pydrake's ``define`` finds that module with ``inspect.stack()``:
+    about 0.1 s of CPU per template at import, profiled in ``drake-pio run``
+    (docs/decisions/benchmarks.md).  The caller's frame names the same module at no cost.
+    """
+    from pydrake.systems.scalar_conversion import TemplateSystem
+    return TemplateSystem.define(name, scope=_module_of_frame())
 
 
 @contextlib.contextmanager

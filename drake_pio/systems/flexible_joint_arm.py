@@ -32,11 +32,11 @@ import numpy as np
 import pydrake.math as dm
 from pydrake.symbolic import Expression, MakeVectorContinuousVariable
 from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from .._validation import all_finite, as_real, check_fields, param
 from ..errors import NonFiniteError
-from .conventions import ALL_SCALAR_TYPES, document_template_constructor, system_ports
+from .conventions import (ALL_SCALAR_TYPES, define_template_system, document_template_constructor,
+                          system_ports)
 from .naming import apply_name, system_label
 
 __all__ = ["FlexibleJointArmParameters", "FlexibleJointArm_", "FlexibleJointArm",
@@ -100,7 +100,7 @@ def arm_derivatives(p: FlexibleJointArmParameters, x, u, external_torque=0.0) ->
                      (spring + u) / p.rotor_inertia])
 
 
-@TemplateSystem.define("FlexibleJointArm_")
+@define_template_system("FlexibleJointArm_")
 def FlexibleJointArm_(T):
     """Template over float, AutoDiffXd and Expression; use :data:`FlexibleJointArm` for float."""
 
@@ -251,7 +251,7 @@ def lumped_disturbance(nominal: FlexibleJointArmParameters, true: FlexibleJointA
     return d if np.ndim(x) > 1 else d[0]
 
 
-@TemplateSystem.define("ArmCoordinateMaps_")
+@define_template_system("ArmCoordinateMaps_")
 def ArmCoordinateMaps_(T):
     """Template over float, AutoDiffXd and Expression; use :data:`ArmCoordinateMaps` for float."""
 

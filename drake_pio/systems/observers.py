@@ -56,7 +56,6 @@ from math import isfinite as _isfinite
 import numpy as np
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem, LeafSystem_
 from pydrake.systems.primitives import Demultiplexer, LinearSystem, Multiplexer
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from .._validation import as_matrix, as_real, as_vector, reject_unknown
 from ..design.discrete import (DiscreteObserver, discrete_pi_observer, discretize_observer,
@@ -64,14 +63,15 @@ from ..design.discrete import (DiscreteObserver, discrete_pi_observer, discretiz
 from ..design.extended import ExtendedModel, extended_model
 from ..design.riccati import pi_observer_gain
 from ..errors import NonFiniteError
-from .conventions import ALL_SCALAR_TYPES, FLOAT_ONLY, document_template_constructor, observer_ports
+from .conventions import (ALL_SCALAR_TYPES, FLOAT_ONLY, define_template_system,
+                          document_template_constructor, observer_ports)
 from .naming import apply_name, system_label
 
 MEASUREMENT_POLICIES = ("hold", "trust")
 IMPLEMENTATIONS = ("drake", "python")
 
 
-@TemplateSystem.define("MeasurementGuard_")
+@define_template_system("MeasurementGuard_")
 def MeasurementGuard_(T):
     """Scalar-type template of :class:`MeasurementGuard` (float, AutoDiffXd, Expression)."""
 

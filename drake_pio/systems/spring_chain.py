@@ -40,11 +40,11 @@ import numpy as np
 import pydrake.math as dm
 from pydrake.symbolic import Expression, Jacobian, MakeVectorContinuousVariable
 from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from .._validation import all_finite, as_matrix, as_vector, check_fields, param
 from ..errors import NonFiniteError
-from .conventions import ALL_SCALAR_TYPES, document_template_constructor, system_ports
+from .conventions import (ALL_SCALAR_TYPES, define_template_system, document_template_constructor,
+                          system_ports)
 from .naming import apply_name, system_label
 
 NUM_MASSES = 3
@@ -128,7 +128,7 @@ def spring_chain_accelerations(x, u, d, parameters: SpringChainParameters):
     return [a1, a2, a3]
 
 
-@TemplateSystem.define("SpringChain_")
+@define_template_system("SpringChain_")
 def SpringChain_(T):
     """Template over float, AutoDiffXd and Expression; use :data:`SpringChain` for float."""
 
@@ -415,7 +415,7 @@ def recovered_disturbance_forces(x, eta_hat, parameters: SpringChainParameters |
     return np.stack([d1, d2, d3], axis=1)
 
 
-@TemplateSystem.define("SpringChainEstimateMaps_")
+@define_template_system("SpringChainEstimateMaps_")
 def SpringChainEstimateMaps_(T):
     """Template over float, AutoDiffXd and Expression; use :data:`SpringChainEstimateMaps`."""
 

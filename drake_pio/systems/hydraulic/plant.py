@@ -12,11 +12,11 @@ import math
 
 import numpy as np
 from pydrake.systems.framework import BasicVector_, LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from ..._validation import as_real
 from ...errors import NonFiniteError
-from ..conventions import ALL_SCALAR_TYPES, document_template_constructor, system_ports
+from ..conventions import (ALL_SCALAR_TYPES, define_template_system, document_template_constructor,
+                           system_ports)
 from ..naming import apply_name, system_label
 from .model import (NUM_STATES, PRESSURE_STATE_SCALE, _STATE_SCALE, EndStopParameters,
                     HydraulicCylinderParameters, PassiveCylinderDynamics, _max0, bulk_modulus,
@@ -24,7 +24,7 @@ from .model import (NUM_STATES, PRESSURE_STATE_SCALE, _STATE_SCALE, EndStopParam
                     chamber_volumes, cylinder_vector_fields, disturbance_force, moving_mass,
                     validate_cylinder_state, valve_flows, valve_opening, valve_voltage_for_opening)
 
-@TemplateSystem.define("HydraulicCylinder_")
+@define_template_system("HydraulicCylinder_")
 def HydraulicCylinder_(T):
     """Template over float, AutoDiffXd and Expression; use :data:`HydraulicCylinder` for float."""
 
@@ -213,7 +213,7 @@ HydraulicCylinder = HydraulicCylinder_[None]
 document_template_constructor(HydraulicCylinder_)
 """The float instantiation of :func:`HydraulicCylinder_`."""
 
-@TemplateSystem.define("PassiveCylinder_")
+@define_template_system("PassiveCylinder_")
 def PassiveCylinder_(T):
     """Template of the passive cylinder with dynamics; use :data:`PassiveCylinder` for float."""
 
@@ -282,7 +282,7 @@ document_template_constructor(PassiveCylinder_)
 PassiveCylinder = PassiveCylinder_[None]
 """The float instantiation of :func:`PassiveCylinder_`."""
 
-@TemplateSystem.define("ProportionalValve_")
+@define_template_system("ProportionalValve_")
 def ProportionalValve_(T):
     """Template of the valve's static map; use :data:`ProportionalValve` for float."""
 
@@ -327,7 +327,7 @@ ProportionalValve = ProportionalValve_[None]
 document_template_constructor(ProportionalValve_)
 
 
-@TemplateSystem.define("ValveInverse_")
+@define_template_system("ValveInverse_")
 def ValveInverse_(T):
     """Template of the dead-zone inverse; use :data:`ValveInverse` for float."""
 
