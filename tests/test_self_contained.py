@@ -18,6 +18,8 @@ FORBIDDEN = {
     "a specification outside the repository": re.compile(r"\bSPEC\b"),
     "a file outside the repository": re.compile(r"\.\./shared|\bshared/[\w.-]+\.md|\bPYDRAKE_NOTES\b|\bRELIABILITY\.md\b"),
     "an issue or ticket number": re.compile(r"\b(?:issue|ticket)s? ?#?\d+", re.IGNORECASE),
+    "an issue or ticket": re.compile(r"\b(?:the|this|that|an?) (?:issue|ticket)(?:'s|s)?\b",
+                                     re.IGNORECASE),
     "an audit report": re.compile(r"\baudit(?:s|ed|or)?\b", re.IGNORECASE),
     "a team role": re.compile(r"\b(?:CEO|the (?:developer|engineer|reviewer|auditor)s?)\b"),
 }
@@ -49,6 +51,7 @@ def test_the_patterns_catch_what_they_name(pattern):
     samples = {"a specification outside the repository": "see SPEC §2",
                "a file outside the repository": "as ../shared/STYLE.md says",
                "an issue or ticket number": "closes issue 12",
+               "an issue or ticket": "the issue's reading of the claim",
                "an audit report": "the audit measured",
                "a team role": "asked by the CEO"}
     assert any(pattern.search(s) for s in samples.values())

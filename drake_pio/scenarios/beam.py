@@ -504,7 +504,7 @@ def _by_prefix(values: dict, prefix: str) -> dict:
 
 
 def claims(result: ScenarioResult) -> list[dict]:
-    """The issue's reading of the thesis's claim (§2.5.1), measured (reads ``result.values``)."""
+    """This library's reading of the thesis's claim (§2.5.1), measured (reads ``result.values``)."""
     v = result.values
     case = next((k[5:] for k in v if k.startswith("case/")), "")
     fixed = _by_prefix(v, "fixed")

@@ -123,7 +123,7 @@ def claims(result: ScenarioResult) -> list[dict]:
     """Each API variant's burst error against the best of the run's fixed q (reads
     ``result.values``), and the predicted-MSE criterion's replay-study verdict.
 
-    The criterion of the issue: an adaptive q is worth it when its burst error is at most the
+    The criterion applied: an adaptive q is worth it when its burst error is at most the
     best fixed q's.  The run's fixed q are the listed ones; the replay study's baseline is a
     half-decade sweep, quoted for the predicted-MSE row."""
     v = result.values
