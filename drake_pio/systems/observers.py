@@ -34,8 +34,10 @@ error-controlled integrators hang, and one at the first step crashes its implici
     count rejections.  A non-finite known input ``u`` cannot be held (the model needs it):
     it raises :class:`~drake_pio.errors.NonFiniteError` naming the guard, the port and
     ``t``, at the derivative evaluation or sample where it arrives.  The check is a small
-    Python :class:`MeasurementGuard`, evaluated where Drake evaluates the core's input
-    (every derivative evaluation; once per sample in discrete time); its AutoDiffXd and
+    Python system with :class:`MeasurementGuard`'s rule on the core's stacked input
+    ``[u; y]`` (one port evaluation and one finiteness test for both), evaluated where Drake
+    evaluates the core's input (every derivative evaluation; once per sample in discrete
+    time); its AutoDiffXd and
     Expression copies pass ``y`` through, so ``Linearize``, ``ToAutoDiffXd()`` and
     ``ToSymbolic()`` see the linear law.  No C++ primitive of pydrake 1.51.1 realises it:
     ``Saturation`` propagates NaN, and a stateless ``SymbolicVectorSystem`` (which can test
@@ -69,6 +71,32 @@ from .naming import apply_name, system_label
 
 MEASUREMENT_POLICIES = ("hold", "trust")
 IMPLEMENTATIONS = ("drake", "python")
+
+
+# The hold rule of measurement_policy="hold", in one place for both guards.  Measured per call
+# (docs/decisions/benchmarks.md): a sum of the list is a finiteness test (NaN and inf propagate
+# through it) at a fraction of np.isfinite(...).all(); a sum that overflows falls to the
+# per-channel test.
+def _check_known_input(system, context, u) -> None:
+    """Raise :class:`~drake_pio.errors.NonFiniteError` for a non-finite known input ``u``."""
+    if not _isfinite(sum(u.tolist())) and not np.isfinite(u).all():
+        raise NonFiniteError(
+            f"{system.GetSystemPathname()}: known input is not finite at t = "
+            f"{context.get_time():.6g} s (port known_input, fed by the observer's "
+            f"observed_system_input): u = {u.tolist()}")
+
+
+def _held(y, yhat_port, context):
+    """``y`` with each non-finite channel replaced by the estimate ``ŷ`` (read only then)."""
+    if _isfinite(sum(y.tolist())):
+        return y
+    ok = np.isfinite(y)
+    return y if ok.all() else np.where(ok, y, yhat_port.Eval(context))
+
+
+def _valid(y, ones):
+    """1.0 for each finite channel of ``y``, else 0.0."""
+    return ones if _isfinite(sum(y.tolist())) else np.isfinite(y).astype(float)
 
 
 @define_template_system("MeasurementGuard_")
@@ -144,9 +172,6 @@ def MeasurementGuard_(T):
             Impl._construct(self, other._size, other._input_size, converter=converter)
 
         def _calc_guarded(self, context, output):
-            # Measured per call (docs/decisions/benchmarks.md): a sum of the list is a
-            # finiteness test (NaN and inf propagate through it) at a fraction of
-            # np.isfinite(...).all(); a sum that overflows falls to the per-channel test.
             # ``known_input`` is evaluated first and HasValue asked only when that fails, so
             # an unconnected port is skipped and any other failure still propagates.
             if self._u is not None:
@@ -156,22 +181,11 @@ def MeasurementGuard_(T):
                     if self._u.HasValue(context):
                         raise
                 else:
-                    if not _isfinite(sum(u.tolist())) and not np.isfinite(u).all():
-                        raise NonFiniteError(
-                            f"{self.GetSystemPathname()}: known input is not finite at t = "
-                            f"{context.get_time():.6g} s (port known_input, fed by the "
-                            f"observer's observed_system_input): u = {u.tolist()}")
-            y = self._y.Eval(context)
-            if _isfinite(sum(y.tolist())):
-                output.SetFromVector(y)
-                return
-            ok = np.isfinite(y)
-            output.SetFromVector(y if ok.all() else np.where(ok, y, self._yhat.Eval(context)))
+                    _check_known_input(self, context, u)
+            output.SetFromVector(_held(self._y.Eval(context), self._yhat, context))
 
         def _calc_valid(self, context, output):
-            y = self._y.Eval(context)
-            output.SetFromVector(self._ones if _isfinite(sum(y.tolist()))
-                                 else np.isfinite(y).astype(float))
+            output.SetFromVector(_valid(self._y.Eval(context), self._ones))
 
         def _pass_through(self, context, output):
             output.SetFromVector(self._y.Eval(context))
@@ -202,6 +216,56 @@ def MeasurementGuard_(T):
 
 document_template_constructor(MeasurementGuard_)
 MeasurementGuard = MeasurementGuard_[None]
+
+
+@define_template_system("_CoreInputGuard_")
+def _CoreInputGuard_(T):
+    """The guard of a linear observer's core: :class:`MeasurementGuard`'s rule on the stacked
+    input ``w = [u; y]`` the core reads, so that one port evaluation and one finiteness test
+    serve both (measured: docs/decisions/observers.md §6).  Ports ``input`` (``p + m``),
+    ``estimated_output`` (``m``) → ``guarded_input`` (``p + m``), ``measurement_valid``
+    (``m``).  Float checks; AutoDiffXd and Expression pass ``w`` through (docs/decisions/observers.md)."""
+
+    class Impl(LeafSystem_[T]):
+        scalar_types = ALL_SCALAR_TYPES
+
+        def _construct(self, size, input_size, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._size, self._input_size = int(size), int(input_size)
+            p, n = self._input_size, self._input_size + self._size
+            self._w = self.DeclareVectorInputPort("input", n)
+            self._yhat = self.DeclareVectorInputPort("estimated_output", self._size)
+            if T is float:
+                self._ones = np.ones(self._size)
+                self.DeclareVectorOutputPort("guarded_input", n, self._calc_guarded,
+                                             prerequisites_of_calc={self._w.ticket(),
+                                                                    self._yhat.ticket()})
+                self.DeclareVectorOutputPort(
+                    "measurement_valid", self._size,
+                    lambda c, o: o.SetFromVector(_valid(self._w.Eval(c)[p:], self._ones)),
+                    prerequisites_of_calc={self._w.ticket()})
+            else:
+                self.DeclareVectorOutputPort(
+                    "guarded_input", n, lambda c, o: o.SetFromVector(self._w.Eval(c)),
+                    prerequisites_of_calc={self._w.ticket()})
+                self.DeclareVectorOutputPort(
+                    "measurement_valid", self._size,
+                    lambda c, o: o.SetFromVector(np.ones(self._size)),
+                    prerequisites_of_calc={self.nothing_ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._size, other._input_size, converter=converter)
+
+        def _calc_guarded(self, context, output):
+            w = self._w.Eval(context)
+            if _isfinite(sum(w.tolist())):          # the common case: one test for u and y
+                output.SetFromVector(w)
+                return
+            p = self._input_size
+            _check_known_input(self, context, w[:p])
+            output.SetFromVector(np.concatenate((w[:p], _held(w[p:], self._yhat, context))))
+
+    return Impl
 
 
 class _PythonObserverCore(LeafSystem):
@@ -281,19 +345,25 @@ class _LinearObserverDiagram(Diagram):
         b.Connect(core.get_output_port(0), split.get_input_port(0))
         if p:
             mux = b.AddNamedSystem("stack_u_y", Multiplexer([p, m]))
-            b.Connect(mux.get_output_port(0), core.get_input_port(0))
+            if measurement_policy != "hold":
+                b.Connect(mux.get_output_port(0), core.get_input_port(0))
             u_name = b.ExportInput(mux.get_input_port(0), "observed_system_input")
             y_sink = mux.get_input_port(1)
         else:
             y_sink = core.get_input_port(0)
         yhat_port = split.get_output_port(2 if r else 1)
-        if measurement_policy == "hold":
+        if measurement_policy == "hold" and p:
+            # one guard on the core's stacked input [u; y] (docs/decisions/observers.md §6)
+            guard = b.AddNamedSystem("measurement_guard", _CoreInputGuard_[float](m, p))
+            b.Connect(mux.get_output_port(0), guard.GetInputPort("input"))
+            b.Connect(yhat_port, guard.GetInputPort("estimated_output"))
+            b.Connect(guard.GetOutputPort("guarded_input"), core.get_input_port(0))
+            b.ExportInput(y_sink, "observed_system_output")
+        elif measurement_policy == "hold":
             guard = b.AddNamedSystem("measurement_guard", MeasurementGuard(m, p))
             b.Connect(guard.get_guarded_measurement_output_port(), y_sink)
             b.Connect(yhat_port, guard.get_estimated_output_input_port())
             b.ExportInput(guard.get_measurement_input_port(), "observed_system_output")
-            if p:
-                b.ConnectInput(u_name, guard.get_known_input_input_port())
         else:
             b.ExportInput(y_sink, "observed_system_output")
         b.ExportOutput(split.get_output_port(0), "estimated_state")
@@ -301,7 +371,7 @@ class _LinearObserverDiagram(Diagram):
             b.ExportOutput(split.get_output_port(1), "estimated_disturbance")
         b.ExportOutput(yhat_port, "estimated_output")
         if measurement_policy == "hold":
-            b.ExportOutput(guard.get_measurement_valid_output_port(), "measurement_valid")
+            b.ExportOutput(guard.GetOutputPort("measurement_valid"), "measurement_valid")
         b.BuildInto(self)
 
     @property
