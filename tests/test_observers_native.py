@@ -184,3 +184,34 @@ def test_help_of_the_constructor_shows_its_parameters(cls):
     doc = cls.__init__.__doc__
     assert "Parameters" in doc and "measurement_policy" in doc and "time_period" in doc
     assert "BuildInto" not in doc and "Diagram()" not in doc
+
+
+def test_core_input_guard_on_the_stacked_input():
+    """The guard the observers put on their core's [u; y] (p = 1, m = 2): a finite vector passes
+    (also when its sum overflows), a non-finite y channel takes ŷ, a non-finite u raises
+    naming the port; the AutoDiffXd copy passes w through and reports every channel valid."""
+    from pydrake.autodiffutils import AutoDiffXd
+
+    from drake_pio.errors import NonFiniteError
+    from drake_pio.systems.observers import _CoreInputGuard_
+
+    guard = _CoreInputGuard_[float](2, 1)
+    ctx = guard.CreateDefaultContext()
+    guard.GetInputPort("estimated_output").FixValue(ctx, [7.0, 8.0])
+    out, valid = guard.GetOutputPort("guarded_input"), guard.GetOutputPort("measurement_valid")
+    for w, want, ok in (([0.3, 1.0, 2.0], [0.3, 1.0, 2.0], [1.0, 1.0]),
+                        ([1e308, 1e308, 1e308], [1e308, 1e308, 1e308], [1.0, 1.0]),
+                        ([0.3, np.nan, 2.0], [0.3, 7.0, 2.0], [0.0, 1.0]),
+                        ([0.3, 1.0, -np.inf], [0.3, 1.0, 8.0], [1.0, 0.0])):
+        guard.GetInputPort("input").FixValue(ctx, w)
+        np.testing.assert_array_equal(out.Eval(ctx), want)
+        np.testing.assert_array_equal(valid.Eval(ctx), ok)
+    guard.GetInputPort("input").FixValue(ctx, [np.nan, 1.0, 2.0])
+    with pytest.raises(NonFiniteError, match="known input is not finite .* u = \\[nan\\]"):
+        out.Eval(ctx)
+    ad = guard.ToAutoDiffXd()
+    actx = ad.CreateDefaultContext()
+    ad.GetInputPort("input").FixValue(actx, [AutoDiffXd(v) for v in (0.3, 1.0, 2.0)])
+    ad.GetInputPort("estimated_output").FixValue(actx, [AutoDiffXd(0.0)] * 2)
+    assert [v.value() for v in ad.GetOutputPort("guarded_input").Eval(actx)] == [0.3, 1.0, 2.0]
+    assert [v.value() for v in ad.GetOutputPort("measurement_valid").Eval(actx)] == [1.0, 1.0]
