@@ -59,7 +59,8 @@ _FLOOR_ROWS = [
     "0 API, 0.02 s)",
     "Drake floor: empty Python discrete update, same ports and sources",
     "api_observer discrete bank step timed inside the Simulator's update",
-    "Drake floor + bank step inside the Simulator (the least the observer costs)",
+    "api_observer discrete with a no-op bank step (its update: ports, the check of u)",
+    "observer's update + bank step inside the Simulator (the least the observer costs)",
 ]
 
 

@@ -124,26 +124,37 @@ def _empty_update(p, m, size, T):
     return EmptyUpdate()
 
 
-def _timed_step_observer(*args, **kwargs):
-    """A ``DiscreteAdvancedPIObserver`` whose bank step is timed inside its own update
-    (``step_seconds``: the total and the count): what the step costs inside the Simulator,
-    beside the same step in a plain loop.  The update closure binds ``bank.step`` when it is
-    made, so the wrapper goes in place just before."""
+def _observer_with_step(make_step, *args, **kwargs):
+    """A ``DiscreteAdvancedPIObserver`` whose update calls ``make_step(observer, bank_step)``
+    instead of the bank step: the bench's probes of what the update costs around the step.
+    The update closure binds ``bank.step`` when it is made, so the replacement goes in place
+    just before."""
     from ..systems.advanced_observer import DiscreteAdvancedPIObserver
 
-    class TimedStep(DiscreteAdvancedPIObserver):
+    class WithStep(DiscreteAdvancedPIObserver):
         def _update_function(self):
-            inner, clock = self.bank.step, time.perf_counter
-            self.step_seconds = spent = [0.0, 0]
-
-            def step(s, u, y):
-                t0 = clock()
-                inner(s, u, y)
-                spent[0] += clock() - t0
-                spent[1] += 1
-            self.bank.step = step
+            self.bank.step = make_step(self, self.bank.step)
             return super()._update_function()
-    return TimedStep(*args, **kwargs)
+    return WithStep(*args, **kwargs)
+
+
+def _timed_step(observer, inner):
+    """The bank step, timed (``observer.step_seconds``: the total and the count): what it costs
+    inside the Simulator, beside the same step in a plain loop."""
+    clock = time.perf_counter
+    observer.step_seconds = spent = [0.0, 0]
+
+    def step(s, u, y):
+        t0 = clock()
+        inner(s, u, y)
+        spent[0] += clock() - t0
+        spent[1] += 1
+    return step
+
+
+def _no_step(observer, inner):
+    """No bank step: the observer's update with its port evaluations and its check of ``u``."""
+    return lambda s, u, y: None
 
 
 def _drake_simulator(api, U, Y, T):
@@ -213,13 +224,16 @@ def bench_rows(quick: bool = False) -> list[dict]:
     drake_t, ref_t, eng_t = [], [], []
     sim = _drake_simulator(api, U, Y, T)
     floor_sim = _drake_simulator(_empty_update(1, 2, api.bank.size, T), U, Y, T)
-    timed_api = _timed_step_observer(A, B, C, N, mu=4.9e4, q_initial=1e10, time_period=T,
-                                     name="api_timed_step")
+    kw = dict(mu=4.9e4, q_initial=1e10, time_period=T)
+    timed_api = _observer_with_step(_timed_step, A, B, C, N, name="api_timed_step", **kw)
     timed_sim = _drake_simulator(timed_api, U, Y, T)
-    floor_t, in_sim_t = [], []
+    update_sim = _drake_simulator(_observer_with_step(_no_step, A, B, C, N, name="api_no_step",
+                                                      **kw), U, Y, T)
+    floor_t, in_sim_t, update_t = [], [], []
     for _ in range(repeats):
         drake_t.append(_drake_run(sim, samples, T) / samples)
         floor_t.append(_drake_run(floor_sim, samples, T) / samples)
+        update_t.append(_drake_run(update_sim, samples, T) / samples)
         timed_api.step_seconds[:] = [0.0, 0]
         _drake_run(timed_sim, samples, T)
         in_sim_t.append(timed_api.step_seconds[0] / timed_api.step_seconds[1])
@@ -244,7 +258,8 @@ def bench_rows(quick: bool = False) -> list[dict]:
     q_path = api.q_values[ks]
     # minimum over the repeats: the machine is shared, and the minimum is the run least
     # disturbed by other processes (the same for every column)
-    d, r, e, f, w = (float(np.min(x)) * 1e6 for x in (drake_t, ref_t, eng_t, floor_t, in_sim_t))
+    d, r, e, f, w, o = (float(np.min(x)) * 1e6
+                        for x in (drake_t, ref_t, eng_t, floor_t, in_sim_t, update_t))
     return [
         dict(name="api_observer discrete, per sample (beam, 21 states, Drake Simulator)", value=d,
              unit="us", reference=r, ratio=d / r, target=Target("ratio", "<=", 1.5, "numpy loop")),
@@ -254,8 +269,13 @@ def bench_rows(quick: bool = False) -> list[dict]:
              unit="us", reference=r, ratio=f / r, target="(overhead)"),
         dict(name="api_observer discrete bank step timed inside the Simulator's update",
              value=w, unit="us", reference=e, ratio=w / e, target="informative (step alone)"),
-        dict(name="Drake floor + bank step inside the Simulator (the least the observer costs)",
+        dict(name="Drake floor + bank step inside the Simulator",
              value=f + w, unit="us", reference=r, ratio=(f + w) / r,
+             target="informative (numpy loop)"),
+        dict(name="api_observer discrete with a no-op bank step (its update: ports, the check of u)",
+             value=o, unit="us", reference=r, ratio=o / r, target="(overhead)"),
+        dict(name="observer's update + bank step inside the Simulator (the least the observer costs)",
+             value=o + w, unit="us", reference=r, ratio=(o + w) / r,
              target="informative (numpy loop)"),
         dict(name=f"api_observer discrete, criterion='innovation' ({len(innov.q_values)} free "
                   f"members), per sample",
