@@ -591,6 +591,36 @@ def test_non_finite_known_input_is_a_fault():
         api.EvalUniquePeriodicDiscreteUpdate(ctx)
 
 
+@pytest.mark.parametrize("criterion", ["thesis", "innovation", "predicted_mse"])
+@pytest.mark.parametrize("bad", [np.nan, -np.inf])
+def test_non_finite_known_input_mid_run_raises_and_keeps_the_state(criterion, bad):
+    """Every bank: a NaN or inf u at a later sample (also with y rejected at that sample) raises
+    NonFiniteError naming u, and the context keeps the state of the sample before (the update
+    checks u after the bank step, on the bank's first entry; Drake discards the values)."""
+    from pydrake.systems.analysis import Simulator
+
+    kw = dict(mu=1.0, q_range=(1.0, 1e4), time_period=1e-2, criterion=criterion)
+    if criterion == "innovation":
+        kw["log_weight"] = 0.1
+    if criterion == "predicted_mse":
+        kw.update(noise_gains=[1.0], bandwidth=1.0, noise_member_q=1e2, power_member_q=1e2)
+    for y_bad in (False, True):
+        b = DiagramBuilder()
+        api = b.AddSystem(AdvancedPIObserver(A2, B2, C2, N2, **kw))
+        u = b.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
+            [0.0, 0.095, 1.0], np.array([[0.1, bad, bad]]))))
+        y = b.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
+            [0.0, 0.095, 1.0], np.array([[0.2, np.nan if y_bad else 0.2, 0.2]]))))
+        b.Connect(u.get_output_port(), api.get_observed_system_input_input_port())
+        b.Connect(y.get_output_port(), api.get_observed_system_output_input_port())
+        sim = Simulator(b.Build())
+        sim.Initialize()
+        with pytest.raises(NonFiniteError, match="known input u is not finite at t = 0.1"):
+            sim.AdvanceTo(0.5)
+        state = api.GetMyContextFromRoot(sim.get_context()).get_discrete_state(0).get_value()
+        assert np.isfinite(state).all(), "the state of the sample before the fault"
+
+
 @pytest.mark.parametrize("kwargs, exc, match", [
     (dict(), TypeError, "mu .* must be given"),
     (dict(mu=1.0, beta=0.5), ValueError, r"beta must be in \(1, inf\]"),

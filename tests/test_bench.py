@@ -60,7 +60,8 @@ _FLOOR_ROWS = [
     "Drake floor: empty Python discrete update, same ports and sources",
     "api_observer discrete bank step timed inside the Simulator's update",
     "api_observer discrete with a no-op bank step (its update: ports, the check of u)",
-    "observer's update + bank step inside the Simulator (the least the observer costs)",
+    "observer's update + bank step inside the Simulator",
+    "api_observer discrete without its check of u (the floor of this update)",
 ]
 
 

@@ -157,6 +157,23 @@ def _no_step(observer, inner):
     return lambda s, u, y: None
 
 
+def _unchecked_observer(*args, **kwargs):
+    """A ``DiscreteAdvancedPIObserver`` whose update does not check ``u``: the observer's cost
+    without its documented fault on a non-finite known input (a floor, not an option)."""
+    from ..systems.advanced_observer import DiscreteAdvancedPIObserver
+
+    class Unchecked(DiscreteAdvancedPIObserver):
+        def _update_function(self):
+            step, y_port, u_port = self.bank.step, self._y_port, self._u_port
+            ix = int(self._state_index)
+
+            def update(context, discrete_state):
+                step(discrete_state.get_mutable_value(ix), u_port.Eval(context),
+                     y_port.Eval(context))
+            return update
+    return Unchecked(*args, **kwargs)
+
+
 def _drake_simulator(api, U, Y, T):
     """A Simulator of ``api`` fed with the samples ``U, Y`` (ZOH trajectory sources)."""
     from pydrake.systems.analysis import Simulator
@@ -229,9 +246,12 @@ def bench_rows(quick: bool = False) -> list[dict]:
     timed_sim = _drake_simulator(timed_api, U, Y, T)
     update_sim = _drake_simulator(_observer_with_step(_no_step, A, B, C, N, name="api_no_step",
                                                       **kw), U, Y, T)
-    floor_t, in_sim_t, update_t = [], [], []
+    unchecked_sim = _drake_simulator(_unchecked_observer(A, B, C, N, name="api_unchecked", **kw),
+                                     U, Y, T)
+    floor_t, in_sim_t, update_t, unchecked_t = [], [], [], []
     for _ in range(repeats):
         drake_t.append(_drake_run(sim, samples, T) / samples)
+        unchecked_t.append(_drake_run(unchecked_sim, samples, T) / samples)
         floor_t.append(_drake_run(floor_sim, samples, T) / samples)
         update_t.append(_drake_run(update_sim, samples, T) / samples)
         timed_api.step_seconds[:] = [0.0, 0]
@@ -258,8 +278,8 @@ def bench_rows(quick: bool = False) -> list[dict]:
     q_path = api.q_values[ks]
     # minimum over the repeats: the machine is shared, and the minimum is the run least
     # disturbed by other processes (the same for every column)
-    d, r, e, f, w, o = (float(np.min(x)) * 1e6
-                        for x in (drake_t, ref_t, eng_t, floor_t, in_sim_t, update_t))
+    d, r, e, f, w, o, c = (float(np.min(x)) * 1e6 for x in
+                           (drake_t, ref_t, eng_t, floor_t, in_sim_t, update_t, unchecked_t))
     return [
         dict(name="api_observer discrete, per sample (beam, 21 states, Drake Simulator)", value=d,
              unit="us", reference=r, ratio=d / r, target=Target("ratio", "<=", 1.5, "numpy loop")),
@@ -274,9 +294,11 @@ def bench_rows(quick: bool = False) -> list[dict]:
              target="informative (numpy loop)"),
         dict(name="api_observer discrete with a no-op bank step (its update: ports, the check of u)",
              value=o, unit="us", reference=r, ratio=o / r, target="(overhead)"),
-        dict(name="observer's update + bank step inside the Simulator (the least the observer costs)",
+        dict(name="observer's update + bank step inside the Simulator",
              value=o + w, unit="us", reference=r, ratio=(o + w) / r,
              target="informative (numpy loop)"),
+        dict(name="api_observer discrete without its check of u (the floor of this update)",
+             value=c, unit="us", reference=r, ratio=c / r, target="informative (numpy loop)"),
         dict(name=f"api_observer discrete, criterion='innovation' ({len(innov.q_values)} free "
                   f"members), per sample",
              value=innov_t * 1e6, unit="us", reference=d, ratio=innov_t * 1e6 / d,

@@ -498,10 +498,19 @@ class DiscreteAdvancedPIObserver(AdvancedPIObserverBase):
                 step(discrete_state.get_mutable_value(ix), no_u, y_port.Eval(context))
             return update
         u_port, isfinite, fault = self._u_port, math.isfinite, self._non_finite_input
+        if u_port.size() == 1:
+            # One known input: reading its entry costs 0.2 µs inside the Simulator, the sum of
+            # the list 0.8 µs (side by side, docs/decisions/benchmarks.md).
+            def update(context, discrete_state):
+                u = u_port.Eval(context)
+                if not isfinite(u[0]):
+                    fault(context, u)
+                step(discrete_state.get_mutable_value(ix), u, y_port.Eval(context))
+            return update
 
         def update(context, discrete_state):
             u = u_port.Eval(context)
-            if not isfinite(sum(u.tolist())):
+            if not isfinite(sum(u.tolist())) and not np.isfinite(u).all():
                 fault(context, u)
             step(discrete_state.get_mutable_value(ix), u, y_port.Eval(context))
 
