@@ -57,6 +57,8 @@ _FLOOR_ROWS = [
     "MeasurementGuard per call (float, m = p = 1: u checked, y guarded)",
     "noisy beam scenario (continuous without its API-Observers: the floor of the rest: 3 PIO + "
     "0 API, 0.02 s)",
+    "noisy beam scenario (continuous, the API-Observers' states at zero cost: the floor of any "
+    "realisation: 3 PIO + 0 API + 198 zero-cost states in place of 3 API, 0.02 s)",
     "Drake floor: empty Python discrete update, same ports and sources",
     "api_observer discrete bank step timed inside the Simulator's update",
     "api_observer discrete with a no-op bank step (its update: ports, the check of u)",

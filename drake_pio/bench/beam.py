@@ -18,6 +18,10 @@ import dataclasses
 import tempfile
 import time
 
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, Integrator
+
 from ..builders.beam import make_beam_comparison_diagram
 from ..scenarios.base import DEFAULT_SCENARIOS, load_scenario
 from ..simulation import run_simulation
@@ -28,37 +32,57 @@ RUN_TARGET_S = 10.0            # wall s of the default `drake-pio run`
 
 
 def beam_rate(scenario: str = "beam_noisy", duration: float = 0.4,
-              with_api: bool = True, implementation: str | None = None) -> tuple[float, str]:
+              with_api: bool = True, implementation: str | None = None,
+              zero_cost_api: bool = False) -> tuple[float, str]:
     """Simulated s per wall s of ``scenario`` over ``duration`` s (build excluded), and its
     observers; ``with_api=False`` drops the API-Observers (the floor of the rest);
     ``implementation`` (``"drake"`` / ``"python"``) overrides the API-Observers' realisation
-    (docs/decisions/advanced-observer.md)."""
+    (docs/decisions/advanced-observer.md); ``zero_cost_api`` puts in their place a C++
+    ``Integrator`` fed by zero with as many continuous states as they have, in the same
+    integrator solve: the floor of any realisation of them."""
     _, config = load_scenario(scenario)
-    if not with_api:
-        config.api = []
     if implementation is not None:
         config.api = [dataclasses.replace(a, implementation=implementation) for a in config.api]
-    what = f"{len(config.q_values)} PIO + {len(config.api)} API"
     config.simulator = dataclasses.replace(config.simulator, duration=duration)
+    api_states = 0
+    if zero_cost_api:
+        with_api_states = make_beam_comparison_diagram(config).diagram.CreateDefaultContext()
+        api_states = with_api_states.num_continuous_states()
+    apis = len(config.api)
+    if not with_api or zero_cost_api:
+        config.api = []
     built = make_beam_comparison_diagram(config)
+    diagram = built.diagram
+    what = f"{len(config.q_values)} PIO + {len(config.api)} API"
+    if zero_cost_api:
+        api_states -= diagram.CreateDefaultContext().num_continuous_states()
+        b = DiagramBuilder()
+        b.AddSystem(diagram)
+        states = b.AddSystem(Integrator(api_states))
+        b.Connect(b.AddSystem(ConstantVectorSource(np.zeros(api_states))).get_output_port(),
+                  states.get_input_port())
+        diagram = b.Build()
+        what += f" + {api_states} zero-cost states in place of {apis} API"
     start = time.perf_counter()
-    run_simulation(built.diagram, config.simulator)
+    run_simulation(diagram, config.simulator)
     return duration / (time.perf_counter() - start), what
 
 
 def bench_rows(quick: bool = False) -> list[dict]:
     rows = []
-    for scenario, what, duration, target, with_api, impl in (
+    for scenario, what, duration, target, with_api, impl, zero_cost in (
             ("beam_noisy", "continuous", 0.1, Target("value", ">=", CONTINUOUS_TARGET_RATE), True,
-             None),
+             None, False),
             ("beam_noisy", "continuous, the API-Observers' Python realisation", 0.1, "informative",
-             True, "python"),
+             True, "python", False),
             ("beam_noisy", "continuous without its API-Observers: the floor of the rest", 0.1,
-             "informative", False, None),
-            ("beam_noisy_discrete", "discrete 1e-4 s", 0.4, "informative", True, None)):
+             "informative", False, None, False),
+            ("beam_noisy", "continuous, the API-Observers' states at zero cost: the floor of any "
+             "realisation", 0.1, "informative", True, None, True),
+            ("beam_noisy_discrete", "discrete 1e-4 s", 0.4, "informative", True, None, False)):
         if quick:
             duration /= 5
-        rate, observers = beam_rate(scenario, duration, with_api, impl)
+        rate, observers = beam_rate(scenario, duration, with_api, impl, zero_cost)
         rows.append({"name": f"noisy beam scenario ({what}: {observers}, {duration:g} s)",
                      "value": rate, "unit": "simulated s / wall s", "reference": None,
                      "ratio": None, "target": target})
