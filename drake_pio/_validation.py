@@ -21,14 +21,23 @@ import numpy as np
 from .errors import DimensionError
 
 
+#: Up to this many entries :func:`all_finite` sums a Python list (1.9 µs on 41 entries against
+#: 2.8 µs for ``np.isfinite(v).all()``; 12 µs against 3.3 µs on 527 entries).
+SUM_TEST_MAX = 64
+
+
 def all_finite(values) -> bool:
     """True when every entry of the float array ``values`` is finite (no NaN, no ±inf).
 
-    The hot-path check of the systems and of the simulation monitor: the array method
-    ``.all()`` skips the dispatch of ``np.all`` (2.8 µs against 4.7 µs on 21 entries,
-    docs/decisions/reproduce-speed.md).  A dot-product or sum shortcut would be faster still,
-    but it raises numpy's overflow warning on large finite entries.
+    The hot-path check of the systems, the guards and the simulation monitor.  A 1-D array of
+    at most :data:`SUM_TEST_MAX` entries is tested by the Python ``sum`` of its entries: NaN
+    and inf propagate through it, it raises no numpy warning, and a sum that overflows on
+    finite entries falls to the per-entry test.  Otherwise ``np.isfinite(values).all()`` (the
+    array method skips the dispatch of ``np.all``: 2.8 µs against 4.7 µs on 21 entries,
+    docs/decisions/reproduce-speed.md).
     """
+    if values.ndim == 1 and values.size <= SUM_TEST_MAX and math.isfinite(sum(values.tolist())):
+        return True
     return bool(np.isfinite(values).all())
 
 

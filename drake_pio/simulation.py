@@ -11,7 +11,6 @@ integrator failure (docs/decisions/observers.md).
 import contextlib
 import contextvars
 import copyreg
-import math
 import time
 from dataclasses import dataclass, field
 
@@ -216,11 +215,6 @@ _STUCK_STEP = 1e-12    # a step shorter than this (relative to max(1, |t|)) make
 _STUCK_STEPS = 100     # that many in a row: probe the derivatives for a NaN/inf
 
 
-#: Up to this many state entries the monitor sums a Python list (1.9 µs on 41 entries against
-#: 2.8 µs for ``np.isfinite(v).all()``); a larger state is tested with numpy.
-_SMALL_STATE = 64
-
-
 def _finite_state_check(diagram, root_context):
     """A function of no arguments: True while every continuous and discrete state entry of
     ``root_context`` is finite — the monitor's check at each step.
@@ -229,9 +223,8 @@ def _finite_state_check(diagram, root_context):
     concatenation and one test instead of a copy per group through pybind: 5–7 µs against
     15 µs per step on the closed loops of ``drake-pio bench`` (docs/decisions/reproduce-speed.md).
     A leaf whose continuous state is not a ``BasicVector`` (no view to take) makes it copy the
-    whole state at each step instead.  A Python ``sum`` of the entries is a finiteness test
-    (NaN and inf propagate through it, and an overflow of finite entries ends in the per-entry
-    test) that raises no numpy warning.
+    whole state at each step instead.  The test is :func:`~drake_pio._validation.all_finite`
+    (a Python sum for a small state).
     """
     views = []
     for _, sub_ctx in _leaf_systems(diagram, root_context):
@@ -245,9 +238,7 @@ def _finite_state_check(diagram, root_context):
     views = [v for v in views if v.size]
     if not views:
         return lambda: True
-    concatenate, isfinite = np.concatenate, math.isfinite
-    if sum(v.size for v in views) <= _SMALL_STATE:
-        return lambda: isfinite(sum(concatenate(views).tolist())) or all_finite(concatenate(views))
+    concatenate = np.concatenate
     return lambda: all_finite(concatenate(views))
 
 

@@ -48,7 +48,6 @@ Subsystems (C++ unless stated):
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
@@ -59,7 +58,7 @@ from pydrake.systems.primitives import (Adder, Demultiplexer, Integrator,
                                         SparseMatrixGain)
 from scipy.sparse import csc_matrix
 
-from .._validation import as_vector
+from .._validation import all_finite, as_vector
 from ..design.advanced_bank import consecutive_layout
 from ..design.riccati import Q_MAX, Q_MIN
 from .advanced_observer import AdvancedDesignAccessors, adaptation_move, advanced_design
@@ -156,7 +155,7 @@ class _AdaptationRule(LeafSystem):
         z = zeta + neg_c
         k = int(s[L.k.start])
         y = self._y_port.Eval(context)
-        if not math.isfinite(sum(y.tolist())):
+        if not all_finite(y):
             # no evidence about q: count, keep q_m, re-seed from the main member
             discrete_state.get_mutable_value(int(g["rejected_measurements"]))[0] += 1.0
             member = 1

@@ -21,7 +21,7 @@ from typing import NamedTuple
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem, System_
 
-from .._validation import as_real, as_vector
+from .._validation import all_finite, as_real, as_vector
 from ..design.advanced import (CRITERIA, q_lattice, select_design_parameter,
                                validate_api_parameters)
 from ..design.advanced_bank import consecutive_layout, make_bank
@@ -365,11 +365,11 @@ class AdvancedPIObserverBase(AdvancedDesignAccessors, LeafSystem):
 
     # ------------------------------------------------------------------ shared helpers
     def _u(self, context):
-        """The known input; a non-finite ``u`` is a fault (NaN/inf propagate through the sum)."""
+        """The known input; a non-finite ``u`` is a fault."""
         if self._u_port is None:
             return self._no_u
         u = self._u_port.Eval(context)
-        if not math.isfinite(sum(u.tolist())):
+        if not all_finite(u):
             self._non_finite_input(context, u)
         return u
 
@@ -510,7 +510,7 @@ class DiscreteAdvancedPIObserver(AdvancedPIObserverBase):
 
         def update(context, discrete_state):
             u = u_port.Eval(context)
-            if not isfinite(sum(u.tolist())) and not np.isfinite(u).all():
+            if not all_finite(u):
                 fault(context, u)
             step(discrete_state.get_mutable_value(ix), u, y_port.Eval(context))
 

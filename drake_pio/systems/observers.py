@@ -76,7 +76,9 @@ IMPLEMENTATIONS = ("drake", "python")
 # The hold rule of measurement_policy="hold", in one place for both guards.  Measured per call
 # (docs/decisions/benchmarks.md): a sum of the list is a finiteness test (NaN and inf propagate
 # through it) at a fraction of np.isfinite(...).all(); a sum that overflows falls to the
-# per-channel test.
+# per-channel test.  It is _validation.all_finite's test written out: calling all_finite here
+# cost the guard 0.3 µs per call (6.6 -> 6.9 µs), and the guard runs at every derivative
+# evaluation.
 def _check_known_input(system, context, u) -> None:
     """Raise :class:`~drake_pio.errors.NonFiniteError` for a non-finite known input ``u``."""
     if not _isfinite(sum(u.tolist())) and not np.isfinite(u).all():
