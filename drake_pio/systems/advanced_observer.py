@@ -31,6 +31,7 @@ from ..design.riccati import Q_MAX, Q_MIN, ObserverGainGrid
 from ..errors import NonFiniteError
 from .conventions import FLOAT_ONLY, observer_ports, own_context
 from .naming import apply_name, system_label
+from .observers import IMPLEMENTATIONS   # the same choice as the linear observers' core
 
 
 class APIDesign(NamedTuple):
@@ -690,8 +691,6 @@ class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
 _inherit_parameters_section(ContinuousAdvancedPIObserver)
 
 
-#: Realisations of the continuous ``"thesis"`` / ``"log"`` observer (``implementation=``).
-IMPLEMENTATIONS = ("drake", "python")
 
 
 def AdvancedPIObserver(A, B, C, N, *, time_period=0.0, implementation="python",
@@ -723,7 +722,7 @@ def AdvancedPIObserver(A, B, C, N, *, time_period=0.0, implementation="python",
     ------
     TypeError, ValueError
         A ``time_period`` that is not a real number ≥ 0, an ``implementation`` not in
-        :data:`IMPLEMENTATIONS`, and every error of the realisation.
+        :data:`~drake_pio.systems.observers.IMPLEMENTATIONS`, and every error of the realisation.
     """
     T = as_real("AdvancedPIObserver: time_period", time_period, low=0.0)
     if implementation not in IMPLEMENTATIONS:
