@@ -13,13 +13,14 @@ import contextvars
 import copyreg
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from pydrake.common import RandomDistribution, RandomGenerator
 from pydrake.systems.analysis import (ApplySimulatorConfig, GetIntegrationSchemes, Simulator,
                                       SimulatorConfig)
 from pydrake.systems.framework import Diagram, EventStatus, PortDataType
-from pydrake.systems.primitives import Adder, Gain, LogVectorOutput, RandomSource
+from pydrake.systems.primitives import Adder, Gain, LogVectorOutput, Multiplexer, RandomSource
 
 from ._validation import all_finite, as_real, as_seed, as_vector
 from .errors import NonFiniteError
@@ -520,7 +521,104 @@ def add_logger(builder, port, name: str, publish_period: float = 0.0):
     return sink
 
 
+class SignalLog(NamedTuple):
+    """One signal's samples out of a :class:`SharedLogger`, read as Drake's ``VectorLog`` is."""
+
+    times: np.ndarray
+    values: np.ndarray
+
+    def sample_times(self) -> np.ndarray:
+        """The sample times, shape ``(N,)``."""
+        return self.times
+
+    def data(self) -> np.ndarray:
+        """The samples, shape ``(size, N)`` (one column per sample, as ``VectorLog.data()``)."""
+        return self.values
+
+    def num_samples(self) -> int:
+        """``N``."""
+        return int(self.times.size)
+
+
+class LoggedSignal:
+    """One port logged by a :class:`SharedLogger`: ``FindLog(root_context)`` returns its
+    :class:`SignalLog`, so :func:`log_arrays` and code written for a ``VectorLogSink`` read it
+    unchanged."""
+
+    def __init__(self, logger: "SharedLogger", rows: slice, name: str):
+        self._logger, self._rows, self.name = logger, rows, name
+
+    def FindLog(self, root_context) -> SignalLog:  # noqa: N802 - Drake's name, for duck typing
+        """This signal's rows of the shared sink's log in ``root_context``."""
+        log = self._logger.sink.FindLog(root_context)
+        return SignalLog(log.sample_times(), log.data()[self._rows])
+
+
+class SharedLogger:
+    """Many ports logged at one period by one Drake ``VectorLogSink``, through one ``Multiplexer``.
+
+    Drake's Simulator collects the periodic events of every system at every step, so each
+    ``VectorLogSink`` costs per integrator step, whether or not it logs then: 20 sinks more
+    on the beam scenario of Figs. 2.13–2.15 cost 0.74 s per simulated second
+    (docs/decisions/benchmarks.md).  One sink for every port costs one.  The samples, their
+    times and the order of evaluation are those of one sink per port.
+
+    Usage: ``log = SharedLogger(builder, period)``; ``signal = log.add(port, "name")`` for each
+    port; ``log.finish()`` once, before ``builder.Build()``; then ``log_arrays(signal, context)``.
+
+    Parameters
+    ----------
+    builder : DiagramBuilder
+    publish_period : float
+        s, > 0.
+    name : str
+        The sink's name (the multiplexer is ``"<name>_signals"``).
+    """
+
+    def __init__(self, builder, publish_period: float, name: str = "log"):
+        self._builder = builder
+        self._period = as_real(f"SharedLogger {name!r}: publish_period", publish_period,
+                               low=0.0, low_open=True)
+        self._name = name
+        self._ports: list = []
+        self._size = 0
+        self._sink = None
+
+    def add(self, port, name: str) -> LoggedSignal:
+        """Log ``port`` (a vector output port of a system in the builder) as ``name``."""
+        if self._sink is not None:
+            raise RuntimeError(f"SharedLogger {self._name!r}: add({name!r}) after finish(); "
+                               f"add every port first")
+        size = port.size()
+        rows = slice(self._size, self._size + size)
+        self._ports.append(port)
+        self._size += size
+        return LoggedSignal(self, rows, name)
+
+    def finish(self):
+        """Add the multiplexer and the sink, connect every port; return the sink."""
+        if self._sink is not None:
+            raise RuntimeError(f"SharedLogger {self._name!r}: finish() called twice")
+        if not self._ports:
+            raise RuntimeError(f"SharedLogger {self._name!r}: finish() with no port added")
+        mux = self._builder.AddNamedSystem(f"{self._name}_signals",
+                                           Multiplexer([p.size() for p in self._ports]))
+        for i, port in enumerate(self._ports):
+            self._builder.Connect(port, mux.get_input_port(i))
+        self._sink = add_logger(self._builder, mux.get_output_port(0), self._name, self._period)
+        return self._sink
+
+    @property
+    def sink(self):
+        """The ``VectorLogSink`` (after :meth:`finish`)."""
+        if self._sink is None:
+            raise RuntimeError(f"SharedLogger {self._name!r}: read before finish(); call "
+                               f"finish() before builder.Build()")
+        return self._sink
+
+
 def log_arrays(sink, root_context) -> tuple[np.ndarray, np.ndarray]:
-    """``(t, X)`` of a logger: ``t`` shape (N,), ``X`` shape (N, size)."""
+    """``(t, X)`` of a logger (a ``VectorLogSink`` or a :class:`LoggedSignal`): ``t`` shape
+    (N,), ``X`` shape (N, size)."""
     log = sink.FindLog(root_context)
     return log.sample_times().copy(), log.data().T.copy()

@@ -9,7 +9,8 @@ from pydrake.systems.primitives import ConstantVectorSource, LinearSystem
 import drake_pio as dp
 from drake_pio.cli import main
 from drake_pio.scenarios.base import format_table, list_scenarios, load_scenario, save_arrays
-from drake_pio.simulation import SimulatorSettings, add_logger, add_measurement_noise, log_arrays, run_simulation
+from drake_pio.simulation import (SharedLogger, SimulatorSettings, add_logger, add_measurement_noise,
+                                  log_arrays, run_simulation)
 
 DEMO = """kind: pi_observer_demo
 q: 1.0e+6
@@ -181,6 +182,47 @@ def test_noise_is_seeded_and_reproducible():
     np.testing.assert_array_equal(a, b_)
     assert not np.allclose(a, c)
     np.testing.assert_allclose(a.std(axis=0), [1.0, 2.0], rtol=0.15)
+
+
+def test_shared_logger_logs_what_one_sink_per_port_logs():
+    """One sink through a multiplexer: the same times and samples as a sink per port."""
+    def once(shared):
+        b = DiagramBuilder()
+        src = b.AddSystem(ConstantVectorSource([0.0, 0.0, 0.0]))
+        a = add_measurement_noise(b, src.get_output_port(), [1.0, 2.0, 3.0], 1e-2, name="a")
+        c = b.AddSystem(LinearSystem([[-1.0]], [[1.0, 0.0, 0.0]], [[1.0]], [[0.0, 0.0, 0.0]]))
+        b.Connect(a, c.get_input_port())
+        if shared:
+            log = SharedLogger(b, 2e-2)
+            signals = {"a": log.add(a, "a"), "c": log.add(c.get_output_port(), "c")}
+            log.finish()
+        else:
+            signals = {"a": add_logger(b, a, "a", 2e-2), "c": add_logger(b, c.get_output_port(), "c", 2e-2)}
+        sim = run_simulation(b.Build(), SimulatorSettings(duration=1.0, seed=3))
+        return {k: log_arrays(v, sim.get_context()) for k, v in signals.items()}
+    one, many = once(True), once(False)
+    for k in ("a", "c"):
+        np.testing.assert_array_equal(one[k][0], many[k][0])
+        np.testing.assert_array_equal(one[k][1], many[k][1])
+    assert one["a"][1].shape == (51, 3) and one["c"][1].shape == (51, 1)
+
+
+def test_shared_logger_misuse_is_a_clear_error():
+    b = DiagramBuilder()
+    src = b.AddSystem(ConstantVectorSource([1.0]))
+    log = SharedLogger(b, 0.1, name="logs")
+    signal = log.add(src.get_output_port(), "x")
+    with pytest.raises(RuntimeError, match="'logs': read before finish"):
+        signal.FindLog(None)
+    log.finish()
+    with pytest.raises(RuntimeError, match=r"'logs': add\('y'\) after finish"):
+        log.add(src.get_output_port(), "y")
+    with pytest.raises(RuntimeError, match=r"finish\(\) called twice"):
+        log.finish()
+    with pytest.raises(RuntimeError, match="no port added"):
+        SharedLogger(DiagramBuilder(), 0.1).finish()
+    with pytest.raises(ValueError, match="publish_period"):
+        SharedLogger(DiagramBuilder(), 0.0)
 
 
 def test_save_arrays_and_table(tmp_path):

@@ -60,7 +60,7 @@ from .._validation import as_real, as_vector
 from ..design.discrete import DISCRETE_DESIGNS
 from ..design.riccati import Q_MAX, Q_MIN
 from ..signals import add_sine, add_sum
-from ..simulation import SimulatorSettings, add_logger, add_measurement_noise
+from ..simulation import SharedLogger, SimulatorSettings, add_measurement_noise
 from ..systems.beam import (BeamParameters, ContactParameters, ElasticBeam, ElasticBeamNative,
                             beam_model)
 from ..systems.observers import make_pi_observer_from_q
@@ -309,15 +309,16 @@ def make_beam_comparison_diagram(config: BeamComparisonConfig, *, native: bool =
         b.Connect(h, Ch.get_input_port())
         y = add_sum(b, [y, Ch.get_output_port()], "noisy_measurement")
 
-    lp = c.log_period
-    loggers = {"state": add_logger(b, plant.get_state_output_port(), "log_state", lp),
-               "contact": add_logger(b, plant.get_contact_disturbance_output_port(), "log_contact", lp),
-               "measurement": add_logger(b, y, "log_measurement", lp)}
+    log = SharedLogger(b, c.log_period)
+    loggers = {"state": log.add(plant.get_state_output_port(), "state"),
+               "contact": log.add(plant.get_contact_disturbance_output_port(), "contact"),
+               "measurement": log.add(y, "measurement")}
     A, B, C, N = nominal.A, nominal.B, nominal.C, nominal.N
     observers, labels = add_compared_observers(
         b, (A, B, C, N), u, y, c.q_values, c.api, time_period=T,
-        adaptation_period=T if T > 0 else c.noise_period, loggers=loggers, log_period=lp,
+        adaptation_period=T if T > 0 else c.noise_period, loggers=loggers, log=log,
         discrete_designs=tuple(c.discrete_designs))
+    log.finish()
     diagram = b.Build()
     diagram.set_name("beam_observer_comparison")
     return BeamComparison(diagram=diagram, config=c, plant_model=real, observer_model=nominal,
@@ -331,7 +332,7 @@ def design_label(label: str, design: str, designs) -> str:
 
 
 def add_compared_observers(builder, model, u, y, q_values, api, *, time_period: float,
-                           adaptation_period: float, loggers: dict, log_period: float,
+                           adaptation_period: float, loggers: dict, log: SharedLogger,
                            discrete_designs=("zoh",)):
     """Add fixed-q PI-Observers and API-Observers fed by ``u`` and ``y``, with their loggers.
 
@@ -353,9 +354,10 @@ def add_compared_observers(builder, model, u, y, q_values, api, *, time_period: 
         s, used when an API entry's ``adaptation_period`` is 0.
     loggers : dict
         Filled with ``"<label>/state"``, ``"<label>/disturbance"`` and, for API-Observers,
-        ``"<label>/q"``, ``"<label>/costs"``.
-    log_period : float
-        s.
+        ``"<label>/q"``, ``"<label>/costs"``: each a
+        :class:`~drake_pio.simulation.LoggedSignal` of ``log``.
+    log : SharedLogger
+        The one sink of the diagram's periodic logs (the caller calls ``log.finish()``).
     discrete_designs : sequence of {"zoh", "riccati"}
         Discrete observers: every one is built once per design (``discrete_design`` of
         :class:`~drake_pio.systems.observers.PIObserver` and of the API-Observer), labels
@@ -365,7 +367,7 @@ def add_compared_observers(builder, model, u, y, q_values, api, *, time_period: 
     -------
     (observers, labels) : (dict, list)
     """
-    b, T, lp = builder, float(time_period), log_period
+    b, T = builder, float(time_period)
     A, B, C, N = model
     observers, labels = {}, []
     designs = tuple(discrete_designs) if T > 0 else ("zoh",)
@@ -395,16 +397,15 @@ def add_compared_observers(builder, model, u, y, q_values, api, *, time_period: 
                 implementation=s.implementation, **extra, **s.observer_options()))
             observers[label] = obs
             labels.append(label)
-            loggers[f"{label}/q"] = add_logger(b, obs.get_design_parameter_output_port(),
-                                               f"log_{label}_q", lp)
-            loggers[f"{label}/costs"] = add_logger(b, obs.get_costs_output_port(),
-                                                   f"log_{label}_costs", lp)
+            loggers[f"{label}/q"] = log.add(obs.get_design_parameter_output_port(),
+                                            f"{label}/q")
+            loggers[f"{label}/costs"] = log.add(obs.get_costs_output_port(), f"{label}/costs")
     for label in labels:
         obs = observers[label]
         b.Connect(u, obs.get_observed_system_input_input_port())
         b.Connect(y, obs.get_observed_system_output_input_port())
-        loggers[f"{label}/state"] = add_logger(b, obs.get_estimated_state_output_port(),
-                                               f"log_{label}_state", lp)
-        loggers[f"{label}/disturbance"] = add_logger(b, obs.get_estimated_disturbance_output_port(),
-                                                     f"log_{label}_d", lp)
+        loggers[f"{label}/state"] = log.add(obs.get_estimated_state_output_port(),
+                                            f"{label}/state")
+        loggers[f"{label}/disturbance"] = log.add(obs.get_estimated_disturbance_output_port(),
+                                                  f"{label}/disturbance")
     return observers, labels

@@ -20,7 +20,7 @@ from pydrake.systems.primitives import LinearSystem, MatrixGain, Multiplexer
 
 from .._validation import as_real
 from ..signals import add_sine
-from ..simulation import SimulatorSettings, add_logger, add_measurement_noise
+from ..simulation import SharedLogger, SimulatorSettings, add_measurement_noise
 from ..systems.two_mass import HalfSineBursts, TwoMassParameters, two_mass_model
 from .beam import ApiObserverSettings, add_compared_observers
 
@@ -106,13 +106,14 @@ def make_two_mass_bursts_diagram(config: TwoMassBurstsConfig) -> TwoMassBursts:
     T = float(c.time_period)
     if c.noise_std > 0:
         y = add_measurement_noise(b, y, [c.noise_std], T if T > 0 else c.log_period, name="noise_h")
-    lp = c.log_period
-    loggers = {"state": add_logger(b, plant.get_output_port(), "log_state", lp),
-               "burst": add_logger(b, bursts.get_burst_force_output_port(), "log_burst", lp),
-               "measurement": add_logger(b, y, "log_measurement", lp)}
+    log = SharedLogger(b, c.log_period)
+    loggers = {"state": log.add(plant.get_output_port(), "state"),
+               "burst": log.add(bursts.get_burst_force_output_port(), "burst"),
+               "measurement": log.add(y, "measurement")}
     observers, labels = add_compared_observers(
         b, (model.A, model.B, model.C, model.N), u, y, c.q_values, c.api, time_period=T,
-        adaptation_period=T if T > 0 else lp, loggers=loggers, log_period=lp)
+        adaptation_period=T if T > 0 else c.log_period, loggers=loggers, log=log)
+    log.finish()
     diagram = b.Build()
     diagram.set_name("two_mass_bursts_comparison")
     return TwoMassBursts(diagram=diagram, config=c, model=model, loggers=loggers,
