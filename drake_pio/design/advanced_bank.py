@@ -131,6 +131,15 @@ def consecutive_layout(layout: type, sizes: dict[str, int]):
     return layout(**out, size=i)
 
 
+def _rows_of(triple: tuple) -> "slice | np.ndarray":
+    """The rows of a triple ``(k_l, k, k_r)`` of the members' array: a slice when they are
+    evenly spaced (a view, no copy), else the index array (a clamped triple repeats a row)."""
+    kl, k, kr = triple
+    if k - kl == kr - k > 0:
+        return slice(kl, kr + 1, k - kl)
+    return np.array(triple)
+
+
 class _Bank:
     """What both banks share: the step matrices per lattice point, the penalties, the state."""
 
@@ -199,18 +208,25 @@ class _Bank:
                 K * (nz + self.m), self.p + self.m)
         return self._Gz, self._Guy
 
-    def _advance_free(self, Z: np.ndarray, Yh: np.ndarray, u: np.ndarray, y: np.ndarray,
-                      ok: bool) -> None:
-        """Advance every lattice point's member ``Z`` (K, n_z) and its prediction ``Yh`` (K, m)
-        in place by one sample (4.10): one batched matmul; open loop when ``y`` was rejected."""
-        if ok:
-            Gz, Guy = self._free_matrices()
-            out = np.matmul(Gz, Z[:, :, None])[:, :, 0]
-            out += (Guy @ np.concatenate((u, y))).reshape(Z.shape[0], self.nz + self.m)
-        else:
-            out = self._open_loop(Z, u)
-        Z[:] = out[:, :self.nz]
-        Yh[:] = out[:, self.nz:]
+    def _free_advance(self):
+        """The advance of every lattice point's member ``Z`` (K, n_z) and its prediction ``Yh``
+        (K, m) in place by one sample (4.10), as a closure ``advance(Z, Yh, u, y, ok)`` over
+        the step matrices: one batched matmul; open loop when ``y`` was rejected (``ok``
+        false)."""
+        Gz, Guy = self._free_matrices()
+        K, nz, m = len(self.lattice), self.nz, self.m
+        open_loop, matmul, concatenate = self._open_loop, np.matmul, np.concatenate
+
+        def advance(Z, Yh, u, y, ok):
+            if ok:
+                out = matmul(Gz, Z[:, :, None])[:, :, 0]
+                out += (Guy @ concatenate((u, y))).reshape(K, nz + m)
+            else:
+                out = open_loop(Z, u)
+            Z[:] = out[:, :nz]
+            Yh[:] = out[:, nz:]
+
+        return advance
 
     def _open_loop(self, Z: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Rows ``[z(j+1); C_e z(j+1)]`` of the open-loop ZOH prediction of every row of ``Z``."""
@@ -268,7 +284,7 @@ class DiscreteAPIBank(_Bank):
     def _with_own_members(self, step):
         """``reseed="own"``: the rule's step, then every lattice point's own member advances."""
         L, nz, m, K = self.layout, self.nz, self.m, len(self.lattice)
-        advance = self._advance_free
+        advance = self._free_advance()
 
         def own_step(s, u, y):
             step(s, u, y)
@@ -528,7 +544,7 @@ class InnovationBank(_Bank):
         self._ewma = params.time_period / params.adaptation_period
         self._ewma_ones = np.full(m, self._ewma)
         self._tri_idx = [np.array(lattice.triple_of(k)) for k in range(K)]
-        self._free_matrices()
+        self.step = self._step_function()
 
     def _layout(self) -> InnovationLayout:
         nz, m, K = self.nz, self.m, len(self.lattice)
@@ -548,36 +564,63 @@ class InnovationBank(_Bank):
         s[L.j] = 0.0
 
     def step(self, s: np.ndarray, u: np.ndarray, y: np.ndarray) -> None:
-        """Process the sample ``(u(k), y(k))`` in place (``u`` finite; ``y`` may not be)."""
+        """Process the sample ``(u(k), y(k))`` in place (``u`` finite; ``y`` may not be).
+
+        (The instance binds :meth:`_step_function`'s closure over this method.)
+        """
+        self._step_function()(s, u, y)
+
+    def _step_function(self):
+        """The step as a closure over the state's indices and the step matrices: the
+        arithmetic of the class's equations, one batched matmul for the members, and the
+        triple's costs and rows read without fancy indexing (docs/decisions/benchmarks.md)."""
         L, nz, m, K = self.layout, self.nz, self.m, len(self.lattice)
-        Z = s[L.members].reshape(K, nz)
-        Yh = s[L.predictions].reshape(K, m)
-        ew = s[L.innovation_means]
-        k = int(s[L.k.start])
-        ok = math.isfinite(y.sum())
-        if not ok:
-            s[L.rejected] += 1.0
-        elif s[L.j.start] > 0.0:
-            e = Yh - y
-            ew *= (1.0 - self._ewma)
-            ew += (e * e) @ self._ewma_ones
-            J = self.params.mu * ew + self.penalties
-            Jt = J[self._tri_idx[k]]
-            if not (Jt[1] <= Jt[0] and Jt[1] <= Jt[2]):
-                sel = select_design_parameter(k, J.__getitem__, self.lattice.triple_of, K,
-                                              max_evaluations=self.params.max_evaluations)
-                s[L.redos] += sel.evaluations - 1
-                if sel.index != k:
-                    s[L.switches] += 1.0
-                k = sel.index
-                s[L.k] = k
-                Jt = J[self._tri_idx[k]]
-            s[L.costs] = Jt
-        self._advance_free(Z, Yh, u, y, ok)
-        t = self._tri_idx[k]
-        s[L.bank] = Z[t].reshape(-1)
-        s[L.yhat] = Yh[t].reshape(-1)
-        s[L.j] = 1.0
+        mem0, mem1 = L.members.start, L.members.stop
+        pr0, pr1 = L.predictions.start, L.predictions.stop
+        ew0, ew1 = L.innovation_means.start, L.innovation_means.stop
+        kx, jx, rx, rdx, swx = L.k.start, L.j.start, L.rejected.start, L.redos.start, \
+            L.switches.start
+        c0, c1, c2 = range(L.costs.start, L.costs.stop)
+        b0, b1, yh0, yh1 = L.bank.start, L.bank.stop, L.yhat.start, L.yhat.stop
+        triples = [tuple(int(i) for i in t) for t in self._tri_idx]
+        rows = [_rows_of(t) for t in triples]
+        keep, ones_a, mu, pen = 1.0 - self._ewma, self._ewma_ones, self.params.mu, self.penalties
+        advance, isfinite = self._free_advance(), math.isfinite
+        triple_of, max_evaluations = self.lattice.triple_of, self.params.max_evaluations
+
+        def step(s, u, y):
+            Z = s[mem0:mem1].reshape(K, nz)
+            Yh = s[pr0:pr1].reshape(K, m)
+            k = int(s[kx])
+            ok = isfinite(sum(y.tolist()))          # NaN and inf propagate through a sum
+            if not ok:
+                s[rx] += 1.0
+            elif s[jx] > 0.0:
+                e = Yh - y
+                ew = s[ew0:ew1]
+                ew *= keep
+                ew += (e * e) @ ones_a
+                J = (mu * ew + pen).tolist()
+                tl, _, tr = triples[k]
+                if not (J[k] <= J[tl] and J[k] <= J[tr]):
+                    sel = select_design_parameter(k, J.__getitem__, triple_of, K,
+                                                  max_evaluations=max_evaluations)
+                    s[rdx] += sel.evaluations - 1
+                    if sel.index != k:
+                        s[swx] += 1.0
+                    k = sel.index
+                    s[kx] = k
+                    tl, _, tr = triples[k]
+                s[c0] = J[tl]
+                s[c1] = J[k]
+                s[c2] = J[tr]
+            advance(Z, Yh, u, y, ok)
+            r = rows[k]
+            s[b0:b1] = Z[r].reshape(-1)
+            s[yh0:yh1] = Yh[r].reshape(-1)
+            s[jx] = 1.0
+
+        return step
 
 
 class PredictedMSEBank(_Bank):
@@ -622,7 +665,7 @@ class PredictedMSEBank(_Bank):
                                                power_time_constant=params.power_time_constant)
         super().__init__(model, observers, lattice, params)
         self._tri_idx = [np.array(lattice.triple_of(k)) for k in range(len(lattice))]
-        self._free_matrices()
+        self.step = self._step_function()
 
     def _layout(self) -> PredictedMSELayout:
         nz, m, K = self.nz, self.m, len(self.lattice)
@@ -653,30 +696,52 @@ class PredictedMSEBank(_Bank):
         return s[self.layout.costs]
 
     def step(self, s: np.ndarray, u: np.ndarray, y: np.ndarray) -> None:
-        """Process the sample ``(u(k), y(k))`` in place (``u`` finite; ``y`` may not be)."""
+        """Process the sample ``(u(k), y(k))`` in place (``u`` finite; ``y`` may not be).
+
+        (The instance binds :meth:`_step_function`'s closure over this method.)
+        """
+        self._step_function()(s, u, y)
+
+    def _step_function(self):
+        """The step as a closure over the state's indices (as :class:`InnovationBank`'s)."""
         L, nz, m, K = self.layout, self.nz, self.m, len(self.lattice)
         crit = self.criterion
         d = crit.design
-        Z = s[L.members].reshape(K, nz)
-        Yh = s[L.predictions].reshape(K, m)
-        ok = math.isfinite(y.sum())
-        if ok:
-            st = s[L.criterion]
-            crit.feed(st, float(d.projection @ (y - Yh[d.noise_member])),
-                      float(Z[d.power_member, self.model.n]))
-            if crit.known_of(st):
-                s[L.costs] = crit.predicted_errors_of(st)
-                j = int(np.argmin(s[L.costs]))
-                if j != int(s[L.k.start]):
-                    s[L.switches] += 1.0
-                    s[L.k] = j
-        else:
-            s[L.rejected] += 1.0
-        self._advance_free(Z, Yh, u, y, ok)
-        t = self._tri_idx[int(s[L.k.start])]
-        s[L.bank] = Z[t].reshape(-1)
-        s[L.yhat] = Yh[t].reshape(-1)
-        s[L.j] = 1.0
+        mem0, mem1 = L.members.start, L.members.stop
+        pr0, pr1 = L.predictions.start, L.predictions.stop
+        st0, st1 = L.criterion.start, L.criterion.stop
+        co0, co1 = L.costs.start, L.costs.stop
+        kx, jx, rx, swx = L.k.start, L.j.start, L.rejected.start, L.switches.start
+        b0, b1, yh0, yh1 = L.bank.start, L.bank.stop, L.yhat.start, L.yhat.stop
+        rows = [_rows_of(tuple(int(i) for i in t)) for t in self._tri_idx]
+        feed, known_of, predicted_errors_of = crit.feed, crit.known_of, crit.predicted_errors_of
+        projection, noise_member, power_row = d.projection, d.noise_member, d.power_member
+        dx = self.model.n
+        advance, isfinite = self._free_advance(), math.isfinite
+
+        def step(s, u, y):
+            Z = s[mem0:mem1].reshape(K, nz)
+            Yh = s[pr0:pr1].reshape(K, m)
+            ok = isfinite(sum(y.tolist()))          # NaN and inf propagate through a sum
+            if ok:
+                st = s[st0:st1]
+                feed(st, float(projection @ (y - Yh[noise_member])), float(Z[power_row, dx]))
+                if known_of(st):
+                    J = predicted_errors_of(st)
+                    s[co0:co1] = J
+                    j = int(J.argmin())
+                    if j != int(s[kx]):
+                        s[swx] += 1.0
+                        s[kx] = j
+            else:
+                s[rx] += 1.0
+            advance(Z, Yh, u, y, ok)
+            r = rows[int(s[kx])]
+            s[b0:b1] = Z[r].reshape(-1)
+            s[yh0:yh1] = Yh[r].reshape(-1)
+            s[jx] = 1.0
+
+        return step
 
 
 def make_bank(model: ExtendedModel, observers: list[DiscreteObserver], lattice: QLattice,
