@@ -43,7 +43,7 @@ import pydrake.math as dm
 import scipy.linalg as sla
 from pydrake.symbolic import Expression, MakeVectorContinuousVariable
 from pydrake.systems.framework import BasicVector_, Diagram, DiagramBuilder, LeafSystem_
-from pydrake.systems.primitives import Demultiplexer, SymbolicVectorSystem
+from pydrake.systems.primitives import Demultiplexer, MatrixGain, Multiplexer, SymbolicVectorSystem
 
 from .._validation import all_finite, as_matrix, check_fields, param
 from ..errors import NonFiniteError
@@ -439,13 +439,16 @@ class ElasticBeamNative(Diagram):
     .. pydrake_system:: @system_ports
 
     Same constructor, ports, units and :meth:`set_initial_state` as :class:`ElasticBeam_`: one
-    Drake ``SymbolicVectorSystem`` holds the 20 states, with the dynamics ``A x + B u`` and the
+    Drake ``SymbolicVectorSystem`` holds the 20 states, with the dynamics ``w + e_19 d`` and the
     contact law written by :func:`contact_acceleration` itself on symbolic variables (so the law
-    stays written once), and outputs ``[x; C x; d / 1000]`` split into the three ports.  The
-    default beam scenario's simulation takes about a quarter less CPU than with the Python
-    plant, with the same random draws when seeded (a ``LinearSystem`` core would draw its own
-    random initial state and so shift every noise source seeded after it;
-    docs/decisions/reproduce-speed.md).  It does not raise ``NonFiniteError`` itself: a
+    stays written once), and outputs ``[x; C x; d / 1000]`` split into the three ports; its
+    input ``w = A x + B u`` is a ``MatrixGain`` of ``[x; u]`` (a matrix-vector product in
+    place of the symbolic system's walk over the terms of ``A x + B u``: 7 % fewer instructions
+    in the beam scenario without API-Observers, the same trajectories;
+    docs/decisions/benchmarks.md).  The default beam scenario's simulation takes about a
+    quarter less CPU than with the Python plant, with the same random draws when seeded (a
+    ``LinearSystem`` core would draw its own random initial state and so shift every noise
+    source seeded after it; docs/decisions/reproduce-speed.md).  It does not raise ``NonFiniteError`` itself: a
     non-finite input reaches the state, which :func:`~drake_pio.simulation.run_simulation`
     checks after every step.
 
@@ -472,18 +475,23 @@ class ElasticBeamNative(Diagram):
         nx, p, m = model.A.shape[0], model.B.shape[1], model.C.shape[0]
         self._nx = nx
         x = MakeVectorContinuousVariable(nx, "x")
-        u = MakeVectorContinuousVariable(p, "u")
+        w = MakeVectorContinuousVariable(nx, "w")                 # A x + B u, from the gain
         d = contact_acceleration(x[model.tip_index], x[model.tip_velocity_index], self.contact)
-        xdot = _linear_expressions(np.hstack([model.A, model.B]), [*x, *u])
+        xdot = [Expression(wi) for wi in w]
         xdot[model.tip_velocity_index] += d
         b = DiagramBuilder()
         core = b.AddNamedSystem("beam_dynamics", SymbolicVectorSystem(
-            state=x, input=u, dynamics=xdot,
+            state=x, input=w, dynamics=xdot,
             output=[*x, *_linear_expressions(model.C, x), d / DISTURBANCE_SCALE]))
         self._core = core
         split = b.AddNamedSystem("split", Demultiplexer([nx, m, 1]))
         b.Connect(core.get_output_port(), split.get_input_port())
-        b.ExportInput(core.get_input_port(), "excitation")
+        state_and_input = b.AddNamedSystem("x_u", Multiplexer([nx, p]))
+        linear = b.AddNamedSystem("A_x_plus_B_u", MatrixGain(np.hstack([model.A, model.B])))
+        b.Connect(split.get_output_port(0), state_and_input.get_input_port(0))
+        b.Connect(state_and_input.get_output_port(), linear.get_input_port())
+        b.Connect(linear.get_output_port(), core.get_input_port())
+        b.ExportInput(state_and_input.get_input_port(1), "excitation")
         for i, port in enumerate(("state", "measured_output", "contact_disturbance")):
             b.ExportOutput(split.get_output_port(i), port)
         b.BuildInto(self)
