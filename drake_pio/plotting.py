@@ -8,6 +8,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.layout_engine import TightLayoutEngine  # noqa: E402
 
 
 def new_figure(nrows: int = 1, ncols: int = 1, **kwargs):
@@ -19,16 +20,19 @@ def new_figure(nrows: int = 1, ncols: int = 1, **kwargs):
 
 
 def save_figure(fig, out_dir, stem: str) -> Path:
-    """Lay ``fig`` out (``tight_layout``), save it as ``out_dir/stem.png`` (folders made as
+    """Lay ``fig`` out (tight layout), save it as ``out_dir/stem.png`` (folders made as
     needed), close it, return the path.
 
-    The one layout pass of every figure: each ``tight_layout`` draws the whole figure once to
-    measure it (0.1–0.2 s on the beam's figures), so callers do not call it themselves.
+    The one layout pass of every figure, so callers do not lay their figures out themselves.
+    It runs matplotlib's ``TightLayoutEngine`` once without leaving an engine on the figure:
+    ``fig.tight_layout()`` leaves a placeholder engine, and ``savefig`` then draws a figure
+    with an engine twice (once to lay it out, once to render it).  The pixels are the same,
+    and the beam's figures save in about a quarter less time (docs/decisions/benchmarks.md).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{stem}.png"
-    fig.tight_layout()
+    TightLayoutEngine(rect=None).execute(fig)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

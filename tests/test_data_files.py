@@ -161,3 +161,31 @@ def test_hydraulic_case_data_file_has_units_for_every_column(tmp_path, monkeypat
     header, comments = _comment_lines(csv_path)
     assert header == "controller,gain,input_energy,error_energy"
     assert next(csv.reader([comments["units"]]))[3] == "m^2 s"
+
+
+def test_save_figure_draws_once_and_saves_what_tight_layout_saves(tmp_path):
+    """One layout pass and one draw per figure, the same pixels as ``tight_layout`` + ``savefig``."""
+    import matplotlib.pyplot as plt
+    from PIL import Image
+    from drake_pio.plotting import new_figure, save_figure
+
+    def figure():
+        fig, axes = new_figure(2, 1)
+        for ax in axes[:, 0]:
+            ax.plot(np.linspace(0, 1, 50), np.sin(np.linspace(0, 6, 50)), label="sin")
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel("y [mm]")
+            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
+        return fig
+
+    fig = figure()
+    draws = []
+    fig.canvas.mpl_connect("draw_event", lambda event: draws.append(event))
+    ours = save_figure(fig, tmp_path, "ours")
+    assert len(draws) == 1, "savefig draws a figure that still has a layout engine twice"
+    reference = figure()
+    reference.tight_layout()
+    reference.savefig(tmp_path / "reference.png", dpi=110)
+    plt.close(reference)
+    np.testing.assert_array_equal(np.asarray(Image.open(ours)),
+                                  np.asarray(Image.open(tmp_path / "reference.png")))
