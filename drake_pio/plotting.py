@@ -27,7 +27,7 @@ def save_figure(fig, out_dir, stem: str) -> Path:
     It runs matplotlib's ``TightLayoutEngine`` once without leaving an engine on the figure:
     ``fig.tight_layout()`` leaves a placeholder engine, and ``savefig`` then draws a figure
     with an engine twice (once to lay it out, once to render it).  The pixels are the same,
-    and the beam's figures save in about a quarter less time (docs/decisions/benchmarks.md).
+    and a figure of the beam costs 10.6 % fewer instructions (docs/decisions/benchmarks.md).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
