@@ -442,10 +442,11 @@ class ElasticBeamNative(Diagram):
     Drake ``SymbolicVectorSystem`` holds the 20 states, with the dynamics ``w + e_19 d`` and the
     contact law written by :func:`contact_acceleration` itself on symbolic variables (so the law
     stays written once), and outputs ``[x; C x; d / 1000]`` split into the three ports; its
-    input ``w = A x + B u`` is a ``MatrixGain`` of ``[x; u]`` (a matrix-vector product in
-    place of the symbolic system's walk over the terms of ``A x + B u``: 7 % fewer instructions
-    in the beam scenario without API-Observers, the same trajectories;
-    docs/decisions/benchmarks.md).  The default beam scenario's simulation takes about a
+    input ``w`` is ``A x + B u`` of the rows that are not kinematic, a ``MatrixGain`` of
+    ``[x; u]``, and a kinematic row (``dq/dt = v``, one entry 1 on a state) is that state (a
+    matrix-vector product in place of the symbolic system's walk over the terms of
+    ``A x + B u``, and 30 symbolic variables instead of 40: 12 % fewer instructions in the beam
+    scenario without API-Observers, the same trajectories; docs/decisions/benchmarks.md).  The default beam scenario's simulation takes about a
     quarter less CPU than with the Python plant, with the same random draws when seeded (a
     ``LinearSystem`` core would draw its own random initial state and so shift every noise
     source seeded after it; docs/decisions/reproduce-speed.md).  It does not raise ``NonFiniteError`` itself: a
@@ -475,9 +476,17 @@ class ElasticBeamNative(Diagram):
         nx, p, m = model.A.shape[0], model.B.shape[1], model.C.shape[0]
         self._nx = nx
         x = MakeVectorContinuousVariable(nx, "x")
-        w = MakeVectorContinuousVariable(nx, "w")                 # A x + B u, from the gain
+        M = np.hstack([model.A, model.B])
+        # kinematic rows (dq/dt = v: one entry 1 on a state) are that state; the gain computes
+        # the others, so the symbolic system's environment holds fewer variables
+        kinematic = {i: int(np.flatnonzero(M[i])[0]) for i in range(nx)
+                     if np.count_nonzero(M[i]) == 1 and np.flatnonzero(M[i])[0] < nx
+                     and M[i, np.flatnonzero(M[i])[0]] == 1.0}
+        rows = [i for i in range(nx) if i not in kinematic]
+        w = MakeVectorContinuousVariable(len(rows), "w")         # (A x + B u) of those rows
         d = contact_acceleration(x[model.tip_index], x[model.tip_velocity_index], self.contact)
-        xdot = [Expression(wi) for wi in w]
+        xdot = [Expression(x[kinematic[i]]) if i in kinematic else Expression(w[rows.index(i)])
+                for i in range(nx)]
         xdot[model.tip_velocity_index] += d
         b = DiagramBuilder()
         core = b.AddNamedSystem("beam_dynamics", SymbolicVectorSystem(
@@ -487,7 +496,7 @@ class ElasticBeamNative(Diagram):
         split = b.AddNamedSystem("split", Demultiplexer([nx, m, 1]))
         b.Connect(core.get_output_port(), split.get_input_port())
         state_and_input = b.AddNamedSystem("x_u", Multiplexer([nx, p]))
-        linear = b.AddNamedSystem("A_x_plus_B_u", MatrixGain(np.hstack([model.A, model.B])))
+        linear = b.AddNamedSystem("A_x_plus_B_u", MatrixGain(M[rows]))
         b.Connect(split.get_output_port(0), state_and_input.get_input_port(0))
         b.Connect(state_and_input.get_output_port(), linear.get_input_port())
         b.Connect(linear.get_output_port(), core.get_input_port())
