@@ -543,7 +543,6 @@ class InnovationBank(_Bank):
         nz, p, m, K = self.nz, self.p, self.m, len(lattice)
         self._ewma = params.time_period / params.adaptation_period
         self._ewma_ones = np.full(m, self._ewma)
-        self._tri_idx = [np.array(lattice.triple_of(k)) for k in range(K)]
         self.step = self._step_function()
 
     def _layout(self) -> InnovationLayout:
@@ -582,7 +581,7 @@ class InnovationBank(_Bank):
             L.switches.start
         c0, c1, c2 = range(L.costs.start, L.costs.stop)
         b0, b1, yh0, yh1 = L.bank.start, L.bank.stop, L.yhat.start, L.yhat.stop
-        triples = [tuple(int(i) for i in t) for t in self._tri_idx]
+        triples = [self.lattice.triple_of(k) for k in range(K)]
         rows = [_rows_of(t) for t in triples]
         keep, ones_a, mu, pen = 1.0 - self._ewma, self._ewma_ones, self.params.mu, self.penalties
         advance, isfinite = self._free_advance(), math.isfinite
@@ -664,7 +663,6 @@ class PredictedMSEBank(_Bank):
         self.criterion = PredictedMSECriterion(design, noise_window=params.noise_window,
                                                power_time_constant=params.power_time_constant)
         super().__init__(model, observers, lattice, params)
-        self._tri_idx = [np.array(lattice.triple_of(k)) for k in range(len(lattice))]
         self.step = self._step_function()
 
     def _layout(self) -> PredictedMSELayout:
@@ -713,7 +711,7 @@ class PredictedMSEBank(_Bank):
         co0, co1 = L.costs.start, L.costs.stop
         kx, jx, rx, swx = L.k.start, L.j.start, L.rejected.start, L.switches.start
         b0, b1, yh0, yh1 = L.bank.start, L.bank.stop, L.yhat.start, L.yhat.stop
-        rows = [_rows_of(tuple(int(i) for i in t)) for t in self._tri_idx]
+        rows = [_rows_of(self.lattice.triple_of(k)) for k in range(K)]
         feed, known_of, predicted_errors_of = crit.feed, crit.known_of, crit.predicted_errors_of
         projection, noise_member, power_row = d.projection, d.noise_member, d.power_member
         dx = self.model.n

@@ -691,8 +691,6 @@ class ContinuousAdvancedPIObserver(AdvancedPIObserverBase):
 _inherit_parameters_section(ContinuousAdvancedPIObserver)
 
 
-
-
 def AdvancedPIObserver(A, B, C, N, *, time_period=0.0, implementation="python",
                        **kwargs) -> System_[float]:
     """The Advanced PI-Observer of the realisation ``time_period`` selects (thesis §2.4).

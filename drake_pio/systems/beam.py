@@ -479,14 +479,18 @@ class ElasticBeamNative(Diagram):
         M = np.hstack([model.A, model.B])
         # kinematic rows (dq/dt = v: one entry 1 on a state) are that state; the gain computes
         # the others, so the symbolic system's environment holds fewer variables
-        kinematic = {i: int(np.flatnonzero(M[i])[0]) for i in range(nx)
-                     if np.count_nonzero(M[i]) == 1 and np.flatnonzero(M[i])[0] < nx
-                     and M[i, np.flatnonzero(M[i])[0]] == 1.0}
-        rows = [i for i in range(nx) if i not in kinematic]
+        xdot, rows = [], []
+        for i in range(nx):
+            (cols,) = np.nonzero(M[i])
+            if cols.size == 1 and cols[0] < nx and M[i, cols[0]] == 1.0:
+                xdot.append(Expression(x[cols[0]]))
+            else:
+                xdot.append(None)
+                rows.append(i)
         w = MakeVectorContinuousVariable(len(rows), "w")         # (A x + B u) of those rows
+        for i, wi in zip(rows, w):
+            xdot[i] = Expression(wi)
         d = contact_acceleration(x[model.tip_index], x[model.tip_velocity_index], self.contact)
-        xdot = [Expression(x[kinematic[i]]) if i in kinematic else Expression(w[rows.index(i)])
-                for i in range(nx)]
         xdot[model.tip_velocity_index] += d
         b = DiagramBuilder()
         core = b.AddNamedSystem("beam_dynamics", SymbolicVectorSystem(

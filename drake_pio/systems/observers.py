@@ -349,7 +349,7 @@ class _LinearObserverDiagram(Diagram):
             mux = b.AddNamedSystem("stack_u_y", Multiplexer([p, m]))
             if measurement_policy != "hold":
                 b.Connect(mux.get_output_port(0), core.get_input_port(0))
-            u_name = b.ExportInput(mux.get_input_port(0), "observed_system_input")
+            b.ExportInput(mux.get_input_port(0), "observed_system_input")
             y_sink = mux.get_input_port(1)
         else:
             y_sink = core.get_input_port(0)
