@@ -219,6 +219,10 @@ TOY_CASES = [{"id": f"pole={p},d={d}", "pole": p, "disturbance": d, "duration": 
 def test_serial_and_two_processes_identical_on_drake_loop(tmp_path):
     serial = sweep(toy.toy_closed_loop, TOY_CASES, results=tmp_path / "s.jsonl", progress=False)
     with local_process_pool(2) as pool:
+        # Both workers up before the cases are handed out (a worker that spawned late once found
+        # that the other had run all four short cases): each of two jobs waits for the other.
+        up = [pool.submit(faults.wait_for_workers, str(tmp_path / "up"), 2) for _ in range(2)]
+        assert len({f.result(timeout=180) for f in up}) == 2
         par = sweep(toy.toy_closed_loop, TOY_CASES, executor=pool, results=tmp_path / "p.jsonl",
                     progress=False)
     assert not serial.failed and not par.failed

@@ -1,4 +1,5 @@
-"""Jobs that fail on purpose, each in one of the ways a sweep must survive (tests and demos).
+"""Jobs that fail on purpose, each in one of the ways a sweep must survive (tests and demos),
+and one that holds a pool worker until its siblings are up (:func:`wait_for_workers`).
 
 Light on imports (no pydrake), so process-pool tests that rebuild pools stay fast. Test
 support, not part of the shipped package (docs/decisions/reliability.md).
@@ -10,7 +11,8 @@ import time
 from pathlib import Path
 
 __all__ = ["CustomBaseException", "always_fails", "busy_loop", "calls_system_exit", "exits_worker",
-           "exits_worker_once", "faulty", "ignores_alarm", "returns_nan", "segfaults", "sleeps"]
+           "exits_worker_once", "faulty", "ignores_alarm", "returns_nan", "segfaults", "sleeps",
+           "wait_for_workers"]
 
 
 class CustomBaseException(BaseException):
@@ -36,6 +38,29 @@ def sleeps(seconds: float = 0.1, value: int = 0) -> int:
     """Sleep, then return ``value`` (for interruption and time-limit tests)."""
     time.sleep(seconds)
     return value
+
+
+def wait_for_workers(directory: str, parties: int, timeout: float = 120.0) -> int:
+    """Mark this process in ``directory`` and wait until ``parties`` processes have; its pid.
+
+    Submitted ``parties`` times to a pool of ``parties`` workers, the jobs return only once
+    every worker runs one (a worker that waits cannot take a second job).
+
+    Raises
+    ------
+    TimeoutError
+        Fewer than ``parties`` processes arrived within ``timeout`` seconds.
+    """
+    path = Path(directory)
+    path.mkdir(parents=True, exist_ok=True)
+    (path / str(os.getpid())).touch()
+    deadline = time.monotonic() + timeout
+    while len(list(path.iterdir())) < parties:
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"wait_for_workers: {len(list(path.iterdir()))} of {parties} "
+                               f"processes arrived within {timeout} s")
+        time.sleep(0.01)
+    return os.getpid()
 
 
 def exits_worker(code: int = 3) -> None:
