@@ -479,6 +479,34 @@ def run_simulation(diagram, settings, *, set_initial_conditions=None,
     return sim
 
 
+def add_gaussian_noise(builder, std, sampling_period: float, name: str = "noise"):
+    """Add ``diag(std) w`` with ``w ~ N(0, I)`` held for ``sampling_period``; return its port.
+
+    A Drake ``RandomSource`` (seeded by the Simulator's generator, as every random system is)
+    and a ``Gain``.
+
+    Parameters
+    ----------
+    builder : DiagramBuilder
+    std : array_like, shape (n,)
+        Standard deviation per channel (> 0 somewhere, none < 0).
+    sampling_period : float
+        Hold period of the noise samples, s (> 0).
+    name : str
+        Name prefix of the added systems (``<name>_source``, ``<name>_gain``).
+    """
+    std = np.asarray(std, dtype=float).reshape(-1).copy()
+    as_vector(f"{name} std", std, std.size)
+    if np.any(std < 0) or not np.any(std):
+        raise ValueError(f"{name} std must be >= 0 with one entry > 0, got {std}")
+    period = as_real(f"{name} sampling_period", sampling_period, low=0.0, low_open=True)
+    source = builder.AddNamedSystem(f"{name}_source", RandomSource(
+        RandomDistribution.kGaussian, num_outputs=std.size, sampling_interval_sec=period))
+    gain = builder.AddNamedSystem(f"{name}_gain", Gain(k=std))
+    builder.Connect(source.get_output_port(0), gain.get_input_port())
+    return gain.get_output_port()
+
+
 def add_measurement_noise(builder, port, std, sampling_period: float, name: str = "measurement_noise"):
     """Add ``y + diag(std) w`` with ``w ~ N(0, I)`` held for ``sampling_period``; return the noisy port.
 
@@ -493,7 +521,7 @@ def add_measurement_noise(builder, port, std, sampling_period: float, name: str 
     sampling_period : float
         Hold period of the noise samples, s (> 0).
     name : str
-        Name prefix of the added systems.
+        Name prefix of the added systems (:func:`add_gaussian_noise`'s and ``<name>_adder``).
     """
     size = port.size()
     std = np.broadcast_to(np.asarray(std, dtype=float), (size,)).copy()
@@ -502,14 +530,10 @@ def add_measurement_noise(builder, port, std, sampling_period: float, name: str 
         raise ValueError(f"{name} std must be >= 0, got {std}")
     if not np.any(std):
         return port
-    period = as_real(f"{name} sampling_period", sampling_period, low=0.0, low_open=True)
-    source = builder.AddNamedSystem(f"{name}_source", RandomSource(
-        RandomDistribution.kGaussian, num_outputs=size, sampling_interval_sec=period))
-    gain = builder.AddNamedSystem(f"{name}_gain", Gain(k=std))
+    noise = add_gaussian_noise(builder, std, sampling_period, name)
     adder = builder.AddNamedSystem(f"{name}_adder", Adder(2, size))
-    builder.Connect(source.get_output_port(0), gain.get_input_port())
     builder.Connect(port, adder.get_input_port(0))
-    builder.Connect(gain.get_output_port(), adder.get_input_port(1))
+    builder.Connect(noise, adder.get_input_port(1))
     return adder.get_output_port()
 
 

@@ -465,6 +465,10 @@ def test_native_beam_refuses_bad_inputs_and_keeps_the_seeded_noise(model):
         ElasticBeamNative(model.A)
     with pytest.raises(TypeError, match="contact must be a ContactParameters"):
         ElasticBeamNative(model, {"gap": 1.0})
+    A = model.A.copy()
+    A[8, 0] = 1.0                          # the tip displacement's rate is no longer x19 alone
+    with pytest.raises(ValueError, match=r"tip displacement's row 8 of A must be d/dt x\[8\] = x\[18\]"):
+        ElasticBeamNative(dataclasses.replace(model, A=A))
     native = ElasticBeamNative(model)
     with pytest.raises(ValueError, match="beam x0 must have 20 rows"):
         native.set_initial_state(native.CreateDefaultContext(), np.zeros(19))

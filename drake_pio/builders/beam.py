@@ -53,14 +53,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
+from pydrake.systems.primitives import MatrixGain
 from pydrake.systems.analysis import SimulatorConfig
 
 from .._validation import as_real, as_vector
 from ..design.discrete import DISCRETE_DESIGNS
 from ..design.riccati import Q_MAX, Q_MIN
 from ..signals import add_sine, add_sum
-from ..simulation import SharedLogger, SimulatorSettings, add_measurement_noise
+from ..simulation import (SharedLogger, SimulatorSettings, add_gaussian_noise,
+                          add_measurement_noise)
 from ..systems.beam import (BeamParameters, ContactParameters, ElasticBeam, ElasticBeamNative,
                             beam_model)
 from ..systems.observers import make_pi_observer_from_q
@@ -302,9 +303,7 @@ def make_beam_comparison_diagram(config: BeamComparisonConfig, *, native: bool =
         y = add_measurement_noise(b, y, c.noise_std * np.asarray(c.noise_gains, float),
                                   c.noise_period, name="noise_h")
     elif c.noise_std > 0:
-        zero = b.AddNamedSystem("zero", ConstantVectorSource(np.zeros(1)))
-        h = add_measurement_noise(b, zero.get_output_port(), [c.noise_std], c.noise_period,
-                                  name="noise_h")
+        h = add_gaussian_noise(b, [c.noise_std], c.noise_period, name="noise_h")
         Ch = b.AddNamedSystem("noise_C_h", MatrixGain(np.asarray(c.noise_gains, float)[:, None]))
         b.Connect(h, Ch.get_input_port())
         y = add_sum(b, [y, Ch.get_output_port()], "noisy_measurement")

@@ -43,7 +43,8 @@ import pydrake.math as dm
 import scipy.linalg as sla
 from pydrake.symbolic import Expression, MakeVectorContinuousVariable
 from pydrake.systems.framework import BasicVector_, Diagram, DiagramBuilder, LeafSystem_
-from pydrake.systems.primitives import Demultiplexer, MatrixGain, Multiplexer, SymbolicVectorSystem
+from pydrake.systems.primitives import (Demultiplexer, Integrator, MatrixGain, Multiplexer,
+                                        SymbolicVectorSystem)
 
 from .._validation import all_finite, as_matrix, check_fields, param
 from ..errors import NonFiniteError
@@ -419,13 +420,6 @@ ElasticBeam = ElasticBeam_[None]
 document_template_constructor(ElasticBeam_)
 
 
-def _linear_expressions(M: np.ndarray, v) -> list:
-    """``M v`` for a float matrix and a list of symbolic variables, one ``Expression`` per row
-    (the nonzero terms only; numpy's object ``@`` would raise a floating-point warning)."""
-    return [sum((float(M[i, j]) * v[j] for j in np.flatnonzero(M[i])), Expression(0.0))
-            for i in range(M.shape[0])]
-
-
 @system_ports(
     inputs=("excitation",),
     outputs=("state", "measured_output", "contact_disturbance"),
@@ -438,18 +432,21 @@ class ElasticBeamNative(Diagram):
 
     .. pydrake_system:: @system_ports
 
-    Same constructor, ports, units and :meth:`set_initial_state` as :class:`ElasticBeam_`: one
-    Drake ``SymbolicVectorSystem`` holds the 20 states, with the dynamics ``w + e_19 d`` and the
-    contact law written by :func:`contact_acceleration` itself on symbolic variables (so the law
-    stays written once), and outputs ``[x; C x; d / 1000]`` split into the three ports; its
-    input ``w`` is ``A x + B u`` of the rows that are not kinematic, a ``MatrixGain`` of
-    ``[x; u]``, and a kinematic row (``dq/dt = v``, one entry 1 on a state) is that state (a
-    matrix-vector product in place of the symbolic system's walk over the terms of
-    ``A x + B u``, and 30 symbolic variables instead of 40: 12 % fewer instructions in the beam
-    scenario without API-Observers, the same trajectories; docs/decisions/benchmarks.md).  The default beam scenario's simulation takes about a
-    quarter less CPU than with the Python plant, with the same random draws when seeded (a
-    ``LinearSystem`` core would draw its own random initial state and so shift every noise
-    source seeded after it; docs/decisions/reproduce-speed.md).  It does not raise ``NonFiniteError`` itself: a
+    Same constructor, ports, units and :meth:`set_initial_state` as :class:`ElasticBeam_`, and
+    its 20 states in the same order (2.45), held by three Drake systems added in that order:
+    an ``Integrator`` of the states before the tip displacement ``x_9``, a
+    ``SymbolicVectorSystem`` of ``x_9`` alone (``dx_9/dt = x_19``, its output
+    ``[x_9, d, d / 1000]`` with the contact law written by :func:`contact_acceleration` itself
+    on symbolic variables, so the law stays written once), and an ``Integrator`` of the states
+    after it.  One ``MatrixGain`` of ``[x; u; d]`` gives the rates of the two integrators: a
+    kinematic row (``dq/dt = v``, one entry 1 on a state) selects that state, the others are
+    the rows of ``A x + B u``, and the tip velocity's row adds ``d`` (2.44).  The symbolic
+    system's environment holds two variables instead of the 30 of a system holding all the
+    states; its derivatives and outputs are bit-identical to that one's, with a fifth fewer
+    instructions on the beam scenario (docs/decisions/benchmarks.md).  The same random draws
+    when seeded: none of the three draws from the generator (a ``LinearSystem`` would draw its
+    own random initial state and so shift every noise source seeded after it;
+    docs/decisions/reproduce-speed.md).  It does not raise ``NonFiniteError`` itself: a
     non-finite input reaches the state, which :func:`~drake_pio.simulation.run_simulation`
     checks after every step.
 
@@ -462,6 +459,8 @@ class ElasticBeamNative(Diagram):
     ------
     TypeError
         As :class:`ElasticBeam_`.
+    ValueError
+        A model whose tip-displacement row of ``A`` is not ``dx_9/dt = x_19``.
     """
 
     #: Scalar types this system converts to and from (docs/decisions/drake-conventions.md).
@@ -473,47 +472,71 @@ class ElasticBeamNative(Diagram):
         reference = ElasticBeam(model, contact, name=name or "ElasticBeamNative")   # validates both
         apply_name(self, name, "ElasticBeamNative")
         self.model, self.contact = reference.model, reference.contact
-        nx, p, m = model.A.shape[0], model.B.shape[1], model.C.shape[0]
+        nx, p = model.A.shape[0], model.B.shape[1]
         self._nx = nx
-        x = MakeVectorContinuousVariable(nx, "x")
-        M = np.hstack([model.A, model.B])
-        # kinematic rows (dq/dt = v: one entry 1 on a state) are that state; the gain computes
-        # the others, so the symbolic system's environment holds fewer variables
-        xdot, rows = [], []
+        tip, tv = model.tip_index, model.tip_velocity_index
+        n_before, n_after = tip, nx - tip - 1
+        M = np.hstack([model.A, model.B])                      # the rates A x + B u of [x; u]
+        kinematic = {}                                         # row -> the state it equals
         for i in range(nx):
             (cols,) = np.nonzero(M[i])
             if cols.size == 1 and cols[0] < nx and M[i, cols[0]] == 1.0:
-                xdot.append(Expression(x[cols[0]]))
-            else:
-                xdot.append(None)
-                rows.append(i)
-        w = MakeVectorContinuousVariable(len(rows), "w")         # (A x + B u) of those rows
-        for i, wi in zip(rows, w):
-            xdot[i] = Expression(wi)
-        d = contact_acceleration(x[model.tip_index], x[model.tip_velocity_index], self.contact)
-        xdot[model.tip_velocity_index] += d
+                kinematic[i] = int(cols[0])
+        if kinematic.get(tip) != tv:
+            raise ValueError(f"ElasticBeamNative: the tip displacement's row {tip} of A must be "
+                             f"d/dt x[{tip}] = x[{tv}], got A[{tip}] = {M[tip].tolist()}")
         b = DiagramBuilder()
-        core = b.AddNamedSystem("beam_dynamics", SymbolicVectorSystem(
-            state=x, input=w, dynamics=xdot,
-            output=[*x, *_linear_expressions(model.C, x), d / DISTURBANCE_SCALE]))
-        self._core = core
-        split = b.AddNamedSystem("split", Demultiplexer([nx, m, 1]))
-        b.Connect(core.get_output_port(), split.get_input_port())
-        state_and_input = b.AddNamedSystem("x_u", Multiplexer([nx, p]))
-        linear = b.AddNamedSystem("A_x_plus_B_u", MatrixGain(M[rows]))
-        b.Connect(split.get_output_port(0), state_and_input.get_input_port(0))
-        b.Connect(state_and_input.get_output_port(), linear.get_input_port())
-        b.Connect(linear.get_output_port(), core.get_input_port())
-        b.ExportInput(state_and_input.get_input_port(1), "excitation")
-        for i, port in enumerate(("state", "measured_output", "contact_disturbance")):
-            b.ExportOutput(split.get_output_port(i), port)
+        # Added in this order, the three hold the states in the order (2.45).
+        before = b.AddNamedSystem("states_before_tip", Integrator(n_before)) if n_before else None
+        z, v = MakeVectorContinuousVariable(1, "z")[0], MakeVectorContinuousVariable(1, "v")[0]
+        d = contact_acceleration(z, v, self.contact)
+        tip_system = b.AddNamedSystem("tip_and_contact_law", SymbolicVectorSystem(
+            state=[z], input=[v], dynamics=[Expression(v)], output=[z, d, d / DISTURBANCE_SCALE]))
+        after = b.AddNamedSystem("states_after_tip", Integrator(n_after))
+        tip_out = b.AddNamedSystem("z_d_d_scaled", Demultiplexer([1, 1, 1]))
+        b.Connect(tip_system.get_output_port(), tip_out.get_input_port())
+        integrators = [i for i in (before, after) if i is not None]
+        parts = integrators[:-1] + [tip_out, after]                  # x in the order (2.45)
+        state = b.AddNamedSystem("x", Multiplexer([part.get_output_port(0).size()
+                                                   for part in parts]))
+        for i, part in enumerate(parts):
+            b.Connect(part.get_output_port(0), state.get_input_port(i))
+        # The rates of all states but the tip's: one gain of [x; u; d].  A kinematic row selects
+        # its state; the tip velocity's row adds d (2.44) after A x + B u.
+        S = np.zeros((nx - 1, nx + p + 1))
+        for r, i in enumerate(i for i in range(nx) if i != tip):
+            if i in kinematic:
+                S[r, kinematic[i]] = 1.0
+            else:
+                S[r, :nx + p] = M[i]
+            S[r, nx + p] = float(i == tv)
+        rates_in = b.AddNamedSystem("x_u_d", Multiplexer([nx, p, 1]))
+        b.Connect(state.get_output_port(), rates_in.get_input_port(0))
+        b.Connect(tip_out.get_output_port(1), rates_in.get_input_port(2))
+        rates = b.AddNamedSystem("rates", MatrixGain(S))
+        b.Connect(rates_in.get_output_port(), rates.get_input_port())
+        rates_split = b.AddNamedSystem("rates_split", Demultiplexer(
+            [integrator.get_input_port().size() for integrator in integrators]))
+        b.Connect(rates.get_output_port(), rates_split.get_input_port())
+        for i, integrator in enumerate(integrators):
+            b.Connect(rates_split.get_output_port(i), integrator.get_input_port())
+        select_v = np.zeros((1, n_after))
+        select_v[0, tv - tip - 1] = 1.0
+        tip_velocity = b.AddNamedSystem("tip_velocity", MatrixGain(select_v))
+        b.Connect(after.get_output_port(), tip_velocity.get_input_port())
+        b.Connect(tip_velocity.get_output_port(), tip_system.get_input_port())
+        measured = b.AddNamedSystem("C_x", MatrixGain(model.C))
+        b.Connect(state.get_output_port(), measured.get_input_port())
+        b.ExportInput(rates_in.get_input_port(1), "excitation")
+        b.ExportOutput(state.get_output_port(), "state")
+        b.ExportOutput(measured.get_output_port(), "measured_output")
+        b.ExportOutput(tip_out.get_output_port(2), "contact_disturbance")
         b.BuildInto(self)
 
     def set_initial_state(self, context, x0):
         """Set ``x(0)`` (20 entries) in ``context`` (this system's or its root diagram's)."""
         x0 = as_matrix("beam x0", x0, rows=self._nx, cols=1, rows_meaning="beam states").reshape(-1)
-        own = own_context(self, context, mutable=True)
-        self._core.GetMyMutableContextFromRoot(own).SetContinuousState(x0)
+        own_context(self, context, mutable=True).SetContinuousState(x0)
 
 
 __all__ = ["BeamParameters", "ContactParameters", "BeamModel", "beam_model", "contact_acceleration",
