@@ -594,7 +594,7 @@ class SharedLogger:
     ----------
     builder : DiagramBuilder
     publish_period : float
-        s, > 0.
+        s, ≥ 0; 0 logs after every step (as :func:`add_logger`).
     name : str
         The sink's name (the multiplexer is ``"<name>_signals"``).
     """
@@ -602,7 +602,7 @@ class SharedLogger:
     def __init__(self, builder, publish_period: float, name: str = "log"):
         self._builder = builder
         self._period = as_real(f"SharedLogger {name!r}: publish_period", publish_period,
-                               low=0.0, low_open=True)
+                               low=0.0)
         self._name = name
         self._ports: list = []
         self._size = 0

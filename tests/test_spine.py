@@ -184,7 +184,8 @@ def test_noise_is_seeded_and_reproducible():
     np.testing.assert_allclose(a.std(axis=0), [1.0, 2.0], rtol=0.15)
 
 
-def test_shared_logger_logs_what_one_sink_per_port_logs():
+@pytest.mark.parametrize("period", [2e-2, 0.0], ids=["periodic", "every step"])
+def test_shared_logger_logs_what_one_sink_per_port_logs(period):
     """One sink through a multiplexer: the same times and samples as a sink per port."""
     def once(shared):
         b = DiagramBuilder()
@@ -193,18 +194,22 @@ def test_shared_logger_logs_what_one_sink_per_port_logs():
         c = b.AddSystem(LinearSystem([[-1.0]], [[1.0, 0.0, 0.0]], [[1.0]], [[0.0, 0.0, 0.0]]))
         b.Connect(a, c.get_input_port())
         if shared:
-            log = SharedLogger(b, 2e-2)
+            log = SharedLogger(b, period)
             signals = {"a": log.add(a, "a"), "c": log.add(c.get_output_port(), "c")}
             log.finish()
         else:
-            signals = {"a": add_logger(b, a, "a", 2e-2), "c": add_logger(b, c.get_output_port(), "c", 2e-2)}
+            signals = {"a": add_logger(b, a, "a", period),
+                       "c": add_logger(b, c.get_output_port(), "c", period)}
         sim = run_simulation(b.Build(), SimulatorSettings(duration=1.0, seed=3))
         return {k: log_arrays(v, sim.get_context()) for k, v in signals.items()}
     one, many = once(True), once(False)
     for k in ("a", "c"):
         np.testing.assert_array_equal(one[k][0], many[k][0])
         np.testing.assert_array_equal(one[k][1], many[k][1])
-    assert one["a"][1].shape == (51, 3) and one["c"][1].shape == (51, 1)
+    if period:
+        assert one["a"][1].shape == (51, 3) and one["c"][1].shape == (51, 1)
+    else:
+        assert one["a"][1].shape[0] > 100, "a sample after every step"
 
 
 def test_shared_logger_misuse_is_a_clear_error():
@@ -222,7 +227,7 @@ def test_shared_logger_misuse_is_a_clear_error():
     with pytest.raises(RuntimeError, match="no port added"):
         SharedLogger(DiagramBuilder(), 0.1).finish()
     with pytest.raises(ValueError, match="publish_period"):
-        SharedLogger(DiagramBuilder(), 0.0)
+        SharedLogger(DiagramBuilder(), -0.1)
 
 
 def test_save_arrays_and_table(tmp_path):

@@ -31,7 +31,7 @@ from ..design.placement import chain_feedback_gain, integrator_chain
 from ..efl import exact_feedback_linearization
 from ..efl.derivation import FeedbackLinearization
 from ..errors import DimensionError
-from ..simulation import SimulatorSettings, add_logger
+from ..simulation import SharedLogger, SimulatorSettings
 from ..systems.efl_feedback import ExactLinearizingFeedback, StateBoundMonitor
 from ..systems.flexible_joint_arm import (ArmCoordinateMaps, FlexibleJointArm,
                                           FlexibleJointArmParameters, arm_symbolic,
@@ -361,13 +361,14 @@ def make_arm_diagram(config: ArmLoopConfig, case: str = "disturbed", *,
         monitor = b.AddSystem(StateBoundMonitor(2, config.angle_bound, labels=["x1", "x3"],
                                                 name="arm_angle_bound"))
         b.Connect(plant.get_measured_output_port(), monitor.get_input_port(0))
-    P = config.log_period
-    logs = {"x": add_logger(b, plant.get_state_output_port(), "log_state", P),
-            "u": add_logger(b, ctrl.control, "log_control", P),
-            "d_hat": add_logger(b, ctrl.disturbance_estimate, "log_d_hat", P),
-            "z_hat": add_logger(b, ctrl.estimated_z, "log_z_hat", P),
-            "ref": add_logger(b, ref, "log_reference", P),
-            "m_ex": add_logger(b, torque.get_output_port(0), "log_torque", P)}
+    log = SharedLogger(b, config.log_period)
+    logs = {"x": log.add(plant.get_state_output_port(), "state"),
+            "u": log.add(ctrl.control, "control"),
+            "d_hat": log.add(ctrl.disturbance_estimate, "d_hat"),
+            "z_hat": log.add(ctrl.estimated_z, "z_hat"),
+            "ref": log.add(ref, "reference"),
+            "m_ex": log.add(torque.get_output_port(0), "torque")}
+    log.finish()
     diagram = b.Build()
     diagram.set_name(f"arm_{config.controller}_{case}")
     return BuiltDiagram(diagram=diagram, config=config, loggers=logs,

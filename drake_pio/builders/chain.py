@@ -41,7 +41,7 @@ from ..design import pi_observer_gain
 from ..design.placement import (LUENBERGER_SHAPES, chain_observer_gain, integrator_chain,
                                 matched_luenberger_poles)
 from ..efl import exact_feedback_linearization
-from ..simulation import SimulatorSettings, add_logger
+from ..simulation import SharedLogger, SimulatorSettings
 from ..systems.native import maybe_native
 from ..systems.observers import LuenbergerObserver, PIObserver
 from ..systems.spring_chain import (SpringChain, SpringChainDisturbances, SpringChainEstimateMaps,
@@ -286,18 +286,18 @@ def make_chain_diagram(config: ChainLoopConfig, *, disturbed: bool = True,
         integrals = {"int_e2": add_square_integral(b, [plant.get_state_output_port(), ref], "int_e2",
                                                    matrix=pick_e),
                      "int_u2": add_square_integral(b, ctrl.control, "int_u2")}
-    P = config.log_period
-    logs = {"x": add_logger(b, plant.get_state_output_port(), "log_state", P),
-            "u": add_logger(b, ctrl.control, "log_control", P),
-            "v": add_logger(b, ctrl.linearized_input, "log_linearized_input", P),
-            "xi_hat": add_logger(b, ctrl.chain_estimate, "log_chain_estimate", P),
-            "x_hat": add_logger(b, ctrl.state_estimate, "log_state_estimate", P),
-            "ref": add_logger(b, ref, "log_reference", P),
-            "d": add_logger(b, plant.get_disturbance_output_port(), "log_disturbance", P)}
+    log = SharedLogger(b, config.log_period)
+    logs = {"x": log.add(plant.get_state_output_port(), "state"),
+            "u": log.add(ctrl.control, "control"),
+            "v": log.add(ctrl.linearized_input, "linearized_input"),
+            "xi_hat": log.add(ctrl.chain_estimate, "chain_estimate"),
+            "x_hat": log.add(ctrl.state_estimate, "state_estimate"),
+            "ref": log.add(ref, "reference"),
+            "d": log.add(plant.get_disturbance_output_port(), "disturbance")}
     if controller == "pio":
-        logs["eta_hat"] = add_logger(b, ctrl.disturbance_estimate, "log_eta_hat", P)
-        logs["eta3_hat"] = add_logger(b, third.get_estimated_disturbance_output_port(),
-                                      "log_eta3_hat", P)
+        logs["eta_hat"] = log.add(ctrl.disturbance_estimate, "eta_hat")
+        logs["eta3_hat"] = log.add(third.get_estimated_disturbance_output_port(), "eta3_hat")
+    log.finish()
     diagram = b.Build()
     diagram.set_name(f"chain_{name}_{'disturbed' if disturbed else 'nominal'}")
     return BuiltDiagram(diagram=diagram, config=config, loggers=logs,

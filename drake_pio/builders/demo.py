@@ -20,7 +20,7 @@ from ..design.placement import LUENBERGER_SHAPES, luenberger_gain_place, matched
 from ..design.discrete import DISCRETE_DESIGNS
 from ..design.riccati import Q_MAX, Q_MIN
 from ..signals import add_piecewise_constant, add_sine, add_sum
-from ..simulation import SimulatorSettings, add_logger, add_measurement_noise
+from ..simulation import SharedLogger, SimulatorSettings, add_measurement_noise
 from ..systems.observers import LuenbergerObserver, PIObserver
 from .base import BuiltDiagram
 
@@ -121,14 +121,15 @@ def make_demo_diagram(c: PIObserverDemo) -> DemoDiagram:
     for obs in (pio, lue):
         b.Connect(u, obs.get_observed_system_input_input_port())
         b.Connect(y, obs.get_observed_system_output_input_port())
-    period = 1e-3
+    log = SharedLogger(b, 1e-3)
     logs = {
-        "x": add_logger(b, split.get_output_port(1), "log_x", period),
-        "d": add_logger(b, load, "log_d", period),
-        "x_pio": add_logger(b, pio.get_estimated_state_output_port(), "log_x_pio", period),
-        "d_pio": add_logger(b, pio.get_estimated_disturbance_output_port(), "log_d_pio", period),
-        "x_lue": add_logger(b, lue.get_estimated_state_output_port(), "log_x_lue", period),
+        "x": log.add(split.get_output_port(1), "x"),
+        "d": log.add(load, "d"),
+        "x_pio": log.add(pio.get_estimated_state_output_port(), "x_pio"),
+        "d_pio": log.add(pio.get_estimated_disturbance_output_port(), "d_pio"),
+        "x_lue": log.add(lue.get_estimated_state_output_port(), "x_lue"),
     }
+    log.finish()
     diagram = b.Build()
     diagram.set_name("pi_observer_demo")
     return DemoDiagram(diagram=diagram, config=c, loggers=logs,

@@ -43,7 +43,8 @@ from ..design import pi_observer_gain
 from ..design.placement import (chain_feedback_gain, chain_observer_gain, integrator_chain,
                                 matched_luenberger_poles)
 from ..signals import add_piecewise_constant, add_sine, add_sum
-from ..simulation import SimulatorSettings, add_logger, add_measurement_noise, simulator_config_fields
+from ..simulation import (SharedLogger, SimulatorSettings, add_measurement_noise,
+                          simulator_config_fields)
 from ..systems.hydraulic import (EndStopParameters, FrictionParameters, HydraulicCylinder,
                                  HydraulicCylinderParameters, HydraulicLinearizingFeedback, PassiveCylinder,
                                  PassiveCylinderDynamics, PassiveCylinderParameters, ProportionalValve, ValveInverse,
@@ -581,21 +582,22 @@ def make_hydraulic_diagram(config: HydraulicLoopConfig, *, efl_branches=None, na
             disturbance_rejection=c.disturbance_rejection, name=controller, native=native)
     b.Connect(ctrl.valve_voltage, parts.valve_voltage)
     metrics = add_hydraulic_metrics(b, parts, ref, energy_signal=c.energy_signal)
-    period = c.log_period
-    loggers = {"state": add_logger(b, parts.state, "log_state", period),
-               "u": add_logger(b, parts.valve_opening, "log_u", period),
-               "reference": add_logger(b, ref, "log_reference", period),
-               "measured": add_logger(b, parts.measured_output, "log_measured", period),
-               "int_u2": add_logger(b, metrics["int_u2"].output_port, "log_int_u2", period),
-               "int_e2": add_logger(b, metrics["int_e2"].output_port, "log_int_e2", period)}
+    log = SharedLogger(b, c.log_period)
+    loggers = {"state": log.add(parts.state, "state"),
+               "u": log.add(parts.valve_opening, "u"),
+               "reference": log.add(ref, "reference"),
+               "measured": log.add(parts.measured_output, "measured"),
+               "int_u2": log.add(metrics["int_u2"].output_port, "int_u2"),
+               "int_e2": log.add(metrics["int_e2"].output_port, "int_e2")}
     if "int_energy" in metrics:
         port, matrix = energy_signal_port(parts, c.energy_signal)
         pick = b.AddNamedSystem("energy_signal", MatrixGain(np.asarray(matrix, dtype=float)))
         b.Connect(port, pick.get_input_port())
-        loggers["energy_signal"] = add_logger(b, pick.get_output_port(), "log_energy_signal", period)
-        loggers["int_energy"] = add_logger(b, metrics["int_energy"].output_port, "log_int_energy", period)
+        loggers["energy_signal"] = log.add(pick.get_output_port(), "energy_signal")
+        loggers["int_energy"] = log.add(metrics["int_energy"].output_port, "int_energy")
     if ctrl.disturbance_estimate is not None:
-        loggers["d_hat"] = add_logger(b, ctrl.disturbance_estimate, "log_d_hat", period)
+        loggers["d_hat"] = log.add(ctrl.disturbance_estimate, "d_hat")
+    log.finish()
     diagram = b.Build()
     diagram.set_name(f"hydraulic_case_{c.case}_{controller}")
     systems = {"plant": parts.plant, "valve": parts.valve, **metrics}

@@ -21,7 +21,7 @@ from pydrake.systems.primitives import MatrixGain
 
 from .._validation import as_matrix, as_vector
 from ..signals import add_piecewise_constant, add_sine, add_sum
-from ..simulation import add_logger, log_arrays
+from ..simulation import SharedLogger, log_arrays
 from .base import BuiltDiagram
 
 #: A cart (1 kg, rail x) carrying a pole (point mass 0.5 kg at 0.6 m, revolute θ about y, θ = 0
@@ -247,8 +247,8 @@ def make_observer_comparison_diagram(case: OwnPlantCase, observers: dict,
     meas = b.AddNamedSystem("measurement", MatrixGain(C))
     b.Connect(y_port, meas.get_input_port(0))
     y = meas.get_output_port(0)
-    loggers = {"state": add_logger(b, y_port, "state", log_period),
-               "disturbance": add_logger(b, d, "disturbance", log_period)}
+    log = SharedLogger(b, log_period)
+    loggers = {"state": log.add(y_port, "state"), "disturbance": log.add(d, "disturbance")}
     systems, keep_alive = {}, []
     for label, factory in observers.items():
         made = factory(plant, plant_ctx)
@@ -266,8 +266,9 @@ def make_observer_comparison_diagram(case: OwnPlantCase, observers: dict,
             b.Connect(obs.get_estimated_state_output_port(), mux.get_input_port(0))
             b.Connect(obs.get_estimated_disturbance_output_port(), mux.get_input_port(1))
             port = mux.get_output_port(0)
-        loggers[f"{label}_estimate"] = add_logger(b, port, f"{label}_estimate", log_period)
+        loggers[f"{label}_estimate"] = log.add(port, f"{label}_estimate")
         systems[label] = obs
+    log.finish()
     diagram = b.Build()
     diagram.set_name(f"{case.name}_observers")
     return ObserverComparison(diagram=diagram, config=case, loggers=loggers,

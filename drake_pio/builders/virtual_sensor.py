@@ -28,7 +28,7 @@ from pydrake.systems.analysis import SimulatorConfig
 
 from .._validation import as_real, as_vector
 from ..signals import add_piecewise_constant
-from ..simulation import SimulatorSettings, add_logger, add_measurement_noise
+from ..simulation import SharedLogger, SimulatorSettings, add_measurement_noise
 from ..systems.hydraulic import (EndStopParameters, FrictionParameters,
                                  HydraulicCylinderParameters, PassiveCylinderParameters,
                                  ProportionalValve, ResetRules, ValveFlowModel, ValveInverse,
@@ -116,8 +116,10 @@ class VirtualSensorDiagram(BuiltDiagram):
         return {k[len(prefix):]: v for k, v in self.loggers.items() if k.startswith(prefix)}
 
 
-def _add_loop(b, c: VirtualSensorLoopConfig, cylinder, observer, reference, label: str, feedback: str):
-    """One closed loop: plant, valve, noise, flow model, virtual sensor and the P controller."""
+def _add_loop(b, c: VirtualSensorLoopConfig, cylinder, observer, reference, label: str, log,
+              feedback: str):
+    """One closed loop: plant, valve, noise, flow model, virtual sensor and the P controller,
+    its signals logged by ``log`` (a :class:`~drake_pio.simulation.SharedLogger`)."""
     plant = b.AddSystem(HydraulicCylinderNative(
         cylinder, friction=FrictionParameters() if c.friction else None,
         passive_cylinder=PassiveCylinderParameters() if c.passive_cylinder else None,
@@ -164,16 +166,12 @@ def _add_loop(b, c: VirtualSensorLoopConfig, cylinder, observer, reference, labe
     b.Connect(sat.get_output_port(), hold.get_input_port())
     b.Connect(hold.get_output_port(), inverse.get_input_port(0))
 
-    P = c.log_period
-    logs = {
-        "x": add_logger(b, plant.get_state_output_port(), f"log_{label}_x", P),
-        "f_d": add_logger(b, plant.get_disturbance_force_output_port(), f"log_{label}_fd", P),
-        "u": add_logger(b, hold.get_output_port(), f"log_{label}_u", P),
-        "x_virtual": add_logger(b, sensor.get_estimated_position_output_port(), f"log_{label}_xv", P),
-        "xhat": add_logger(b, sensor.get_estimated_state_output_port(), f"log_{label}_xhat", P),
-        "fhat": add_logger(b, sensor.get_estimated_disturbance_output_port(), f"log_{label}_fhat", P),
-        "resets": add_logger(b, sensor.get_reset_flags_output_port(), f"log_{label}_resets", P),
-    }
+    ports = {"x": plant.get_state_output_port(), "f_d": plant.get_disturbance_force_output_port(),
+             "u": hold.get_output_port(), "x_virtual": sensor.get_estimated_position_output_port(),
+             "xhat": sensor.get_estimated_state_output_port(),
+             "fhat": sensor.get_estimated_disturbance_output_port(),
+             "resets": sensor.get_reset_flags_output_port()}
+    logs = {k: log.add(port, f"{label}/{k}") for k, port in ports.items()}
     return plant, sensor, logs
 
 
@@ -194,11 +192,14 @@ def make_virtual_sensor_diagram(config: VirtualSensorLoopConfig) -> VirtualSenso
     b = DiagramBuilder()
     reference = add_piecewise_constant(b, c.reference_times, [[v] for v in c.reference_positions],
                                        "position_reference")
-    loggers, parts = {"r": add_logger(b, reference, "log_reference", c.log_period)}, {}
+    log = SharedLogger(b, c.log_period)
+    loggers, parts = {"r": log.add(reference, "r")}, {}
     for label in LOOPS:
-        plant, sensor, logs = _add_loop(b, c, cylinder, observer, reference, label, feedback=label)
+        plant, sensor, logs = _add_loop(b, c, cylinder, observer, reference, label, log,
+                                        feedback=label)
         parts[f"{label}/plant"], parts[f"{label}/sensor"] = plant, sensor
         loggers.update({f"{label}/{k}": v for k, v in logs.items()})
+    log.finish()
     diagram = b.Build()
     diagram.set_name("virtual_sensor_position_control")
     return VirtualSensorDiagram(diagram=diagram, config=c, loggers=loggers, parts=parts, observer=observer)
