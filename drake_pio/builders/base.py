@@ -20,8 +20,11 @@ class BuiltDiagram:
         The built diagram.
     config : object
         The config dataclass it was built from.
-    loggers : dict[str, VectorLogSink]
-        The loop's signal loggers by name (e.g. ``"state"``, ``"control"``).
+    loggers : dict[str, LoggedSignal]
+        The loop's logged signals by name (e.g. ``"state"``, ``"control"``), each a
+        :class:`~drake_pio.simulation.LoggedSignal` of the loop's one
+        :class:`~drake_pio.simulation.SharedLogger`; read with
+        :func:`~drake_pio.simulation.log_arrays`.
     parts : dict[str, System]
         The loop's subsystems that callers need by role (e.g. ``"plant"``, ``"controller"``,
         ``"observer"``).
