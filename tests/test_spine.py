@@ -9,8 +9,8 @@ from pydrake.systems.primitives import ConstantVectorSource, LinearSystem
 import drake_pio as dp
 from drake_pio.cli import main
 from drake_pio.scenarios.base import format_table, list_scenarios, load_scenario, save_arrays
-from drake_pio.simulation import (SharedLogger, SimulatorSettings, add_logger, add_measurement_noise,
-                                  log_arrays, run_simulation)
+from drake_pio.simulation import (SharedLogger, SimulatorSettings, add_gaussian_noise, add_logger,
+                                  add_measurement_noise, log_arrays, run_simulation)
 
 DEMO = """kind: pi_observer_demo
 q: 1.0e+6
@@ -182,6 +182,24 @@ def test_noise_is_seeded_and_reproducible():
     np.testing.assert_array_equal(a, b_)
     assert not np.allclose(a, c)
     np.testing.assert_allclose(a.std(axis=0), [1.0, 2.0], rtol=0.15)
+
+
+def test_gaussian_noise_alone_is_the_noise_of_measurement_noise_on_zero():
+    """The beam builder's h(t) of (2.44): the same samples as the noise added to a zero signal."""
+    def once(alone):
+        b = DiagramBuilder()
+        if alone:
+            h = add_gaussian_noise(b, [4.5e-3], 1e-3, name="h")
+        else:
+            zero = b.AddSystem(ConstantVectorSource([0.0]))
+            h = add_measurement_noise(b, zero.get_output_port(), [4.5e-3], 1e-3, name="h")
+        log = add_logger(b, h, "h", 1e-3)
+        sim = run_simulation(b.Build(), SimulatorSettings(duration=0.1, seed=5))
+        return log_arrays(log, sim.get_context())[1]
+    np.testing.assert_array_equal(once(True), once(False))
+    for bad in ([0.0], [-1e-3, 1e-3]):
+        with pytest.raises(ValueError, match=r"h std must be >= 0 with one entry > 0, got \["):
+            add_gaussian_noise(DiagramBuilder(), bad, 1e-3, name="h")
 
 
 @pytest.mark.parametrize("period", [2e-2, 0.0], ids=["periodic", "every step"])
