@@ -323,7 +323,8 @@ def test_noise_is_one_signal_through_C_h_and_api_is_wired():
                                                  criterion="log", mu=4.9e4)],
                         simulator=SimulatorSettings(duration=0.01, seed=3, config=SimulatorConfig(
                                                         integration_scheme="radau3", accuracy=1e-3, max_step_size=1e-3)))
-    built = make_beam_comparison_diagram(cfg)
+    built = make_beam_comparison_diagram(cfg, log_costs=True)
+    assert "API/costs" not in make_beam_comparison_diagram(cfg).loggers
     assert built.observer_labels == ["PIO q=1e10", "API"]
     sim = run_simulation(built.diagram, cfg.simulator)
     ctx = sim.get_context()

@@ -242,7 +242,7 @@ class BeamComparison:
     loggers : dict
         ``"state"``, ``"contact"`` (true d, m/s²), ``"measurement"`` (noisy y), and per observer
         label ``"<label>/state"``, ``"<label>/disturbance"``; API-Observers also
-        ``"<label>/q"`` and ``"<label>/costs"``.
+        ``"<label>/q"``, and ``"<label>/costs"`` when built with ``log_costs=True``.
     observers : dict
         label → system; ``observer_labels`` keeps their order.
     excitation_frequency : float
@@ -274,12 +274,15 @@ def q_label(q: float) -> str:
     return f"PIO q=1e{int(round(e))}" if abs(e - round(e)) < 1e-9 else f"PIO q={q:.3g}"
 
 
-def make_beam_comparison_diagram(config: BeamComparisonConfig, *, native: bool = True) -> BeamComparison:
+def make_beam_comparison_diagram(config: BeamComparisonConfig, *, native: bool = True,
+                                 log_costs: bool = False) -> BeamComparison:
     """Wire the plant, noise, fixed-q PI-Observers and API-Observers of §2.5 into a Diagram.
 
     ``native`` (default): the plant is :class:`~drake_pio.systems.beam.ElasticBeamNative`, the
     beam in Drake's C++ systems; ``False``: the Python :class:`~drake_pio.systems.beam.ElasticBeam`
-    (the same equations; docs/decisions/reproduce-speed.md).
+    (the same equations; docs/decisions/reproduce-speed.md).  ``log_costs``: also log every
+    API-Observer's ``costs`` port (no scenario reads it; off by default, as each logged port of
+    a Python system is a Python call per log sample: docs/decisions/benchmarks.md).
 
     Raises
     ------
@@ -316,7 +319,7 @@ def make_beam_comparison_diagram(config: BeamComparisonConfig, *, native: bool =
     observers, labels = add_compared_observers(
         b, (A, B, C, N), u, y, c.q_values, c.api, time_period=T,
         adaptation_period=T if T > 0 else c.noise_period, loggers=loggers, log=log,
-        discrete_designs=tuple(c.discrete_designs))
+        discrete_designs=tuple(c.discrete_designs), log_costs=log_costs)
     log.finish()
     diagram = b.Build()
     diagram.set_name("beam_observer_comparison")
@@ -332,7 +335,7 @@ def design_label(label: str, design: str, designs) -> str:
 
 def add_compared_observers(builder, model, u, y, q_values, api, *, time_period: float,
                            adaptation_period: float, loggers: dict, log: SharedLogger,
-                           discrete_designs=("zoh",)):
+                           discrete_designs=("zoh",), log_costs: bool = False):
     """Add fixed-q PI-Observers and API-Observers fed by ``u`` and ``y``, with their loggers.
 
     Shared by the beam comparison and the second test plant (:mod:`drake_pio.builders.two_mass`).
@@ -353,7 +356,7 @@ def add_compared_observers(builder, model, u, y, q_values, api, *, time_period: 
         s, used when an API entry's ``adaptation_period`` is 0.
     loggers : dict
         Filled with ``"<label>/state"``, ``"<label>/disturbance"`` and, for API-Observers,
-        ``"<label>/q"``, ``"<label>/costs"``: each a
+        ``"<label>/q"`` (and ``"<label>/costs"`` with ``log_costs``): each a
         :class:`~drake_pio.simulation.LoggedSignal` of ``log``.
     log : SharedLogger
         The one sink of the diagram's periodic logs (the caller calls ``log.finish()``).
@@ -361,6 +364,8 @@ def add_compared_observers(builder, model, u, y, q_values, api, *, time_period: 
         Discrete observers: every one is built once per design (``discrete_design`` of
         :class:`~drake_pio.systems.observers.PIObserver` and of the API-Observer), labels
         suffixed by :func:`design_label` when there are several.
+    log_costs : bool
+        Also log the API-Observers' ``costs`` ports (default off: read by no scenario).
 
     Returns
     -------
@@ -398,7 +403,9 @@ def add_compared_observers(builder, model, u, y, q_values, api, *, time_period: 
             labels.append(label)
             loggers[f"{label}/q"] = log.add(obs.get_design_parameter_output_port(),
                                             f"{label}/q")
-            loggers[f"{label}/costs"] = log.add(obs.get_costs_output_port(), f"{label}/costs")
+            if log_costs:
+                loggers[f"{label}/costs"] = log.add(obs.get_costs_output_port(),
+                                                    f"{label}/costs")
     for label in labels:
         obs = observers[label]
         b.Connect(u, obs.get_observed_system_input_input_port())
