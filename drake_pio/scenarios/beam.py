@@ -90,6 +90,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from matplotlib.collections import PolyCollection
 from matplotlib.ticker import FuncFormatter, NullFormatter
 
 from ..builders.beam import (ApiObserverSettings, BeamComparisonConfig, design_label,
@@ -209,9 +210,20 @@ def _swamping(d_true, d_hat) -> bool:
 
 
 def _shade_contacts(ax, t, pulses):
-    for i, (a, b) in enumerate(pulses):
-        ax.axvspan(t[a], t[min(b, t.size - 1)], color="0.85", zorder=0,
-                   label="contact" if i == 0 else None)
+    """Grey bands over the contact ``pulses`` (index pairs into ``t``), the full height of ``ax``.
+
+    One collection for all bands, with the pixels of one ``axvspan`` per band and the same
+    x data limits, at a seventh of the cost of creating the spans (docs/decisions/benchmarks.md).
+    """
+    if not pulses:
+        return
+    spans = [(t[a], t[min(b, t.size - 1)]) for a, b in pulses]
+    bands = PolyCollection([[(x0, 0.0), (x0, 1.0), (x1, 1.0), (x1, 0.0)] for x0, x1 in spans],
+                           facecolors="0.85", edgecolors="0.85", zorder=0, label="contact",
+                           transform=ax.get_xaxis_transform())
+    ax.add_collection(bands, autolim=False)
+    ax.update_datalim([(min(x0 for x0, _ in spans), np.nan), (max(x1 for _, x1 in spans), np.nan)],
+                      updatey=False)
 
 
 _STYLES = ("-", "--", "-.", ":")
