@@ -42,7 +42,7 @@ _TARGET_ROWS = [
     "closed loop discrete 1 ms: LuenbergerObserver drake, policy hold (default)",
     "api_observer discrete, per sample (beam, 21 states, Drake Simulator)",
     "noisy beam scenario (continuous: 3 PIO + 3 API, 0.02 s)",
-    "drake-pio run (default scenario, beam_noisy_discrete), wall",
+    "drake-pio run (default scenario, beam_noisy_discrete), wall, fastest of 3",
 ]
 
 #: Rows that give the measured floor of a missed target.
@@ -90,6 +90,10 @@ def test_quick_bench_writes_every_row_group_as_json(tmp_path, capsys):
     assert names[_TARGET_ROWS[5]]["target_check"] == {"quantity": "value", "op": ">=",
                                                       "bound": 0.2}
     assert names[_TARGET_ROWS[6]]["value"] is None, "quick mode does not run drake-pio run"
+    probes = [r for r in rows if r["group"].startswith("host")]
+    assert [r["group"] for r in probes] == ["host (start)", "host (end)"]
+    assert rows[0] is probes[0] and rows[-1] is probes[1], "the host probe opens and closes the table"
+    assert all(isinstance(r["value"], float) and r["value"] > 0 for r in probes)
     for name in _FLOOR_ROWS:
         assert name in names, name
         assert isinstance(names[name]["value"], float) and names[name]["value"] > 0, name

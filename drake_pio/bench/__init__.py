@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 #: The bench's row groups, in table order: (group name, "module:function").
 ROWS: list[tuple[str, str]] = [
+    ("host (start)", "drake_pio.bench:host_rows"),
     ("closed loop", "drake_pio.bench.observers:closed_loop_rows"),
     ("discrete", "drake_pio.bench.observers:discrete_per_sample_rows"),
     ("guard", "drake_pio.bench.observers:guard_per_call_rows"),
@@ -39,7 +40,31 @@ ROWS: list[tuple[str, str]] = [
     ("own plant", "drake_pio.bench.own_plant:bench_rows"),
     ("reliability", "drake_pio.bench.reliability:bench_rows"),
     ("export", "drake_pio.bench.export:bench_rows"),
+    ("host (end)", "drake_pio.bench:host_rows"),
 ]
+
+
+def host_probe_ms(repeats: int = 5) -> float:
+    """The host's speed as the best of ``repeats`` times of a fixed pure-Python loop (the sum of
+    10^6 floats), ms.
+
+    Wall times of this machine swing by up to 1.8x within seconds while it is idle
+    (docs/decisions/benchmarks.md, "The host's speed"); the probe, taken beside a row, tells
+    which speed that row met.
+    """
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        sum(float(i) for i in range(10**6))
+        best = min(best, time.perf_counter() - t0)
+    return 1e3 * best
+
+
+def host_rows() -> list[dict]:
+    """The host probe (:func:`host_probe_ms`) as a row; the table has it first and last."""
+    return [dict(name="host speed probe: pure-Python sum of 10^6 floats (best of 5)",
+                 value=host_probe_ms(), unit="ms", reference=None, ratio=None,
+                 target="informative (lower is a faster host)")]
 
 
 def timed(fn, repeats: int) -> float:

@@ -89,22 +89,36 @@ def bench_rows(quick: bool = False) -> list[dict]:
     return rows
 
 
-def default_run_rows(quick: bool = False) -> list[dict]:
+def default_run_rows(quick: bool = False, repeats: int = 3) -> list[dict]:
     """Wall time of ``drake-pio run`` with no scenario, as a user starts it: a new Python process
     (interpreter start and imports included), output to a temporary folder; not run with
-    ``quick`` (the row is then reported without a value)."""
+    ``quick`` (the row is then reported without a value).
+
+    The target row is the fastest of ``repeats`` runs (the idle machine's time: load and the
+    host's swings only add); a second row gives the median and the host probe
+    (:func:`~drake_pio.bench.host_probe_ms`) taken before each run.
+    """
+    from . import host_probe_ms
     name = f"drake-pio run (default scenario, {DEFAULT_SCENARIOS[0]}), wall"
-    wall = None
+    walls, probes = [], []
     if not quick:
         import subprocess
         import sys
-        with tempfile.TemporaryDirectory() as out:
-            start = time.perf_counter()
-            done = subprocess.run([sys.executable, "-m", "drake_pio.cli", "run", "--out", out],
-                                  capture_output=True, text=True)
-            wall = time.perf_counter() - start
-        if done.returncode != 0:
-            raise RuntimeError(f"drake-pio run exited with {done.returncode}: "
-                               f"{done.stderr.strip().splitlines()[-1:]}")
-    return [dict(name=name, value=wall, unit="s", reference=None, ratio=None,
-                 target=Target("value", "<=", RUN_TARGET_S))]
+        for _ in range(repeats):
+            probes.append(host_probe_ms(repeats=3))
+            with tempfile.TemporaryDirectory() as out:
+                start = time.perf_counter()
+                done = subprocess.run([sys.executable, "-m", "drake_pio.cli", "run", "--out", out],
+                                      capture_output=True, text=True)
+                walls.append(time.perf_counter() - start)
+            if done.returncode != 0:
+                raise RuntimeError(f"drake-pio run exited with {done.returncode}: "
+                                   f"{done.stderr.strip().splitlines()[-1:]}")
+    rows = [dict(name=f"{name}, fastest of {repeats}", value=min(walls) if walls else None,
+                 unit="s", reference=None, ratio=None, target=Target("value", "<=", RUN_TARGET_S))]
+    if walls:
+        rows.append(dict(name=f"{name}, median of {repeats}", value=float(np.median(walls)),
+                         unit="s", reference=None, ratio=None,
+                         target="informative (host probe before each run: "
+                                + ", ".join(f"{p:.0f}" for p in probes) + " ms)"))
+    return rows
