@@ -44,7 +44,11 @@ ROWS: list[tuple[str, str]] = [
 ]
 
 
-def host_probe_ms(repeats: int = 5) -> float:
+#: Timings of the host probe's loop in a bench row (:func:`host_rows`); the best is reported.
+HOST_PROBE_REPEATS = 5
+
+
+def host_probe_ms(repeats: int = HOST_PROBE_REPEATS) -> float:
     """The host's speed as the best of ``repeats`` times of a fixed pure-Python loop (the sum of
     10^6 floats), ms.
 
@@ -62,8 +66,8 @@ def host_probe_ms(repeats: int = 5) -> float:
 
 def host_rows() -> list[dict]:
     """The host probe (:func:`host_probe_ms`) as a row; the table has it first and last."""
-    return [dict(name="host speed probe: pure-Python sum of 10^6 floats (best of 5)",
-                 value=host_probe_ms(), unit="ms", reference=None, ratio=None,
+    return [dict(name=f"host speed probe: pure-Python sum of 10^6 floats (best of "
+                      f"{HOST_PROBE_REPEATS})", value=host_probe_ms(), unit="ms", reference=None, ratio=None,
                  target="informative (lower is a faster host)")]
 
 

@@ -25,7 +25,7 @@ from pydrake.systems.primitives import ConstantVectorSource, Integrator
 from ..builders.beam import make_beam_comparison_diagram
 from ..scenarios.base import DEFAULT_SCENARIOS, load_scenario
 from ..simulation import run_simulation
-from . import Target
+from . import Target, host_probe_ms
 
 CONTINUOUS_TARGET_RATE = 0.2   # simulated s per wall s
 RUN_TARGET_S = 10.0            # wall s of the default `drake-pio run`
@@ -98,7 +98,6 @@ def default_run_rows(quick: bool = False, repeats: int = 3) -> list[dict]:
     host's swings only add); a second row gives the median and the host probe
     (:func:`~drake_pio.bench.host_probe_ms`) taken before each run.
     """
-    from . import host_probe_ms
     name = f"drake-pio run (default scenario, {DEFAULT_SCENARIOS[0]}), wall"
     walls, probes = [], []
     if not quick:

@@ -495,8 +495,9 @@ class ElasticBeamNative(Diagram):
         after = b.AddNamedSystem("states_after_tip", Integrator(n_after))
         tip_out = b.AddNamedSystem("z_d_d_scaled", Demultiplexer([1, 1, 1]))
         b.Connect(tip_system.get_output_port(), tip_out.get_input_port())
-        integrators = [system for system in (before, after) if system is not None]
-        parts = ([before] if before else []) + [tip_out, after]      # x in the order (2.45)
+        head = [before] if before is not None else []
+        integrators = head + [after]
+        parts = head + [tip_out, after]                              # x in the order (2.45)
         state = b.AddNamedSystem("x", Multiplexer([part.get_output_port(0).size()
                                                    for part in parts]))
         for i, part in enumerate(parts):
